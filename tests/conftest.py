@@ -1,0 +1,35 @@
+"""Shared fixtures: paths to the repository, the shared real data, and seeded RNGs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
+
+
+def shared_path(*parts: str) -> Path:
+    """Path inside ../shared/data; skips the calling test when it is absent."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"shared data not available: {path}")
+    return path
+
+
+@pytest.fixture
+def rng():
+    """A seeded generator so every randomised test is reproducible."""
+    return np.random.default_rng(20261212)
+
+
+@pytest.fixture
+def shared_data():
+    """The ../shared/data folder (test skipped when absent)."""
+    return shared_path()
+
+
+@pytest.fixture
+def repo():
+    return REPO

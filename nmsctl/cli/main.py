@@ -1,0 +1,49 @@
+"""``nmsctl`` command-line entry point (a thin click layer over the library)."""
+from __future__ import annotations
+
+import click
+
+from nmsctl._version import __version__
+from nmsctl.cli.common import configure_logging, error_boundary
+from nmsctl.errors import NotImplementedYet
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "-V", "--version", prog_name="nmsctl")
+@click.option("-v", "--verbose", count=True, help="More output (repeat for debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors.")
+@click.pass_context
+def cli(ctx, verbose, quiet):
+    """Neural-data-driven neuromusculoskeletal modelling.
+
+    \b
+    nmsctl run SETUP.xml         forward model: activations, MTU states, moments, stiffness
+    nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges (not implemented yet)
+    nmsctl calibrate SETUP.xml   subject-specific calibration (not implemented yet)
+    nmsctl report SETUP.xml      plots and cohort metrics (not implemented yet)
+    """
+    verbosity = -1 if quiet else verbose
+    ctx.obj = {"verbosity": verbosity}
+    configure_logging(verbosity)
+
+
+from nmsctl.cli.run import run  # noqa: E402
+
+cli.add_command(run)
+
+
+def _not_yet(name: str, what: str):
+    @cli.command(name, help=f"{what} (not implemented yet).",
+                 context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    @error_boundary
+    def command(args):
+        raise NotImplementedYet(f"'nmsctl {name}' is not implemented yet in nmsctl {__version__}; "
+                                f"it is planned ({what.lower()}). Nothing was run.")
+
+    return command
+
+
+_not_yet("decompose", "HD-EMG decomposition into motor-unit discharges")
+_not_yet("calibrate", "Subject-specific calibration against inverse dynamics")
+_not_yet("report", "Plots and metrics for a trial or a cohort")

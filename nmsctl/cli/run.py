@@ -1,0 +1,58 @@
+"""``nmsctl run``: the forward neuromechanical model for every trial of a setup."""
+from __future__ import annotations
+
+import time
+from importlib import resources
+
+import click
+
+from nmsctl.cli.common import error_boundary, info, output_option
+
+
+def _template(name: str) -> str:
+    return resources.files("nmsctl.setup").joinpath("templates", name).read_text()
+
+
+@click.command()
+@click.argument("setup", type=click.Path(dir_okay=False), required=False)
+@output_option
+@click.option("--print-template", "template", flag_value="run", default=None,
+              help="Print a commented run-setup template and exit.")
+@click.option("--print-model-template", "template", flag_value="model",
+              help="Print a commented model template and exit.")
+@click.option("--check", is_flag=True, help="Validate the setup and its data files, run nothing.")
+@click.pass_context
+@error_boundary
+def run(ctx, setup, output, template, check):
+    """Run the forward model of SETUP (an <nmsctlRun> XML file).
+
+    Writes per-quantity .sto files, results.h5 and metrics.json into the results directory.
+    """
+    if template:
+        click.echo(_template("run_template.xml" if template == "run" else "model_template.xml"), nl=False)
+        return
+    if setup is None:
+        raise click.UsageError("missing SETUP (or use --print-template)")
+    from nmsctl.io.results import write_run_results
+    from nmsctl.pipeline import load_trial, run_setup
+    from nmsctl.provenance import provenance
+    from nmsctl.setup.run_xml import read_run_setup
+
+    t0 = time.perf_counter()
+    s = read_run_setup(setup, results_dir=output)
+    if check:
+        model = s.model.subset(s.dofs) if s.dofs else s.model
+        for trial in s.trials:
+            load_trial(s, trial, model)
+        info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
+        return
+    results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
+    prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
+    write_run_results(results, s.results_dir, prov, tendon=s.tendon, activation=s.activation,
+                      write_sto_files=s.write_sto)
+    for res in results:
+        for w in res.warnings:
+            info(ctx, f"warning: {w}")
+        for dof, m in res.metrics.items():
+            info(ctx, f"{res.name}  {dof:<16s} R2 {m['r2']:7.3f}  RMSE {m['rmse']:8.3f} N*m  NRMSE {m['nrmse']:6.3f}")
+    info(ctx, f"wrote {s.results_dir} ({len(results)} trials) in {time.perf_counter() - t0:.2f} s")

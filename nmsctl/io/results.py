@@ -1,0 +1,134 @@
+"""Write run results: per-quantity .sto files, ``results.h5`` and ``metrics.json``.
+
+Everything is first written into a hidden staging folder inside the results directory and
+moved into place only when every file is complete, so an interrupted run leaves no partial
+output (an earlier run's files stay as they were).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from nmsctl.io.sto import write_sto
+
+#: quantity -> (file stem, unit, description). Order is the order of writing.
+MTU_OUTPUTS = {
+    "excitation": ("excitations", "1", "MTU excitations (mapped, clipped to [0, 1])"),
+    "neural_activation": ("neural_activations", "1", "twitch response u(t) of Eq. 1"),
+    "activation": ("activations", "1", "muscle activation a(t) of Eq. 2"),
+    "mtu_length": ("mtu_lengths", "m", "muscle-tendon unit lengths"),
+    "fibre_length": ("fibre_lengths", "m", "fibre lengths"),
+    "norm_fibre_length": ("norm_fibre_lengths", "1", "fibre length / optimal fibre length"),
+    "fibre_velocity": ("fibre_velocities", "m/s", "fibre velocity (positive lengthening)"),
+    "norm_fibre_velocity": ("norm_fibre_velocities", "1", "fibre velocity / (optimal length x max contraction velocity)"),
+    "pennation": ("pennation_angles", "rad", "pennation angles"),
+    "tendon_strain": ("tendon_strains", "1", "tendon strain (l_t - l_ts) / l_ts"),
+    "force": ("muscle_forces", "N", "MTU (tendon) forces"),
+    "active_force": ("active_fibre_forces", "N", "active fibre force"),
+    "passive_force": ("passive_fibre_forces", "N", "passive fibre force"),
+    "muscle_stiffness": ("muscle_stiffness", "N/m", "fibre stiffness dF_m/dl_m (Eq. 5)"),
+    "tendon_stiffness": ("tendon_stiffness", "N/m", "tendon stiffness (inf for a stiff tendon)"),
+    "mtu_stiffness": ("mtu_stiffness", "N/m", "MTU stiffness, fibre and tendon in series (Eq. 4)"),
+}
+DOF_OUTPUTS = {
+    "joint_moments": ("joint_moments", "N*m", "joint moments sum(F r) (Eq. 3 x moment arms)"),
+    "recorded_moments": ("recorded_moments", "N*m", "inverse-dynamics moments (input)"),
+    "joint_stiffness": ("joint_stiffness", "N*m/rad", "joint stiffness (Eq. 6)"),
+    "coactivation_index": ("coactivation_index", "1", "signed agonist-antagonist dominance, +1 positive-moment muscles"),
+    "joint_angles": ("joint_angles", "rad", "joint angles (input)"),
+}
+
+
+def _stage(results_dir: Path) -> Path:
+    results_dir.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=".nmsctl-staging-", dir=results_dir))
+
+
+def _commit(stage: Path, results_dir: Path) -> list[Path]:
+    moved = []
+    for src in sorted(stage.rglob("*")):
+        if src.is_file():
+            dst = results_dir / src.relative_to(stage)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
+            moved.append(dst)
+    shutil.rmtree(stage, ignore_errors=True)
+    return moved
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def write_run_results(results, results_dir, provenance: dict, *, tendon: str, activation: str,
+                      write_sto_files: bool = True) -> list[Path]:
+    """Write all outputs of a run; return the paths written.
+
+    Layout::
+
+        results_dir/results.h5               every array, units, names, provenance
+        results_dir/metrics.json             per trial and DOF: R2, RMSE, NRMSE vs inverse dynamics
+        results_dir/<trial>/<quantity>.sto   one OpenSim storage file per quantity
+        results_dir/<trial>/moment_arms_<dof>.sto
+    """
+    results_dir = Path(results_dir)
+    stage = _stage(results_dir)
+    try:
+        summary = {"provenance": provenance, "tendon": tendon, "activation": activation, "trials": {}}
+        with h5py.File(stage / "results.h5", "w") as h5:
+            for k, v in provenance.items():
+                h5.attrs[k] = v
+            h5.attrs["tendon"] = tendon
+            h5.attrs["activation"] = activation
+            for res in results:
+                g = h5.create_group(res.name)
+                g.create_dataset("time", data=res.time).attrs["unit"] = "s"
+                g.attrs["mtu_names"] = np.array(res.mtu_names, dtype=h5py.string_dtype())
+                g.attrs["dof_names"] = np.array(res.dof_names, dtype=h5py.string_dtype())
+                g.attrs["n_failed_equilibria"] = res.n_failed_equilibria
+                g.attrs["warnings"] = np.array(res.warnings, dtype=h5py.string_dtype())
+                for key, arr in res.arrays.items():
+                    ds = g.create_dataset(key, data=np.asarray(arr), compression="gzip", compression_opts=4, shuffle=True)
+                    meta = MTU_OUTPUTS.get(key) or DOF_OUTPUTS.get(key)
+                    if key in ("moment_arms", "dmoment_arms"):
+                        meta = (key, "m" if key == "moment_arms" else "m/rad",
+                                "moment arms -dL/dtheta (frames x MTUs x DOFs)" if key == "moment_arms"
+                                else "d(moment arm)/dtheta (frames x MTUs x DOFs)")
+                    if meta:
+                        ds.attrs["unit"], ds.attrs["description"] = meta[1], meta[2]
+                summary["trials"][res.name] = {
+                    "n_frames": int(res.time.size), "time_range_s": [float(res.time[0]), float(res.time[-1])],
+                    "dofs": res.metrics, "n_failed_equilibria": res.n_failed_equilibria, "warnings": res.warnings,
+                }
+        with open(stage / "metrics.json", "w") as fh:
+            json.dump(summary, fh, indent=2, default=_json_default, allow_nan=True)
+            fh.write("\n")
+        if write_sto_files:
+            prov_lines = {k: v for k, v in provenance.items() if not k.startswith("input:")}
+            for res in results:
+                tdir = stage / res.name
+                tdir.mkdir()
+                for key, (stem, unit, desc) in {**MTU_OUTPUTS, **DOF_OUTPUTS}.items():
+                    if key not in res.arrays:
+                        continue
+                    labels = res.mtu_names if key in MTU_OUTPUTS else res.dof_names
+                    write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
+                              name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc})
+                for k, dof in enumerate(res.dof_names):
+                    write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],
+                              res.mtu_names, name=f"moment_arms_{dof}", in_degrees=False,
+                              provenance={**prov_lines, "unit": "m", "quantity": f"moment arms about {dof}"})
+        return _commit(stage, results_dir)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise

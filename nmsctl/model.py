@@ -1,0 +1,223 @@
+"""Plain data describing a subject model and a run (no numerics, no file access).
+
+The setup readers in :mod:`nmsctl.setup` turn XML into these dataclasses after validating it;
+:mod:`nmsctl.pipeline` turns them into arrays. Units are SI throughout: metres, newtons,
+seconds, radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+#: MTU parameters in model files, with the attribute that holds each one.
+MTU_PARAMETERS = {
+    "c1": "c1",
+    "c2": "c2",
+    "shapeFactor": "shape_factor",
+    "optimalFibreLength": "optimal_fibre_length",
+    "pennationAngle": "pennation_angle",
+    "tendonSlackLength": "tendon_slack_length",
+    "maxIsometricForce": "max_isometric_force",
+    "strengthCoefficient": "strength_coefficient",
+    "maxContractionVelocity": "max_contraction_velocity",
+    "emDelay": "em_delay",
+    "damping": "damping",
+    "percentageChange": "percentage_change",
+}
+
+CURVE_NAMES = ("activeForceLength", "passiveForceLength", "forceVelocity", "tendonForceStrain")
+
+
+@dataclass
+class MTU:
+    """One muscle–tendon unit.
+
+    Attributes
+    ----------
+    name : str
+    c1, c2 : float
+        Twitch-filter poles' parameters of Eq. 1, −1 < c < 0.
+    shape_factor : float
+        Non-linear shape factor A of Eq. 2 (−3 < A < 0 for the exponential model,
+        0 < A ≤ 0.12 for the piecewise model).
+    optimal_fibre_length, tendon_slack_length : float
+        Metres.
+    pennation_angle : float
+        Pennation at optimal fibre length, radians.
+    max_isometric_force : float
+        Newtons.
+    strength_coefficient : float
+        Scales ``max_isometric_force``.
+    max_contraction_velocity : float
+        Optimal fibre lengths per second.
+    em_delay : float
+        Electromechanical delay, seconds.
+    damping, percentage_change : float
+        Fibre damping and the activation dependence of optimal fibre length.
+    line : int or None
+        Line of the ``<mtu>`` element in its file, for error messages.
+    """
+
+    name: str
+    c1: float
+    c2: float
+    shape_factor: float
+    optimal_fibre_length: float
+    pennation_angle: float
+    tendon_slack_length: float
+    max_isometric_force: float
+    strength_coefficient: float
+    max_contraction_velocity: float
+    em_delay: float
+    damping: float
+    percentage_change: float
+    line: int | None = None
+
+
+@dataclass
+class DOF:
+    """A degree of freedom and the MTUs that span it."""
+
+    name: str
+    mtus: list[str]
+    line: int | None = None
+
+
+@dataclass
+class SplineGroup:
+    """MTUs whose length is one tensor-product cubic B-spline of the same joint angles.
+
+    Attributes
+    ----------
+    dofs : tuple of str
+        Joint angles the spline depends on (grid order).
+    lower, upper : ndarray, shape (n_dofs,)
+        Grid limits, radians.
+    n_nodes : ndarray of int, shape (n_dofs,)
+        Nodes per DOF (uniform; ``n_nodes + 2`` coefficients per dimension).
+    mtus : list of str
+    coefficients : ndarray, shape (n_mtus, *grid_shape)
+    fit_rms_error : ndarray or None
+        RMS error of each MTU's fit to its source geometry, metres.
+    """
+
+    dofs: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    n_nodes: np.ndarray
+    mtus: list[str]
+    coefficients: np.ndarray
+    fit_rms_error: np.ndarray | None = None
+    line: int | None = None
+
+
+@dataclass
+class Model:
+    """A subject model: MTUs, DOFs, curves and (optionally) B-spline MTU kinematics."""
+
+    name: str
+    mtus: list[MTU]
+    dofs: list[DOF]
+    curves: dict[str, tuple[np.ndarray, np.ndarray]]
+    curve_set: str = "ceinms"
+    activation: str = "exponential"
+    spline_groups: list[SplineGroup] = field(default_factory=list)
+    path: Path | None = None
+    source_format: str = "nmsctl"
+    description: str = ""
+    provenance: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def mtu_names(self) -> list[str]:
+        return [m.name for m in self.mtus]
+
+    @property
+    def dof_names(self) -> list[str]:
+        return [d.name for d in self.dofs]
+
+    def mtu(self, name: str) -> MTU:
+        for m in self.mtus:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def dof(self, name: str) -> DOF:
+        for d in self.dofs:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    def parameter_array(self, attribute: str, mtu_names=None) -> np.ndarray:
+        """Values of one MTU attribute (e.g. ``"c1"``) over ``mtu_names`` (default: all)."""
+        names = self.mtu_names if mtu_names is None else mtu_names
+        by_name = {m.name: m for m in self.mtus}
+        return np.array([getattr(by_name[n], attribute) for n in names], dtype=float)
+
+    def subset(self, dof_names) -> "Model":
+        """The model restricted to ``dof_names`` and the MTUs spanning them (model order kept)."""
+        dofs = [self.dof(n) for n in dof_names]
+        keep = {m for d in dofs for m in d.mtus}
+        return replace(self, mtus=[m for m in self.mtus if m.name in keep], dofs=dofs)
+
+
+@dataclass
+class ExcitationSpec:
+    """Where a trial's excitations come from and how channels map to MTUs.
+
+    ``kind`` is ``"envelope"`` (normalised linear envelopes), ``"raw"`` (raw EMG: the envelope
+    is computed), or ``"cst"`` (cumulative spike trains). ``mapping`` maps an MTU name to a
+    list of ``(channel, weight)``; an empty list means the MTU gets no excitation; MTUs not in
+    the mapping use the channel of the same name.
+    """
+
+    file: Path
+    kind: str = "envelope"
+    mapping: dict[str, list[tuple[str, float]]] = field(default_factory=dict)
+    band_hz: tuple[float, float] = (30.0, 300.0)
+    lowpass_hz: float = 6.0
+    line: int | None = None
+
+
+@dataclass
+class MomentsSpec:
+    """An inverse-dynamics moments file and (optionally) explicit DOF → column names."""
+
+    file: Path
+    columns: dict[str, str] = field(default_factory=dict)
+    line: int | None = None
+
+
+@dataclass
+class Trial:
+    """One trial of a run setup. Either ``joint_angles`` or ``mtu_lengths`` (+ moment arms)."""
+
+    name: str
+    excitations: ExcitationSpec
+    joint_angles: Path | None = None
+    angle_columns: dict[str, str] = field(default_factory=dict)
+    angles_in_degrees: bool | None = None
+    mtu_lengths: Path | None = None
+    moment_arms: dict[str, Path] = field(default_factory=dict)
+    moments: list[MomentsSpec] = field(default_factory=list)
+    time_range: tuple[float, float] | None = None
+    line: int | None = None
+    lines: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class RunSetup:
+    """A validated ``nmsctl run`` setup."""
+
+    path: Path
+    model: Model
+    trials: list[Trial]
+    tendon: str = "stiff"
+    activation: str = "exponential"
+    dofs: list[str] | None = None
+    results_dir: Path = Path("results")
+    tolerance: float = 1e-6
+    write_sto: bool = True
+    input_files: list[Path] = field(default_factory=list)
+    lines: dict[str, int] = field(default_factory=dict)

@@ -1,0 +1,317 @@
+"""The one place where the stages are composed: inputs → activations → MTU states → moments.
+
+``load_trial`` reads and aligns one trial's files (I/O lives in :mod:`nmsctl.io`);
+``simulate`` is a pure function of arrays; ``run_setup`` does both for every trial.
+Shapes: ``(n_frames, n_mtus)`` for MTU quantities, ``(n_frames, n_mtus, n_dofs)`` for moment
+arms, ``(n_frames, n_dofs)`` for joint quantities.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nmsctl import activation as act
+from nmsctl import excitation as exc
+from nmsctl import joints, metrics
+from nmsctl.errors import DataFileError, Issue, SetupError
+from nmsctl.io.sto import Table, read_table
+from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
+from nmsctl.model import Model, RunSetup, Trial
+from nmsctl.mtu.curves import Curve, CurveSet
+from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
+from nmsctl.setup.xml import suggestion
+
+log = logging.getLogger("nmsctl")
+
+_CURVE_ATTRS = {
+    "activeForceLength": "active_force_length",
+    "passiveForceLength": "passive_force_length",
+    "forceVelocity": "force_velocity",
+    "tendonForceStrain": "tendon_force_strain",
+}
+
+
+@dataclass
+class TrialInputs:
+    """One trial's inputs, aligned and in SI units.
+
+    ``excitation`` is sampled at ``excitation_time`` (the EMG rate); everything else at ``time``.
+    ``dmoment_arms`` is None when moment arms come from files (no joint angles to differentiate).
+    """
+
+    name: str
+    mtu_names: list[str]
+    dof_names: list[str]
+    excitation_time: np.ndarray
+    excitation: np.ndarray
+    time: np.ndarray
+    mtu_length: np.ndarray
+    moment_arms: np.ndarray
+    dmoment_arms: np.ndarray | None
+    joint_angles: np.ndarray | None = None
+    recorded_moments: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class TrialResult:
+    """Outputs of one trial (see :func:`simulate` for the arrays)."""
+
+    name: str
+    time: np.ndarray
+    mtu_names: list[str]
+    dof_names: list[str]
+    arrays: dict[str, np.ndarray]
+    metrics: dict
+    n_failed_equilibria: int
+    warnings: list[str]
+
+
+def curve_set(model: Model) -> CurveSet:
+    """The model's curves: CEINMS' defaults with the model's own point lists replacing them."""
+    base = CurveSet.ceinms_default()
+    overrides = {_CURVE_ATTRS[k]: Curve.from_points(x, y, name=k) for k, (x, y) in model.curves.items()}
+    return base.with_overrides(**overrides) if overrides else base
+
+
+def mtu_parameters(model: Model, mtu_names) -> MTUParameters:
+    """The MTU parameter arrays in ``mtu_names`` order."""
+    p = model.parameter_array
+    return MTUParameters.from_arrays(
+        optimal_fibre_length=p("optimal_fibre_length", mtu_names),
+        pennation_at_optimal=p("pennation_angle", mtu_names),
+        tendon_slack_length=p("tendon_slack_length", mtu_names),
+        max_isometric_force=p("max_isometric_force", mtu_names),
+        strength_coefficient=p("strength_coefficient", mtu_names),
+        max_contraction_velocity=p("max_contraction_velocity", mtu_names),
+        damping=p("damping", mtu_names),
+        percentage_change=p("percentage_change", mtu_names),
+    )
+
+
+def _column(table: Table, candidates, what: str):
+    for c in candidates:
+        if c in table.labels:
+            return table.data[:, table.labels.index(c)]
+    raise DataFileError.at(table.path, table.label_line, f"column '{candidates[0]}'",
+                           f"no column for {what} (looked for {', '.join(repr(c) for c in candidates)})"
+                           f"{suggestion(candidates[0], table.labels)}")
+
+
+def _resample(t_src, values, t_dst):
+    """Linear interpolation of ``values`` (n_src, ...) from ``t_src`` to ``t_dst``."""
+    if values.shape[0] == t_dst.shape[0] and np.array_equal(t_src, t_dst):
+        return values
+    flat = values.reshape(values.shape[0], -1)
+    out = np.empty((t_dst.shape[0], flat.shape[1]))
+    for j in range(flat.shape[1]):
+        out[:, j] = np.interp(t_dst, t_src, flat[:, j])
+    return out.reshape((t_dst.shape[0],) + values.shape[1:])
+
+
+def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
+    """Read one trial's files, map EMG to MTUs, compute kinematics, align time bases.
+
+    Raises
+    ------
+    DataFileError, SetupError
+        Naming the file and the column/row, or the setup's line (e.g. a time range outside the data).
+    """
+    mtu_names, dof_names = model.mtu_names, model.dof_names
+    warnings: list[str] = []
+    # excitations
+    etab = read_table(trial.excitations.file)
+    spec = trial.excitations
+    data = etab.data
+    if spec.kind == "raw":
+        fs = etab.sampling_rate
+        if spec.band_hz[1] >= fs / 2:
+            raise SetupError.at(setup.path, spec.line, "excitations",
+                                f"bandHigh={spec.band_hz[1]:g} Hz is not below the Nyquist frequency of "
+                                f"{etab.path.name} ({fs / 2:g} Hz); lower bandHigh")
+        data = exc.emg_envelope(data, fs, band=spec.band_hz, lowpass=spec.lowpass_hz)
+    elif spec.kind == "cst":
+        data = exc.cst_excitation(data, etab.sampling_rate)
+    try:
+        weights = exc.mapping_matrix(mtu_names, etab.labels, spec.mapping)
+    except ValueError as e:
+        raise DataFileError.at(etab.path, etab.label_line, "excitation channels",
+                               f"{e} (mapping in {setup.path.name} line {spec.line})") from None
+    excitation = exc.map_excitations(data, weights)
+    # kinematics
+    angles = None
+    if trial.joint_angles is not None:
+        atab = read_table(trial.joint_angles)
+        deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
+        needed = sorted({d for g in model.spline_groups for d in g.dofs}, key=lambda d: (d not in dof_names, d))
+        cols = []
+        for d in needed:
+            col = trial.angle_columns.get(d)
+            cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+        angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
+        time = atab.time
+        n = time.shape[0]
+        lengths = np.zeros((n, len(mtu_names)))
+        arms = np.zeros((n, len(mtu_names), len(dof_names)))
+        darms = np.zeros_like(arms)
+        index = {m: i for i, m in enumerate(mtu_names)}
+        for g in model.spline_groups:
+            members = [i for i, m in enumerate(g.mtus) if m in index]
+            if not members:
+                continue
+            grid = SplineGrid(names=tuple(g.dofs), lower=g.lower, upper=g.upper, n_nodes=g.n_nodes)
+            q = np.column_stack([angle_by_dof[d] for d in g.dofs])
+            outside = out_of_grid(grid, q)
+            for d, count in zip(g.dofs, outside):
+                if count:
+                    w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
+                         f"[{np.degrees(grid.lower[g.dofs.index(d)]):.1f}, {np.degrees(grid.upper[g.dofs.index(d)]):.1f}] deg; clamped")
+                    if w not in warnings:
+                        warnings.append(w)
+            L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
+            cols_m = [index[g.mtus[i]] for i in members]
+            lengths[:, cols_m] = L
+            for j, d in enumerate(g.dofs):
+                if d in dof_names:
+                    k = dof_names.index(d)
+                    arms[:, cols_m, k] = r[:, :, j]
+                    darms[:, cols_m, k] = dr[:, :, j]
+        angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
+    else:
+        ltab = read_table(trial.mtu_lengths)
+        time = ltab.time
+        lengths = np.column_stack([_column(ltab, [m], f"MTU length of '{m}'") for m in mtu_names])
+        arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
+        for k, d in enumerate(dof_names):
+            mtab = read_table(trial.moment_arms[d])
+            spanning = model.dof(d).mtus
+            vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+            vals = _resample(mtab.time, vals, time)
+            for j, m in enumerate(spanning):
+                arms[:, mtu_names.index(m), k] = vals[:, j]
+        darms = None
+        warnings.append(f"{trial.name}: moment arms come from files, so the dr/dtheta*F term of joint stiffness is omitted")
+    # recorded moments
+    recorded = None
+    if trial.moments:
+        recorded = np.full((time.shape[0], len(dof_names)), np.nan)
+        for spec_m in trial.moments:
+            mt = read_table(spec_m.file)
+            for k, d in enumerate(dof_names):
+                cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
+                for c in cands:
+                    if c in mt.labels:
+                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        break
+                else:
+                    if d in spec_m.columns:
+                        _column(mt, cands, f"joint moment of '{d}'")
+        if np.all(np.isnan(recorded)):
+            files = ", ".join(s.file.name for s in trial.moments)
+            raise DataFileError.at(trial.moments[0].file, None, "columns",
+                                   f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
+                                   f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
+                                   f"<dof name=... column=.../> inside <jointMoments>")
+    # time range: frames inside the requested range and inside the excitation span
+    t0, t1 = etab.time[0], etab.time[-1]
+    if trial.time_range is not None:
+        start, end = trial.time_range
+        span = (max(time[0], t0), min(time[-1], t1))
+        if start < span[0] - 1e-9 or end > span[1] + 1e-9:
+            raise SetupError.at(setup.path, trial.lines.get("timeRange"), "timeRange",
+                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}', "
+                                f"which covers {span[0]:g}–{span[1]:g} s (kinematics and excitations overlap)")
+    else:
+        start, end = t0, t1
+    keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
+    if keep.sum() < 4:
+        raise DataFileError.at(trial.excitations.file, None, "time",
+                               f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
+                               f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+    sel = lambda a: None if a is None else a[keep]  # noqa: E731
+    return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
+                       excitation_time=etab.time, excitation=excitation, time=time[keep],
+                       mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
+                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings)
+
+
+def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activation_model: str = "exponential",
+             tolerance: float = 1e-6) -> dict[str, np.ndarray]:
+    """Run the forward model on aligned inputs (pure: arrays in, arrays out).
+
+    Returns
+    -------
+    dict of ndarray
+        ``excitation, neural_activation (u), activation`` (n, m) at the kinematic frames;
+        the MTU state fields of :class:`nmsctl.mtu.dynamics.MTUState`; ``mtu_length``,
+        ``moment_arms`` (n, m, d); ``joint_moments``, ``joint_stiffness``,
+        ``coactivation_index`` (n, d).
+    """
+    names = inputs.mtu_names
+    fs = 1.0 / np.median(np.diff(inputs.excitation_time))
+    delay = model.parameter_array("em_delay", names) * fs
+    u = act.twitch_response(inputs.excitation, model.parameter_array("c1", names),
+                            model.parameter_array("c2", names), delay)
+    A = model.parameter_array("shape_factor", names)
+    a = act.piecewise_activation(u, A) if activation_model == "piecewise" else act.exponential_activation(u, A)
+    # the filter runs at the EMG rate; forces at the kinematics rate (as CEINMS)
+    u_k = _resample(inputs.excitation_time, u, inputs.time)
+    a_k = np.clip(_resample(inputs.excitation_time, a, inputs.time), 0.0, 1.0)
+    e_k = _resample(inputs.excitation_time, np.clip(inputs.excitation, 0, 1), inputs.time)
+    params = mtu_parameters(model, names)
+    curves = curve_set(model)
+    if tendon == "elastic":
+        state = solve_elastic(inputs.time, a_k, inputs.mtu_length, params, curves, tol=tolerance)
+    else:
+        state = solve_stiff(inputs.time, a_k, inputs.mtu_length, params, curves)
+    out = {"excitation": e_k, "neural_activation": u_k, "activation": a_k, "mtu_length": inputs.mtu_length,
+           "moment_arms": inputs.moment_arms}
+    for f in ("fibre_length", "norm_fibre_length", "fibre_velocity", "norm_fibre_velocity", "pennation",
+              "tendon_length", "tendon_strain", "force", "active_force", "passive_force", "muscle_stiffness",
+              "tendon_stiffness", "mtu_stiffness", "converged"):
+        out[f] = getattr(state, f)
+    out["joint_moments"] = joints.joint_moments(state.force, inputs.moment_arms)
+    darms = inputs.dmoment_arms if inputs.dmoment_arms is not None else np.zeros_like(inputs.moment_arms)
+    out["joint_stiffness"] = joints.joint_stiffness(state.mtu_stiffness, inputs.moment_arms, darms, state.force)
+    if inputs.dmoment_arms is not None:
+        out["dmoment_arms"] = inputs.dmoment_arms
+    out["coactivation_index"] = joints.coactivation_index(a_k, inputs.moment_arms, state.force)
+    out["n_failed"] = np.array(state.n_failed)
+    return out
+
+
+def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
+    """Load, simulate and score one trial."""
+    inputs = load_trial(setup, trial, model)
+    arrays = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation,
+                      tolerance=setup.tolerance)
+    n_failed = int(arrays.pop("n_failed"))
+    if inputs.recorded_moments is not None:
+        arrays["recorded_moments"] = inputs.recorded_moments
+        scored = [k for k in range(len(inputs.dof_names)) if not np.all(np.isnan(inputs.recorded_moments[:, k]))]
+        m = metrics.moment_metrics(inputs.time, arrays["joint_moments"][:, scored],
+                                   inputs.recorded_moments[:, scored], [inputs.dof_names[k] for k in scored])
+    else:
+        m = {}
+    if inputs.joint_angles is not None:
+        arrays["joint_angles"] = inputs.joint_angles
+    warnings = list(inputs.warnings)
+    if n_failed:
+        warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
+                        f"({100 * n_failed / arrays['force'].size:.2f} %); the stiff-tendon solution was used there")
+    return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
+                       arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings)
+
+
+def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:
+    """Run every trial of ``setup`` (restricted to its DOFs) and return the results."""
+    model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
+    results = []
+    for i, trial in enumerate(setup.trials):
+        if progress:
+            progress(i, len(setup.trials), trial.name)
+        results.append(run_trial(setup, trial, model))
+    return results

@@ -1,0 +1,60 @@
+"""Provenance carried by every output: version, command line, hashes of the setup and inputs."""
+from __future__ import annotations
+
+import hashlib
+import platform
+import shlex
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from nmsctl._version import __version__
+
+
+def file_sha256(path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def command_line() -> str:
+    """The command line of this process, shell-quoted."""
+    argv = list(sys.argv)
+    if argv:
+        argv[0] = Path(argv[0]).name
+    return " ".join(shlex.quote(a) for a in argv)
+
+
+def provenance(setup_path, input_files=(), extra=None) -> dict[str, str]:
+    """A flat provenance record.
+
+    Parameters
+    ----------
+    setup_path : path-like
+        The setup XML; its hash is ``setup_sha256``.
+    input_files : iterable of path-like
+        Every other file read (model, data); hashed individually as ``input:<path>``.
+    extra : dict, optional
+        Added as is.
+    """
+    rec = {
+        "nmsctl_version": __version__,
+        "command": command_line(),
+        "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "python": platform.python_version(),
+    }
+    if setup_path is not None:
+        rec["setup"] = str(Path(setup_path).resolve())
+        rec["setup_sha256"] = file_sha256(setup_path)
+    seen = set()
+    for f in input_files:
+        f = Path(f).resolve()
+        if f in seen or not f.is_file():
+            continue
+        seen.add(f)
+        rec[f"input:{f}"] = file_sha256(f)
+    rec.update(extra or {})
+    return rec

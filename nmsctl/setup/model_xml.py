@@ -1,0 +1,409 @@
+"""Read and write subject models: nmsctl's own model XML and CEINMS subject XML.
+
+``read_model(path)`` looks at the root element: ``<nmsctlModel>`` is nmsctl's format
+(``schemas/nmsctl_model.xsd``); ``<subject>`` is a CEINMS subject (CEINMS 0.9 layout
+``mtuDefault/mtuSet/mtu/dofSet`` or CEINMS-RT layout ``muscleDefault/muscles/muscle``).
+Pennation angles are stored in degrees unless ``unit="rad"`` is given; inside nmsctl they are
+radians.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+from nmsctl._version import __version__
+from nmsctl.errors import Issue, SetupError
+from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
+from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
+
+#: Defaults used when neither the MTU nor the model's defaults give a value (CEINMS' defaults).
+BUILTIN_DEFAULTS = {
+    "emDelay": 0.0,
+    "percentageChange": 0.15,
+    "damping": 0.1,
+    "maxContractionVelocity": 10.0,
+    "strengthCoefficient": 1.0,
+}
+REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
+                "tendonSlackLength", "maxIsometricForce")
+
+
+def read_model(path) -> Model:
+    """Read a model file (nmsctl or CEINMS subject XML), validated, all problems at once.
+
+    Raises
+    ------
+    SetupError
+        With one line per problem: file, line, element and how to fix it.
+    """
+    path = Path(path)
+    tree = parse_xml(path)
+    root = tree.getroot()
+    if root.tag == "nmsctlModel":
+        return _read_nmsctl(tree, path)
+    if root.tag == "subject":
+        return _read_ceinms(tree, path)
+    raise SetupError.at(path, root.sourceline, root.tag,
+                        "not a model file: the root element must be <nmsctlModel> (nmsctl) or "
+                        f"<subject> (CEINMS){suggestion(root.tag, ['nmsctlModel', 'subject'])}")
+
+
+def _float(el, path, issues, what=None):
+    try:
+        return float(text(el))
+    except ValueError:
+        issues.append(Issue(path, el.sourceline, what or el.tag, f"'{text(el)}' is not a number"))
+        return math.nan
+
+
+def _floats(s: str, el, path, issues):
+    try:
+        return np.array([float(v) for v in s.split()], dtype=float)
+    except ValueError:
+        bad = next(v for v in s.split() if not _isnum(v))
+        issues.append(Issue(path, el.sourceline, el.tag, f"'{bad}' is not a number"))
+        return np.array([])
+
+
+def _isnum(v):
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return False
+
+
+def _angle(el, value: float, default_unit: str = "deg") -> float:
+    unit = el.get("unit", default_unit)
+    return math.radians(value) if unit == "deg" else value
+
+
+def _read_curve(el, path, issues, xtag="x", ytag="y"):
+    xs = once(el, xtag, path, issues, required=True)
+    ys = once(el, ytag, path, issues, required=True)
+    if xs is None or ys is None:
+        return None
+    x = _floats(text(xs), xs, path, issues)
+    y = _floats(text(ys), ys, path, issues)
+    if len(x) != len(y):
+        issues.append(Issue(path, el.sourceline, "curve",
+                            f"<{xtag}> has {len(x)} values but <{ytag}> has {len(y)}; give as many of each"))
+        return None
+    if len(x) < 2 or np.any(np.diff(x) <= 0):
+        issues.append(Issue(path, xs.sourceline, xtag,
+                            "curve x values must be at least two and strictly increasing"))
+        return None
+    return x, y
+
+
+def _check_mtus(mtus: list[MTU], path: Path, issues: list[Issue]):
+    seen = {}
+    for m in mtus:
+        if m.name in seen:
+            issues.append(Issue(path, m.line, "mtu", f"MTU '{m.name}' defined twice (also line {seen[m.name]})"))
+        seen[m.name] = m.line
+        for attr, lo, hi, lo_open, hi_open, label in (
+            ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
+            ("optimal_fibre_length", 0.0, math.inf, True, True, "optimalFibreLength"),
+            ("tendon_slack_length", 0.0, math.inf, True, True, "tendonSlackLength"),
+            ("max_isometric_force", 0.0, math.inf, True, True, "maxIsometricForce"),
+            ("strength_coefficient", 0.0, math.inf, True, True, "strengthCoefficient"),
+            ("max_contraction_velocity", 0.0, math.inf, True, True, "maxContractionVelocity"),
+            ("pennation_angle", 0.0, math.pi / 2, False, True, "pennationAngle"),
+            ("em_delay", 0.0, 1.0, False, False, "emDelay"),
+            ("damping", 0.0, math.inf, False, True, "damping"),
+            ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
+        ):
+            v = getattr(m, attr)
+            if math.isnan(v):
+                continue  # already reported as not a number
+            bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
+            if bad:
+                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+                if attr == "pennation_angle":
+                    v, rng = math.degrees(v), "[0, 90) degrees"
+                issues.append(Issue(path, m.line, f"mtu name='{m.name}'",
+                                    f"{label} = {v:g} is outside its admissible range {rng}"))
+
+
+def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[Issue]):
+    known = set(mtu_names)
+    names = set()
+    for d in dofs:
+        if d.name in names:
+            issues.append(Issue(path, d.line, "dof", f"DOF '{d.name}' defined twice"))
+        names.add(d.name)
+        for m in d.mtus:
+            if m not in known:
+                issues.append(Issue(path, d.line, f"dof name='{d.name}'",
+                                    f"MTU '{m}' is not in the MTU set{suggestion(m, mtu_names)}"))
+        if not d.mtus:
+            issues.append(Issue(path, d.line, f"dof name='{d.name}'", "lists no MTUs"))
+
+
+def _read_nmsctl(tree, path: Path) -> Model:
+    issues = validate(tree, "nmsctl_model.xsd", path)
+    if issues:
+        raise SetupError(issues)
+    root = tree.getroot()
+    defaults = dict(BUILTIN_DEFAULTS)
+    curves: dict = {}
+    curve_set, activation = "ceinms", "exponential"
+    d_el = once(root, "defaults", path, issues)
+    default_lines = {}
+    if d_el is not None:
+        for c in d_el:
+            if not isinstance(c.tag, str):
+                continue
+            if c.tag == "curve":
+                parsed = _read_curve(c, path, issues)
+                if parsed is not None:
+                    curves[c.get("name")] = parsed
+            elif c.tag == "curveSet":
+                curve_set = text(c)
+            elif c.tag == "activation":
+                activation = text(c)
+            else:
+                v = _float(c, path, issues)
+                defaults[c.tag] = _angle(c, v) if c.tag == "pennationAngle" else v
+                default_lines[c.tag] = c.sourceline
+    mtus = []
+    set_el = once(root, "mtuSet", path, issues, required=True)
+    for el in children(set_el, "mtu") if set_el is not None else []:
+        values = {}
+        for c in el:
+            if not isinstance(c.tag, str):
+                continue
+            if c.tag in values:
+                issues.append(Issue(path, c.sourceline, c.tag, f"given twice for MTU '{el.get('name')}'"))
+            v = _float(c, path, issues)
+            values[c.tag] = _angle(c, v) if c.tag == "pennationAngle" else v
+        merged = {**defaults, **values}
+        missing = [k for k in REQUIRED_MTU if k not in merged]
+        if missing:
+            issues.append(Issue(path, el.sourceline, f"mtu name='{el.get('name')}'",
+                                "missing " + ", ".join(f"<{k}>" for k in missing)
+                                + " (give them in the <mtu> or in <defaults>)"))
+            continue
+        mtus.append(MTU(name=el.get("name"), line=el.sourceline,
+                        **{MTU_PARAMETERS[k]: merged[k] for k in MTU_PARAMETERS}))
+    _check_mtus(mtus, path, issues)
+    dofs = []
+    dof_el = once(root, "dofSet", path, issues, required=True)
+    for el in children(dof_el, "dof") if dof_el is not None else []:
+        mt = once(el, "mtus", path, issues)
+        dofs.append(DOF(name=el.get("name"), mtus=text(mt).split() if mt is not None else [], line=el.sourceline))
+    _check_dofs(dofs, [m.name for m in mtus], path, issues)
+    groups = []
+    kin = once(root, "kinematics", path, issues)
+    for g in children(kin, "bsplines") if kin is not None else []:
+        group = _read_spline_group(g, path, issues, [m.name for m in mtus])
+        if group is not None:
+            groups.append(group)
+    _check_spline_coverage(groups, dofs, path, issues, kin)
+    if issues:
+        raise SetupError(issues)
+    prov = {}
+    p_el = once(root, "provenance", path, [])
+    if p_el is not None:
+        prov = {i.get("key"): text(i) for i in children(p_el, "item")}
+    desc = once(root, "description", path, [])
+    return Model(name=root.get("name", path.stem), mtus=mtus, dofs=dofs, curves=curves,
+                 curve_set=curve_set, activation=activation, spline_groups=groups, path=path,
+                 source_format="nmsctl", description=text(desc) if desc is not None else "",
+                 provenance=prov)
+
+
+def _read_spline_group(g, path, issues, mtu_names):
+    grids = children(g, "grid")
+    if not grids:
+        issues.append(Issue(path, g.sourceline, "bsplines", "needs at least one <grid dof=... min=... max=... nodes=...>"))
+        return None
+    if len(grids) > 4:
+        issues.append(Issue(path, g.sourceline, "bsplines", f"{len(grids)} grids: at most 4 DOFs per spline"))
+        return None
+    names, lower, upper, nodes = [], [], [], []
+    for gr in grids:
+        lo, hi = float(gr.get("min")), float(gr.get("max"))
+        if gr.get("unit", "rad") == "deg":
+            lo, hi = math.radians(lo), math.radians(hi)
+        n = int(gr.get("nodes"))
+        if not hi > lo or n < 2:
+            issues.append(Issue(path, gr.sourceline, "grid", f"needs min < max and nodes >= 2 (got min={gr.get('min')}, max={gr.get('max')}, nodes={n})"))
+            return None
+        names.append(gr.get("dof")); lower.append(lo); upper.append(hi); nodes.append(n)
+    shape = tuple(n + 2 for n in nodes)
+    size = int(np.prod(shape))
+    coefs, mtus, rms = [], [], []
+    for m in children(g, "mtu"):
+        name = m.get("name")
+        if name not in mtu_names:
+            issues.append(Issue(path, m.sourceline, "mtu", f"spline for '{name}', which is not in the MTU set{suggestion(name, mtu_names)}"))
+            continue
+        c = _floats(text(m), m, path, issues)
+        if c.size != size:
+            issues.append(Issue(path, m.sourceline, f"mtu name='{name}'",
+                                f"{c.size} coefficients, but the grid {'x'.join(map(str, nodes))} nodes needs "
+                                f"{'x'.join(map(str, shape))} = {size}"))
+            continue
+        mtus.append(name); coefs.append(c.reshape(shape)); rms.append(float(m.get("rmsError", "nan")))
+    if not mtus:
+        return None
+    return SplineGroup(dofs=tuple(names), lower=np.array(lower), upper=np.array(upper),
+                       n_nodes=np.array(nodes), mtus=mtus, coefficients=np.array(coefs),
+                       fit_rms_error=np.array(rms), line=g.sourceline)
+
+
+def _check_spline_coverage(groups, dofs, path, issues, kin):
+    if not groups:
+        return
+    where = {}
+    for g in groups:
+        for m in g.mtus:
+            if m in where:
+                issues.append(Issue(path, g.line, "bsplines", f"MTU '{m}' has a spline in two groups (also line {where[m].line})"))
+            where[m] = g
+    for d in dofs:
+        for m in d.mtus:
+            g = where.get(m)
+            if g is None:
+                issues.append(Issue(path, d.line, f"dof name='{d.name}'", f"MTU '{m}' spans this DOF but has no B-spline in <kinematics>"))
+            elif d.name not in g.dofs:
+                issues.append(Issue(path, g.line, "bsplines", f"MTU '{m}' spans DOF '{d.name}' but its spline grid has only {', '.join(g.dofs)}; add a <grid dof=\"{d.name}\" .../>"))
+
+
+# --- CEINMS subject XML -------------------------------------------------------------------
+
+_CEINMS_TAGS = {  # CEINMS-RT spellings -> CEINMS 0.9 spellings
+    "C1": "c1", "C2": "c2", "optimalFiberLength": "optimalFibreLength",
+}
+
+
+def _read_ceinms(tree, path: Path) -> Model:
+    root = tree.getroot()
+    issues: list[Issue] = []
+    default_el = once(root, "mtuDefault", path, []) or once(root, "muscleDefault", path, [])
+    if default_el is None:
+        issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <mtuDefault> (or <muscleDefault>)"))
+    defaults = dict(BUILTIN_DEFAULTS)
+    curves = {}
+    if default_el is not None:
+        for c in default_el:
+            if not isinstance(c.tag, str):
+                continue
+            if c.tag in ("curve", "Curve"):
+                n_el = once(c, "name", path, issues, required=True)
+                parsed = _read_curve(c, path, issues, "xPoints", "yPoints")
+                if n_el is not None and parsed is not None:
+                    name = text(n_el)
+                    if name not in CURVE_NAMES:
+                        issues.append(Issue(path, n_el.sourceline, "name", f"unknown curve '{name}'{suggestion(name, CURVE_NAMES)}"))
+                    curves[name] = parsed
+            elif c.tag in ("emDelay", "percentageChange", "damping", "maxContractionVelocity"):
+                defaults[c.tag] = _float(c, path, issues)
+    set_el = once(root, "mtuSet", path, []) or once(root, "muscles", path, [])
+    mtus = []
+    if set_el is None:
+        issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <mtuSet> (or <muscles>)"))
+    for el in (c for c in (set_el if set_el is not None else []) if isinstance(c.tag, str)):
+        values, name = {}, None
+        for c in el:
+            if not isinstance(c.tag, str):
+                continue
+            tag = _CEINMS_TAGS.get(c.tag, c.tag)
+            if tag == "name":
+                name = text(c)
+            elif tag in MTU_PARAMETERS:
+                v = _float(c, path, issues)
+                values[tag] = _angle(c, v, "deg") if tag == "pennationAngle" else v
+            else:
+                issues.append(Issue(path, c.sourceline, c.tag, f"unknown MTU parameter{suggestion(c.tag, list(MTU_PARAMETERS) + ['name'])}"))
+        if name is None:
+            issues.append(Issue(path, el.sourceline, el.tag, "MTU without <name>"))
+            continue
+        merged = {**defaults, **values}
+        missing = [k for k in REQUIRED_MTU if k not in merged]
+        if missing:
+            issues.append(Issue(path, el.sourceline, f"mtu '{name}'", "missing " + ", ".join(f"<{k}>" for k in missing)))
+            continue
+        mtus.append(MTU(name=name, line=el.sourceline, **{MTU_PARAMETERS[k]: merged[k] for k in MTU_PARAMETERS}))
+    _check_mtus(mtus, path, issues)
+    dofs = []
+    dof_set = once(root, "dofSet", path, [])
+    if dof_set is None:
+        issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <dofSet>"))
+    for el in children(dof_set, "dof") if dof_set is not None else []:
+        n_el = once(el, "name", path, issues, required=True)
+        m_el = once(el, "mtuNameSet", path, issues, required=True)
+        if n_el is not None and m_el is not None:
+            dofs.append(DOF(name=text(n_el), mtus=text(m_el).split(), line=el.sourceline))
+    _check_dofs(dofs, [m.name for m in mtus], path, issues)
+    if issues:
+        raise SetupError(issues)
+    return Model(name=path.stem, mtus=mtus, dofs=dofs, curves=curves, path=path,
+                 source_format="ceinms", description=f"CEINMS subject {path.name}")
+
+
+# --- writing ------------------------------------------------------------------------------
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def model_to_xml(model: Model, provenance: dict | None = None) -> bytes:
+    """Serialise ``model`` as nmsctl model XML (pennation in degrees, angles of grids in rad)."""
+    root = etree.Element("nmsctlModel", name=model.name, version="1")
+    root.addprevious(etree.Comment(f" written by nmsctl {__version__} "))
+    if model.description:
+        etree.SubElement(root, "description").text = model.description
+    prov = {**model.provenance, **(provenance or {})}
+    if prov:
+        p = etree.SubElement(root, "provenance")
+        for k, v in prov.items():
+            etree.SubElement(p, "item", key=k).text = str(v)
+    d = etree.SubElement(root, "defaults")
+    etree.SubElement(d, "curveSet").text = model.curve_set
+    etree.SubElement(d, "activation").text = model.activation
+    for name, (x, y) in model.curves.items():
+        c = etree.SubElement(d, "curve", name=name)
+        etree.SubElement(c, "x").text = " ".join(_fmt(v) for v in x)
+        etree.SubElement(c, "y").text = " ".join(_fmt(v) for v in y)
+    ms = etree.SubElement(root, "mtuSet")
+    for m in model.mtus:
+        e = etree.SubElement(ms, "mtu", name=m.name)
+        for tag, attr in MTU_PARAMETERS.items():
+            v = getattr(m, attr)
+            if tag == "pennationAngle":
+                etree.SubElement(e, tag, unit="deg").text = _fmt(math.degrees(v))
+            else:
+                etree.SubElement(e, tag).text = _fmt(v)
+    ds = etree.SubElement(root, "dofSet")
+    for dof in model.dofs:
+        e = etree.SubElement(ds, "dof", name=dof.name)
+        etree.SubElement(e, "mtus").text = " ".join(dof.mtus)
+    if model.spline_groups:
+        k = etree.SubElement(root, "kinematics")
+        for g in model.spline_groups:
+            ge = etree.SubElement(k, "bsplines")
+            for i, dof in enumerate(g.dofs):
+                etree.SubElement(ge, "grid", dof=dof, min=_fmt(g.lower[i]), max=_fmt(g.upper[i]),
+                                 nodes=str(int(g.n_nodes[i])), unit="rad")
+            for i, name in enumerate(g.mtus):
+                attrs = {"name": name}
+                if g.fit_rms_error is not None and np.isfinite(g.fit_rms_error[i]):
+                    attrs["rmsError"] = f"{g.fit_rms_error[i]:.3e}"
+                ge_m = etree.SubElement(ge, "mtu", **attrs)
+                ge_m.text = " ".join(f"{v:.12g}" for v in np.ravel(g.coefficients[i]))
+    return etree.tostring(root.getroottree(), pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def write_model(model: Model, path, provenance: dict | None = None) -> None:
+    """Write ``model`` as nmsctl model XML, atomically."""
+    from nmsctl.io.atomic import atomic_write
+
+    data = model_to_xml(model, provenance)
+    with atomic_write(path, "wb") as fh:
+        fh.write(data)

@@ -1,0 +1,255 @@
+"""Read ``nmsctl run`` setups (``<nmsctlRun>``) and CEINMS excitation-generator mappings.
+
+Every path in a setup resolves against the setup file's folder. All problems found (schema,
+missing files, unknown names, parameters outside their admissible range) are reported at once,
+each with file:line and the element.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from nmsctl.errors import Issue, SetupError
+from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
+from nmsctl.setup.model_xml import read_model
+from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+
+SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
+
+
+def read_run_setup(path, *, results_dir=None) -> RunSetup:
+    """Read and validate a run setup.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``<nmsctlRun>`` XML file.
+    results_dir : str or Path, optional
+        Overrides ``<resultsDirectory>`` (the CLI's ``-o``).
+
+    Raises
+    ------
+    SetupError
+        Listing every problem found, each with file:line.
+    """
+    path = Path(path)
+    tree = parse_xml(path)
+    root = tree.getroot()
+    if root.tag != "nmsctlRun":
+        raise SetupError.at(path, root.sourceline, root.tag,
+                            f"not a run setup: the root element must be <nmsctlRun>{suggestion(root.tag, ['nmsctlRun'])}"
+                            + (" (this is a model file: name it in a run setup's <model>)" if root.tag in ("nmsctlModel", "subject") else ""))
+    issues = validate(tree, "nmsctl_run.xsd", path)
+    if issues:
+        raise SetupError(issues)
+    lines = {}
+    model_el = once(root, "model", path, issues, required=True)
+    model = None
+    inputs = []
+    if model_el is not None:
+        lines["model"] = model_el.sourceline
+        model_path = resolve(path, text(model_el))
+        if not model_path.is_file():
+            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {model_path})"))
+        else:
+            try:
+                model = read_model(model_path)
+                inputs.append(model_path)
+            except SetupError as exc:
+                issues.extend(exc.issues)
+
+    def value(tag, default):
+        el = once(root, tag, path, issues)
+        if el is None:
+            return default
+        lines[tag] = el.sourceline
+        return text(el)
+
+    tendon = value("tendon", "stiff")
+    activation = value("activation", model.activation if model else "exponential")
+    tolerance = float(value("tolerance", "1e-6"))
+    write_sto = value("writeSto", "true") in ("true", "1")
+    results = value("resultsDirectory", "results")
+    results_path = Path(results_dir) if results_dir is not None else resolve(path, results)
+    dofs_text = value("dofs", None)
+    dofs = dofs_text.split() if dofs_text else None
+    if not (0 < tolerance < 1e-2):
+        issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
+
+    if model is not None:
+        if dofs:
+            for d in dofs:
+                if d not in model.dof_names:
+                    issues.append(Issue(path, lines["dofs"], "dofs", f"DOF '{d}' is not in the model{suggestion(d, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+        lo, hi = SHAPE_FACTOR_RANGES[activation]
+        used = model.subset([d for d in (dofs or model.dof_names) if d in model.dof_names]).mtus
+        for m in used:
+            if not (lo < m.shape_factor < hi or (activation == "exponential" and m.shape_factor == 0.0)
+                    or (activation == "piecewise" and m.shape_factor == hi)):
+                issues.append(Issue(model.path, m.line, f"mtu '{m.name}'",
+                                    f"shapeFactor = {m.shape_factor:g} is outside the range for {activation} activation "
+                                    f"({lo:g}, {hi:g}{']' if activation == 'piecewise' else ')'}); set <activation> in "
+                                    f"{path.name} line {lines.get('activation', root.sourceline)} or fix the value"))
+
+    trials = []
+    names = {}
+    for el in children(root, "trial"):
+        trial = _read_trial(el, path, issues, model, dofs)
+        if trial is None:
+            continue
+        if trial.name in names:
+            issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line {names[trial.name]}); names must be unique (they name the output folders)"))
+        names[trial.name] = el.sourceline
+        trials.append(trial)
+        inputs += _trial_files(trial)
+    if not children(root, "trial"):
+        issues.append(Issue(path, root.sourceline, "nmsctlRun", "no <trial> given; add at least one"))
+    if issues:
+        raise SetupError(issues)
+    return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
+                    dofs=dofs, results_dir=results_path, tolerance=tolerance, write_sto=write_sto,
+                    input_files=inputs, lines=lines)
+
+
+def _trial_files(trial: Trial) -> list[Path]:
+    files = [trial.excitations.file]
+    files += [f for f in (trial.joint_angles, trial.mtu_lengths) if f is not None]
+    files += list(trial.moment_arms.values()) + [m.file for m in trial.moments]
+    return files
+
+
+def _file(el, attr, path, issues, what):
+    p = resolve(path, el.get(attr))
+    if not p.is_file():
+        issues.append(Issue(path, el.sourceline, el.tag, f"{what} file '{el.get(attr)}' not found (looked for {p})"))
+    return p
+
+
+def _read_trial(el, path, issues, model, dofs) -> Trial | None:
+    name = el.get("name")
+    lines = {}
+    exc_el = once(el, "excitations", path, issues, required=True)
+    excitation = None
+    if exc_el is not None:
+        lines["excitations"] = exc_el.sourceline
+        kind = exc_el.get("type", "envelope")
+        mapping = {}
+        for m in children(exc_el, "mapping"):
+            mp = _file(m, "file", path, issues, "excitation mapping")
+            if mp.is_file():
+                try:
+                    mapping.update(read_ceinms_excitation_mapping(mp))
+                except SetupError as exc:
+                    issues.extend(exc.issues)
+        for m in children(exc_el, "mtu"):
+            chans = [(text(c), float(c.get("weight", "1"))) for c in children(m, "channel")]
+            if model is not None and m.get("name") not in model.mtu_names:
+                issues.append(Issue(path, m.sourceline, "mtu", f"MTU '{m.get('name')}' is not in the model{suggestion(m.get('name'), model.mtu_names)}"))
+            mapping[m.get("name")] = chans
+        band = (float(exc_el.get("bandLow", 30.0)), float(exc_el.get("bandHigh", 300.0)))
+        if not 0 < band[0] < band[1]:
+            issues.append(Issue(path, exc_el.sourceline, "excitations", f"bandLow={band[0]:g}, bandHigh={band[1]:g}: need 0 < bandLow < bandHigh"))
+        excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
+                                    mapping=mapping, band_hz=band,
+                                    lowpass_hz=float(exc_el.get("lowPass", 6.0)), line=exc_el.sourceline)
+    ja = once(el, "jointAngles", path, issues)
+    lm = once(el, "mtuLengths", path, issues)
+    joint_angles = mtu_lengths = None
+    angle_columns, angle_deg = {}, None
+    moment_arms = {}
+    wanted = dofs or (model.dof_names if model else [])
+    if ja is not None and lm is not None:
+        issues.append(Issue(path, lm.sourceline, "mtuLengths", "give either <jointAngles> (lengths from the model's B-splines) or <mtuLengths> with <momentArms>, not both"))
+    elif ja is not None:
+        lines["jointAngles"] = ja.sourceline
+        joint_angles = _file(ja, "file", path, issues, "joint-angle")
+        angle_columns = {d.get("name"): d.get("column") for d in children(ja, "dof")}
+        angle_deg = {"deg": True, "rad": False}.get(ja.get("unit"))
+        if model is not None:
+            covered = {d for g in model.spline_groups for d in g.dofs}
+            if not model.spline_groups:
+                issues.append(Issue(path, ja.sourceline, "jointAngles", f"model '{model.path.name}' has no B-spline <kinematics>, so MTU lengths cannot be computed from joint angles; give <mtuLengths> and <momentArms> instead"))
+            else:
+                for d in wanted:
+                    if d not in covered and d in model.dof_names:
+                        issues.append(Issue(path, ja.sourceline, "jointAngles", f"DOF '{d}' is not in the model's B-spline kinematics (they cover {', '.join(sorted(covered))})"))
+    elif lm is not None:
+        lines["mtuLengths"] = lm.sourceline
+        mtu_lengths = _file(lm, "file", path, issues, "MTU-length")
+        for ma in children(el, "momentArms"):
+            dof = ma.get("dof")
+            if model is not None and dof not in model.dof_names:
+                issues.append(Issue(path, ma.sourceline, "momentArms", f"DOF '{dof}' is not in the model{suggestion(dof, model.dof_names)}"))
+            moment_arms[dof] = _file(ma, "file", path, issues, "moment-arm")
+        for d in wanted:
+            if d not in moment_arms and model is not None and d in model.dof_names:
+                issues.append(Issue(path, lm.sourceline, "momentArms", f"no <momentArms dof=\"{d}\" file=\"...\"/> for DOF '{d}' (restrict the DOFs with <dofs> if it is not needed)"))
+    else:
+        issues.append(Issue(path, el.sourceline, f"trial name='{name}'", "needs <jointAngles file=.../> or <mtuLengths file=.../> with <momentArms>"))
+    if children(el, "momentArms") and lm is None:
+        issues.append(Issue(path, children(el, "momentArms")[0].sourceline, "momentArms", "<momentArms> goes with <mtuLengths>; with <jointAngles> the moment arms come from the B-splines"))
+    moments = []
+    for m in children(el, "jointMoments"):
+        moments.append(MomentsSpec(file=_file(m, "file", path, issues, "joint-moment"),
+                                   columns={d.get("name"): d.get("column") for d in children(m, "dof")},
+                                   line=m.sourceline))
+    tr = once(el, "timeRange", path, issues)
+    time_range = None
+    if tr is not None:
+        lines["timeRange"] = tr.sourceline
+        time_range = (float(tr.get("start")), float(tr.get("end")))
+        if not time_range[1] > time_range[0]:
+            issues.append(Issue(path, tr.sourceline, "timeRange", f"start={time_range[0]:g} must be before end={time_range[1]:g}"))
+    if excitation is None:
+        return None
+    return Trial(name=name, excitations=excitation, joint_angles=joint_angles, angle_columns=angle_columns,
+                 angles_in_degrees=angle_deg, mtu_lengths=mtu_lengths, moment_arms=moment_arms,
+                 moments=moments, time_range=time_range, line=el.sourceline, lines=lines)
+
+
+def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
+    """Read a CEINMS excitation generator (``<emgGenerator>``) into MTU → [(channel, weight)].
+
+    ``operation="assign"`` maps one channel; ``"mean"`` averages the listed channels;
+    ``"nil"`` gives no excitation; ``"weightedSum"`` reads ``<input weight="w">ch</input>``
+    children (or ``ch*w`` tokens). MTUs that the generator does not list and that have a channel
+    of the same name keep the identity mapping.
+    """
+    path = Path(path)
+    tree = parse_xml(path)
+    root = tree.getroot()
+    issues = []
+    if root.tag not in ("emgGenerator", "excitationGenerator"):
+        raise SetupError.at(path, root.sourceline, root.tag, "not a CEINMS excitation generator (root <emgGenerator>)")
+    mapping = {}
+    m_el = once(root, "mapping", path, issues)
+    for e in children(m_el, "emg") + children(m_el, "excitation") if m_el is not None else []:
+        mtu = e.get("id")
+        op = e.get("operation", "assign")
+        inputs = [c for c in e if isinstance(c.tag, str)]
+        tokens = text(e).split()
+        if op == "nil":
+            mapping[mtu] = []
+        elif op == "assign":
+            if len(tokens) != 1:
+                issues.append(Issue(path, e.sourceline, "emg", f"operation 'assign' for '{mtu}' needs exactly one channel, got {len(tokens)}"))
+                continue
+            mapping[mtu] = [(tokens[0], 1.0)]
+        elif op == "mean":
+            if not tokens:
+                issues.append(Issue(path, e.sourceline, "emg", f"operation 'mean' for '{mtu}' lists no channel"))
+                continue
+            mapping[mtu] = [(t, 1.0 / len(tokens)) for t in tokens]
+        elif op in ("weightedSum", "sum"):
+            pairs = []
+            for c in inputs:
+                pairs.append((text(c), float(c.get("weight", "1"))))
+            for t in tokens:
+                ch, _, w = t.partition("*")
+                pairs.append((ch, float(w) if w else 1.0))
+            mapping[mtu] = pairs
+        else:
+            issues.append(Issue(path, e.sourceline, "emg", f"unknown operation '{op}'{suggestion(op, ['assign', 'mean', 'nil', 'weightedSum'])}"))
+    if issues:
+        raise SetupError(issues)
+    return mapping

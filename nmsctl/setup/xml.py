@@ -1,0 +1,154 @@
+"""Safe XML parsing, schema validation and user-facing messages with file:line.
+
+All XML read by nmsctl goes through :func:`parse_xml`: entity resolution, DTD loading and
+network access are off. Schema errors from libxml2 are rewritten into one line each that names
+the file, the line, the element, and, for a misspelling, the closest valid name.
+"""
+from __future__ import annotations
+
+import difflib
+import re
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from lxml import etree
+
+from nmsctl.errors import Issue, SetupError
+
+_PARSER_OPTIONS = dict(
+    resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False,
+    huge_tree=False, remove_comments=False,
+)
+
+
+def parse_xml(path: Path) -> etree._ElementTree:
+    """Parse an XML file safely; raise :class:`SetupError` with file:line on syntax errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise SetupError.at(path, None, None, "file not found; check the path "
+                            "(relative paths resolve against the folder of the XML that names it)")
+    parser = etree.XMLParser(**_PARSER_OPTIONS)
+    try:
+        return etree.parse(str(path), parser)
+    except etree.XMLSyntaxError as exc:
+        line = exc.lineno if exc.lineno else None
+        msg = exc.msg or str(exc)
+        msg = re.sub(r",? line \d+, column \d+$", "", msg)
+        raise SetupError.at(path, line, None, f"not well-formed XML: {msg}") from None
+
+
+@lru_cache(maxsize=None)
+def _schema(name: str) -> tuple[etree.XMLSchema, frozenset]:
+    text = resources.files("nmsctl.setup").joinpath("schemas", name).read_bytes()
+    doc = etree.fromstring(text, etree.XMLParser(**_PARSER_OPTIONS))
+    ns = {"xs": "http://www.w3.org/2001/XMLSchema"}
+    attributes = frozenset(a.get("name") for a in doc.iterfind(".//xs:attribute", ns))
+    return etree.XMLSchema(doc), attributes
+
+
+def closest(name: str, candidates) -> str | None:
+    """The closest candidate to a misspelt ``name``, or None when nothing is close."""
+    candidates = [c for c in candidates if c]
+    match = difflib.get_close_matches(name, candidates, n=1, cutoff=0.6)
+    if not match:
+        lowered = {c.lower(): c for c in candidates}
+        match = [lowered[name.lower()]] if name.lower() in lowered else []
+    return match[0] if match else None
+
+
+def suggestion(name: str, candidates) -> str:
+    """``"; did you mean 'x'?"`` or an empty string."""
+    best = closest(name, candidates)
+    return f"; did you mean '{best}'?" if best and best != name else ""
+
+
+_UNEXPECTED = re.compile(r"Element '([^']+)': This element is not expected\.(?: Expected is(?: one of)? \( ([^)]*) \))?")
+_ATTR_NOT_ALLOWED = re.compile(r"Element '([^']+)', attribute '([^']+)': The attribute '[^']+' is not allowed")
+_ATTR_MISSING = re.compile(r"Element '([^']+)': The attribute '([^']+)' is required but missing")
+_ENUM = re.compile(r"Element '([^']+)'(?:, attribute '([^']+)')?: \[facet 'enumeration'\] The value '([^']*)' is not an element of the set \{([^}]*)\}")
+_ATOMIC = re.compile(r"Element '([^']+)'(?:, attribute '([^']+)')?: '([^']*)' is not a valid value of the (?:atomic|list|local (?:atomic|list)) type '?([^'.]*)'?")
+_MISSING_CHILD = re.compile(r"Element '([^']+)': Missing child element\(s\)\. Expected is(?: one of)? \( ([^)]*) \)")
+_TYPE_NAMES = {"xs:double": "a number", "doubleList": "a list of numbers", "xs:positiveInteger": "a positive whole number",
+               "xs:boolean": "true or false", "xs:integer": "a whole number"}
+
+
+def _rewrite(message: str, attributes) -> tuple[str | None, str]:
+    """(element, message) for a libxml2 schema error message."""
+    message = message.strip()
+    m = _UNEXPECTED.match(message)
+    if m:
+        element, expected = m.group(1), m.group(2)
+        allowed = [e.strip() for e in expected.split(",")] if expected else []
+        allowed = [a.split("}")[-1] for a in allowed]
+        hint = suggestion(element, allowed)
+        listed = f" (allowed here: {', '.join(allowed)})" if allowed else ""
+        return element, f"unknown or misplaced element{hint or ''}{listed if not hint else ''}"
+    m = _ATTR_NOT_ALLOWED.match(message)
+    if m:
+        return m.group(1), f"unknown attribute '{m.group(2)}'{suggestion(m.group(2), attributes)}"
+    m = _ATTR_MISSING.match(message)
+    if m:
+        return m.group(1), f"attribute '{m.group(2)}' is required; add {m.group(2)}=\"...\""
+    m = _ENUM.match(message)
+    if m:
+        element, attr, value, allowed = m.groups()
+        options = [o.strip().strip("'") for o in allowed.split(",")]
+        what = f"attribute '{attr}'" if attr else "value"
+        return element, (f"{what} '{value}' is not allowed{suggestion(value, options)} "
+                         f"(allowed: {', '.join(options)})")
+    m = _ATOMIC.match(message)
+    if m:
+        element, attr, value, type_name = m.groups()
+        wanted = _TYPE_NAMES.get(type_name, type_name)
+        what = f"attribute '{attr}'" if attr else "content"
+        return element, f"{what} '{value}' is not {wanted}"
+    m = _MISSING_CHILD.match(message)
+    if m:
+        wanted = [e.strip() for e in m.group(2).split(",")]
+        return m.group(1), f"missing child element <{wanted[0]}>" + (
+            f" (one of {', '.join(wanted)})" if len(wanted) > 1 else "")
+    m = re.match(r"Element '([^']+)'(?:, attribute '[^']+')?: (.*)", message)
+    if m:
+        return m.group(1), m.group(2)
+    return None, message
+
+
+def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Issue]:
+    """Validate ``tree`` against a packaged schema; return every problem as an :class:`Issue`."""
+    schema, attributes = _schema(schema_name)
+    if schema.validate(tree):
+        return []
+    issues = []
+    for err in schema.error_log:
+        element, message = _rewrite(err.message, attributes)
+        issues.append(Issue(path, err.line or None, element, message))
+    return issues
+
+
+def children(element, tag: str):
+    return [c for c in element if isinstance(c.tag, str) and c.tag == tag]
+
+
+def text(element) -> str:
+    return (element.text or "").strip()
+
+
+def once(element, tag: str, path: Path, issues: list[Issue], *, required: bool = False):
+    """The single child ``tag`` of ``element``; records an issue when repeated or missing."""
+    found = children(element, tag)
+    if len(found) > 1:
+        issues.append(Issue(path, found[1].sourceline, tag,
+                            f"appears {len(found)} times in <{element.tag}> (first at line "
+                            f"{found[0].sourceline}); keep one"))
+    if not found:
+        if required:
+            issues.append(Issue(path, element.sourceline, element.tag, f"missing required child <{tag}>"))
+        return None
+    return found[0]
+
+
+def resolve(base: Path, value: str) -> Path:
+    """Resolve a path written in an XML file against that file's folder."""
+    p = Path(value.strip()).expanduser()
+    return p if p.is_absolute() else (Path(base).parent / p)

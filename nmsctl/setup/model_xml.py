@@ -203,7 +203,7 @@ def _read_nmsctl(tree, path: Path) -> Model:
         group = _read_spline_group(g, path, issues, [m.name for m in mtus])
         if group is not None:
             groups.append(group)
-    _check_spline_coverage(groups, dofs, path, issues, kin)
+    _check_spline_coverage(groups, dofs, {m.name for m in mtus}, path, issues)
     if issues:
         raise SetupError(issues)
     prov = {}
@@ -257,7 +257,7 @@ def _read_spline_group(g, path, issues, mtu_names):
                        fit_rms_error=np.array(rms), line=g.sourceline)
 
 
-def _check_spline_coverage(groups, dofs, path, issues, kin):
+def _check_spline_coverage(groups, dofs, known_mtus, path, issues):
     if not groups:
         return
     where = {}
@@ -269,10 +269,21 @@ def _check_spline_coverage(groups, dofs, path, issues, kin):
     for d in dofs:
         for m in d.mtus:
             g = where.get(m)
+            if m not in known_mtus:
+                continue  # reported by _check_dofs
             if g is None:
                 issues.append(Issue(path, d.line, f"dof name='{d.name}'", f"MTU '{m}' spans this DOF but has no B-spline in <kinematics>"))
             elif d.name not in g.dofs:
                 issues.append(Issue(path, g.line, "bsplines", f"MTU '{m}' spans DOF '{d.name}' but its spline grid has only {', '.join(g.dofs)}; add a <grid dof=\"{d.name}\" .../>"))
+
+
+def _first(element, tags):
+    """The first child whose tag is one of ``tags`` (CEINMS 0.9 and CEINMS-RT spell them differently)."""
+    for tag in tags:
+        found = children(element, tag)
+        if found:
+            return found[0]
+    return None
 
 
 # --- CEINMS subject XML -------------------------------------------------------------------
@@ -285,7 +296,7 @@ _CEINMS_TAGS = {  # CEINMS-RT spellings -> CEINMS 0.9 spellings
 def _read_ceinms(tree, path: Path) -> Model:
     root = tree.getroot()
     issues: list[Issue] = []
-    default_el = once(root, "mtuDefault", path, []) or once(root, "muscleDefault", path, [])
+    default_el = _first(root, ("mtuDefault", "muscleDefault"))
     if default_el is None:
         issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <mtuDefault> (or <muscleDefault>)"))
     defaults = dict(BUILTIN_DEFAULTS)
@@ -304,7 +315,7 @@ def _read_ceinms(tree, path: Path) -> Model:
                     curves[name] = parsed
             elif c.tag in ("emDelay", "percentageChange", "damping", "maxContractionVelocity"):
                 defaults[c.tag] = _float(c, path, issues)
-    set_el = once(root, "mtuSet", path, []) or once(root, "muscles", path, [])
+    set_el = _first(root, ("mtuSet", "muscles"))
     mtus = []
     if set_el is None:
         issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <mtuSet> (or <muscles>)"))
@@ -332,12 +343,14 @@ def _read_ceinms(tree, path: Path) -> Model:
         mtus.append(MTU(name=name, line=el.sourceline, **{MTU_PARAMETERS[k]: merged[k] for k in MTU_PARAMETERS}))
     _check_mtus(mtus, path, issues)
     dofs = []
-    dof_set = once(root, "dofSet", path, [])
+    dof_set = _first(root, ("dofSet", "DoFs"))
     if dof_set is None:
-        issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <dofSet>"))
-    for el in children(dof_set, "dof") if dof_set is not None else []:
+        issues.append(Issue(path, root.sourceline, "subject", "CEINMS subject without <dofSet> (or <DoFs>)"))
+    for el in (c for c in (dof_set if dof_set is not None else []) if isinstance(c.tag, str)):
         n_el = once(el, "name", path, issues, required=True)
-        m_el = once(el, "mtuNameSet", path, issues, required=True)
+        m_el = _first(el, ("mtuNameSet", "muscleSequence"))
+        if m_el is None:
+            issues.append(Issue(path, el.sourceline, el.tag, "missing <mtuNameSet> (or <muscleSequence>)"))
         if n_el is not None and m_el is not None:
             dofs.append(DOF(name=text(n_el), mtus=text(m_el).split(), line=el.sourceline))
     _check_dofs(dofs, [m.name for m in mtus], path, issues)
@@ -396,7 +409,7 @@ def model_to_xml(model: Model, provenance: dict | None = None) -> bytes:
                 if g.fit_rms_error is not None and np.isfinite(g.fit_rms_error[i]):
                     attrs["rmsError"] = f"{g.fit_rms_error[i]:.3e}"
                 ge_m = etree.SubElement(ge, "mtu", **attrs)
-                ge_m.text = " ".join(f"{v:.12g}" for v in np.ravel(g.coefficients[i]))
+                ge_m.text = " ".join(repr(float(v)) for v in np.ravel(g.coefficients[i]))
     return etree.tostring(root.getroottree(), pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 

@@ -30,21 +30,54 @@ def parse_xml(path: Path) -> etree._ElementTree:
                             "(relative paths resolve against the folder of the XML that names it)")
     parser = etree.XMLParser(**_PARSER_OPTIONS)
     try:
-        return etree.parse(str(path), parser)
+        tree = etree.parse(str(path), parser)
     except etree.XMLSyntaxError as exc:
         line = exc.lineno if exc.lineno else None
         msg = exc.msg or str(exc)
         msg = re.sub(r",? line \d+, column \d+$", "", msg)
         raise SetupError.at(path, line, None, f"not well-formed XML: {msg}") from None
+    if tree.docinfo.internalDTD is not None:
+        raise SetupError.at(path, 1, "!DOCTYPE", "DOCTYPE and entity declarations are not allowed in "
+                            "nmsctl files (they are never resolved); remove the <!DOCTYPE ...> block")
+    return tree
+
+
+_XS = "{http://www.w3.org/2001/XMLSchema}"
+
+
+def _allowed_children(doc) -> dict[str, set]:
+    """Element name -> names of the child elements the schema allows (merged over contexts)."""
+    types = {t.get("name"): t for t in doc.iter(_XS + "complexType") if t.get("name")}
+    groups = {g.get("name"): g for g in doc.iter(_XS + "group") if g.get("name")}
+
+    def collect(node, out):
+        for c in node:
+            if c.tag == _XS + "element":
+                out.add(c.get("name") or c.get("ref"))
+            elif c.tag == _XS + "group" and c.get("ref"):
+                collect(groups[c.get("ref")], out)
+            elif c.tag in (_XS + "choice", _XS + "sequence", _XS + "all", _XS + "complexType",
+                           _XS + "complexContent", _XS + "extension"):
+                collect(c, out)
+        return out
+
+    allowed: dict[str, set] = {}
+    for el in doc.iter(_XS + "element"):
+        name = el.get("name")
+        if not name:
+            continue
+        ctype = types.get(el.get("type")) if el.get("type") else el.find(_XS + "complexType")
+        if ctype is not None:
+            allowed.setdefault(name, set()).update(collect(ctype, set()))
+    return allowed
 
 
 @lru_cache(maxsize=None)
-def _schema(name: str) -> tuple[etree.XMLSchema, frozenset]:
+def _schema(name: str):
     text = resources.files("nmsctl.setup").joinpath("schemas", name).read_bytes()
     doc = etree.fromstring(text, etree.XMLParser(**_PARSER_OPTIONS))
-    ns = {"xs": "http://www.w3.org/2001/XMLSchema"}
-    attributes = frozenset(a.get("name") for a in doc.iterfind(".//xs:attribute", ns))
-    return etree.XMLSchema(doc), attributes
+    attributes = frozenset(a.get("name") for a in doc.iter(_XS + "attribute"))
+    return etree.XMLSchema(doc), attributes, _allowed_children(doc)
 
 
 def closest(name: str, candidates) -> str | None:
@@ -73,13 +106,13 @@ _TYPE_NAMES = {"xs:double": "a number", "doubleList": "a list of numbers", "xs:p
                "xs:boolean": "true or false", "xs:integer": "a whole number"}
 
 
-def _rewrite(message: str, attributes) -> tuple[str | None, str]:
+def _rewrite(message: str, attributes, parent_allowed=None) -> tuple[str | None, str]:
     """(element, message) for a libxml2 schema error message."""
     message = message.strip()
     m = _UNEXPECTED.match(message)
     if m:
         element, expected = m.group(1), m.group(2)
-        allowed = [e.strip() for e in expected.split(",")] if expected else []
+        allowed = [e.strip() for e in expected.split(",")] if expected else sorted(parent_allowed or ())
         allowed = [a.split("}")[-1] for a in allowed]
         hint = suggestion(element, allowed)
         listed = f" (allowed here: {', '.join(allowed)})" if allowed else ""
@@ -116,12 +149,25 @@ def _rewrite(message: str, attributes) -> tuple[str | None, str]:
 
 def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Issue]:
     """Validate ``tree`` against a packaged schema; return every problem as an :class:`Issue`."""
-    schema, attributes = _schema(schema_name)
+    schema, attributes, allowed = _schema(schema_name)
     if schema.validate(tree):
         return []
+    by_line = {}
+    for el in tree.iter():
+        if isinstance(el.tag, str):
+            by_line.setdefault((el.sourceline, el.tag), el)
     issues = []
     for err in schema.error_log:
-        element, message = _rewrite(err.message, attributes)
+        m = _UNEXPECTED.match(err.message.strip())
+        parent_allowed = None
+        if m:
+            el = by_line.get((err.line, m.group(1)))
+            parent = el.getparent() if el is not None else None
+            parent_allowed = allowed.get(parent.tag) if parent is not None else None
+        element, message = _rewrite(err.message, attributes, parent_allowed)
+        if (message.endswith("is not a list of numbers") and issues and issues[-1].line == err.line
+                and issues[-1].element == element):
+            continue  # libxml2 reports the bad item, then the whole list: keep the item
         issues.append(Issue(path, err.line or None, element, message))
     return issues
 

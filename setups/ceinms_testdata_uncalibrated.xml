@@ -1,0 +1,82 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- CEINMS' own test trials (../shared/data/gait-ceinms-testdata, Apache-2.0) run with CEINMS'
+     uncalibrated subject: open loop, stiff tendon, exponential activation, as in CEINMS'
+     calibration setup (config/calibration.xml). MTU lengths and moment arms are CEINMS' inputs,
+     so no B-splines are needed. Reproduce: nmsctl run setups/ceinms_testdata_uncalibrated.xml -->
+<nmsctlRun version="1">
+  <description>CEINMS test data, uncalibrated subject, all five trials, four DOFs.</description>
+  <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>
+  <tendon>stiff</tendon>
+  <activation>exponential</activation>
+  <resultsDirectory>../results/ceinms_testdata_uncalibrated</resultsDirectory>
+  <trial name="FastWalking">
+    <excitations file="../../shared/data/gait-ceinms-testdata/FastWalking/emg.txt" type="envelope">
+      <mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/>
+    </excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/FastWalking/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="FastWalking1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/FastWalking1/emg.txt" type="envelope">
+      <mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/>
+    </excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/FastWalking1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="CrossOvers1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/CrossOvers1/emg.txt" type="envelope">
+      <mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/>
+    </excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/CrossOvers1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="Running1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/Running1/emg.txt" type="envelope">
+      <mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/>
+    </excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/Running1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="SideStep1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/SideStep1/emg.txt" type="envelope">
+      <mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/>
+    </excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/SideStep1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_ankle_feTorque.txt"/>
+  </trial>
+</nmsctlRun>

@@ -273,6 +273,8 @@ def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activa
               "tendon_length", "tendon_strain", "force", "active_force", "passive_force", "muscle_stiffness",
               "tendon_stiffness", "mtu_stiffness", "converged"):
         out[f] = getattr(state, f)
+    if tendon != "elastic":
+        del out["tendon_stiffness"]  # infinite for a rigid tendon: nothing to report
     out["joint_moments"] = joints.joint_moments(state.force, inputs.moment_arms)
     darms = inputs.dmoment_arms if inputs.dmoment_arms is not None else np.zeros_like(inputs.moment_arms)
     out["joint_stiffness"] = joints.joint_stiffness(state.mtu_stiffness, inputs.moment_arms, darms, state.force)

@@ -35,6 +35,14 @@ def error_boundary(func):
         except KeyboardInterrupt:
             click.echo("nmsctl: interrupted; no partial results were written", err=True)
             sys.exit(130)
+        except (click.exceptions.Exit, click.ClickException, SystemExit):
+            raise
+        except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv
+            if logging.getLogger("nmsctl").level <= logging.DEBUG:
+                raise
+            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+                       "run with -vv for the traceback)", err=True)
+            sys.exit(1)
 
     return wrapper
 

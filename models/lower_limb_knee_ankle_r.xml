@@ -1,0 +1,262 @@
+<?xml version='1.0' encoding='UTF-8'?>
+<!-- written by nmsctl 0.1.0 -->
+<nmsctlModel name="lower_limb_knee_ankle_r" version="1">
+  <description>Right leg, knee + ankle: the seven ankle muscles of Sartori et al. (tibialis anterior, peroneus tertius/brevis/longus, gastrocnemius medialis/lateralis, soleus) and the main knee flexors/extensors. MTU parameters from OpenSim gait2392 (Delp et al. 1990); kinematics: cubic B-splines fitted by nmsctl to OpenSim 4.6 path lengths of gait2392 (hip at 0 deg); CEINMS default curves; activation parameters are typical values within CEINMS calibration ranges.</description>
+  <provenance>
+    <item key="built_by">python tools/build_default_model.py</item>
+    <item key="geometry">opensim-reference/mtu_grid_gait2392.csv (OpenSim 4.6, gait2392, 5 deg grid)</item>
+    <item key="parameters">gait-ceinms-rt/gait2392.osim (Thelen2003Muscle values)</item>
+    <item key="spline_nodes">every 10 deg (knee 13 nodes, ankle 8 nodes), least squares on 5 deg samples</item>
+  </provenance>
+  <defaults>
+    <curveSet>ceinms</curveSet>
+    <activation>exponential</activation>
+  </defaults>
+  <mtuSet>
+    <mtu name="tib_ant_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.098</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.223</tendonSlackLength>
+      <maxIsometricForce>905.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="per_tert_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.079</optimalFibreLength>
+      <pennationAngle unit="deg">12.999999841905884</pennationAngle>
+      <tendonSlackLength>0.1</tendonSlackLength>
+      <maxIsometricForce>180.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="per_brev_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.05</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.161</tendonSlackLength>
+      <maxIsometricForce>435.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="per_long_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.049</optimalFibreLength>
+      <pennationAngle unit="deg">10.000000275052232</pennationAngle>
+      <tendonSlackLength>0.345</tendonSlackLength>
+      <maxIsometricForce>943.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="med_gas_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.06</optimalFibreLength>
+      <pennationAngle unit="deg">16.999999837335217</pennationAngle>
+      <tendonSlackLength>0.39</tendonSlackLength>
+      <maxIsometricForce>1558.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="lat_gas_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.064</optimalFibreLength>
+      <pennationAngle unit="deg">7.999999990858666</pennationAngle>
+      <tendonSlackLength>0.38</tendonSlackLength>
+      <maxIsometricForce>683.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="soleus_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.05</optimalFibreLength>
+      <pennationAngle unit="deg">24.999999828193886</pennationAngle>
+      <tendonSlackLength>0.25</tendonSlackLength>
+      <maxIsometricForce>3549.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="rect_fem_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.114</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.31</tendonSlackLength>
+      <maxIsometricForce>1169.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="vas_med_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.089</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.126</tendonSlackLength>
+      <maxIsometricForce>1294.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="vas_int_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.087</optimalFibreLength>
+      <pennationAngle unit="deg">3.0000001398114486</pennationAngle>
+      <tendonSlackLength>0.136</tendonSlackLength>
+      <maxIsometricForce>1365.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="vas_lat_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.084</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.157</tendonSlackLength>
+      <maxIsometricForce>1871.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="semimem_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.08</optimalFibreLength>
+      <pennationAngle unit="deg">15.00000012609945</pennationAngle>
+      <tendonSlackLength>0.359</tendonSlackLength>
+      <maxIsometricForce>1288.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="semiten_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.201</optimalFibreLength>
+      <pennationAngle unit="deg">4.999999851047218</pennationAngle>
+      <tendonSlackLength>0.2555</tendonSlackLength>
+      <maxIsometricForce>410.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="bifemlh_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.109</optimalFibreLength>
+      <pennationAngle unit="deg">0.0</pennationAngle>
+      <tendonSlackLength>0.326</tendonSlackLength>
+      <maxIsometricForce>896.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+    <mtu name="bifemsh_r">
+      <c1>-0.9</c1>
+      <c2>-0.85</c2>
+      <shapeFactor>-1.5</shapeFactor>
+      <optimalFibreLength>0.173</optimalFibreLength>
+      <pennationAngle unit="deg">23.000000116958116</pennationAngle>
+      <tendonSlackLength>0.089</tendonSlackLength>
+      <maxIsometricForce>804.0</maxIsometricForce>
+      <strengthCoefficient>1.0</strengthCoefficient>
+      <maxContractionVelocity>10.0</maxContractionVelocity>
+      <emDelay>0.015</emDelay>
+      <damping>0.1</damping>
+      <percentageChange>0.15</percentageChange>
+    </mtu>
+  </mtuSet>
+  <dofSet>
+    <dof name="knee_angle_r">
+      <mtus>med_gas_r lat_gas_r rect_fem_r vas_med_r vas_int_r vas_lat_r semimem_r semiten_r bifemlh_r bifemsh_r</mtus>
+    </dof>
+    <dof name="ankle_angle_r">
+      <mtus>tib_ant_r per_tert_r per_brev_r per_long_r med_gas_r lat_gas_r soleus_r</mtus>
+    </dof>
+  </dofSet>
+  <kinematics>
+    <bsplines>
+      <grid dof="knee_angle_r" min="-2.0943951023931953" max="0.0" nodes="13" unit="rad"/>
+      <mtu name="rect_fem_r" rmsError="3.853e-06">0.492187839666355 0.4891896556704207 0.48563703701701916 0.4816400355587147 0.4770790903780724 0.4723036163582646 0.4665901828377494 0.4599870454532957 0.4526685135808676 0.4447141346894551 0.4362876486464908 0.42742895552592175 0.41872393443379574 0.41050676277969833 0.40119068039996875</mtu>
+      <mtu name="vas_med_r" rmsError="3.520e-06">0.25123022909661785 0.24748145609655006 0.2431526479017898 0.23865253992657573 0.2337987663973055 0.228384705515633 0.22278799366147103 0.21696208142468906 0.21042555018831377 0.2034203083509998 0.19595579214509382 0.18804515943844996 0.18004898656706037 0.17244746580387638 0.1637453084114732</mtu>
+      <mtu name="vas_int_r" rmsError="3.273e-06">0.26041405150248065 0.25708853026497575 0.2533105152662401 0.2491290354474987 0.24443327957187436 0.23950938895497206 0.2339152274059422 0.2276510677235341 0.22086917703467568 0.21361760075130962 0.206013315728459 0.19804038220332779 0.19003980921444436 0.1823330522302688 0.17289959469376867</mtu>
+      <mtu name="vas_lat_r" rmsError="5.231e-06">0.2779920484701048 0.27421269099322354 0.2703985231688701 0.2662618762420594 0.26152251870019255 0.25629494779881223 0.25088202609981186 0.24518945299881315 0.23862773495695627 0.23151047126845864 0.22384178421858697 0.21563985466563804 0.20743737636374054 0.2003279086458989 0.1923595642812788</mtu>
+      <mtu name="semimem_r" rmsError="1.958e-06">0.34304525905119293 0.3442982677391955 0.34687908812071766 0.35069060073433284 0.35557819667753193 0.36135157958596914 0.36778245033954543 0.37465198996348636 0.3817053737912981 0.3887731099612032 0.3955518964750727 0.4022529911167062 0.4088180043117878 0.41469261454732337 0.419845186397761</mtu>
+      <mtu name="semiten_r" rmsError="3.394e-06">0.3797996357492496 0.3809191012867917 0.38367361615064594 0.3879507145775376 0.3935744153128202 0.4003084645959962 0.40788997964371293 0.4160283549446105 0.4244629547162711 0.43289738088895885 0.44115434336167864 0.44891228452958776 0.45624343708553083 0.4633975160623682 0.4695705078712067</mtu>
+      <mtu name="bifemlh_r" rmsError="6.766e-08">0.3693282161086967 0.36841351355817353 0.36866682040211296 0.3700850328203374 0.3726138712625843 0.376150198583346 0.38055169661321936 0.3856463005161548 0.39124988362276736 0.39718087139143815 0.4032619860594039 0.4093209039130362 0.4151385185934981 0.4203234195280512 0.4247472138911742</mtu>
+      <mtu name="bifemsh_r" rmsError="1.335e-07">0.19087994533557193 0.1910069393973786 0.19242916822607015 0.19505820645101582 0.19874865386592616 0.2033077740467364 0.20851891296509703 0.21417418348914824 0.22007726245191453 0.2259939310846319 0.23171926699614045 0.2372072024831628 0.24235442163888246 0.24642061806692211 0.24946775745019636</mtu>
+    </bsplines>
+    <bsplines>
+      <grid dof="ankle_angle_r" min="-0.6981317007977318" max="0.5235987755982988" nodes="8" unit="rad"/>
+      <mtu name="tib_ant_r" rmsError="5.993e-08">0.3348859909328229 0.32980089346325014 0.3240844428193563 0.3177987926358614 0.3110182604650514 0.3038333664143102 0.2963589122596289 0.28874597321822043 0.281212169850258 0.27408122982051036</mtu>
+      <mtu name="per_tert_r" rmsError="4.997e-08">0.1993256489040672 0.19571921895147715 0.19173944182100794 0.18744449694591592 0.1829056410728164 0.17821237650655883 0.1734805375592863 0.1688633005061334 0.16457085204988148 0.16088331841984854</mtu>
+      <mtu name="per_brev_r" rmsError="1.963e-09">0.20513266635532493 0.20649455877730946 0.20775794696077965 0.20890880724680497 0.20993524096034963 0.21082726123130327 0.21157651889750353 0.2121761952144828 0.2126209587685291 0.21290683752958223</mtu>
+      <mtu name="per_long_r" rmsError="2.407e-09">0.3865764952665395 0.38863187950306965 0.3906056796340463 0.39247651895665403 0.3942263432131447 0.3958395455419576 0.3973023475659602 0.39860261182925916 0.3997297630184678 0.4006746723497835</mtu>
+      <mtu name="soleus_r" rmsError="2.986e-08">0.25062360922116694 0.25828188253904694 0.2664714361189912 0.2749077930779586 0.28332413633550413 0.2914777772777968 0.29915270764532065 0.3061603685451044 0.31234011010124946 0.3175566955366457</mtu>
+    </bsplines>
+    <bsplines>
+      <grid dof="knee_angle_r" min="-2.0943951023931953" max="0.0" nodes="13" unit="rad"/>
+      <grid dof="ankle_angle_r" min="-0.6981317007977318" max="0.5235987755982988" nodes="8" unit="rad"/>
+      <mtu name="med_gas_r" rmsError="2.852e-05">0.373271609245394 0.38042188420869444 0.3882340275967458 0.39643842917279887 0.40476967821711984 0.412974670812758 0.4208189393504218 0.4280904149689049 0.4346027674289737 0.44019496512407097 0.37472826693506933 0.3818671945369626 0.3896722936036135 0.3978740671128019 0.40620699444695035 0.4144176617817526 0.4222711525096282 0.42955484684472783 0.4360818369440483 0.44169046102142645 0.37644230064413914 0.3835685749576049 0.39136561660885394 0.3995640398425657 0.4078982106691339 0.41611440043095477 0.42397723783989477 0.4312735533996264 0.43781583192888235 0.4434417949436734 0.378454920907523 0.3855679120400644 0.39335656675078207 0.40155165438758583 0.409887430432321 0.41810982536419267 0.42598295829506494 0.4332930388251369 0.4398518713075055 0.445496470918196 0.3807909216803458 0.38789236419485457 0.3956736224573012 0.40386563043283447 0.4122025733080436 0.4204300944933337 0.4283118751389542 0.4356335786094749 0.4422064066477962 0.447866751267657 0.3833945009514743 0.3904862468583852 0.3982615064881365 0.4064514207021267 0.41479013224073685 0.4230230089942469 0.43091328574529103 0.43824606254273657 0.4448319161964587 0.4505065928127351 0.38623538599785645 0.39332245253515763 0.4010946204321038 0.4092832176945808 0.41762241556102825 0.4258574680333541 0.4337513829589474 0.4410889592445699 0.44768042783770506 0.45336118013097304 0.3892458422074579 0.39632939911412673 0.404099813006886 0.41228865960473743 0.4206301463370532 0.4288693477899917 0.4367689357532223 0.44411325849007083 0.45071204294232553 0.45640016174752224 0.3923921459439767 0.39948806701155065 0.40726694897698484 0.41546058846883166 0.423803401381155 0.43204063788848035 0.4399351039859951 0.4472712527735369 0.4538589081074759 0.4595330507320461 0.3962429522084816 0.40329195045815114 0.41103153287266886 0.41919289275525495 0.4275102640221162 0.43572919277675454 0.44361316542129303 0.4509475704439086 0.4575432421014011 0.46323610759845696 0.3993592910240594 0.4064061716763775 0.41414895619376746 0.4223195258979926 0.4306520695318892 0.4388913711033038 0.44679961905536214 0.45416053498616893 0.46078312023349505 0.46650144598962 0.403434392507723 0.4104664518811178 0.41819740692133306 0.4263592046604736 0.43468605213111616 0.4429227241086701 0.4508313781484665 0.45819568899151275 0.4648245810214035 0.47055202614963454 0.40749174890913936 0.4145333747357738 0.4222724927078415 0.43044147902284985 0.43877470906070654 0.44701684388613405 0.454929704736499 0.4622964734640582 0.4689255156493444 0.4746502405696866 0.4112751107795418 0.41831224823471763 0.4260471265367498 0.4342122224705356 0.4425420030428576 0.4507812108083633 0.4586917368585366 0.4660568219618042 0.47268487469244685 0.4784093345725476 0.41486486063291134 0.42191056035855173 0.4296551283100148 0.43783168208021517 0.44617477371488407 0.45442869278766196 0.4623544471617834 0.4697341000233167 0.4763747495342596 0.4821085414723087</mtu>
+      <mtu name="lat_gas_r" rmsError="2.809e-06">0.37107575703702594 0.3785194379486614 0.38660124612912244 0.3950439804431759 0.40357665388580205 0.41194254031991473 0.4199051656061743 0.42725178354790455 0.4337964509145143 0.4393792995860598 0.37197284953577703 0.37940141901197083 0.38747348790851377 0.39591191859861097 0.40444555830955864 0.4128173222217747 0.4207902401283059 0.4281509715114018 0.4347129450978957 0.4403156295896504 0.3731663372036567 0.3805777521513059 0.3886387560926456 0.3970722819208577 0.40560698747677154 0.4139853789533295 0.4219699290371204 0.42934664347009055 0.43592824125619023 0.44155346499007336 0.3747304501749319 0.38212252803314917 0.39017092975863493 0.3985987152320025 0.40713435859399233 0.4155199181884994 0.4235172364741119 0.4309115662858569 0.43751480850141883 0.44316485766853836 0.37669336337033726 0.38406712677301985 0.3921035126139668 0.40052572870508274 0.40906209607454275 0.41745425738450137 0.4254634556180377 0.4328742227295064 0.4394976713421742 0.4451708848442919 0.3790291304097981 0.38638493650728617 0.3944093672811729 0.4028258601711719 0.41136263483798174 0.41976093946554077 0.427781415390311 0.435207851446314 0.4418505410514425 0.4475457194019234 0.38168506624893694 0.3890284325767247 0.39704451679055924 0.40545695350579347 0.4139939161549144 0.4223963840422542 0.43042457112240534 0.43786172834359427 0.44451755517952096 0.4502276683988927 0.3846444697370237 0.391974810070764 0.39998194140671944 0.40838982873830304 0.41692666460201827 0.42533315934029814 0.4333690463804829 0.44081695259075715 0.4474858725209641 0.4532106982953432 0.38786491495454384 0.39519620165329017 0.40320350777103164 0.41161111521909166 0.4201473934140602 0.42855308572175027 0.436587841798527 0.44403412065370373 0.4507007092234526 0.45642228181158817 0.3911332612120863 0.3984580311934841 0.40646308426710587 0.4148714545186492 0.4234107607943611 0.43182152799081375 0.4398636194928562 0.4473200130133962 0.45400016690671174 0.4597394469210099 0.3946215609802619 0.4019216890735399 0.40990897693297024 0.41830755311754236 0.4268453346414462 0.43526238186983723 0.4433175184757909 0.45079228529811083 0.45749449166982 0.4632577946938909 0.3985690572081004 0.40586346440415927 0.41384711665345486 0.4222440963770699 0.43078223047438186 0.43920145963451357 0.4472604709272828 0.45474065439274164 0.4614496592972328 0.4672209757901753 0.402774952839832 0.4100693299670323 0.41805204295630066 0.42644781402987086 0.4349848126959112 0.4434030093943384 0.4514608713731426 0.45893939495042246 0.4656457457004844 0.4714129116101008 0.40646537619400336 0.41376085949391994 0.4217442703766747 0.4301403780053531 0.4386773904674558 0.4470953018391378 0.4551525943335577 0.46263026294439774 0.46933547037843615 0.475101200994073 0.4103425718747397 0.41762666921282504 0.42560111706333176 0.4339916966183216 0.44252702477686207 0.45094692142751164 0.45900921467057304 0.4664939489840566 0.47320714535141906 0.4789806117196117</mtu>
+    </bsplines>
+  </kinematics>
+</nmsctlModel>

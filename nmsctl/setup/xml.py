@@ -7,6 +7,7 @@ the file, the line, the element, and, for a misspelling, the closest valid name.
 from __future__ import annotations
 
 import difflib
+import os
 import re
 from functools import lru_cache
 from importlib import resources
@@ -197,4 +198,4 @@ def once(element, tag: str, path: Path, issues: list[Issue], *, required: bool =
 def resolve(base: Path, value: str) -> Path:
     """Resolve a path written in an XML file against that file's folder."""
     p = Path(value.strip()).expanduser()
-    return p if p.is_absolute() else (Path(base).parent / p)
+    return Path(os.path.normpath(p if p.is_absolute() else (Path(base).parent / p)))

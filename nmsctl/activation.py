@@ -1,0 +1,417 @@
+"""Neural activation: the twitch filter (Eq. 1) and the excitation–activation non-linearities.
+
+The chain is ``excitation x(t) → twitch response u(t) → activation a(t)``:
+
+* :func:`twitch_response` is the critically damped (or over-damped) second-order recursive
+  filter of Lloyd & Besier (2003), Eq. 1 of the seed chapter, with an electromechanical delay;
+* :func:`exponential_activation` is Eq. 2; :func:`piecewise_activation` is the one-parameter
+  model of Manal & Buchanan (2003) (CEINMS' ``piecewise`` activation);
+* :func:`activation` composes the two for the common case.
+
+Shapes: time runs along axis 0 of an excitation ``(n_frames, n_mtus)``; per-MTU parameters have
+shape ``(n_mtus,)`` and may carry leading axes for parameter sets ``(..., n_mtus)`` (calibration
+evaluates many sets at once); outputs then get the same leading axes, ``(..., n_frames, n_mtus)``.
+Everything is dimensionless except ``fs`` (Hz) and delays (samples or seconds, as named).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import lfilter
+
+__all__ = [
+    "filter_coefficients",
+    "twitch_response",
+    "exponential_activation",
+    "piecewise_activation",
+    "piecewise_coefficients",
+    "activation",
+]
+
+# Manal & Buchanan (2003): the bend point moves along the line perpendicular to the identity
+# through (0.3085, 0.3085); 0.7071 = cos(pi/4).
+_PW_CENTRE = 0.3085
+_PW_SLOPE = 0.7071
+_PW_A_MAX = 0.12
+# Below this |A| the non-linear forms are numerically the identity (error < 1e-8).
+_LINEAR_TOL = 1e-8
+
+
+def _fmt_index(idx: tuple) -> str:
+    return "[" + ", ".join(str(int(i)) for i in idx) + "]" if idx else ""
+
+
+def _check_range(name, values, lo=None, hi=None, *, lo_closed=False, hi_closed=False):
+    """Raise ValueError unless every element of ``values`` is finite and inside the range.
+
+    The message names the parameter, the first offending index and value and the allowed range,
+    e.g. ``"c1[2] = 0.1 is outside the allowed range -1 < c1 < 0"``.
+    """
+    arr = np.asarray(values, dtype=float)
+    ok = np.isfinite(arr)
+    if lo is not None:
+        ok &= (arr >= lo) if lo_closed else (arr > lo)
+    if hi is not None:
+        ok &= (arr <= hi) if hi_closed else (arr < hi)
+    if ok.all():
+        return arr
+    bad = np.argwhere(~ok)
+    idx = tuple(bad[0])
+    parts = []
+    if lo is not None:
+        parts.append(f"{lo:g} {'<=' if lo_closed else '<'} ")
+    parts.append(name)
+    if hi is not None:
+        parts.append(f" {'<=' if hi_closed else '<'} {hi:g}")
+    more = f" ({len(bad)} values rejected; first shown)" if len(bad) > 1 else ""
+    where = f"{name}{_fmt_index(idx)} = {float(arr[idx])!r}"
+    if lo is None and hi is None:
+        raise ValueError(f"{where} is not finite{more}")
+    raise ValueError(f"{where} is outside the allowed range {''.join(parts)}{more}")
+
+
+def filter_coefficients(c1, c2):
+    """Coefficients of the twitch filter (Eq. 1) from the two pole parameters.
+
+    Parameters
+    ----------
+    c1, c2 : array_like
+        Pole parameters, broadcastable against each other, each in the open interval (-1, 0).
+        The filter poles are at ``-c1`` and ``-c2`` (inside (0, 1)), so the impulse response is
+        positive and decays; ``c1 == c2`` is the critically damped case.
+
+    Returns
+    -------
+    alpha, beta1, beta2 : ndarray
+        ``beta1 = c1 + c2``, ``beta2 = c1 * c2`` and ``alpha = 1 + beta1 + beta2``, the value
+        that gives unit DC gain for the recursion ``u(t) = alpha x(t-d) - beta1 u(t-1) -
+        beta2 u(t-2)``. (The chapter prints the constraint as ``alpha - beta1 - beta2 = 1``;
+        with the minus signs of Eq. 1 unit gain requires ``alpha = 1 + beta1 + beta2``, which
+        is also what CEINMS computes.)
+
+    Raises
+    ------
+    ValueError
+        If any ``c1`` or ``c2`` is not finite or outside (-1, 0).
+    """
+    c1 = _check_range("c1", c1, -1.0, 0.0)
+    c2 = _check_range("c2", c2, -1.0, 0.0)
+    beta1 = c1 + c2
+    beta2 = c1 * c2
+    alpha = 1.0 + beta1 + beta2
+    return alpha, beta1, beta2
+
+
+def _delayed(x: np.ndarray, delay: np.ndarray) -> np.ndarray:
+    """``x(t - d)`` for every (set, MTU) pair: x (n, m), delay (K, m) → (K*m, n), time last.
+
+    Fractional delays interpolate linearly between neighbouring samples; samples before the
+    start of the record take the value ``x(0)`` (the signal is held constant into the past).
+    """
+    n, m = x.shape
+    n_sets = delay.shape[0]
+    k = np.floor(delay).astype(np.int64)
+    frac = delay - k
+    # Hold x(0) into the past, then every delayed column is a slice of the padded record.
+    pad = int(k.max()) + 1 if k.size else 1
+    xp = np.concatenate([np.repeat(x[:1], pad, axis=0), x], axis=0).T.copy()  # (m, pad+n)
+    out = np.empty((n_sets * m, n))
+    for s in range(n_sets):
+        for j in range(m):
+            kk, ff = k[s, j], frac[s, j]
+            row = s * m + j
+            start = pad - kk
+            if ff == 0.0:
+                out[row] = xp[j, start:start + n]
+            else:
+                # x(t - k - f) = (1 - f) x(t - k) + f x(t - k - 1)
+                out[row] = ((1.0 - ff) * xp[j, start:start + n]
+                            + ff * xp[j, start - 1:start - 1 + n])
+    return out
+
+
+def twitch_response(excitation, c1, c2, delay, *, clip=True, initial="steady"):
+    """Twitch response ``u(t)`` of Eq. 1 for every MTU.
+
+    ``u(t) = alpha x(t - d) - beta1 u(t - 1) - beta2 u(t - 2)`` with the coefficients of
+    :func:`filter_coefficients` (unit DC gain: a constant excitation ``x`` gives ``u -> x``).
+
+    Parameters
+    ----------
+    excitation : array_like, shape (n_frames, n_mtus)
+        Excitation ``x`` (dimensionless, nominally 0–1) sampled at the filter rate (the EMG
+        rate in CEINMS). Must be finite.
+    c1, c2 : array_like, shape (..., n_mtus)
+        Pole parameters in (-1, 0) per MTU; scalars broadcast to all MTUs. Leading axes are
+        parameter sets.
+    delay : array_like, shape (..., n_mtus)
+        Electromechanical delay ``d`` in samples (float, >= 0). Fractional delays interpolate
+        linearly between samples; samples before the start of the record take ``x(0)``.
+    clip : bool, optional
+        Clip the excitation to [0, 1] before filtering, as CEINMS does (default True).
+    initial : {"steady", "zero"}, optional
+        Filter state before the first sample. ``"steady"`` (default): the filter is at rest at
+        the first delayed input, ``u(-1) = u(-2) = x(0)``, so a trial that was cropped out of
+        a longer recording has no start-up transient. ``"zero"``: ``u(-1) = u(-2) = 0``, as in
+        CEINMS, so ``u`` rises from zero over the first tens of milliseconds.
+
+    Returns
+    -------
+    u : ndarray, shape (..., n_frames, n_mtus)
+        Twitch response; the leading axes are those of the broadcast parameters.
+
+    Raises
+    ------
+    ValueError
+        On a non-2-D or non-finite excitation, parameters that do not broadcast to
+        ``(..., n_mtus)``, ``c1``/``c2`` outside (-1, 0), a negative delay, or an unknown
+        ``initial``.
+
+    Notes
+    -----
+    With ``-1 < c1, c2 < 0`` the poles ``-c1, -c2`` are real and in (0, 1), so the impulse
+    response is non-negative and an excitation in [0, 1] gives ``u`` in [0, 1]. The recursion
+    runs in :func:`scipy.signal.lfilter`; columns sharing the same ``(c1, c2)`` are filtered in
+    one call.
+    """
+    if initial not in ("steady", "zero"):
+        raise ValueError(f"initial = {initial!r} is not one of 'steady', 'zero'")
+    x = np.asarray(excitation, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(
+            f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}"
+        )
+    n, m = x.shape
+    _check_range("excitation", x)
+    if clip:
+        x = np.clip(x, 0.0, 1.0)
+    c1 = np.asarray(c1, dtype=float)
+    c2 = np.asarray(c2, dtype=float)
+    delay = np.asarray(delay, dtype=float)
+    try:
+        shape = np.broadcast_shapes(c1.shape, c2.shape, delay.shape, (m,))
+    except ValueError:
+        raise ValueError(
+            f"c1 {c1.shape}, c2 {c2.shape} and delay {delay.shape} must broadcast to "
+            f"(..., n_mtus) with n_mtus = {m}"
+        ) from None
+    if shape[-1] != m:
+        raise ValueError(
+            f"c1, c2 and delay broadcast to shape {shape}; the last axis must be n_mtus = {m}"
+        )
+    filter_coefficients(c1, c2)  # validates the ranges
+    _check_range("delay", delay, 0.0, None, lo_closed=True)
+
+    lead = shape[:-1]
+    c1f = np.broadcast_to(c1, shape).reshape(-1, m)
+    c2f = np.broadcast_to(c2, shape).reshape(-1, m)
+    n_sets = c1f.shape[0]
+    if n == 0:
+        return np.zeros(lead + (0, m))
+    # Time on the last axis keeps every filtered series contiguous in memory.
+    xd = _delayed(x, np.broadcast_to(delay, shape).reshape(-1, m))  # (K*m, n)
+
+    # Batch the columns that share a filter: one lfilter call per distinct (c1, c2).
+    pairs = np.stack([c1f.reshape(-1), c2f.reshape(-1)], axis=1)
+    uniq, inverse = np.unique(pairs, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    u = np.empty_like(xd)
+    for g, (g1, g2) in enumerate(uniq):
+        cols = np.flatnonzero(inverse == g)
+        b1, b2 = g1 + g2, g1 * g2
+        b = np.array([1.0 + b1 + b2])
+        a = np.array([1.0, b1, b2])
+        block = xd[cols]
+        if initial == "steady":
+            # lfilter's (transposed direct form II) state at rest at y = x = x0 with unit
+            # gain: z0 = -(b1 + b2) x0, z1 = -b2 x0 (closed form of lfilter_zi * x0).
+            zi = block[:, :1] * np.array([-(b1 + b2), -b2])[None, :]
+            u[cols] = lfilter(b, a, block, axis=-1, zi=zi)[0]
+        else:
+            u[cols] = lfilter(b, a, block, axis=-1)
+    u = u.reshape(n_sets, m, n).transpose(0, 2, 1)
+    return np.ascontiguousarray(u).reshape(lead + (n, m))
+
+
+def exponential_activation(u, A):
+    """Exponential excitation–activation non-linearity, Eq. 2.
+
+    ``a = (exp(A u) - 1) / (exp(A) - 1)``, so ``a(0) = 0`` and ``a(1) = 1``; more negative
+    ``A`` bends the curve further above the identity.
+
+    Parameters
+    ----------
+    u : array_like, shape (..., n_mtus)
+        Twitch response (nominally in [0, 1]).
+    A : array_like, shape (n_mtus,) or broadcastable against ``u``
+        Shape factor in (-3, 0]. ``A = 0`` is the linear limit ``a = u`` (used whenever
+        ``|A| < 1e-8``, so there is no division by zero).
+
+    Returns
+    -------
+    a : ndarray
+        Activation, the broadcast shape of ``u`` and ``A``.
+
+    Raises
+    ------
+    ValueError
+        If any ``A`` is not finite or outside (-3, 0].
+    """
+    A = _check_range("A", A, -3.0, 0.0, hi_closed=True)
+    u = np.asarray(u, dtype=float)
+    linear = np.abs(A) < _LINEAR_TOL
+    A_safe = np.where(linear, -1.0, A)
+    # expm1 keeps accuracy when A*u is small, where exp(.) - 1 would cancel.
+    a = np.expm1(A_safe * u) / np.expm1(A_safe)
+    return np.where(linear, u, a)
+
+
+def piecewise_coefficients(A):
+    """Coefficients of the Manal & Buchanan (2003) piecewise activation for shape factors ``A``.
+
+    Parameters
+    ----------
+    A : array_like
+        Shape factor in [0, 0.12]; ``A = 0`` is the linear limit.
+
+    Returns
+    -------
+    x0, d, beta, m, c : ndarray
+        Bend point ``x0 = 0.3085 - 0.7071 A``; log part ``a = d ln(beta u + 1)`` for
+        ``u < x0``; linear part ``a = m u + c`` for ``u >= x0``. For ``A`` below 1e-8,
+        ``d = beta = nan`` and ``m = 1, c = 0`` (use the linear form everywhere).
+
+    Raises
+    ------
+    ValueError
+        If any ``A`` is not finite or outside [0, 0.12].
+
+    Notes
+    -----
+    Derivation. With the bend point ``(x0, y0)``, ``y0 = 0.3085 + 0.7071 A``:
+
+    * the linear part passes through ``(x0, y0)`` and ``(1, 1)``:
+      ``m = (1 - y0) / (1 - x0)``, ``c = 1 - m``;
+    * the log part has ``a(0) = 0`` by construction and must match value and slope at
+      ``x0``: ``d ln(1 + z) = y0`` and ``d beta / (1 + z) = m`` with ``z = beta x0``.
+      Eliminating ``d`` gives one equation in ``z``,
+      ``g(z) = z / ((1 + z) ln(1 + z)) = m x0 / y0``.
+
+    ``g`` falls strictly from 1 (``z -> 0``) towards 0, since
+    ``g'(z) ∝ ln(1 + z) - z < 0``, and ``m x0 / y0 < 1`` for ``A > 0``, so the root is unique.
+    It is found by vectorised bisection (all ``A`` at once, 200 halvings of [0, 1e4]), then
+    ``beta = z / x0`` and ``d = y0 / ln(1 + z)``.
+    """
+    A = _check_range("A", A, 0.0, _PW_A_MAX, lo_closed=True, hi_closed=True)
+    x0 = _PW_CENTRE - _PW_SLOPE * A
+    y0 = _PW_CENTRE + _PW_SLOPE * A
+    m = (1.0 - y0) / (1.0 - x0)
+    c = 1.0 - m
+    linear = A < _LINEAR_TOL
+    target = np.where(linear, 0.5, m * x0 / y0)  # 0.5: any solvable value; replaced below
+
+    def g(z):
+        # g(0) = 1 is the limit; avoid 0/0 at the lower bracket end.
+        zs = np.maximum(z, 1e-300)
+        return np.where(z > 0, zs / ((1.0 + zs) * np.log1p(zs)), 1.0)
+
+    lo = np.zeros_like(target)
+    hi = np.full_like(target, 1e4)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        above = g(mid) > target  # g decreasing: root lies to the right of mid
+        lo = np.where(above, mid, lo)
+        hi = np.where(above, hi, mid)
+    z = 0.5 * (lo + hi)
+    beta = np.where(linear, np.nan, z / x0)
+    d = np.where(linear, np.nan, y0 / np.log1p(z))
+    m = np.where(linear, 1.0, m)
+    c = np.where(linear, 0.0, c)
+    return x0, d, beta, m, c
+
+
+def piecewise_activation(u, A):
+    """Piecewise log-linear excitation–activation relation of Manal & Buchanan (2003).
+
+    ``a = d ln(beta u + 1)`` for ``u < x0`` and ``a = m u + c`` for ``u >= x0``, with the
+    bend point ``(x0, y0) = (0.3085 - 0.7071 A, 0.3085 + 0.7071 A)``, the linear part through
+    ``(x0, y0)`` and ``(1, 1)``, and the log part matching value and slope at ``x0``
+    (derivation in :func:`piecewise_coefficients`). ``a(0) = 0``, ``a(1) = 1``, and ``a`` is
+    continuous with a continuous slope.
+
+    Parameters
+    ----------
+    u : array_like, shape (..., n_mtus)
+        Twitch response (nominally in [0, 1]).
+    A : array_like, shape (n_mtus,) or broadcastable against ``u``
+        Shape factor in [0, 0.12] (``A = 0``: linear, ``a = u``).
+
+    Returns
+    -------
+    a : ndarray
+        Activation, the broadcast shape of ``u`` and ``A``.
+
+    Raises
+    ------
+    ValueError
+        If any ``A`` is not finite or outside [0, 0.12].
+    """
+    x0, d, beta, m, c = piecewise_coefficients(A)
+    u = np.asarray(u, dtype=float)
+    linear_part = m * u + c
+    # A ~ 0 has nan log coefficients: those MTUs take the linear part (m=1, c=0) everywhere.
+    use_log = (u < x0) & ~np.isnan(d)
+    with np.errstate(invalid="ignore"):
+        log_part = d * np.log1p(beta * u)
+    return np.where(use_log, log_part, linear_part)
+
+
+def activation(excitation, c1, c2, shape_factor, delay_s, fs, *, model="exponential",
+               clip=True, initial="steady"):
+    """Excitation → twitch response (Eq. 1) → activation (Eq. 2 or piecewise).
+
+    Parameters
+    ----------
+    excitation : array_like, shape (n_frames, n_mtus)
+        Excitation sampled at ``fs``.
+    c1, c2 : array_like, shape (..., n_mtus)
+        Twitch filter pole parameters in (-1, 0).
+    shape_factor : array_like, shape (..., n_mtus)
+        ``A`` of the chosen non-linearity: (-3, 0] for ``"exponential"``, [0, 0.12] for
+        ``"piecewise"``.
+    delay_s : array_like, shape (..., n_mtus)
+        Electromechanical delay in seconds (>= 0); converted to ``delay_s * fs`` samples
+        (fractional delays interpolate linearly).
+    fs : float
+        Sampling rate of ``excitation`` in Hz (> 0).
+    model : {"exponential", "piecewise"}, optional
+        Excitation–activation non-linearity (CEINMS' names).
+    clip, initial
+        Passed to :func:`twitch_response`.
+
+    Returns
+    -------
+    u, a : ndarray, shape (..., n_frames, n_mtus)
+        Twitch response and activation.
+
+    Raises
+    ------
+    ValueError
+        On an unknown ``model``, ``fs <= 0``, and any error of the composed functions.
+    """
+    if model not in ("exponential", "piecewise"):
+        raise ValueError(f"model = {model!r} is not one of 'exponential', 'piecewise'")
+    fs = float(_check_range("fs", fs, 0.0, None))
+    delay_s = _check_range("delay_s", delay_s, 0.0, None, lo_closed=True)
+    u = twitch_response(excitation, c1, c2, delay_s * fs, clip=clip, initial=initial)
+    if model == "exponential":
+        A = _check_range("shape_factor", shape_factor, -3.0, 0.0, hi_closed=True)
+    else:
+        A = _check_range("shape_factor", shape_factor, 0.0, _PW_A_MAX,
+                         lo_closed=True, hi_closed=True)
+    # Parameter-set axes of A sit before the time axis of u.
+    A_b = A[..., None, :] if A.ndim >= 1 else A
+    if model == "exponential":
+        a = exponential_activation(u, A_b)
+    else:
+        a = piecewise_activation(u, A_b)
+    return u, a

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- nmsctl subject model (template: `nmsctl run --print-model-template`).
+<!-- nmsctl subject model (printed by: nmsctl run with option print-model-template).
      SI units; pennationAngle in degrees unless unit="rad"; B-spline grids in radians unless
      unit="deg". Child order is free. -->
 <nmsctlModel name="subject01" version="1">

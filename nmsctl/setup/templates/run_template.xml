@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- nmsctl run setup (template: `nmsctl run --print-template`).
+<!-- nmsctl run setup (printed by: nmsctl run with option print-template).
      Relative paths resolve against the folder of THIS file. Child order is free.
      Units: SI (m, N, s); angles in the joint-angle file follow its inDegrees header
      unless unit="deg|rad" is given. -->
@@ -18,7 +18,7 @@
   <tolerance>1e-6</tolerance>
   <!-- Optional: only these DOFs (and the MTUs spanning them). Default: all model DOFs. -->
   <dofs>knee_angle_r ankle_angle_r</dofs>
-  <!-- Where results go (`nmsctl run -o DIR` overrides it). -->
+  <!-- Where results go (nmsctl run -o DIR overrides it). -->
   <resultsDirectory>../results/example</resultsDirectory>
 
   <!-- One <trial> per trial; its name names the output folder. -->

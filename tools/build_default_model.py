@@ -7,7 +7,7 @@ with nmsctl's own tensor-product cubic B-splines (nodes every 10 degrees, least 
 Anderson & Pandy 1999; ``../shared/data/gait-ceinms-rt/gait2392.osim``). Activation parameters
 (c1, c2, A, EMD) are typical values inside CEINMS' calibration ranges, not subject data.
 
-Run from the repository root:  python tools/build_default_model.py
+Run from the repository root:  python tools/build_default_model.py [OUT.xml]
 """
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def osim_parameters(path: Path, names) -> dict[str, dict[str, float]]:
     return out
 
 
-def main() -> None:
+def main(out=None) -> None:
     grid_df = pd.read_csv(GRID_CSV)
     knee_q = np.radians(np.sort(grid_df["knee_angle_r_deg"].unique()))   # -120..0 deg
     ankle_q = np.radians(np.sort(grid_df["ankle_angle_r_deg"].unique()))  # -40..30 deg
@@ -106,7 +106,8 @@ def main() -> None:
                                "kinematics: cubic B-splines fitted by nmsctl to OpenSim 4.6 path lengths of gait2392 "
                                "(hip at 0 deg); CEINMS default curves; activation parameters are typical values "
                                "within CEINMS calibration ranges."))
-    write_model(model, OUT, provenance={
+    target = Path(out) if out is not None else OUT
+    write_model(model, target, provenance={
         "built_by": "python tools/build_default_model.py",
         "geometry": "opensim-reference/mtu_grid_gait2392.csv (OpenSim 4.6, gait2392, 5 deg grid)",
         "parameters": "gait-ceinms-rt/gait2392.osim (Thelen2003Muscle values)",
@@ -115,8 +116,8 @@ def main() -> None:
     for g in groups:
         for m, r in zip(g.mtus, g.fit_rms_error):
             print(f"{m:12s} {'+'.join(g.dofs):28s} rms fit error {1e3 * r:.3f} mm")
-    print(f"wrote {OUT}")
+    print(f"wrote {target}")
 
 
 if __name__ == "__main__":
-    main()
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else None)

@@ -8,11 +8,12 @@ Gaussian noise (seeded, 0.5 N*m) is added to the moments. Running ``nmsctl run
 setups/example_walk.xml`` must therefore reproduce these moments to R^2 > 0.99 only if the
 B-spline kinematics, the excitation mapping and the MTU dynamics are all right.
 
-Run from the repository root:  python tools/make_example_data.py
+Run from the repository root:  python tools/make_example_data.py [OUT_DIR]
 """
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +95,8 @@ def geometry(muscles, knee_rad, ankle_rad):
     return L, R
 
 
-def main() -> None:
+def main(out=None) -> None:
+    out_dir = Path(out) if out is not None else OUT
     rng = np.random.default_rng(SEED)
     model = read_model(REPO / "models" / "lower_limb_knee_ankle_r.xml")
     t_kin = np.round(np.arange(0, DURATION_S + 1e-9, 1 / FS_KIN), 6)
@@ -120,14 +122,14 @@ def main() -> None:
                          dmoment_arms=np.zeros_like(arms))
     out = simulate(inputs, model, tendon="elastic", activation_model="exponential")
     moments = out["joint_moments"] + MOMENT_NOISE_NM * rng.standard_normal(out["joint_moments"].shape)
-    OUT.mkdir(exist_ok=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
     note = "synthetic example made by tools/make_example_data.py (deterministic, seed %d)" % SEED
-    write_sto(OUT / "walk_ik.mot", t_kin, np.column_stack([np.zeros_like(t_kin), np.degrees(knee_rad), ankle]),
+    write_sto(out_dir / "walk_ik.mot", t_kin, np.column_stack([np.zeros_like(t_kin), np.degrees(knee_rad), ankle]),
               ["hip_flexion_r", "knee_angle_r", "ankle_angle_r"], name="Coordinates", in_degrees=True,
               comments=[note, "Angles are in degrees (OpenSim gait2392 coordinates)."])
-    write_sto(OUT / "walk_excitations.sto", t_emg, envelopes, channels, name="Normalized EMG Linear Envelopes",
+    write_sto(out_dir / "walk_excitations.sto", t_emg, envelopes, channels, name="Normalized EMG Linear Envelopes",
               comments=[note])
-    write_sto(OUT / "walk_id.sto", t_kin, moments, [f"{d}_moment" for d in model.dof_names],
+    write_sto(out_dir / "walk_id.sto", t_kin, moments, [f"{d}_moment" for d in model.dof_names],
               name="Inverse Dynamics Generalized Forces", comments=[note, f"joint moments + {MOMENT_NOISE_NM} N*m noise"])
     truth = {
         "generator": "tools/make_example_data.py", "seed": SEED, "tendon": "elastic", "activation": "exponential",
@@ -137,9 +139,9 @@ def main() -> None:
         "peak_abs_moment_nm": {d: float(np.abs(out["joint_moments"][:, k]).max()) for k, d in enumerate(model.dof_names)},
         "n_failed_equilibria": int(out["n_failed"]),
     }
-    (OUT / "ground_truth.json").write_text(json.dumps(truth, indent=2) + "\n")
+    (out_dir / "ground_truth.json").write_text(json.dumps(truth, indent=2) + "\n")
     print(json.dumps(truth["peak_abs_moment_nm"]), "failed equilibria:", truth["n_failed_equilibria"])
 
 
 if __name__ == "__main__":
-    main()
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else None)

@@ -1,0 +1,505 @@
+"""Tests of nmsctl.mtu: FMM curves, Hill-type MTU dynamics (stiff/elastic tendon), stiffness."""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from nmsctl.mtu.curves import Curve, CurveSet, fmm_eval, fmm_eval_both_hint, fmm_eval_deriv
+from nmsctl.mtu.dynamics import (
+    MTUParameters,
+    fibre_velocity_from_history,
+    solve_elastic,
+    solve_stiff,
+)
+from nmsctl.mtu.stiffness import (
+    fibre_stiffness,
+    projected_fibre_stiffness,
+    series_stiffness,
+    tendon_stiffness,
+)
+
+
+# ------------------------------------------------------------------------------------------------
+# helpers
+# ------------------------------------------------------------------------------------------------
+def fmm_reference(x, y):
+    """Dense reference: piecewise cubic, C2, FMM end conditions (s''' = 6 * 3rd divided diff)."""
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    n = x.size
+    k = n - 1
+    A = np.zeros((4 * k, 4 * k))
+    rhs = np.zeros(4 * k)
+    row = 0
+    # piece p: y = a + b t + c t^2 + d t^3, t = u - x[p]
+    for p in range(k):
+        h = x[p + 1] - x[p]
+        A[row, 4 * p] = 1.0
+        rhs[row] = y[p]
+        row += 1
+        A[row, 4 * p:4 * p + 4] = [1.0, h, h * h, h ** 3]
+        rhs[row] = y[p + 1]
+        row += 1
+    for p in range(k - 1):
+        h = x[p + 1] - x[p]
+        A[row, 4 * p:4 * p + 4] = [0.0, 1.0, 2 * h, 3 * h * h]
+        A[row, 4 * (p + 1) + 1] = -1.0
+        row += 1
+        A[row, 4 * p:4 * p + 4] = [0.0, 0.0, 2.0, 6 * h]
+        A[row, 4 * (p + 1) + 2] = -2.0
+        row += 1
+
+    def dd3(xs, ys):
+        f1 = np.diff(ys) / np.diff(xs)
+        f2 = np.diff(f1) / (xs[2:] - xs[:-2])
+        return (f2[1] - f2[0]) / (xs[3] - xs[0])
+
+    A[row, 3] = 6.0
+    rhs[row] = 6.0 * dd3(x[:4], y[:4])
+    row += 1
+    A[row, 4 * (k - 1) + 3] = 6.0
+    rhs[row] = 6.0 * dd3(x[-4:], y[-4:])
+    coef = np.linalg.solve(A, rhs).reshape(k, 4)
+
+    def ev(u):
+        u = np.asarray(u, float)
+        i = np.clip(np.searchsorted(x, u, side="right") - 1, 0, k - 1)
+        t = u - x[i]
+        c = coef[i]
+        return c[..., 0] + t * (c[..., 1] + t * (c[..., 2] + t * c[..., 3]))
+
+    return ev
+
+
+def fibre_force(curves, fiso, a, lm, v, l0, gamma, vmax, damping):
+    """Independent numpy fibre force F_m(l_m) at fixed velocity (for finite differences)."""
+    l0a = l0 * (gamma * (1 - a) + 1)
+    vn = np.clip(v / (l0a * vmax), -1, 1)
+    return fiso * (a * curves.active_force_length(lm / l0a) * curves.force_velocity(vn)
+                   + curves.passive_force_length(lm / l0) + damping * vn)
+
+
+def make_params(rng, m, damping=0.05):
+    return MTUParameters.from_arrays(
+        optimal_fibre_length=rng.uniform(0.04, 0.12, m),
+        pennation_at_optimal=rng.uniform(0.0, 0.45, m),
+        tendon_slack_length=rng.uniform(0.08, 0.35, m),
+        max_isometric_force=rng.uniform(400.0, 3000.0, m),
+        strength_coefficient=rng.uniform(0.7, 1.5, m),
+        max_contraction_velocity=10.0,
+        damping=damping,
+        percentage_change=0.15,
+    )
+
+
+def make_trial(rng, params, n=400, rate=100.0, span=(0.7, 1.3)):
+    """Smooth random activations and MTU lengths keeping the tendon taut in the stiff model."""
+    m = params.n_mtus
+    t = np.arange(n) / rate
+    f = rng.uniform(0.2, 1.5, (1, m))
+    ph = rng.uniform(0, 2 * np.pi, (1, m))
+    a = 0.5 + 0.45 * np.sin(2 * np.pi * f * t[:, None] + ph)
+    mid = 0.5 * (span[0] + span[1])
+    amp = 0.5 * (span[1] - span[0])
+    norm = mid + amp * np.sin(2 * np.pi * 0.7 * f * t[:, None] + 2 * ph)
+    l0 = params.optimal_fibre_length
+    lmt = params.tendon_slack_length + l0 * np.cos(params.pennation_at_optimal) * norm
+    return t, a, lmt
+
+
+# ------------------------------------------------------------------------------------------------
+# curves
+# ------------------------------------------------------------------------------------------------
+def test_fmm_reproduces_cubic_exactly(rng):
+    for n in (4, 5, 9):
+        x = np.sort(rng.uniform(-2, 3, n))
+        p = np.poly1d([0.7, -1.3, 0.4, 2.0])
+        curve = Curve(x, p(x))
+        u = np.linspace(x[0] - 1.0, x[-1] + 1.0, 301)  # includes extrapolation
+        np.testing.assert_allclose(curve(u), p(u), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(curve.derivative(u), p.deriv()(u), rtol=1e-9, atol=1e-9)
+
+
+def test_fmm_hand_values():
+    # two points: the straight line
+    line = Curve([0.0, 2.0], [1.0, 5.0])
+    assert line(1.0) == pytest.approx(3.0)
+    assert line(3.0) == pytest.approx(7.0)
+    assert line.derivative(-1.0) == pytest.approx(2.0)
+    # three points: FMM's rule gives the parabola y = x^2 through (0,0), (1,1), (3,9)
+    par = Curve([0.0, 1.0, 3.0], [0.0, 1.0, 9.0])
+    assert par(2.0) == pytest.approx(4.0)
+    assert par.derivative(2.0) == pytest.approx(4.0)
+    assert par(-1.0) == pytest.approx(1.0)
+    # four points: the single cubic through them, y = x^3 - x at x = 0.5
+    cub = Curve([-1.0, 0.0, 1.0, 2.0], [0.0, 0.0, 0.0, 6.0])
+    assert cub(0.5) == pytest.approx(0.125 - 0.5)
+    assert cub.derivative(0.5) == pytest.approx(3 * 0.25 - 1)
+    # five points 0,0,1,0,0 at 0..4, worked by hand: third divided differences -1/2 and 1/2 at
+    # the ends give sigma = s''/6 = [13, 4, -11, 4, 13]/18, hence on [1, 2]
+    # s = 7/6 t + 2/3 t^2 - 5/6 t^3 and on [0, 1] s = -5/3 t + 13/6 t^2 - 1/2 t^3.
+    bump = Curve([0, 1, 2, 3, 4], [0, 0, 1, 0, 0])
+    assert bump(1.5) == pytest.approx(31 / 48, abs=1e-14)
+    assert bump.derivative(1.5) == pytest.approx(29 / 24, abs=1e-14)
+    assert bump(0.5) == pytest.approx(-17 / 48, abs=1e-14)
+    assert bump(-1.0) == pytest.approx(5 / 3 + 13 / 6 + 1 / 2, abs=1e-13)  # first piece extended
+    ref = fmm_reference([0, 1, 2, 3, 4], [0, 0, 1, 0, 0])
+    u = np.linspace(-0.5, 4.5, 41)
+    np.testing.assert_allclose(bump(u), ref(u), atol=1e-12)
+    assert bump(2.0) == 1.0
+    assert bump(1.5) == pytest.approx(ref(1.5))
+    assert bump(1.5) == pytest.approx(bump(2.5))  # symmetry
+
+
+def test_fmm_matches_dense_reference(rng):
+    x = np.cumsum(rng.uniform(0.1, 1.0, 12))
+    y = rng.normal(size=12)
+    curve = Curve(x, y)
+    ref = fmm_reference(x, y)
+    u = np.linspace(x[0] - 0.5, x[-1] + 0.5, 500)
+    np.testing.assert_allclose(curve(u), ref(u), rtol=1e-9, atol=1e-9)
+    # the knots themselves are interpolated
+    np.testing.assert_allclose(curve(x), y, atol=1e-12)
+
+
+def test_fmm_derivative_matches_finite_differences(rng):
+    cs = CurveSet.ceinms_default()
+    for name, curve in cs.items():
+        u = np.linspace(curve.x[1], curve.x[-2], 997)
+        h = 1e-6 * max(1.0, float(np.ptp(curve.x))) * 1e-2
+        fd = (curve(u + h) - curve(u - h)) / (2 * h)
+        scale = max(1.0, float(np.max(np.abs(curve.derivative(u)))))
+        np.testing.assert_allclose(curve.derivative(u), fd, atol=1e-5 * scale, err_msg=name)
+
+
+def test_compiled_evaluators_match_curve(rng):
+    cs = CurveSet.ceinms_default()
+
+    @numba.njit
+    def ev(x, y, b, c, d, u, hint):
+        out = np.empty((u.size, 3))
+        for k in range(u.size):
+            v, dv, hint = fmm_eval_both_hint(x, y, b, c, d, u[k], hint)
+            out[k, 0] = fmm_eval(x, y, b, c, d, u[k])
+            out[k, 1] = fmm_eval_deriv(x, y, b, c, d, u[k])
+            out[k, 2] = v - out[k, 0] + dv - out[k, 1]
+        return out
+
+    for name, curve in cs.items():
+        u = np.concatenate([np.linspace(curve.x[0] - 2, curve.x[-1] + 2, 777), curve.x])
+        rng.shuffle(u)
+        res = ev(*curve.packed(), u, 3)
+        np.testing.assert_array_equal(res[:, 0], curve(u), err_msg=name)
+        np.testing.assert_array_equal(res[:, 1], curve.derivative(u), err_msg=name)
+        np.testing.assert_array_equal(res[:, 2], 0.0, err_msg=name)
+
+
+def test_ceinms_default_curves_at_knots():
+    cs = CurveSet.ceinms_default()
+    assert cs.name == "ceinms-default"
+    assert cs.active_force_length(1.045) == pytest.approx(0.993333, abs=1e-12)
+    assert cs.active_force_length(0.71875) == pytest.approx(0.856667, abs=1e-12)
+    assert cs.active_force_length(1.43875) == pytest.approx(0.246667, abs=1e-12)
+    assert cs.passive_force_length(1.5) == pytest.approx(1.17, abs=1e-12)
+    assert cs.passive_force_length(1.6) == pytest.approx(2.0, abs=1e-12)
+    assert cs.force_velocity(0.0) == pytest.approx(1.0, abs=1e-12)
+    assert cs.force_velocity(-0.3) == pytest.approx(0.2, abs=1e-12)
+    assert cs.force_velocity(0.8) == pytest.approx(1.75, abs=1e-12)
+    assert cs.tendon_force_strain(0.0123) == pytest.approx(0.227, abs=1e-12)
+    assert cs.tendon_force_strain(0.00581) == pytest.approx(0.0652, abs=1e-12)
+    for _, curve in cs.items():
+        np.testing.assert_allclose(curve(curve.x), curve.y, atol=1e-12)
+    # between knots the FMM spline stays close to the data (it does overshoot a little)
+    u = np.linspace(0.5, 1.6, 200)
+    assert np.all(cs.active_force_length(u) < 1.01)
+
+
+def test_curve_validation_messages():
+    with pytest.raises(ValueError, match=r"strictly increasing.*x\[2\]"):
+        Curve([0, 1, 1, 2], [0, 1, 2, 3], name="bad")
+    with pytest.raises(ValueError, match="3 x points but 2 y points"):
+        Curve([0, 1, 2], [0, 1])
+    with pytest.raises(ValueError, match="at least 2"):
+        Curve([0], [1])
+    with pytest.raises(ValueError, match="not finite"):
+        Curve([0, np.nan, 2], [0, 1, 2])
+    cs = CurveSet.ceinms_default()
+    with pytest.raises(ValueError, match="unknown curve"):
+        cs.with_overrides(tendon=Curve([0, 1], [0, 1]))
+    new = cs.with_overrides(force_velocity=([-1, 0, 1], [0, 1, 1.5]))
+    assert new.force_velocity(0.5) != cs.force_velocity(0.5)
+    assert new.active_force_length is cs.active_force_length
+    packed = new.packed()
+    assert len(packed) == 4 and all(len(p) == 5 for p in packed)
+    assert all(arr.dtype == np.float64 for p in packed for arr in p)
+
+
+# ------------------------------------------------------------------------------------------------
+# parameters and inputs
+# ------------------------------------------------------------------------------------------------
+def test_parameter_validation_names_parameter_index_and_value():
+    good = dict(optimal_fibre_length=[0.1, 0.05], pennation_at_optimal=[0.1, 0.2],
+                tendon_slack_length=[0.2, 0.3], max_isometric_force=[1000.0, 500.0])
+    p = MTUParameters.from_arrays(**good)
+    assert p.n_mtus == 2
+    np.testing.assert_allclose(p.effective_max_force, [1000.0, 500.0])
+    assert p.percentage_change[0] == 0.15 and p.max_contraction_velocity[1] == 10.0
+    with pytest.raises(ValueError, match=r"optimal_fibre_length of MTU 1 .*-0.05.*> 0"):
+        MTUParameters.from_arrays(**{**good, "optimal_fibre_length": [0.1, -0.05]})
+    with pytest.raises(ValueError, match=r"pennation_at_optimal of MTU 0 \('sol'\)"):
+        MTUParameters.from_arrays(names=["sol", "ta"], **{**good, "pennation_at_optimal": [1.6, 0.1]})
+    with pytest.raises(ValueError, match="missing"):
+        MTUParameters.from_arrays(optimal_fibre_length=[0.1])
+    with pytest.raises(ValueError, match="unknown"):
+        MTUParameters.from_arrays(**good, pennation=0.1)
+    with pytest.raises(ValueError, match="3 values, expected 2"):
+        MTUParameters.from_arrays(**{**good, "damping": [0.1, 0.1, 0.1]})
+
+
+def test_input_validation(rng):
+    p = make_params(rng, 3)
+    t, a, lmt = make_trial(rng, p, n=20)
+    bad = a.copy()
+    bad[4, 2] = 1.2
+    with pytest.raises(ValueError, match=r"activation\[frame 4, MTU 2\]"):
+        solve_stiff(t, bad, lmt, p)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        solve_elastic(t[::-1], a, lmt, p)
+    with pytest.raises(ValueError, match="shape"):
+        solve_elastic(t, a[:, :2], lmt, p)
+
+
+def test_velocity_spline_matches_scipy(rng):
+    for n in (2, 3, 4, 5, 60):
+        t = np.cumsum(rng.uniform(0.005, 0.015, n))
+        y = rng.normal(size=(3, n))
+        ours = fibre_velocity_from_history(t, y)
+        ref = CubicSpline(t, y, axis=1)(t, 1)
+        np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert np.all(fibre_velocity_from_history(np.array([0.0]), np.ones((2, 1))) == 0.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# stiff tendon
+# ------------------------------------------------------------------------------------------------
+def test_stiff_tendon_geometry_identities(rng):
+    p = make_params(rng, 6)
+    t, a, lmt = make_trial(rng, p, n=300)
+    s = solve_stiff(t, a, lmt, p)
+    l0 = p.optimal_fibre_length
+    h = p.thickness
+    lm = s.fibre_length
+    np.testing.assert_allclose(lm * np.cos(s.pennation), np.abs(lmt - p.tendon_slack_length), rtol=1e-12)
+    np.testing.assert_allclose(lm * np.sin(s.pennation), np.broadcast_to(h, lm.shape), rtol=1e-12)
+    np.testing.assert_allclose(s.norm_fibre_length, lm / l0, rtol=1e-14)
+    assert np.all(s.tendon_strain == 0.0)
+    np.testing.assert_array_equal(s.tendon_length, np.broadcast_to(p.tendon_slack_length, lm.shape))
+    np.testing.assert_allclose(s.force, (s.active_force + s.passive_force) * np.cos(s.pennation),
+                               rtol=1e-12, atol=1e-9)
+    assert np.all(np.isinf(s.tendon_stiffness))
+    np.testing.assert_array_equal(s.mtu_stiffness, s.muscle_stiffness_mtu)
+    assert s.converged.all() and s.n_failed == 0
+    # at the optimal length with zero pennation the projection does nothing
+    vel = CubicSpline(t, lm, axis=0)(t, 1)
+    np.testing.assert_allclose(s.fibre_velocity, vel, rtol=1e-8, atol=1e-10)
+    l0a = l0 * (p.percentage_change * (1 - a) + 1)
+    np.testing.assert_allclose(s.norm_fibre_velocity, np.clip(vel / (l0a * 10.0), -1, 1), rtol=1e-8, atol=1e-12)
+    # the MTU force matches an independent numpy evaluation
+    cs = CurveSet.ceinms_default()
+    fm = fibre_force(cs, p.effective_max_force, a, lm, s.fibre_velocity, l0, p.percentage_change,
+                     p.max_contraction_velocity, p.damping)
+    np.testing.assert_allclose(s.force, fm * np.cos(s.pennation), rtol=1e-10, atol=1e-8)
+
+
+def test_zero_activation_gives_passive_force_only(rng):
+    p = make_params(rng, 4, damping=0.0)
+    t, a, lmt = make_trial(rng, p, n=200, span=(0.5, 1.5))
+    a[:] = 0.0
+    cs = CurveSet.ceinms_default()
+    for s in (solve_stiff(t, a, lmt, p), solve_elastic(t, a, lmt, p)):
+        assert np.all(s.active_force == 0.0)
+        fiso = p.effective_max_force
+        np.testing.assert_allclose(s.passive_force, fiso * cs.passive_force_length(s.norm_fibre_length),
+                                   rtol=1e-12, atol=1e-9)
+        short = s.norm_fibre_length < 0.998
+        assert short.any() and (~short).any()
+        # Below the curve's first non-zero knot only the FMM ripple of CEINMS' curve remains.
+        ripple = np.abs(s.force[short]) / np.broadcast_to(fiso, s.force.shape)[short]
+        assert ripple.max() < 1e-3
+        assert np.all(s.force[s.norm_fibre_length > 1.1] > 0.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# elastic tendon
+# ------------------------------------------------------------------------------------------------
+def test_very_stiff_elastic_tendon_reproduces_stiff_force(rng):
+    p = make_params(rng, 5)
+    t, a, lmt = make_trial(rng, p, n=400, span=(0.75, 1.3))
+    cs = CurveSet.ceinms_default()
+    stiff_cs = cs.with_overrides(tendon_force_strain=cs.tendon_force_strain.scaled(1e4))
+    el = solve_elastic(t, a, lmt, p, stiff_cs, max_passes=2)
+    st = solve_stiff(t, a, lmt, p, cs)
+    assert el.n_failed == 0
+    assert np.all(el.tendon_strain < 1e-4)
+    np.testing.assert_allclose(el.force, st.force, rtol=1e-3, atol=1e-6 * p.effective_max_force.max())
+
+
+def test_equilibrium_residual_below_tolerance(rng):
+    m = 8
+    p = make_params(rng, m)
+    n = 600
+    t = np.arange(n) / 200.0
+    a = np.clip(rng.uniform(0, 1, (n, m)), 0, 1)  # random activations, frame to frame
+    norm = rng.uniform(0.3, 2.5, (n, m))
+    lmt = p.tendon_slack_length + p.optimal_fibre_length * np.cos(p.pennation_at_optimal) * norm
+    tol = 1e-6
+    s = solve_elastic(t, a, lmt, p, tol=tol, max_passes=1, initial_velocity="zero")
+    fiso = np.broadcast_to(p.effective_max_force, s.force.shape)
+    conv = s.converged
+    assert conv.mean() > 0.5
+    assert np.all(np.abs(s.residual[conv]) < tol * fiso[conv])
+    # force balance in newtons: tendon force from the strain equals the MTU force
+    cs = CurveSet.ceinms_default()
+    ft = fiso * cs.tendon_force_strain(s.tendon_strain)
+    np.testing.assert_allclose(s.force[conv], ft[conv], atol=tol * fiso.max())
+    np.testing.assert_allclose(s.tendon_length[conv] + (s.fibre_length * np.cos(s.pennation))[conv],
+                               lmt[conv], rtol=1e-12)
+    assert s.n_failed == int((~conv).sum())
+    # the same holds with offline velocity passes
+    t2, a2, lmt2 = make_trial(rng, p, n=300)
+    s2 = solve_elastic(t2, a2, lmt2, p, tol=tol)
+    c2 = s2.converged
+    assert c2.all()
+    assert np.all(np.abs(s2.residual) < tol * np.broadcast_to(p.effective_max_force, s2.force.shape))
+
+
+def test_no_root_falls_back_to_stiff_and_is_counted(rng):
+    p = MTUParameters.from_arrays(optimal_fibre_length=[0.06, 0.06], pennation_at_optimal=[0.2, 0.2],
+                                  tendon_slack_length=[0.25, 0.25], max_isometric_force=[1500.0, 1500.0])
+    n = 50
+    t = np.arange(n) / 100.0
+    a = np.full((n, 2), 0.6)
+    lmt = np.empty((n, 2))
+    lmt[:, 0] = 0.25 + 0.06  # feasible
+    lmt[:, 1] = 0.25 * 1.2 + 3.0 * 0.06  # tendon force beats the fibre even at 2 l0: no root
+    lmt[20:25, 0] = 0.25 * 1.2 + 3.0 * 0.06  # five failing frames in the first MTU too
+    el = solve_elastic(t, a, lmt, p, max_passes=1, initial_velocity="zero")
+    assert not el.converged[:, 1].any()
+    assert not el.converged[20:25, 0].any()
+    assert el.converged[:20, 0].all() and el.converged[25:, 0].all()
+    assert el.n_failed == n + 5
+    st = solve_stiff(t, a, lmt, p)
+    fail = ~el.converged
+    np.testing.assert_allclose(el.fibre_length[fail], st.fibre_length[fail], rtol=1e-12)
+    lmt_const = np.full((n, 2), lmt[0, 1])
+    el_c = solve_elastic(t, a, lmt_const, p, max_passes=1, initial_velocity="zero")
+    st_c = solve_stiff(t, a, lmt_const, p)
+    np.testing.assert_allclose(el_c.force, st_c.force, rtol=1e-12)
+    assert el_c.n_failed == 2 * n
+    # the reported residual says how far from equilibrium the fallback is
+    assert np.all(np.abs(el.residual[fail]) > 1.0)
+
+
+def test_solve_elastic_is_deterministic(rng):
+    p = make_params(rng, 7)
+    t, a, lmt = make_trial(rng, p, n=500)
+    s1 = solve_elastic(t, a, lmt, p)
+    s2 = solve_elastic(t.copy(), a.copy(), lmt.copy(), p)
+    for name, arr in s1.arrays().items():
+        np.testing.assert_array_equal(arr, s2.arrays()[name], err_msg=name)
+    assert (s1.n_failed, s1.n_passes) == (s2.n_failed, s2.n_passes)
+
+
+def test_offline_passes_report_what_they_did(rng):
+    p = make_params(rng, 4)
+    t, a, lmt = make_trial(rng, p, n=300)
+    one = solve_elastic(t, a, lmt, p, max_passes=1)
+    two = solve_elastic(t, a, lmt, p, max_passes=2)
+    three = solve_elastic(t, a, lmt, p, max_passes=3)
+    assert one.n_passes == 1 and math.isnan(one.pass_change)
+    assert two.n_passes == 2 and two.pass_change > 0
+    assert three.n_passes in (2, 3)
+    # pass 2 uses the spline velocity of pass 1's fibre lengths
+    vel = CubicSpline(t, one.fibre_length, axis=0)(t, 1)
+    np.testing.assert_allclose(two.fibre_velocity, vel, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(np.abs(two.norm_fibre_length - one.norm_fibre_length).max(),
+                               two.pass_change, rtol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------------
+# stiffness
+# ------------------------------------------------------------------------------------------------
+def test_series_law_hand_numbers():
+    assert series_stiffness(3000.0, 6000.0) == pytest.approx(2000.0)
+    assert series_stiffness(5000.0, np.inf) == 5000.0
+    assert series_stiffness(np.inf, 5000.0) == 5000.0
+    assert series_stiffness(0.0, 5000.0) == 0.0
+    assert series_stiffness(5000.0, 0.0) == 0.0
+    assert series_stiffness(-1000.0, 3000.0) == pytest.approx(-1500.0)
+    assert series_stiffness(-3000.0, 3000.0) == np.inf
+    out = series_stiffness(np.array([1.0, 2.0, 4.0]), np.array([1.0, 2.0, 4.0]))
+    np.testing.assert_allclose(out, [0.5, 1.0, 2.0])
+    np.testing.assert_allclose(1 / series_stiffness(1234.0, 4321.0), 1 / 1234.0 + 1 / 4321.0)
+
+
+def test_stiffness_helpers():
+    # K_m in N/m is Eq. 5 divided by l0
+    k = fibre_stiffness(1000.0, 0.5, 2.0, 1.0, 3.0, 0.1, 0.1)
+    assert k == pytest.approx(1000.0 * (0.5 * 2.0 + 3.0) / 0.1)
+    assert projected_fibre_stiffness(5000.0, 800.0, 0.1, 0.0) == pytest.approx(5000.0)
+    phi = 0.3
+    assert projected_fibre_stiffness(5000.0, 800.0, 0.1, phi) == pytest.approx(
+        5000.0 * math.cos(phi) ** 2 + 800.0 * math.sin(phi) ** 2 / 0.1)
+    assert tendon_stiffness(1000.0, 30.0, 0.25) == pytest.approx(120000.0)
+
+
+def test_elastic_state_stiffnesses(rng):
+    p = make_params(rng, 5)
+    t, a, lmt = make_trial(rng, p, n=200)
+    s = solve_elastic(t, a, lmt, p)
+    np.testing.assert_allclose(s.mtu_stiffness, series_stiffness(s.muscle_stiffness_mtu, s.tendon_stiffness),
+                               rtol=1e-12)
+    cs = CurveSet.ceinms_default()
+    fiso = p.effective_max_force
+    lts = p.tendon_slack_length
+    np.testing.assert_allclose(s.tendon_stiffness, fiso * cs.tendon_force_strain.derivative(s.tendon_strain) / lts,
+                               rtol=1e-12)
+    # K_t is the slope of the tendon force against the tendon length
+    d = 1e-7
+    ft = lambda eps: fiso * cs.tendon_force_strain(eps)
+    fd = (ft(s.tendon_strain + d / lts) - ft(s.tendon_strain - d / lts)) / (2 * d)
+    np.testing.assert_allclose(s.tendon_stiffness, fd, rtol=1e-5)
+
+
+def test_muscle_stiffness_matches_finite_differences(rng):
+    p = make_params(rng, 6)
+    t, a, lmt = make_trial(rng, p, n=250, span=(0.6, 1.5))
+    cs = CurveSet.ceinms_default()
+    for s in (solve_stiff(t, a, lmt, p), solve_elastic(t, a, lmt, p)):
+        args = (p.effective_max_force, a)
+        tail = (s.fibre_velocity, p.optimal_fibre_length, p.percentage_change, p.max_contraction_velocity,
+                p.damping)
+        lm = s.fibre_length
+        d = 1e-7
+        fp_ = fibre_force(cs, *args, lm + d, *tail)
+        fm_ = fibre_force(cs, *args, lm - d, *tail)
+        fd = (fp_ - fm_) / (2 * d)
+        scale = np.abs(s.muscle_stiffness).max()
+        np.testing.assert_allclose(s.muscle_stiffness, fd, atol=1e-5 * scale)
+        # projected on the MTU line at constant thickness: d(F_m cos phi)/d(l_m cos phi)
+        h = p.thickness
+
+        def along(length):
+            f = fibre_force(cs, *args, length, *tail)
+            w = np.sqrt(length ** 2 - h ** 2)
+            return f * w / length, w
+
+        (f1, w1), (f0, w0) = along(lm + d), along(lm - d)
+        fd_mtu = (f1 - f0) / (w1 - w0)
+        np.testing.assert_allclose(s.muscle_stiffness_mtu, fd_mtu, atol=1e-5 * scale)
+        # the descending limb gives negative stiffness, kept as is
+        assert (s.muscle_stiffness < 0).any() and (s.muscle_stiffness > 0).any()

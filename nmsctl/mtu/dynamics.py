@@ -135,7 +135,8 @@ class MTUParameters:
         missing = [k for k in _PARAM_REQUIRED if k not in kw]
         if missing:
             raise ValueError(f"missing MTU parameter(s): {', '.join(missing)}")
-        values = {k: np.atleast_1d(np.asarray(kw.get(k, _PARAM_DEFAULTS.get(k)), dtype=np.float64))
+        # np.array copies, so freezing the arrays below never touches the caller's.
+        values = {k: np.atleast_1d(np.array(kw.get(k, _PARAM_DEFAULTS.get(k)), dtype=np.float64))
                   for k in (*_PARAM_REQUIRED, *_PARAM_DEFAULTS)}
         for k, v in values.items():
             if v.ndim != 1:
@@ -206,7 +207,9 @@ class MTUState:
     norm_fibre_length : ndarray
         ``l_m / l0``.
     fibre_velocity : ndarray
-        ``v_m`` [m/s], positive when lengthening.
+        ``v_m`` [m/s], positive when lengthening: the velocity used in the force–velocity
+        relation, i.e. the spline derivative of the stiff-tendon history (stiff tendon, first
+        elastic pass) or of the previous pass's fibre lengths (later elastic passes).
     norm_fibre_velocity : ndarray
         ``clip(v_m / (l0(a) vmax), -1, 1)``: the value used in the force–velocity curve.
     pennation : ndarray
@@ -831,7 +834,7 @@ def solve_stiff(time, activation, mtu_length, params: MTUParameters, curves: Cur
 
 
 def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: CurveSet | None = None,
-                  *, tol: float = 1e-6, max_passes: int = 3, pass_tol: float = 1e-6,
+                  *, tol: float = 1e-6, max_passes: int = 2, pass_tol: float = 1e-6,
                   max_iter: int = 100, initial_velocity: str = "stiff") -> MTUState:
     """MTU state with an elastic tendon in static equilibrium (CEINMS ``equilibriumElastic``).
 

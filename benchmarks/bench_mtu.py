@@ -4,7 +4,9 @@ Run ``python benchmarks/bench_mtu.py``. After a JIT warm-up (compile or load the
 start the threads) it times, as best and median of repeated calls:
 
 - ``solve_elastic`` with the defaults (offline velocity passes, up to 3), the headline figure;
-- ``solve_elastic(max_passes=1)`` (one equilibrium pass plus the output evaluation);
+- ``solve_elastic(max_passes=1)`` (one equilibrium pass plus the output evaluation), with all
+  threads and with one (the one-thread figure shows how much a shared machine disturbs the
+  threaded ones);
 - ``solve_stiff`` for reference.
 
 It prints ns per muscle-frame, muscle-frames per second, the peak resident memory of the process
@@ -74,6 +76,7 @@ def timings(func, repeats: int):
     out = np.empty(repeats)
     result = None
     for i in range(repeats):
+        result = None  # free the previous result first, so peak memory is one solve's
         t0 = time.perf_counter()
         result = func()
         out[i] = time.perf_counter() - t0
@@ -102,12 +105,15 @@ def main() -> dict:
         "threading_layer": numba.threading_layer(),
         "warmup_s": round(warmup, 3),
     }
+    threads = numba.get_num_threads()
     cases = [
-        ("elastic", lambda: solve_elastic(t, act, lmt, params, curves)),
-        ("elastic_1pass", lambda: solve_elastic(t, act, lmt, params, curves, max_passes=1)),
-        ("stiff", lambda: solve_stiff(t, act, lmt, params, curves)),
+        ("elastic", threads, lambda: solve_elastic(t, act, lmt, params, curves)),
+        ("elastic_1pass", threads, lambda: solve_elastic(t, act, lmt, params, curves, max_passes=1)),
+        ("elastic_1pass_1thread", 1, lambda: solve_elastic(t, act, lmt, params, curves, max_passes=1)),
+        ("stiff", threads, lambda: solve_stiff(t, act, lmt, params, curves)),
     ]
-    for label, func in cases:
+    for label, n_threads, func in cases:
+        numba.set_num_threads(n_threads)
         wall, state = timings(func, REPEATS)
         best, median = wall.min(), float(np.median(wall))
         ns = best / muscle_frames * 1e9
@@ -123,9 +129,10 @@ def main() -> dict:
                 np.max(np.abs(state.residual[state.converged]) / np.broadcast_to(
                     params.effective_max_force, state.residual.shape)[state.converged]))
             extra = f"  passes {state.n_passes}, failed {state.n_failed}"
-        print(f"{label:>14s}: best {best * 1e3:8.1f} ms  median {median * 1e3:8.1f} ms  "
+        print(f"{label:>21s}: best {best * 1e3:8.1f} ms  median {median * 1e3:8.1f} ms  "
               f"{ns:7.1f} ns/muscle-frame  {muscle_frames / best / 1e6:6.2f} M muscle-frames/s{extra}")
 
+    numba.set_num_threads(threads)
     # ru_maxrss is in kilobytes on Linux.
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     figures["peak_rss_mb"] = round(peak_mb, 1)

@@ -503,3 +503,32 @@ def test_muscle_stiffness_matches_finite_differences(rng):
         np.testing.assert_allclose(s.muscle_stiffness_mtu, fd_mtu, atol=1e-5 * scale)
         # the descending limb gives negative stiffness, kept as is
         assert (s.muscle_stiffness < 0).any() and (s.muscle_stiffness > 0).any()
+
+
+def test_degenerate_geometry_gives_finite_outputs():
+    # no pennation and l_mt = l_ts: the stiff fibre has zero length; nothing may turn into NaN
+    p = MTUParameters.from_arrays(optimal_fibre_length=[0.05, 0.05], pennation_at_optimal=[0.0, 0.3],
+                                  tendon_slack_length=[0.2, 0.2], max_isometric_force=[1000.0, 1000.0])
+    t = np.arange(5) / 100.0
+    a = np.full((5, 2), 0.5)
+    lmt = np.full((5, 2), 0.2)
+    for s in (solve_stiff(t, a, lmt, p), solve_elastic(t, a, lmt, p)):
+        for name, arr in s.arrays().items():
+            if name != "tendon_stiffness":
+                assert np.all(np.isfinite(arr)), name
+        assert s.force.shape == (5, 2) and s.iterations.shape == (5, 2)
+    st = solve_stiff(t, a, lmt, p)
+    assert np.all(st.fibre_length[:, 0] == 0.0) and np.all(st.pennation[:, 0] == 0.0)
+    np.testing.assert_allclose(st.pennation[:, 1], np.pi / 2)  # l_m = h: fully pennated, no force
+    np.testing.assert_allclose(st.force[:, 1], 0.0, atol=1e-9)
+
+
+def test_parameters_do_not_freeze_caller_arrays():
+    l0 = np.array([0.1, 0.05])
+    p = MTUParameters.from_arrays(optimal_fibre_length=l0, pennation_at_optimal=0.1,
+                                  tendon_slack_length=0.2, max_isometric_force=1000.0)
+    l0[0] = 0.2  # still writable, and the parameters did not change
+    assert p.optimal_fibre_length[0] == 0.1
+    assert p.pennation_at_optimal.shape == (2,)
+    with pytest.raises(ValueError):
+        p.optimal_fibre_length[0] = 1.0

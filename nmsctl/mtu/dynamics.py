@@ -360,6 +360,7 @@ def _stiff_x_kernel(lmt, h, lts, l0, out):
 
 
 # Slots of the per-MTU integer state of the equilibrium kernel.
+FAST_NEWTON_ITER = 4  # plain Newton steps tried before the bracketed solve
 _H_V, _H_A, _H_P, _H_T, _H_ALO, _H_PLO, _H_TLO, _H_AHI, _H_PHI, _H_THI, _N_OK = range(11)
 
 
@@ -422,64 +423,23 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                                                   ints[jj, _H_V], fv_x, fv_y, fv_b, fv_c, fv_d)
                 ints[jj, _H_V] = iv
                 k_act = l0j / l0a
-                e_lo = _mtu_terms(lo[jj], end_geo[jj, 0], end_geo[jj, 1], end_geo[jj, 2], 0.0,
-                                  a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
-                                  ints[jj, _H_ALO], ints[jj, _H_PLO], ints[jj, _H_TLO],
-                                  fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                                  ft_x, ft_y, ft_b, ft_c, ft_d)
-                e_hi = _mtu_terms(hi[jj], end_geo[jj, 3], end_geo[jj, 4], end_geo[jj, 5], 0.0,
-                                  a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
-                                  ints[jj, _H_AHI], ints[jj, _H_PHI], ints[jj, _H_THI],
-                                  fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                                  ft_x, ft_y, ft_b, ft_c, ft_d)
-                ints[jj, _H_ALO] = e_lo[11]
-                ints[jj, _H_PLO] = e_lo[12]
-                ints[jj, _H_TLO] = e_lo[13]
-                ints[jj, _H_AHI] = e_hi[11]
-                ints[jj, _H_PHI] = e_hi[12]
-                ints[jj, _H_THI] = e_hi[13]
-                f_lo = e_lo[0]
-                f_hi = e_hi[0]
+                # Fast path: plain Newton from the continuation predictor. When it converges
+                # inside the bracket a root exists there, so the two bracket-end evaluations
+                # (half the cost of a typical frame) are not needed. Otherwise, or without a
+                # solved previous frame, the bracketed, safeguarded solve below runs.
+                fast = False
                 n_eval = 0
-                if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
-                    # No sign change on the bracket (or NaN): CEINMS' stiff-tendon fallback.
-                    dl = lmt_i - ltsj
-                    x = math.sqrt(h2 + dl * dl) / l0j
-                    state = _NO_BRACKET
-                elif f_lo == 0.0 or f_hi == 0.0:
-                    x = lo[jj] if f_lo == 0.0 else hi[jj]
-                    state = _OK
-                else:
-                    # x_neg keeps r < 0 and x_pos keeps r > 0 (r may rise or fall with l_m).
-                    if f_lo < 0.0:
-                        x_neg = lo[jj]
-                        x_pos = hi[jj]
-                    else:
-                        x_neg = hi[jj]
-                        x_pos = lo[jj]
-                    # Tangent (continuation) predictor from the previous frame's solution,
-                    # dx = -(dR/dinputs . dinputs) / (dR/dx) for the changes of l_mt, a*fv,
-                    # l0(a) and v~. It follows the equilibrium branch through fast input changes
-                    # (better than restarting from the previous pass, measured), and keeps a
-                    # near-rigid tendon off the spurious roots that the FMM ripple of a slack
-                    # tendon curve creates. Without a solved previous frame: the guess.
-                    if ints[jj, _N_OK] >= 1 and tan[jj, 1] > 0.0 and math.isfinite(tan[jj, 1]):
-                        d_r = (tan[jj, 2] * (a * fv - prev[jj, 0])
-                               + tan[jj, 3] * (k_act - prev[jj, 1])
-                               + tan[jj, 4] * (vn - prev[jj, 2])
-                               - tan[jj, 5] * (lmt_i - prev[jj, 3]))
-                        x = x_prev[jj] - d_r / tan[jj, 1]
-                    else:
-                        x = guess[j, i]
-                    if not (x > lo[jj] and x < hi[jj]):
-                        x = 0.5 * (lo[jj] + hi[jj])
-                    step_old = hi[jj] - lo[jj]
-                    n_slow = 0
-                    state = _MAX_ITER
+                if ints[jj, _N_OK] >= 1 and tan[jj, 1] > 0.0 and math.isfinite(tan[jj, 1]):
+                    x = x_prev[jj] - (tan[jj, 2] * (a * fv - prev[jj, 0])
+                                      + tan[jj, 3] * (k_act - prev[jj, 1])
+                                      + tan[jj, 4] * (vn - prev[jj, 2])
+                                      - tan[jj, 5] * (lmt_i - prev[jj, 3])) / tan[jj, 1]
                     ia = ints[jj, _H_A]
                     ip = ints[jj, _H_P]
                     it = ints[jj, _H_T]
-                    for n_it in range(max_iter):
+                    for n_it in range(FAST_NEWTON_ITER):
+                        if not (x > lo[jj] and x < hi[jj]):
+                            break
                         n_eval = n_it + 1
                         lm, w, ilm, iw = _geometry(x, l0j, h2)
                         res = _mtu_terms(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj,
@@ -491,53 +451,142 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         ia = res[11]
                         ip = res[12]
                         it = res[13]
-                        # Sensitivities at the latest iterate, for the next frame's predictor:
-                        # dr/dx, dr/d(a fv), dr/dk_act (k_act = l0/l0(a)), dr/dvn (damping),
-                        # -dr/dl_mt.
+                        if not (dr > 0.0 and math.isfinite(dr)):
+                            break
                         tan[jj, 1] = dr
                         tan[jj, 2] = res[9]
                         tan[jj, 3] = a * fv * res[10] * x
                         tan[jj, 4] = dj * res[3]
                         tan[jj, 5] = res[8] * inv_lts
-                        if r == 0.0:
-                            state = _OK
-                            break
-                        if r < 0.0:
-                            x_neg = x
-                        else:
-                            x_pos = x
-                        newton = dr != 0.0 and math.isfinite(dr)
-                        step = -r / dr if newton else 0.0
-                        # Converged when the Newton step is below tol and the force balance
-                        # holds to tol (in F_iso); the step is still taken, which makes the
-                        # reported length accurate to ~tol^2 at no extra evaluation (inside the
-                        # bracket by construction of the test).
-                        if newton and abs(step) < tol and abs(r) < tol:
+                        step = -r / dr
+                        if abs(step) < tol and abs(r) < tol:
                             x_new = x + step
-                            if x_new > min(x_neg, x_pos) and x_new < max(x_neg, x_pos):
+                            if x_new > lo[jj] and x_new < hi[jj]:
                                 x = x_new
-                            state = _OK
+                            fast = True
                             break
-                        x_new = x + step
-                        a_end = min(x_neg, x_pos)
-                        b_end = max(x_neg, x_pos)
-                        # Bisect when Newton leaves the bracket, or twice running fails to halve
-                        # the step (one slow step is tolerated to keep a good warm start).
-                        if newton and abs(2.0 * step) > abs(step_old):
-                            n_slow += 1
+                        x = x + step
+                    if fast:
+                        ints[jj, _H_A] = ia
+                        ints[jj, _H_P] = ip
+                        ints[jj, _H_T] = it
+                        state = _OK
+                if not fast:
+                    e_lo = _mtu_terms(lo[jj], end_geo[jj, 0], end_geo[jj, 1], end_geo[jj, 2], 0.0,
+                                      a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
+                                      ints[jj, _H_ALO], ints[jj, _H_PLO], ints[jj, _H_TLO],
+                                      fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
+                                      ft_x, ft_y, ft_b, ft_c, ft_d)
+                    e_hi = _mtu_terms(hi[jj], end_geo[jj, 3], end_geo[jj, 4], end_geo[jj, 5], 0.0,
+                                      a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
+                                      ints[jj, _H_AHI], ints[jj, _H_PHI], ints[jj, _H_THI],
+                                      fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
+                                      ft_x, ft_y, ft_b, ft_c, ft_d)
+                    ints[jj, _H_ALO] = e_lo[11]
+                    ints[jj, _H_PLO] = e_lo[12]
+                    ints[jj, _H_TLO] = e_lo[13]
+                    ints[jj, _H_AHI] = e_hi[11]
+                    ints[jj, _H_PHI] = e_hi[12]
+                    ints[jj, _H_THI] = e_hi[13]
+                    f_lo = e_lo[0]
+                    f_hi = e_hi[0]
+                    if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
+                        # No sign change on the bracket (or NaN): CEINMS' stiff-tendon fallback.
+                        dl = lmt_i - ltsj
+                        x = math.sqrt(h2 + dl * dl) / l0j
+                        state = _NO_BRACKET
+                    elif f_lo == 0.0 or f_hi == 0.0:
+                        x = lo[jj] if f_lo == 0.0 else hi[jj]
+                        state = _OK
+                    else:
+                        # x_neg keeps r < 0 and x_pos keeps r > 0 (r may rise or fall with l_m).
+                        if f_lo < 0.0:
+                            x_neg = lo[jj]
+                            x_pos = hi[jj]
                         else:
-                            n_slow = 0
-                        if (not newton) or x_new <= a_end or x_new >= b_end or n_slow >= 2:
-                            n_slow = 0
-                            if b_end - a_end <= 4e-16 * b_end:
-                                break  # bracket exhausted at double precision
-                            x_new = 0.5 * (x_neg + x_pos)
-                            step = x_new - x
-                        step_old = step
-                        x = x_new
-                    ints[jj, _H_A] = ia
-                    ints[jj, _H_P] = ip
-                    ints[jj, _H_T] = it
+                            x_neg = hi[jj]
+                            x_pos = lo[jj]
+                        # Tangent (continuation) predictor from the previous frame's solution,
+                        # dx = -(dR/dinputs . dinputs) / (dR/dx) for the changes of l_mt, a*fv,
+                        # l0(a) and v~. It follows the equilibrium branch through fast input changes
+                        # (better than restarting from the previous pass, measured), and keeps a
+                        # near-rigid tendon off the spurious roots that the FMM ripple of a slack
+                        # tendon curve creates. Without a solved previous frame: the guess.
+                        if ints[jj, _N_OK] >= 1 and tan[jj, 1] > 0.0 and math.isfinite(tan[jj, 1]):
+                            d_r = (tan[jj, 2] * (a * fv - prev[jj, 0])
+                                   + tan[jj, 3] * (k_act - prev[jj, 1])
+                                   + tan[jj, 4] * (vn - prev[jj, 2])
+                                   - tan[jj, 5] * (lmt_i - prev[jj, 3]))
+                            x = x_prev[jj] - d_r / tan[jj, 1]
+                        else:
+                            x = guess[j, i]
+                        if not (x > lo[jj] and x < hi[jj]):
+                            x = 0.5 * (lo[jj] + hi[jj])
+                        step_old = hi[jj] - lo[jj]
+                        n_slow = 0
+                        state = _MAX_ITER
+                        ia = ints[jj, _H_A]
+                        ip = ints[jj, _H_P]
+                        it = ints[jj, _H_T]
+                        for n_it in range(max_iter):
+                            n_eval = n_it + 1
+                            lm, w, ilm, iw = _geometry(x, l0j, h2)
+                            res = _mtu_terms(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj,
+                                             ltsj, inv_lts, dj, ia, ip, it,
+                                             fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c,
+                                             fp_d, ft_x, ft_y, ft_b, ft_c, ft_d)
+                            r = res[0]
+                            dr = res[1]
+                            ia = res[11]
+                            ip = res[12]
+                            it = res[13]
+                            # Sensitivities at the latest iterate, for the next frame's predictor:
+                            # dr/dx, dr/d(a fv), dr/dk_act (k_act = l0/l0(a)), dr/dvn (damping),
+                            # -dr/dl_mt.
+                            tan[jj, 1] = dr
+                            tan[jj, 2] = res[9]
+                            tan[jj, 3] = a * fv * res[10] * x
+                            tan[jj, 4] = dj * res[3]
+                            tan[jj, 5] = res[8] * inv_lts
+                            if r == 0.0:
+                                state = _OK
+                                break
+                            if r < 0.0:
+                                x_neg = x
+                            else:
+                                x_pos = x
+                            newton = dr != 0.0 and math.isfinite(dr)
+                            step = -r / dr if newton else 0.0
+                            # Converged when the Newton step is below tol and the force balance
+                            # holds to tol (in F_iso); the step is still taken, which makes the
+                            # reported length accurate to ~tol^2 at no extra evaluation (inside the
+                            # bracket by construction of the test).
+                            if newton and abs(step) < tol and abs(r) < tol:
+                                x_new = x + step
+                                if x_new > min(x_neg, x_pos) and x_new < max(x_neg, x_pos):
+                                    x = x_new
+                                state = _OK
+                                break
+                            x_new = x + step
+                            a_end = min(x_neg, x_pos)
+                            b_end = max(x_neg, x_pos)
+                            # Bisect when Newton leaves the bracket, or twice running fails to halve
+                            # the step (one slow step is tolerated to keep a good warm start).
+                            if newton and abs(2.0 * step) > abs(step_old):
+                                n_slow += 1
+                            else:
+                                n_slow = 0
+                            if (not newton) or x_new <= a_end or x_new >= b_end or n_slow >= 2:
+                                n_slow = 0
+                                if b_end - a_end <= 4e-16 * b_end:
+                                    break  # bracket exhausted at double precision
+                                x_new = 0.5 * (x_neg + x_pos)
+                                step = x_new - x
+                            step_old = step
+                            x = x_new
+                        ints[jj, _H_A] = ia
+                        ints[jj, _H_P] = ip
+                        ints[jj, _H_T] = it
                 x_out[j, i] = x
                 status[j, i] = state
                 iterations[j, i] = n_eval

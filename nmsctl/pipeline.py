@@ -101,15 +101,21 @@ def _column(table: Table, candidates, what: str):
                            f"{suggestion(candidates[0], table.labels)}")
 
 
-def _resample(t_src, values, t_dst):
-    """Linear interpolation of ``values`` (n_src, ...) from ``t_src`` to ``t_dst``."""
-    if values.shape[0] == t_dst.shape[0] and np.array_equal(t_src, t_dst):
+def _resample(t_src, values, t_dst, axis=0):
+    """Linear interpolation of ``values`` along ``axis`` from times ``t_src`` to ``t_dst``.
+
+    Values beyond the ends are held (as :func:`numpy.interp`). Vectorised over all other axes.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.shape[axis] == t_dst.shape[0] and np.array_equal(t_src, t_dst):
         return values
-    flat = values.reshape(values.shape[0], -1)
-    out = np.empty((t_dst.shape[0], flat.shape[1]))
-    for j in range(flat.shape[1]):
-        out[:, j] = np.interp(t_dst, t_src, flat[:, j])
-    return out.reshape((t_dst.shape[0],) + values.shape[1:])
+    i1 = np.clip(np.searchsorted(t_src, t_dst, side="right"), 1, t_src.shape[0] - 1)
+    i0 = i1 - 1
+    w = np.clip((t_dst - t_src[i0]) / (t_src[i1] - t_src[i0]), 0.0, 1.0)
+    shape = [1] * values.ndim
+    shape[axis] = -1
+    w = w.reshape(shape)
+    return np.take(values, i0, axis=axis) * (1.0 - w) + np.take(values, i1, axis=axis) * w
 
 
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
@@ -238,9 +244,71 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
                        joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings)
 
 
+#: per-MTU model attributes that the forward model reads (all calibratable)
+FORWARD_PARAMETERS = ("c1", "c2", "shape_factor", "em_delay", "optimal_fibre_length", "pennation_angle",
+                      "tendon_slack_length", "max_isometric_force", "strength_coefficient",
+                      "max_contraction_velocity", "damping", "percentage_change")
+
+
+def model_parameters(model: Model, mtu_names) -> dict[str, np.ndarray]:
+    """Every per-MTU parameter of the forward model, as arrays of shape (n_mtus,)."""
+    return {k: model.parameter_array(k, mtu_names) for k in FORWARD_PARAMETERS}
+
+
+def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet, *, tendon: str = "stiff",
+            activation_model: str = "exponential", tolerance: float = 1e-6) -> dict:
+    """The forward model for one or many parameter sets (pure: arrays in, arrays out).
+
+    Parameters
+    ----------
+    inputs : TrialInputs
+    params : dict of ndarray
+        The :data:`FORWARD_PARAMETERS`, each of shape (n_mtus,) or (n_sets, n_mtus).
+    curves : CurveSet
+    tendon, activation_model : str
+    tolerance : float
+        Elastic-tendon equilibrium tolerance.
+
+    Returns
+    -------
+    dict
+        ``u``, ``activation`` (n_sets, n, m) at the kinematic frames; ``state``, the
+        :class:`~nmsctl.mtu.dynamics.MTUState` over (n, n_sets * m) columns (set-major);
+        ``joint_moments`` (n_sets, n, d); ``n_sets``.
+    """
+    p = {k: np.atleast_2d(np.asarray(params[k], dtype=float)) for k in FORWARD_PARAMETERS}
+    n_sets = max(v.shape[0] for v in p.values())
+    p = {k: np.broadcast_to(v, (n_sets, v.shape[1])) for k, v in p.items()}
+    fs = 1.0 / np.median(np.diff(inputs.excitation_time))
+    u = act.twitch_response(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs)
+    if u.ndim == 2:
+        u = u[None]
+    A = p["shape_factor"][:, None, :]
+    a = act.piecewise_activation(u, A) if activation_model == "piecewise" else act.exponential_activation(u, A)
+    # the filter runs at the EMG rate; forces at the kinematics rate (as CEINMS)
+    u_k = _resample(inputs.excitation_time, u, inputs.time, axis=1)
+    a_k = np.clip(_resample(inputs.excitation_time, a, inputs.time, axis=1), 0.0, 1.0)
+    n, m = inputs.mtu_length.shape
+    cols = lambda v: np.ascontiguousarray(np.moveaxis(v, 0, 1).reshape(n, n_sets * m))  # noqa: E731
+    mtu = MTUParameters.from_arrays(
+        optimal_fibre_length=p["optimal_fibre_length"].ravel(), pennation_at_optimal=p["pennation_angle"].ravel(),
+        tendon_slack_length=p["tendon_slack_length"].ravel(), max_isometric_force=p["max_isometric_force"].ravel(),
+        strength_coefficient=p["strength_coefficient"].ravel(),
+        max_contraction_velocity=p["max_contraction_velocity"].ravel(), damping=p["damping"].ravel(),
+        percentage_change=p["percentage_change"].ravel())
+    lmt = np.tile(inputs.mtu_length, (1, n_sets))
+    if tendon == "elastic":
+        state = solve_elastic(inputs.time, cols(a_k), lmt, mtu, curves, tol=tolerance)
+    else:
+        state = solve_stiff(inputs.time, cols(a_k), lmt, mtu, curves)
+    force = np.asarray(state.force).reshape(n, n_sets, m)
+    moments = np.einsum("npm,nmd->pnd", force, inputs.moment_arms)
+    return {"u": u_k, "activation": a_k, "state": state, "joint_moments": moments, "n_sets": n_sets}
+
+
 def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activation_model: str = "exponential",
              tolerance: float = 1e-6) -> dict[str, np.ndarray]:
-    """Run the forward model on aligned inputs (pure: arrays in, arrays out).
+    """Run the forward model of ``model`` on aligned inputs and derive every output.
 
     Returns
     -------
@@ -250,37 +318,25 @@ def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activa
         ``moment_arms`` (n, m, d); ``joint_moments``, ``joint_stiffness``,
         ``coactivation_index`` (n, d).
     """
-    names = inputs.mtu_names
-    fs = 1.0 / np.median(np.diff(inputs.excitation_time))
-    delay = model.parameter_array("em_delay", names) * fs
-    u = act.twitch_response(inputs.excitation, model.parameter_array("c1", names),
-                            model.parameter_array("c2", names), delay)
-    A = model.parameter_array("shape_factor", names)
-    a = act.piecewise_activation(u, A) if activation_model == "piecewise" else act.exponential_activation(u, A)
-    # the filter runs at the EMG rate; forces at the kinematics rate (as CEINMS)
-    u_k = _resample(inputs.excitation_time, u, inputs.time)
-    a_k = np.clip(_resample(inputs.excitation_time, a, inputs.time), 0.0, 1.0)
+    core = forward(inputs, model_parameters(model, inputs.mtu_names), curve_set(model), tendon=tendon,
+                   activation_model=activation_model, tolerance=tolerance)
+    state = core["state"]
+    a_k = core["activation"][0]
     e_k = _resample(inputs.excitation_time, np.clip(inputs.excitation, 0, 1), inputs.time)
-    params = mtu_parameters(model, names)
-    curves = curve_set(model)
-    if tendon == "elastic":
-        state = solve_elastic(inputs.time, a_k, inputs.mtu_length, params, curves, tol=tolerance)
-    else:
-        state = solve_stiff(inputs.time, a_k, inputs.mtu_length, params, curves)
-    out = {"excitation": e_k, "neural_activation": u_k, "activation": a_k, "mtu_length": inputs.mtu_length,
-           "moment_arms": inputs.moment_arms}
+    out = {"excitation": e_k, "neural_activation": core["u"][0], "activation": a_k,
+           "mtu_length": inputs.mtu_length, "moment_arms": inputs.moment_arms}
     for f in ("fibre_length", "norm_fibre_length", "fibre_velocity", "norm_fibre_velocity", "pennation",
               "tendon_length", "tendon_strain", "force", "active_force", "passive_force", "muscle_stiffness",
               "tendon_stiffness", "mtu_stiffness", "converged"):
-        out[f] = getattr(state, f)
+        out[f] = np.ascontiguousarray(getattr(state, f))
     if tendon != "elastic":
         del out["tendon_stiffness"]  # infinite for a rigid tendon: nothing to report
-    out["joint_moments"] = joints.joint_moments(state.force, inputs.moment_arms)
+    out["joint_moments"] = core["joint_moments"][0]
     darms = inputs.dmoment_arms if inputs.dmoment_arms is not None else np.zeros_like(inputs.moment_arms)
-    out["joint_stiffness"] = joints.joint_stiffness(state.mtu_stiffness, inputs.moment_arms, darms, state.force)
+    out["joint_stiffness"] = joints.joint_stiffness(out["mtu_stiffness"], inputs.moment_arms, darms, out["force"])
     if inputs.dmoment_arms is not None:
         out["dmoment_arms"] = inputs.dmoment_arms
-    out["coactivation_index"] = joints.coactivation_index(a_k, inputs.moment_arms, state.force)
+    out["coactivation_index"] = joints.coactivation_index(a_k, inputs.moment_arms, out["force"])
     out["n_failed"] = np.array(state.n_failed)
     return out
 

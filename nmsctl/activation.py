@@ -15,12 +15,14 @@ Everything is dimensionless except ``fs`` (Hz) and delays (samples or seconds, a
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.signal import lfilter
 
 __all__ = [
     "filter_coefficients",
     "twitch_response",
+    "twitch_response_at",
     "exponential_activation",
     "piecewise_activation",
     "piecewise_coefficients",
@@ -230,6 +232,88 @@ def twitch_response(excitation, c1, c2, delay, *, clip=True, initial="steady"):
             u[cols] = lfilter(b, a, block, axis=-1)
     u = u.reshape(n_sets, m, n).transpose(0, 2, 1)
     return np.ascontiguousarray(u).reshape(lead + (n, m))
+
+
+@numba.njit(parallel=True, cache=True)
+def _twitch_at_kernel(x, c1, c2, delay, positions, out):
+    """Eq. 1 for every (set, MTU) column, sampled at fractional sample positions minus delay.
+
+    x (n, m) clipped excitation; c1, c2, delay (K, m); positions (n_out,); out (K, n_out, m).
+    The filter starts at rest at x(0) and the record is held at x(0) into the past, so the
+    delayed response is the undelayed one read ``delay`` samples earlier (the filter is LTI).
+    """
+    n, m = x.shape
+    n_sets = c1.shape[0]
+    n_out = positions.shape[0]
+    for col in numba.prange(n_sets * m):
+        s = col // m
+        j = col % m
+        b1 = c1[s, j] + c2[s, j]
+        b2 = c1[s, j] * c2[s, j]
+        alpha = 1.0 + b1 + b2
+        u = np.empty(n)
+        u1 = x[0, j]
+        u2 = x[0, j]
+        for i in range(n):
+            u0 = alpha * x[i, j] - b1 * u1 - b2 * u2
+            u[i] = u0
+            u2 = u1
+            u1 = u0
+        d = delay[s, j]
+        for i in range(n_out):
+            q = positions[i] - d
+            if q < 0.0:
+                out[s, i, j] = x[0, j]  # before the record: at rest at x(0)
+                continue
+            k = int(q)
+            if k >= n - 1:
+                out[s, i, j] = u[n - 1]
+            else:
+                f = q - k
+                out[s, i, j] = (1.0 - f) * u[k] + f * u[k + 1]
+
+
+def twitch_response_at(excitation, c1, c2, delay, positions, *, clip=True):
+    """Eq. 1 with delay ``d``, sampled at fractional sample positions (compiled, batched).
+
+    Equivalent to :func:`twitch_response` with ``initial="steady"`` followed by linear
+    interpolation of ``u`` at ``positions`` (the filter is linear and time-invariant, so the
+    delay can be applied when sampling). Use it when ``u`` is needed at another rate, e.g. at
+    the kinematic frames of a trial, and for many parameter sets at once.
+
+    Parameters
+    ----------
+    excitation : array_like, shape (n_samples, n_mtus)
+    c1, c2 : array_like, shape (n_sets, n_mtus) or (n_mtus,)
+    delay : array_like, same shape as ``c1``
+        Electromechanical delay in samples (>= 0).
+    positions : array_like, shape (n_out,)
+        Where to sample ``u``, in (fractional) sample indices of ``excitation``.
+    clip : bool
+        Clip the excitation to [0, 1] first (as CEINMS).
+
+    Returns
+    -------
+    ndarray, shape (n_sets, n_out, n_mtus)
+    """
+    x = np.asarray(excitation, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}")
+    _check_range("excitation", x)
+    if clip:
+        x = np.clip(x, 0.0, 1.0)
+    m = x.shape[1]
+    c1 = np.atleast_2d(np.asarray(c1, dtype=float))
+    shape = (c1.shape[0], m)
+    c1 = np.ascontiguousarray(np.broadcast_to(c1, shape))
+    c2 = np.ascontiguousarray(np.broadcast_to(np.asarray(c2, dtype=float), shape))
+    delay = np.ascontiguousarray(np.broadcast_to(np.asarray(delay, dtype=float), shape))
+    filter_coefficients(c1, c2)
+    _check_range("delay", delay, 0.0, None, lo_closed=True)
+    positions = np.ascontiguousarray(positions, dtype=float)
+    out = np.empty((shape[0], positions.shape[0], m))
+    _twitch_at_kernel(np.ascontiguousarray(x), c1, c2, delay, positions, out)
+    return out
 
 
 def exponential_activation(u, A):

@@ -71,8 +71,9 @@ class TrialResult:
 
 
 def curve_set(model: Model) -> CurveSet:
-    """The model's curves: CEINMS' defaults with the model's own point lists replacing them."""
-    base = CurveSet.ceinms_default()
+    """The model's curves: its named curve set (CEINMS' defaults unless ``<curveSet>`` says
+    otherwise, with its ``<curveParameters>``), with the model's own point lists replacing curves."""
+    base = CurveSet.named(model.curve_set, **model.curve_parameters)
     overrides = {_CURVE_ATTRS[k]: Curve.from_points(x, y, name=k) for k, (x, y) in model.curves.items()}
     return base.with_overrides(**overrides) if overrides else base
 
@@ -142,7 +143,9 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate)
     try:
-        weights = exc.mapping_matrix(mtu_names, etab.labels, spec.mapping)
+        # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
+        mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
+        weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
     except ValueError as e:
         raise DataFileError.at(etab.path, etab.label_line, "excitation channels",
                                f"{e} (mapping in {setup.path.name} line {spec.line})") from None
@@ -280,14 +283,13 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     n_sets = max(v.shape[0] for v in p.values())
     p = {k: np.broadcast_to(v, (n_sets, v.shape[1])) for k, v in p.items()}
     fs = 1.0 / np.median(np.diff(inputs.excitation_time))
-    u = act.twitch_response(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs)
-    if u.ndim == 2:
-        u = u[None]
+    # The filter runs at the EMG rate (as CEINMS); u is read at the kinematic frames (the delay
+    # applied there) and the instantaneous non-linearity applied at those frames only.
+    positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
+    u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
     A = p["shape_factor"][:, None, :]
-    a = act.piecewise_activation(u, A) if activation_model == "piecewise" else act.exponential_activation(u, A)
-    # the filter runs at the EMG rate; forces at the kinematics rate (as CEINMS)
-    u_k = _resample(inputs.excitation_time, u, inputs.time, axis=1)
-    a_k = np.clip(_resample(inputs.excitation_time, a, inputs.time, axis=1), 0.0, 1.0)
+    a_k = act.piecewise_activation(u_k, A) if activation_model == "piecewise" else act.exponential_activation(u_k, A)
+    a_k = np.clip(a_k, 0.0, 1.0)
     n, m = inputs.mtu_length.shape
     cols = lambda v: np.ascontiguousarray(np.moveaxis(v, 0, 1).reshape(n, n_sets * m))  # noqa: E731
     mtu = MTUParameters.from_arrays(

@@ -19,7 +19,7 @@ def cli(ctx, verbose, quiet):
     \b
     nmsctl run SETUP.xml         forward model: activations, MTU states, moments, stiffness
     nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges (not implemented yet)
-    nmsctl calibrate SETUP.xml   subject-specific calibration (not implemented yet)
+    nmsctl calibrate SETUP.xml   subject-specific calibration against inverse dynamics
     nmsctl report SETUP.xml      plots and cohort metrics (not implemented yet)
     """
     verbosity = -1 if quiet else verbose
@@ -27,9 +27,11 @@ def cli(ctx, verbose, quiet):
     configure_logging(verbosity)
 
 
+from nmsctl.cli.calibrate import calibrate  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
 
 cli.add_command(run)
+cli.add_command(calibrate)
 
 
 def _not_yet(name: str, what: str):
@@ -45,5 +47,4 @@ def _not_yet(name: str, what: str):
 
 
 _not_yet("decompose", "HD-EMG decomposition into motor-unit discharges")
-_not_yet("calibrate", "Subject-specific calibration against inverse dynamics")
 _not_yet("report", "Plots and metrics for a trial or a cohort")

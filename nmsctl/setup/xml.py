@@ -10,7 +10,6 @@ import difflib
 import os
 import re
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 from lxml import etree
@@ -75,10 +74,19 @@ def _allowed_children(doc) -> dict[str, set]:
 
 @lru_cache(maxsize=None)
 def _schema(name: str):
-    text = resources.files("nmsctl.setup").joinpath("schemas", name).read_bytes()
-    doc = etree.fromstring(text, etree.XMLParser(**_PARSER_OPTIONS))
-    attributes = frozenset(a.get("name") for a in doc.iter(_XS + "attribute"))
-    return etree.XMLSchema(doc), attributes, _allowed_children(doc)
+    path = Path(__file__).parent / "schemas" / name
+    # parsed from its file so that <xs:include> of the shared types resolves beside it
+    doc = etree.parse(str(path), etree.XMLParser(**_PARSER_OPTIONS)).getroot()
+    for inc in doc.findall(_XS + "include"):  # merge included definitions for the name tables
+        inc_doc = etree.parse(str(path.parent / inc.get("schemaLocation")), etree.XMLParser(**_PARSER_OPTIONS)).getroot()
+        merged = etree.Element(_XS + "schema")
+        merged.extend([etree.fromstring(etree.tostring(c)) for c in (*inc_doc, *doc) if c.tag != _XS + "include"])
+        names_doc = merged
+        break
+    else:
+        names_doc = doc
+    attributes = frozenset(a.get("name") for a in names_doc.iter(_XS + "attribute"))
+    return etree.XMLSchema(doc), attributes, _allowed_children(names_doc)
 
 
 def closest(name: str, candidates) -> str | None:

@@ -1,0 +1,164 @@
+"""Search methods on the unit cube [0, 1]^k.
+
+- :func:`least_squares_multistart` (default): bounded trust-region least squares
+  (:func:`scipy.optimize.least_squares`, ``trf``) on the objective's residual vector, with the
+  Jacobian by forward differences evaluated as one batch of k parameter sets, from the model's
+  own values and from Latin-hypercube starts; the best result wins.
+- :func:`simulated_annealing`: Corana et al. (1987), as CEINMS calibrates (T, rt, NS, NT,
+  epsilon, noEpsilon, maxNoEval), seeded.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import qmc
+
+
+@dataclass
+class SearchResult:
+    """Best point found, its objective, and the search history."""
+
+    z: np.ndarray
+    objective: float
+    n_evaluations: int
+    history: list[dict] = field(default_factory=list)
+    message: str = ""
+
+
+def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=20000, fd_step=1e-3,
+                             screen_iterations=12, progress=None) -> SearchResult:
+    """Bounded least squares from ``z0`` and ``starts - 1`` Latin-hypercube points.
+
+    Every start first runs ``screen_iterations`` trust-region iterations; the best of them is
+    then continued to convergence (or to the evaluation budget). The problem has several local
+    minima (measured: different starts end 2-3x apart in objective), and the screening finds the
+    good basin at a fraction of the cost of converging every start.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+    z0 : ndarray (k,)
+        Start in unit coordinates (the model's own values).
+    starts : int
+        Number of starts (>= 1).
+    seed : int
+        Seed of the Latin hypercube.
+    max_evaluations : int
+        Budget of objective evaluations (Jacobian columns count).
+    fd_step : float
+        Forward-difference step in unit coordinates.
+    screen_iterations : int
+        Iterations given to every start before the best one is refined.
+    progress : callable, optional
+        ``progress(n_evaluations, best_objective)``.
+    """
+    k = z0.shape[0]
+    points = [np.clip(np.asarray(z0, float), 0, 1)]
+    if starts > 1:
+        points += list(qmc.LatinHypercube(d=k, seed=seed).random(starts - 1))
+    history = []
+    first = problem.n_evaluations
+    best_seen = [np.inf]
+
+    def solve(z_start, n_iter, label):
+        cache = {}
+
+        def fun(z):
+            key = z.tobytes()
+            if key not in cache:
+                cache.clear()
+                cache[key] = problem.residuals(z[None])[0]
+            return cache[key]
+
+        def jac(z):
+            r0 = fun(z)
+            steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
+            Z = np.repeat(z[None], k, axis=0)
+            Z[np.arange(k), np.arange(k)] += steps
+            J = ((problem.residuals(Z) - r0[None]) / steps[:, None]).T
+            val = float(r0 @ r0)
+            best_seen[0] = min(best_seen[0], val)
+            history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val})
+            if progress:
+                progress(problem.n_evaluations - first, best_seen[0])
+            return J
+
+        res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
+                            ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+        val = float(res.fun @ res.fun)
+        best_seen[0] = min(best_seen[0], val)
+        history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val,
+                        "status": int(res.status)})
+        return np.clip(res.x, 0, 1), val, res
+
+    screened = [solve(z, screen_iterations if starts > 1 else 10**6, s) for s, z in enumerate(points)]
+    s_best = int(np.argmin([v for _, v, _ in screened]))
+    z, val, res = screened[s_best]
+    left = max_evaluations - (problem.n_evaluations - first)
+    if starts > 1 and res.status == 0 and left > k + 1:
+        z, val, res = solve(z, left // (k + 1), f"refine {s_best}")
+    return SearchResult(z=z, objective=val, n_evaluations=problem.n_evaluations - first, history=history,
+                        message=str(res.message))
+
+
+def simulated_annealing(problem, z0, *, T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4,
+                        max_evaluations=200000, seed=0, progress=None) -> SearchResult:
+    """Corana et al. (1987) simulated annealing on [0, 1]^k (minimisation).
+
+    Parameters follow CEINMS' names: initial temperature ``T``, cooling factor ``rt``, ``NS``
+    cycles between step-length adjustments, ``NT`` adjustments between temperature reductions,
+    termination when the last ``no_epsilon`` temperature levels' final values agree within
+    ``epsilon`` (and with the best), or after ``max_evaluations``.
+    """
+    rng = np.random.default_rng(seed)
+    k = z0.shape[0]
+    x = np.clip(np.asarray(z0, float), 0, 1)
+    f = float(problem.objective(x[None])[0])
+    n_eval = 1
+    x_opt, f_opt = x.copy(), f
+    vm = np.ones(k)  # step lengths, unit coordinates
+    f_star = [np.inf] * no_epsilon
+    history = [{"evaluations": n_eval, "objective": f_opt, "temperature": T}]
+    done = False
+    while not done:
+        n_acc = np.zeros(k)
+        for _ in range(NT):
+            for _ in range(NS):
+                for h in range(k):
+                    xp = x.copy()
+                    xp[h] = x[h] + (2.0 * rng.random() - 1.0) * vm[h]
+                    if not 0.0 <= xp[h] <= 1.0:
+                        xp[h] = rng.random()
+                    fp = float(problem.objective(xp[None])[0])
+                    n_eval += 1
+                    if fp <= f or rng.random() < np.exp((f - fp) / T):
+                        x, f = xp, fp
+                        n_acc[h] += 1
+                        if fp < f_opt:
+                            x_opt, f_opt = xp.copy(), fp
+                    if n_eval >= max_evaluations:
+                        done = True
+                        break
+                if done:
+                    break
+            if done:
+                break
+            ratio = n_acc / NS
+            grow = ratio > 0.6
+            shrink = ratio < 0.4
+            vm[grow] *= 1.0 + 2.0 * (ratio[grow] - 0.6) / 0.4
+            vm[shrink] /= 1.0 + 2.0 * (0.4 - ratio[shrink]) / 0.4
+            np.minimum(vm, 1.0, out=vm)
+            n_acc[:] = 0
+        history.append({"evaluations": n_eval, "objective": f_opt, "temperature": T})
+        if progress:
+            progress(n_eval, f_opt)
+        f_star = [f] + f_star[:-1]
+        if abs(f_opt - f) <= epsilon and all(abs(f - fs) <= epsilon for fs in f_star[1:]):
+            break
+        T *= rt
+        x, f = x_opt.copy(), f_opt
+    return SearchResult(z=x_opt, objective=f_opt, n_evaluations=n_eval, history=history,
+                        message="evaluation budget reached" if done else "converged")

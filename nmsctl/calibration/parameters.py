@@ -1,0 +1,164 @@
+"""Calibrated parameters: sharing (global / single / groups), ranges, vector <-> model arrays."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from nmsctl.model import MTU_PARAMETERS, Model
+
+#: admissible open/closed ranges of each attribute (what the model reader accepts)
+ADMISSIBLE = {
+    "c1": (-1.0, 0.0), "c2": (-1.0, 0.0), "shape_factor": (-3.0, 0.12), "em_delay": (0.0, 1.0),
+    "optimal_fibre_length": (0.0, np.inf), "tendon_slack_length": (0.0, np.inf),
+    "max_isometric_force": (0.0, np.inf), "strength_coefficient": (0.0, np.inf),
+    "max_contraction_velocity": (0.0, np.inf), "damping": (0.0, np.inf), "percentage_change": (0.0, 1.0),
+}
+#: XML names of the calibratable parameters (every one of them reaches the forward model)
+CALIBRATABLE = {k: v for k, v in MTU_PARAMETERS.items() if v in ADMISSIBLE}
+
+
+@dataclass
+class ParameterSpec:
+    """One calibrated parameter as written in a calibration step.
+
+    Attributes
+    ----------
+    name : str
+        XML name (``c1``, ``strengthCoefficient`` …).
+    sharing : {"global", "single", "groups"}
+    groups : list of list of str
+        For ``groups``: the MTU names of each group.
+    mode : {"absolute", "relative"}
+        ``absolute``: the calibrated value is the value; ``relative``: a factor on each MTU's
+        model value.
+    lo, hi : float
+    line : int or None
+    """
+
+    name: str
+    sharing: str
+    lo: float
+    hi: float
+    mode: str = "absolute"
+    groups: list[list[str]] = field(default_factory=list)
+    line: int | None = None
+
+    @property
+    def attribute(self) -> str:
+        return CALIBRATABLE[self.name]
+
+
+@dataclass
+class Component:
+    """One entry of the parameter vector: which MTUs it sets and how."""
+
+    spec: ParameterSpec
+    label: str
+    mtu_index: np.ndarray
+    lo: float
+    hi: float
+    start: float
+
+
+class ParameterSpace:
+    """The parameter vector of a calibration step.
+
+    Parameters
+    ----------
+    model : Model
+        The model restricted to the step's MTUs (``mtu_names`` gives their order).
+    specs : list of ParameterSpec
+
+    Notes
+    -----
+    Optimisers work on ``z`` in [0, 1]^k (``lo + z (hi - lo)``), so every component has the
+    same scale.
+    """
+
+    def __init__(self, model: Model, specs: list[ParameterSpec]):
+        self.model = model
+        self.mtu_names = model.mtu_names
+        self.specs = specs
+        self.base = {k: model.parameter_array(k) for k in ADMISSIBLE}
+        index = {m: i for i, m in enumerate(self.mtu_names)}
+        comps = []
+        for spec in specs:
+            if spec.sharing == "global":
+                sets = [(spec.name, list(range(len(self.mtu_names))))]
+            elif spec.sharing == "single":
+                sets = [(f"{spec.name}[{m}]", [index[m]]) for m in self.mtu_names]
+            else:
+                sets = [(f"{spec.name}[{'+'.join(g)}]", [index[m] for m in g if m in index]) for g in spec.groups]
+                sets = [(lab, ix) for lab, ix in sets if ix]
+            for label, ix in sets:
+                ix = np.array(ix, dtype=int)
+                if spec.mode == "relative":
+                    start = 1.0
+                else:
+                    start = float(np.mean(self.base[spec.attribute][ix]))
+                comps.append(Component(spec, label, ix, spec.lo, spec.hi, float(np.clip(start, spec.lo, spec.hi))))
+        self.components = comps
+
+    @property
+    def size(self) -> int:
+        return len(self.components)
+
+    @property
+    def labels(self) -> list[str]:
+        return [c.label for c in self.components]
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([c.lo for c in self.components])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([c.hi for c in self.components])
+
+    def start(self) -> np.ndarray:
+        """The model's own values (or factor 1), clipped into the ranges, in [0, 1] units."""
+        return self.to_unit(np.array([c.start for c in self.components]))
+
+    def to_unit(self, x):
+        return (np.asarray(x, dtype=float) - self.lower) / (self.upper - self.lower)
+
+    def from_unit(self, z):
+        z = np.clip(np.asarray(z, dtype=float), 0.0, 1.0)
+        return self.lower + z * (self.upper - self.lower)
+
+    def arrays(self, z) -> dict[str, np.ndarray]:
+        """Per-MTU arrays (n_sets, n_mtus) of every calibrated attribute for ``z`` (n_sets, k)."""
+        x = self.from_unit(np.atleast_2d(z))
+        out = {}
+        for k, c in enumerate(self.components):
+            attr = c.spec.attribute
+            if attr not in out:
+                out[attr] = np.tile(self.base[attr], (x.shape[0], 1))
+            if c.spec.mode == "relative":
+                out[attr][:, c.mtu_index] = self.base[attr][c.mtu_index][None, :] * x[:, k : k + 1]
+            else:
+                out[attr][:, c.mtu_index] = x[:, k : k + 1]
+        return out
+
+    def apply(self, z, model: Model | None = None) -> Model:
+        """A copy of ``model`` (default: the step's model) with the calibrated values of ``z``."""
+        model = self.model if model is None else model
+        arrays = {k: v[0] for k, v in self.arrays(np.atleast_2d(z)).items()}
+        by_name = {m: i for i, m in enumerate(self.mtu_names)}
+        mtus = []
+        for m in model.mtus:
+            if m.name in by_name:
+                i = by_name[m.name]
+                m = replace(m, **{attr: float(v[i]) for attr, v in arrays.items()})
+            mtus.append(m)
+        return replace(model, mtus=mtus)
+
+    def table(self, z) -> list[dict]:
+        """Final values with their bounds, for calibration.json."""
+        x = self.from_unit(z)
+        return [{"parameter": c.label, "name": c.spec.name, "sharing": c.spec.sharing, "mode": c.spec.mode,
+                 "value": float(v), "lower": c.lo, "upper": c.hi, "start": c.start,
+                 "mtus": [self.mtu_names[i] for i in c.mtu_index],
+                 "at_bound": bool(np.isclose(v, c.lo) or np.isclose(v, c.hi))}
+                for c, v in zip(self.components, x)]

@@ -1,0 +1,241 @@
+"""Read ``nmsctl calibrate`` setups (``<nmsctlCalibration>``).
+
+A calibration setup names a model, its calibration trials (the same ``<trial>`` elements as a
+run setup, with ``<jointMoments>``), the optimiser, and one or more ``<step>``s; each step names
+its DOFs, its objective options and its parameters (name, sharing, absolute or relative range).
+Every problem is reported at once, with file:line, before any work starts.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
+from nmsctl.errors import Issue, SetupError
+from nmsctl.model import Model, RunSetup, Trial
+from nmsctl.setup.model_xml import read_model
+from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, _read_trial, _trial_files
+from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+
+OPTIMIZER_DEFAULTS = {
+    "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000},
+    # CEINMS' documented defaults
+    "simulatedAnnealing": {"T": 20.0, "rt": 0.3, "NS": 15, "NT": 5, "epsilon": 1e-5, "noEpsilon": 4,
+                           "maxNoEval": 200000, "seed": 0},
+}
+
+
+@dataclass
+class Step:
+    """One calibration step."""
+
+    name: str
+    dofs: list[str]
+    parameters: list[ParameterSpec]
+    fibre_band: tuple[float, float] = (0.5, 1.5)
+    fibre_weight: float = 100.0
+    failure_weight: float = 100.0
+    dof_weights: dict[str, float] = field(default_factory=dict)
+    line: int | None = None
+
+
+@dataclass
+class CalibrationSetup:
+    """A validated calibration setup."""
+
+    path: Path
+    model: Model
+    trials: list[Trial]
+    steps: list[Step]
+    optimizer: str
+    optimizer_options: dict
+    tendon: str
+    activation: str
+    tolerance: float
+    results_dir: Path
+    calibrated_model: Path
+    input_files: list[Path]
+
+    def run_setup(self) -> RunSetup:
+        """The equivalent run setup (for loading trials with the pipeline)."""
+        return RunSetup(path=self.path, model=self.model, trials=self.trials, tendon=self.tendon,
+                        activation=self.activation, results_dir=self.results_dir, tolerance=self.tolerance)
+
+
+def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
+    """Read and validate a calibration setup; raise :class:`SetupError` listing every problem."""
+    path = Path(path)
+    tree = parse_xml(path)
+    root = tree.getroot()
+    if root.tag != "nmsctlCalibration":
+        raise SetupError.at(path, root.sourceline, root.tag,
+                            "not a calibration setup: the root element must be <nmsctlCalibration>"
+                            f"{suggestion(root.tag, ['nmsctlCalibration'])}")
+    issues = validate(tree, "nmsctl_calibrate.xsd", path)
+    if issues:
+        raise SetupError(issues)
+    model, inputs = None, []
+    model_el = once(root, "model", path, issues, required=True)
+    if model_el is not None:
+        mp = resolve(path, text(model_el))
+        if not mp.is_file():
+            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {mp})"))
+        else:
+            try:
+                model = read_model(mp)
+                inputs.append(mp)
+            except SetupError as exc:
+                issues.extend(exc.issues)
+
+    def value(tag, default):
+        el = once(root, tag, path, issues)
+        return default if el is None else text(el)
+
+    tendon = value("tendon", "stiff")
+    activation = value("activation", model.activation if model else "exponential")
+    tolerance = float(value("tolerance", "1e-6"))
+    results = Path(results_dir) if results_dir is not None else resolve(path, value("resultsDirectory", "results"))
+    cal_el = once(root, "calibratedModel", path, issues)
+    calibrated = resolve(path, text(cal_el)) if cal_el is not None else results / "calibrated_model.xml"
+    if results_dir is not None and cal_el is None:
+        calibrated = results / "calibrated_model.xml"
+
+    optimizer, options = "leastSquares", dict(OPTIMIZER_DEFAULTS["leastSquares"])
+    opt_el = once(root, "optimizer", path, issues)
+    if opt_el is not None:
+        method = next(c for c in opt_el if isinstance(c.tag, str))
+        optimizer = method.tag
+        options = dict(OPTIMIZER_DEFAULTS[optimizer])
+        for k, v in method.attrib.items():
+            options[k] = type(options[k])(float(v)) if isinstance(options[k], (int, float)) else v
+        for c in method:
+            if isinstance(c.tag, str):
+                options[c.tag] = type(options[c.tag])(float(text(c)))
+        if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
+            issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
+
+    steps = []
+    for el in children(root, "step"):
+        step = _read_step(el, path, issues, model, activation)
+        if step is not None:
+            steps.append(step)
+    if not children(root, "step"):
+        issues.append(Issue(path, root.sourceline, "nmsctlCalibration", "no <step> given; add at least one"))
+    trials, names = [], {}
+    all_dofs = sorted({d for s in steps for d in s.dofs}) or None
+    for el in children(root, "trial"):
+        trial = _read_trial(el, path, issues, model, all_dofs)
+        if trial is None:
+            continue
+        if trial.name in names:
+            issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line {names[trial.name]})"))
+        names[trial.name] = el.sourceline
+        if not trial.moments:
+            issues.append(Issue(path, el.sourceline, f"trial name='{trial.name}'", "a calibration trial needs <jointMoments file=.../> (the inverse-dynamics moments to fit)"))
+        trials.append(trial)
+        inputs += _trial_files(trial)
+    if not children(root, "trial"):
+        issues.append(Issue(path, root.sourceline, "nmsctlCalibration", "no <trial> given; add at least one calibration trial"))
+    if issues:
+        raise SetupError(issues)
+    return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
+                            optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
+                            results_dir=results, calibrated_model=calibrated, input_files=inputs)
+
+
+def _read_step(el, path, issues, model, activation) -> Step | None:
+    name = el.get("name", f"step{el.sourceline}")
+    dofs_el = once(el, "dofs", path, issues, required=True)
+    dofs = text(dofs_el).split() if dofs_el is not None else []
+    if model is not None:
+        for d in dofs:
+            if d not in model.dof_names:
+                issues.append(Issue(path, dofs_el.sourceline, "dofs", f"DOF '{d}' is not in the model{suggestion(d, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+    step_mtus = []
+    if model is not None:
+        known = [d for d in dofs if d in model.dof_names]
+        step_mtus = model.subset(known).mtu_names if known else []
+    params, seen = [], {}
+    for p in children(el, "parameter"):
+        spec = _read_parameter(p, path, issues, model, step_mtus, activation)
+        if spec is None:
+            continue
+        if spec.name in seen:
+            issues.append(Issue(path, p.sourceline, "parameter", f"'{spec.name}' is calibrated twice in this step (also line {seen[spec.name]})"))
+        seen[spec.name] = p.sourceline
+        params.append(spec)
+    if not children(el, "parameter"):
+        issues.append(Issue(path, el.sourceline, "step", "no <parameter> to calibrate in this step"))
+    band, fw, ffail, weights = (0.5, 1.5), 100.0, 100.0, {}
+    obj = once(el, "objective", path, issues)
+    if obj is not None:
+        b = once(obj, "fibreLengthBand", path, issues)
+        if b is not None:
+            band = (float(b.get("lower", 0.5)), float(b.get("upper", 1.5)))
+            fw = float(b.get("weight", 100))
+            if not 0 < band[0] < band[1]:
+                issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"lower={band[0]:g}, upper={band[1]:g}: need 0 < lower < upper"))
+        f = once(obj, "failedEquilibriumWeight", path, issues)
+        if f is not None:
+            ffail = float(text(f))
+        for w in children(obj, "dofWeight"):
+            if w.get("dof") not in dofs:
+                issues.append(Issue(path, w.sourceline, "dofWeight", f"DOF '{w.get('dof')}' is not one of this step's DOFs ({', '.join(dofs)}){suggestion(w.get('dof'), dofs)}"))
+            weights[w.get("dof")] = float(text(w))
+            if weights[w.get("dof")] < 0:
+                issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
+    return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
+                dof_weights=weights, line=el.sourceline)
+
+
+def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterSpec | None:
+    name = p.get("name")
+    where = f"parameter name='{name}'"
+    if name not in CALIBRATABLE:
+        issues.append(Issue(path, p.sourceline, where, f"unknown parameter{suggestion(name, CALIBRATABLE)} "
+                            f"(calibratable: {', '.join(CALIBRATABLE)})"))
+        return None
+    absolute, relative = children(p, "absolute"), children(p, "relative")
+    if len(absolute) + len(relative) != 1:
+        issues.append(Issue(path, p.sourceline, where, "give exactly one range: <absolute lo=... hi=.../> or <relative lo=... hi=.../>"))
+        return None
+    rng = (absolute or relative)[0]
+    mode = "absolute" if absolute else "relative"
+    lo, hi = float(rng.get("lo")), float(rng.get("hi"))
+    if not lo < hi:
+        issues.append(Issue(path, rng.sourceline, mode, f"lo={lo:g} must be below hi={hi:g}"))
+        return None
+    attr = CALIBRATABLE[name]
+    if mode == "absolute":
+        a_lo, a_hi = ADMISSIBLE[attr]
+        if attr == "shape_factor":
+            a_lo, a_hi = SHAPE_FACTOR_RANGES[activation]
+            ok = lo > a_lo and hi <= a_hi
+        elif attr in ("c1", "c2"):
+            ok = lo > a_lo and hi < a_hi
+        else:
+            ok = lo >= a_lo and hi <= a_hi and (lo > 0 or a_lo < 0 or attr in ("em_delay", "damping", "percentage_change"))
+        if not ok:
+            issues.append(Issue(path, rng.sourceline, mode, f"range [{lo:g}, {hi:g}] for {name} leaves its admissible range "
+                                f"({a_lo:g}, {a_hi:g}{']' if attr == 'shape_factor' and activation == 'piecewise' else ')'})"))
+    elif lo <= 0:
+        issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
+    sharing = p.get("sharing", "single")
+    groups = [text(g).split() for g in children(p, "group")]
+    if sharing == "groups":
+        if not groups:
+            issues.append(Issue(path, p.sourceline, where, "sharing=\"groups\" needs <group>mtu names</group> children"))
+        seen = {}
+        for g_el, g in zip(children(p, "group"), groups):
+            for m in g:
+                if model is not None and m not in model.mtu_names:
+                    issues.append(Issue(path, g_el.sourceline, "group", f"MTU '{m}' is not in the model{suggestion(m, model.mtu_names)}"))
+                elif model is not None and m not in step_mtus:
+                    issues.append(Issue(path, g_el.sourceline, "group", f"MTU '{m}' does not span this step's DOFs"))
+                if m in seen:
+                    issues.append(Issue(path, g_el.sourceline, "group", f"MTU '{m}' is in two groups (also line {seen[m]})"))
+                seen[m] = g_el.sourceline
+    elif groups:
+        issues.append(Issue(path, children(p, "group")[0].sourceline, "group", f"<group> needs sharing=\"groups\" (this parameter is '{sharing}')"))
+    return ParameterSpec(name=name, sharing=sharing, lo=lo, hi=hi, mode=mode, groups=groups, line=p.sourceline)

@@ -101,6 +101,9 @@ class SplineGroup:
     coefficients : ndarray, shape (n_mtus, *grid_shape)
     fit_rms_error : ndarray or None
         RMS error of each MTU's fit to its source geometry, metres.
+    fit_max_error, fit_max_moment_arm_error : ndarray or None
+        Largest length and moment-arm error (metres) of each MTU's spline against its source
+        geometry at validation poses between the fit samples (NaN or None when not checked).
     """
 
     dofs: tuple[str, ...]
@@ -111,11 +114,18 @@ class SplineGroup:
     coefficients: np.ndarray
     fit_rms_error: np.ndarray | None = None
     line: int | None = None
+    fit_max_error: np.ndarray | None = None
+    fit_max_moment_arm_error: np.ndarray | None = None
 
 
 @dataclass
 class Model:
-    """A subject model: MTUs, DOFs, curves and (optionally) B-spline MTU kinematics."""
+    """A subject model: MTUs, DOFs, curves and (optionally) B-spline MTU kinematics.
+
+    ``curve_set`` names the muscle curves (``"ceinms"``, ``"deGrooteFregly2016"``,
+    ``"thelen2003"``, see :meth:`nmsctl.mtu.curves.CurveSet.named`), ``curve_parameters`` the
+    parameters of an analytic set, and ``curves`` point lists that replace single curves.
+    """
 
     name: str
     mtus: list[MTU]
@@ -128,6 +138,8 @@ class Model:
     source_format: str = "nmsctl"
     description: str = ""
     provenance: dict[str, str] = field(default_factory=dict)
+    #: parameters of an analytic curve set (``curve_set`` other than ``"ceinms"``), OpenSim names
+    curve_parameters: dict[str, float] = field(default_factory=dict)
 
     @property
     def mtu_names(self) -> list[str]:

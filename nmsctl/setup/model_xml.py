@@ -152,6 +152,8 @@ def _read_nmsctl(tree, path: Path) -> Model:
     defaults = dict(BUILTIN_DEFAULTS)
     curves: dict = {}
     curve_set, activation = "ceinms", "exponential"
+    curve_set_line = None
+    curve_params: dict = {}
     d_el = once(root, "defaults", path, issues)
     default_lines = {}
     if d_el is not None:
@@ -164,12 +166,18 @@ def _read_nmsctl(tree, path: Path) -> Model:
                     curves[c.get("name")] = parsed
             elif c.tag == "curveSet":
                 curve_set = text(c)
+                curve_set_line = c.sourceline
+            elif c.tag == "curveParameters":
+                for q in c:
+                    if isinstance(q.tag, str):
+                        curve_params[q.tag] = (_float(q, path, issues), q.sourceline)
             elif c.tag == "activation":
                 activation = text(c)
             else:
                 v = _float(c, path, issues)
                 defaults[c.tag] = _angle(c, v) if c.tag == "pennationAngle" else v
                 default_lines[c.tag] = c.sourceline
+    curve_parameters = _check_curve_parameters(curve_set, curve_set_line, curve_params, d_el, path, issues)
     mtus = []
     set_el = once(root, "mtuSet", path, issues, required=True)
     for el in children(set_el, "mtu") if set_el is not None else []:
@@ -214,7 +222,31 @@ def _read_nmsctl(tree, path: Path) -> Model:
     return Model(name=root.get("name", path.stem), mtus=mtus, dofs=dofs, curves=curves,
                  curve_set=curve_set, activation=activation, spline_groups=groups, path=path,
                  source_format="nmsctl", description=text(desc) if desc is not None else "",
-                 provenance=prov)
+                 provenance=prov, curve_parameters=curve_parameters)
+
+
+def _check_curve_parameters(curve_set, curve_set_line, given, d_el, path, issues) -> dict[str, float]:
+    """Parameters of the selected curve set: each must belong to it, and the set must build."""
+    from nmsctl.mtu.curves import CURVE_SET_PARAMETERS, CurveSet
+
+    allowed = CURVE_SET_PARAMETERS.get(curve_set, {})
+    out = {}
+    for name, (value, line) in given.items():
+        if name not in allowed:
+            owners = [k for k, v in CURVE_SET_PARAMETERS.items() if name in v]
+            fix = (f"it is a parameter of curve set '{owners[0]}'; change <curveSet> or remove it"
+                   if owners else "remove it")
+            listed = f" (its parameters: {', '.join(allowed)})" if allowed else " (it takes none)"
+            issues.append(Issue(path, line, name, f"not a parameter of curve set '{curve_set}'{listed}; {fix}"))
+        elif not math.isnan(value):
+            out[name] = value
+    if len(out) == len(given):
+        try:
+            CurveSet.named(curve_set, **out)
+        except ValueError as exc:
+            line = curve_set_line or (d_el.sourceline if d_el is not None else None)
+            issues.append(Issue(path, line, "curveParameters", f"{exc}"))
+    return out
 
 
 def _read_spline_group(g, path, issues, mtu_names):
@@ -237,7 +269,7 @@ def _read_spline_group(g, path, issues, mtu_names):
         names.append(gr.get("dof")); lower.append(lo); upper.append(hi); nodes.append(n)
     shape = tuple(n + 2 for n in nodes)
     size = int(np.prod(shape))
-    coefs, mtus, rms = [], [], []
+    coefs, mtus, rms, max_l, max_r = [], [], [], [], []
     for m in children(g, "mtu"):
         name = m.get("name")
         if name not in mtu_names:
@@ -250,11 +282,13 @@ def _read_spline_group(g, path, issues, mtu_names):
                                 f"{'x'.join(map(str, shape))} = {size}"))
             continue
         mtus.append(name); coefs.append(c.reshape(shape)); rms.append(float(m.get("rmsError", "nan")))
+        max_l.append(float(m.get("maxError", "nan"))); max_r.append(float(m.get("maxMomentArmError", "nan")))
     if not mtus:
         return None
     return SplineGroup(dofs=tuple(names), lower=np.array(lower), upper=np.array(upper),
                        n_nodes=np.array(nodes), mtus=mtus, coefficients=np.array(coefs),
-                       fit_rms_error=np.array(rms), line=g.sourceline)
+                       fit_rms_error=np.array(rms), line=g.sourceline,
+                       fit_max_error=np.array(max_l), fit_max_moment_arm_error=np.array(max_r))
 
 
 def _check_spline_coverage(groups, dofs, known_mtus, path, issues):
@@ -379,6 +413,10 @@ def model_to_xml(model: Model, provenance: dict | None = None) -> bytes:
             etree.SubElement(p, "item", key=k).text = str(v)
     d = etree.SubElement(root, "defaults")
     etree.SubElement(d, "curveSet").text = model.curve_set
+    if model.curve_parameters:
+        cp = etree.SubElement(d, "curveParameters")
+        for name, value in model.curve_parameters.items():
+            etree.SubElement(cp, name).text = _fmt(value)
     etree.SubElement(d, "activation").text = model.activation
     for name, (x, y) in model.curves.items():
         c = etree.SubElement(d, "curve", name=name)
@@ -406,8 +444,10 @@ def model_to_xml(model: Model, provenance: dict | None = None) -> bytes:
                                  nodes=str(int(g.n_nodes[i])), unit="rad")
             for i, name in enumerate(g.mtus):
                 attrs = {"name": name}
-                if g.fit_rms_error is not None and np.isfinite(g.fit_rms_error[i]):
-                    attrs["rmsError"] = f"{g.fit_rms_error[i]:.3e}"
+                for key, values in (("rmsError", g.fit_rms_error), ("maxError", g.fit_max_error),
+                                    ("maxMomentArmError", g.fit_max_moment_arm_error)):
+                    if values is not None and np.isfinite(values[i]):
+                        attrs[key] = f"{values[i]:.3e}"
                 ge_m = etree.SubElement(ge, "mtu", **attrs)
                 ge_m.text = " ".join(repr(float(v)) for v in np.ravel(g.coefficients[i]))
     return etree.tostring(root.getroottree(), pretty_print=True, xml_declaration=True, encoding="UTF-8")
@@ -418,5 +458,55 @@ def write_model(model: Model, path, provenance: dict | None = None) -> None:
     from nmsctl.io.atomic import atomic_write
 
     data = model_to_xml(model, provenance)
+    with atomic_write(path, "wb") as fh:
+        fh.write(data)
+
+
+def model_to_ceinms_xml(model: Model, provenance: dict | None = None) -> bytes:
+    """Serialise ``model`` as a CEINMS 0.9 subject XML (pennation in degrees).
+
+    Per-MTU ``percentageChange`` (which CEINMS only has as a default) is written inside each
+    ``<mtu>`` when the MTUs differ; nmsctl reads it back, CEINMS would ignore it.
+    """
+    root = etree.Element("subject")
+    prov = {**model.provenance, **(provenance or {})}
+    root.append(etree.Comment(f" written by nmsctl {__version__} "))
+    for k, v in prov.items():
+        root.append(etree.Comment(f" {k}: {str(v).replace('--', '- -')} "))
+    d = etree.SubElement(root, "mtuDefault")
+    first = model.mtus[0]
+    shared = {tag: getattr(first, attr) for tag, attr in (("emDelay", "em_delay"), ("percentageChange", "percentage_change"),
+                                                          ("damping", "damping"))
+              if all(getattr(m, attr) == getattr(first, attr) for m in model.mtus)}
+    for tag, v in shared.items():
+        etree.SubElement(d, tag).text = _fmt(v)
+    for name, (x, y) in model.curves.items():
+        c = etree.SubElement(d, "curve")
+        etree.SubElement(c, "name").text = name
+        etree.SubElement(c, "xPoints").text = " ".join(_fmt(v) for v in x)
+        etree.SubElement(c, "yPoints").text = " ".join(_fmt(v) for v in y)
+    ms = etree.SubElement(root, "mtuSet")
+    for m in model.mtus:
+        e = etree.SubElement(ms, "mtu")
+        etree.SubElement(e, "name").text = m.name
+        for tag, attr in MTU_PARAMETERS.items():
+            if tag in shared:
+                continue
+            v = getattr(m, attr)
+            etree.SubElement(e, tag).text = _fmt(math.degrees(v) if tag == "pennationAngle" else v)
+    ds = etree.SubElement(root, "dofSet")
+    for dof in model.dofs:
+        e = etree.SubElement(ds, "dof")
+        etree.SubElement(e, "name").text = dof.name
+        etree.SubElement(e, "mtuNameSet").text = " ".join(dof.mtus)
+    return etree.tostring(root.getroottree(), pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def write_model_like_source(model: Model, path, provenance: dict | None = None) -> None:
+    """Write ``model`` in the format it was read from (nmsctl or CEINMS subject), atomically."""
+    from nmsctl.io.atomic import atomic_write
+
+    data = (model_to_ceinms_xml(model, provenance) if model.source_format == "ceinms"
+            else model_to_xml(model, provenance))
     with atomic_write(path, "wb") as fh:
         fh.write(data)

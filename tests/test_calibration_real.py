@@ -1,0 +1,41 @@
+"""Calibration on real data, validated on held-out trials (slow; needs ../shared/data).
+
+CEINMS' uncalibrated test subject is calibrated on FastWalking + CrossOvers1 (knee and ankle,
+setups/calibrate_ceinms_testdata.xml with a smaller evaluation budget) and scored on the trials
+it never saw. The figures are pinned so that a regression fails; README "Calibration" explains them.
+"""
+from __future__ import annotations
+
+import pytest
+
+from conftest import REPO, shared_path
+from nmsctl.calibration.calibrate import calibrate
+from nmsctl.pipeline import run_setup
+from nmsctl.setup.calibrate_xml import read_calibration_setup
+from nmsctl.setup.run_xml import read_run_setup
+
+BUDGET = 8000
+# held-out trial -> DOF -> R2 measured with this budget (CEINMS' published calibrated subject
+# gives, through nmsctl: FastWalking1 knee 0.29 / ankle 0.50, Running1 0.41 / 0.16,
+# SideStep1 0.66 / 0.24)
+HELD_OUT = {
+    "FastWalking1": {"R_knee_fe": 0.483, "R_ankle_fe": 0.735},
+    "Running1": {"R_knee_fe": 0.292, "R_ankle_fe": 0.753},
+    "SideStep1": {"R_knee_fe": 0.447, "R_ankle_fe": 0.671},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.requires_data
+def test_ceinms_testdata_calibration_predicts_held_out_trials(tmp_path):
+    shared_path("gait-ceinms-testdata")
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata.xml", results_dir=tmp_path)
+    setup.optimizer_options["maxEvaluations"] = BUDGET
+    result = calibrate(setup)
+    run = read_run_setup(REPO / "setups" / "ceinms_testdata_heldout.xml")
+    run.model = result.model
+    got = {r.name: {d: m["r2"] for d, m in r.metrics.items()} for r in run_setup(run)}
+    print(got, result.objective)
+    for trial, dofs in HELD_OUT.items():
+        for dof, pinned in dofs.items():
+            assert got[trial][dof] == pytest.approx(pinned, abs=0.02), (trial, dof)

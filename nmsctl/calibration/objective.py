@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time as _time
 
+import numba
 import numpy as np
 
 from nmsctl.calibration.parameters import ParameterSpace
@@ -79,6 +80,18 @@ class CalibrationProblem:
         """Residual vectors (n_sets, n_residuals); ``sum(r**2, axis=1)`` is the objective."""
         t0 = _time.perf_counter()
         z = np.atleast_2d(z)
+        # One parameter set is too little work to share: waking the second thread for every
+        # kernel costs more than it saves (measured 8 ms vs 84 ms per evaluation on a busy
+        # machine), and sequential searches (annealing) evaluate one set at a time.
+        threads = numba.get_num_threads()
+        if z.shape[0] < 4:
+            numba.set_num_threads(1)
+        try:
+            return self._residuals(z, t0)
+        finally:
+            numba.set_num_threads(threads)
+
+    def _residuals(self, z, t0) -> np.ndarray:
         parts = []
         lo, hi = self.fibre_band
         for trial, (cols, rec, valid, scale) in zip(self.trials, self._targets):

@@ -21,6 +21,8 @@ def cli(ctx, verbose, quiet):
     nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges (not implemented yet)
     nmsctl calibrate SETUP.xml   subject-specific calibration against inverse dynamics
     nmsctl report SETUP.xml      plots and cohort metrics (not implemented yet)
+    nmsctl import-osim MODEL.osim --dofs ... -o model.xml   OpenSim model -> nmsctl model
+    nmsctl import-ceinms-rt SUBJECT.xml --splines DIR -o model.xml
     """
     verbosity = -1 if quiet else verbose
     ctx.obj = {"verbosity": verbosity}
@@ -28,10 +30,13 @@ def cli(ctx, verbose, quiet):
 
 
 from nmsctl.cli.calibrate import calibrate  # noqa: E402
+from nmsctl.cli.importing import import_ceinms_rt, import_osim  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
 
 cli.add_command(run)
 cli.add_command(calibrate)
+cli.add_command(import_osim)
+cli.add_command(import_ceinms_rt)
 
 
 def _not_yet(name: str, what: str):

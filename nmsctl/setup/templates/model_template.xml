@@ -10,7 +10,9 @@
 
   <!-- Values used by every MTU that does not give its own. -->
   <defaults>
-    <curveSet>ceinms</curveSet>            <!-- CEINMS' default curves (point lists) -->
+    <curveSet>ceinms</curveSet>            <!-- ceinms (CEINMS' point lists) | deGrooteFregly2016 | thelen2003 -->
+    <!-- analytic sets take their published parameters unless given, e.g. for thelen2003:
+    <curveParameters><FmaxTendonStrain>0.033</FmaxTendonStrain></curveParameters> -->
     <activation>exponential</activation>   <!-- exponential | piecewise -->
     <emDelay>0.015</emDelay>               <!-- electromechanical delay d, s -->
     <percentageChange>0.15</percentageChange>  <!-- l0(a) = l0 (gamma (1 - a) + 1) -->

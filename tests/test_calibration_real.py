@@ -39,3 +39,24 @@ def test_ceinms_testdata_calibration_predicts_held_out_trials(tmp_path):
     for trial, dofs in HELD_OUT.items():
         for dof, pinned in dofs.items():
             assert got[trial][dof] == pytest.approx(pinned, abs=0.02), (trial, dof)
+
+
+@pytest.mark.slow
+@pytest.mark.requires_data
+def test_walk36_calibration_predicts_walk45(tmp_path):
+    """gait2392 imported model calibrated on walk36 8-12 s, validated on all of walk45."""
+    shared_path("gait-ceinms-rt")
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_gait_ceinms_rt_walk36.xml", results_dir=tmp_path)
+    result = calibrate(setup)
+    after = result.steps[0].metrics_after["walk36"]
+    run = read_run_setup(REPO / "setups" / "gait_ceinms_rt_walk45_heldout.xml")
+    run.model = result.model
+    (res,) = run_setup(run)
+    got = {d: (m["r2"], m["rmse"]) for d, m in res.metrics.items()}
+    print(after, got)
+    # calibration window and held-out trial (uncalibrated imported model on walk45: knee 0.19,
+    # ankle 0.46; CEINMS-RT's calibrated subject: knee -0.13, ankle 0.44)
+    assert after["knee_angle_r"]["r2"] == pytest.approx(0.815, abs=0.02)
+    assert after["ankle_angle_r"]["r2"] == pytest.approx(0.934, abs=0.02)
+    assert got["knee_angle_r"][0] == pytest.approx(0.299, abs=0.03)
+    assert got["ankle_angle_r"][0] == pytest.approx(0.407, abs=0.03)

@@ -12,6 +12,7 @@ from conftest import REPO, shared_path
 from nmsctl.calibration.calibrate import calibrate
 from nmsctl.pipeline import run_setup
 from nmsctl.setup.calibrate_xml import read_calibration_setup
+from nmsctl.setup.model_xml import write_model_like_source
 from nmsctl.setup.run_xml import read_run_setup
 
 BUDGET = 8000
@@ -32,8 +33,8 @@ def test_ceinms_testdata_calibration_predicts_held_out_trials(tmp_path):
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata.xml", results_dir=tmp_path)
     setup.optimizer_options["maxEvaluations"] = BUDGET
     result = calibrate(setup)
-    run = read_run_setup(REPO / "setups" / "ceinms_testdata_heldout.xml")
-    run.model = result.model
+    write_model_like_source(result.model, tmp_path / "calibrated.xml")
+    run = read_run_setup(REPO / "setups" / "ceinms_testdata_heldout.xml", model_path=tmp_path / "calibrated.xml")
     got = {r.name: {d: m["r2"] for d, m in r.metrics.items()} for r in run_setup(run)}
     print(got, result.objective)
     for trial, dofs in HELD_OUT.items():
@@ -49,8 +50,8 @@ def test_walk36_calibration_predicts_walk45(tmp_path):
     setup = read_calibration_setup(REPO / "setups" / "calibrate_gait_ceinms_rt_walk36.xml", results_dir=tmp_path)
     result = calibrate(setup)
     after = result.steps[0].metrics_after["walk36"]
-    run = read_run_setup(REPO / "setups" / "gait_ceinms_rt_walk45_heldout.xml")
-    run.model = result.model
+    write_model_like_source(result.model, tmp_path / "calibrated.xml")
+    run = read_run_setup(REPO / "setups" / "gait_ceinms_rt_walk45_heldout.xml", model_path=tmp_path / "calibrated.xml")
     (res,) = run_setup(run)
     got = {d: (m["r2"], m["rmse"]) for d, m in res.metrics.items()}
     print(after, got)

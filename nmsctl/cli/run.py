@@ -20,10 +20,12 @@ def _template(name: str) -> str:
               help="Print a commented run-setup template and exit.")
 @click.option("--print-model-template", "template", flag_value="model",
               help="Print a commented model template and exit.")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+              help="Model file to use instead of the setup's <model> (e.g. a calibrated model).")
 @click.option("--check", is_flag=True, help="Validate the setup and its data files, run nothing.")
 @click.pass_context
 @error_boundary
-def run(ctx, setup, output, template, check):
+def run(ctx, setup, output, template, model_path, check):
     """Run the forward model of SETUP (an <nmsctlRun> XML file).
 
     Writes per-quantity .sto files, results.h5 and metrics.json into the results directory.
@@ -39,7 +41,7 @@ def run(ctx, setup, output, template, check):
     from nmsctl.setup.run_xml import read_run_setup
 
     t0 = time.perf_counter()
-    s = read_run_setup(setup, results_dir=output)
+    s = read_run_setup(setup, results_dir=output, model_path=model_path)
     if check:
         model = s.model.subset(s.dofs) if s.dofs else s.model
         for trial in s.trials:

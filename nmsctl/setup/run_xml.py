@@ -17,7 +17,7 @@ from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, tex
 SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
 
 
-def read_run_setup(path, *, results_dir=None) -> RunSetup:
+def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     """Read and validate a run setup.
 
     Parameters
@@ -26,6 +26,8 @@ def read_run_setup(path, *, results_dir=None) -> RunSetup:
         The ``<nmsctlRun>`` XML file.
     results_dir : str or Path, optional
         Overrides ``<resultsDirectory>`` (the CLI's ``-o``).
+    model_path : str or Path, optional
+        Overrides ``<model>`` (the CLI's ``--model``), e.g. a calibrated model on held-out trials.
 
     Raises
     ------
@@ -46,11 +48,18 @@ def read_run_setup(path, *, results_dir=None) -> RunSetup:
     model_el = once(root, "model", path, issues, required=True)
     model = None
     inputs = []
-    if model_el is not None:
-        lines["model"] = model_el.sourceline
-        model_path = resolve(path, text(model_el))
+    if model_path is not None:
+        model_path = Path(model_path)
         if not model_path.is_file():
-            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {model_path})"))
+            raise SetupError.at(model_path, None, None, "model file not found (given with --model)")
+    elif model_el is not None:
+        model_path = resolve(path, text(model_el))
+    if model_path is not None:
+        if model_el is not None:
+            lines["model"] = model_el.sourceline
+        if not model_path.is_file():
+            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {model_path}); "
+                                "if it is made by `nmsctl calibrate`, run that first (or give --model)"))
         else:
             try:
                 model = read_model(model_path)

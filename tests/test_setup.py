@@ -199,3 +199,22 @@ def test_ceinms_testdata_setup_loads(repo):
     s = read_run_setup(repo / "setups" / "ceinms_testdata_calibrated.xml")
     assert len(s.trials) == 5
     assert s.trials[0].excitations.mapping["gmin1_r"] == [("gmed_r", 0.5), ("gmax_r", 0.5)]
+
+
+@pytest.mark.requires_data
+def test_ceinms_subject_round_trip(tmp_path):
+    """Calibrated CEINMS subjects are written back as CEINMS subjects; nothing is lost."""
+    from conftest import shared_path
+    from nmsctl.setup.model_xml import write_model_like_source
+
+    m = read_model(shared_path("gait-ceinms-testdata", "config", "subject_calibrated.xml"))
+    write_model_like_source(m, tmp_path / "out.xml", {"note": "round trip"})
+    assert b"<subject>" in (tmp_path / "out.xml").read_bytes()
+    again = read_model(tmp_path / "out.xml")
+    assert again.source_format == "ceinms" and again.dof_names == m.dof_names
+    for a, b in zip(m.mtus, again.mtus):
+        assert a.name == b.name
+        numbers = lambda mtu: {k: v for k, v in vars(mtu).items() if k not in ("line", "name")}  # noqa: E731
+        assert numbers(a) == pytest.approx(numbers(b), rel=1e-12)
+    for name, (x, y) in m.curves.items():
+        assert (again.curves[name][0] == x).all() and (again.curves[name][1] == y).all()

@@ -57,7 +57,8 @@ def test_walk36_calibration_predicts_walk45(tmp_path):
     print(after, got)
     # calibration window and held-out trial (uncalibrated imported model on walk45: knee 0.19,
     # ankle 0.46; CEINMS-RT's calibrated subject: knee -0.13, ankle 0.44)
-    assert after["knee_angle_r"]["r2"] == pytest.approx(0.815, abs=0.02)
+    assert result.objective == pytest.approx(0.2348, rel=0.02)  # 91,500 annealing evaluations: 0.2342
+    assert after["knee_angle_r"]["r2"] == pytest.approx(0.834, abs=0.02)
     assert after["ankle_angle_r"]["r2"] == pytest.approx(0.934, abs=0.02)
-    assert got["knee_angle_r"][0] == pytest.approx(0.299, abs=0.03)
-    assert got["ankle_angle_r"][0] == pytest.approx(0.407, abs=0.03)
+    assert got["knee_angle_r"][0] == pytest.approx(0.428, abs=0.03)
+    assert got["ankle_angle_r"][0] == pytest.approx(0.399, abs=0.03)

@@ -89,6 +89,18 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
         else:
             found = least_squares_multistart(problem, z0, starts=opts["starts"], seed=opts["seed"],
                                              max_evaluations=opts["maxEvaluations"], progress=report)
+            if opts.get("polishEvaluations", 0) > 0:
+                # The least-squares basins are narrow and many; a short, cold annealing run from
+                # the best one finds lower ones nearby (measured on the walk36 set-up: objective
+                # 0.253 -> 0.235, against 0.234 for 91,500 evaluations of annealing from the start).
+                polished = simulated_annealing(problem, found.z, T=0.01 * found.objective, rt=0.5, NS=5, NT=3,
+                                               epsilon=1e-6 * found.objective, no_epsilon=4,
+                                               max_evaluations=opts["polishEvaluations"], seed=opts["seed"],
+                                               progress=report)
+                if polished.objective < found.objective:
+                    polished.history = found.history + [dict(h, stage="polish") for h in polished.history]
+                    polished.n_evaluations += found.n_evaluations
+                    found = polished
         z = found.z if found.objective <= j0 else z0  # never return something worse than the start
         model = problem.space.apply(z, model)
         result.steps.append(StepResult(

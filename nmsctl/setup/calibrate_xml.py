@@ -19,7 +19,7 @@ from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, _read_trial, _trial_files
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
-    "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000},
+    "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},
     # CEINMS' documented defaults
     "simulatedAnnealing": {"T": 20.0, "rt": 0.3, "NS": 15, "NT": 5, "epsilon": 1e-5, "noEpsilon": 4,
                            "maxNoEval": 200000, "seed": 0},

@@ -32,6 +32,7 @@ def test_ceinms_testdata_calibration_predicts_held_out_trials(tmp_path):
     shared_path("gait-ceinms-testdata")
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata.xml", results_dir=tmp_path)
     setup.optimizer_options["maxEvaluations"] = BUDGET
+    setup.optimizer_options["polishEvaluations"] = 0  # least squares only, to keep the test short
     result = calibrate(setup)
     write_model_like_source(result.model, tmp_path / "calibrated.xml")
     run = read_run_setup(REPO / "setups" / "ceinms_testdata_heldout.xml", model_path=tmp_path / "calibrated.xml")

@@ -151,7 +151,7 @@ def test_templates_are_valid_xml_against_the_schemas(runner):
         assert _schema(schema)[0].validate(doc), _schema(schema)[0].error_log
 
 
-@pytest.mark.parametrize("command", ["decompose", "report"])
+@pytest.mark.parametrize("command", ["report"])
 def test_pending_subcommands_say_so(runner, command, setup):
     r = runner.invoke(cli, [command, str(setup)])
     one_line_error(r, "not implemented yet")

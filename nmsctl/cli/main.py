@@ -18,7 +18,8 @@ def cli(ctx, verbose, quiet):
 
     \b
     nmsctl run SETUP.xml         forward model: activations, MTU states, moments, stiffness
-    nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges (not implemented yet)
+    nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges and cumulative spike trains
+    nmsctl simulate hdemg ...    synthetic HD-EMG with ground truth
     nmsctl calibrate SETUP.xml   subject-specific calibration against inverse dynamics
     nmsctl report SETUP.xml      plots and cohort metrics (not implemented yet)
     nmsctl import-osim MODEL.osim --dofs ... -o model.xml   OpenSim model -> nmsctl model
@@ -30,11 +31,15 @@ def cli(ctx, verbose, quiet):
 
 
 from nmsctl.cli.calibrate import calibrate  # noqa: E402
+from nmsctl.cli.decompose import decompose  # noqa: E402
 from nmsctl.cli.importing import import_ceinms_rt, import_osim  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
+from nmsctl.cli.simulate import simulate  # noqa: E402
 
 cli.add_command(run)
 cli.add_command(calibrate)
+cli.add_command(decompose)
+cli.add_command(simulate)
 cli.add_command(import_osim)
 cli.add_command(import_ceinms_rt)
 
@@ -51,5 +56,4 @@ def _not_yet(name: str, what: str):
     return command
 
 
-_not_yet("decompose", "HD-EMG decomposition into motor-unit discharges")
 _not_yet("report", "Plots and metrics for a trial or a cohort")

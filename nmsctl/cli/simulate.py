@@ -1,0 +1,81 @@
+"""``nmsctl simulate``: synthetic data with ground truth (``hdemg``: HD-EMG of a motor-neuron pool)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from nmsctl.cli.common import error_boundary, info
+
+
+@click.group()
+def simulate():
+    """Simulate data with ground truth."""
+
+
+@simulate.command("hdemg")
+@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), required=True,
+              help="HDF5 file to write (/emg + /truth); the true discharges also go to <stem>_truth.csv.")
+@click.option("--duration", type=click.FloatRange(min=1.0, max=3600.0), default=20.0, show_default=True, help="Seconds.")
+@click.option("--fs", type=click.FloatRange(min=500.0, max=100000.0), default=2048.0, show_default=True, help="Sampling rate, Hz.")
+@click.option("--grid", "grid_code", default="GR08MM1305", show_default=True, help="Electrode grid code.")
+@click.option("--units", "n_units", type=click.IntRange(min=1, max=2000), default=40, show_default=True,
+              help="Motor units in the pool under the grid.")
+@click.option("--level", type=click.FloatRange(min=0.0, max=1.0, min_open=True), default=0.25, show_default=True,
+              help="Plateau of the trapezoidal excitation (fraction of the excitation that recruits the whole pool).")
+@click.option("--ramp", type=click.FloatRange(min=0.0), default=2.0, show_default=True, help="Ramp duration, s.")
+@click.option("--snr", default="20", show_default=True, help="Signal-to-noise ratio in dB, or 'none'.")
+@click.option("--powerline", type=click.Choice(["none", "50", "60"]), default="none", show_default=True,
+              help="Add power-line interference.")
+@click.option("--bad-channel", "bad_channel", default=None, help="Make one channel bad: its number (from 1) or 'random'.")
+@click.option("--isi-cov", type=click.FloatRange(min=0.0, max=1.0), default=0.2, show_default=True,
+              help="Coefficient of variation of the inter-discharge intervals.")
+@click.option("--muscle", default="simulated", show_default=True, help="Muscle name stored in the file.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed (same seed, same data).")
+@click.pass_context
+@error_boundary
+def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, powerline, bad_channel, isi_cov, muscle, seed):
+    """Simulate HD-EMG with ground-truth discharges (Fuglevand-type pool, MUAPs across the grid)."""
+    from nmsctl.errors import InputError, Issue
+    from nmsctl.io.emg import KNOWN_GRIDS, GridLayout
+    from nmsctl.provenance import provenance
+    from nmsctl.setup.xml import suggestion
+    from nmsctl.simulate.hdemg import simulate_hdemg, write_simulation
+
+    grid = GridLayout.from_code(grid_code)
+    if grid is None:
+        raise InputError([Issue(None, None, "--grid", f"unknown grid code '{grid_code}'{suggestion(grid_code.upper(), list(KNOWN_GRIDS))} "
+                                f"(known: {', '.join(KNOWN_GRIDS)})")])
+    if snr.lower() == "none":
+        snr_db = None
+    else:
+        try:
+            snr_db = float(snr)
+        except ValueError:
+            raise InputError([Issue(None, None, "--snr", f"'{snr}' is not a number of dB or 'none'")]) from None
+    n_ch = int(grid.layout.max()) + 1
+    bad = None
+    if bad_channel is not None:
+        if bad_channel.lower() == "random":
+            bad = True
+        else:
+            try:
+                bad = int(bad_channel) - 1
+            except ValueError:
+                raise InputError([Issue(None, None, "--bad-channel", f"'{bad_channel}' is not a channel number or 'random'")]) from None
+            if not 0 <= bad < n_ch:
+                raise InputError([Issue(None, None, "--bad-channel", f"channel {bad_channel} is out of range 1..{n_ch}")])
+    out = Path(output)
+    if not out.parent.exists():
+        raise InputError([Issue(out, None, None, f"folder {out.parent} does not exist; create it first")])
+    try:
+        sim = simulate_hdemg(duration, fs, grid=grid, n_units=n_units, level=level, ramp_s=ramp, snr_db=snr_db,
+                             powerline_hz=None if powerline == "none" else float(powerline), bad_channel=bad,
+                             isi_cov=isi_cov, seed=seed)
+    except ValueError as exc:  # e.g. too short for the ramps
+        raise InputError([Issue(None, None, None, str(exc))]) from None
+    prov = provenance(None, [], {"simulator": "nmsctl.simulate.hdemg", **{k: str(v) for k, v in sim.params.items()}})
+    files = write_simulation(sim, out, muscle=muscle, provenance=prov)
+    info(ctx, f"wrote {', '.join(str(f) for f in files)}: {sim.emg.shape[1]} channels, {duration:g} s at {fs:g} Hz, "
+              f"{len(sim.active_units)} active units of {n_units}, SNR {snr}"
+              + (f", bad channel {sim.bad_channel + 1}" if sim.bad_channel is not None else ""))

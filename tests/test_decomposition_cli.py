@@ -1,0 +1,248 @@
+"""``nmsctl decompose`` end to end: setup and quick-look modes, outputs, provenance, bad input."""
+from __future__ import annotations
+
+import gzip
+import io
+import json
+from pathlib import Path
+
+import click
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from nmsctl.cli.common import configure_logging
+from nmsctl.cli.decompose import decompose
+from nmsctl.decomposition import match_units
+from nmsctl.io.emg import write_emg_hdf5
+from nmsctl.io.sto import read_table
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "example_data" / "hdemg_example.h5"
+TRUTH = REPO / "example_data" / "hdemg_example_truth.csv"
+BAD = REPO / "tests" / "data" / "bad_emg"
+
+
+def _cli():
+    # what nmsctl.cli.main does for every subcommand (the lead registers 'decompose' there)
+    @click.group()
+    @click.option("-v", "--verbose", count=True)
+    @click.pass_context
+    def cli(ctx, verbose):
+        ctx.obj = {"verbosity": verbose}
+        configure_logging(verbose)
+
+    cli.add_command(decompose)
+    return cli
+
+
+def run(*args):
+    return CliRunner().invoke(_cli(), ["decompose", *map(str, args)])
+
+
+def one_line_error(r, *needles):
+    assert r.exit_code == 2, r.output
+    out = r.output.strip()
+    assert out.startswith("nmsctl: error: ") and "Traceback" not in out, out
+    for n in needles:
+        assert n in out, out
+    return out
+
+
+def setup_file(tmp_path, grids, extra=""):
+    body = "\n".join(grids)
+    p = tmp_path / "dec.xml"
+    p.write_text(f"""<?xml version="1.0"?>
+<nmsctlDecompose version="1">
+  <resultsDirectory>out</resultsDirectory>
+  <parameters><threads>1</threads><maxSources>64</maxSources></parameters>
+  {extra}
+  {body}
+</nmsctlDecompose>
+""")
+    return p
+
+
+@pytest.fixture(scope="module")
+def decomposed(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("dec")
+    p = setup_file(tmp, [f'<grid name="ta" muscle="tibialis_anterior"><file>{EXAMPLE}</file></grid>',
+                         f'<grid name="ta_late" muscle="soleus"><file>{EXAMPLE}</file><timeRange start="1" end="6"/></grid>'])
+    r = run(p)
+    assert r.exit_code == 0, r.output
+    return tmp / "out", r.output
+
+
+def test_outputs_and_summary(decomposed):
+    out, log = decomposed
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["cst.sto", "decomposition.h5", "discharges.csv", "ta_late_openhdemg.json", "ta_openhdemg.json", "units.csv"]
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # nothing half-written
+    assert "ta (tibialis_anterior):" in log and "units" in log and "wrote" in log
+    assert "channel 23 (ch23) left out: noisy" in log  # the example's disconnected electrode
+
+
+def test_discharges_match_the_ground_truth(decomposed):
+    out, _ = decomposed
+    d = pd.read_csv(out / "discharges.csv", comment="#")
+    assert list(d.columns) == ["muscle", "unit", "sample", "time_s"]
+    np.testing.assert_allclose(d["time_s"], d["sample"] / 2048.0, atol=1e-8)
+    truth = pd.read_csv(TRUTH, comment="#")
+    true_trains = [g["sample"].to_numpy() for _, g in truth.groupby("unit")]
+    ta = d[d.muscle == "tibialis_anterior"]
+    est = [g["sample"].to_numpy() for _, g in ta.groupby("unit")]
+    _, mat = match_units(true_trains, est, 2048.0)
+    assert len(est) >= 10 and np.mean(mat.max(axis=0) >= 0.9) >= 0.9
+    # the cropped grid counts samples from the file start, too
+    late = d[d.muscle == "soleus"]
+    assert late["sample"].min() >= 2048
+
+
+def test_units_csv_and_cst(decomposed):
+    out, _ = decomposed
+    u = pd.read_csv(out / "units.csv", comment="#")
+    assert list(u.columns) == ["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid"]
+    assert (u.sil >= 0.9).all() and (u.n_discharges >= 10).all()
+    d = pd.read_csv(out / "discharges.csv", comment="#")
+    assert u.n_discharges.sum() == len(d)
+    # grids cropped differently share the file's time axis
+    t = read_table(out / "cst.sto")
+    assert t.labels == ["tibialis_anterior", "soleus"] and t.time[0] == 0.0 and len(t.time) == 6 * 2048
+    assert t.data[:2048, 1].sum() == 0 and t.data.sum() == len(d)
+
+
+def test_cst_one_file_when_grids_align(tmp_path):
+    p = setup_file(tmp_path, [f'<grid name="a" muscle="m1"><file>{EXAMPLE}</file></grid>',
+                              f'<grid name="b" muscle="m2"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>'],
+                   extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
+    r = run(p)
+    assert r.exit_code == 0, r.output
+    t = read_table(tmp_path / "out" / "cst.sto")
+    assert t.labels == ["m1", "m2"] and t.time[1] - t.time[0] == pytest.approx(1 / 2048)
+    d = pd.read_csv(tmp_path / "out" / "discharges.csv", comment="#")
+    assert t.data[:, 0].sum() == (d.muscle == "m1").sum() and t.data[:, 1].sum() == (d.muscle == "m2").sum()
+    assert t.metadata.get("nmsctl_version") and "setup_sha256" in t.metadata
+    assert not list((tmp_path / "out").glob("*.json"))
+    with h5py.File(tmp_path / "out" / "decomposition.h5") as f:
+        assert "sources" not in f["a"]
+
+
+def test_decomposition_h5(decomposed):
+    out, _ = decomposed
+    d = pd.read_csv(out / "discharges.csv", comment="#")
+    with h5py.File(out / "decomposition.h5") as f:
+        assert "provenance:setup_sha256" in f.attrs and "provenance:nmsctl_version" in f.attrs
+        g = f["ta"]
+        n = len(g["sil"])
+        assert g.attrs["muscle"] == "tibialis_anterior" and g.attrs["fs"] == 2048.0
+        assert g["sources"].shape == (n, g.attrs["n_samples"])
+        assert g["muap_templates"].shape[:2] == (n, 64)
+        assert g["separation_vectors"].shape == (g.attrs["n_components"], n)
+        assert g["filters"].shape == (len(g["channels_used"]) * g.attrs["extension_factor"], n)
+        assert len(g["discharge_sample"]) == (d.muscle == "tibialis_anterior").sum()
+        params = json.loads(g.attrs["parameters"])
+        assert params["sil_threshold"] == 0.9 and params["n_threads"] == 1
+        assert json.loads(g.attrs["excluded_channels"]) == {"22": "noisy or saturated (RMS 205 = 8.1 x the median of channels)"}
+        assert f["ta_late"].attrs["start_sample"] == 2048
+
+
+def test_openhdemg_json_layout(decomposed):
+    """The file is what openhdemg.library.emg_from_json reads (same calls, without openhdemg)."""
+    out, _ = decomposed
+    with gzip.open(out / "ta_openhdemg.json", "rt", encoding="utf-8") as fh:
+        j = json.load(fh)
+    assert set(j) == {"SOURCE", "FILENAME", "RAW_SIGNAL", "REF_SIGNAL", "ACCURACY", "IPTS", "MUPULSES", "FSAMP",
+                      "IED", "EMG_LENGTH", "NUMBER_OF_MUS", "BINARY_MUS_FIRING", "EXTRAS"}
+    assert json.loads(j["SOURCE"]) == "CUSTOMCSV" and float(json.loads(j["FSAMP"])) == 2048.0
+    raw = pd.read_json(io.StringIO(j["RAW_SIGNAL"]), orient="split")
+    n_mu = int(json.loads(j["NUMBER_OF_MUS"]))
+    assert raw.shape == (int(json.loads(j["EMG_LENGTH"])), 64)
+    ipts = pd.read_json(io.StringIO(j["IPTS"]), orient="split")
+    bmf = pd.read_json(io.StringIO(j["BINARY_MUS_FIRING"]), orient="split")
+    acc = pd.read_json(io.StringIO(j["ACCURACY"]), orient="split")
+    pulses = json.loads(j["MUPULSES"])
+    assert ipts.shape == (raw.shape[0], n_mu) and bmf.shape == (raw.shape[0], n_mu) and acc.shape == (n_mu, 1)
+    assert len(pulses) == n_mu and all(bmf[k].sum() == len(p) for k, p in enumerate(pulses))
+    assert all(np.all(bmf[k].to_numpy()[p] == 1) for k, p in enumerate(pulses))
+    assert float(json.loads(j["IED"])) == 8.0
+
+
+def test_quick_look_mode_and_check(tmp_path):
+    r = run("--emg", EXAMPLE, "-o", tmp_path / "q", "--muscle", "ta", "--param", "maxSources=16", "--param", "threads=1",
+            "--no-openhdemg", "--bad-channels", "23")
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "q" / "decomposition.h5") as f:
+        assert json.loads(f["ta"].attrs["excluded_channels"])["22"] == "excluded by the user"
+    r = run("--emg", EXAMPLE, "--check")
+    assert r.exit_code == 0 and "64 channels, 2048 Hz, 6.00 s, grid GR08MM1305" in r.output
+    r = run("--print-template")
+    assert r.exit_code == 0 and "<nmsctlDecompose" in r.output
+
+
+def test_usage_errors():
+    r = run()
+    assert r.exit_code == 2 and "missing SETUP" in r.output
+    r = run("a.xml", "--emg", "b.h5")
+    assert r.exit_code == 2 and "either SETUP or --emg" in r.output
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["--emg", BAD / "wrong_fs_negative.h5"], ["wrong_fs_negative.h5", "-2048 is not a positive number"]),
+    (["--emg", BAD / "truncated.h5"], ["truncated.h5", "truncated"]),
+    (["--emg", BAD / "truncated.csv", "--fs", "2048"], ["truncated.csv:65", "incomplete last row"]),
+    (["--emg", BAD / "missing_fs.h5"], ["no sampling rate"]),
+    (["--emg", "nope.h5"], ["nope.h5", "not found"]),
+    (["--emg", EXAMPLE, "--param", "silthreshold=0.8"], ["did you mean 'silThreshold'"]),
+    (["--emg", EXAMPLE, "--fs", "2000"], ["file says fs = 2048 Hz but 2000 Hz was given"]),
+    (["--emg", EXAMPLE, "--time-range", "5:2"], ["need 0 <= start < end"]),
+    (["--emg", EXAMPLE, "--time-range", "2:60"], ["end=60 s is past the end"]),
+    (["--emg", EXAMPLE, "--bad-channels", "99"], ["channel 99 does not exist"]),
+])
+def test_bad_input_is_one_clear_line(args, needles):
+    one_line_error(run(*args), *needles)
+
+
+def test_bad_setup_lists_every_problem(tmp_path):
+    p = tmp_path / "bad.xml"
+    p.write_text('<?xml version="1.0"?>\n<nmsctlDecompose>\n<grid name="a"><file>x.h5</file></grid>\n'
+                 '<grid name="a"><file>y.h5</file></grid>\n</nmsctlDecompose>\n')
+    r = run(p)
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert "3 problems found" in r.output and "bad.xml:3" in r.output and "used twice" in r.output
+
+
+def test_nan_and_flat_channels_are_left_out_not_fatal(tmp_path):
+    from nmsctl.io.emg import read_emg
+
+    rec = read_emg(EXAMPLE)
+    emg = rec.emg.copy()
+    emg[1000:1010, 4] = np.nan
+    emg[:, 30] = 0.0
+    f = write_emg_hdf5(tmp_path / "nan.h5", emg, rec.fs, grid=rec.grid)
+    r = run("--emg", f, "-o", tmp_path / "o", "--param", "maxSources=16", "--param", "threads=1", "--no-openhdemg")
+    assert r.exit_code == 0, r.output
+    assert "channel 5 (ch5) left out: 10 non-finite" in r.output and "channel 31 (ch31) left out: flat" in r.output
+    emg[1000:1010, :] = np.nan  # a gap in every channel: no silent guess
+    g = write_emg_hdf5(tmp_path / "gap.h5", emg, rec.fs)
+    one_line_error(run("--emg", g, "-o", tmp_path / "o2"), "non-finite", "64 of 64 channels", "samples 1000..1009")
+
+
+def test_wrong_rate_in_the_file_is_caught(tmp_path):
+    from nmsctl.io.emg import read_emg
+
+    rec = read_emg(EXAMPLE)
+    f = write_emg_hdf5(tmp_path / "slow.h5", rec.emg, 204.8)  # a factor 10 typo
+    one_line_error(run("--emg", f, "-o", tmp_path / "o"), "204.8 Hz is too low for HD-EMG")
+
+
+def test_no_units_still_writes_valid_outputs(tmp_path, rng):
+    f = write_emg_hdf5(tmp_path / "noise.h5", rng.normal(size=(4096, 16)), 2048.0)
+    r = run("--emg", f, "-o", tmp_path / "o", "--param", "maxSources=16", "--param", "threads=1")
+    assert r.exit_code == 0, r.output
+    assert "0 units" in r.output
+    assert len(pd.read_csv(tmp_path / "o" / "discharges.csv", comment="#")) == 0
+    assert read_table(tmp_path / "o" / "cst.sto").data.sum() == 0
+    with gzip.open(tmp_path / "o" / "noise_openhdemg.json", "rt") as fh:
+        assert json.loads(json.load(fh)["NUMBER_OF_MUS"]) == 0

@@ -14,8 +14,7 @@ from pathlib import Path
 from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
-from nmsctl.setup.model_xml import read_model
-from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, _read_trial, _trial_files
+from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, _read_trial, _trial_files, load_model_element
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
@@ -75,18 +74,8 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     issues = validate(tree, "nmsctl_calibrate.xsd", path)
     if issues:
         raise SetupError(issues)
-    model, inputs = None, []
-    model_el = once(root, "model", path, issues, required=True)
-    if model_el is not None:
-        mp = resolve(path, text(model_el))
-        if not mp.is_file():
-            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {mp})"))
-        else:
-            try:
-                model = read_model(mp)
-                inputs.append(mp)
-            except SetupError as exc:
-                issues.extend(exc.issues)
+    model, model_file = load_model_element(root, path, issues)
+    inputs = [model_file] if model is not None else []
 
     def value(tag, default):
         el = once(root, tag, path, issues)

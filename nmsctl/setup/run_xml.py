@@ -45,27 +45,10 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if issues:
         raise SetupError(issues)
     lines = {}
-    model_el = once(root, "model", path, issues, required=True)
-    model = None
-    inputs = []
-    if model_path is not None:
-        model_path = Path(model_path)
-        if not model_path.is_file():
-            raise SetupError.at(model_path, None, None, "model file not found (given with --model)")
-    elif model_el is not None:
-        model_path = resolve(path, text(model_el))
-    if model_path is not None:
-        if model_el is not None:
-            lines["model"] = model_el.sourceline
-        if not model_path.is_file():
-            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for {model_path}); "
-                                "if it is made by `nmsctl calibrate`, run that first (or give --model)"))
-        else:
-            try:
-                model = read_model(model_path)
-                inputs.append(model_path)
-            except SetupError as exc:
-                issues.extend(exc.issues)
+    model, model_file = load_model_element(root, path, issues, override=model_path)
+    inputs = [model_file] if model is not None else []
+    if children(root, "model"):
+        lines["model"] = children(root, "model")[0].sourceline
 
     def value(tag, default):
         el = once(root, tag, path, issues)
@@ -118,6 +101,33 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
                     dofs=dofs, results_dir=results_path, tolerance=tolerance, write_sto=write_sto,
                     input_files=inputs, lines=lines)
+
+
+def load_model_element(root, path: Path, issues: list[Issue], *, override=None):
+    """Read the model named by ``<model>`` of a setup (or ``override``); problems go to ``issues``.
+
+    Returns
+    -------
+    (Model or None, Path or None)
+    """
+    model_el = once(root, "model", path, issues, required=override is None)
+    if override is not None:
+        model_path = Path(override)
+        if not model_path.is_file():
+            raise SetupError.at(model_path, None, None, "model file not found (given with --model)")
+    elif model_el is not None:
+        model_path = resolve(path, text(model_el))
+        if not model_path.is_file():
+            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for "
+                                f"{model_path}); if it is made by `nmsctl calibrate`, run that first (or give --model)"))
+            return None, None
+    else:
+        return None, None
+    try:
+        return read_model(model_path), model_path
+    except SetupError as exc:
+        issues.extend(exc.issues)
+        return None, None
 
 
 def _trial_files(trial: Trial) -> list[Path]:

@@ -248,3 +248,20 @@ def test_activation_composes(rng):
         activation(x, -0.5, -0.5, -1.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="model"):
         activation(x, -0.5, -0.5, -1.0, 0.0, fs, model="linear")
+
+
+def test_twitch_response_at_matches_the_reference_filter(rng):
+    """The compiled, batched filter sampled at frames equals lfilter + delay (Eq. 1)."""
+    from nmsctl.activation import twitch_response, twitch_response_at
+
+    x = rng.random((400, 3))
+    c1 = -rng.uniform(0.05, 0.95, (4, 3))
+    c2 = -rng.uniform(0.05, 0.95, (4, 3))
+    delay = rng.uniform(0, 12, (4, 3))
+    positions = np.arange(0, 400, 7, dtype=float)
+    ref = twitch_response(x, c1, c2, delay, initial="steady")[:, positions.astype(int), :]
+    got = twitch_response_at(x, c1, c2, delay, positions)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    # before the record the filter is at rest at x(0)
+    early = twitch_response_at(x, c1[:1], c2[:1], np.full((1, 3), 5.0), np.array([2.0]))
+    np.testing.assert_allclose(early[0, 0], np.clip(x[0], 0, 1))

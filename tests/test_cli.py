@@ -151,10 +151,32 @@ def test_templates_are_valid_xml_against_the_schemas(runner):
         assert _schema(schema)[0].validate(doc), _schema(schema)[0].error_log
 
 
-@pytest.mark.parametrize("command", ["report"])
-def test_pending_subcommands_say_so(runner, command, setup):
-    r = runner.invoke(cli, [command, str(setup)])
-    one_line_error(r, "not implemented yet")
+def test_report_after_run(runner, setup, tmp_path):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    r = runner.invoke(cli, ["report", str(setup), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "rep" / "out_t1.png").stat().st_size > 10_000
+    rows = (tmp_path / "rep" / "metrics.csv").read_text().splitlines()
+    assert rows[0] == "run,trial,dof,r2,rmse_nm" and rows[1].startswith("out,t1,knee,")
+
+
+def test_cohort_report(runner, setup, tmp_path):
+    for d in ("s1", "s2"):
+        assert runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / d)]).exit_code == 0
+    setups = []
+    for d in ("s1", "s2"):
+        text = setup.read_text().replace("<resultsDirectory>out</resultsDirectory>",
+                                         f"<resultsDirectory>{tmp_path / d}</resultsDirectory>")
+        (setup.parent / f"{d}.xml").write_text(text)
+        setups.append(str(setup.parent / f"{d}.xml"))
+    r = runner.invoke(cli, ["report", *setups, "-o", str(tmp_path / "cohort")])
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "cohort" / "metrics.csv").read_text()
+    assert "cohort,mean±sd of 2,knee," in text
+
+
+def test_report_before_run_says_what_to_do(runner, setup):
+    one_line_error(runner.invoke(cli, ["report", str(setup)]), "results.h5", "run `nmsctl run`")
 
 
 def test_quiet_prints_nothing_on_success(runner, setup):

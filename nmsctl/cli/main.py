@@ -5,7 +5,6 @@ import click
 
 from nmsctl._version import __version__
 from nmsctl.cli.common import configure_logging, error_boundary
-from nmsctl.errors import NotImplementedYet
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,7 +20,7 @@ def cli(ctx, verbose, quiet):
     nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges and cumulative spike trains
     nmsctl simulate hdemg ...    synthetic HD-EMG with ground truth
     nmsctl calibrate SETUP.xml   subject-specific calibration against inverse dynamics
-    nmsctl report SETUP.xml      plots and cohort metrics (not implemented yet)
+    nmsctl report SETUP.xml ...  figures and metrics of run results (several setups: a cohort)
     nmsctl import-osim MODEL.osim --dofs ... -o model.xml   OpenSim model -> nmsctl model
     nmsctl import-ceinms-rt SUBJECT.xml --splines DIR -o model.xml
     """
@@ -33,6 +32,7 @@ def cli(ctx, verbose, quiet):
 from nmsctl.cli.calibrate import calibrate  # noqa: E402
 from nmsctl.cli.decompose import decompose  # noqa: E402
 from nmsctl.cli.importing import import_ceinms_rt, import_osim  # noqa: E402
+from nmsctl.cli.report import report  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
 from nmsctl.cli.simulate import simulate  # noqa: E402
 
@@ -40,20 +40,6 @@ cli.add_command(run)
 cli.add_command(calibrate)
 cli.add_command(decompose)
 cli.add_command(simulate)
+cli.add_command(report)
 cli.add_command(import_osim)
 cli.add_command(import_ceinms_rt)
-
-
-def _not_yet(name: str, what: str):
-    @cli.command(name, help=f"{what} (not implemented yet).",
-                 context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
-    @error_boundary
-    def command(args):
-        raise NotImplementedYet(f"'nmsctl {name}' is not implemented yet in nmsctl {__version__}; "
-                                f"it is planned ({what.lower()}). Nothing was run.")
-
-    return command
-
-
-_not_yet("report", "Plots and metrics for a trial or a cohort")

@@ -189,6 +189,7 @@ class ExcitationSpec:
     mapping: dict[str, list[tuple[str, float]]] = field(default_factory=dict)
     band_hz: tuple[float, float] = (30.0, 300.0)
     lowpass_hz: float = 6.0
+    smoothing_s: float | None = None
     line: int | None = None
 
 

@@ -68,7 +68,7 @@ def test_example_data_and_default_model_regenerate_identically(tmp_path):
                    check=True, capture_output=True)
     # inputs bit-identical; the moments (made by the forward model) to solver tolerance, so that
     # a harmless change of the root finder's iterations does not demand regenerating the example
-    for name in ("walk_ik.mot", "walk_excitations.sto"):
+    for name in ("walk_ik.mot", "walk_excitations.sto", "isometric_ik.mot"):
         assert filecmp.cmp(tmp_path / "ex" / name, REPO / "example_data" / name, shallow=False), name
     new, old = read_table(tmp_path / "ex" / "walk_id.sto"), read_table(REPO / "example_data" / "walk_id.sto")
     assert new.labels == old.labels

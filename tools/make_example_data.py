@@ -131,6 +131,12 @@ def main(out=None) -> None:
               comments=[note])
     write_sto(out_dir / "walk_id.sto", t_kin, moments, [f"{d}_moment" for d in model.dof_names],
               name="Inverse Dynamics Generalized Forces", comments=[note, f"joint moments + {MOMENT_NOISE_NM} N*m noise"])
+    # an isometric posture for the CST-driven example (setups/cst_isometric_example.xml)
+    t_iso = np.round(np.arange(0, 6.0 + 1e-9, 0.01), 6)
+    write_sto(out_dir / "isometric_ik.mot", t_iso,
+              np.column_stack([np.zeros_like(t_iso), np.full_like(t_iso, -10.0), np.zeros_like(t_iso)]),
+              ["hip_flexion_r", "knee_angle_r", "ankle_angle_r"], name="Coordinates", in_degrees=True,
+              comments=[note, "isometric: knee 10 deg flexion, ankle neutral"])
     truth = {
         "generator": "tools/make_example_data.py", "seed": SEED, "tendon": "elastic", "activation": "exponential",
         "geometry": "cubic interpolant of OpenSim 4.6 gait2392 path lengths (opensim-reference/mtu_grid_gait2392.csv)",

@@ -168,9 +168,15 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         band = (float(exc_el.get("bandLow", 30.0)), float(exc_el.get("bandHigh", 300.0)))
         if not 0 < band[0] < band[1]:
             issues.append(Issue(path, exc_el.sourceline, "excitations", f"bandLow={band[0]:g}, bandHigh={band[1]:g}: need 0 < bandLow < bandHigh"))
+        smoothing = exc_el.get("smoothing")
+        if smoothing is not None and (kind != "cst" or float(smoothing) <= 0):
+            issues.append(Issue(path, exc_el.sourceline, "excitations",
+                                f"smoothing={smoothing} applies to type=\"cst\" only and must be > 0 (seconds)"))
         excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
                                     mapping=mapping, band_hz=band,
-                                    lowpass_hz=float(exc_el.get("lowPass", 6.0)), line=exc_el.sourceline)
+                                    lowpass_hz=float(exc_el.get("lowPass", 6.0)),
+                                    smoothing_s=float(smoothing) if smoothing is not None else None,
+                                    line=exc_el.sourceline)
     ja = once(el, "jointAngles", path, issues)
     lm = once(el, "mtuLengths", path, issues)
     joint_angles = mtu_lengths = None

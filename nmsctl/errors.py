@@ -87,7 +87,3 @@ class SetupError(InputError):
 
 class DataFileError(InputError):
     """A data file (.sto/.mot, CEINMS .txt, HDF5, CSV) is malformed or inconsistent."""
-
-
-class NotImplementedYet(NmsctlError):
-    """A subcommand whose feature has not been built yet."""

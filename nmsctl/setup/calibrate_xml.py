@@ -14,7 +14,7 @@ from pathlib import Path
 from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
-from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, _read_trial, _trial_files, load_model_element
+from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
@@ -111,21 +111,13 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             steps.append(step)
     if not children(root, "step"):
         issues.append(Issue(path, root.sourceline, "nmsctlCalibration", "no <step> given; add at least one"))
-    trials, names = [], {}
     all_dofs = sorted({d for s in steps for d in s.dofs}) or None
-    for el in children(root, "trial"):
-        trial = _read_trial(el, path, issues, model, all_dofs)
-        if trial is None:
-            continue
-        if trial.name in names:
-            issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line {names[trial.name]})"))
-        names[trial.name] = el.sourceline
+    trials, files = read_trials(root, path, issues, model, all_dofs)
+    inputs += files
+    for trial in trials:
         if not trial.moments:
-            issues.append(Issue(path, el.sourceline, f"trial name='{trial.name}'", "a calibration trial needs <jointMoments file=.../> (the inverse-dynamics moments to fit)"))
-        trials.append(trial)
-        inputs += _trial_files(trial)
-    if not children(root, "trial"):
-        issues.append(Issue(path, root.sourceline, "nmsctlCalibration", "no <trial> given; add at least one calibration trial"))
+            issues.append(Issue(path, trial.line, f"trial name='{trial.name}'", "a calibration trial needs "
+                                "<jointMoments file=.../> (the inverse-dynamics moments to fit)"))
     if issues:
         raise SetupError(issues)
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,

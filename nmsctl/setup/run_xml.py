@@ -83,19 +83,8 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
                                     f"({lo:g}, {hi:g}{']' if activation == 'piecewise' else ')'}); set <activation> in "
                                     f"{path.name} line {lines.get('activation', root.sourceline)} or fix the value"))
 
-    trials = []
-    names = {}
-    for el in children(root, "trial"):
-        trial = _read_trial(el, path, issues, model, dofs)
-        if trial is None:
-            continue
-        if trial.name in names:
-            issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line {names[trial.name]}); names must be unique (they name the output folders)"))
-        names[trial.name] = el.sourceline
-        trials.append(trial)
-        inputs += _trial_files(trial)
-    if not children(root, "trial"):
-        issues.append(Issue(path, root.sourceline, "nmsctlRun", "no <trial> given; add at least one"))
+    trials, files = read_trials(root, path, issues, model, dofs)
+    inputs += files
     if issues:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
@@ -128,6 +117,24 @@ def load_model_element(root, path: Path, issues: list[Issue], *, override=None):
     except SetupError as exc:
         issues.extend(exc.issues)
         return None, None
+
+
+def read_trials(root, path: Path, issues: list[Issue], model, dofs) -> tuple[list[Trial], list[Path]]:
+    """Every ``<trial>`` of a setup (names unique) and the data files they read."""
+    trials, files, names = [], [], {}
+    for el in children(root, "trial"):
+        trial = _read_trial(el, path, issues, model, dofs)
+        if trial is None:
+            continue
+        if trial.name in names:
+            issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line "
+                                f"{names[trial.name]}); names must be unique (they name the output folders)"))
+        names[trial.name] = el.sourceline
+        trials.append(trial)
+        files += _trial_files(trial)
+    if not trials and not children(root, "trial"):
+        issues.append(Issue(path, root.sourceline, root.tag, "no <trial> given; add at least one"))
+    return trials, files
 
 
 def _trial_files(trial: Trial) -> list[Path]:

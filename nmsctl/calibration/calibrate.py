@@ -4,7 +4,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from nmsctl import metrics
 from nmsctl.calibration.objective import CalibrationProblem

@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from nmsctl._version import __version__
-from nmsctl.cli.common import configure_logging, error_boundary
+from nmsctl.cli.common import configure_logging
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

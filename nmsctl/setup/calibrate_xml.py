@@ -7,7 +7,6 @@ Every problem is reported at once, with file:line, before any work starts.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 

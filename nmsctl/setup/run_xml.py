@@ -6,7 +6,6 @@ each with file:line and the element.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from nmsctl.errors import Issue, SetupError

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import signal
 import sys
 
 import click
@@ -22,6 +23,31 @@ def configure_logging(verbosity: int) -> None:
     root.propagate = False
 
 
+class Terminated(BaseException):
+    """Raised in the main thread when SIGTERM (or SIGHUP) arrives, so clean-up runs as for Ctrl-C.
+
+    SLURM and other schedulers send SIGTERM at a time limit; like KeyboardInterrupt it is a
+    BaseException, so no ``except Exception`` swallows it.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def install_signal_handlers() -> None:
+    """SIGTERM/SIGHUP -> :class:`Terminated`; SIGXFSZ ignored so a file-size limit is an error, not a crash."""
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), _raise_terminated)
+    if hasattr(signal, "SIGXFSZ"):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
 def error_boundary(func):
     """Map our own exceptions to a clear message and exit code 2, without a traceback."""
 
@@ -33,8 +59,14 @@ def error_boundary(func):
             click.echo(f"nmsctl: error: {exc}", err=True)
             sys.exit(exc.exit_code)
         except KeyboardInterrupt:
-            click.echo("nmsctl: interrupted; no partial results were written", err=True)
+            click.echo("nmsctl: interrupted (SIGINT); results directories are complete or as they were before",
+                       err=True)
             sys.exit(130)
+        except Terminated as exc:
+            name = signal.Signals(exc.signum).name
+            click.echo(f"nmsctl: terminated ({name}); results directories are complete or as they were before",
+                       err=True)
+            sys.exit(128 + exc.signum)
         except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
         except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv

@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from nmsctl._version import __version__
-from nmsctl.cli.common import configure_logging
+from nmsctl.cli.common import configure_logging, install_signal_handlers
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -27,6 +27,7 @@ def cli(ctx, verbose, quiet):
     verbosity = -1 if quiet else verbose
     ctx.obj = {"verbosity": verbosity}
     configure_logging(verbosity)
+    install_signal_handlers()
 
 
 from nmsctl.cli.calibrate import calibrate  # noqa: E402

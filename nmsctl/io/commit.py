@@ -1,0 +1,285 @@
+"""All-or-nothing results directories.
+
+Every command that writes results builds the *complete* new directory in a hidden staging folder
+beside the target (same filesystem), then swaps it in with two renames, keeping the previous
+directory until the swap has succeeded::
+
+    parent/.NAME.nmsctl-stage-XXXX   <- everything is written here
+    parent/NAME                      -> parent/.NAME.nmsctl-old-XXXX   (rename 1)
+    parent/.NAME.nmsctl-stage-XXXX   -> parent/NAME                    (rename 2)
+    parent/.NAME.nmsctl-old-XXXX     removed
+
+So a reader sees either the previous results or the new ones, never a mixture; files of an earlier
+run never linger (the directory is replaced as a whole). An exclusive lock on
+``parent/.NAME.nmsctl-lock`` is held from the start of the command to the end of the swap, so two
+commands writing the same directory cannot interleave: the second one stops at once with an error.
+A directory that exists, is not empty and was not written by nmsctl (no ``.nmsctl-results``
+marker) is never replaced. Leftovers of a process killed with SIGKILL (a stage or an old
+directory) are cleaned up, or the previous results restored, by the next command under the lock.
+
+SIGINT and SIGTERM are blocked during the two renames, so a signal cannot split them.
+"""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import secrets
+import shutil
+import signal
+from contextlib import contextmanager
+from pathlib import Path
+
+from nmsctl.errors import InputError, Issue, NmsctlError
+
+__all__ = ["MARKER", "OutputError", "results_transaction", "check_not_inputs", "describe_os_error"]
+
+MARKER = ".nmsctl-results"
+_STAGE = ".nmsctl-stage-"
+_OLD = ".nmsctl-old-"
+
+try:  # POSIX advisory locks; on other platforms the lock is a no-op
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+
+class OutputError(NmsctlError):
+    """Results could not be written (disk full, file-size limit, I/O error). Exit code 3.
+
+    The previous results directory, if any, is untouched when this is raised.
+    """
+
+    exit_code = 3
+
+
+_SPACE_ERRNOS = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def describe_os_error(exc: BaseException) -> str | None:
+    """A one-line reason when ``exc`` is (or wraps) a no-space / file-too-large / I/O failure."""
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    if code == errno.ENOSPC or "No space left" in text or "errno = 28" in text:
+        return "no space left on the device"
+    if code == errno.EFBIG or "File too large" in text or "errno = 27" in text:
+        return "file too large (a file-size limit, e.g. ulimit -f, was reached)"
+    if code == getattr(errno, "EDQUOT", -1) or "Disk quota" in text:
+        return "disk quota exceeded"
+    if code == errno.EIO:
+        return "input/output error"
+    if code == errno.EROFS or "Read-only file system" in text:
+        return "read-only file system"
+    if code in (errno.EACCES, errno.EPERM):
+        return "permission denied"
+    return None
+
+
+def check_not_inputs(outputs, inputs, *, what="output"):
+    """Refuse outputs that are one of the input files (or inside an input folder).
+
+    Parameters
+    ----------
+    outputs : iterable of (Path, str)
+        Each output path and where it was named (e.g. ``"setup.xml:12: <calibratedModel>"``).
+    inputs : iterable of Path
+        Every file the command reads.
+
+    Raises
+    ------
+    InputError
+        Listing every output that would overwrite an input.
+    """
+    resolved = {}
+    for p in inputs:
+        try:
+            resolved[Path(p).resolve()] = Path(p)
+        except OSError:
+            continue
+    issues = []
+    for out, where in outputs:
+        o = Path(out).resolve()
+        if o in resolved:
+            issues.append(Issue(None, None, None, f"{where}: {what} {o} is also an input of this command; "
+                                "nmsctl never writes a file it reads: choose another path"))
+    if issues:
+        raise InputError(issues)
+
+
+def _lock(lock_path: Path):
+    fh = open(lock_path, "a+")
+    if fcntl is None:  # pragma: no cover
+        return fh
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = fh.read().strip() or "another process"
+        fh.close()
+        raise InputError.at(None, None, None,
+                            f"results directory {lock_path.parent / lock_path.name[1:-len('.nmsctl-lock')]} is being "
+                            f"written by {holder}; wait for it to finish or choose another results directory (-o)")
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"nmsctl pid {os.getpid()}\n")
+    fh.flush()
+    return fh
+
+
+def _recover(results_dir: Path) -> None:
+    """Restore or clean up what a killed (SIGKILL, power loss) earlier command left beside the target."""
+    parent, name = results_dir.parent, results_dir.name
+    olds = sorted(parent.glob(f".{name}{_OLD}*"))
+    if olds and not results_dir.exists():
+        os.replace(olds[0], results_dir)  # killed between the two renames: the previous results come back
+        olds = olds[1:]
+    for leftover in [*olds, *parent.glob(f".{name}{_STAGE}*")]:
+        shutil.rmtree(leftover, ignore_errors=True)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(root: Path) -> None:
+    for dirpath, _dirs, files in os.walk(root):
+        for f in files:
+            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        _fsync_dir(Path(dirpath))
+
+
+def prepare_results_dir(results_dir, *, where: str = "results directory") -> Path:
+    """Resolve and check a results directory before any work is done (exit 2 on problems)."""
+    rd = Path(os.path.abspath(os.path.expanduser(str(results_dir))))
+    if rd == Path(rd.anchor) or str(rd) in ("/dev", "/proc", "/sys") or rd.is_relative_to("/dev") \
+            or rd.is_relative_to("/proc") or rd.is_relative_to("/sys"):
+        raise InputError.at(None, None, None, f"{where} {rd} is not a place for results; name a new or "
+                            "earlier nmsctl results directory")
+    if rd.exists() and not rd.is_dir():
+        raise InputError.at(None, None, None, f"{where} {rd} exists and is not a directory; choose another path")
+    for anc in rd.parents:
+        if anc.exists():
+            if not anc.is_dir():
+                raise InputError.at(None, None, None, f"{where} {rd}: {anc} is a file, not a directory; "
+                                    "choose another path")
+            if not os.access(anc, os.W_OK | os.X_OK) and not (rd.parent.exists() and rd.parent != anc):
+                raise InputError.at(None, None, None, f"{where} {rd}: cannot create it in {anc} (not writable); "
+                                    "choose a writable place")
+            break
+    if rd.is_dir() and any(rd.iterdir()) and not (rd / MARKER).exists():
+        raise InputError.at(None, None, None,
+                            f"{where} {rd} exists, is not empty and was not written by nmsctl (no {MARKER} "
+                            "file); nmsctl replaces a results directory as a whole, so name a new or empty "
+                            "directory, or an earlier nmsctl results directory")
+    return rd
+
+
+@contextmanager
+def results_transaction(results_dir, *, command: str, inputs=(), where: str = "results directory"):
+    """Build a results directory completely, then swap it in atomically.
+
+    Parameters
+    ----------
+    results_dir : str or Path
+        The directory to (re)place.
+    command : str
+        The nmsctl command, recorded in the marker file.
+    inputs : iterable of Path
+        Files the command reads: none may lie inside ``results_dir`` (the directory is replaced).
+    where : str
+        How the directory was named (for messages), e.g. ``"setup.xml:5: <resultsDirectory>"``.
+
+    Yields
+    ------
+    Path
+        An empty staging directory: write every output below it. When the block ends without an
+        exception the staging directory becomes ``results_dir``; on any exception (including
+        KeyboardInterrupt and SIGTERM) it is deleted and ``results_dir`` is left as it was.
+
+    Raises
+    ------
+    InputError
+        The results directory cannot be used (see :func:`prepare_results_dir`), is locked by
+        another command, or contains one of the inputs.
+    OutputError
+        Writing failed for lack of space, a file-size limit or an I/O error.
+    """
+    rd = prepare_results_dir(results_dir, where=where)
+    bad = [p for p in inputs if p is not None and Path(p).exists()
+           and (rd == Path(p).resolve() or rd in Path(p).resolve().parents)]
+    if bad:
+        raise InputError([Issue(None, None, None, f"input {Path(p).resolve()} lies inside the results directory "
+                                f"{rd}, which this command replaces; move it or choose another results "
+                                "directory (-o)") for p in bad])
+    try:
+        rd.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError.at(None, None, None, f"{where} {rd}: cannot create {rd.parent} ({e.strerror}); "
+                            "choose a writable place") from None
+    try:
+        lock = _lock(rd.parent / f".{rd.name}.nmsctl-lock")
+    except OSError as e:
+        raise InputError.at(None, None, None, f"{where} {rd}: cannot write in {rd.parent} ({e.strerror}); "
+                            "choose a writable place") from None
+    stage = None
+    try:
+        _recover(rd)
+        stage = rd.parent / f".{rd.name}{_STAGE}{secrets.token_hex(4)}"
+        stage.mkdir()
+        try:
+            yield stage
+            with open(stage / MARKER, "w") as fh:
+                json.dump({"command": command, "pid": os.getpid()}, fh)
+                fh.write("\n")
+            _fsync_tree(stage)
+        except OSError as e:
+            reason = describe_os_error(e)
+            if reason is None:
+                raise
+            raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or rd}; the previous "
+                              f"results in {rd} are untouched") from None
+        _swap(stage, rd)
+        stage = None
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        try:
+            lock.close()
+        except OSError:  # pragma: no cover
+            pass
+
+
+def _swap(stage: Path, rd: Path) -> None:
+    """The two renames, with SIGINT/SIGTERM held until both are done."""
+    blocked = {signal.SIGINT, signal.SIGTERM}
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
+    old = None
+    try:
+        if rd.exists():
+            old = rd.parent / f".{rd.name}{_OLD}{secrets.token_hex(4)}"
+            os.replace(rd, old)
+        try:
+            os.replace(stage, rd)
+        except OSError:
+            if old is not None:
+                os.replace(old, rd)
+            raise
+        _fsync_dir(rd.parent)
+    finally:
+        if old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -18,7 +18,7 @@ import numpy as np
 from nmsctl.errors import InputError, Issue
 
 __all__ = [
-    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "check_finite", "check_range",
+    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside",
 ]
 
@@ -82,6 +82,22 @@ def check_name(name, what: str, *, path=None, line=None, element=None, issues=No
     if stem in RESERVED_NAMES or stem.split(".")[0] in RESERVED_NAMES:
         return bad("is reserved (nmsctl or the operating system uses it)")
     return name
+
+
+def safe_name(text: str, default: str = "data") -> str:
+    """Map arbitrary text (e.g. a file's stem) to a name that passes :func:`check_name`.
+
+    Characters outside the safe set become '_'; a leading non-alphanumeric gets a prefix; the
+    result is cut to :data:`MAX_NAME_LENGTH`. Used for *default* names only: names a user gives
+    are checked, not silently changed.
+    """
+    s = re.sub(r"[^A-Za-z0-9_.+\-]", "_", str(text)).replace("..", "_")
+    if not s or not s[0].isalnum():
+        s = f"{default}_{s}" if s else default
+    s = s[:MAX_NAME_LENGTH]
+    if s.lower() in RESERVED_NAMES or s.lower().split(".")[0] in RESERVED_NAMES:
+        s = f"{default}_{s}"[:MAX_NAME_LENGTH]
+    return s
 
 
 def parse_number(text, what: str, *, path=None, line=None, element=None, issues=None):

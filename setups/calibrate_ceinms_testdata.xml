@@ -9,7 +9,7 @@
   <tendon>stiff</tendon>
   <activation>exponential</activation>
   <resultsDirectory>../results/calibrate_ceinms_testdata</resultsDirectory>
-  <calibratedModel>../results/calibrate_ceinms_testdata/subject_nmsctl_calibrated.xml</calibratedModel>
+  <calibratedModel>subject_nmsctl_calibrated.xml</calibratedModel>
   <optimizer><leastSquares starts="6" seed="1" maxEvaluations="20000"/></optimizer>
   <step name="knee_ankle">
     <dofs>R_knee_fe R_ankle_fe</dofs>

@@ -9,7 +9,7 @@
   <tendon>elastic</tendon>
   <activation>exponential</activation>
   <resultsDirectory>../results/calibrate_gait_ceinms_rt_walk36</resultsDirectory>
-  <calibratedModel>../results/calibrate_gait_ceinms_rt_walk36/gait2392_knee_ankle_r_calibrated.xml</calibratedModel>
+  <calibratedModel>gait2392_knee_ankle_r_calibrated.xml</calibratedModel>
   <optimizer><leastSquares starts="4" seed="1" maxEvaluations="9000" polishEvaluations="8000"/></optimizer>
   <step name="knee_ankle">
     <dofs>knee_angle_r ankle_angle_r</dofs>

@@ -60,7 +60,7 @@ def test_run_writes_every_output_with_provenance(runner, setup):
         assert h5["t1/force"].attrs["unit"] == "N"
         assert list(h5["t1"].attrs["mtu_names"]) == ["flexor", "extensor"]
         np.testing.assert_allclose(h5["t1/joint_moments"][:, 0], moments.data[:, 0], rtol=0, atol=0)
-    assert not list(out.glob(".nmsctl-staging-*"))
+    assert not list(out.parent.glob(".*.nmsctl-stage-*")) and not list(out.parent.glob(".*.nmsctl-old-*"))
 
 
 def test_output_override(runner, setup, tmp_path):

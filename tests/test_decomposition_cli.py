@@ -78,8 +78,8 @@ def decomposed(tmp_path_factory):
 def test_outputs_and_summary(decomposed):
     out, log = decomposed
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["cst.sto", "decomposition.h5", "discharges.csv", "ta_late_openhdemg.json", "ta_openhdemg.json", "units.csv"]
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # nothing half-written
+    assert names == [".nmsctl-results", "cst.sto", "decomposition.h5", "discharges.csv", "ta_late_openhdemg.json", "ta_openhdemg.json", "units.csv"]
+    assert not [p for p in out.parent.iterdir() if ".nmsctl-stage-" in p.name or ".nmsctl-old-" in p.name]  # nothing half-written
     assert "ta (tibialis_anterior):" in log and "units" in log and "wrote" in log
     assert "channel 23 (ch23) left out: noisy" in log  # the example's disconnected electrode
 

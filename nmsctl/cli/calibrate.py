@@ -6,7 +6,7 @@ import time
 
 import click
 
-from nmsctl.cli.common import error_boundary, info, output_option
+from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
 
 
 @click.command()
@@ -22,13 +22,21 @@ def calibrate(ctx, setup, output):
     """
     from nmsctl.calibration.calibrate import calibrate as run_calibration
     from nmsctl.calibration.calibrate import summary_lines
-    from nmsctl.io.atomic import atomic_write
+    from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import provenance
     from nmsctl.setup.calibrate_xml import read_calibration_setup
     from nmsctl.setup.model_xml import write_model_like_source
 
     t0 = time.perf_counter()
     s = read_calibration_setup(setup, results_dir=output)
+    where = "-o" if output is not None else f"{setup}: <resultsDirectory>"
+    announce_compilation(ctx)
+    with results_transaction(s.results_dir, command="calibrate", inputs=[s.path, *s.input_files],
+                             where=where) as stage:
+        _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, provenance, write_model_like_source)
+
+
+def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, provenance, write_model_like_source):
     last = {"t": 0.0}
 
     def progress(step, n, best):
@@ -44,15 +52,14 @@ def calibrate(ctx, setup, output):
                   "calibration_trials": " ".join(t.name for t in s.trials), "calibration_objective": f"{result.objective:.6g}",
                   "calibration_seconds": f"{elapsed:.1f}", "calibrated_by": f"nmsctl {prov['nmsctl_version']}",
                   "calibrated_utc": prov["created_utc"]}
-    s.results_dir.mkdir(parents=True, exist_ok=True)
-    s.calibrated_model.parent.mkdir(parents=True, exist_ok=True)
+    model_rel = s.calibrated_model.relative_to(s.results_dir)
     report = {"provenance": prov, "optimizer": s.optimizer, "options": s.optimizer_options,
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
               "steps": [vars(st) for st in result.steps]}
-    with atomic_write(s.results_dir / "calibration.json") as fh:
+    with open(stage / "calibration.json", "w") as fh:
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")
-    write_model_like_source(result.model, s.calibrated_model, model_prov)
+    write_model_like_source(result.model, stage / model_rel, model_prov)
     for line in summary_lines(result):
         info(ctx, line)
     info(ctx, f"wrote {s.calibrated_model} and {s.results_dir / 'calibration.json'} in {elapsed:.1f} s")

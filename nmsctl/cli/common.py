@@ -59,16 +59,30 @@ def error_boundary(func):
             click.echo(f"nmsctl: error: {exc}", err=True)
             sys.exit(exc.exit_code)
         except KeyboardInterrupt:
-            click.echo("nmsctl: interrupted (SIGINT); results directories are complete or as they were before",
+            click.echo("nmsctl: interrupted (SIGINT); no partial results were written",
                        err=True)
             sys.exit(130)
         except Terminated as exc:
             name = signal.Signals(exc.signum).name
-            click.echo(f"nmsctl: terminated ({name}); results directories are complete or as they were before",
+            click.echo(f"nmsctl: terminated ({name}); no partial results were written",
                        err=True)
             sys.exit(128 + exc.signum)
         except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
+        except OSError as exc:
+            from nmsctl.io.commit import describe_os_error
+
+            reason = describe_os_error(exc)
+            if reason is None:
+                if logging.getLogger("nmsctl").level <= logging.DEBUG:
+                    raise
+                click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+                           "run with -vv for the traceback)", err=True)
+                sys.exit(1)
+            target = getattr(exc, "filename", None)
+            click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
+                       + "; files written before are untouched", err=True)
+            sys.exit(3)
         except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv
             if logging.getLogger("nmsctl").level <= logging.DEBUG:
                 raise
@@ -89,3 +103,27 @@ output_option = click.option(
     "-o", "--output", "output", type=click.Path(file_okay=False, writable=True), default=None,
     help="Results directory (overrides <resultsDirectory> in the setup).",
 )
+
+
+def kernels_cached() -> bool:
+    """True when the compiled MTU kernels of this installation are in numba's cache directory."""
+    import glob
+    import hashlib
+    import os
+
+    import nmsctl.mtu as mtu_pkg
+
+    src_dir = os.path.abspath(os.path.dirname(mtu_pkg.__file__))
+    cache = os.environ.get("NUMBA_CACHE_DIR", "")
+    if not cache:
+        return True  # numba's default location: nothing we can tell
+    # numba's layout for a user cache directory: <folder name>_<sha1 of the source folder>
+    hashed = f"{os.path.basename(src_dir)}_{hashlib.sha1(src_dir.encode()).hexdigest()}"
+    mirrored = os.path.splitdrive(src_dir)[1].lstrip(os.sep)  # older numba versions
+    return any(glob.glob(os.path.join(cache, sub, "dynamics.*.nbi")) for sub in (hashed, mirrored))
+
+
+def announce_compilation(ctx: click.Context) -> None:
+    """One line before the first run on a machine compiles the numerical kernels (≈ 30 s of silence otherwise)."""
+    if not kernels_cached():
+        info(ctx, "nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)")

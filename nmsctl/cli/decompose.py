@@ -26,7 +26,12 @@ def _quick_setup(emg, fs, fmt, muscle, select, layout_code, bad, time_range, par
         if not (0 <= a < b):
             raise SetupError.at(None, None, "--time-range", f"{a:g}:{b:g}: need 0 <= start < end")
         tr = (a, b)
-    spec = GridSpec(name=muscle or path.stem, muscle=muscle or path.stem, file=path, fmt=fmt, fs=fs, select=select,
+    from nmsctl.check import check_name, safe_name
+
+    if muscle is not None:
+        check_name(muscle, "muscle name", element="--muscle")
+    name = muscle or safe_name(path.stem)
+    spec = GridSpec(name=name, muscle=muscle or name, file=path, fmt=fmt, fs=fs, select=select,
                     layout={"code": layout_code} if layout_code else {},
                     bad_channels=parse_channel_list(bad, element="--bad-channels") if bad else [],
                     time_range=tr, parameters=parameters_from_options(params))
@@ -105,10 +110,15 @@ def decompose(ctx, setup, output, emg, fs, fmt, muscle, select, layout_code, bad
                       f"{rec.duration_s:.2f} s" + (f", grid {rec.grid.code or f'{rec.grid.rows}x{rec.grid.columns}'}" if rec.grid else ""))
         info(ctx, f"{setup or emg}: OK ({len(recs)} grid{'s' if len(recs) != 1 else ''})")
         return
-    results = decompose_setup(s, progress=lambda name, msg: info(ctx, f"{name}: {msg}") if "units in" in msg else None)
-    prov = provenance(s.path, s.input_files, {"command_kind": "decompose"})
-    write_decomposition_results(results, s.results_dir, prov, openhdemg=s.write_openhdemg and not no_openhdemg,
-                                store_sources=s.write_sources)
+    from nmsctl.io.commit import results_transaction
+
+    where = "-o" if output is not None else (f"{setup}: <resultsDirectory>" if setup else "default results directory")
+    inputs = [p for p in [s.path, *s.input_files] if p is not None]
+    with results_transaction(s.results_dir, command="decompose", inputs=inputs, where=where) as stage:
+        results = decompose_setup(s, progress=lambda name, msg: info(ctx, f"{name}: {msg}") if "units in" in msg else None)
+        prov = provenance(s.path, s.input_files, {"command_kind": "decompose"})
+        write_decomposition_results(results, stage, prov, openhdemg=s.write_openhdemg and not no_openhdemg,
+                                    store_sources=s.write_sources)
     for res in results:
         d = res.decomposer  # excluded channels were already logged (as warnings) by the estimator
         sils = [u.sil for u in res.units]

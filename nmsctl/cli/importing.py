@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import click
 
 from nmsctl.cli.common import error_boundary, info
-from nmsctl.errors import NmsctlError
+from nmsctl.errors import InputError, Issue, NmsctlError
 
 
 def _names(value: str | None) -> list[str] | None:
@@ -60,8 +61,16 @@ def _write(ctx, result, output, extra_provenance):
     from nmsctl.provenance import provenance
     from nmsctl.setup.model_xml import read_model, write_model
 
+    from nmsctl.io.commit import check_not_inputs
+
     extra_provenance["import_command"] = _command(ctx)
-    prov = provenance(None, extra_provenance.pop("_inputs", []), extra_provenance)
+    inputs = extra_provenance.pop("_inputs", [])
+    check_not_inputs([(output, "-o")], inputs, what="the model to write")
+    out = Path(output).absolute()
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError([Issue(None, None, "-o", f"{out.parent} is a file, not a folder; choose another path")])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    prov = provenance(None, inputs, extra_provenance)
     write_model(result.model, output, provenance=prov)
     read_model(output)  # what we wrote must read back (schema and range checks)
 

@@ -6,7 +6,7 @@ from importlib import resources
 
 import click
 
-from nmsctl.cli.common import error_boundary, info, output_option
+from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
 
 
 def _template(name: str) -> str:
@@ -35,6 +35,7 @@ def run(ctx, setup, output, template, model_path, check):
         return
     if setup is None:
         raise click.UsageError("missing SETUP (or use --print-template)")
+    from nmsctl.io.commit import prepare_results_dir, results_transaction
     from nmsctl.io.results import write_run_results
     from nmsctl.pipeline import load_trial, run_setup
     from nmsctl.provenance import provenance
@@ -42,16 +43,21 @@ def run(ctx, setup, output, template, model_path, check):
 
     t0 = time.perf_counter()
     s = read_run_setup(setup, results_dir=output, model_path=model_path)
+    where = "-o" if output is not None else f"{setup}: <resultsDirectory>"
+    inputs = [s.path, *s.input_files]
     if check:
+        prepare_results_dir(s.results_dir, where=where)
         model = s.model.subset(s.dofs) if s.dofs else s.model
         for trial in s.trials:
             load_trial(s, trial, model)
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
-    results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
-    prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
-    write_run_results(results, s.results_dir, prov, tendon=s.tendon, activation=s.activation,
-                      write_sto_files=s.write_sto)
+    announce_compilation(ctx)
+    with results_transaction(s.results_dir, command="run", inputs=inputs, where=where) as stage:
+        results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
+        prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
+        write_run_results(results, stage, prov, tendon=s.tendon, activation=s.activation,
+                          write_sto_files=s.write_sto)
     for res in results:
         for w in res.warnings:
             info(ctx, f"warning: {w}")

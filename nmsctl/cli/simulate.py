@@ -65,9 +65,14 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
                 raise InputError([Issue(None, None, "--bad-channel", f"'{bad_channel}' is not a channel number or 'random'")]) from None
             if not 0 <= bad < n_ch:
                 raise InputError([Issue(None, None, "--bad-channel", f"channel {bad_channel} is out of range 1..{n_ch}")])
-    out = Path(output)
-    if not out.parent.exists():
-        raise InputError([Issue(out, None, None, f"folder {out.parent} does not exist; create it first")])
+    out = Path(output).absolute()
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError([Issue(None, None, "-o", f"{out.parent} is a file, not a folder; choose another path")])
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError([Issue(None, None, "-o", f"cannot create folder {out.parent} ({e.strerror}); "
+                                "choose a writable place")]) from None
     try:
         sim = simulate_hdemg(duration, fs, grid=grid, n_units=n_units, level=level, ramp_s=ramp, snr_db=snr_db,
                              powerline_hz=None if powerline == "none" else float(powerline), bad_channel=bad,

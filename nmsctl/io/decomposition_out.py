@@ -25,6 +25,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from nmsctl.check import check_name
+from nmsctl.errors import InputError
 from nmsctl.io.atomic import atomic_path, atomic_write
 from nmsctl.io.sto import write_sto
 
@@ -300,6 +302,12 @@ def write_decomposition_results(grids, results_dir, provenance=None, *, openhdem
     results_dir = Path(results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
     grids = list(grids)
+    issues = []
+    for g in grids:  # grid names name HDF5 groups and JSON files; muscle names name .sto files
+        check_name(g.name, "grid name", element="grid", issues=issues)
+        check_name(_label(g.muscle), "muscle name", element="grid", issues=issues)
+    if issues:
+        raise InputError(issues)
     out = [write_discharges_csv(results_dir / "discharges.csv", grids, provenance),
            write_units_csv(results_dir / "units.csv", grids, provenance)]
     out += write_cst_sto(results_dir / "cst.sto", grids, provenance)

@@ -1,20 +1,19 @@
 """Write run results: per-quantity .sto files, ``results.h5`` and ``metrics.json``.
 
-Everything is first written into a hidden staging folder inside the results directory and
-moved into place only when every file is complete, so an interrupted run leaves no partial
-output (an earlier run's files stay as they were).
+The writers fill a folder that the caller gives; the command wraps them in
+:func:`nmsctl.io.commit.results_transaction`, so the folder is a staging directory that replaces
+the results directory as a whole only when every file is complete.
 """
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from nmsctl.check import check_name
+from nmsctl.errors import InputError
 from nmsctl.io.sto import write_sto
 
 #: quantity -> (file stem, unit, description). Order is the order of writing.
@@ -45,21 +44,21 @@ DOF_OUTPUTS = {
 }
 
 
-def _stage(results_dir: Path) -> Path:
-    results_dir.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=".nmsctl-staging-", dir=results_dir))
+def check_output_names(results) -> None:
+    """Every trial and DOF name that becomes a folder, file or HDF5 group name must be safe.
 
-
-def _commit(stage: Path, results_dir: Path) -> list[Path]:
-    moved = []
-    for src in sorted(stage.rglob("*")):
-        if src.is_file():
-            dst = results_dir / src.relative_to(stage)
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dst)
-            moved.append(dst)
-    shutil.rmtree(stage, ignore_errors=True)
-    return moved
+    Raises
+    ------
+    InputError
+        Listing every unsafe name (the setup readers normally catch them first, with file:line).
+    """
+    issues = []
+    for res in results:
+        check_name(res.name, "trial name", element="trial", issues=issues)
+        for dof in res.dof_names:
+            check_name(dof, f"DOF name (trial '{res.name}')", element="dof", issues=issues)
+    if issues:
+        raise InputError(issues)
 
 
 def _json_default(o):
@@ -70,9 +69,9 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
-def write_run_results(results, results_dir, provenance: dict, *, tendon: str, activation: str,
+def write_run_results(results, out_dir, provenance: dict, *, tendon: str, activation: str,
                       write_sto_files: bool = True) -> list[Path]:
-    """Write all outputs of a run; return the paths written.
+    """Write all outputs of a run into ``out_dir`` (an existing, empty staging folder); return the paths.
 
     Layout::
 
@@ -81,54 +80,54 @@ def write_run_results(results, results_dir, provenance: dict, *, tendon: str, ac
         results_dir/<trial>/<quantity>.sto   one OpenSim storage file per quantity
         results_dir/<trial>/moment_arms_<dof>.sto
     """
-    results_dir = Path(results_dir)
-    stage = _stage(results_dir)
-    try:
-        summary = {"provenance": provenance, "tendon": tendon, "activation": activation, "trials": {}}
-        with h5py.File(stage / "results.h5", "w") as h5:
-            for k, v in provenance.items():
-                h5.attrs[k] = v
-            h5.attrs["tendon"] = tendon
-            h5.attrs["activation"] = activation
-            for res in results:
-                g = h5.create_group(res.name)
-                g.create_dataset("time", data=res.time).attrs["unit"] = "s"
-                g.attrs["mtu_names"] = np.array(res.mtu_names, dtype=h5py.string_dtype())
-                g.attrs["dof_names"] = np.array(res.dof_names, dtype=h5py.string_dtype())
-                g.attrs["n_failed_equilibria"] = res.n_failed_equilibria
-                g.attrs["warnings"] = np.array(res.warnings, dtype=h5py.string_dtype())
-                for key, arr in res.arrays.items():
-                    ds = g.create_dataset(key, data=np.asarray(arr), compression="gzip", compression_opts=4, shuffle=True)
-                    meta = MTU_OUTPUTS.get(key) or DOF_OUTPUTS.get(key)
-                    if key in ("moment_arms", "dmoment_arms"):
-                        meta = (key, "m" if key == "moment_arms" else "m/rad",
-                                "moment arms -dL/dtheta (frames x MTUs x DOFs)" if key == "moment_arms"
-                                else "d(moment arm)/dtheta (frames x MTUs x DOFs)")
-                    if meta:
-                        ds.attrs["unit"], ds.attrs["description"] = meta[1], meta[2]
-                summary["trials"][res.name] = {
-                    "n_frames": int(res.time.size), "time_range_s": [float(res.time[0]), float(res.time[-1])],
-                    "dofs": res.metrics, "n_failed_equilibria": res.n_failed_equilibria, "warnings": res.warnings,
-                }
-        with open(stage / "metrics.json", "w") as fh:
-            json.dump(summary, fh, indent=2, default=_json_default, allow_nan=True)
-            fh.write("\n")
-        if write_sto_files:
-            prov_lines = {k: v for k, v in provenance.items() if not k.startswith("input:")}
-            for res in results:
-                tdir = stage / res.name
-                tdir.mkdir()
-                for key, (stem, unit, desc) in {**MTU_OUTPUTS, **DOF_OUTPUTS}.items():
-                    if key not in res.arrays:
-                        continue
-                    labels = res.mtu_names if key in MTU_OUTPUTS else res.dof_names
-                    write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
-                              name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc})
-                for k, dof in enumerate(res.dof_names):
-                    write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],
-                              res.mtu_names, name=f"moment_arms_{dof}", in_degrees=False,
-                              provenance={**prov_lines, "unit": "m", "quantity": f"moment arms about {dof}"})
-        return _commit(stage, results_dir)
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
+    check_output_names(results)
+    stage = Path(out_dir)
+    written = [stage / "results.h5", stage / "metrics.json"]
+    summary = {"provenance": provenance, "tendon": tendon, "activation": activation, "trials": {}}
+    with h5py.File(stage / "results.h5", "w") as h5:
+        for k, v in provenance.items():
+            h5.attrs[k] = v
+        h5.attrs["tendon"] = tendon
+        h5.attrs["activation"] = activation
+        for res in results:
+            g = h5.create_group(res.name)
+            g.create_dataset("time", data=res.time).attrs["unit"] = "s"
+            g.attrs["mtu_names"] = np.array(res.mtu_names, dtype=h5py.string_dtype())
+            g.attrs["dof_names"] = np.array(res.dof_names, dtype=h5py.string_dtype())
+            g.attrs["n_failed_equilibria"] = res.n_failed_equilibria
+            g.attrs["warnings"] = np.array(res.warnings, dtype=h5py.string_dtype())
+            for key, arr in res.arrays.items():
+                ds = g.create_dataset(key, data=np.asarray(arr), compression="gzip", compression_opts=4, shuffle=True)
+                meta = MTU_OUTPUTS.get(key) or DOF_OUTPUTS.get(key)
+                if key in ("moment_arms", "dmoment_arms"):
+                    meta = (key, "m" if key == "moment_arms" else "m/rad",
+                            "moment arms -dL/dtheta (frames x MTUs x DOFs)" if key == "moment_arms"
+                            else "d(moment arm)/dtheta (frames x MTUs x DOFs)")
+                if meta:
+                    ds.attrs["unit"], ds.attrs["description"] = meta[1], meta[2]
+            summary["trials"][res.name] = {
+                "n_frames": int(res.time.size), "time_range_s": [float(res.time[0]), float(res.time[-1])],
+                "dofs": res.metrics, "n_failed_equilibria": res.n_failed_equilibria,
+                "nonphysical": getattr(res, "nonphysical", {}), "warnings": res.warnings,
+            }
+    with open(stage / "metrics.json", "w") as fh:
+        json.dump(summary, fh, indent=2, default=_json_default, allow_nan=True)
+        fh.write("\n")
+    if write_sto_files:
+        prov_lines = {k: v for k, v in provenance.items() if not k.startswith("input:")}
+        for res in results:
+            tdir = stage / res.name
+            tdir.mkdir()
+            for key, (stem, unit, desc) in {**MTU_OUTPUTS, **DOF_OUTPUTS}.items():
+                if key not in res.arrays:
+                    continue
+                labels = res.mtu_names if key in MTU_OUTPUTS else res.dof_names
+                written.append(tdir / f"{stem}.sto")
+                write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
+                          name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc})
+            for k, dof in enumerate(res.dof_names):
+                written.append(tdir / f"moment_arms_{dof}.sto")
+                write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],
+                          res.mtu_names, name=f"moment_arms_{dof}", in_degrees=False,
+                          provenance={**prov_lines, "unit": "m", "quantity": f"moment arms about {dof}"})
+    return written

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
+from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -83,11 +84,10 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
     tolerance = float(value("tolerance", "1e-6"))
-    results = Path(results_dir) if results_dir is not None else resolve(path, value("resultsDirectory", "results"))
+    setup_results = resolve(path, value("resultsDirectory", "results"))
+    results = Path(results_dir) if results_dir is not None else setup_results
     cal_el = once(root, "calibratedModel", path, issues)
-    calibrated = resolve(path, text(cal_el)) if cal_el is not None else results / "calibrated_model.xml"
-    if results_dir is not None and cal_el is None:
-        calibrated = results / "calibrated_model.xml"
+    calibrated = results / _calibrated_model_name(cal_el, path, setup_results, issues)
 
     optimizer, options = "leastSquares", dict(OPTIMIZER_DEFAULTS["leastSquares"])
     opt_el = once(root, "optimizer", path, issues)
@@ -122,6 +122,45 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs)
+
+
+def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:
+    """The calibrated model's file name inside the results directory.
+
+    ``<calibratedModel>`` is a file name (``subject_calibrated.xml``); a path that resolves inside the
+    setup's ``<resultsDirectory>`` is accepted as the name it has there (older setups). The model is
+    always written inside the results directory, so ``-o`` moves it too and it can never replace an
+    input file.
+    """
+    default = "calibrated_model.xml"
+    if el is None:
+        return default
+    raw = text(el)
+    p = Path(raw)
+    if len(p.parts) == 1 and not p.is_absolute():
+        name = raw
+    else:
+        full = resolve(path, raw)
+        try:
+            rel = full.resolve().relative_to(setup_results.resolve())
+        except ValueError:
+            issues.append(Issue(path, el.sourceline, "calibratedModel",
+                                f"'{raw}' is outside the results directory {setup_results}; the calibrated model "
+                                "is written inside the results directory: give a file name such as "
+                                "'subject_calibrated.xml' (and -o or <resultsDirectory> to choose the folder)"))
+            return default
+        if len(rel.parts) != 1:
+            issues.append(Issue(path, el.sourceline, "calibratedModel",
+                                f"'{raw}' names a sub-folder of the results directory; give a plain file name"))
+            return default
+        name = rel.parts[0]
+    if check_name(name, "calibrated model file name", path=path, line=el.sourceline, element="calibratedModel",
+                  issues=issues) is None:
+        return default
+    if not name.lower().endswith(".xml"):
+        issues.append(Issue(path, el.sourceline, "calibratedModel", f"'{name}' must end with .xml (it is a model file)"))
+        return default
+    return name
 
 
 def _read_step(el, path, issues, model, activation) -> Step | None:

@@ -100,7 +100,7 @@ def info(ctx: click.Context, message: str) -> None:
 
 
 output_option = click.option(
-    "-o", "--output", "output", type=click.Path(file_okay=False, writable=True), default=None,
+    "-o", "--output", "output", type=click.Path(), default=None,
     help="Results directory (overrides <resultsDirectory> in the setup).",
 )
 

@@ -146,3 +146,43 @@ def atomic_path(path):
         _remove_quietly(tmp)
         raise
     _fsync_dir(path.parent)
+
+
+@contextmanager
+def h5_file(path, *, atomic: bool = True):
+    """Create an HDF5 file that is built in memory and written to disk in one ordinary write.
+
+    HDF5 reacts badly to a write that fails half-way (a full disk, a file-size limit): h5py raises
+    from deep inside the library and the process may crash at exit. Building the file image in
+    memory first turns any disk failure into a plain :class:`OSError` (ENOSPC, EFBIG) of a Python
+    write, which the commands report in one line.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its folder must exist.
+    atomic : bool, optional
+        Write through :func:`atomic_write` (default) so the file is complete or absent.
+
+    Yields
+    ------
+    h5py.File
+        Open for writing; closed and written to ``path`` when the block ends without an exception.
+    """
+    import io
+
+    import h5py
+
+    buffer = io.BytesIO()
+    h5 = h5py.File(buffer, "w")
+    try:
+        yield h5
+    finally:
+        h5.close()
+    data = buffer.getbuffer()
+    if atomic:
+        with atomic_write(path, "wb") as fh:
+            fh.write(data)
+    else:
+        with open(path, "wb") as fh:
+            fh.write(data)

@@ -27,7 +27,7 @@ import numpy as np
 
 from nmsctl.check import check_name
 from nmsctl.errors import InputError
-from nmsctl.io.atomic import atomic_path, atomic_write
+from nmsctl.io.atomic import atomic_path, atomic_write, h5_file
 from nmsctl.io.sto import write_sto
 
 __all__ = ["GridDecomposition", "write_decomposition_results", "write_discharges_csv",
@@ -187,57 +187,56 @@ def _str_array(values):
 def write_decomposition_h5(path, grids, provenance=None, *, store_sources: bool = True) -> Path:
     """Everything learned, per grid group ``/<name>`` (see the module docstring)."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            for k, v in (provenance or {}).items():
-                f.attrs[f"provenance:{k}"] = str(v)
-            f.attrs["format"] = "nmsctl decomposition 1"
-            for g in grids:
-                d = g.decomposer
-                grp = f.create_group(g.name)
-                grp.attrs["muscle"] = g.muscle
-                grp.attrs["fs"] = float(g.fs)
-                grp.attrs["n_samples"] = g.n_samples
-                grp.attrs["start_sample"] = int(g.start_sample)
-                grp.attrs["source_file"] = g.source_file
-                grp.attrs["extension_factor"] = int(d.extension_factor_)
-                grp.attrs["n_components"] = int(d.n_components_)
-                grp.attrs["n_candidates"] = int(d.n_candidates_)
-                grp.attrs["powerline_hz"] = float(d.powerline_ or 0.0)
-                grp.attrs["parameters"] = json.dumps({**d.get_params(), **g.parameters}, default=str)
-                grp.attrs["timings_s"] = json.dumps(d.timings_)
-                grp.attrs["blas_threads"] = -1 if getattr(d, "n_threads_", None) is None else int(d.n_threads_)
-                grp.attrs["excluded_channels"] = json.dumps({str(k): v for k, v in d.excluded_channels_.items()})
-                grp.create_dataset("channels_used", data=np.asarray(d.channels_, dtype=np.int64))
-                if g.channel_names:
-                    grp.attrs["channel_names"] = _str_array(g.channel_names)
-                if g.grid_layout is not None:
-                    grp.attrs["grid_layout"] = np.asarray(g.grid_layout, dtype=np.int64)
-                if g.ied_mm is not None:
-                    grp.attrs["ied_mm"] = float(g.ied_mm)
-                units = d.units_
-                nu = len(units)
-                unit_idx = np.concatenate([np.full(len(u.discharges), k, np.int32) for k, u in enumerate(units)]) if nu else np.zeros(0, np.int32)
-                samples = np.concatenate([u.discharges for u in units]) + g.start_sample if nu else np.zeros(0, np.int64)
-                grp.create_dataset("discharge_unit", data=unit_idx)
-                ds = grp.create_dataset("discharge_sample", data=samples.astype(np.int64))
-                ds.attrs["description"] = "sample index in the source file (0 = its first sample)"
-                for name in ("sil", "pnr", "cov_isi", "mean_rate_hz"):
-                    grp.create_dataset(name, data=np.array([getattr(u, name) for u in units], dtype=np.float64))
-                grp.create_dataset("n_discharges", data=np.array([len(u.discharges) for u in units], dtype=np.int64))
-                vec = np.array([u.vector for u in units], dtype=np.float32).T if nu else np.zeros((d.n_components_, 0), np.float32)
-                ds = grp.create_dataset("separation_vectors", data=vec)
-                ds.attrs["description"] = "unit separation vectors in whitened coordinates (components x units)"
-                ds = grp.create_dataset("filters", data=np.asarray(d.filters_, dtype=np.float32), compression="gzip", shuffle=True)
-                ds.attrs["description"] = ("filters on the extended filtered EMG (channels_used x extension_factor rows, "
-                                           "lag-major: row d*n + i is channel i delayed by d samples) x units")
-                ds = grp.create_dataset("muap_templates", data=d.templates_, compression="gzip", shuffle=True)
-                ds.attrs["description"] = "spike-triggered average of the filtered EMG (units x channels x samples), centred on the discharge"
-                ds.attrs["half_width_s"] = float(d.template_window_s)
-                if store_sources:
-                    ds = grp.create_dataset("sources", data=d.sources_, compression="gzip", shuffle=True,
-                                            chunks=(1, min(g.n_samples, 1 << 16)) if nu else None)
-                    ds.attrs["description"] = "unit sources (units x samples), scaled so the mean at the discharges is 1"
+    with h5_file(path) as f:
+        for k, v in (provenance or {}).items():
+            f.attrs[f"provenance:{k}"] = str(v)
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for g in grids:
+            d = g.decomposer
+            grp = f.create_group(g.name)
+            grp.attrs["muscle"] = g.muscle
+            grp.attrs["fs"] = float(g.fs)
+            grp.attrs["n_samples"] = g.n_samples
+            grp.attrs["start_sample"] = int(g.start_sample)
+            grp.attrs["source_file"] = g.source_file
+            grp.attrs["extension_factor"] = int(d.extension_factor_)
+            grp.attrs["n_components"] = int(d.n_components_)
+            grp.attrs["n_candidates"] = int(d.n_candidates_)
+            grp.attrs["powerline_hz"] = float(d.powerline_ or 0.0)
+            grp.attrs["parameters"] = json.dumps({**d.get_params(), **g.parameters}, default=str)
+            grp.attrs["timings_s"] = json.dumps(d.timings_)
+            grp.attrs["blas_threads"] = -1 if getattr(d, "n_threads_", None) is None else int(d.n_threads_)
+            grp.attrs["excluded_channels"] = json.dumps({str(k): v for k, v in d.excluded_channels_.items()})
+            grp.create_dataset("channels_used", data=np.asarray(d.channels_, dtype=np.int64))
+            if g.channel_names:
+                grp.attrs["channel_names"] = _str_array(g.channel_names)
+            if g.grid_layout is not None:
+                grp.attrs["grid_layout"] = np.asarray(g.grid_layout, dtype=np.int64)
+            if g.ied_mm is not None:
+                grp.attrs["ied_mm"] = float(g.ied_mm)
+            units = d.units_
+            nu = len(units)
+            unit_idx = np.concatenate([np.full(len(u.discharges), k, np.int32) for k, u in enumerate(units)]) if nu else np.zeros(0, np.int32)
+            samples = np.concatenate([u.discharges for u in units]) + g.start_sample if nu else np.zeros(0, np.int64)
+            grp.create_dataset("discharge_unit", data=unit_idx)
+            ds = grp.create_dataset("discharge_sample", data=samples.astype(np.int64))
+            ds.attrs["description"] = "sample index in the source file (0 = its first sample)"
+            for name in ("sil", "pnr", "cov_isi", "mean_rate_hz"):
+                grp.create_dataset(name, data=np.array([getattr(u, name) for u in units], dtype=np.float64))
+            grp.create_dataset("n_discharges", data=np.array([len(u.discharges) for u in units], dtype=np.int64))
+            vec = np.array([u.vector for u in units], dtype=np.float32).T if nu else np.zeros((d.n_components_, 0), np.float32)
+            ds = grp.create_dataset("separation_vectors", data=vec)
+            ds.attrs["description"] = "unit separation vectors in whitened coordinates (components x units)"
+            ds = grp.create_dataset("filters", data=np.asarray(d.filters_, dtype=np.float32), compression="gzip", shuffle=True)
+            ds.attrs["description"] = ("filters on the extended filtered EMG (channels_used x extension_factor rows, "
+                                       "lag-major: row d*n + i is channel i delayed by d samples) x units")
+            ds = grp.create_dataset("muap_templates", data=d.templates_, compression="gzip", shuffle=True)
+            ds.attrs["description"] = "spike-triggered average of the filtered EMG (units x channels x samples), centred on the discharge"
+            ds.attrs["half_width_s"] = float(d.template_window_s)
+            if store_sources:
+                ds = grp.create_dataset("sources", data=d.sources_, compression="gzip", shuffle=True,
+                                        chunks=(1, min(g.n_samples, 1 << 16)) if nu else None)
+                ds.attrs["description"] = "unit sources (units x samples), scaled so the mean at the discharges is 1"
     return path
 
 

@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from nmsctl.errors import DataFileError, Issue
-from nmsctl.io.atomic import atomic_path
+from nmsctl.io.atomic import atomic_path, h5_file
 
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",
            "KNOWN_GRIDS", "FORMATS"]
@@ -577,28 +577,27 @@ def write_emg_hdf5(path, emg, fs: float, *, channel_names=None, grid: GridLayout
     """
     path = Path(path)
     emg = np.asarray(emg, dtype=np.float32)
-    with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            ds = f.create_dataset("emg", data=emg, chunks=(min(len(emg), 8192), emg.shape[1]),
-                                  compression="gzip", compression_opts=4, shuffle=True)
-            ds.attrs["fs"] = float(fs)
-            ds.attrs["unit"] = unit
-            ds.attrs["layout"] = "samples x channels"
-            if channel_names is not None:
-                ds.attrs["channel_names"] = np.array([str(n) for n in channel_names], dtype=h5py.string_dtype())
-            if muscle:
-                ds.attrs["muscle"] = muscle
-            if grid is not None:
-                for k, v in grid.to_attrs().items():
-                    ds.attrs[k] = v
-            if aux:
-                g = f.create_group("aux")
-                for k, v in aux.items():
-                    g.create_dataset(k, data=np.asarray(v, dtype=np.float64))
-            for k, v in (provenance or {}).items():
-                f.attrs[f"provenance:{k}"] = str(v)
-            if extra is not None:
-                extra(f)
+    with h5_file(path) as f:
+        ds = f.create_dataset("emg", data=emg, chunks=(min(len(emg), 8192), emg.shape[1]),
+                              compression="gzip", compression_opts=4, shuffle=True)
+        ds.attrs["fs"] = float(fs)
+        ds.attrs["unit"] = unit
+        ds.attrs["layout"] = "samples x channels"
+        if channel_names is not None:
+            ds.attrs["channel_names"] = np.array([str(n) for n in channel_names], dtype=h5py.string_dtype())
+        if muscle:
+            ds.attrs["muscle"] = muscle
+        if grid is not None:
+            for k, v in grid.to_attrs().items():
+                ds.attrs[k] = v
+        if aux:
+            g = f.create_group("aux")
+            for k, v in aux.items():
+                g.create_dataset(k, data=np.asarray(v, dtype=np.float64))
+        for k, v in (provenance or {}).items():
+            f.attrs[f"provenance:{k}"] = str(v)
+        if extra is not None:
+            extra(f)
     return path
 
 

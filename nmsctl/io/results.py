@@ -14,6 +14,7 @@ import numpy as np
 
 from nmsctl.check import check_name
 from nmsctl.errors import InputError
+from nmsctl.io.atomic import h5_file
 from nmsctl.io.sto import write_sto
 
 #: quantity -> (file stem, unit, description). Order is the order of writing.
@@ -84,7 +85,7 @@ def write_run_results(results, out_dir, provenance: dict, *, tendon: str, activa
     stage = Path(out_dir)
     written = [stage / "results.h5", stage / "metrics.json"]
     summary = {"provenance": provenance, "tendon": tendon, "activation": activation, "trials": {}}
-    with h5py.File(stage / "results.h5", "w") as h5:
+    with h5_file(stage / "results.h5", atomic=False) as h5:
         for k, v in provenance.items():
             h5.attrs[k] = v
         h5.attrs["tendon"] = tendon

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.decomposition.estimator import DEFAULTS
+from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
@@ -218,6 +219,9 @@ def read_decompose_setup(path, *, results_dir=None) -> DecomposeSetup:
         spec = _read_grid(g, path, issues, global_params)
         if spec is None:
             continue
+        check_name(spec.name, "grid name", path=path, line=g.sourceline, element="grid", issues=issues)
+        if spec.muscle != spec.name:
+            check_name(spec.muscle, "muscle name", path=path, line=g.sourceline, element="grid", issues=issues)
         if spec.name in names:
             issues.append(Issue(path, g.sourceline, "grid", f"grid name '{spec.name}' used twice (also line "
                                 f"{names[spec.name]}); names must be unique (they name the outputs)"))

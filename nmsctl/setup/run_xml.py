@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.model_xml import read_model
@@ -125,6 +126,7 @@ def read_trials(root, path: Path, issues: list[Issue], model, dofs) -> tuple[lis
         trial = _read_trial(el, path, issues, model, dofs)
         if trial is None:
             continue
+        check_name(trial.name, "trial name", path=path, line=el.sourceline, element="trial", issues=issues)
         if trial.name in names:
             issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line "
                                 f"{names[trial.name]}); names must be unique (they name the output folders)"))

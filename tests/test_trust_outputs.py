@@ -1,0 +1,573 @@
+"""Fault injection for what nmsctl writes: containment, inputs never written, all-or-nothing
+results, locks, signals on real subprocesses, disk full, and the install/cache layout.
+
+Organised by the kinds of the trust issue: (1) names become paths, (2) inputs overwritten,
+(3) all-or-nothing results, (4) signals and faults, (8) install and kernel cache. Every case
+asserts the exit code, the one line that names the file:line or the option, and what is on disk
+afterwards (nothing outside the results directory, inputs byte-identical, previous results
+intact or new results complete).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from minimal import write_minimal
+from nmsctl.cli.main import cli
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ----------------------------------------------------------------------------------------- helpers
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+def minimal_case(folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_minimal(folder)
+
+
+@pytest.fixture
+def setup(tmp_path):
+    return minimal_case(tmp_path / "case")
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """SHA-256 of every file below ``root`` (relative names), to prove nothing changed."""
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def error_line(result, code=2, *needles):
+    assert result.exit_code == code, result.output
+    out = result.output.strip()
+    assert "Traceback" not in out, out
+    assert out.startswith("nmsctl: error: "), out
+    for n in needles:
+        assert n in out, out
+    return out
+
+
+def no_leftovers(parent: Path):
+    return not [p for p in parent.iterdir() if ".nmsctl-stage-" in p.name or ".nmsctl-old-" in p.name]
+
+
+def set_trial_name(setup: Path, name: str) -> None:
+    setup.write_text(setup.read_text().replace('<trial name="t1">', f'<trial name="{name}">'))
+
+
+def nmsctl_cmd(*args) -> list[str]:
+    return [sys.executable, "-m", "nmsctl", *map(str, args)]
+
+
+def subprocess_env(**extra) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env.update(extra)
+    return env
+
+
+def wait_for(predicate, timeout=60.0, interval=0.005):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return False
+
+
+# ------------------------------------------------------------------------- (1) names become paths
+UNSAFE_TRIAL_NAMES = [
+    ("../../x", "path separator"), ("../x", "path separator"), ("x..y", "'..'"), ("a/b", "path separator"), ("a\\\\b", "path separator"),
+    ("/tmp/abs", "path separator"), ("..", "'..'"), (".", "not allowed"), ("", "empty"),
+    ("results.h5", "reserved"), ("metrics.json", "reserved"), ("CON", "reserved"), ("nul.txt", "reserved"),
+    ("x" * 150, "characters long"), ("two words", "not allowed"), ("-leading", "not allowed"),
+    (".hidden", "not allowed"), ("tab\tname", "not allowed"), ("caf\u00e9", "not allowed"),
+    ("semi;colon", "not allowed"), ("star*", "not allowed"),
+]
+
+
+@pytest.mark.parametrize("name, reason", UNSAFE_TRIAL_NAMES, ids=[repr(n[0])[:20] for n in UNSAFE_TRIAL_NAMES])
+def test_unsafe_trial_name_is_rejected_before_anything_is_written(runner, setup, tmp_path, name, reason):
+    set_trial_name(setup, name)
+    before = snapshot(tmp_path)
+    for extra in ([], ["--check"]):
+        r = runner.invoke(cli, ["run", str(setup), *extra])
+        error_line(r, 2, f"{setup}:", "<trial>", reason)
+        assert len(r.output.strip().splitlines()) == 1
+    assert snapshot(tmp_path) == before  # nothing written anywhere (no results, no stray .sto)
+
+
+@pytest.mark.parametrize("name", ["walk-1", "S01_run.2", "trial+3", "A"])
+def test_safe_trial_names_run(runner, setup, name):
+    set_trial_name(setup, name)
+    r = runner.invoke(cli, ["run", str(setup)])
+    assert r.exit_code == 0, r.output
+    assert (setup.parent / "out" / name / "joint_moments.sto").is_file()
+
+
+@pytest.fixture(scope="module")
+def emg_example():
+    return REPO / "example_data" / "hdemg_example.h5"
+
+
+@pytest.mark.parametrize("muscle", ["../../x", "/abs/x", "a/b", "..", "results.h5", ""])
+def test_decompose_muscle_option_cannot_become_a_path(runner, tmp_path, emg_example, muscle):
+    out = tmp_path / "dec" / "out"
+    r = runner.invoke(cli, ["decompose", "--emg", str(emg_example), "--muscle", muscle, "-o", str(out)])
+    error_line(r, 2, "--muscle")
+    assert not (tmp_path / "dec").exists() and not list(tmp_path.rglob("*openhdemg.json"))
+
+
+DECOMPOSE = """<?xml version="1.0" encoding="UTF-8"?>
+<nmsctlDecompose version="1">
+  <resultsDirectory>out</resultsDirectory>
+  <grid name="{name}" muscle="{muscle}"><file>{emg}</file></grid>
+</nmsctlDecompose>
+"""
+
+
+@pytest.mark.parametrize("name, muscle", [("../x", "ta"), ("ta", "../x"), ("/abs", "ta"), ("ok", "a\\\\b"),
+                                          ("decomposition.h5", "ta")])
+def test_decompose_setup_grid_and_muscle_names(runner, tmp_path, emg_example, name, muscle):
+    setup = tmp_path / "d" / "dec.xml"
+    setup.parent.mkdir()
+    setup.write_text(DECOMPOSE.format(name=name, muscle=muscle, emg=emg_example))
+    before = snapshot(tmp_path)
+    r = runner.invoke(cli, ["decompose", str(setup), "--check"])
+    error_line(r, 2, f"{setup}:4", "<grid>")
+    r = runner.invoke(cli, ["decompose", str(setup)])
+    error_line(r, 2, f"{setup}:4", "<grid>")
+    assert snapshot(tmp_path) == before
+
+
+def test_default_decompose_name_from_an_odd_file_name_is_made_safe(runner, tmp_path, emg_example):
+    odd = tmp_path / "my recording (1).h5"
+    odd.write_bytes(emg_example.read_bytes())
+    r = runner.invoke(cli, ["decompose", "--emg", str(odd), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o" / "my_recording__1__openhdemg.json").is_file()
+
+
+@pytest.mark.parametrize("results", ["/dev/null", "/dev", "/proc/self", "/"])
+def test_results_directory_in_system_places(runner, setup, results):
+    error_line(runner.invoke(cli, ["run", str(setup), "-o", results]), 2, results)
+
+
+# --------------------------------------------------------------------------- (2) inputs overwritten
+CALIBRATION = """<?xml version="1.0" encoding="UTF-8"?>
+<nmsctlCalibration version="1">
+  <model>model.xml</model>
+  <tendon>stiff</tendon>
+  <resultsDirectory>cal</resultsDirectory>
+  {calibrated}
+  <optimizer><leastSquares starts="1" maxEvaluations="40" polishEvaluations="0"/></optimizer>
+  <step name="s"><dofs>knee</dofs>
+    <parameter name="strengthCoefficient" sharing="global"><absolute lo="0.5" hi="2"/></parameter>
+  </step>
+  <trial name="t1">
+    <excitations file="emg.sto" type="envelope">
+      <mtu name="extensor"><channel weight="1">ext</channel></mtu>
+    </excitations>
+    <jointAngles file="ik.mot"/>
+    <jointMoments file="id.sto"/>
+    <timeRange start="0.1" end="0.9"/>
+  </trial>
+</nmsctlCalibration>
+"""
+
+
+def write_calibration(setup: Path, calibrated: str = "") -> Path:
+    cal = setup.parent / "calibrate.xml"
+    cal.write_text(CALIBRATION.format(calibrated=calibrated))
+    return cal
+
+
+@pytest.mark.parametrize("target", ["../model.xml", "{abs}/model.xml", "../emg.sto", "{abs}/id.sto",
+                                    "../../elsewhere.xml", "sub/model.xml", "model.txt", "../cal/../model.xml"])
+def test_calibrated_model_can_never_replace_an_input(runner, setup, target):
+    folder = setup.parent
+    cal = write_calibration(setup, f"<calibratedModel>{target.format(abs=folder)}</calibratedModel>")
+    before = snapshot(folder.parent)
+    r = runner.invoke(cli, ["calibrate", str(cal)])
+    error_line(r, 2, f"{cal}:6", "<calibratedModel>")
+    assert snapshot(folder.parent) == before
+
+
+def test_calibrated_model_goes_where_minus_o_says(runner, setup, tmp_path):
+    cal = write_calibration(setup, "<calibratedModel>subject_cal.xml</calibratedModel>")
+    before = snapshot(setup.parent)
+    r = runner.invoke(cli, ["calibrate", str(cal), "-o", str(tmp_path / "elsewhere")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "elsewhere" / "subject_cal.xml").is_file()
+    assert (tmp_path / "elsewhere" / "calibration.json").is_file()
+    assert snapshot(setup.parent) == before  # nothing beside the setup, not even the default 'cal'
+    report = json.loads((tmp_path / "elsewhere" / "calibration.json").read_text())
+    assert report["calibrated_model"].endswith("subject_cal.xml")
+
+
+def test_calibrated_model_old_style_path_inside_results_is_accepted(runner, setup):
+    cal = write_calibration(setup, "<calibratedModel>cal/old_style.xml</calibratedModel>")
+    r = runner.invoke(cli, ["calibrate", str(cal)])
+    assert r.exit_code == 0, r.output
+    assert (setup.parent / "cal" / "old_style.xml").is_file()
+
+
+@pytest.mark.parametrize("where", ["setup_dir", "model_file", "data_file"])
+def test_results_directory_that_holds_or_is_an_input(runner, setup, where):
+    folder = setup.parent
+    target = {"setup_dir": folder, "model_file": folder / "model.xml", "data_file": folder / "emg.sto"}[where]
+    before = snapshot(folder)
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(target)])
+    error_line(r, 2, str(target))
+    assert snapshot(folder) == before
+
+
+def test_model_inside_the_results_directory_it_would_replace(runner, setup):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    inside = out / "model_copy.xml"
+    inside.write_bytes((setup.parent / "model.xml").read_bytes())
+    # a file that the user put in a results directory is an input here: never deleted by the swap
+    before = snapshot(out)
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(inside)])
+    error_line(r, 2, "model_copy.xml", "inside the results directory")
+    assert snapshot(out) == before
+
+
+def test_non_nmsctl_directory_is_never_replaced(runner, setup, tmp_path):
+    mine = tmp_path / "my_thesis"
+    mine.mkdir()
+    (mine / "chapter1.tex").write_text("precious")
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(mine)])
+    error_line(r, 2, "not written by nmsctl")
+    assert (mine / "chapter1.tex").read_text() == "precious" and len(list(mine.iterdir())) == 1
+
+
+def test_empty_existing_directory_is_used(runner, setup, tmp_path):
+    (tmp_path / "empty").mkdir()
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / "empty")]).exit_code == 0
+    assert (tmp_path / "empty" / "results.h5").is_file()
+
+
+def test_import_ceinms_rt_cannot_overwrite_its_subject(runner, shared_data):
+    subject = shared_data / "gait-ceinms-rt" / "subject_calibrated.xml"
+    splines = shared_data / "gait-ceinms-rt" / "spline_coefficients"
+    before = subject.read_bytes()
+    r = runner.invoke(cli, ["import-ceinms-rt", str(subject), "--splines", str(splines), "-o", str(subject)])
+    error_line(r, 2, "-o", "also an input")
+    assert subject.read_bytes() == before
+
+
+def test_inputs_byte_identical_after_a_full_run_and_calibration(runner, setup):
+    folder = setup.parent
+    cal = write_calibration(setup)
+    inputs = {p: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    assert runner.invoke(cli, ["run", str(setup), "--model", str(folder / "cal" / "calibrated_model.xml")]).exit_code == 0
+    assert {p: p.read_bytes() for p in inputs} == inputs
+
+
+# --------------------------------------------------------------------- (3) all-or-nothing results
+def test_renamed_trial_leaves_no_stale_folder(runner, setup):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    set_trial_name(setup, "renamed")
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    assert sorted(p.name for p in out.iterdir()) == [".nmsctl-results", "metrics.json", "renamed", "results.h5"]
+
+
+def test_stiff_rerun_after_elastic_leaves_no_elastic_only_files(runner, setup):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    assert (setup.parent / "out" / "t1" / "tendon_stiffness.sto").is_file()
+    setup.write_text(setup.read_text().replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"))
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    assert not (setup.parent / "out" / "t1" / "tendon_stiffness.sto").exists()
+    assert no_leftovers(setup.parent)
+
+
+@pytest.mark.parametrize("fail_at", [1, 3, 10])
+def test_failure_while_writing_keeps_previous_results_exactly(runner, setup, monkeypatch, fail_at):
+    import nmsctl.io.results as results
+
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    before = snapshot(out)
+    setup.write_text(setup.read_text().replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"))
+    calls = {"n": 0}
+    real = results.write_sto
+
+    def flaky(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == fail_at:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(results, "write_sto", flaky)
+    r = runner.invoke(cli, ["run", str(setup)])
+    assert r.exit_code == 130 and r.output.strip() == "nmsctl: interrupted (SIGINT); no partial results were written"
+    assert snapshot(out) == before
+    assert no_leftovers(setup.parent)
+
+
+def test_locked_results_directory_is_refused(runner, setup):
+    import fcntl
+
+    out = setup.parent / "out"
+    with open(setup.parent / ".out.nmsctl-lock", "a+") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        fh.write("nmsctl pid 99999\n")
+        fh.flush()
+        r = runner.invoke(cli, ["run", str(setup)])
+        error_line(r, 2, "being written by", "choose another results directory")
+    assert not out.exists()
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0  # free again once released
+
+
+def test_leftovers_of_a_killed_run_are_recovered(runner, setup):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    before = snapshot(out)
+    # as if SIGKILL struck between the two renames: the previous results sit in the 'old' folder
+    os.replace(out, setup.parent / ".out.nmsctl-old-deadbeef")
+    (setup.parent / ".out.nmsctl-stage-cafecafe").mkdir()
+    (setup.parent / ".out.nmsctl-stage-cafecafe" / "results.h5").write_text("half")
+    set_trial_name(setup, "bad/name")  # this run fails on input: the recovery must not depend on success
+    r = runner.invoke(cli, ["run", str(setup)])
+    assert r.exit_code == 2
+    set_trial_name(setup, "t1")
+    setup.write_text(setup.read_text().replace('<trial name="bad/name">', '<trial name="t1">'))
+    r = runner.invoke(cli, ["run", str(setup)])
+    assert r.exit_code == 0, r.output
+    assert snapshot(out) .keys() == before.keys()
+    assert no_leftovers(setup.parent)
+
+
+def _sto_data(path: Path) -> str:
+    text = path.read_text()
+    return text[text.index("endheader"):]  # the header holds the creation time (provenance)
+
+
+def test_reruns_are_bit_identical(runner, setup):
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    first = {p.name: _sto_data(p) for p in (out / "t1").glob("*.sto")}
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    assert {p.name: _sto_data(p) for p in (out / "t1").glob("*.sto")} == first
+
+
+# --------------------------------------------------------- (3, 4) real subprocesses and signals
+@pytest.fixture
+def slow_setup(tmp_path):
+    """A setup whose run lasts long enough (~1-3 s) to be interrupted while it works."""
+    setup = minimal_case(tmp_path / "case")
+    text = setup.read_text()
+    trial = text[text.index("<trial"):text.index("</trial>") + len("</trial>")]
+    trials = "\n".join(trial.replace('name="t1"', f'name="t{i}"') for i in range(1, 13))
+    setup.write_text(text.replace(trial, trials))
+    return setup
+
+
+def _previous_results(setup: Path) -> dict:
+    r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    return snapshot(setup.parent / "out")
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT"),
+                                             (signal.SIGHUP, 129, "SIGHUP")])
+def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
+    before = _previous_results(slow_setup)
+    parent = slow_setup.parent
+    proc = subprocess.Popen(nmsctl_cmd("run", slow_setup), env=subprocess_env(), stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
+    time.sleep(0.3)  # inside the work, not at its first instruction
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    last = err.strip().splitlines()[-1]
+    assert last == f"nmsctl: {'interrupted' if word == 'SIGINT' else 'terminated'} ({word}); no partial results were written"
+    assert "Traceback" not in err
+    assert snapshot(parent / "out") == before
+    assert no_leftovers(parent)
+
+
+def test_sigkill_then_rerun_recovers(slow_setup):
+    _previous_results(slow_setup)
+    parent = slow_setup.parent
+    proc = subprocess.Popen(nmsctl_cmd("run", slow_setup), env=subprocess_env(), stderr=subprocess.DEVNULL)
+    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
+    proc.kill()
+    proc.wait(timeout=60)
+    assert (parent / "out" / "results.h5").is_file()  # previous results still there
+    r = subprocess.run(nmsctl_cmd("-q", "run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert no_leftovers(parent)
+
+
+def test_concurrent_runs_into_one_directory(slow_setup):
+    parent = slow_setup.parent
+    first = subprocess.Popen(nmsctl_cmd("-q", "run", slow_setup), env=subprocess_env(), stderr=subprocess.PIPE,
+                             text=True)
+    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
+    second = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
+                            timeout=300)
+    assert second.returncode == 2, second.stderr
+    assert second.stderr.strip().startswith("nmsctl: error: results directory ")
+    assert f"is being written by nmsctl pid {first.pid}" in second.stderr
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert len([p for p in (parent / "out").iterdir() if p.is_dir()]) == 12
+    assert no_leftovers(parent)
+
+
+def test_signal_during_decompose_keeps_previous_results(tmp_path):
+    setup = REPO / "setups" / "decompose_example.xml"
+    out = tmp_path / "dec"
+    r = subprocess.run(nmsctl_cmd("-q", "decompose", setup, "-o", out), env=subprocess_env(), capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    before = snapshot(out)
+    proc = subprocess.Popen(nmsctl_cmd("decompose", setup, "-o", out), env=subprocess_env(), stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)
+    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in tmp_path.iterdir()), timeout=120)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "nmsctl: terminated (SIGTERM); no partial results were written"
+    assert snapshot(out) == before
+    assert no_leftovers(tmp_path)
+
+
+def _limit_file_size(kib):
+    def apply():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (kib * 1024, kib * 1024))
+    return apply
+
+
+@pytest.mark.parametrize("kib", [1, 300])
+def test_file_size_limit_is_one_line_and_keeps_previous_results(slow_setup, kib):
+    before = _previous_results(slow_setup)
+    parent = slow_setup.parent
+    slow_setup.write_text(slow_setup.read_text().replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"))
+    r = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
+                       timeout=300, preexec_fn=_limit_file_size(kib))
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("nmsctl: error: file too large"), r.stderr
+    assert "Traceback" not in r.stderr and "Segmentation" not in r.stderr
+    assert snapshot(parent / "out") == before
+    assert no_leftovers(parent)
+
+
+def test_full_filesystem_is_one_line_and_keeps_previous_results(slow_setup, tmp_path):
+    """A real full filesystem: a 600 KiB tmpfs (needs mount rights; skipped otherwise)."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mnt)], capture_output=True)
+    if m.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {m.stderr.decode().strip()}")
+    try:
+        small = minimal_case(mnt / "case")
+        r = subprocess.run(nmsctl_cmd("-q", "run", small), env=subprocess_env(), capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0, r.stderr
+        before = snapshot(mnt / "case" / "out")
+        big = slow_setup.read_text().replace("<resultsDirectory>out</resultsDirectory>",
+                                             "<resultsDirectory>out</resultsDirectory>")
+        small.write_text(big)
+        r = subprocess.run(nmsctl_cmd("run", small), env=subprocess_env(), capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 3, (r.returncode, r.stderr)
+        assert r.stderr.strip().splitlines()[-1].startswith("nmsctl: error: no space left on the device"), r.stderr
+        assert snapshot(mnt / "case" / "out") == before
+        assert no_leftovers(mnt / "case")
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_results_parent_is_a_file(runner, setup, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    error_line(runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / "afile" / "out")]), 2, "is a file")
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores directory permissions")
+def test_results_parent_read_only(runner, setup, tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        error_line(runner.invoke(cli, ["run", str(setup), "-o", str(ro / "out")]), 2, "not writable")
+    finally:
+        ro.chmod(0o755)
+
+
+def test_simulate_creates_missing_folders(runner, tmp_path):
+    out = tmp_path / "new" / "dir" / "sim.h5"
+    r = runner.invoke(cli, ["simulate", "hdemg", "-o", str(out), "--duration", "6", "--units", "5"])
+    assert r.exit_code == 0, r.output
+    assert out.is_file()
+
+
+# ------------------------------------------------------------------- (8) install and kernel cache
+def test_kernel_cache_is_outside_the_package():
+    import nmsctl
+
+    cache = Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
+    package = Path(nmsctl.__file__).resolve().parent
+    assert package not in cache.parents and cache != package
+
+
+def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, setup):
+    import nmsctl
+
+    cache = tmp_path / "kernels"
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(NUMBA_CACHE_DIR=str(cache)),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert list(cache.rglob("*.nbi")), "compiled kernels were not cached where NUMBA_CACHE_DIR says"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
+def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
+    from nmsctl.cli import common
+
+    import nmsctl.mtu
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not common.kernels_cached()
+    src = os.path.abspath(os.path.dirname(nmsctl.mtu.__file__))
+    sub = tmp_path / f"mtu_{hashlib.sha1(src.encode()).hexdigest()}"
+    sub.mkdir()
+    (sub / "dynamics._solve-10.py311.nbi").write_bytes(b"")
+    assert common.kernels_cached()
+
+
+def test_ci_runs_the_readme_setup_commands_in_order():
+    r = subprocess.run([sys.executable, str(REPO / ".ci" / "readme_commands.py"), str(REPO / "README.md")],
+                       capture_output=True, text=True, check=True)
+    commands = r.stdout.strip().splitlines()
+    assert len(commands) == 2
+    assert "nmsctl " in commands[0] and "pip install ." in commands[0]
+    assert "pytest" in commands[1] and 'pip install -e ".[test]"' in commands[1]
+    assert "readme_commands.py" in (REPO / ".ci" / "run").read_text()

@@ -381,6 +381,27 @@ def slow_setup(tmp_path):
     return setup
 
 
+def has_stage(parent: Path) -> bool:
+    return any(".nmsctl-stage-" in p.name for p in parent.iterdir())
+
+
+def start_and_freeze_mid_work(cmd, parent: Path, **popen):
+    """Start ``cmd`` and stop it (SIGSTOP) while its staging directory exists, i.e. mid-work.
+
+    Freezing makes the test independent of the machine's speed: whatever is sent next is handled
+    exactly at a point where the command has started writing but not committed.
+    """
+    for _ in range(5):
+        proc = subprocess.Popen(cmd, env=subprocess_env(), **popen)
+        assert wait_for(lambda: has_stage(parent) or proc.poll() is not None, timeout=180)
+        os.kill(proc.pid, signal.SIGSTOP)
+        if has_stage(parent) and proc.poll() is None:
+            return proc
+        os.kill(proc.pid, signal.SIGCONT)  # finished before we froze it: try again
+        proc.communicate(timeout=120)
+    pytest.fail("could not catch the command while it was working")
+
+
 def _previous_results(setup: Path) -> dict:
     r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(), capture_output=True, text=True,
                        timeout=300)
@@ -393,11 +414,10 @@ def _previous_results(setup: Path) -> dict:
 def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     before = _previous_results(slow_setup)
     parent = slow_setup.parent
-    proc = subprocess.Popen(nmsctl_cmd("run", slow_setup), env=subprocess_env(), stderr=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
-    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
-    time.sleep(0.3)  # inside the work, not at its first instruction
+    proc = start_and_freeze_mid_work(nmsctl_cmd("run", slow_setup), parent, stderr=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
     proc.send_signal(sig)
+    os.kill(proc.pid, signal.SIGCONT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err
     last = err.strip().splitlines()[-1]
@@ -410,11 +430,11 @@ def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
 def test_sigkill_then_rerun_recovers(slow_setup):
     _previous_results(slow_setup)
     parent = slow_setup.parent
-    proc = subprocess.Popen(nmsctl_cmd("run", slow_setup), env=subprocess_env(), stderr=subprocess.DEVNULL)
-    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
+    proc = start_and_freeze_mid_work(nmsctl_cmd("run", slow_setup), parent, stderr=subprocess.DEVNULL)
     proc.kill()
     proc.wait(timeout=60)
-    assert (parent / "out" / "results.h5").is_file()  # previous results still there
+    assert has_stage(parent)  # what SIGKILL leaves behind ...
+    assert (parent / "out" / "results.h5").is_file()  # ... beside the intact previous results
     r = subprocess.run(nmsctl_cmd("-q", "run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
@@ -423,11 +443,13 @@ def test_sigkill_then_rerun_recovers(slow_setup):
 
 def test_concurrent_runs_into_one_directory(slow_setup):
     parent = slow_setup.parent
-    first = subprocess.Popen(nmsctl_cmd("-q", "run", slow_setup), env=subprocess_env(), stderr=subprocess.PIPE,
-                             text=True)
-    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in parent.iterdir()), timeout=120)
-    second = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
-                            timeout=300)
+    first = start_and_freeze_mid_work(nmsctl_cmd("-q", "run", slow_setup), parent, stderr=subprocess.PIPE,
+                                      text=True)
+    try:
+        second = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True,
+                                text=True, timeout=300)
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
     assert second.returncode == 2, second.stderr
     assert second.stderr.strip().startswith("nmsctl: error: results directory ")
     assert f"is being written by nmsctl pid {first.pid}" in second.stderr
@@ -444,11 +466,10 @@ def test_signal_during_decompose_keeps_previous_results(tmp_path):
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     before = snapshot(out)
-    proc = subprocess.Popen(nmsctl_cmd("decompose", setup, "-o", out), env=subprocess_env(), stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True)
-    assert wait_for(lambda: any(".nmsctl-stage-" in p.name for p in tmp_path.iterdir()), timeout=120)
-    time.sleep(0.5)
+    proc = start_and_freeze_mid_work(nmsctl_cmd("decompose", setup, "-o", out), tmp_path, stderr=subprocess.PIPE,
+                                     stdout=subprocess.DEVNULL, text=True)
     proc.send_signal(signal.SIGTERM)
+    os.kill(proc.pid, signal.SIGCONT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "nmsctl: terminated (SIGTERM); no partial results were written"

@@ -19,7 +19,8 @@ from nmsctl.errors import InputError, Issue
 
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "check_finite", "check_range",
-    "check_finite_array", "parse_number", "inside",
+    "check_finite_array", "parse_number", "inside", "check_sampling", "check_covers", "check_unit_interval",
+    "check_outliers", "check_angle_units",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -142,3 +143,177 @@ def inside(path, folder) -> bool:
     """True when ``path`` resolves to ``folder`` or to something below it (symlinks followed)."""
     p, f = Path(path).resolve(), Path(folder).resolve()
     return p == f or f in p.parents
+
+
+# --------------------------------------------------------------------------------------------
+# Time series: sampling, coverage, units, outliers. Each returns a list of Issues (empty when
+# fine) so that a reader can report every problem of every file at once.
+
+def _line_of(table, row):
+    return table.line_of(row) if hasattr(table, "line_of") else None
+
+
+def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, gap_factor: float = 2.5,
+                   min_rows: int = 2) -> list[Issue]:
+    """Time column of ``table`` (an :class:`nmsctl.io.sto.Table`): enough rows, a plausible
+    sampling rate and no gaps.
+
+    Parameters
+    ----------
+    table : Table
+    what : str
+        What the file holds, for the message (e.g. ``"EMG"``).
+    min_rate, max_rate : float
+        Plausible sampling rates in Hz; outside them the time column is probably in another unit
+        (milliseconds give a rate 1000 times too low) or the data are too coarse.
+    gap_factor : float
+        A step longer than ``gap_factor`` times the median step is a gap. Rounded time stamps
+        (e.g. 2048 Hz written with 4 decimals) jitter by less than one step, never by 2.5.
+    min_rows : int
+
+    Returns
+    -------
+    list of Issue
+    """
+    path, t = table.path, np.asarray(table.time, dtype=float)
+    if t.size < min_rows:
+        return [Issue(path, table.first_data_line or None, None,
+                      f"{what} file has {t.size} data row(s); at least {min_rows} are needed (a time series, "
+                      "not one instant); give the complete file")]
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if not med > 0:
+        return []  # non-increasing time is reported by the reader
+    rate = 1.0 / med
+    issues = []
+    if rate < min_rate or rate > max_rate:
+        span = f"{t[0]:g}-{t[-1]:g}"
+        hint = ""
+        if rate < min_rate and rate * 1000 >= min_rate and t[-1] - t[0] > 60:
+            hint = (f" The time column looks like milliseconds (it spans {span} for {t.size} rows): "
+                    "divide it by 1000 so that time is in seconds.")
+        elif rate > max_rate:
+            hint = f" The time column looks like it is not in seconds (it spans {span}): convert it to seconds."
+        issues.append(Issue(path, table.label_line or None, "column 'time'",
+                            f"{what} sampled every {med:g} s ({rate:.4g} Hz), outside the plausible "
+                            f"{min_rate:g}-{max_rate:g} Hz.{hint or f' Give {what} sampled at {min_rate:g} Hz or more.'}"))
+        return issues
+    big = np.flatnonzero(dt > gap_factor * med)
+    if big.size:
+        r = int(big[0])
+        issues.append(Issue(path, _line_of(table, r + 1), "column 'time'",
+                            f"{what} time jumps from {t[r]:g} to {t[r + 1]:g} s ({dt[r] / med:.1f} sampling "
+                            f"intervals; {big.size} such gap(s) in all): the sampling must be uniform; fill the "
+                            "gap (interpolate) or split the trial with <timeRange>"))
+    return issues
+
+
+def check_covers(table, start: float, end: float, what: str, *, element=None) -> list[Issue]:
+    """``table``'s time covers ``[start, end]`` (to within one of its sampling intervals), so that
+    nothing is extrapolated; values held beyond the ends would be silently wrong."""
+    t = np.asarray(table.time, dtype=float)
+    if t.size < 2:
+        return []  # reported by check_sampling
+    tol = float(np.median(np.diff(t))) + 1e-9
+    if t[0] > start + tol or t[-1] < end - tol:
+        return [Issue(table.path, None, element,
+                      f"{what} cover {t[0]:g}-{t[-1]:g} s but the trial uses {start:g}-{end:g} s; "
+                      f"give a file that covers the trial or set <timeRange start=... end=...> within "
+                      f"{max(t[0], start):g}-{min(t[-1], end):g} s")]
+    return []
+
+
+def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
+                        warn_below: float = -0.01) -> tuple[list[Issue], list[str]]:
+    """Excitations must lie in [0, 1].
+
+    Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
+    values in (1, error_above] and below ``warn_below`` become a warning with their count (they
+    are clipped to [0, 1] by the model). Returns (issues, warnings).
+    """
+    issues, warnings = [], []
+    for j in columns:
+        x = table.data[:, j]
+        label = table.labels[j]
+        above = x > 1.0
+        n_above = int(above.sum())
+        if not n_above and not (x < warn_below).any():
+            continue
+        mx = float(x.max())
+        if mx > error_above:
+            r = int(np.argmax(x))
+            unit = " (it looks like percent: divide by 100)" if 5 < mx <= 150 else ""
+            issues.append(Issue(table.path, _line_of(table, r), f"column '{label}'",
+                                f"{what} must lie in [0, 1] but {n_above} of {x.size} samples are above 1 "
+                                f"(max {mx:g} in row {r + 1}){unit}; normalise the envelope (e.g. to the "
+                                "maximum over the session) or give type=\"raw\" to let nmsctl compute it"))
+            continue
+        if n_above:
+            warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_above} of {x.size} "
+                            f"samples above 1 (max {mx:.4g}); clipped to 1")
+        n_below = int((x < warn_below).sum())
+        if n_below:
+            warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
+                            f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
+    return issues, warnings
+
+
+def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile: float = 99.9) -> list[Issue]:
+    """Isolated samples far beyond a channel's normal range (e.g. one 1e300 from a corrupt export).
+
+    A sample is an outlier when its distance from the channel's median exceeds ``factor`` times the
+    ``quantile``-th percentile of those distances: a real burst lasts longer than 0.1 % of a trial,
+    so it sets the percentile, while a single corrupt value would otherwise dominate the
+    channel's maximum (and a max-normalisation would scale the whole channel down to nothing).
+    """
+    issues = []
+    for j in columns:
+        x = table.data[:, j]
+        d = np.abs(x - np.median(x))
+        ref = float(np.percentile(d, quantile))
+        if not ref > 0:
+            continue
+        bad = d > factor * ref
+        if bad.any():
+            r = int(np.argmax(d))
+            issues.append(Issue(table.path, _line_of(table, r), f"column '{table.labels[j]}'",
+                                f"{int(bad.sum())} {what} sample(s) more than {factor:g} times the channel's "
+                                f"normal range (the largest, {x[r]:g} in row {r + 1}); remove or interpolate "
+                                "these artefacts, or crop the trial to exclude them"))
+    return issues
+
+
+#: Joint angles (rotational DOFs spanned by muscles) never exceed 180 degrees in magnitude.
+MAX_JOINT_ANGLE_RAD = math.pi
+
+
+def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, source: str) -> list[Issue]:
+    """Joint angles in degrees read as radians (or the reverse).
+
+    ``in_degrees`` is the unit used; ``explicit`` when the setup's ``unit`` chose it (then only
+    impossible values are errors). Read as radians, |angle| > pi is impossible for a joint spanned
+    by muscles: the file is in degrees. Read as degrees without an explicit unit, every angle within
+    +-pi degrees while some vary is what radians look like.
+    """
+    if not columns:
+        return []
+    x = table.data[:, columns]
+    labels = [table.labels[j] for j in columns]
+    where = "<jointAngles unit=\"deg\">" if not in_degrees else "<jointAngles unit=\"rad\">"
+    if not in_degrees:
+        mx = np.abs(x).max(axis=0)
+        worst = int(np.argmax(mx))
+        if mx[worst] > MAX_JOINT_ANGLE_RAD:
+            r = int(np.argmax(np.abs(x[:, worst])))
+            return [Issue(table.path, _line_of(table, r), f"column '{labels[worst]}'",
+                          f"joint angle {x[r, worst]:g} read as radians ({source}) is beyond +-180 degrees: the "
+                          f"file is probably in degrees; set inDegrees=yes in its header or {where} in the setup")]
+        return []
+    if explicit:
+        return []
+    if np.abs(x).max() <= MAX_JOINT_ANGLE_RAD and np.ptp(x, axis=0).max() > 0.1:
+        return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
+                      f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
+                      f"(a range of motion of {np.ptp(x, axis=0).max():.3g} degrees at most): they look like "
+                      f"radians; set inDegrees=no in the file's header or {where} in the setup")]
+    return []

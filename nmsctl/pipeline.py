@@ -15,7 +15,8 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.errors import DataFileError, SetupError
+from nmsctl.check import check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval
+from nmsctl.errors import DataFileError, Issue, SetupError
 from nmsctl.io.sto import Table, read_table
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
@@ -118,8 +119,32 @@ def _resample(t_src, values, t_dst, axis=0):
     return np.take(values, i0, axis=axis) * (1.0 - w) + np.take(values, i1, axis=axis) * w
 
 
+#: Lowest plausible sampling rates (Hz) of a trial's files. Raw EMG below 500 Hz is aliased (its
+#: power reaches 250-500 Hz); envelopes and CSTs drive the twitch filter at their own rate, which
+#: needs >= 50 Hz to resolve delays of 10-100 ms; kinematics and moments are interpolated and need
+#: >= 10 Hz for gait. A file with its time column in milliseconds reads 1000 times too slow.
+MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "kinematics": 10.0}
+
+
+def _check_table(table, what, min_rate, issues):
+    issues.extend(check_sampling(table, what, min_rate=min_rate))
+
+
+def _read(path, issues):
+    """``read_table`` whose problems are collected (None returned) so that every file of a trial
+    is checked before anything is reported."""
+    try:
+        return read_table(path)
+    except DataFileError as exc:
+        issues.extend(exc.issues)
+        return None
+
+
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
-    """Read one trial's files, map EMG to MTUs, compute kinematics, align time bases.
+    """Read one trial's files, check them, map EMG to MTUs, compute kinematics, align time bases.
+
+    Every check ``run`` relies on happens here (``run --check`` calls this function), and the
+    problems of all the trial's files are reported together.
 
     Raises
     ------
@@ -128,37 +153,83 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
     """
     mtu_names, dof_names = model.mtu_names, model.dof_names
     warnings: list[str] = []
-    # excitations
-    etab = read_table(trial.excitations.file)
+    issues: list = []
     spec = trial.excitations
+    etab = _read(trial.excitations.file, issues)
+    ktab = _read(trial.joint_angles if trial.joint_angles is not None else trial.mtu_lengths, issues)
+    mtabs = {d: _read(trial.moment_arms[d], issues) for d in dof_names} if trial.joint_angles is None else {}
+    idtabs = [(m, _read(m.file, issues)) for m in trial.moments]
+    weights = None
+    if etab is not None:
+        _check_table(etab, {"raw": "raw EMG", "cst": "CST"}.get(spec.kind, "EMG envelope"),
+                     MIN_RATE_HZ[spec.kind], issues)
+        try:
+            # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
+            mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
+            weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
+        except ValueError as e:
+            issues.append(Issue(etab.path, etab.label_line, "excitation channels",
+                                f"{e} (mapping in {setup.path.name} line {spec.line})"))
+        if weights is not None:
+            used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
+            if spec.kind == "envelope":
+                bad, warn = check_unit_interval(etab, used, "EMG envelopes")
+                issues += bad
+                warnings += [f"{trial.name}: {w}" for w in warn]
+            elif spec.kind == "raw":
+                issues += check_outliers(etab, used, "raw EMG")
+                if etab.time.size >= 2:
+                    nyq = etab.sampling_rate / 2
+                    for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
+                        if v >= nyq:
+                            issues.append(Issue(setup.path, spec.line, "excitations",
+                                                f"{attr}={v:g} Hz is not below the Nyquist frequency of "
+                                                f"{etab.path.name} ({nyq:g} Hz); lower {attr}"))
+            elif spec.kind == "cst" and spec.smoothing_s is not None and etab.time.size >= 2:
+                duration = float(etab.time[-1] - etab.time[0])
+                if spec.smoothing_s > duration:
+                    issues.append(Issue(setup.path, spec.line, "excitations",
+                                        f"smoothing={spec.smoothing_s:g} s is longer than the CST record "
+                                        f"({duration:g} s in {etab.path.name}); use a window of 0.05-0.5 s"))
+    if ktab is not None:
+        _check_table(ktab, "joint-angle" if trial.joint_angles is not None else "MTU-length",
+                     MIN_RATE_HZ["kinematics"], issues)
+    for d, t in mtabs.items():
+        if t is not None:
+            _check_table(t, f"moment-arm ('{d}')", MIN_RATE_HZ["kinematics"], issues)
+    for _, t in idtabs:
+        if t is not None:
+            _check_table(t, "joint-moment", MIN_RATE_HZ["kinematics"], issues)
+    if issues:
+        raise DataFileError(issues)
+
+    # excitations
     data = etab.data
     if spec.kind == "raw":
-        fs = etab.sampling_rate
-        if spec.band_hz[1] >= fs / 2:
-            raise SetupError.at(setup.path, spec.line, "excitations",
-                                f"bandHigh={spec.band_hz[1]:g} Hz is not below the Nyquist frequency of "
-                                f"{etab.path.name} ({fs / 2:g} Hz); lower bandHigh")
-        data = exc.emg_envelope(data, fs, band=spec.band_hz, lowpass=spec.lowpass_hz)
+        data = exc.emg_envelope(data, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz)
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
-    try:
-        # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
-        mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-        weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
-    except ValueError as e:
-        raise DataFileError.at(etab.path, etab.label_line, "excitation channels",
-                               f"{e} (mapping in {setup.path.name} line {spec.line})") from None
     excitation = exc.map_excitations(data, weights)
     # kinematics
     angles = None
     if trial.joint_angles is not None:
-        atab = read_table(trial.joint_angles)
+        atab = ktab
         deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
         needed = sorted({d for g in model.spline_groups for d in g.dofs}, key=lambda d: (d not in dof_names, d))
-        cols = []
+        cols, col_index = [], []
         for d in needed:
             col = trial.angle_columns.get(d)
-            cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+            try:
+                cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+                col_index.append(atab.labels.index(col or d))
+            except DataFileError as e:
+                issues.extend(e.issues)
+        source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
+                  else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
+                  if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
+        issues += check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source)
+        if issues:
+            raise DataFileError(issues)
         angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
         time = atab.time
         n = time.shape[0]
@@ -187,42 +258,46 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
                     k = dof_names.index(d)
                     arms[:, cols_m, k] = r[:, :, j]
                     darms[:, cols_m, k] = dr[:, :, j]
+            for i, c in zip(members, cols_m):
+                bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0))
+                if bad.any():
+                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                        f"its B-spline gives {int(bad.sum())} non-finite or non-positive MTU lengths "
+                                        f"over trial '{trial.name}' (e.g. {lengths[np.argmax(bad), c]:g} m); "
+                                        "check the spline coefficients (they are MTU lengths in metres)"))
         angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
     else:
-        ltab = read_table(trial.mtu_lengths)
+        ltab = ktab
         time = ltab.time
-        lengths = np.column_stack([_column(ltab, [m], f"MTU length of '{m}'") for m in mtu_names])
+        lengths = np.zeros((time.shape[0], len(mtu_names)))
+        for i, m in enumerate(mtu_names):
+            try:
+                lengths[:, i] = _column(ltab, [m], f"MTU length of '{m}'")
+            except DataFileError as e:
+                issues.extend(e.issues)
+                continue
+            if (lengths[:, i] <= 0).any():
+                r = int(np.argmax(lengths[:, i] <= 0))
+                issues.append(Issue(ltab.path, ltab.line_of(r), f"column '{m}'",
+                                    f"MTU length {lengths[r, i]:g} m in row {r + 1} is not positive; MTU lengths are "
+                                    "in metres and > 0"))
         arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
         for k, d in enumerate(dof_names):
-            mtab = read_table(trial.moment_arms[d])
+            mtab = mtabs[d]
             spanning = model.dof(d).mtus
-            vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+            try:
+                vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+            except DataFileError as e:
+                issues.extend(e.issues)
+                continue
+            issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
             vals = _resample(mtab.time, vals, time)
             for j, m in enumerate(spanning):
                 arms[:, mtu_names.index(m), k] = vals[:, j]
         darms = None
         warnings.append(f"{trial.name}: moment arms come from files, so the dr/dtheta*F term of joint stiffness is omitted")
-    # recorded moments
-    recorded = None
-    if trial.moments:
-        recorded = np.full((time.shape[0], len(dof_names)), np.nan)
-        for spec_m in trial.moments:
-            mt = read_table(spec_m.file)
-            for k, d in enumerate(dof_names):
-                cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
-                for c in cands:
-                    if c in mt.labels:
-                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
-                        break
-                else:
-                    if d in spec_m.columns:
-                        _column(mt, cands, f"joint moment of '{d}'")
-        if np.all(np.isnan(recorded)):
-            files = ", ".join(s.file.name for s in trial.moments)
-            raise DataFileError.at(trial.moments[0].file, None, "columns",
-                                   f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
-                                   f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
-                                   f"<dof name=... column=.../> inside <jointMoments>")
+    if issues:
+        raise DataFileError(issues)
     # time range: frames inside the requested range and inside the excitation span
     t0, t1 = etab.time[0], etab.time[-1]
     if trial.time_range is not None:
@@ -239,6 +314,35 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
         raise DataFileError.at(trial.excitations.file, None, "time",
                                f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
                                f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+    t_first, t_last = float(time[keep][0]), float(time[keep][-1])
+    # recorded moments: they must cover the frames used (values held beyond the ends of the file
+    # would be compared with the model as if they were measured)
+    recorded = None
+    if trial.moments:
+        recorded = np.full((time.shape[0], len(dof_names)), np.nan)
+        for spec_m, mt in idtabs:
+            issues.extend(check_covers(mt, t_first, t_last, f"the joint moments in {mt.path.name}",
+                                       element="column 'time'"))
+            for k, d in enumerate(dof_names):
+                cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
+                for c in cands:
+                    if c in mt.labels:
+                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        break
+                else:
+                    if d in spec_m.columns:
+                        try:
+                            _column(mt, cands, f"joint moment of '{d}'")
+                        except DataFileError as e:
+                            issues.extend(e.issues)
+        if issues:
+            raise DataFileError(issues)
+        if np.all(np.isnan(recorded)):
+            files = ", ".join(s.file.name for s in trial.moments)
+            raise DataFileError.at(trial.moments[0].file, None, "columns",
+                                   f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
+                                   f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
+                                   f"<dof name=... column=.../> inside <jointMoments>")
     sel = lambda a: None if a is None else a[keep]  # noqa: E731
     return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
                        excitation_time=etab.time, excitation=excitation, time=time[keep],

@@ -15,6 +15,7 @@ import numpy as np
 from lxml import etree
 
 from nmsctl._version import __version__
+from nmsctl.check import check_range, parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
@@ -27,6 +28,23 @@ BUILTIN_DEFAULTS = {
     "maxContractionVelocity": 10.0,
     "strengthCoefficient": 1.0,
 }
+#: Admissible ranges of the MTU parameters: (attribute, low, high, low open, high open, XML name).
+#: The upper bounds are far beyond any human muscle (e.g. 100 kN, a 1 m fibre) and catch unit slips
+#: (millimetres for metres) and absurd values such as 1e300, which the range check let through.
+MTU_RANGES = (
+    ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
+    ("optimal_fibre_length", 0.0, 1.0, True, False, "optimalFibreLength"),
+    ("tendon_slack_length", 0.0, 2.0, True, False, "tendonSlackLength"),
+    ("max_isometric_force", 0.0, 1e5, True, False, "maxIsometricForce"),
+    ("strength_coefficient", 0.0, 100.0, True, False, "strengthCoefficient"),
+    ("max_contraction_velocity", 0.0, 100.0, True, False, "maxContractionVelocity"),
+    ("pennation_angle", 0.0, math.pi / 2, False, True, "pennationAngle"),
+    ("em_delay", 0.0, 1.0, False, False, "emDelay"),
+    ("damping", 0.0, 100.0, False, False, "damping"),
+    ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
+)
+MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
+             "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
                 "tendonSlackLength", "maxIsometricForce")
 
@@ -52,20 +70,37 @@ def read_model(path) -> Model:
 
 
 def _float(el, path, issues, what=None):
-    try:
-        return float(text(el))
-    except ValueError:
-        issues.append(Issue(path, el.sourceline, what or el.tag, f"'{text(el)}' is not a number"))
-        return math.nan
+    """A finite number from an element's text (NaN, inf and text recorded as problems; NaN returned)."""
+    v = parse_number(text(el), "value", path=path, line=el.sourceline, element=what or el.tag, issues=issues)
+    return math.nan if v is None else v
+
+
+def _attr_number(el, attr, path, issues, default=None):
+    """A finite number from an attribute (``default`` when absent); NaN after a recorded problem."""
+    raw = el.get(attr)
+    if raw is None:
+        return default
+    v = parse_number(raw, f"{attr}", path=path, line=el.sourceline, element=el.tag, issues=issues)
+    return math.nan if v is None else v
 
 
 def _floats(s: str, el, path, issues):
-    try:
-        return np.array([float(v) for v in s.split()], dtype=float)
-    except ValueError:
-        bad = next(v for v in s.split() if not _isnum(v))
-        issues.append(Issue(path, el.sourceline, el.tag, f"'{bad}' is not a number"))
+    """A list of finite numbers; text, NaN and inf entries are problems (empty array returned)."""
+    tokens = s.split()
+    values = np.full(len(tokens), np.nan)
+    for i, v in enumerate(tokens):
+        if not _isnum(v):
+            issues.append(Issue(path, el.sourceline, el.tag, f"'{v}' (value {i + 1}) is not a number; write a "
+                                "decimal number such as 0.25"))
+            return np.array([])
+        values[i] = float(v)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        first = int(np.argmax(bad))
+        issues.append(Issue(path, el.sourceline, el.tag, f"{int(bad.sum())} of {values.size} values are not finite "
+                            f"(first: value {first + 1}, {tokens[first]!r}); give finite numbers"))
         return np.array([])
+    return values
 
 
 def _isnum(v):
@@ -105,28 +140,18 @@ def _check_mtus(mtus: list[MTU], path: Path, issues: list[Issue]):
         if m.name in seen:
             issues.append(Issue(path, m.line, "mtu", f"MTU '{m.name}' defined twice (also line {seen[m.name]})"))
         seen[m.name] = m.line
-        for attr, lo, hi, lo_open, hi_open, label in (
-            ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
-            ("optimal_fibre_length", 0.0, math.inf, True, True, "optimalFibreLength"),
-            ("tendon_slack_length", 0.0, math.inf, True, True, "tendonSlackLength"),
-            ("max_isometric_force", 0.0, math.inf, True, True, "maxIsometricForce"),
-            ("strength_coefficient", 0.0, math.inf, True, True, "strengthCoefficient"),
-            ("max_contraction_velocity", 0.0, math.inf, True, True, "maxContractionVelocity"),
-            ("pennation_angle", 0.0, math.pi / 2, False, True, "pennationAngle"),
-            ("em_delay", 0.0, 1.0, False, False, "emDelay"),
-            ("damping", 0.0, math.inf, False, True, "damping"),
-            ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
-        ):
+        for attr, lo, hi, lo_open, hi_open, label in MTU_RANGES:
             v = getattr(m, attr)
             if math.isnan(v):
-                continue  # already reported as not a number
+                continue  # already reported where it was read (not a number, NaN or inf)
             bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
             if bad:
                 rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
                 if attr == "pennation_angle":
                     v, rng = math.degrees(v), "[0, 90) degrees"
+                unit = MTU_UNITS.get(attr, "")
                 issues.append(Issue(path, m.line, f"mtu name='{m.name}'",
-                                    f"{label} = {v:g} is outside its admissible range {rng}"))
+                                    f"{label} = {v:g} is outside its admissible range {rng}{unit}; fix the value"))
 
 
 def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[Issue]):
@@ -259,7 +284,10 @@ def _read_spline_group(g, path, issues, mtu_names):
         return None
     names, lower, upper, nodes = [], [], [], []
     for gr in grids:
-        lo, hi = float(gr.get("min")), float(gr.get("max"))
+        n_bad = len(issues)
+        lo, hi = _attr_number(gr, "min", path, issues), _attr_number(gr, "max", path, issues)
+        if len(issues) > n_bad:
+            return None
         if gr.get("unit", "rad") == "deg":
             lo, hi = math.radians(lo), math.radians(hi)
         n = int(gr.get("nodes"))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nmsctl.check import check_name, check_range, parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.model_xml import read_model
@@ -58,7 +59,9 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
 
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
-    tolerance = float(value("tolerance", "1e-6"))
+    tolerance = parse_number(value("tolerance", "1e-6"), "tolerance", path=path, line=lines.get("tolerance"),
+                             element="tolerance", issues=issues)
+    tolerance = 1e-6 if tolerance is None else tolerance
     write_sto = value("writeSto", "true") in ("true", "1")
     results = value("resultsDirectory", "results")
     results_path = Path(results_dir) if results_dir is not None else resolve(path, results)
@@ -150,8 +153,28 @@ def _file(el, attr, path, issues, what):
     return p
 
 
+def _number(el, attr, default, path, issues, low=None, high=None, *, low_open=True, unit=""):
+    """A finite number from attribute ``attr`` of ``el`` (``default`` when absent), in [low, high]
+    (low end open unless told); None after a recorded problem."""
+    raw = el.get(attr)
+    if raw is None:
+        return default
+    v = parse_number(raw, attr, path=path, line=el.sourceline, element=el.tag, issues=issues)
+    if v is None or (low is None and high is None):
+        return v
+    return check_range(v, attr, low, high, low_open=low_open, unit=unit, path=path, line=el.sourceline,
+                       element=el.tag, issues=issues)
+
+
+#: Bounds of the signal-processing attributes of <excitations> (Hz, seconds). The envelope
+#: low-pass must also be below the file's Nyquist frequency (checked when the file is read).
+LOWPASS_RANGE_HZ = (0.0, 1000.0)
+SMOOTHING_RANGE_S = (0.0, 10.0)
+
+
 def _read_trial(el, path, issues, model, dofs) -> Trial | None:
     name = el.get("name")
+    check_name(name, "trial name", path=path, line=el.sourceline, element="trial", issues=issues)
     lines = {}
     exc_el = once(el, "excitations", path, issues, required=True)
     excitation = None
@@ -167,21 +190,34 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                 except SetupError as exc:
                     issues.extend(exc.issues)
         for m in children(exc_el, "mtu"):
-            chans = [(text(c), float(c.get("weight", "1"))) for c in children(m, "channel")]
+            chans = []
+            for c in children(m, "channel"):
+                w = _number(c, "weight", 1.0, path, issues, 0.0, None, low_open=False)
+                chans.append((text(c), 1.0 if w is None else w))
             if model is not None and m.get("name") not in model.mtu_names:
                 issues.append(Issue(path, m.sourceline, "mtu", f"MTU '{m.get('name')}' is not in the model{suggestion(m.get('name'), model.mtu_names)}"))
             mapping[m.get("name")] = chans
-        band = (float(exc_el.get("bandLow", 30.0)), float(exc_el.get("bandHigh", 300.0)))
-        if not 0 < band[0] < band[1]:
+        n_before = len(issues)
+        band = (_number(exc_el, "bandLow", 30.0, path, issues), _number(exc_el, "bandHigh", 300.0, path, issues))
+        if len(issues) == n_before and not 0 < band[0] < band[1]:
             issues.append(Issue(path, exc_el.sourceline, "excitations", f"bandLow={band[0]:g}, bandHigh={band[1]:g}: need 0 < bandLow < bandHigh"))
-        smoothing = exc_el.get("smoothing")
-        if smoothing is not None and (kind != "cst" or float(smoothing) <= 0):
-            issues.append(Issue(path, exc_el.sourceline, "excitations",
-                                f"smoothing={smoothing} applies to type=\"cst\" only and must be > 0 (seconds)"))
+        for attr in ("bandLow", "bandHigh", "lowPass"):
+            if exc_el.get(attr) is not None and kind != "raw":
+                issues.append(Issue(path, exc_el.sourceline, "excitations",
+                                    f"{attr}={exc_el.get(attr)} applies to type=\"raw\" only (this trial's type is "
+                                    f"\"{kind}\"); remove it, or set type=\"raw\" if the file holds raw EMG"))
+        lowpass = _number(exc_el, "lowPass", 6.0, path, issues, *LOWPASS_RANGE_HZ, unit="Hz")
+        smoothing = None
+        if exc_el.get("smoothing") is not None:
+            if kind != "cst":
+                issues.append(Issue(path, exc_el.sourceline, "excitations",
+                                    f"smoothing={exc_el.get('smoothing')} applies to type=\"cst\" only; remove it"))
+            else:
+                smoothing = _number(exc_el, "smoothing", None, path, issues, *SMOOTHING_RANGE_S, unit="s")
         excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
                                     mapping=mapping, band_hz=band,
-                                    lowpass_hz=float(exc_el.get("lowPass", 6.0)),
-                                    smoothing_s=float(smoothing) if smoothing is not None else None,
+                                    lowpass_hz=6.0 if lowpass is None else lowpass,
+                                    smoothing_s=smoothing,
                                     line=exc_el.sourceline)
     ja = once(el, "jointAngles", path, issues)
     lm = once(el, "mtuLengths", path, issues)
@@ -228,8 +264,11 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
     time_range = None
     if tr is not None:
         lines["timeRange"] = tr.sourceline
-        time_range = (float(tr.get("start")), float(tr.get("end")))
-        if not time_range[1] > time_range[0]:
+        n_before = len(issues)
+        time_range = (_number(tr, "start", None, path, issues), _number(tr, "end", None, path, issues))
+        if len(issues) > n_before:
+            time_range = None
+        elif not time_range[1] > time_range[0]:
             issues.append(Issue(path, tr.sourceline, "timeRange", f"start={time_range[0]:g} must be before end={time_range[1]:g}"))
     if excitation is None:
         return None

@@ -531,15 +531,36 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
         if len(names) != n_ch:
             raise _err(path, "'/emg' attribute channel_names", f"{len(names)} names for {n_ch} channels")
         grid = None
+        code = _attr_str(a["grid_code"]).strip() if "grid_code" in a else None
         if "grid_layout" in a:
             lay = np.asarray(a["grid_layout"], dtype=np.int64)
             if lay.ndim != 2 or lay.max() >= n_ch or lay.min() < -1:
                 raise _err(path, "'/emg' attribute grid_layout", f"grid_layout must be a rows x columns array of "
                            f"channel indices 0..{n_ch - 1} (or -1), got shape {lay.shape}, values {lay.min()}..{lay.max()}")
-            grid = GridLayout(lay, float(a["ied_mm"]) if "ied_mm" in a else None,
-                              _attr_str(a["grid_code"]) if "grid_code" in a else None)
-        elif "grid_code" in a:
-            grid = GridLayout.from_code(_attr_str(a["grid_code"]))
+            placed = lay[lay >= 0]
+            if placed.size != np.unique(placed).size or placed.size != n_ch:
+                dup = placed.size != np.unique(placed).size
+                raise _err(path, "'/emg' attribute grid_layout",
+                           (f"grid_layout lists a channel twice" if dup else
+                            f"grid_layout places {placed.size} electrodes but /emg has {n_ch} channels")
+                           + "; every channel must appear exactly once (-1 marks positions without an electrode)")
+            ied = None
+            if "ied_mm" in a:
+                ied = float(np.asarray(a["ied_mm"], dtype=float).ravel()[0])
+                if not (np.isfinite(ied) and ied > 0):
+                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm = {ied!r} must be a positive distance in mm")
+            grid = GridLayout(lay, ied, code)
+        elif code is not None:
+            grid = GridLayout.from_code(code)
+            if grid is None:
+                raise _err(path, "'/emg' attribute grid_code",
+                           f"unknown grid_code '{code}' (known: {', '.join(KNOWN_GRIDS)}); add a grid_layout "
+                           "attribute (rows x columns of channel indices) or fix the code")
+            n_el = int((grid.layout >= 0).sum())
+            if n_el != n_ch:
+                raise _err(path, "'/emg' attribute grid_code",
+                           f"grid {code} has {n_el} electrodes but /emg has {n_ch} channels; store the matching "
+                           "channels, or give a grid_layout attribute for the channels recorded")
         muscle = _attr_str(a["muscle"]) if "muscle" in a else None
         aux = {}
         if "aux" in f and isinstance(f["aux"], h5py.Group):

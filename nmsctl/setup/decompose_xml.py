@@ -11,11 +11,14 @@ OTBiolab+ (``12 40``, ranges ``1-32``, separated by spaces or commas).
 """
 from __future__ import annotations
 
+import math
+
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.decomposition.estimator import DEFAULTS
+from nmsctl.check import check_name, parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
@@ -34,17 +37,25 @@ def _bool(v):
 
 
 def _powerline(v):
-    return v if v in ("auto", "none") else float(v)
+    return v if v in ("auto", "none") else _finite(v)
 
 
 def _threshold(v):
-    return v if v == "auto" else float(v)
+    return v if v == "auto" else _finite(v)
+
+
+def _finite(v: str) -> float:
+    """float() that refuses NaN and infinity (a ValueError, reported as 'not valid here')."""
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValueError(v)
+    return x
 
 
 #: XML element -> (Decomposer parameter, converter, check or None, what the check requires)
 PARAMETERS = {
-    "bandLow": ("band_low", float, lambda v: v >= 0, ">= 0 Hz"),
-    "bandHigh": ("band_high", float, lambda v: v > 0, "> 0 Hz"),
+    "bandLow": ("band_low", _finite, lambda v: v >= 0, ">= 0 Hz"),
+    "bandHigh": ("band_high", _finite, lambda v: v > 0, "> 0 Hz"),
     "powerLine": ("powerline", _powerline, lambda v: v in ("auto", "none") or 0 < v < 1000, "auto, none or a frequency in Hz"),
     "badChannelDetection": ("bad_channels", lambda v: "auto" if _bool(v) else "none", None, ""),
     "extensionFactor": ("extension_factor", _auto_or(int), lambda v: v is None or 1 <= v <= 200, "auto or 1..200"),
@@ -54,20 +65,20 @@ PARAMETERS = {
     "maxSources": ("max_sources", int, lambda v: 1 <= v <= 10000, "1..10000"),
     "batchSize": ("batch_size", int, lambda v: 1 <= v <= 256, "1..256"),
     "maxIterations": ("max_iter", int, lambda v: 1 <= v <= 10000, "1..10000"),
-    "tolerance": ("tol", float, lambda v: 0 < v < 0.1, "in (0, 0.1)"),
+    "tolerance": ("tol", _finite, lambda v: 0 < v < 0.1, "in (0, 0.1)"),
     "fixedPointStride": ("fixed_point_stride", int, lambda v: 1 <= v <= 16, "1..16"),
     "refineIterations": ("refine_iter", int, lambda v: 0 <= v <= 1000, "0..1000"),
-    "minDistance": ("min_distance_s", float, lambda v: 0.001 <= v <= 0.2, "0.001..0.2 s"),
-    "silThreshold": ("sil_threshold", float, lambda v: 0 < v < 1, "in (0, 1)"),
+    "minDistance": ("min_distance_s", _finite, lambda v: 0.001 <= v <= 0.2, "0.001..0.2 s"),
+    "silThreshold": ("sil_threshold", _finite, lambda v: 0 < v < 1, "in (0, 1)"),
     "minDischarges": ("min_discharges", int, lambda v: v >= 2, ">= 2"),
-    "duplicateRoa": ("duplicate_roa", float, lambda v: 0 < v <= 1, "in (0, 1]"),
-    "duplicateTolerance": ("duplicate_tolerance_s", float, lambda v: 0 <= v <= 0.01, "0..0.01 s"),
-    "duplicateMaxLag": ("duplicate_max_lag_s", float, lambda v: 0 <= v <= 0.2, "0..0.2 s"),
+    "duplicateRoa": ("duplicate_roa", _finite, lambda v: 0 < v <= 1, "in (0, 1]"),
+    "duplicateTolerance": ("duplicate_tolerance_s", _finite, lambda v: 0 <= v <= 0.01, "0..0.01 s"),
+    "duplicateMaxLag": ("duplicate_max_lag_s", _finite, lambda v: 0 <= v <= 0.2, "0..0.2 s"),
     "deflation": ("deflation", str, None, ""),
     "deflationLags": ("deflation_lags", _auto_or(int), lambda v: v is None or 0 <= v <= 200, "auto or 0..200"),
     "patience": ("patience", int, lambda v: v >= 1, ">= 1"),
     "finalIterations": ("final_iter", int, lambda v: v >= 1, ">= 1"),
-    "templateHalfWidth": ("template_window_s", float, lambda v: 0.002 <= v <= 0.2, "0.002..0.2 s"),
+    "templateHalfWidth": ("template_window_s", _finite, lambda v: 0.002 <= v <= 0.2, "0.002..0.2 s"),
     "precision": ("dtype", str, None, ""),
     "threads": ("n_threads", lambda v: "auto" if v == "auto" else int(v), lambda v: v == "auto" or 1 <= v <= 1024, "auto or 1..1024"),
 }
@@ -239,6 +250,9 @@ def read_decompose_setup(path, *, results_dir=None) -> DecomposeSetup:
 def _read_grid(el, path, issues, global_params) -> GridSpec | None:
     name = el.get("name")
     muscle = el.get("muscle") or name
+    check_name(name, "grid name", path=path, line=el.sourceline, element="grid", issues=issues)
+    if el.get("muscle") is not None:
+        check_name(muscle, "muscle name", path=path, line=el.sourceline, element="grid", issues=issues)
     lines = {}
     f_el = once(el, "file", path, issues, required=True)
     file = None
@@ -256,8 +270,8 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
                                     "extension; add format=\"otb-mat\", \"hdf5\" or \"csv\""))
         fmt = f_el.get("format")
         if f_el.get("fs") is not None:
-            fs = float(f_el.get("fs"))
-            if not fs > 0:
+            fs = parse_number(f_el.get("fs"), "fs", path=path, line=f_el.sourceline, element="file", issues=issues)
+            if fs is not None and not fs > 0:
                 issues.append(Issue(path, f_el.sourceline, "file", f"fs=\"{f_el.get('fs')}\" must be a positive sampling rate in Hz"))
         select = f_el.get("select")
     layout = {}
@@ -269,7 +283,9 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
                 layout[k] = l_el.get(k)
         if ("rows" in layout) != ("columns" in layout):
             issues.append(Issue(path, l_el.sourceline, "layout", "give both rows and columns (or a grid code)"))
-        if "ied" in layout and not float(layout["ied"]) > 0:
+        ied = (parse_number(layout["ied"], "ied", path=path, line=l_el.sourceline, element="layout", issues=issues)
+               if "ied" in layout else None)
+        if ied is not None and not ied > 0:
             issues.append(Issue(path, l_el.sourceline, "layout", f"ied=\"{layout['ied']}\" must be a positive distance in mm"))
         if "code" in layout:
             from nmsctl.io.emg import KNOWN_GRIDS
@@ -298,8 +314,12 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
     time_range = None
     if tr is not None:
         lines["timeRange"] = tr.sourceline
-        time_range = (float(tr.get("start")), float(tr.get("end")))
-        if not (time_range[0] >= 0 and time_range[1] > time_range[0]):
+        n_before = len(issues)
+        time_range = tuple(parse_number(tr.get(k), k, path=path, line=tr.sourceline, element="timeRange", issues=issues)
+                           for k in ("start", "end"))
+        if len(issues) > n_before:
+            time_range = None
+        elif not (time_range[0] >= 0 and time_range[1] > time_range[0]):
             issues.append(Issue(path, tr.sourceline, "timeRange", f"start={time_range[0]:g} s must be >= 0 and before end={time_range[1]:g} s"))
     p_el = once(el, "parameters", path, issues)
     params = dict(global_params)

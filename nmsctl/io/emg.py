@@ -650,7 +650,16 @@ def _read_csv(path, given_fs) -> EmgRecording:
         delim = None  # whitespace
     tokens = sample.split(delim) if delim else sample.split()
     tokens = [t.strip().strip('"') for t in tokens]
-    has_header = not all(_is_number(t) for t in tokens if t)
+    numeric = [t for t in tokens if t and _is_number(t)]
+    has_header = len(numeric) < len([t for t in tokens if t])
+    if has_header and numeric and not all(re.fullmatch(r"[+-]?\d+", t) for t in numeric):
+        # A labels row may hold channel numbers (1, 2, ...) but not measured values: a first row
+        # of decimals with one bad token is data with a typo, not a header.
+        j, tok = next((j, t) for j, t in enumerate(tokens) if t and not _is_number(t))
+        raise DataFileError([Issue(path, first + 1, f"column {j + 1}",
+                                   f"the first row mixes numbers ({numeric[0]!r}, ...) with '{tok}', so it is "
+                                   "neither a header nor data; fix the value, or make every label of the header "
+                                   "row a name (e.g. time, ch1, ch2)")])
     header = tokens if has_header else [f"ch{i + 1}" for i in range(len(tokens))]
     n_cols = len(header)
     start = first + 1 if has_header else first

@@ -21,6 +21,7 @@ from nmsctl.io.sto import Table, read_table
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
 from nmsctl.setup.xml import suggestion
 
@@ -68,6 +69,8 @@ class TrialResult:
     metrics: dict
     n_failed_equilibria: int
     warnings: list[str]
+    #: kind -> {mtu: frames} of non-physical states (see :mod:`nmsctl.mtu.nonphysical`)
+    nonphysical: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def curve_set(model: Model) -> CurveSet:
@@ -462,11 +465,18 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
     if inputs.joint_angles is not None:
         arrays["joint_angles"] = inputs.joint_angles
     warnings = list(inputs.warnings)
+    curves = curve_set(model)
+    nonphysical = count_nonphysical(arrays, inputs.mtu_names, curves)
     if n_failed:
+        ranked = sorted(nonphysical["failed_equilibrium"].items(), key=lambda kv: (-kv[1], kv[0]))
+        worst = ", ".join(f"{k} {v}/{inputs.time.shape[0]}" for k, v in ranked[:3])
         warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
-                        f"({100 * n_failed / arrays['force'].size:.2f} %); the stiff-tendon solution was used there")
+                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}); the stiff-tendon "
+                        "solution was used there")
+    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
-                       arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings)
+                       arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
+                       nonphysical=nonphysical)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:

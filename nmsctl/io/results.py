@@ -109,6 +109,7 @@ def write_run_results(results, results_dir, provenance: dict, *, tendon: str, ac
                 summary["trials"][res.name] = {
                     "n_frames": int(res.time.size), "time_range_s": [float(res.time[0]), float(res.time[-1])],
                     "dofs": res.metrics, "n_failed_equilibria": res.n_failed_equilibria, "warnings": res.warnings,
+                    "nonphysical": getattr(res, "nonphysical", {}),
                 }
         with open(stage / "metrics.json", "w") as fh:
             json.dump(summary, fh, indent=2, default=_json_default, allow_nan=True)

@@ -235,7 +235,7 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     for j in columns:
         x = table.data[:, j]
         label = table.labels[j]
-        above = x > 1.0
+        above = x > 1.0 + 1e-6  # rounding of a normalised envelope written with few digits
         n_above = int(above.sum())
         if not n_above and not (x < warn_below).any():
             continue

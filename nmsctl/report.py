@@ -32,14 +32,18 @@ def read_results(results_dir) -> dict:
     if not path.is_file():
         raise DataFileError.at(path, None, None, "no results.h5 here; run `nmsctl run` on the setup first")
     out = {}
-    with h5py.File(path, "r") as h5:
-        for name, g in h5.items():
-            trial = {"time": g["time"][()], "dofs": [str(d) for d in g.attrs["dof_names"]],
-                     "mtus": [str(m) for m in g.attrs["mtu_names"]]}
-            for key in ("joint_moments", "recorded_moments", "activation", "joint_stiffness", "moment_arms"):
-                if key in g:
-                    trial[key] = g[key][()]
-            out[name] = trial
+    try:
+        with h5py.File(path, "r") as h5:
+            for name, g in h5.items():
+                trial = {"time": g["time"][()], "dofs": [str(d) for d in g.attrs["dof_names"]],
+                         "mtus": [str(m) for m in g.attrs["mtu_names"]]}
+                for key in ("joint_moments", "recorded_moments", "activation", "joint_stiffness", "moment_arms"):
+                    if key in g:
+                        trial[key] = g[key][()]
+                out[name] = trial
+    except (OSError, KeyError, TypeError, ValueError) as exc:  # truncated, corrupt or not ours
+        raise DataFileError.at(path, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
+                               f"{str(exc).splitlines()[0][:120]}); run `nmsctl run` again to rewrite it") from None
     return out
 
 

@@ -86,8 +86,9 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
                                         epsilon=opts["epsilon"], no_epsilon=opts["noEpsilon"],
                                         max_evaluations=opts["maxNoEval"], seed=opts["seed"], progress=report)
         else:
+            # maxEvaluations bounds every evaluation of the least-squares stage, the start's included
             found = least_squares_multistart(problem, z0, starts=opts["starts"], seed=opts["seed"],
-                                             max_evaluations=opts["maxEvaluations"], progress=report)
+                                             max_evaluations=max(1, opts["maxEvaluations"] - 1), progress=report)
             if opts.get("polishEvaluations", 0) > 0:
                 # The least-squares basins are narrow and many; a short, cold annealing run from
                 # the best one finds lower ones nearby (measured on the walk36 set-up: objective

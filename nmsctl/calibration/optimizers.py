@@ -16,6 +16,10 @@ from scipy.optimize import least_squares
 from scipy.stats import qmc
 
 
+class _BudgetSpent(Exception):
+    """Raised inside the objective when the next evaluation would exceed the budget."""
+
+
 @dataclass
 class SearchResult:
     """Best point found, its objective, and the search history."""
@@ -46,7 +50,8 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
     seed : int
         Seed of the Latin hypercube.
     max_evaluations : int
-        Budget of objective evaluations (Jacobian columns count).
+        Budget of objective evaluations (every Jacobian column counts). It is a hard bound: an
+        evaluation that would exceed it is not made, and the best point evaluated so far is returned.
     fd_step : float
         Forward-difference step in unit coordinates.
     screen_iterations : int
@@ -61,6 +66,11 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
     history = []
     first = problem.n_evaluations
     best_seen = [np.inf]
+    best_point = [None, np.inf]  # best z evaluated so far and its objective
+
+    def spend(n):
+        if problem.n_evaluations - first + n > max_evaluations:
+            raise _BudgetSpent
 
     def solve(z_start, n_iter, label):
         cache = {}
@@ -68,12 +78,17 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
         def fun(z):
             key = z.tobytes()
             if key not in cache:
+                spend(1)
                 cache.clear()
                 cache[key] = problem.residuals(z[None])[0]
+                val = float(cache[key] @ cache[key])
+                if val < best_point[1]:
+                    best_point[:] = [np.clip(z, 0, 1).copy(), val]
             return cache[key]
 
         def jac(z):
             r0 = fun(z)
+            spend(k)
             steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
             Z = np.repeat(z[None], k, axis=0)
             Z[np.arange(k), np.arange(k)] += steps
@@ -85,22 +100,42 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
                 progress(problem.n_evaluations - first, best_seen[0])
             return J
 
-        res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
-                            ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+        try:
+            res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
+                                ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+        except _BudgetSpent:
+            if best_point[0] is None:
+                raise ValueError(f"max_evaluations={max_evaluations} is too small for one evaluation") from None
+            history.append({"start": label, "evaluations": problem.n_evaluations - first,
+                            "objective": best_point[1], "status": 0, "budget": "spent"})
+            return best_point[0].copy(), best_point[1], _Spent()
         val = float(res.fun @ res.fun)
         best_seen[0] = min(best_seen[0], val)
         history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val,
                         "status": int(res.status)})
         return np.clip(res.x, 0, 1), val, res
 
-    screened = [solve(z, screen_iterations if starts > 1 else 10**6, s) for s, z in enumerate(points)]
+    screened = []
+    for s, z in enumerate(points):
+        screened.append(solve(z, screen_iterations if starts > 1 else 10**6, s))
+        if isinstance(screened[-1][2], _Spent):
+            break
     s_best = int(np.argmin([v for _, v, _ in screened]))
     z, val, res = screened[s_best]
     left = max_evaluations - (problem.n_evaluations - first)
-    if starts > 1 and res.status == 0 and left > k + 1:
+    if starts > 1 and res.status == 0 and not isinstance(res, _Spent) and left > k + 1:
         z, val, res = solve(z, left // (k + 1), f"refine {s_best}")
+    if best_point[1] < val:  # the budget stopped a start: its best point may beat the others
+        z, val = best_point[0].copy(), best_point[1]
     return SearchResult(z=z, objective=val, n_evaluations=problem.n_evaluations - first, history=history,
                         message=str(res.message))
+
+
+class _Spent:
+    """Stands for scipy's result when the evaluation budget stopped a start."""
+
+    status = 0
+    message = "evaluation budget reached"
 
 
 def simulated_annealing(problem, z0, *, T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4,

@@ -16,7 +16,7 @@ from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
 from nmsctl.check import check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval
-from nmsctl.errors import DataFileError, Issue, SetupError
+from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table, read_table
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
@@ -449,9 +449,10 @@ def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activa
     return out
 
 
-def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
-    """Load, simulate and score one trial."""
-    inputs = load_trial(setup, trial, model)
+def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs | None = None) -> TrialResult:
+    """Load (unless ``inputs`` are given), simulate and score one trial."""
+    if inputs is None:
+        inputs = load_trial(setup, trial, model)
     arrays = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation,
                       tolerance=setup.tolerance)
     n_failed = int(arrays.pop("n_failed"))
@@ -479,12 +480,38 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
                        nonphysical=nonphysical)
 
 
-def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:
-    """Run every trial of ``setup`` (restricted to its DOFs) and return the results."""
+def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
+    """Read and check every trial of ``setup`` before anything is computed.
+
+    This is all of ``run --check``: the problems of every trial are collected and raised together.
+
+    Raises
+    ------
+    DataFileError
+        Listing every problem of every trial.
+    """
     model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
+    inputs, problems = [], []
+    for trial in setup.trials:
+        try:
+            inputs.append(load_trial(setup, trial, model))
+        except InputError as exc:
+            problems += exc.issues
+    if problems:
+        raise DataFileError(problems)
+    return model, inputs
+
+
+def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:
+    """Run every trial of ``setup`` (restricted to its DOFs) and return the results.
+
+    Every trial is read and checked first, so a bad file in the last trial is reported before
+    minutes are spent on the first ones.
+    """
+    model, inputs = load_setup(setup)
     results = []
-    for i, trial in enumerate(setup.trials):
+    for i, (trial, trial_inputs) in enumerate(zip(setup.trials, inputs)):
         if progress:
             progress(i, len(setup.trials), trial.name)
-        results.append(run_trial(setup, trial, model))
+        results.append(run_trial(setup, trial, model, trial_inputs))
     return results

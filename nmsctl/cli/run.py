@@ -36,16 +36,14 @@ def run(ctx, setup, output, template, model_path, check):
     if setup is None:
         raise click.UsageError("missing SETUP (or use --print-template)")
     from nmsctl.io.results import write_run_results
-    from nmsctl.pipeline import load_trial, run_setup
+    from nmsctl.pipeline import load_setup, run_setup
     from nmsctl.provenance import provenance
     from nmsctl.setup.run_xml import read_run_setup
 
     t0 = time.perf_counter()
     s = read_run_setup(setup, results_dir=output, model_path=model_path)
     if check:
-        model = s.model.subset(s.dofs) if s.dofs else s.model
-        for trial in s.trials:
-            load_trial(s, trial, model)
+        model, _ = load_setup(s)  # every check that run makes before computing, all trials at once
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)

@@ -129,6 +129,10 @@ def _resample(t_src, values, t_dst, axis=0):
 MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "kinematics": 10.0}
 
 
+#: No human MTU is longer than a few metres: longer lengths are a unit slip (mm) or broken splines.
+MAX_MTU_LENGTH_M = 5.0
+
+
 def _check_table(table, what, min_rate, issues):
     issues.extend(check_sampling(table, what, min_rate=min_rate))
 
@@ -262,12 +266,13 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
                     arms[:, cols_m, k] = r[:, :, j]
                     darms[:, cols_m, k] = dr[:, :, j]
             for i, c in zip(members, cols_m):
-                bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0))
+                bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0) & (lengths[:, c] <= MAX_MTU_LENGTH_M))
                 if bad.any():
                     issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
-                                        f"its B-spline gives {int(bad.sum())} non-finite or non-positive MTU lengths "
-                                        f"over trial '{trial.name}' (e.g. {lengths[np.argmax(bad), c]:g} m); "
-                                        "check the spline coefficients (they are MTU lengths in metres)"))
+                                        f"its B-spline gives {int(bad.sum())} MTU lengths that are not finite or outside "
+                                        f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
+                                        f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
+                                        "MTU lengths in metres)"))
         angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
     else:
         ltab = ktab
@@ -279,11 +284,12 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
             except DataFileError as e:
                 issues.extend(e.issues)
                 continue
-            if (lengths[:, i] <= 0).any():
-                r = int(np.argmax(lengths[:, i] <= 0))
+            bad = (lengths[:, i] <= 0) | (lengths[:, i] > MAX_MTU_LENGTH_M)
+            if bad.any():
+                r = int(np.argmax(bad))
                 issues.append(Issue(ltab.path, ltab.line_of(r), f"column '{m}'",
-                                    f"MTU length {lengths[r, i]:g} m in row {r + 1} is not positive; MTU lengths are "
-                                    "in metres and > 0"))
+                                    f"MTU length {lengths[r, i]:g} m in row {r + 1} is not in (0, {MAX_MTU_LENGTH_M:g}] m "
+                                    f"({int(bad.sum())} such rows); MTU lengths are in metres"))
         arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
         for k, d in enumerate(dof_names):
             mtab = mtabs[d]

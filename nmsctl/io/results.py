@@ -124,7 +124,8 @@ def write_run_results(results, results_dir, provenance: dict, *, tendon: str, ac
                         continue
                     labels = res.mtu_names if key in MTU_OUTPUTS else res.dof_names
                     write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
-                              name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc})
+                              name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc},
+                              allow_nonfinite=key == "tendon_stiffness")  # inf where the stiff fallback was used
                 for k, dof in enumerate(res.dof_names):
                     write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],
                               res.mtu_names, name=f"moment_arms_{dof}", in_degrees=False,

@@ -796,7 +796,7 @@ def _one_line(value) -> str:
 
 def write_sto(path, time, data, labels, *, name: str = "nmsctl", in_degrees: bool = False,
               provenance: Mapping[str, object] | None = None,
-              comments: str | Iterable[str] | None = None) -> Path:
+              comments: str | Iterable[str] | None = None, allow_nonfinite: bool = False) -> Path:
     """Write a time series as an OpenSim legacy (``version=1``) storage file, atomically.
 
     Parameters
@@ -821,6 +821,11 @@ def write_sto(path, time, data, labels, *, name: str = "nmsctl", in_degrees: boo
         and must not be ``version``, ``nRows``, ``nColumns`` or ``inDegrees``.
     comments : str or iterable of str, optional
         Free-text header lines, written after the provenance.
+    allow_nonfinite : bool, optional
+        Write NaN and +-inf data values as ``nan``/``inf``/``-inf`` (what OpenSim reads) instead of
+        refusing them; for quantities that are infinite by definition on some frames (the tendon
+        stiffness where the stiff-tendon solution was used). :func:`read_table` reports such
+        values as errors naming the row and column. Time must be finite either way.
 
     Returns
     -------
@@ -852,7 +857,7 @@ def write_sto(path, time, data, labels, *, name: str = "nmsctl", in_degrees: boo
     dupes = sorted({label for label in labels if labels.count(label) > 1})
     if dupes or any(label.lower() == "time" for label in labels):
         raise ValueError(f"duplicate column labels (or a second 'time'): {dupes or ['time']}")
-    if not np.isfinite(time).all() or not np.isfinite(data).all():
+    if not np.isfinite(time).all() or (not allow_nonfinite and not np.isfinite(data).all()):
         bad = np.flatnonzero(~np.isfinite(np.column_stack((time, data))).all(axis=0))
         names = [(["time"] + labels)[c] for c in bad]
         raise ValueError(f"NaN or inf values in columns {names}; they could not be read back")

@@ -137,6 +137,21 @@ def _check_table(table, what, min_rate, issues):
     issues.extend(check_sampling(table, what, min_rate=min_rate))
 
 
+def _missing_channels(mtu_names, etab, mapping, setup, spec) -> list:
+    """Every MTU whose channel is not in the excitation file, at once (one Issue each)."""
+    labels = set(etab.labels)
+    issues = []
+    for m in mtu_names:
+        wanted = [c if isinstance(c, str) else c[0] for c in mapping[m]] if m in mapping else [m]
+        for c in wanted:
+            if c not in labels:
+                how = (f"mapped to channel '{c}'" if m in mapping else "has no mapping and no channel of its name")
+                issues.append(Issue(etab.path, etab.label_line, f"column '{c}'",
+                                    f"MTU '{m}' {how}, which {etab.path.name} does not have{suggestion(c, etab.labels)}; "
+                                    f"map it in <excitations> ({setup.path.name} line {spec.line}) or fix the file"))
+    return issues
+
+
 def _read(path, issues):
     """``read_table`` whose problems are collected (None returned) so that every file of a trial
     is checked before anything is reported."""
@@ -170,13 +185,16 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
     if etab is not None:
         _check_table(etab, {"raw": "raw EMG", "cst": "CST"}.get(spec.kind, "EMG envelope"),
                      MIN_RATE_HZ[spec.kind], issues)
-        try:
-            # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
-            mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-            weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
-        except ValueError as e:
-            issues.append(Issue(etab.path, etab.label_line, "excitation channels",
-                                f"{e} (mapping in {setup.path.name} line {spec.line})"))
+        # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
+        mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
+        missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
+        issues += missing
+        if not missing:
+            try:
+                weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
+            except ValueError as e:
+                issues.append(Issue(etab.path, etab.label_line, "excitation channels",
+                                    f"{e} (mapping in {setup.path.name} line {spec.line})"))
         if weights is not None:
             used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
             if spec.kind == "envelope":

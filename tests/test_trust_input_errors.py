@@ -224,3 +224,31 @@ def test_report_on_a_corrupt_results_file_is_exit_2(tmp_path, content):
     (tmp_path / "out" / "results.h5").write_bytes(content)
     code, out = invoke("report", run_xml, "-o", tmp_path / "rep")
     error_text(code, out, "out/results.h5: cannot be read as nmsctl results", "run `nmsctl run` again")
+
+
+def test_every_missing_channel_at_once(tmp_path):
+    """Both MTUs lack a channel: both are named in one report (not one per attempt)."""
+    run_xml = setup_in(tmp_path)
+    _sto(tmp_path / "emg.sto", "emg", ["flexr", "extt"], T_EMG, np.full((T_EMG.size, 2), 0.2))
+    code, out = invoke("run", run_xml, "--check")
+    error_text(code, out, "2 problems found:",
+               "emg.sto:7: column 'flexor': MTU 'flexor' has no mapping and no channel of its name, which emg.sto "
+               "does not have; did you mean 'flexr'?",
+               "emg.sto:7: column 'ext': MTU 'extensor' mapped to channel 'ext'")
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ('<leastSquares starts="2" maxEvaluations="400"/>', "<simulatedAnnealing><T>NaN</T></simulatedAnnealing>",
+     "cal.xml:6: <T>: T is 'NaN'; give a finite number"),
+    ('lo="0.3" hi="3"', 'lo="NaN" hi="3"', "cal.xml:9: <absolute>: lo is 'NaN'; give a finite number"),
+    ('lo="0.3" hi="3"', 'lo="0.3" hi="INF"', "<absolute>: hi is 'INF'"),
+    ("<tendon>stiff</tendon>", "<tendon>stiff</tendon><tolerance>NaN</tolerance>", "<tolerance>: tolerance is 'NaN'"),
+], ids=["annealing-T-nan", "lo-nan", "hi-inf", "tolerance-nan"])
+def test_calibration_setup_numbers_must_be_finite(tmp_path, old, new, needle):
+    from test_trust_silent import CAL
+
+    setup_in(tmp_path)
+    text = CAL.format(optimizer='<leastSquares starts="2" maxEvaluations="400"/>')
+    (tmp_path / "cal.xml").write_text(text.replace(old, new, 1))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), needle)
+    assert not (tmp_path / "cal").exists()

@@ -114,6 +114,8 @@ def test_short_tendon_puts_fibres_beyond_the_domain(tmp_path):
     assert expected > 0
     assert metrics["nonphysical"]["fibre_length_outside_domain"] == {"flexor": expected}
     assert sum(1 for w in warning_lines(out) if "outside the curves' domain [0.4035, 1.61875]" in w) == 1
+    # the stiff-tendon fallback frames have an infinite tendon stiffness: written, not a crash
+    assert "\tinf" in (tmp_path / "out" / "t1" / "tendon_stiffness.sto").read_text()
 
 
 def test_every_kind_once_per_trial_and_equal_to_the_arrays(tmp_path):
@@ -129,15 +131,16 @@ def test_every_kind_once_per_trial_and_equal_to_the_arrays(tmp_path):
 
 def test_failed_equilibria_are_counted_per_mtu(tmp_path):
     run_xml = setup_in(tmp_path)
-    edit(tmp_path / "model.xml", "<tendonSlackLength>0.2<", "<tendonSlackLength>0.35<")
+    edit(tmp_path / "model.xml", "<tendonSlackLength>0.2<", "<tendonSlackLength>0.05<")
     s = read_run_setup(run_xml)
     model, inputs = load_setup(s)
     res = run_trial(s, s.trials[0], model, inputs[0])
     failed = int((~res.arrays["converged"]).sum())
     assert res.n_failed_equilibria == failed
-    assert sum(res.nonphysical["failed_equilibrium"].values()) == failed
-    if failed:
-        assert any("tendon equilibrium had no root" in w and "worst: " in w for w in res.warnings)
+    assert failed > 0 and res.nonphysical["failed_equilibrium"] == {"flexor": failed}
+    assert [w for w in res.warnings if "tendon equilibrium had no root" in w] == [
+        f"t1: tendon equilibrium had no root on {failed} MTU-frames ({100 * failed / res.arrays['force'].size:.2f} %; "
+        f"worst: flexor {failed}/{res.time.size}); the stiff-tendon solution was used there"]
 
 
 def test_example_walk_flags_semimembranosus(tmp_path):

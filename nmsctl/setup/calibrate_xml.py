@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
+from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -82,7 +83,8 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
 
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
-    tolerance = float(value("tolerance", "1e-6"))
+    tol_el = once(root, "tolerance", path, [])
+    tolerance = _num(value("tolerance", "1e-6"), "tolerance", path, tol_el if tol_el is not None else root, issues, 1e-6)
     results = Path(results_dir) if results_dir is not None else resolve(path, value("resultsDirectory", "results"))
     cal_el = once(root, "calibratedModel", path, issues)
     calibrated = resolve(path, text(cal_el)) if cal_el is not None else results / "calibrated_model.xml"
@@ -96,10 +98,13 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         optimizer = method.tag
         options = dict(OPTIMIZER_DEFAULTS[optimizer])
         for k, v in method.attrib.items():
-            options[k] = type(options[k])(float(v)) if isinstance(options[k], (int, float)) else v
+            if isinstance(options[k], (int, float)):
+                options[k] = type(options[k])(_num(v, k, path, method, issues, options[k]))
+            else:
+                options[k] = v
         for c in method:
             if isinstance(c.tag, str):
-                options[c.tag] = type(options[c.tag])(float(text(c)))
+                options[c.tag] = type(options[c.tag])(_num(text(c), c.tag, path, c, issues, options[c.tag]))
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
 
@@ -122,6 +127,13 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs)
+
+
+def _num(raw, what, path, el, issues, fallback):
+    """A finite number (NaN and inf are problems, recorded with the element's line; ``fallback``
+    returned then, so that parsing can go on and report everything at once)."""
+    v = parse_number(raw, what, path=path, line=el.sourceline, element=el.tag, issues=issues)
+    return fallback if v is None else v
 
 
 def _read_step(el, path, issues, model, activation) -> Step | None:
@@ -152,17 +164,18 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
     if obj is not None:
         b = once(obj, "fibreLengthBand", path, issues)
         if b is not None:
-            band = (float(b.get("lower", 0.5)), float(b.get("upper", 1.5)))
-            fw = float(b.get("weight", 100))
+            band = (_num(b.get("lower", "0.5"), "lower", path, b, issues, 0.5),
+                    _num(b.get("upper", "1.5"), "upper", path, b, issues, 1.5))
+            fw = _num(b.get("weight", "100"), "weight", path, b, issues, 100.0)
             if not 0 < band[0] < band[1]:
                 issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"lower={band[0]:g}, upper={band[1]:g}: need 0 < lower < upper"))
         f = once(obj, "failedEquilibriumWeight", path, issues)
         if f is not None:
-            ffail = float(text(f))
+            ffail = _num(text(f), "failedEquilibriumWeight", path, f, issues, 100.0)
         for w in children(obj, "dofWeight"):
             if w.get("dof") not in dofs:
                 issues.append(Issue(path, w.sourceline, "dofWeight", f"DOF '{w.get('dof')}' is not one of this step's DOFs ({', '.join(dofs)}){suggestion(w.get('dof'), dofs)}"))
-            weights[w.get("dof")] = float(text(w))
+            weights[w.get("dof")] = _num(text(w), "dofWeight", path, w, issues, 1.0)
             if weights[w.get("dof")] < 0:
                 issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
@@ -182,7 +195,10 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         return None
     rng = (absolute or relative)[0]
     mode = "absolute" if absolute else "relative"
-    lo, hi = float(rng.get("lo")), float(rng.get("hi"))
+    n_before = len(issues)
+    lo, hi = _num(rng.get("lo"), "lo", path, rng, issues, 0.0), _num(rng.get("hi"), "hi", path, rng, issues, 1.0)
+    if len(issues) > n_before:
+        return None
     if not lo < hi:
         issues.append(Issue(path, rng.sourceline, mode, f"lo={lo:g} must be below hi={hi:g}"))
         return None

@@ -12,10 +12,6 @@ from badinput import T_EMG, edit, error_text, invoke, setup_in, write_emg, write
 from minimal import _sto
 
 
-def model_edit(old, new):
-    return lambda d: edit(d / "model.xml", old, new)
-
-
 def run_edit(old, new):
     return lambda d: edit(d / "run.xml", old, new)
 
@@ -252,3 +248,12 @@ def test_calibration_setup_numbers_must_be_finite(tmp_path, old, new, needle):
     (tmp_path / "cal.xml").write_text(text.replace(old, new, 1))
     error_text(*invoke("calibrate", tmp_path / "cal.xml"), needle)
     assert not (tmp_path / "cal").exists()
+
+
+def test_schema_problems_do_not_hide_missing_files(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, "<tendon>elastic</tendon>", "<tendn>elastic</tendn>")
+    edit(run_xml, 'file="ik.mot"', 'file="ik_missing.mot"')
+    code, out = invoke("run", run_xml, "--check")
+    error_text(code, out, "2 problems found:", "run.xml:4: <tendn>: unknown or misplaced element",
+               "run.xml:11: <jointAngles>: file 'ik_missing.mot' not found")

@@ -9,7 +9,6 @@ per kind.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import h5py
 import numpy as np

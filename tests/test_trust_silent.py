@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from badinput import T_EMG, T_KIN, edit, error_text, invoke, setup_in, warning_lines, write_emg, write_id, write_ik
-from minimal import _sto
 from nmsctl.errors import DataFileError
 from nmsctl.io.emg import read_emg, write_emg_hdf5
 

@@ -15,7 +15,7 @@ from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
-from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
     "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},
@@ -73,7 +73,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
                             f"{suggestion(root.tag, ['nmsctlCalibration'])}")
     issues = validate(tree, "nmsctl_calibrate.xsd", path)
     if issues:
-        raise SetupError(issues)
+        raise SetupError(issues + missing_files(root, path))
     model, model_file = load_model_element(root, path, issues)
     inputs = [model_file] if model is not None else []
 

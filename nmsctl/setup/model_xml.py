@@ -15,7 +15,7 @@ import numpy as np
 from lxml import etree
 
 from nmsctl._version import __version__
-from nmsctl.check import check_range, parse_number
+from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate

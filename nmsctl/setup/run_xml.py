@@ -12,7 +12,7 @@ from nmsctl.check import check_name, check_range, parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.model_xml import read_model
-from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 
 SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
 
@@ -43,7 +43,7 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
                             + (" (this is a model file: name it in a run setup's <model>)" if root.tag in ("nmsctlModel", "subject") else ""))
     issues = validate(tree, "nmsctl_run.xsd", path)
     if issues:
-        raise SetupError(issues)
+        raise SetupError(issues + missing_files(root, path))
     lines = {}
     model, model_file = load_model_element(root, path, issues, override=model_path)
     inputs = [model_file] if model is not None else []

@@ -236,3 +236,23 @@ def resolve(base: Path, value: str) -> Path:
     """Resolve a path written in an XML file against that file's folder."""
     p = Path(value.strip()).expanduser()
     return Path(os.path.normpath(p if p.is_absolute() else (Path(base).parent / p)))
+
+
+def missing_files(root, path: Path) -> list[Issue]:
+    """Files named by a setup (``file=`` attributes and ``<model>``) that do not exist.
+
+    Called when the schema check failed, so that a misspelt element does not hide a wrong path
+    that can be checked on its own: the user fixes both in one go.
+    """
+    issues = []
+    for el in root.iter():
+        if not isinstance(el.tag, str):
+            continue
+        named = [("file", el.get("file"))] if el.get("file") else []
+        if el.tag == "model" and text(el):
+            named.append(("model", text(el)))
+        for what, value in named:
+            target = resolve(path, value)
+            if not target.is_file():
+                issues.append(Issue(path, el.sourceline, el.tag, f"{what} '{value}' not found (looked for {target})"))
+    return issues

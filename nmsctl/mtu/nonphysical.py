@@ -1,6 +1,6 @@
 """Counting non-physical MTU states (pure functions on arrays).
 
-What happens outside the curves' domains (decided per curve set, see docs/trust.md):
+What happens outside the curves' domains (decided per curve set; docs/input-checks.md):
 
 * ``ceinms`` point lists (and user point lists): evaluated as CEINMS evaluates them -- the FMM
   spline's end pieces continued beyond the last knots, forces not clamped -- so that results

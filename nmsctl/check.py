@@ -315,5 +315,6 @@ def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, sourc
         return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
                       f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
                       f"(a range of motion of {np.ptp(x, axis=0).max():.3g} degrees at most): they look like "
-                      f"radians; set inDegrees=no in the file's header or {where} in the setup")]
+                      f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
+                      "degrees, say so with <jointAngles unit=\"deg\">)")]
     return []

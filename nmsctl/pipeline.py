@@ -1,6 +1,7 @@
 """The one place where the stages are composed: inputs → activations → MTU states → moments.
 
-``load_trial`` reads and aligns one trial's files (I/O lives in :mod:`nmsctl.io`);
+``load_trial`` reads one trial's files (:func:`nmsctl.io.trial.read_raw_trial`, the only I/O) and
+``prepare_trial`` checks and aligns them;
 ``simulate`` is a pure function of arrays; ``run_setup`` does both for every trial.
 Shapes: ``(n_frames, n_mtus)`` for MTU quantities, ``(n_frames, n_mtus, n_dofs)`` for moment
 arms, ``(n_frames, n_dofs)`` for joint quantities.
@@ -17,7 +18,8 @@ from nmsctl import excitation as exc
 from nmsctl import joints, metrics
 from nmsctl.check import check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
-from nmsctl.io.sto import Table, read_table
+from nmsctl.io.sto import Table
+from nmsctl.io.trial import RawTrial, read_raw_trial
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
@@ -152,79 +154,75 @@ def _missing_channels(mtu_names, etab, mapping, setup, spec) -> list:
     return issues
 
 
-def _read(path, issues):
-    """``read_table`` whose problems are collected (None returned) so that every file of a trial
-    is checked before anything is reported."""
-    try:
-        return read_table(path)
-    except DataFileError as exc:
-        issues.extend(exc.issues)
-        return None
-
-
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
-    """Read one trial's files, check them, map EMG to MTUs, compute kinematics, align time bases.
+    """Read one trial's files (:func:`nmsctl.io.trial.read_raw_trial`), then check and align them
+    (:func:`prepare_trial`).
 
-    Every check ``run`` relies on happens here (``run --check`` calls this function), and the
-    problems of all the trial's files are reported together.
+    Every check ``run`` relies on happens here (``run --check`` calls this through
+    :func:`load_setup`), and the problems of all the trial's files are reported together.
 
     Raises
     ------
     DataFileError, SetupError
         Naming the file and the column/row, or the setup's line (e.g. a time range outside the data).
     """
+    model_dofs = model.dof_names
+    return prepare_trial(setup, trial, model, read_raw_trial(trial, model_dofs))
+
+
+def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) -> TrialInputs:
+    """Check one trial's tables and turn them into aligned model inputs (no file is read here).
+
+    Checks sampling, coverage, units and value ranges (:mod:`nmsctl.check`), maps EMG channels to
+    MTUs, computes the envelope (raw EMG) or CST excitation, evaluates the B-splines (or takes
+    lengths and moment arms from the tables), and keeps the frames inside the time range and the
+    excitations' span.
+    """
     mtu_names, dof_names = model.mtu_names, model.dof_names
     warnings: list[str] = []
     issues: list = []
     spec = trial.excitations
-    etab = _read(trial.excitations.file, issues)
-    ktab = _read(trial.joint_angles if trial.joint_angles is not None else trial.mtu_lengths, issues)
-    mtabs = {d: _read(trial.moment_arms[d], issues) for d in dof_names} if trial.joint_angles is None else {}
-    idtabs = [(m, _read(m.file, issues)) for m in trial.moments]
+    etab, ktab, mtabs, idtabs = raw.excitations, raw.kinematics, raw.moment_arms, raw.moments
     weights = None
-    if etab is not None:
-        _check_table(etab, {"raw": "raw EMG", "cst": "CST"}.get(spec.kind, "EMG envelope"),
-                     MIN_RATE_HZ[spec.kind], issues)
-        # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
-        mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-        missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
-        issues += missing
-        if not missing:
-            try:
-                weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
-            except ValueError as e:
-                issues.append(Issue(etab.path, etab.label_line, "excitation channels",
-                                    f"{e} (mapping in {setup.path.name} line {spec.line})"))
-        if weights is not None:
-            used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
-            if spec.kind == "envelope":
-                bad, warn = check_unit_interval(etab, used, "EMG envelopes")
-                issues += bad
-                warnings += [f"{trial.name}: {w}" for w in warn]
-            elif spec.kind == "raw":
-                issues += check_outliers(etab, used, "raw EMG")
-                if etab.time.size >= 2:
-                    nyq = etab.sampling_rate / 2
-                    for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
-                        if v >= nyq:
-                            issues.append(Issue(setup.path, spec.line, "excitations",
-                                                f"{attr}={v:g} Hz is not below the Nyquist frequency of "
-                                                f"{etab.path.name} ({nyq:g} Hz); lower {attr}"))
-            elif spec.kind == "cst" and spec.smoothing_s is not None and etab.time.size >= 2:
-                duration = float(etab.time[-1] - etab.time[0])
-                if spec.smoothing_s > duration:
-                    issues.append(Issue(setup.path, spec.line, "excitations",
-                                        f"smoothing={spec.smoothing_s:g} s is longer than the CST record "
-                                        f"({duration:g} s in {etab.path.name}); use a window of 0.05-0.5 s"))
-    if ktab is not None:
-        _check_table(ktab, "joint-angle" if trial.joint_angles is not None else "MTU-length",
-                     MIN_RATE_HZ["kinematics"], issues)
+    _check_table(etab, {"raw": "raw EMG", "cst": "CST"}.get(spec.kind, "EMG envelope"),
+                 MIN_RATE_HZ[spec.kind], issues)
+    # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
+    mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
+    missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
+    issues += missing
+    if not missing:
+        try:
+            weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
+        except ValueError as e:
+            issues.append(Issue(etab.path, etab.label_line, "excitation channels",
+                                f"{e} (mapping in {setup.path.name} line {spec.line})"))
+    if weights is not None:
+        used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
+        if spec.kind == "envelope":
+            bad, warn = check_unit_interval(etab, used, "EMG envelopes")
+            issues += bad
+            warnings += [f"{trial.name}: {w}" for w in warn]
+        elif spec.kind == "raw":
+            issues += check_outliers(etab, used, "raw EMG")
+            if etab.time.size >= 2:
+                nyq = etab.sampling_rate / 2
+                for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
+                    if v >= nyq:
+                        issues.append(Issue(setup.path, spec.line, "excitations",
+                                            f"{attr}={v:g} Hz is not below the Nyquist frequency of "
+                                            f"{etab.path.name} ({nyq:g} Hz); lower {attr}"))
+        elif spec.kind == "cst" and spec.smoothing_s is not None and etab.time.size >= 2:
+            duration = float(etab.time[-1] - etab.time[0])
+            if spec.smoothing_s > duration:
+                issues.append(Issue(setup.path, spec.line, "excitations",
+                                    f"smoothing={spec.smoothing_s:g} s is longer than the CST record "
+                                    f"({duration:g} s in {etab.path.name}); use a window of 0.05-0.5 s"))
+    _check_table(ktab, "joint-angle" if trial.joint_angles is not None else "MTU-length",
+                 MIN_RATE_HZ["kinematics"], issues)
     for d, t in mtabs.items():
-        if t is not None:
-            _check_table(t, f"moment-arm ('{d}')", MIN_RATE_HZ["kinematics"], issues)
+        _check_table(t, f"moment-arm ('{d}')", MIN_RATE_HZ["kinematics"], issues)
     for _, t in idtabs:
-        if t is not None:
-            _check_table(t, "joint-moment", MIN_RATE_HZ["kinematics"], issues)
+        _check_table(t, "joint-moment", MIN_RATE_HZ["kinematics"], issues)
     if issues:
         raise DataFileError(issues)
 

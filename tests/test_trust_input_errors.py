@@ -257,3 +257,12 @@ def test_schema_problems_do_not_hide_missing_files(tmp_path):
     code, out = invoke("run", run_xml, "--check")
     error_text(code, out, "2 problems found:", "run.xml:4: <tendn>: unknown or misplaced element",
                "run.xml:11: <jointAngles>: file 'ik_missing.mot' not found")
+
+
+def test_read_problems_of_every_file_of_a_trial_at_once(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "emg.sto", "0.001\t", "0.001x\t")
+    edit(tmp_path / "id.sto", "endheader\n", "")
+    code, out = invoke("run", run_xml, "--check")
+    error_text(code, out, "2 problems found:", "emg.sto:9: column 'time': '0.001x' in row 2",
+               "id.sto:", "no 'endheader' line ends the header")

@@ -19,8 +19,7 @@ from nmsctl.errors import InputError, Issue
 
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "check_finite", "check_range",
-    "check_finite_array", "parse_number", "inside", "check_sampling", "check_covers", "check_unit_interval",
-    "check_outliers", "check_angle_units",
+    "check_finite_array", "parse_number", "inside",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -143,6 +142,9 @@ def inside(path, folder) -> bool:
     """True when ``path`` resolves to ``folder`` or to something below it (symlinks followed)."""
     p, f = Path(path).resolve(), Path(folder).resolve()
     return p == f or f in p.parents
+
+
+__all__ += ["check_sampling", "check_covers", "check_unit_interval", "check_outliers", "check_angle_units"]
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
-from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
+from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
@@ -62,6 +62,13 @@ class CalibrationSetup:
                         activation=self.activation, results_dir=self.results_dir, tolerance=self.tolerance)
 
 
+def _num(raw, what, path, el, issues, fallback):
+    """A finite number (NaN and inf are problems, recorded with the element's line; ``fallback``
+    returned then, so that parsing can go on and report everything at once)."""
+    v = parse_number(raw, what, path=path, line=el.sourceline, element=el.tag, issues=issues)
+    return fallback if v is None else v
+
+
 def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     """Read and validate a calibration setup; raise :class:`SetupError` listing every problem."""
     path = Path(path)
@@ -83,8 +90,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
 
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
-    tol_el = once(root, "tolerance", path, [])
-    tolerance = _num(value("tolerance", "1e-6"), "tolerance", path, tol_el if tol_el is not None else root, issues, 1e-6)
+    tolerance = float(value("tolerance", "1e-6"))
     results = Path(results_dir) if results_dir is not None else resolve(path, value("resultsDirectory", "results"))
     cal_el = once(root, "calibratedModel", path, issues)
     calibrated = resolve(path, text(cal_el)) if cal_el is not None else results / "calibrated_model.xml"
@@ -108,6 +114,10 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
 
+    tol_el = once(root, "tolerance", path, [])
+    if tol_el is not None:  # the schema lets NaN and INF through as numbers
+        tolerance = _num(text(tol_el), "tolerance", path, tol_el, issues, 1e-6)
+
     steps = []
     for el in children(root, "step"):
         step = _read_step(el, path, issues, model, activation)
@@ -127,13 +137,6 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs)
-
-
-def _num(raw, what, path, el, issues, fallback):
-    """A finite number (NaN and inf are problems, recorded with the element's line; ``fallback``
-    returned then, so that parsing can go on and report everything at once)."""
-    v = parse_number(raw, what, path=path, line=el.sourceline, element=el.tag, issues=issues)
-    return fallback if v is None else v
 
 
 def _read_step(el, path, issues, model, activation) -> Step | None:

@@ -12,14 +12,14 @@ OTBiolab+ (``12 40``, ranges ``1-32``, separated by spaces or commas).
 from __future__ import annotations
 
 import math
-
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmsctl.decomposition.estimator import DEFAULTS
-from nmsctl.check import check_name, parse_number
+from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
+from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
 __all__ = ["DecomposeSetup", "GridSpec", "read_decompose_setup", "parse_channel_list", "PARAMETERS",
@@ -229,6 +229,9 @@ def read_decompose_setup(path, *, results_dir=None) -> DecomposeSetup:
         spec = _read_grid(g, path, issues, global_params)
         if spec is None:
             continue
+        check_name(spec.name, "grid name", path=path, line=g.sourceline, element="grid", issues=issues)
+        if spec.muscle != spec.name:
+            check_name(spec.muscle, "muscle name", path=path, line=g.sourceline, element="grid", issues=issues)
         if spec.name in names:
             issues.append(Issue(path, g.sourceline, "grid", f"grid name '{spec.name}' used twice (also line "
                                 f"{names[spec.name]}); names must be unique (they name the outputs)"))
@@ -250,9 +253,6 @@ def read_decompose_setup(path, *, results_dir=None) -> DecomposeSetup:
 def _read_grid(el, path, issues, global_params) -> GridSpec | None:
     name = el.get("name")
     muscle = el.get("muscle") or name
-    check_name(name, "grid name", path=path, line=el.sourceline, element="grid", issues=issues)
-    if el.get("muscle") is not None:
-        check_name(muscle, "muscle name", path=path, line=el.sourceline, element="grid", issues=issues)
     lines = {}
     f_el = once(el, "file", path, issues, required=True)
     file = None

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_name, check_range, parse_number
+from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.model_xml import read_model
+from nmsctl.check import check_range, parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 
 SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
@@ -128,6 +129,7 @@ def read_trials(root, path: Path, issues: list[Issue], model, dofs) -> tuple[lis
         trial = _read_trial(el, path, issues, model, dofs)
         if trial is None:
             continue
+        check_name(trial.name, "trial name", path=path, line=el.sourceline, element="trial", issues=issues)
         if trial.name in names:
             issues.append(Issue(path, el.sourceline, "trial", f"trial name '{trial.name}' used twice (also line "
                                 f"{names[trial.name]}); names must be unique (they name the output folders)"))
@@ -174,7 +176,6 @@ SMOOTHING_RANGE_S = (0.0, 10.0)
 
 def _read_trial(el, path, issues, model, dofs) -> Trial | None:
     name = el.get("name")
-    check_name(name, "trial name", path=path, line=el.sourceline, element="trial", issues=issues)
     lines = {}
     exc_el = once(el, "excitations", path, issues, required=True)
     excitation = None

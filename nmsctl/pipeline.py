@@ -502,6 +502,25 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
                        nonphysical=nonphysical)
 
 
+def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
+    """:func:`load_trial` for each of ``trials``, the problems of all of them raised together.
+
+    Raises
+    ------
+    DataFileError
+        Listing every problem of every trial.
+    """
+    inputs, problems = [], []
+    for trial in trials:
+        try:
+            inputs.append(load_trial(setup, trial, model))
+        except InputError as exc:
+            problems += exc.issues
+    if problems:
+        raise DataFileError(problems)
+    return inputs
+
+
 def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
     """Read and check every trial of ``setup`` before anything is computed.
 
@@ -513,15 +532,7 @@ def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
         Listing every problem of every trial.
     """
     model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
-    inputs, problems = [], []
-    for trial in setup.trials:
-        try:
-            inputs.append(load_trial(setup, trial, model))
-        except InputError as exc:
-            problems += exc.issues
-    if problems:
-        raise DataFileError(problems)
-    return model, inputs
+    return model, load_trials(setup, setup.trials, model)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:

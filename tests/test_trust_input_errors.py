@@ -266,3 +266,19 @@ def test_read_problems_of_every_file_of_a_trial_at_once(tmp_path):
     code, out = invoke("run", run_xml, "--check")
     error_text(code, out, "2 problems found:", "emg.sto:9: column 'time': '0.001x' in row 2",
                "id.sto:", "no 'endheader' line ends the header")
+
+
+def test_calibration_reports_every_trial_before_optimising(tmp_path):
+    from test_trust_silent import CAL
+
+    setup_in(tmp_path)
+    text = CAL.format(optimizer='<leastSquares starts="2" maxEvaluations="400"/>')
+    trial = text[text.index("  <trial"):text.index("</trial>") + len("</trial>\n")]
+    text = text.replace("</nmsctlCalibration>", trial.replace('name="t1"', 'name="t2"').replace("id.sto", "id2.sto")
+                        + "</nmsctlCalibration>")
+    (tmp_path / "cal.xml").write_text(text)
+    write_id(tmp_path, np.arange(0.0, 0.5, 0.01))
+    _sto(tmp_path / "id2.sto", "id", ["knee_moment"], [0.3], [[1.0]])
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    error_text(code, out, "2 problems found:", "id.sto: column 'time'", "id2.sto:8: joint-moment file has 1 data row")
+    assert not (tmp_path / "cal").exists()

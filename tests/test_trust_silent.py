@@ -253,3 +253,10 @@ def test_least_squares_budget_is_exact_on_a_counting_problem():
         found = least_squares_multistart(p, np.full(6, 0.9), starts=3, max_evaluations=budget)
         assert p.n_evaluations <= budget and found.n_evaluations == p.n_evaluations
         assert np.all((found.z >= 0) & (found.z <= 1))
+
+
+def test_decompose_refuses_an_unknown_grid_code_with_exit_2(tmp_path):
+    path = _h5(tmp_path / "rec.h5", 64, grid_code="GR99MM9999")
+    code, out = invoke("decompose", "--emg", path, "-o", tmp_path / "o", "--check")
+    error_text(code, out, "rec.h5: '/emg' attribute grid_code: unknown grid_code 'GR99MM9999'")
+    assert not (tmp_path / "o").exists()

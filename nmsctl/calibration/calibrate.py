@@ -10,7 +10,7 @@ from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
 from nmsctl.model import Model
-from nmsctl.pipeline import curve_set, load_trial
+from nmsctl.pipeline import curve_set, load_trials
 from nmsctl.setup.calibrate_xml import CalibrationSetup
 
 
@@ -54,7 +54,7 @@ def build_problem(setup: CalibrationSetup, step, model: Model) -> CalibrationPro
     """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs)."""
     step_model = model.subset(step.dofs)
     run = setup.run_setup()
-    trials = [load_trial(run, t, step_model) for t in setup.trials]
+    trials = load_trials(run, setup.trials, step_model)  # every trial's problems at once
     space = ParameterSpace(step_model, step.parameters)
     return CalibrationProblem(space, trials, step.dofs, curve_set(model), tendon=setup.tendon,
                               activation_model=setup.activation, dof_weights=step.dof_weights,

@@ -9,6 +9,7 @@ failure (so a parser can report all problems at once); without a list they raise
 """
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from pathlib import Path
@@ -320,3 +321,26 @@ def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, sourc
                       f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
                       "degrees, say so with <jointAngles unit=\"deg\">)")]
     return []
+
+
+# --------------------------------------------------------------------------------------------
+# Suggestions for misspelt names (used by every message that names an unknown element, column,
+# curve set or parameter).
+
+__all__ += ["closest", "suggestion"]
+
+
+def closest(name: str, candidates) -> str | None:
+    """The closest candidate to a misspelt ``name``, or None when nothing is close."""
+    candidates = [c for c in candidates if c]
+    match = difflib.get_close_matches(name, candidates, n=1, cutoff=0.6)
+    if not match:
+        lowered = {c.lower(): c for c in candidates}
+        match = [lowered[name.lower()]] if name.lower() in lowered else []
+    return match[0] if match else None
+
+
+def suggestion(name: str, candidates) -> str:
+    """``"; did you mean 'x'?"`` or an empty string."""
+    best = closest(name, candidates)
+    return f"; did you mean '{best}'?" if best and best != name else ""

@@ -16,16 +16,16 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.check import check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval
+from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
+                          suggestion)
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
-from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.setup.xml import suggestion
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
 
 log = logging.getLogger("nmsctl")
 

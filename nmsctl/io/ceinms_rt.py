@@ -270,7 +270,7 @@ def find_muscle_analysis(directory, prefix: str | None = None) -> dict[str, Path
                                    "choose one with prefix=")
         prefix = prefixes[0]
     elif prefix not in prefixes:
-        from nmsctl.setup.xml import suggestion
+        from nmsctl.check import suggestion
 
         raise DataFileError.at(directory, None, None, f"no '{prefix}{_MA_LENGTH}'{suggestion(prefix, prefixes)}")
     out = {"length": directory / f"{prefix}{_MA_LENGTH}"}
@@ -305,7 +305,7 @@ def read_muscle_analysis(directory, prefix: str | None = None, coordinates=None,
         For a missing file, muscle or coordinate (file, column and a suggestion).
     """
     from nmsctl.io.sto import read_table
-    from nmsctl.setup.xml import suggestion
+    from nmsctl.check import suggestion
 
     directory = Path(directory)
     if directory.is_file() and directory.name.endswith(_MA_LENGTH):

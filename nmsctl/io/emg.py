@@ -499,7 +499,7 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
     with f:
         if "emg" not in f or not isinstance(f["emg"], h5py.Dataset):
             names = sorted(f.keys())
-            from nmsctl.setup.xml import suggestion
+            from nmsctl.check import suggestion
 
             guess = suggestion("emg", names)
             raise _err(path, "'/emg'", f"no dataset /emg (samples x channels){guess} (the file has: "

@@ -30,8 +30,9 @@ from pathlib import Path
 
 from lxml import etree
 
+from nmsctl.check import suggestion
 from nmsctl.errors import Issue, SetupError
-from nmsctl.setup.xml import parse_xml, suggestion
+from nmsctl.safexml import parse_xml
 
 __all__ = ["OsimModel", "OsimMuscle", "OsimCoordinate", "OsimJoint", "OsimCoupler", "read_osim",
            "MUSCLE_DEFAULTS", "CLASS_CURVE_PROPERTIES"]

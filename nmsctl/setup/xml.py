@@ -1,12 +1,11 @@
-"""Safe XML parsing, schema validation and user-facing messages with file:line.
+"""Schema validation of setups and models, and helpers to walk them, with file:line messages.
 
-All XML read by nmsctl goes through :func:`parse_xml`: entity resolution, DTD loading and
-network access are off. Schema errors from libxml2 are rewritten into one line each that names
-the file, the line, the element, and, for a misspelling, the closest valid name.
+Parsing itself is :func:`nmsctl.safexml.parse_xml` (re-exported here), the bottom layer shared with
+:mod:`nmsctl.io`. Schema errors from libxml2 are rewritten into one line each that names the file,
+the line, the element, and, for a misspelling, the closest valid name.
 """
 from __future__ import annotations
 
-import difflib
 import os
 import re
 from functools import lru_cache
@@ -14,62 +13,9 @@ from pathlib import Path
 
 from lxml import etree
 
-from nmsctl.errors import Issue, SetupError
-
-_PARSER_OPTIONS = dict(
-    resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False,
-    huge_tree=False, remove_comments=False,
-)
-
-
-def parse_xml(path: Path) -> etree._ElementTree:
-    """Parse an XML file safely; raise :class:`SetupError` with file:line on syntax errors."""
-    path = Path(path)
-    if not path.is_file():
-        raise SetupError.at(path, None, None, "file not found; check the path "
-                            "(relative paths resolve against the folder of the XML that names it)")
-    parser = etree.XMLParser(**_PARSER_OPTIONS)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SetupError.at(path, None, None, f"cannot be read ({exc.strerror or exc}); check its permissions") from None
-    _check_encoding(raw, path)
-    try:
-        tree = etree.parse(str(path), parser)
-    except OSError as exc:  # libxml2 reports encoding errors it finds as I/O errors
-        raise SetupError.at(path, None, None, f"cannot be read as XML ({exc}); save it as UTF-8") from None
-    except etree.XMLSyntaxError as exc:
-        line = exc.lineno if exc.lineno else None
-        msg = exc.msg or str(exc)
-        msg = re.sub(r",? line \d+, column \d+$", "", msg)
-        raise SetupError.at(path, line, None, f"not well-formed XML: {msg}") from None
-    if tree.docinfo.internalDTD is not None:
-        raise SetupError.at(path, 1, "!DOCTYPE", "DOCTYPE and entity declarations are not allowed in "
-                            "nmsctl files (they are never resolved); remove the <!DOCTYPE ...> block")
-    return tree
-
-
-_DECLARED_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")
-
-
-def _check_encoding(raw: bytes, path: Path) -> None:
-    """Bytes that are not valid in the file's declared encoding (UTF-8 when none is declared)
-    are reported with their line, instead of libxml2's bare I/O error."""
-    m = _DECLARED_ENCODING.match(raw[:200])
-    encoding = m.group(1).decode("ascii").lower() if m else "utf-8"
-    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or encoding.startswith("utf-16"):
-        return  # libxml2 reads UTF-16 itself
-    try:
-        raw.decode(encoding)
-    except LookupError:
-        raise SetupError.at(path, 1, "?xml", f"unknown encoding {encoding!r} in the XML declaration; "
-                            "save the file as UTF-8 and declare encoding=\"UTF-8\"") from None
-    except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
-        raise SetupError.at(path, line, None, f"byte {raw[exc.start:exc.start + 1]!r} at offset {exc.start} is not "
-                            f"valid {encoding.upper()} (the file was probably saved as Latin-1/Windows-1252); "
-                            "save it as UTF-8, or declare its real encoding in <?xml ... encoding=\"...\"?>") from None
-
+from nmsctl.check import closest, suggestion  # noqa: F401 (re-exported)
+from nmsctl.errors import Issue
+from nmsctl.safexml import _PARSER_OPTIONS, parse_xml  # noqa: F401 (re-exported)
 
 _XS = "{http://www.w3.org/2001/XMLSchema}"
 
@@ -116,22 +62,6 @@ def _schema(name: str):
         names_doc = doc
     attributes = frozenset(a.get("name") for a in names_doc.iter(_XS + "attribute"))
     return etree.XMLSchema(doc), attributes, _allowed_children(names_doc)
-
-
-def closest(name: str, candidates) -> str | None:
-    """The closest candidate to a misspelt ``name``, or None when nothing is close."""
-    candidates = [c for c in candidates if c]
-    match = difflib.get_close_matches(name, candidates, n=1, cutoff=0.6)
-    if not match:
-        lowered = {c.lower(): c for c in candidates}
-        match = [lowered[name.lower()]] if name.lower() in lowered else []
-    return match[0] if match else None
-
-
-def suggestion(name: str, candidates) -> str:
-    """``"; did you mean 'x'?"`` or an empty string."""
-    best = closest(name, candidates)
-    return f"; did you mean '{best}'?" if best and best != name else ""
 
 
 _UNEXPECTED = re.compile(r"Element '([^']+)': This element is not expected\.(?: Expected is(?: one of)? \( ([^)]*) \))?")

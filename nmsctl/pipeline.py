@@ -1,6 +1,7 @@
 """The one place where the stages are composed: inputs → activations → MTU states → moments.
 
-``load_trial`` reads and aligns one trial's files (I/O lives in :mod:`nmsctl.io`);
+``load_trial`` reads one trial's files (:func:`nmsctl.io.trial.read_raw_trial`, the only I/O) and
+``prepare_trial`` checks and aligns them;
 ``simulate`` is a pure function of arrays; ``run_setup`` does both for every trial.
 Shapes: ``(n_frames, n_mtus)`` for MTU quantities, ``(n_frames, n_mtus, n_dofs)`` for moment
 arms, ``(n_frames, n_dofs)`` for joint quantities.
@@ -15,13 +16,16 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.errors import DataFileError, SetupError
-from nmsctl.io.sto import Table, read_table
+from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
+                          suggestion)
+from nmsctl.errors import DataFileError, InputError, Issue, SetupError
+from nmsctl.io.sto import Table
+from nmsctl.io.trial import RawTrial, read_raw_trial
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.setup.xml import suggestion
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
 
 log = logging.getLogger("nmsctl")
 
@@ -67,6 +71,8 @@ class TrialResult:
     metrics: dict
     n_failed_equilibria: int
     warnings: list[str]
+    #: kind -> {mtu: frames} of non-physical states (see :mod:`nmsctl.mtu.nonphysical`)
+    nonphysical: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def curve_set(model: Model) -> CurveSet:
@@ -118,47 +124,135 @@ def _resample(t_src, values, t_dst, axis=0):
     return np.take(values, i0, axis=axis) * (1.0 - w) + np.take(values, i1, axis=axis) * w
 
 
+#: Lowest plausible sampling rates (Hz) of a trial's files. Raw EMG below 500 Hz is aliased (its
+#: power reaches 250-500 Hz); envelopes and CSTs drive the twitch filter at their own rate, which
+#: needs >= 50 Hz to resolve delays of 10-100 ms; kinematics and moments are interpolated and need
+#: >= 10 Hz for gait. A file with its time column in milliseconds reads 1000 times too slow.
+MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "kinematics": 10.0}
+
+
+#: No human MTU is longer than a few metres: longer lengths are a unit slip (mm) or broken splines.
+MAX_MTU_LENGTH_M = 5.0
+
+
+def _check_table(table, what, min_rate, issues):
+    issues.extend(check_sampling(table, what, min_rate=min_rate))
+
+
+def _missing_channels(mtu_names, etab, mapping, setup, spec) -> list:
+    """Every MTU whose channel is not in the excitation file, at once (one Issue each)."""
+    labels = set(etab.labels)
+    issues = []
+    for m in mtu_names:
+        wanted = [c if isinstance(c, str) else c[0] for c in mapping[m]] if m in mapping else [m]
+        for c in wanted:
+            if c not in labels:
+                how = (f"mapped to channel '{c}'" if m in mapping else "has no mapping and no channel of its name")
+                issues.append(Issue(etab.path, etab.label_line, f"column '{c}'",
+                                    f"MTU '{m}' {how}, which {etab.path.name} does not have{suggestion(c, etab.labels)}; "
+                                    f"map it in <excitations> ({setup.path.name} line {spec.line}) or fix the file"))
+    return issues
+
+
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
-    """Read one trial's files, map EMG to MTUs, compute kinematics, align time bases.
+    """Read one trial's files (:func:`nmsctl.io.trial.read_raw_trial`), then check and align them
+    (:func:`prepare_trial`).
+
+    Every check ``run`` relies on happens here (``run --check`` calls this through
+    :func:`load_setup`), and the problems of all the trial's files are reported together.
 
     Raises
     ------
     DataFileError, SetupError
         Naming the file and the column/row, or the setup's line (e.g. a time range outside the data).
     """
+    model_dofs = model.dof_names
+    return prepare_trial(setup, trial, model, read_raw_trial(trial, model_dofs))
+
+
+def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) -> TrialInputs:
+    """Check one trial's tables and turn them into aligned model inputs (no file is read here).
+
+    Checks sampling, coverage, units and value ranges (:mod:`nmsctl.check`), maps EMG channels to
+    MTUs, computes the envelope (raw EMG) or CST excitation, evaluates the B-splines (or takes
+    lengths and moment arms from the tables), and keeps the frames inside the time range and the
+    excitations' span.
+    """
     mtu_names, dof_names = model.mtu_names, model.dof_names
     warnings: list[str] = []
-    # excitations
-    etab = read_table(trial.excitations.file)
+    issues: list = []
     spec = trial.excitations
+    etab, ktab, mtabs, idtabs = raw.excitations, raw.kinematics, raw.moment_arms, raw.moments
+    weights = None
+    _check_table(etab, {"raw": "raw EMG", "cst": "CST"}.get(spec.kind, "EMG envelope"),
+                 MIN_RATE_HZ[spec.kind], issues)
+    # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
+    mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
+    missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
+    issues += missing
+    if not missing:
+        try:
+            weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
+        except ValueError as e:
+            issues.append(Issue(etab.path, etab.label_line, "excitation channels",
+                                f"{e} (mapping in {setup.path.name} line {spec.line})"))
+    if weights is not None:
+        used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
+        if spec.kind == "envelope":
+            bad, warn = check_unit_interval(etab, used, "EMG envelopes")
+            issues += bad
+            warnings += [f"{trial.name}: {w}" for w in warn]
+        elif spec.kind == "raw":
+            issues += check_outliers(etab, used, "raw EMG")
+            if etab.time.size >= 2:
+                nyq = etab.sampling_rate / 2
+                for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
+                    if v >= nyq:
+                        issues.append(Issue(setup.path, spec.line, "excitations",
+                                            f"{attr}={v:g} Hz is not below the Nyquist frequency of "
+                                            f"{etab.path.name} ({nyq:g} Hz); lower {attr}"))
+        elif spec.kind == "cst" and spec.smoothing_s is not None and etab.time.size >= 2:
+            duration = float(etab.time[-1] - etab.time[0])
+            if spec.smoothing_s > duration:
+                issues.append(Issue(setup.path, spec.line, "excitations",
+                                    f"smoothing={spec.smoothing_s:g} s is longer than the CST record "
+                                    f"({duration:g} s in {etab.path.name}); use a window of 0.05-0.5 s"))
+    _check_table(ktab, "joint-angle" if trial.joint_angles is not None else "MTU-length",
+                 MIN_RATE_HZ["kinematics"], issues)
+    for d, t in mtabs.items():
+        _check_table(t, f"moment-arm ('{d}')", MIN_RATE_HZ["kinematics"], issues)
+    for _, t in idtabs:
+        _check_table(t, "joint-moment", MIN_RATE_HZ["kinematics"], issues)
+    if issues:
+        raise DataFileError(issues)
+
+    # excitations
     data = etab.data
     if spec.kind == "raw":
-        fs = etab.sampling_rate
-        if spec.band_hz[1] >= fs / 2:
-            raise SetupError.at(setup.path, spec.line, "excitations",
-                                f"bandHigh={spec.band_hz[1]:g} Hz is not below the Nyquist frequency of "
-                                f"{etab.path.name} ({fs / 2:g} Hz); lower bandHigh")
-        data = exc.emg_envelope(data, fs, band=spec.band_hz, lowpass=spec.lowpass_hz)
+        data = exc.emg_envelope(data, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz)
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
-    try:
-        # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
-        mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-        weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
-    except ValueError as e:
-        raise DataFileError.at(etab.path, etab.label_line, "excitation channels",
-                               f"{e} (mapping in {setup.path.name} line {spec.line})") from None
     excitation = exc.map_excitations(data, weights)
     # kinematics
     angles = None
     if trial.joint_angles is not None:
-        atab = read_table(trial.joint_angles)
+        atab = ktab
         deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
         needed = sorted({d for g in model.spline_groups for d in g.dofs}, key=lambda d: (d not in dof_names, d))
-        cols = []
+        cols, col_index = [], []
         for d in needed:
             col = trial.angle_columns.get(d)
-            cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+            try:
+                cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+                col_index.append(atab.labels.index(col or d))
+            except DataFileError as e:
+                issues.extend(e.issues)
+        source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
+                  else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
+                  if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
+        issues += check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source)
+        if issues:
+            raise DataFileError(issues)
         angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
         time = atab.time
         n = time.shape[0]
@@ -187,42 +281,48 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
                     k = dof_names.index(d)
                     arms[:, cols_m, k] = r[:, :, j]
                     darms[:, cols_m, k] = dr[:, :, j]
+            for i, c in zip(members, cols_m):
+                bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0) & (lengths[:, c] <= MAX_MTU_LENGTH_M))
+                if bad.any():
+                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                        f"its B-spline gives {int(bad.sum())} MTU lengths that are not finite or outside "
+                                        f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
+                                        f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
+                                        "MTU lengths in metres)"))
         angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
     else:
-        ltab = read_table(trial.mtu_lengths)
+        ltab = ktab
         time = ltab.time
-        lengths = np.column_stack([_column(ltab, [m], f"MTU length of '{m}'") for m in mtu_names])
+        lengths = np.zeros((time.shape[0], len(mtu_names)))
+        for i, m in enumerate(mtu_names):
+            try:
+                lengths[:, i] = _column(ltab, [m], f"MTU length of '{m}'")
+            except DataFileError as e:
+                issues.extend(e.issues)
+                continue
+            bad = (lengths[:, i] <= 0) | (lengths[:, i] > MAX_MTU_LENGTH_M)
+            if bad.any():
+                r = int(np.argmax(bad))
+                issues.append(Issue(ltab.path, ltab.line_of(r), f"column '{m}'",
+                                    f"MTU length {lengths[r, i]:g} m in row {r + 1} is not in (0, {MAX_MTU_LENGTH_M:g}] m "
+                                    f"({int(bad.sum())} such rows); MTU lengths are in metres"))
         arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
         for k, d in enumerate(dof_names):
-            mtab = read_table(trial.moment_arms[d])
+            mtab = mtabs[d]
             spanning = model.dof(d).mtus
-            vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+            try:
+                vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+            except DataFileError as e:
+                issues.extend(e.issues)
+                continue
+            issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
             vals = _resample(mtab.time, vals, time)
             for j, m in enumerate(spanning):
                 arms[:, mtu_names.index(m), k] = vals[:, j]
         darms = None
         warnings.append(f"{trial.name}: moment arms come from files, so the dr/dtheta*F term of joint stiffness is omitted")
-    # recorded moments
-    recorded = None
-    if trial.moments:
-        recorded = np.full((time.shape[0], len(dof_names)), np.nan)
-        for spec_m in trial.moments:
-            mt = read_table(spec_m.file)
-            for k, d in enumerate(dof_names):
-                cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
-                for c in cands:
-                    if c in mt.labels:
-                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
-                        break
-                else:
-                    if d in spec_m.columns:
-                        _column(mt, cands, f"joint moment of '{d}'")
-        if np.all(np.isnan(recorded)):
-            files = ", ".join(s.file.name for s in trial.moments)
-            raise DataFileError.at(trial.moments[0].file, None, "columns",
-                                   f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
-                                   f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
-                                   f"<dof name=... column=.../> inside <jointMoments>")
+    if issues:
+        raise DataFileError(issues)
     # time range: frames inside the requested range and inside the excitation span
     t0, t1 = etab.time[0], etab.time[-1]
     if trial.time_range is not None:
@@ -239,6 +339,35 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
         raise DataFileError.at(trial.excitations.file, None, "time",
                                f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
                                f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+    t_first, t_last = float(time[keep][0]), float(time[keep][-1])
+    # recorded moments: they must cover the frames used (values held beyond the ends of the file
+    # would be compared with the model as if they were measured)
+    recorded = None
+    if trial.moments:
+        recorded = np.full((time.shape[0], len(dof_names)), np.nan)
+        for spec_m, mt in idtabs:
+            issues.extend(check_covers(mt, t_first, t_last, f"the joint moments in {mt.path.name}",
+                                       element="column 'time'"))
+            for k, d in enumerate(dof_names):
+                cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
+                for c in cands:
+                    if c in mt.labels:
+                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        break
+                else:
+                    if d in spec_m.columns:
+                        try:
+                            _column(mt, cands, f"joint moment of '{d}'")
+                        except DataFileError as e:
+                            issues.extend(e.issues)
+        if issues:
+            raise DataFileError(issues)
+        if np.all(np.isnan(recorded)):
+            files = ", ".join(s.file.name for s in trial.moments)
+            raise DataFileError.at(trial.moments[0].file, None, "columns",
+                                   f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
+                                   f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
+                                   f"<dof name=... column=.../> inside <jointMoments>")
     sel = lambda a: None if a is None else a[keep]  # noqa: E731
     return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
                        excitation_time=etab.time, excitation=excitation, time=time[keep],
@@ -342,9 +471,10 @@ def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activa
     return out
 
 
-def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
-    """Load, simulate and score one trial."""
-    inputs = load_trial(setup, trial, model)
+def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs | None = None) -> TrialResult:
+    """Load (unless ``inputs`` are given), simulate and score one trial."""
+    if inputs is None:
+        inputs = load_trial(setup, trial, model)
     arrays = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation,
                       tolerance=setup.tolerance)
     n_failed = int(arrays.pop("n_failed"))
@@ -358,19 +488,63 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
     if inputs.joint_angles is not None:
         arrays["joint_angles"] = inputs.joint_angles
     warnings = list(inputs.warnings)
+    curves = curve_set(model)
+    nonphysical = count_nonphysical(arrays, inputs.mtu_names, curves)
     if n_failed:
+        ranked = sorted(nonphysical["failed_equilibrium"].items(), key=lambda kv: (-kv[1], kv[0]))
+        worst = ", ".join(f"{k} {v}/{inputs.time.shape[0]}" for k, v in ranked[:3])
         warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
-                        f"({100 * n_failed / arrays['force'].size:.2f} %); the stiff-tendon solution was used there")
+                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}); the stiff-tendon "
+                        "solution was used there")
+    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
-                       arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings)
+                       arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
+                       nonphysical=nonphysical)
+
+
+def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
+    """:func:`load_trial` for each of ``trials``, the problems of all of them raised together.
+
+    Raises
+    ------
+    DataFileError
+        Listing every problem of every trial.
+    """
+    inputs, problems = [], []
+    for trial in trials:
+        try:
+            inputs.append(load_trial(setup, trial, model))
+        except InputError as exc:
+            problems += exc.issues
+    if problems:
+        raise DataFileError(problems)
+    return inputs
+
+
+def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
+    """Read and check every trial of ``setup`` before anything is computed.
+
+    This is all of ``run --check``: the problems of every trial are collected and raised together.
+
+    Raises
+    ------
+    DataFileError
+        Listing every problem of every trial.
+    """
+    model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
+    return model, load_trials(setup, setup.trials, model)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:
-    """Run every trial of ``setup`` (restricted to its DOFs) and return the results."""
-    model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
+    """Run every trial of ``setup`` (restricted to its DOFs) and return the results.
+
+    Every trial is read and checked first, so a bad file in the last trial is reported before
+    minutes are spent on the first ones.
+    """
+    model, inputs = load_setup(setup)
     results = []
-    for i, trial in enumerate(setup.trials):
+    for i, (trial, trial_inputs) in enumerate(zip(setup.trials, inputs)):
         if progress:
             progress(i, len(setup.trials), trial.name)
-        results.append(run_trial(setup, trial, model))
+        results.append(run_trial(setup, trial, model, trial_inputs))
     return results

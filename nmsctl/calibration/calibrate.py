@@ -10,7 +10,7 @@ from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
 from nmsctl.model import Model
-from nmsctl.pipeline import curve_set, load_trial
+from nmsctl.pipeline import curve_set, load_trials
 from nmsctl.setup.calibrate_xml import CalibrationSetup
 
 
@@ -54,7 +54,7 @@ def build_problem(setup: CalibrationSetup, step, model: Model) -> CalibrationPro
     """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs)."""
     step_model = model.subset(step.dofs)
     run = setup.run_setup()
-    trials = [load_trial(run, t, step_model) for t in setup.trials]
+    trials = load_trials(run, setup.trials, step_model)  # every trial's problems at once
     space = ParameterSpace(step_model, step.parameters)
     return CalibrationProblem(space, trials, step.dofs, curve_set(model), tendon=setup.tendon,
                               activation_model=setup.activation, dof_weights=step.dof_weights,
@@ -86,8 +86,9 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
                                         epsilon=opts["epsilon"], no_epsilon=opts["noEpsilon"],
                                         max_evaluations=opts["maxNoEval"], seed=opts["seed"], progress=report)
         else:
+            # maxEvaluations bounds every evaluation of the least-squares stage, the start's included
             found = least_squares_multistart(problem, z0, starts=opts["starts"], seed=opts["seed"],
-                                             max_evaluations=opts["maxEvaluations"], progress=report)
+                                             max_evaluations=max(1, opts["maxEvaluations"] - 1), progress=report)
             if opts.get("polishEvaluations", 0) > 0:
                 # The least-squares basins are narrow and many; a short, cold annealing run from
                 # the best one finds lower ones nearby (measured on the walk36 set-up: objective

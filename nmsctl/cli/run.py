@@ -37,7 +37,7 @@ def run(ctx, setup, output, template, model_path, check):
         raise click.UsageError("missing SETUP (or use --print-template)")
     from nmsctl.io.commit import prepare_results_dir, results_transaction
     from nmsctl.io.results import write_run_results
-    from nmsctl.pipeline import load_trial, run_setup
+    from nmsctl.pipeline import load_setup, run_setup
     from nmsctl.provenance import provenance
     from nmsctl.setup.run_xml import read_run_setup
 
@@ -47,9 +47,7 @@ def run(ctx, setup, output, template, model_path, check):
     inputs = [s.path, *s.input_files]
     if check:
         prepare_results_dir(s.results_dir, where=where)
-        model = s.model.subset(s.dofs) if s.dofs else s.model
-        for trial in s.trials:
-            load_trial(s, trial, model)
+        model, _ = load_setup(s)  # every check that run makes before computing, all trials at once
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     announce_compilation(ctx)

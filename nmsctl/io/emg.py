@@ -499,7 +499,7 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
     with f:
         if "emg" not in f or not isinstance(f["emg"], h5py.Dataset):
             names = sorted(f.keys())
-            from nmsctl.setup.xml import suggestion
+            from nmsctl.check import suggestion
 
             guess = suggestion("emg", names)
             raise _err(path, "'/emg'", f"no dataset /emg (samples x channels){guess} (the file has: "
@@ -531,15 +531,36 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
         if len(names) != n_ch:
             raise _err(path, "'/emg' attribute channel_names", f"{len(names)} names for {n_ch} channels")
         grid = None
+        code = _attr_str(a["grid_code"]).strip() if "grid_code" in a else None
         if "grid_layout" in a:
             lay = np.asarray(a["grid_layout"], dtype=np.int64)
             if lay.ndim != 2 or lay.max() >= n_ch or lay.min() < -1:
                 raise _err(path, "'/emg' attribute grid_layout", f"grid_layout must be a rows x columns array of "
                            f"channel indices 0..{n_ch - 1} (or -1), got shape {lay.shape}, values {lay.min()}..{lay.max()}")
-            grid = GridLayout(lay, float(a["ied_mm"]) if "ied_mm" in a else None,
-                              _attr_str(a["grid_code"]) if "grid_code" in a else None)
-        elif "grid_code" in a:
-            grid = GridLayout.from_code(_attr_str(a["grid_code"]))
+            placed = lay[lay >= 0]
+            if placed.size != np.unique(placed).size or placed.size != n_ch:
+                dup = placed.size != np.unique(placed).size
+                raise _err(path, "'/emg' attribute grid_layout",
+                           (f"grid_layout lists a channel twice" if dup else
+                            f"grid_layout places {placed.size} electrodes but /emg has {n_ch} channels")
+                           + "; every channel must appear exactly once (-1 marks positions without an electrode)")
+            ied = None
+            if "ied_mm" in a:
+                ied = float(np.asarray(a["ied_mm"], dtype=float).ravel()[0])
+                if not (np.isfinite(ied) and ied > 0):
+                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm = {ied!r} must be a positive distance in mm")
+            grid = GridLayout(lay, ied, code)
+        elif code is not None:
+            grid = GridLayout.from_code(code)
+            if grid is None:
+                raise _err(path, "'/emg' attribute grid_code",
+                           f"unknown grid_code '{code}' (known: {', '.join(KNOWN_GRIDS)}); add a grid_layout "
+                           "attribute (rows x columns of channel indices) or fix the code")
+            n_el = int((grid.layout >= 0).sum())
+            if n_el != n_ch:
+                raise _err(path, "'/emg' attribute grid_code",
+                           f"grid {code} has {n_el} electrodes but /emg has {n_ch} channels; store the matching "
+                           "channels, or give a grid_layout attribute for the channels recorded")
         muscle = _attr_str(a["muscle"]) if "muscle" in a else None
         aux = {}
         if "aux" in f and isinstance(f["aux"], h5py.Group):
@@ -628,7 +649,16 @@ def _read_csv(path, given_fs) -> EmgRecording:
         delim = None  # whitespace
     tokens = sample.split(delim) if delim else sample.split()
     tokens = [t.strip().strip('"') for t in tokens]
-    has_header = not all(_is_number(t) for t in tokens if t)
+    numeric = [t for t in tokens if t and _is_number(t)]
+    has_header = len(numeric) < len([t for t in tokens if t])
+    if has_header and numeric and not all(re.fullmatch(r"[+-]?\d+", t) for t in numeric):
+        # A labels row may hold channel numbers (1, 2, ...) but not measured values: a first row
+        # of decimals with one bad token is data with a typo, not a header.
+        j, tok = next((j, t) for j, t in enumerate(tokens) if t and not _is_number(t))
+        raise DataFileError([Issue(path, first + 1, f"column {j + 1}",
+                                   f"the first row mixes numbers ({numeric[0]!r}, ...) with '{tok}', so it is "
+                                   "neither a header nor data; fix the value, or make every label of the header "
+                                   "row a name (e.g. time, ch1, ch2)")])
     header = tokens if has_header else [f"ch{i + 1}" for i in range(len(tokens))]
     n_cols = len(header)
     start = first + 1 if has_header else first

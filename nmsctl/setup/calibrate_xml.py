@@ -15,7 +15,8 @@ from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
-from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+from nmsctl.check import parse_number
+from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 
 OPTIMIZER_DEFAULTS = {
     "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},
@@ -62,6 +63,13 @@ class CalibrationSetup:
                         activation=self.activation, results_dir=self.results_dir, tolerance=self.tolerance)
 
 
+def _num(raw, what, path, el, issues, fallback):
+    """A finite number (NaN and inf are problems, recorded with the element's line; ``fallback``
+    returned then, so that parsing can go on and report everything at once)."""
+    v = parse_number(raw, what, path=path, line=el.sourceline, element=el.tag, issues=issues)
+    return fallback if v is None else v
+
+
 def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     """Read and validate a calibration setup; raise :class:`SetupError` listing every problem."""
     path = Path(path)
@@ -73,7 +81,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
                             f"{suggestion(root.tag, ['nmsctlCalibration'])}")
     issues = validate(tree, "nmsctl_calibrate.xsd", path)
     if issues:
-        raise SetupError(issues)
+        raise SetupError(issues + missing_files(root, path))
     model, model_file = load_model_element(root, path, issues)
     inputs = [model_file] if model is not None else []
 
@@ -96,12 +104,19 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         optimizer = method.tag
         options = dict(OPTIMIZER_DEFAULTS[optimizer])
         for k, v in method.attrib.items():
-            options[k] = type(options[k])(float(v)) if isinstance(options[k], (int, float)) else v
+            if isinstance(options[k], (int, float)):
+                options[k] = type(options[k])(_num(v, k, path, method, issues, options[k]))
+            else:
+                options[k] = v
         for c in method:
             if isinstance(c.tag, str):
-                options[c.tag] = type(options[c.tag])(float(text(c)))
+                options[c.tag] = type(options[c.tag])(_num(text(c), c.tag, path, c, issues, options[c.tag]))
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
+
+    tol_el = once(root, "tolerance", path, [])
+    if tol_el is not None:  # the schema lets NaN and INF through as numbers
+        tolerance = _num(text(tol_el), "tolerance", path, tol_el, issues, 1e-6)
 
     steps = []
     for el in children(root, "step"):
@@ -191,17 +206,18 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
     if obj is not None:
         b = once(obj, "fibreLengthBand", path, issues)
         if b is not None:
-            band = (float(b.get("lower", 0.5)), float(b.get("upper", 1.5)))
-            fw = float(b.get("weight", 100))
+            band = (_num(b.get("lower", "0.5"), "lower", path, b, issues, 0.5),
+                    _num(b.get("upper", "1.5"), "upper", path, b, issues, 1.5))
+            fw = _num(b.get("weight", "100"), "weight", path, b, issues, 100.0)
             if not 0 < band[0] < band[1]:
                 issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"lower={band[0]:g}, upper={band[1]:g}: need 0 < lower < upper"))
         f = once(obj, "failedEquilibriumWeight", path, issues)
         if f is not None:
-            ffail = float(text(f))
+            ffail = _num(text(f), "failedEquilibriumWeight", path, f, issues, 100.0)
         for w in children(obj, "dofWeight"):
             if w.get("dof") not in dofs:
                 issues.append(Issue(path, w.sourceline, "dofWeight", f"DOF '{w.get('dof')}' is not one of this step's DOFs ({', '.join(dofs)}){suggestion(w.get('dof'), dofs)}"))
-            weights[w.get("dof")] = float(text(w))
+            weights[w.get("dof")] = _num(text(w), "dofWeight", path, w, issues, 1.0)
             if weights[w.get("dof")] < 0:
                 issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
@@ -221,7 +237,10 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         return None
     rng = (absolute or relative)[0]
     mode = "absolute" if absolute else "relative"
-    lo, hi = float(rng.get("lo")), float(rng.get("hi"))
+    n_before = len(issues)
+    lo, hi = _num(rng.get("lo"), "lo", path, rng, issues, 0.0), _num(rng.get("hi"), "hi", path, rng, issues, 1.0)
+    if len(issues) > n_before:
+        return None
     if not lo < hi:
         issues.append(Issue(path, rng.sourceline, mode, f"lo={lo:g} must be below hi={hi:g}"))
         return None

@@ -61,7 +61,7 @@ def error_line(result, code=2, *needles):
 
 
 def no_leftovers(parent: Path):
-    return not [p for p in parent.iterdir() if ".nmsctl-stage-" in p.name or ".nmsctl-old-" in p.name]
+    return not [p for p in parent.iterdir() if any(k in p.name for k in (".nmsctl-stage-", ".nmsctl-old-", ".nmsctl-lock"))]
 
 
 def set_trial_name(setup: Path, name: str) -> None:

@@ -125,5 +125,7 @@ def kernels_cached() -> bool:
 
 def announce_compilation(ctx: click.Context) -> None:
     """One line before the first run on a machine compiles the numerical kernels (≈ 30 s of silence otherwise)."""
-    if not kernels_cached():
-        info(ctx, "nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)")
+    # on a terminal always (a person is waiting); in logs only with -v, so that scripted output is stable
+    verbosity = ctx.find_root().obj.get("verbosity", 0)
+    if (verbosity >= 1 or (verbosity >= 0 and sys.stderr.isatty())) and not kernels_cached():
+        click.echo("nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)", err=True)

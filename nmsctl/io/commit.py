@@ -107,23 +107,49 @@ def check_not_inputs(outputs, inputs, *, what="output"):
 
 
 def _lock(lock_path: Path):
-    fh = open(lock_path, "a+")
-    if fcntl is None:  # pragma: no cover
-        return fh
-    try:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        fh.seek(0)
-        holder = fh.read().strip() or "another process"
+    """Take the exclusive lock of a results directory, or raise InputError naming its holder.
+
+    The lock file is removed again on release (so nothing is left beside the results); a process
+    that opened the file just before it was removed would lock a dead inode, so after locking we
+    check that the path still names the inode we hold, and start over if not.
+    """
+    for _ in range(20):
+        fh = open(lock_path, "a+")
+        if fcntl is None:  # pragma: no cover
+            return fh
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            fh.close()
+            raise InputError.at(None, None, None,
+                                f"results directory {lock_path.parent / lock_path.name[1:-len('.nmsctl-lock')]} is "
+                                f"being written by {holder}; wait for it to finish or choose another results "
+                                "directory (-o)")
+        try:
+            same = os.fstat(fh.fileno()).st_ino == os.stat(lock_path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"nmsctl pid {os.getpid()}\n")
+            fh.flush()
+            return fh
         fh.close()
-        raise InputError.at(None, None, None,
-                            f"results directory {lock_path.parent / lock_path.name[1:-len('.nmsctl-lock')]} is being "
-                            f"written by {holder}; wait for it to finish or choose another results directory (-o)")
-    fh.seek(0)
-    fh.truncate()
-    fh.write(f"nmsctl pid {os.getpid()}\n")
-    fh.flush()
-    return fh
+    raise InputError.at(None, None, None, f"could not lock {lock_path}; try again")
+
+
+def _unlock(fh, lock_path: Path) -> None:
+    try:
+        os.unlink(lock_path)  # while still holding it: see _lock
+    except OSError:
+        pass
+    try:
+        fh.close()
+    except OSError:  # pragma: no cover
+        pass
 
 
 def _recover(results_dir: Path) -> None:
@@ -229,8 +255,9 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
     except OSError as e:
         raise InputError.at(None, None, None, f"{where} {rd}: cannot create {rd.parent} ({e.strerror}); "
                             "choose a writable place") from None
+    lock_path = rd.parent / f".{rd.name}.nmsctl-lock"
     try:
-        lock = _lock(rd.parent / f".{rd.name}.nmsctl-lock")
+        lock = _lock(lock_path)
     except OSError as e:
         raise InputError.at(None, None, None, f"{where} {rd}: cannot write in {rd.parent} ({e.strerror}); "
                             "choose a writable place") from None
@@ -256,10 +283,7 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
     finally:
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
-        try:
-            lock.close()
-        except OSError:  # pragma: no cover
-            pass
+        _unlock(lock, lock_path)
 
 
 def _swap(stage: Path, rd: Path) -> None:

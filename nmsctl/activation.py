@@ -23,6 +23,7 @@ __all__ = [
     "filter_coefficients",
     "twitch_response",
     "twitch_response_at",
+    "twitch_response_ceinms09",
     "exponential_activation",
     "piecewise_activation",
     "piecewise_coefficients",
@@ -313,6 +314,129 @@ def twitch_response_at(excitation, c1, c2, delay, positions, *, clip=True):
     positions = np.ascontiguousarray(positions, dtype=float)
     out = np.empty((shape[0], positions.shape[0], m))
     _twitch_at_kernel(np.ascontiguousarray(x), c1, c2, delay, positions, out)
+    return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _ceinms09_kernel(x, c1, c2, first, index, out):
+    """Eq. 1 updated as CEINMS 0.9's offline evaluation does, for every (set, MTU) column.
+
+    x (n, m) clipped excitation; c1, c2 (K, m); first (K, m): number of samples filtered one
+    by one before the first frame; index (K, n_out, m): the sample used at each frame.
+    """
+    n_sets, n_out, m = out.shape
+    for col in numba.prange(n_sets * m):
+        s = col // m
+        j = col % m
+        b1 = c1[s, j] + c2[s, j]
+        b2 = c1[s, j] * c2[s, j]
+        alpha = 1.0 + b1 + b2
+        # Zero state (CEINMS resets the filter after its fibre-length pre-pass).
+        u1 = 0.0
+        u2 = 0.0
+        e1 = 0.0
+        e2 = 0.0
+        count = 0
+        for k in range(first[s, j] + n_out):
+            if k < first[s, j]:
+                e = x[k, j]
+            else:
+                e = x[index[s, k - first[s, j], j], j]
+            if count == 2:
+                # CEINMS' start-up rule: at the third update the past responses are replaced
+                # by the mean of the first two excitations.
+                u1 = 0.5 * (e1 + e2)
+                u2 = u1
+            u0 = alpha * e - b1 * u1 - b2 * u2
+            if k >= first[s, j]:
+                out[s, k - first[s, j], j] = u0
+            u2 = u1
+            u1 = u0
+            e2 = e1
+            e1 = e
+            count += 1
+
+
+def twitch_response_ceinms09(excitation, excitation_time, frame_time, c1, c2, delay_s=0.0, *,
+                             clip=True, tolerance=1e-4):
+    """Twitch response ``u`` at the kinematic frames, updated the way CEINMS 0.9 does offline.
+
+    CEINMS 0.9 (``ModelEvaluationOffline``) does not run Eq. 1 at the excitation rate. After its
+    fibre-length pre-pass it resets the filter to zero, then filters every excitation sample one
+    by one only until the first kinematic frame; from the first frame on it updates the filter
+    once per kinematic frame, with the first excitation sample at or after the frame time, and
+    skips the samples in between. The filter therefore runs at the kinematic rate with
+    coefficients meant for the excitation rate, which slows muscles with ``c1, c2`` near -1.
+    At its third update CEINMS replaces the two past responses by the mean of the first two
+    excitations. This function reproduces that scheme exactly (use :func:`twitch_response` or
+    :func:`twitch_response_at` for Eq. 1 at the excitation rate, nmsctl's default).
+
+    Parameters
+    ----------
+    excitation : array_like, shape (n_samples, n_mtus)
+        Excitation at ``excitation_time``. Must be finite.
+    excitation_time : array_like, shape (n_samples,)
+        Sample times [s], increasing.
+    frame_time : array_like, shape (n_frames,)
+        Kinematic frame times [s], increasing.
+    c1, c2 : array_like, shape (n_sets, n_mtus) or (n_mtus,)
+        Pole parameters in (-1, 0).
+    delay_s : array_like, same shape as ``c1`` or scalar
+        Electromechanical delay [s] (>= 0), added to the sample times as CEINMS adds its global
+        delay; here it may differ per MTU.
+    clip : bool
+        Clip the excitation to [0, 1] first (as CEINMS).
+    tolerance : float
+        Time tolerance [s] of the comparisons (CEINMS' ``TimeCompare``: 1e-4 s).
+
+    Returns
+    -------
+    ndarray, shape (n_sets, n_frames, n_mtus)
+
+    Raises
+    ------
+    ValueError
+        On shapes that do not match, non-finite or non-increasing times, ``c1``/``c2`` outside
+        (-1, 0) or a negative delay.
+    """
+    x = np.asarray(excitation, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"excitation must have shape (n_samples, n_mtus); got shape {x.shape}")
+    _check_range("excitation", x)
+    if clip:
+        x = np.clip(x, 0.0, 1.0)
+    te = _check_range("excitation_time", excitation_time)
+    tk = _check_range("frame_time", frame_time)
+    if te.ndim != 1 or te.shape[0] != x.shape[0]:
+        raise ValueError(f"excitation_time must have shape ({x.shape[0]},); got {te.shape}")
+    if tk.ndim != 1:
+        raise ValueError(f"frame_time must be 1-D; got shape {tk.shape}")
+    if np.any(np.diff(te) <= 0) or np.any(np.diff(tk) <= 0):
+        raise ValueError("excitation_time and frame_time must be strictly increasing")
+    m = x.shape[1]
+    c1 = np.atleast_2d(np.asarray(c1, dtype=float))
+    shape = (c1.shape[0], m)
+    c1 = np.ascontiguousarray(np.broadcast_to(c1, shape))
+    c2 = np.ascontiguousarray(np.broadcast_to(np.asarray(c2, dtype=float), shape))
+    delay = np.broadcast_to(np.asarray(delay_s, dtype=float), shape)
+    filter_coefficients(c1, c2)
+    _check_range("delay_s", delay, 0.0, None, lo_closed=True)
+    n = x.shape[0]
+    out = np.empty((shape[0], tk.shape[0], m))
+    if n == 0 or tk.shape[0] == 0:
+        return out
+    # Sample i counts as before frame k when t_i + d < t_k - tol (CEINMS' TimeCompare::less);
+    # the frame uses the first sample that is not before it (the last one if all are).
+    shifted = te[None, None, :] + delay[:, :, None]                  # (K, m, n)
+    target = tk[None, None, :] - tolerance                           # (1, 1, n_out)
+    index = np.empty((shape[0], tk.shape[0], m), dtype=np.int64)
+    first = np.empty(shape, dtype=np.int64)
+    for s in range(shape[0]):
+        for j in range(m):
+            pos = np.searchsorted(shifted[s, j], target[0, 0], side="left")
+            index[s, :, j] = np.minimum(pos, n - 1)
+            first[s, j] = min(pos[0], n - 1)
+    _ceinms09_kernel(np.ascontiguousarray(x), c1, c2, first, index, out)
     return out
 
 

@@ -234,3 +234,5 @@ class RunSetup:
     write_sto: bool = True
     input_files: list[Path] = field(default_factory=list)
     lines: dict[str, int] = field(default_factory=dict)
+    #: None (nmsctl's model) or "ceinms09" (reproduce the CEINMS 0.9 binary, see pipeline.forward)
+    compatibility: str | None = None

@@ -258,7 +258,7 @@ def model_parameters(model: Model, mtu_names) -> dict[str, np.ndarray]:
 
 
 def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet, *, tendon: str = "stiff",
-            activation_model: str = "exponential", tolerance: float = 1e-6) -> dict:
+            activation_model: str = "exponential", tolerance: float = 1e-6, compatibility: str | None = None) -> dict:
     """The forward model for one or many parameter sets (pure: arrays in, arrays out).
 
     Parameters
@@ -270,6 +270,11 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     tendon, activation_model : str
     tolerance : float
         Elastic-tendon equilibrium tolerance.
+    compatibility : {None, "ceinms09"}
+        ``"ceinms09"`` reproduces the CEINMS 0.9 binary's offline evaluation (stiff tendon
+        only): the twitch filter updated once per kinematic frame
+        (:func:`nmsctl.activation.twitch_response_ceinms09`) and the fibre velocity from an FMM
+        spline, normalised by ``l0 vmax`` (:func:`nmsctl.mtu.dynamics.solve_stiff`).
 
     Returns
     -------
@@ -281,11 +286,19 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     p = {k: np.atleast_2d(np.asarray(params[k], dtype=float)) for k in FORWARD_PARAMETERS}
     n_sets = max(v.shape[0] for v in p.values())
     p = {k: np.broadcast_to(v, (n_sets, v.shape[1])) for k, v in p.items()}
+    if compatibility not in (None, "ceinms09"):
+        raise ValueError(f"compatibility must be None or 'ceinms09', got {compatibility!r}")
+    if compatibility == "ceinms09" and tendon != "stiff":
+        raise ValueError("compatibility='ceinms09' is only reproduced for a stiff tendon")
     fs = 1.0 / np.median(np.diff(inputs.excitation_time))
-    # The filter runs at the EMG rate (as CEINMS); u is read at the kinematic frames (the delay
-    # applied there) and the instantaneous non-linearity applied at those frames only.
-    positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
-    u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
+    if compatibility == "ceinms09":
+        u_k = act.twitch_response_ceinms09(inputs.excitation, inputs.excitation_time, inputs.time,
+                                           p["c1"], p["c2"], p["em_delay"])
+    else:
+        # The filter runs at the EMG rate; u is read at the kinematic frames (the delay applied
+        # there) and the instantaneous non-linearity applied at those frames only.
+        positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
+        u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
     A = p["shape_factor"][:, None, :]
     a_k = act.piecewise_activation(u_k, A) if activation_model == "piecewise" else act.exponential_activation(u_k, A)
     a_k = np.clip(a_k, 0.0, 1.0)
@@ -300,6 +313,9 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     lmt = np.tile(inputs.mtu_length, (1, n_sets))
     if tendon == "elastic":
         state = solve_elastic(inputs.time, cols(a_k), lmt, mtu, curves, tol=tolerance)
+    elif compatibility == "ceinms09":
+        state = solve_stiff(inputs.time, cols(a_k), lmt, mtu, curves, velocity_spline="fmm",
+                            velocity_normalisation="l0")
     else:
         state = solve_stiff(inputs.time, cols(a_k), lmt, mtu, curves)
     force = np.asarray(state.force).reshape(n, n_sets, m)
@@ -308,7 +324,7 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
 
 
 def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activation_model: str = "exponential",
-             tolerance: float = 1e-6) -> dict[str, np.ndarray]:
+             tolerance: float = 1e-6, compatibility: str | None = None) -> dict[str, np.ndarray]:
     """Run the forward model of ``model`` on aligned inputs and derive every output.
 
     Returns
@@ -320,7 +336,7 @@ def simulate(inputs: TrialInputs, model: Model, *, tendon: str = "stiff", activa
         ``coactivation_index`` (n, d).
     """
     core = forward(inputs, model_parameters(model, inputs.mtu_names), curve_set(model), tendon=tendon,
-                   activation_model=activation_model, tolerance=tolerance)
+                   activation_model=activation_model, tolerance=tolerance, compatibility=compatibility)
     state = core["state"]
     a_k = core["activation"][0]
     e_k = _resample(inputs.excitation_time, np.clip(inputs.excitation, 0, 1), inputs.time)
@@ -346,7 +362,7 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
     """Load, simulate and score one trial."""
     inputs = load_trial(setup, trial, model)
     arrays = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation,
-                      tolerance=setup.tolerance)
+                      tolerance=setup.tolerance, compatibility=setup.compatibility)
     n_failed = int(arrays.pop("n_failed"))
     if inputs.recorded_moments is not None:
         arrays["recorded_moments"] = inputs.recorded_moments

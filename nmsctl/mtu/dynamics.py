@@ -37,7 +37,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from nmsctl.mtu.curves import CurveSet, fmm_eval_both_hint
+from nmsctl.mtu.curves import CurveSet, fmm_coefficients, fmm_eval_both_hint
 from nmsctl.mtu.stiffness import (
     projected_fibre_stiffness_scalar,
     series_stiffness_scalar,
@@ -835,11 +835,16 @@ def _flat(curves):
     return [arr for curve in curves.packed() for arr in curve]
 
 
-def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pass_change=math.nan):
-    """Evaluate every output at the solved fibre lengths and wrap them as (n, m) arrays."""
+def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pass_change=math.nan,
+           vel_kernel=None):
+    """Evaluate every output at the solved fibre lengths and wrap them as (n, m) arrays.
+
+    ``vel_kernel`` (default ``vel``) is the velocity handed to the force kernel, which divides
+    it by ``l0(a) vmax``; ``vel`` is the fibre velocity reported."""
     m, n = x.shape
     out = np.empty((_N_OUT, m, n))
-    _store_kernel(a, lmt, vel, x, status, stiff_tendon, p["l0"], p["h"], p["lts"], p["fiso"],
+    _store_kernel(a, lmt, vel if vel_kernel is None else vel_kernel, x, status, stiff_tendon,
+                  p["l0"], p["h"], p["lts"], p["fiso"],
                   p["vmax"], p["damping"], p["gamma"], *_flat(curves), out)
     arrays = {name: out[k].T for k, name in enumerate(_OUT_NAMES)}
     conv = (status == _OK).T
@@ -849,7 +854,8 @@ def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pas
                     pass_change=float(pass_change))
 
 
-def solve_stiff(time, activation, mtu_length, params: MTUParameters, curves: CurveSet | None = None
+def solve_stiff(time, activation, mtu_length, params: MTUParameters, curves: CurveSet | None = None,
+                *, velocity_spline: str = "not-a-knot", velocity_normalisation: str = "l0a"
                 ) -> MTUState:
     """MTU state with a stiff (inextensible) tendon.
 
@@ -865,6 +871,15 @@ def solve_stiff(time, activation, mtu_length, params: MTUParameters, curves: Cur
         Parameters of the m MTUs.
     curves : CurveSet, optional
         Normalised curves (default :meth:`CurveSet.ceinms_default`).
+    velocity_spline : {"not-a-knot", "fmm"}, optional
+        Spline through the fibre-length history whose derivative is the fibre velocity:
+        scipy's not-a-knot cubic spline (default) or the Forsythe–Malcolm–Moler spline that
+        CEINMS 0.9 fits to its fibre-length trace (end slopes from cubics through the four end
+        points), which differs from the default only in the first and last few frames.
+    velocity_normalisation : {"l0a", "l0"}, optional
+        Normalise the fibre velocity by ``l0(a) vmax`` (default, consistent with the
+        activation-dependent optimal length of the force–length curve) or by ``l0 vmax`` as
+        CEINMS 0.9 does.
 
     Returns
     -------
@@ -873,13 +888,27 @@ def solve_stiff(time, activation, mtu_length, params: MTUParameters, curves: Cur
         that history, ``tendon_length = l_ts``, ``tendon_strain = 0``, ``tendon_stiffness = inf``
         and ``mtu_stiffness = muscle_stiffness_mtu``.
     """
+    if velocity_spline not in ("not-a-knot", "fmm"):
+        raise ValueError(f"velocity_spline must be 'not-a-knot' or 'fmm', got {velocity_spline!r}")
+    if velocity_normalisation not in ("l0a", "l0"):
+        raise ValueError(f"velocity_normalisation must be 'l0a' or 'l0', got {velocity_normalisation!r}")
     curves = CurveSet.ceinms_default() if curves is None else curves
     t, a, lmt = _check_inputs(time, activation, mtu_length, params)
     p = _param_arrays(params)
     x = _stiff_x(lmt, p)
-    vel = _velocity(t, x, p["l0"])
+    if velocity_spline == "fmm" and t.size >= 2:
+        vel = np.empty_like(x)
+        for j in range(x.shape[0]):
+            vel[j] = fmm_coefficients(t, x[j])[0] * p["l0"][j]
+    else:
+        vel = _velocity(t, x, p["l0"])
+    vel_kernel = None
+    if velocity_normalisation == "l0":
+        # The kernel divides by l0(a) vmax = l0 (gamma (1 - a) + 1) vmax: pre-multiply.
+        vel_kernel = vel * (p["gamma"][:, None] * (1.0 - a.T) + 1.0)
     status = np.zeros(x.shape, dtype=np.int8)
-    return _state(a, lmt, vel, x, status, np.zeros(x.shape, dtype=np.int16), True, p, curves, 1)
+    return _state(a, lmt, vel, x, status, np.zeros(x.shape, dtype=np.int16), True, p, curves, 1,
+                  vel_kernel=vel_kernel)
 
 
 def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: CurveSet | None = None,

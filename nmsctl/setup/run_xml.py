@@ -64,6 +64,12 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     results_path = Path(results_dir) if results_dir is not None else resolve(path, results)
     dofs_text = value("dofs", None)
     dofs = dofs_text.split() if dofs_text else None
+    compatibility = value("compatibility", "none")
+    compatibility = None if compatibility == "none" else compatibility
+    if compatibility == "ceinms09" and tendon != "stiff":
+        issues.append(Issue(path, lines.get("compatibility"), "compatibility",
+                            f"ceinms09 compatibility reproduces CEINMS 0.9 with a stiff tendon only, but <tendon> is "
+                            f"'{tendon}'; set <tendon>stiff</tendon> or remove <compatibility>"))
     if not (0 < tolerance < 1e-2):
         issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
@@ -88,7 +94,7 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
                     dofs=dofs, results_dir=results_path, tolerance=tolerance, write_sto=write_sto,
-                    input_files=inputs, lines=lines)
+                    input_files=inputs, lines=lines, compatibility=compatibility)
 
 
 def load_model_element(root, path: Path, issues: list[Issue], *, override=None):

@@ -23,7 +23,7 @@ import numpy as np
 
 from nmsctl.errors import NmsctlError
 
-__all__ = ["opensim_available", "require_opensim", "OpenSimPaths", "static_equilibrium",
+__all__ = ["opensim_available", "require_opensim", "OpenSimPaths", "static_equilibrium", "timed_equilibrium",
            "INSTALL_HINT", "FD_STEP"]
 
 INSTALL_HINT = ('this needs the OpenSim Python API, which is not installed; install it with '
@@ -200,38 +200,13 @@ class OpenSimPaths:
         return (time.perf_counter() - t0) / poses.shape[0]
 
 
-def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
-                       curve_properties: dict | None = None) -> dict:
-    """OpenSim's ``computeEquilibrium`` for straight-line MTUs at zero velocity.
-
-    One model per call: a ground-fixed origin, a massless-ish body on a slider whose coordinate is
-    the MTU length, one muscle of ``muscle_class`` per MTU (each on its own slider).
-
-    Parameters
-    ----------
-    muscle_class : {"DeGrooteFregly2016Muscle", "Thelen2003Muscle", "Millard2012EquilibriumMuscle"}
-    params : dict of str to array_like, shape (m,)
-        ``max_isometric_force``, ``optimal_fiber_length``, ``tendon_slack_length``,
-        ``pennation_angle_at_optimal`` (rad), ``max_contraction_velocity``.
-    activation, mtu_length : array_like, shape (n, m)
-    curve_properties : dict, optional
-        Properties set on every muscle (OpenSim names, e.g. ``{"FmaxTendonStrain": 0.033}``).
-
-    Returns
-    -------
-    dict of ndarray, shape (n, m)
-        ``tendon_force``, ``fiber_length``, ``pennation_angle``, ``active_force_length_multiplier``,
-        ``passive_force_multiplier``, ``converged`` (bool: no exception from OpenSim).
-    """
+def _equilibrium_model(muscle_class: str, params: dict, m: int, curve_properties: dict | None):
+    """(model, state, muscles, coordinates) of ``m`` straight-line MTUs on sliders."""
     osim = require_opensim("computing OpenSim muscle equilibria")
-    a = np.atleast_2d(np.asarray(activation, dtype=float))
-    lmt = np.atleast_2d(np.asarray(mtu_length, dtype=float))
-    n, m = a.shape
     model = osim.Model()
     model.setName("nmsctl_static_equilibrium")
     model.setGravity(osim.Vec3(0, 0, 0))
     cls = getattr(osim, muscle_class)
-    muscles, coords = [], []
     for j in range(m):
         body = osim.Body(f"b{j}", 1.0, osim.Vec3(0), osim.Inertia(1e-3))
         model.addBody(body)
@@ -255,13 +230,41 @@ def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
         mus.addNewPathPoint(f"m{j}_o", model.getGround(), osim.Vec3(0, 0, 0.1 * j))
         mus.addNewPathPoint(f"m{j}_i", body, osim.Vec3(0))
         model.addForce(mus)
-        muscles.append(mus)
-        coords.append(coord)
     state = model.initSystem()
     ms = model.getMuscles()
     muscles = [ms.get(f"m{j}") for j in range(m)]
     cs = model.getCoordinateSet()
     coords = [cs.get(f"l{j}") for j in range(m)]
+    return model, state, muscles, coords
+
+
+def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
+                       curve_properties: dict | None = None) -> dict:
+    """OpenSim's ``computeEquilibrium`` for straight-line MTUs at zero velocity.
+
+    One model per call: a ground-fixed origin, a massless-ish body on a slider whose coordinate is
+    the MTU length, one muscle of ``muscle_class`` per MTU (each on its own slider).
+
+    Parameters
+    ----------
+    muscle_class : {"DeGrooteFregly2016Muscle", "Thelen2003Muscle", "Millard2012EquilibriumMuscle"}
+    params : dict of str to array_like, shape (m,)
+        ``max_isometric_force``, ``optimal_fiber_length``, ``tendon_slack_length``,
+        ``pennation_angle_at_optimal`` (rad), ``max_contraction_velocity``.
+    activation, mtu_length : array_like, shape (n, m)
+    curve_properties : dict, optional
+        Properties set on every muscle (OpenSim names, e.g. ``{"FmaxTendonStrain": 0.033}``).
+
+    Returns
+    -------
+    dict of ndarray, shape (n, m)
+        ``tendon_force``, ``fiber_length``, ``pennation_angle``, ``active_force_length_multiplier``,
+        ``passive_force_multiplier``, ``converged`` (bool: no exception from OpenSim).
+    """
+    a = np.atleast_2d(np.asarray(activation, dtype=float))
+    lmt = np.atleast_2d(np.asarray(mtu_length, dtype=float))
+    n, m = a.shape
+    model, state, muscles, coords = _equilibrium_model(muscle_class, params, m, curve_properties)
     out = {k: np.full((n, m), np.nan) for k in ("tendon_force", "fiber_length", "pennation_angle",
                                                  "active_force_length_multiplier", "passive_force_multiplier")}
     out["converged"] = np.zeros((n, m), dtype=bool)
@@ -291,6 +294,46 @@ def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
     # keep the model alive until here (its muscles are referenced above)
     del muscles, coords, model
     return out
+
+
+def timed_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
+                      curve_properties: dict | None = None) -> dict:
+    """Wall time of OpenSim's ``computeEquilibrium`` on the same work as :func:`static_equilibrium`.
+
+    Per frame the coordinates and activations are set and the state realized to velocity
+    (untimed); then ``computeEquilibrium`` of every muscle is timed with ``time.perf_counter``.
+    Only the equilibrium calls are counted, so OpenSim's per-frame state handling is left out
+    of its figure (a comparison that favours OpenSim).
+
+    Returns
+    -------
+    dict
+        ``seconds`` (total timed), ``calls``, ``failed`` (calls that raised) and
+        ``ns_per_call``.
+    """
+    a = np.atleast_2d(np.asarray(activation, dtype=float))
+    lmt = np.atleast_2d(np.asarray(mtu_length, dtype=float))
+    n, m = a.shape
+    model, state, muscles, coords = _equilibrium_model(muscle_class, params, m, curve_properties)
+    total = 0.0
+    failed = 0
+    clock = time.perf_counter
+    for i in range(n):
+        for j in range(m):
+            coords[j].setValue(state, float(lmt[i, j]), False)
+            coords[j].setSpeedValue(state, 0.0)
+            muscles[j].setActivation(state, float(a[i, j]))
+        model.realizeVelocity(state)
+        for j in range(m):
+            t0 = clock()
+            try:
+                muscles[j].computeEquilibrium(state)
+            except Exception:
+                failed += 1
+            total += clock() - t0
+    del muscles, coords, model
+    calls = n * m
+    return {"seconds": total, "calls": calls, "failed": failed, "ns_per_call": total / calls * 1e9}
 
 
 def run_muscle_analysis(osim_path, coordinates_file, results_dir, *, muscles, coordinates, start=None, end=None,

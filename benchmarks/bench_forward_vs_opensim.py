@@ -56,12 +56,16 @@ def _with(params: MTUParameters, ceinms_like: bool) -> MTUParameters:
 
 
 def _time(func, repeats):
+    """Wall and process-CPU times of ``repeats`` calls [s]."""
     wall = np.empty(repeats)
+    cpu = np.empty(repeats)
     for i in range(repeats):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         func()
         wall[i] = time.perf_counter() - t0
-    return wall
+        cpu[i] = time.process_time() - c0
+    return wall, cpu
 
 
 def main(argv=None) -> dict:
@@ -90,10 +94,13 @@ def main(argv=None) -> dict:
         for threads in sorted({1, min(2, threads_max)}):
             numba.set_num_threads(threads)
             state = solve_elastic(t, act, lmt, params, curves)
-            wall = _time(lambda: solve_elastic(t, act, lmt, params, curves), REPEATS)
+            wall, cpu = _time(lambda: solve_elastic(t, act, lmt, params, curves), REPEATS)
             best, med = wall.min() / (m * args.frames) * 1e9, np.median(wall) / (m * args.frames) * 1e9
             fig[f"{label}_nmsctl_{threads}t_ns_best"] = round(best, 1)
             fig[f"{label}_nmsctl_{threads}t_ns_median"] = round(med, 1)
+            if threads == 1:
+                # CPU time of the (single-threaded) solve: what the work costs, descheduling aside
+                fig[f"{label}_nmsctl_1t_cpu_ns_best"] = round(cpu.min() / (m * args.frames) * 1e9, 1)
             fig[f"{label}_nmsctl_passes"] = state.n_passes
             fig[f"{label}_nmsctl_failed"] = state.n_failed
         numba.set_num_threads(threads_max)
@@ -103,6 +110,9 @@ def main(argv=None) -> dict:
         fig[f"{label}_opensim_ns_best"] = round(float(ns.min()), 1)
         fig[f"{label}_opensim_ns_median"] = round(float(np.median(ns)), 1)
         fig[f"{label}_opensim_failed"] = runs[0]["failed"]
+        cpu_os = min(r["cpu_ns_per_call"] for r in runs)
+        fig[f"{label}_opensim_cpu_ns_best"] = round(cpu_os, 1)
+        fig[f"{label}_ratio_1t_cpu_best"] = round(cpu_os / fig[f"{label}_nmsctl_1t_cpu_ns_best"], 1)
         for threads in sorted({1, min(2, threads_max)}):
             # best vs best and median vs median (the machine is shared: both vary)
             fig[f"{label}_ratio_{threads}t_best"] = round(ns.min() / fig[f"{label}_nmsctl_{threads}t_ns_best"], 1)
@@ -113,12 +123,17 @@ def main(argv=None) -> dict:
               f"(2 threads; median {fig.get(f'{label}_nmsctl_2t_ns_median', float('nan')):.1f}), "
               f"{fig[f'{label}_nmsctl_passes']} passes | OpenSim {os_class} {ns.min():8.0f} ns (median "
               f"{np.median(ns):.0f}) | ratio 1t {fig[f'{label}_ratio_1t_best']:.0f}x, "
-              f"2t {fig.get(f'{label}_ratio_2t_best', float('nan')):.0f}x")
+              f"2t {fig.get(f'{label}_ratio_2t_best', float('nan')):.0f}x | CPU time: nmsctl "
+              f"{fig[f'{label}_nmsctl_1t_cpu_ns_best']:.1f} ns, OpenSim {cpu_os:.0f} ns, ratio "
+              f"{fig[f'{label}_ratio_1t_cpu_best']:.0f}x")
     fig["load_after"] = [round(x, 2) for x in os.getloadavg()]
-    ratios = [v for key, v in fig.items() if "_ratio_" in key and key.endswith("_best")]
+    ratios = [v for key, v in fig.items() if "_ratio_" in key and key.endswith("t_best")]
     fig["min_ratio_best"] = min(ratios)
     fig["target_100x_met_best"] = bool(min(ratios) >= 100)
-    print(f"load average after: {fig['load_after']}; smallest ratio (best vs best) {min(ratios):.0f}x")
+    cpu_ratios = [v for key, v in fig.items() if key.endswith("_ratio_1t_cpu_best")]
+    fig["min_ratio_cpu_best"] = min(cpu_ratios)
+    print(f"load average after: {fig['load_after']}; smallest ratio (wall, best vs best) {min(ratios):.0f}x, "
+          f"(CPU time, 1 thread) {min(cpu_ratios):.0f}x")
     return fig
 
 

@@ -308,16 +308,19 @@ def timed_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
     Returns
     -------
     dict
-        ``seconds`` (total timed), ``calls``, ``failed`` (calls that raised) and
-        ``ns_per_call``.
+        ``seconds`` (total wall time of the calls), ``cpu_seconds`` (their CPU time,
+        ``time.thread_time``, which a busy machine inflates less), ``calls``, ``failed`` (calls
+        that raised), ``ns_per_call`` and ``cpu_ns_per_call``.
     """
     a = np.atleast_2d(np.asarray(activation, dtype=float))
     lmt = np.atleast_2d(np.asarray(mtu_length, dtype=float))
     n, m = a.shape
     model, state, muscles, coords = _equilibrium_model(muscle_class, params, m, curve_properties)
     total = 0.0
+    cpu = 0.0
     failed = 0
     clock = time.perf_counter
+    cpu_clock = time.thread_time
     for i in range(n):
         for j in range(m):
             coords[j].setValue(state, float(lmt[i, j]), False)
@@ -325,15 +328,18 @@ def timed_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
             muscles[j].setActivation(state, float(a[i, j]))
         model.realizeVelocity(state)
         for j in range(m):
+            c0 = cpu_clock()
             t0 = clock()
             try:
                 muscles[j].computeEquilibrium(state)
             except Exception:
                 failed += 1
             total += clock() - t0
+            cpu += cpu_clock() - c0
     del muscles, coords, model
     calls = n * m
-    return {"seconds": total, "calls": calls, "failed": failed, "ns_per_call": total / calls * 1e9}
+    return {"seconds": total, "cpu_seconds": cpu, "calls": calls, "failed": failed,
+            "ns_per_call": total / calls * 1e9, "cpu_ns_per_call": cpu / calls * 1e9}
 
 
 def run_muscle_analysis(osim_path, coordinates_file, results_dir, *, muscles, coordinates, start=None, end=None,

@@ -7,7 +7,8 @@ Same muscles and inputs for both: the 10 lower-limb muscles of ``benchmarks/benc
 activations and MTU lengths. For each curve set:
 
 * nmsctl: ``solve_elastic`` with its defaults (offline velocity passes), on N frames
-  (default 100,000), 1 and 2 numba threads, best and median of 5 after a warm-up;
+  (default 100,000), 1 and 2 numba threads, best and median of 5 after a warm-up (and, for
+  information, one pass on one thread: the work closest to one static equilibrium);
 * OpenSim: ``computeEquilibrium`` of the matching muscle class on the first K frames (default
   300) of the same inputs — ``Millard2012EquilibriumMuscle`` for CEINMS' curves,
   ``DeGrooteFregly2016Muscle`` and ``Thelen2003Muscle`` — best and median of 3 runs; only the
@@ -103,6 +104,11 @@ def main(argv=None) -> dict:
                 fig[f"{label}_nmsctl_1t_cpu_ns_best"] = round(cpu.min() / (m * args.frames) * 1e9, 1)
             fig[f"{label}_nmsctl_passes"] = state.n_passes
             fig[f"{label}_nmsctl_failed"] = state.n_failed
+        # one equilibrium pass (zero velocity is not used: the stiff-tendon velocity is), the
+        # work closest to one static computeEquilibrium; for information, not the target
+        numba.set_num_threads(1)
+        _, cpu1 = _time(lambda: solve_elastic(t, act, lmt, params, curves, max_passes=1), 3)
+        fig[f"{label}_nmsctl_1pass_1t_cpu_ns_best"] = round(cpu1.min() / (m * args.frames) * 1e9, 1)
         numba.set_num_threads(threads_max)
         runs = [timed_equilibrium(os_class, os_params, act[:k], lmt[:k]) for _ in range(OPENSIM_REPEATS)]
         ns = np.array([r["ns_per_call"] for r in runs])
@@ -113,6 +119,7 @@ def main(argv=None) -> dict:
         cpu_os = min(r["cpu_ns_per_call"] for r in runs)
         fig[f"{label}_opensim_cpu_ns_best"] = round(cpu_os, 1)
         fig[f"{label}_ratio_1t_cpu_best"] = round(cpu_os / fig[f"{label}_nmsctl_1t_cpu_ns_best"], 1)
+        fig[f"{label}_ratio_1pass_1t_cpu"] = round(cpu_os / fig[f"{label}_nmsctl_1pass_1t_cpu_ns_best"], 1)
         for threads in sorted({1, min(2, threads_max)}):
             # best vs best and median vs median (the machine is shared: both vary)
             fig[f"{label}_ratio_{threads}t_best"] = round(ns.min() / fig[f"{label}_nmsctl_{threads}t_ns_best"], 1)
@@ -125,7 +132,8 @@ def main(argv=None) -> dict:
               f"{np.median(ns):.0f}) | ratio 1t {fig[f'{label}_ratio_1t_best']:.0f}x, "
               f"2t {fig.get(f'{label}_ratio_2t_best', float('nan')):.0f}x | CPU time: nmsctl "
               f"{fig[f'{label}_nmsctl_1t_cpu_ns_best']:.1f} ns, OpenSim {cpu_os:.0f} ns, ratio "
-              f"{fig[f'{label}_ratio_1t_cpu_best']:.0f}x")
+              f"{fig[f'{label}_ratio_1t_cpu_best']:.0f}x (one pass {fig[f'{label}_nmsctl_1pass_1t_cpu_ns_best']:.1f} ns, "
+              f"{fig[f'{label}_ratio_1pass_1t_cpu']:.0f}x)")
     fig["load_after"] = [round(x, 2) for x in os.getloadavg()]
     ratios = [v for key, v in fig.items() if "_ratio_" in key and key.endswith("t_best")]
     fig["min_ratio_best"] = min(ratios)

@@ -53,7 +53,8 @@ def run(ctx, setup, output, template, model_path, check):
     announce_compilation(ctx)
     with results_transaction(s.results_dir, command="run", inputs=inputs, where=where) as stage:
         results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
-        prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
+        prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation,
+                                                  "compatibility": s.compatibility or "none"})
         write_run_results(results, stage, prov, tendon=s.tendon, activation=s.activation,
                           write_sto_files=s.write_sto)
     for res in results:

@@ -2,15 +2,16 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import numpy as np
 
 from nmsctl import metrics
 from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
 from nmsctl.model import Model
-from nmsctl.pipeline import curve_set, load_trial
+from nmsctl.pipeline import curve_set, load_trial, simulate
 from nmsctl.setup.calibrate_xml import CalibrationSetup
 
 
@@ -30,12 +31,15 @@ class StepResult:
     metrics_after: dict
     optimizer: str
     message: str = ""
+    identifiability: dict = field(default_factory=dict)
 
 
 @dataclass
 class CalibrationResult:
     model: Model
     steps: list[StepResult] = field(default_factory=list)
+    #: held-out scores: ``{"trials": {trial: {dof: metrics}}, "folds": [...], "mean": {dof: {...}}}``
+    validation: dict = field(default_factory=dict)
 
     @property
     def objective(self) -> float:
@@ -50,19 +54,105 @@ def _scores(problem: CalibrationProblem, z) -> dict:
     return out
 
 
-def build_problem(setup: CalibrationSetup, step, model: Model) -> CalibrationProblem:
-    """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs)."""
+def _load(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict | None):
+    """A trial's inputs on the MTUs and DOFs of ``dofs`` (kinematics do not depend on the
+    calibrated parameters, so they are loaded once per trial and DOF set)."""
+    key = (trial.name, tuple(dofs))
+    if cache is not None and key in cache:
+        return cache[key]
+    inputs = load_trial(setup.run_setup(), trial, model.subset(dofs))
+    if cache is not None:
+        cache[key] = inputs
+    return inputs
+
+
+def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None) -> CalibrationProblem:
+    """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs).
+
+    ``trials`` defaults to the setup's calibration trials; ``cache`` (a dict) keeps loaded
+    trial inputs between calls.
+    """
     step_model = model.subset(step.dofs)
-    run = setup.run_setup()
-    trials = [load_trial(run, t, step_model) for t in setup.trials]
+    loaded = [_load(setup, t, model, step.dofs, cache) for t in (setup.trials if trials is None else trials)]
     space = ParameterSpace(step_model, step.parameters)
-    return CalibrationProblem(space, trials, step.dofs, curve_set(model), tendon=setup.tendon,
+    return CalibrationProblem(space, loaded, step.dofs, curve_set(model), tendon=setup.tendon,
                               activation_model=setup.activation, dof_weights=step.dof_weights,
                               fibre_band=step.fibre_band, fibre_weight=step.fibre_weight,
-                              failure_weight=step.failure_weight, tolerance=setup.tolerance)
+                              failure_weight=step.failure_weight, tolerance=setup.tolerance,
+                              prior_weight=step.prior_weight)
 
 
-def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
+def calibrated_dofs(setup: CalibrationSetup) -> list[str]:
+    """Every DOF fitted by some step, in model order."""
+    fitted = {d for st in setup.steps for d in st.dofs}
+    return [d for d in setup.model.dof_names if d in fitted]
+
+
+def score(setup: CalibrationSetup, model: Model, trials, dofs=None, cache=None) -> dict:
+    """Per-trial, per-DOF R², RMSE … of ``model``'s predicted moments (``{trial: {dof: metrics}}``).
+
+    Only DOFs with recorded moments in a trial are scored there.
+    """
+    dofs = calibrated_dofs(setup) if dofs is None else list(dofs)
+    out = {}
+    for trial in trials:
+        inputs = _load(setup, trial, model, dofs, cache)
+        pred = simulate(inputs, model.subset(dofs), tendon=setup.tendon, activation_model=setup.activation,
+                        tolerance=setup.tolerance)["joint_moments"]
+        cols = [inputs.dof_names.index(d) for d in dofs]
+        rec = inputs.recorded_moments[:, cols]
+        keep = [i for i in range(len(cols)) if not np.all(np.isnan(rec[:, i]))]
+        out[trial.name] = metrics.moment_metrics(inputs.time, pred[:, cols][:, keep], rec[:, keep],
+                                                 [dofs[i] for i in keep])
+    return out
+
+
+def mean_scores(per_trial: dict) -> dict:
+    """Mean R² and RMSE per DOF over trials (``{dof: {"r2", "rmse", "n_trials"}}``)."""
+    by_dof: dict[str, list] = {}
+    for dofs in per_trial.values():
+        for d, m in dofs.items():
+            by_dof.setdefault(d, []).append(m)
+    return {d: {"r2": float(np.mean([m["r2"] for m in ms])), "rmse": float(np.mean([m["rmse"] for m in ms])),
+                "n_trials": len(ms)} for d, ms in by_dof.items()}
+
+
+def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, cache=None) -> dict:
+    """Held-out prediction: the calibrated model on the validation trials, and/or
+    leave-one-trial-out (each calibration trial predicted by a calibration on the others).
+
+    Returns
+    -------
+    dict
+        ``validation_trials``: ``{trial: {dof: metrics}}`` of ``result.model``;
+        ``leave_one_trial_out``: ``{trial: {dof: metrics}}`` with each trial scored by the model
+        calibrated without it, plus ``folds`` (evaluations, seconds, objective per fold);
+        ``mean``: mean per DOF of each.
+    """
+    cache = {} if cache is None else cache
+    out = {}
+    if setup.validation_trials:
+        per = score(setup, result.model, setup.validation_trials, cache=cache)
+        out["validation_trials"] = per
+        out["validation_trials_mean"] = mean_scores(per)
+    if setup.leave_one_trial_out:
+        per, folds = {}, []
+        for held in setup.trials:
+            rest = [t for t in setup.trials if t.name != held.name]
+            fold = calibrate(replace(setup, trials=rest, validation_trials=[], leave_one_trial_out=False),
+                             progress=(lambda s, n, b, h=held.name: progress(f"without {h}: {s}", n, b))
+                             if progress else None, cache=cache, identify=False)
+            per[held.name] = score(setup, fold.model, [held], cache=cache)[held.name]
+            folds.append({"held_out": held.name, "trials": [t.name for t in rest],
+                          "objective": fold.objective, "evaluations": sum(st.n_evaluations for st in fold.steps),
+                          "seconds": sum(st.seconds for st in fold.steps)})
+        out["leave_one_trial_out"] = per
+        out["leave_one_trial_out_mean"] = mean_scores(per)
+        out["folds"] = folds
+    return out
+
+
+def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True) -> CalibrationResult:
     """Calibrate every step in order; each step starts from the previous step's model.
 
     Parameters
@@ -70,13 +160,17 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
     setup : CalibrationSetup
     progress : callable, optional
         ``progress(step_name, n_evaluations, best_objective)`` for long runs.
+    cache : dict, optional
+        Loaded trial inputs shared between calls (cross-validation folds).
+    identify : bool
+        Compute the identifiability report of every step from its final Jacobian.
     """
     model = setup.model
     result = CalibrationResult(model=model)
     opts = setup.optimizer_options
     for step in setup.steps:
         t0 = time.perf_counter()
-        problem = build_problem(setup, step, model)
+        problem = build_problem(setup, step, model, cache=cache)
         z0 = problem.space.start()
         j0 = float(problem.objective(z0[None])[0])
         before = _scores(problem, z0)
@@ -87,7 +181,9 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
                                         max_evaluations=opts["maxNoEval"], seed=opts["seed"], progress=report)
         else:
             found = least_squares_multistart(problem, z0, starts=opts["starts"], seed=opts["seed"],
-                                             max_evaluations=opts["maxEvaluations"], progress=report)
+                                             # the start's evaluation (j0) counts against the budget
+                                             max_evaluations=opts["maxEvaluations"] - problem.n_evaluations,
+                                             progress=report)
             if opts.get("polishEvaluations", 0) > 0:
                 # The least-squares basins are narrow and many; a short, cold annealing run from
                 # the best one finds lower ones nearby (measured on the walk36 set-up: objective
@@ -102,13 +198,83 @@ def calibrate(setup: CalibrationSetup, progress=None) -> CalibrationResult:
                     found = polished
         z = found.z if found.objective <= j0 else z0  # never return something worse than the start
         model = problem.space.apply(z, model)
+        n_evaluations, seconds = problem.n_evaluations, time.perf_counter() - t0
+        ident = identifiability(problem, z) if identify else {}
         result.steps.append(StepResult(
             name=step.name, dofs=step.dofs, objective_start=j0, objective=min(found.objective, j0),
-            n_evaluations=problem.n_evaluations, seconds=time.perf_counter() - t0,
+            n_evaluations=n_evaluations, seconds=seconds,
             parameters=problem.space.table(z), history=found.history, metrics_before=before,
-            metrics_after=_scores(problem, z), optimizer=setup.optimizer, message=str(found.message)))
+            metrics_after=_scores(problem, z), optimizer=setup.optimizer, message=str(found.message),
+            identifiability=ident))
     result.model = model
     return result
+
+
+#: |correlation| above which two parameters are reported as not separable by the data
+CORRELATION_LIMIT = 0.95
+#: relative sensitivity (column norm / largest column norm) below which a parameter is reported
+#: as not determined by the data
+SENSITIVITY_LIMIT = 1e-3
+
+
+def identifiability(problem: CalibrationProblem, z) -> dict:
+    """Local identifiability of the calibrated parameters at ``z`` from the final Jacobian.
+
+    Uses the Jacobian ``J`` of the data residuals (moments and penalties, not the prior: the
+    question is what the data determine) with respect to the unit coordinates. Per parameter:
+    value, bounds, at-bound flag; ``sensitivity`` = ‖J_k‖ / max_j ‖J_j‖; ``std_error`` from the
+    Gauss–Newton covariance σ² (JᵀJ)⁺ with σ² = ‖r‖² / (n − k), in the parameter's units; the
+    most correlated other parameter and that correlation; ``identifiable`` is False when the
+    sensitivity is below :data:`SENSITIVITY_LIMIT` or |correlation| above :data:`CORRELATION_LIMIT`.
+    The Jacobian evaluations are not counted in the step's evaluations.
+
+    Returns
+    -------
+    dict
+        ``parameters`` (list of dicts, in parameter order), ``condition_number`` of JᵀJ,
+        ``rank`` (numerical) and ``n_parameters``, ``not_identifiable`` (labels).
+    """
+    saved = problem.n_evaluations, problem.seconds, problem.max_evaluations
+    problem.max_evaluations = None
+    prior = problem.prior_weight
+    problem.prior_weight = 0.0
+    try:
+        r, J = problem.jacobian(np.asarray(z, float))
+    finally:
+        problem.prior_weight = prior
+        problem.n_evaluations, problem.seconds, problem.max_evaluations = saved
+    k = J.shape[1]
+    norms = np.linalg.norm(J, axis=0)
+    rel = norms / norms.max() if norms.max() > 0 else np.zeros(k)
+    JtJ = J.T @ J
+    w, V = np.linalg.eigh(JtJ)
+    tol = max(w.max(), 0.0) * k * np.finfo(float).eps * 1e3
+    keep = w > tol
+    cov_unit = (V[:, keep] / w[keep]) @ V[:, keep].T
+    dof = max(r.size - k, 1)
+    sigma2 = float(r @ r) / dof
+    d = np.sqrt(np.clip(np.diag(cov_unit), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_unit / np.outer(d, d)
+    corr[~np.isfinite(corr)] = 0.0
+    np.fill_diagonal(corr, 0.0)
+    span = problem.space.upper - problem.space.lower
+    table = problem.space.table(z)
+    params, flagged = [], []
+    for i, row in enumerate(table):
+        j = int(np.argmax(np.abs(corr[i]))) if k > 1 else i
+        c = float(corr[i, j]) if k > 1 else 0.0
+        ok = bool(rel[i] >= SENSITIVITY_LIMIT and abs(c) <= CORRELATION_LIMIT)
+        if not ok:
+            flagged.append(row["parameter"])
+        params.append({"parameter": row["parameter"], "value": row["value"], "lower": row["lower"],
+                       "upper": row["upper"], "at_bound": row["at_bound"], "sensitivity": float(rel[i]),
+                       "std_error": float(np.sqrt(sigma2) * d[i] * span[i]),
+                       "most_correlated_with": table[j]["parameter"] if k > 1 else None,
+                       "correlation": c, "identifiable": ok})
+    return {"parameters": params, "condition_number": float(w.max() / w[keep].min()) if keep.any() else float("inf"),
+            "rank": int(keep.sum()), "n_parameters": k, "not_identifiable": flagged,
+            "correlation_limit": CORRELATION_LIMIT, "sensitivity_limit": SENSITIVITY_LIMIT}
 
 
 def summary_lines(result: CalibrationResult) -> list[str]:
@@ -124,5 +290,34 @@ def summary_lines(result: CalibrationResult) -> list[str]:
                              f"RMSE {b['rmse']:7.2f} -> {m['rmse']:7.2f} N*m")
         at_bound = [p["parameter"] for p in s.parameters if p["at_bound"]]
         if at_bound:
-            lines.append(f"  at a bound: {', '.join(at_bound[:12])}{' ...' if len(at_bound) > 12 else ''}")
+            lines.append(f"  at a bound ({len(at_bound)} of {len(s.parameters)}): {_some(at_bound)}")
+        ident = s.identifiability
+        if ident:
+            lines.append(f"  identifiability: rank {ident['rank']} of {ident['n_parameters']}, condition number "
+                         f"{ident['condition_number']:.3g}; {len(ident['not_identifiable'])} parameters not "
+                         f"separable by the data (|corr| > {ident['correlation_limit']:g} or sensitivity < "
+                         f"{ident['sensitivity_limit']:g})")
+            worst = sorted((p for p in ident["parameters"] if not p["identifiable"]),
+                           key=lambda p: (p["sensitivity"], -abs(p["correlation"])))
+            for p in worst[:8]:
+                lines.append(f"    {p['parameter']:<28s} {p['value']:9.4g} in [{p['lower']:g}, {p['upper']:g}]"
+                             f"{' (at bound)' if p['at_bound'] else ''}  sensitivity {p['sensitivity']:.2g}  "
+                             f"corr {p['correlation']:+.2f} with {p['most_correlated_with']}")
+            if len(worst) > 8:
+                lines.append(f"    ... {len(worst) - 8} more in calibration.json")
+    v = result.validation
+    for key, title in (("validation_trials", "held-out validation trials"),
+                       ("leave_one_trial_out", "leave-one-trial-out (each trial predicted without it)")):
+        if key in v:
+            lines.append(f"{title}:")
+            for trial, dofs in v[key].items():
+                for dof, m in dofs.items():
+                    lines.append(f"  {trial:<14s} {dof:<16s} R2 {m['r2']:6.3f}   RMSE {m['rmse']:7.2f} N*m")
+            for dof, m in v[key + "_mean"].items():
+                lines.append(f"  {'mean':<14s} {dof:<16s} R2 {m['r2']:6.3f}   RMSE {m['rmse']:7.2f} N*m "
+                             f"({m['n_trials']} trials)")
     return lines
+
+
+def _some(names, n=12):
+    return ", ".join(names[:n]) + (" ..." if len(names) > n else "")

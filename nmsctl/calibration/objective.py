@@ -3,6 +3,10 @@
 J(z) = Σ_trials Σ_dofs w_d · SSE_d / (var(M_d) · n_frames)
      + w_l · Σ_frames,MTUs excess(l_m/l0)² / n_frames      (normalised fibre length outside a band)
      + w_f · (failed tendon equilibria / MTU-frames)
+     + w_p · Σ_k (z_k − z0_k)² / k                         (prior: pull toward the uncalibrated values)
+
+``z`` are the parameters in unit coordinates of their ranges and ``z0`` the uncalibrated model's
+values, so the prior treats every parameter alike whatever its physical unit.
 
 Each term is a sum of squares, so :meth:`CalibrationProblem.residuals` returns the residual
 vector whose squared norm is J; least-squares optimisers use it directly.
@@ -10,6 +14,7 @@ vector whose squared norm is J; least-squares optimisers use it directly.
 from __future__ import annotations
 
 import time as _time
+from dataclasses import replace
 
 import numba
 import numpy as np
@@ -39,11 +44,17 @@ class CalibrationProblem:
         Penalty weights (defaults 100 and 100).
     tolerance : float
         Elastic-tendon equilibrium tolerance.
+    prior_weight : float
+        Weight ``w_p`` of the pull toward the uncalibrated values (0: none).
+    max_evaluations : int, optional
+        Hard budget: an evaluation that would exceed it raises :class:`BudgetExhausted`
+        before any work, so ``n_evaluations`` never exceeds it.
     """
 
     def __init__(self, space: ParameterSpace, trials: list[TrialInputs], dofs: list[str], curves: CurveSet, *,
                  tendon="stiff", activation_model="exponential", dof_weights=None, fibre_band=(0.5, 1.5),
-                 fibre_weight=100.0, failure_weight=100.0, tolerance=1e-6):
+                 fibre_weight=100.0, failure_weight=100.0, tolerance=1e-6, prior_weight=0.0,
+                 max_evaluations=None):
         self.space = space
         self.trials = trials
         self.dofs = list(dofs)
@@ -54,6 +65,9 @@ class CalibrationProblem:
         self.fibre_weight = float(fibre_weight)
         self.failure_weight = float(failure_weight)
         self.tolerance = tolerance
+        self.prior_weight = float(prior_weight)
+        self.z_prior = space.start()
+        self.max_evaluations = max_evaluations
         self.base = model_parameters(space.model, space.mtu_names)
         weights = dof_weights or {}
         self._targets = []
@@ -76,10 +90,15 @@ class CalibrationProblem:
         return forward(trial, params, self.curves, tendon=self.tendon, activation_model=self.activation_model,
                        tolerance=self.tolerance)
 
+    def _charge(self, n: int):
+        if self.max_evaluations is not None and self.n_evaluations + n > self.max_evaluations:
+            raise BudgetExhausted(f"{n} more evaluations would exceed the budget of {self.max_evaluations}")
+
     def residuals(self, z) -> np.ndarray:
         """Residual vectors (n_sets, n_residuals); ``sum(r**2, axis=1)`` is the objective."""
         t0 = _time.perf_counter()
         z = np.atleast_2d(z)
+        self._charge(z.shape[0])
         # One parameter set is too little work to share: waking the second thread for every
         # kernel costs more than it saves (measured 8 ms vs 84 ms per evaluation on a busy
         # machine), and sequential searches (annealing) evaluate one set at a time.
@@ -107,9 +126,94 @@ class CalibrationProblem:
                 failed = ~np.asarray(out["state"].converged).reshape(n, z.shape[0], -1)
                 frac = failed.mean(axis=(0, 2))
                 parts.append(np.sqrt(self.failure_weight * frac)[:, None])
+        if self.prior_weight > 0:
+            parts.append(np.sqrt(self.prior_weight / z.shape[1]) * (z - self.z_prior[None]))
         self.n_evaluations += z.shape[0]
         self.seconds += _time.perf_counter() - t0
         return np.concatenate(parts, axis=1)
+
+    def jacobian(self, z, step=1e-3):
+        """Residuals at ``z`` (k,) and their forward-difference Jacobian (n_residuals, k).
+
+        Counts as ``k`` evaluations (one per column, as a batch of ``k`` perturbed parameter
+        sets would; ``z`` itself was counted when its residuals were evaluated) but simulates only what a column changes: component ``j`` moves the MTUs it
+        sets, so its column re-simulates those MTUs alone and adds their force change to the
+        unperturbed moments. For per-MTU parameters this is ~n_mtus times less work than
+        re-simulating the whole model per column (exact: MTUs are independent given their
+        parameters). Steps go backwards at the upper bound.
+        """
+        t0 = _time.perf_counter()
+        z = np.asarray(z, dtype=float)
+        k = z.shape[0]
+        self._charge(k)
+        steps = np.where(z + step <= 1.0, step, -step)
+        comps = self.space.components
+        # every perturbed MTU of every column, as one list of "virtual" MTUs
+        cols_mtu = np.concatenate([c.mtu_index for c in comps])
+        owner = np.repeat(np.arange(k), [c.mtu_index.size for c in comps])
+        zp = np.repeat(z[None], k, axis=0)
+        zp[np.arange(k), np.arange(k)] += steps
+        per_set = self.space.arrays(np.vstack([z[None], zp]))  # (k+1, n_mtus) per attribute
+        params0 = dict(self.base)
+        params0.update({a: v[0] for a, v in per_set.items()})
+        virt = {a: np.asarray(v)[cols_mtu].copy() for a, v in params0.items()}
+        for a, v in per_set.items():
+            virt[a] = v[1 + owner, cols_mtu]
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1)
+        lo, hi = self.fibre_band
+        r0_parts, j_parts = [], []
+        try:
+            for trial, (cols, rec, valid, scale) in zip(self.trials, self._targets):
+                n = trial.time.shape[0]
+                base = self.simulate(z[None], trial)
+                sub = replace(trial, mtu_names=[trial.mtu_names[i] for i in cols_mtu],
+                              excitation=trial.excitation[:, cols_mtu], mtu_length=trial.mtu_length[:, cols_mtu],
+                              moment_arms=trial.moment_arms[:, cols_mtu][:, :, cols], dmoment_arms=None)
+                pert = forward(sub, virt, self.curves, tendon=self.tendon, activation_model=self.activation_model,
+                               tolerance=self.tolerance)
+                f0 = np.asarray(base["state"].force)  # (n, m)
+                f1 = np.asarray(pert["state"].force)  # (n, M)
+                dmom = (f1 - f0[:, cols_mtu])[:, :, None] * sub.moment_arms  # (n, M, d)
+                dcol = np.zeros((n, k, len(cols)))
+                np.add.at(dcol, (slice(None), owner), dmom)
+                m0 = base["joint_moments"][0][:, cols]
+                r_m0 = (m0 - rec) * valid * scale[None, :]
+                J_m = (dcol * (valid * scale[None, :])[:, None, :]).transpose(0, 2, 1).reshape(n * len(cols), k)
+                x0 = np.asarray(base["state"].norm_fibre_length)
+                e0 = np.sqrt(self.fibre_weight / n) * (np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0))
+                x1 = np.asarray(pert["state"].norm_fibre_length)
+                e1 = np.sqrt(self.fibre_weight / n) * (np.maximum(lo - x1, 0.0) + np.maximum(x1 - hi, 0.0))
+                m = x0.shape[1]
+                J_f = np.zeros((n, m, k))
+                np.add.at(J_f, (slice(None), cols_mtu, owner), e1 - e0[:, cols_mtu])
+                r0_parts += [r_m0.ravel(), e0.ravel()]
+                j_parts += [J_m, J_f.reshape(n * m, k)]
+                if self.tendon == "elastic":
+                    fail0 = ~np.asarray(base["state"].converged)
+                    fail1 = ~np.asarray(pert["state"].converged)
+                    count0 = fail0.sum()
+                    dcount = np.zeros(k)
+                    np.add.at(dcount, owner, (fail1.astype(int) - fail0[:, cols_mtu]).sum(axis=0))
+                    rf0 = np.sqrt(self.failure_weight * count0 / fail0.size)
+                    rf1 = np.sqrt(self.failure_weight * np.maximum(count0 + dcount, 0) / fail0.size)
+                    r0_parts.append(np.array([rf0]))
+                    j_parts.append((rf1 - rf0)[None, :])
+        finally:
+            numba.set_num_threads(threads)
+        if self.prior_weight > 0:
+            w = np.sqrt(self.prior_weight / k)
+            r0_parts.append(w * (z - self.z_prior))
+            j_parts.append(np.zeros((k, k)))
+        r0 = np.concatenate(r0_parts)
+        J = np.vstack(j_parts)
+        # the finite differences of everything above, divided by the step
+        J[: J.shape[0] - (k if self.prior_weight > 0 else 0)] /= steps[None, :]
+        if self.prior_weight > 0:
+            J[-k:] = np.diag(np.full(k, np.sqrt(self.prior_weight / k)))
+        self.n_evaluations += k
+        self.seconds += _time.perf_counter() - t0
+        return r0, J
 
     def objective(self, z) -> np.ndarray:
         """Objective values (n_sets,)."""
@@ -120,3 +224,7 @@ class CalibrationProblem:
         """Predicted moments per trial for one parameter set: list of (n, n_dofs)."""
         return [self.simulate(np.atleast_2d(z), t)["joint_moments"][0][:, cols]
                 for t, (cols, *_rest) in zip(self.trials, self._targets)]
+
+
+class BudgetExhausted(RuntimeError):
+    """The evaluation budget does not allow the requested evaluations."""

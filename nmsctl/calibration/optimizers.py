@@ -15,6 +15,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import qmc
 
+from nmsctl.calibration.objective import BudgetExhausted
+
 
 @dataclass
 class SearchResult:
@@ -46,7 +48,8 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
     seed : int
         Seed of the Latin hypercube.
     max_evaluations : int
-        Budget of objective evaluations (Jacobian columns count).
+        Budget of objective evaluations (Jacobian columns count); never exceeded: the search
+        stops at the first evaluation that would exceed it and returns the best point seen.
     fd_step : float
         Forward-difference step in unit coordinates.
     screen_iterations : int
@@ -60,7 +63,12 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
         points += list(qmc.LatinHypercube(d=k, seed=seed).random(starts - 1))
     history = []
     first = problem.n_evaluations
-    best_seen = [np.inf]
+    best = {"objective": np.inf, "z": points[0]}
+    # the budget is enforced by the problem itself: an evaluation that would exceed it raises
+    # before any work, so the total never exceeds max_evaluations
+    saved_budget = getattr(problem, "max_evaluations", None)
+    problem.max_evaluations = first + max_evaluations
+    structured = hasattr(problem, "jacobian")
 
     def solve(z_start, n_iter, label):
         cache = {}
@@ -69,38 +77,60 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
             key = z.tobytes()
             if key not in cache:
                 cache.clear()
-                cache[key] = problem.residuals(z[None])[0]
+                r = problem.residuals(z[None])[0]
+                cache[key] = r
+                val = float(r @ r)
+                if val < best["objective"]:
+                    best.update(objective=val, z=np.clip(z, 0, 1).copy())
             return cache[key]
 
         def jac(z):
             r0 = fun(z)
-            steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
-            Z = np.repeat(z[None], k, axis=0)
-            Z[np.arange(k), np.arange(k)] += steps
-            J = ((problem.residuals(Z) - r0[None]) / steps[:, None]).T
-            val = float(r0 @ r0)
-            best_seen[0] = min(best_seen[0], val)
-            history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val})
+            if structured:
+                _, J = problem.jacobian(z, fd_step)
+            else:
+                steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
+                Z = np.repeat(z[None], k, axis=0)
+                Z[np.arange(k), np.arange(k)] += steps
+                J = ((problem.residuals(Z) - r0[None]) / steps[:, None]).T
+            history.append({"start": label, "evaluations": problem.n_evaluations - first,
+                            "objective": float(r0 @ r0)})
             if progress:
-                progress(problem.n_evaluations - first, best_seen[0])
+                progress(problem.n_evaluations - first, best["objective"])
             return J
 
-        res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
-                            ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+        try:
+            res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
+                                ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+        except BudgetExhausted:
+            history.append({"start": label, "evaluations": problem.n_evaluations - first,
+                            "objective": best["objective"], "status": "budget"})
+            return None, best["objective"], None
         val = float(res.fun @ res.fun)
-        best_seen[0] = min(best_seen[0], val)
         history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val,
                         "status": int(res.status)})
         return np.clip(res.x, 0, 1), val, res
 
-    screened = [solve(z, screen_iterations if starts > 1 else 10**6, s) for s, z in enumerate(points)]
-    s_best = int(np.argmin([v for _, v, _ in screened]))
-    z, val, res = screened[s_best]
-    left = max_evaluations - (problem.n_evaluations - first)
-    if starts > 1 and res.status == 0 and left > k + 1:
-        z, val, res = solve(z, left // (k + 1), f"refine {s_best}")
-    return SearchResult(z=z, objective=val, n_evaluations=problem.n_evaluations - first, history=history,
-                        message=str(res.message))
+    message = "budget reached"
+    try:
+        screened = []
+        for s, z in enumerate(points):
+            out = solve(z, screen_iterations if starts > 1 else 10**6, s)
+            if out[2] is None:
+                break
+            screened.append(out)
+        if len(screened) == len(points):
+            s_best = int(np.argmin([v for _, v, _ in screened]))
+            z, val, res = screened[s_best]
+            message = str(res.message)
+            if starts > 1 and res.status == 0:
+                out = solve(z, 10**6, f"refine {s_best}")
+                if out[2] is not None:
+                    message = str(out[2].message)
+    finally:
+        problem.max_evaluations = saved_budget
+    return SearchResult(z=best["z"], objective=best["objective"], n_evaluations=problem.n_evaluations - first,
+                        history=history, message=message)
 
 
 def simulated_annealing(problem, z0, *, T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4,

@@ -18,10 +18,11 @@ def calibrate(ctx, setup, output):
     """Calibrate the model of SETUP (an <nmsctlCalibration> XML file).
 
     Writes the calibrated model (same format as the input model, with a provenance block) and
-    calibration.json (objective history, final parameters with bounds, R2/RMSE before and after).
+    calibration.json (objective history, final parameters with bounds, R2/RMSE before and after,
+    the identifiability report, and held-out R2/RMSE when the setup has <validation>).
     """
     from nmsctl.calibration.calibrate import calibrate as run_calibration
-    from nmsctl.calibration.calibrate import summary_lines
+    from nmsctl.calibration.calibrate import summary_lines, validate
     from nmsctl.io.atomic import atomic_write
     from nmsctl.provenance import provenance
     from nmsctl.setup.calibrate_xml import read_calibration_setup
@@ -37,7 +38,10 @@ def calibrate(ctx, setup, output):
             last["t"] = now
             info(ctx, f"  [{step}] {n} evaluations, best objective {best:.5g}")
 
-    result = run_calibration(s, progress=progress)
+    cache = {}
+    result = run_calibration(s, progress=progress, cache=cache)
+    if s.validation_trials or s.leave_one_trial_out:
+        result.validation = validate(s, result, progress=progress, cache=cache)
     prov = provenance(s.path, s.input_files, {"optimizer": s.optimizer, "tendon": s.tendon, "activation": s.activation})
     elapsed = time.perf_counter() - t0
     model_prov = {"calibration_setup": str(s.path.resolve()), "calibration_setup_sha256": prov["setup_sha256"],
@@ -48,7 +52,7 @@ def calibrate(ctx, setup, output):
     s.calibrated_model.parent.mkdir(parents=True, exist_ok=True)
     report = {"provenance": prov, "optimizer": s.optimizer, "options": s.optimizer_options,
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
-              "steps": [vars(st) for st in result.steps]}
+              "steps": [vars(st) for st in result.steps], "validation": result.validation}
     with atomic_write(s.results_dir / "calibration.json") as fh:
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")

@@ -35,6 +35,7 @@ class Step:
     fibre_weight: float = 100.0
     failure_weight: float = 100.0
     dof_weights: dict[str, float] = field(default_factory=dict)
+    prior_weight: float = 0.0
     line: int | None = None
 
 
@@ -54,6 +55,8 @@ class CalibrationSetup:
     results_dir: Path
     calibrated_model: Path
     input_files: list[Path]
+    validation_trials: list[Trial] = field(default_factory=list)
+    leave_one_trial_out: bool = False
 
     def run_setup(self) -> RunSetup:
         """The equivalent run setup (for loading trials with the pipeline)."""
@@ -113,15 +116,34 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     all_dofs = sorted({d for s in steps for d in s.dofs}) or None
     trials, files = read_trials(root, path, issues, model, all_dofs)
     inputs += files
-    for trial in trials:
+    validation, loto = [], False
+    val_el = once(root, "validation", path, issues)
+    if val_el is not None:
+        loto = val_el.get("leaveOneTrialOut", "false") in ("true", "1")
+        if children(val_el, "trial"):
+            validation, files = read_trials(val_el, path, issues, model, all_dofs)
+            inputs += files
+            names = {t.name for t in trials}
+            for t in validation:
+                if t.name in names:
+                    issues.append(Issue(path, t.line, f"trial name='{t.name}'", "a validation trial has the name of "
+                                        "a calibration trial; a held-out trial must not be fitted (rename or remove it)"))
+        elif not loto:
+            issues.append(Issue(path, val_el.sourceline, "validation", "<validation> names no held-out trial: add "
+                                "<trial> children and/or leaveOneTrialOut=\"true\""))
+        if loto and len(trials) < 2:
+            issues.append(Issue(path, val_el.sourceline, "validation", "leaveOneTrialOut needs at least two "
+                                "calibration trials (each is held out in turn)"))
+    for trial in trials + validation:
         if not trial.moments:
-            issues.append(Issue(path, trial.line, f"trial name='{trial.name}'", "a calibration trial needs "
-                                "<jointMoments file=.../> (the inverse-dynamics moments to fit)"))
+            issues.append(Issue(path, trial.line, f"trial name='{trial.name}'", "a calibration or validation trial "
+                                "needs <jointMoments file=.../> (the inverse-dynamics moments to fit or predict)"))
     if issues:
         raise SetupError(issues)
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
-                            results_dir=results, calibrated_model=calibrated, input_files=inputs)
+                            results_dir=results, calibrated_model=calibrated, input_files=inputs,
+                            validation_trials=validation, leave_one_trial_out=loto)
 
 
 def _read_step(el, path, issues, model, activation) -> Step | None:
@@ -147,7 +169,7 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
         params.append(spec)
     if not children(el, "parameter"):
         issues.append(Issue(path, el.sourceline, "step", "no <parameter> to calibrate in this step"))
-    band, fw, ffail, weights = (0.5, 1.5), 100.0, 100.0, {}
+    band, fw, ffail, weights, prior = (0.5, 1.5), 100.0, 100.0, {}, 0.0
     obj = once(el, "objective", path, issues)
     if obj is not None:
         b = once(obj, "fibreLengthBand", path, issues)
@@ -165,8 +187,14 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
             weights[w.get("dof")] = float(text(w))
             if weights[w.get("dof")] < 0:
                 issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
+        pr = once(obj, "prior", path, issues)
+        if pr is not None:
+            prior = float(pr.get("weight"))
+            if not prior >= 0:
+                issues.append(Issue(path, pr.sourceline, "prior", f"weight={pr.get('weight')} must be >= 0 "
+                                    "(0 switches the pull toward the uncalibrated values off)"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
-                dof_weights=weights, line=el.sourceline)
+                dof_weights=weights, prior_weight=prior, line=el.sourceline)
 
 
 def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterSpec | None:

@@ -1,7 +1,7 @@
 """The calibration objective, evaluated for many parameter sets in one call.
 
 J(z) = Σ_trials Σ_dofs w_d · SSE_d / (var(M_d) · n_frames)
-     + w_l · Σ_frames,MTUs excess(l_m/l0)² / n_frames      (normalised fibre length outside a band)
+     + w_l · Σ_MTUs Σ_frames excess(l_m/l0)² / n_frames    (normalised fibre length outside a band)
      + w_f · (failed tendon equilibria / MTU-frames)
      + w_p · Σ_k (z_k − z0_k)² / k                         (prior: pull toward the uncalibrated values)
 
@@ -9,7 +9,10 @@ J(z) = Σ_trials Σ_dofs w_d · SSE_d / (var(M_d) · n_frames)
 values, so the prior treats every parameter alike whatever its physical unit.
 
 Each term is a sum of squares, so :meth:`CalibrationProblem.residuals` returns the residual
-vector whose squared norm is J; least-squares optimisers use it directly.
+vector whose squared norm is J; least-squares optimisers use it directly. The fibre-length term
+has one residual per MTU and trial, the root of its sum over frames: the same objective as one
+residual per frame, with ~n_frames times fewer rows (the least-squares step's SVD dominated the
+run time with one per MTU-frame).
 """
 from __future__ import annotations
 
@@ -121,7 +124,7 @@ class CalibrationProblem:
             n = trial.time.shape[0]
             x = np.asarray(out["state"].norm_fibre_length).reshape(n, z.shape[0], -1)
             excess = np.maximum(lo - x, 0.0) + np.maximum(x - hi, 0.0)
-            parts.append((np.sqrt(self.fibre_weight / n) * excess).transpose(1, 0, 2).reshape(z.shape[0], -1))
+            parts.append(np.sqrt(self.fibre_weight / n * np.sum(excess * excess, axis=0)))  # (P, m)
             if self.tendon == "elastic":
                 failed = ~np.asarray(out["state"].converged).reshape(n, z.shape[0], -1)
                 frac = failed.mean(axis=(0, 2))
@@ -181,14 +184,15 @@ class CalibrationProblem:
                 r_m0 = (m0 - rec) * valid * scale[None, :]
                 J_m = (dcol * (valid * scale[None, :])[:, None, :]).transpose(0, 2, 1).reshape(n * len(cols), k)
                 x0 = np.asarray(base["state"].norm_fibre_length)
-                e0 = np.sqrt(self.fibre_weight / n) * (np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0))
                 x1 = np.asarray(pert["state"].norm_fibre_length)
-                e1 = np.sqrt(self.fibre_weight / n) * (np.maximum(lo - x1, 0.0) + np.maximum(x1 - hi, 0.0))
+                s0 = np.sum((np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0)) ** 2, axis=0)  # (m,)
+                s1 = np.sum((np.maximum(lo - x1, 0.0) + np.maximum(x1 - hi, 0.0)) ** 2, axis=0)  # (M,)
+                e0 = np.sqrt(self.fibre_weight / n * s0)
                 m = x0.shape[1]
-                J_f = np.zeros((n, m, k))
-                np.add.at(J_f, (slice(None), cols_mtu, owner), e1 - e0[:, cols_mtu])
-                r0_parts += [r_m0.ravel(), e0.ravel()]
-                j_parts += [J_m, J_f.reshape(n * m, k)]
+                J_f = np.zeros((m, k))
+                np.add.at(J_f, (cols_mtu, owner), np.sqrt(self.fibre_weight / n * s1) - e0[cols_mtu])
+                r0_parts += [r_m0.ravel(), e0]
+                j_parts += [J_m, J_f]
                 if self.tendon == "elastic":
                     fail0 = ~np.asarray(base["state"].converged)
                     fail1 = ~np.asarray(pert["state"].converged)

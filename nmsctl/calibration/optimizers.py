@@ -1,9 +1,9 @@
 """Search methods on the unit cube [0, 1]^k.
 
-- :func:`least_squares_multistart` (default): bounded trust-region least squares
-  (:func:`scipy.optimize.least_squares`, ``trf``) on the objective's residual vector, with the
-  Jacobian by forward differences evaluated as one batch of k parameter sets, from the model's
-  own values and from Latin-hypercube starts; the best result wins.
+- :func:`least_squares_multistart` (default): bounded Levenberg–Marquardt on the objective's
+  residual vector, with the Jacobian by forward differences (re-simulating only the MTUs each
+  parameter touches, :meth:`CalibrationProblem.jacobian`), from the model's own values and from
+  Latin-hypercube starts; the best result wins.
 - :func:`simulated_annealing`: Corana et al. (1987), as CEINMS calibrates (T, rt, NS, NT,
   epsilon, noEpsilon, maxNoEval), seeded.
 """
@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.stats import qmc
 
 from nmsctl.calibration.objective import BudgetExhausted
@@ -33,7 +32,7 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
                              screen_iterations=12, progress=None) -> SearchResult:
     """Bounded least squares from ``z0`` and ``starts - 1`` Latin-hypercube points.
 
-    Every start first runs ``screen_iterations`` trust-region iterations; the best of them is
+    Every start first runs ``screen_iterations`` Levenberg–Marquardt iterations; the best of them is
     then continued to convergence (or to the evaluation budget). The problem has several local
     minima (measured: different starts end 2-3x apart in objective), and the screening finds the
     good basin at a fraction of the cost of converging every start.
@@ -68,48 +67,18 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
     # before any work, so the total never exceeds max_evaluations
     saved_budget = getattr(problem, "max_evaluations", None)
     problem.max_evaluations = first + max_evaluations
-    structured = hasattr(problem, "jacobian")
 
     def solve(z_start, n_iter, label):
-        cache = {}
-
-        def fun(z):
-            key = z.tobytes()
-            if key not in cache:
-                cache.clear()
-                r = problem.residuals(z[None])[0]
-                cache[key] = r
-                val = float(r @ r)
-                if val < best["objective"]:
-                    best.update(objective=val, z=np.clip(z, 0, 1).copy())
-            return cache[key]
-
-        def jac(z):
-            r0 = fun(z)
-            if structured:
-                _, J = problem.jacobian(z, fd_step)
-            else:
-                steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
-                Z = np.repeat(z[None], k, axis=0)
-                Z[np.arange(k), np.arange(k)] += steps
-                J = ((problem.residuals(Z) - r0[None]) / steps[:, None]).T
-            history.append({"start": label, "evaluations": problem.n_evaluations - first,
-                            "objective": float(r0 @ r0)})
-            if progress:
-                progress(problem.n_evaluations - first, best["objective"])
-            return J
-
         try:
-            res = least_squares(fun, z_start, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
-                                ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max(1, n_iter))
+            z, val, status, msg = _bounded_levenberg_marquardt(problem, z_start, n_iter, fd_step, best,
+                                                               history, label, first, progress)
         except BudgetExhausted:
             history.append({"start": label, "evaluations": problem.n_evaluations - first,
                             "objective": best["objective"], "status": "budget"})
             return None, best["objective"], None
-        val = float(res.fun @ res.fun)
         history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": val,
-                        "status": int(res.status)})
-        return np.clip(res.x, 0, 1), val, res
+                        "status": status})
+        return z, val, (status, msg)
 
     message = "budget reached"
     try:
@@ -121,16 +90,79 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
             screened.append(out)
         if len(screened) == len(points):
             s_best = int(np.argmin([v for _, v, _ in screened]))
-            z, val, res = screened[s_best]
-            message = str(res.message)
-            if starts > 1 and res.status == 0:
+            z, val, (status, message) = screened[s_best]
+            if starts > 1 and status == "iterations":
                 out = solve(z, 10**6, f"refine {s_best}")
                 if out[2] is not None:
-                    message = str(out[2].message)
+                    message = out[2][1]
     finally:
         problem.max_evaluations = saved_budget
     return SearchResult(z=best["z"], objective=best["objective"], n_evaluations=problem.n_evaluations - first,
                         history=history, message=message)
+
+
+def _bounded_levenberg_marquardt(problem, z, max_iter, fd_step, best, history, label, first, progress,
+                                 ftol=1e-8, xtol=1e-8):
+    """Levenberg–Marquardt on the unit box with a projected step and an active set.
+
+    The k×k normal equations (JᵀJ + λ D) δ = −Jᵀr are formed once per Jacobian and re-solved
+    for every damping λ tried: with n_residuals ≫ k that costs a fraction of an SVD of J (which
+    dominated the run time of a trust-region solver here). Parameters at a bound whose gradient
+    points outwards are frozen for the step (the projected-gradient active set).
+    Returns ``(z, objective, status, message)``; status "iterations" when ``max_iter`` was hit.
+    """
+    z = np.clip(np.asarray(z, float), 0.0, 1.0)
+
+    def evaluate(x):
+        r = problem.residuals(x[None])[0]
+        val = float(r @ r)
+        if val < best["objective"]:
+            best.update(objective=val, z=x.copy())
+        return r, val
+
+    r, f = evaluate(z)
+    lam = 1e-3
+    for it in range(max_iter):
+        if hasattr(problem, "jacobian"):
+            _, J = problem.jacobian(z, fd_step)
+        else:
+            steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
+            Z = np.repeat(z[None], z.size, axis=0)
+            Z[np.arange(z.size), np.arange(z.size)] += steps
+            J = ((problem.residuals(Z) - r[None]) / steps[:, None]).T
+        history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": f})
+        if progress:
+            progress(problem.n_evaluations - first, best["objective"])
+        g = J.T @ r
+        H = J.T @ J
+        free = ~(((z <= 0.0) & (g > 0)) | ((z >= 1.0) & (g < 0)))
+        if not free.any() or np.max(np.abs(g[free])) < 1e-12:
+            return z, f, "converged", "gradient vanishes on the free parameters"
+        Hf, gf = H[np.ix_(free, free)], g[free]
+        d = np.maximum(np.diag(Hf), 1e-12 * max(np.max(np.diag(Hf)), 1e-300))
+        while True:
+            try:
+                step = -np.linalg.solve(Hf + lam * np.diag(d), gf)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            z_new = z.copy()
+            z_new[free] = np.clip(z[free] + step, 0.0, 1.0)
+            moved = np.max(np.abs(z_new - z))
+            if moved < xtol:
+                return z, f, "converged", "step below xtol"
+            r_new, f_new = evaluate(z_new)
+            if f_new < f:
+                lam = max(lam / 3.0, 1e-9)
+                reduction = (f - f_new) / max(f, 1e-300)
+                z, r, f = z_new, r_new, f_new
+                if reduction < ftol:
+                    return z, f, "converged", "relative reduction below ftol"
+                break
+            lam *= 4.0
+            if lam > 1e10:
+                return z, f, "converged", "no descent step found"
+    return z, f, "iterations", f"{max_iter} iterations"
 
 
 def simulated_annealing(problem, z0, *, T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4,

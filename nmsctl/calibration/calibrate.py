@@ -57,10 +57,11 @@ def _scores(problem: CalibrationProblem, z) -> dict:
 def _load(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict | None):
     """A trial's inputs on the MTUs and DOFs of ``dofs`` (kinematics do not depend on the
     calibrated parameters, so they are loaded once per trial and DOF set)."""
-    key = (trial.name, tuple(dofs))
+    sub = model.subset(dofs)
+    key = (trial.name, tuple(dofs), tuple(sub.mtu_names))
     if cache is not None and key in cache:
         return cache[key]
-    inputs = load_trial(setup.run_setup(), trial, model.subset(dofs))
+    inputs = load_trial(setup.run_setup(), trial, sub)
     if cache is not None:
         cache[key] = inputs
     return inputs

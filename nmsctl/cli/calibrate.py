@@ -57,6 +57,40 @@ def calibrate(ctx, setup, output):
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")
     write_model_like_source(result.model, s.calibrated_model, model_prov)
+    if s.uncertainty:
+        from nmsctl.calibration.uncertainty import bootstrap, write_sidecar
+
+        ensemble = bootstrap(s, s.uncertainty["bootstrap"], seed=s.uncertainty["seed"],
+                             level=s.uncertainty["level"], progress=progress, cache=cache)
+        info(ctx, f"bootstrap: {len(ensemble['replicates'])} replicate calibrations ({ensemble['method']}); "
+                  f"bands in nmsctl run --model {s.calibrated_model}")
+        if s.validation_trials:
+            report["validation"]["band_coverage"] = _coverage(s, result.model, ensemble, cache)
+            for trial, dofs in report["validation"]["band_coverage"].items():
+                info(ctx, "  band coverage on " + trial + ": " +
+                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()))
+        write_sidecar(ensemble, s.calibrated_model)
+        with atomic_write(s.results_dir / "calibration.json") as fh:
+            json.dump(dict(report, bootstrap=ensemble), fh, indent=2, default=float)
+            fh.write("\n")
     for line in summary_lines(result):
         info(ctx, line)
     info(ctx, f"wrote {s.calibrated_model} and {s.results_dir / 'calibration.json'} in {elapsed:.1f} s")
+
+
+def _coverage(s, model, ensemble, cache) -> dict:
+    """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF."""
+    from nmsctl.calibration.calibrate import _load, calibrated_dofs
+    from nmsctl.calibration.uncertainty import bands, coverage
+
+    dofs = calibrated_dofs(s)
+    out = {}
+    for trial in s.validation_trials:
+        inputs = _load(s, trial, model, dofs, cache)
+        b = bands(inputs, model.subset(dofs), ensemble, tendon=s.tendon, activation_model=s.activation,
+                  tolerance=s.tolerance)
+        cols = [inputs.dof_names.index(d) for d in dofs]
+        cov = coverage(b["joint_moments_lower"][:, cols], b["joint_moments_upper"][:, cols],
+                       inputs.recorded_moments[:, cols])
+        out[trial.name] = dict(zip(dofs, cov))
+    return out

@@ -49,6 +49,12 @@ def run(ctx, setup, output, template, model_path, check):
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
+    from nmsctl.calibration.uncertainty import add_bands
+
+    ensemble = add_bands(s, results)  # a calibrated model with bootstrap replicates beside it
+    if ensemble is not None:
+        info(ctx, f"bands: {100 * ensemble['level']:g} % over {len(ensemble['replicates'])} calibration "
+                  f"replicates ({ensemble['method']}): <quantity>_lower/_upper in results.h5 and .sto")
     prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
     write_run_results(results, s.results_dir, prov, tendon=s.tendon, activation=s.activation,
                       write_sto_files=s.write_sto)
@@ -56,5 +62,6 @@ def run(ctx, setup, output, template, model_path, check):
         for w in res.warnings:
             info(ctx, f"warning: {w}")
         for dof, m in res.metrics.items():
-            info(ctx, f"{res.name}  {dof:<16s} R2 {m['r2']:7.3f}  RMSE {m['rmse']:8.3f} N*m  NRMSE {m['nrmse']:6.3f}")
+            info(ctx, f"{res.name}  {dof:<16s} R2 {m['r2']:7.3f}  RMSE {m['rmse']:8.3f} N*m  NRMSE {m['nrmse']:6.3f}"
+                 + (f"  in band {100 * m['band_coverage']:.0f} %" if "band_coverage" in m else ""))
     info(ctx, f"wrote {s.results_dir} ({len(results)} trials) in {time.perf_counter() - t0:.2f} s")

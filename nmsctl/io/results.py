@@ -35,6 +35,9 @@ MTU_OUTPUTS = {
     "muscle_stiffness": ("muscle_stiffness", "N/m", "fibre stiffness dF_m/dl_m (Eq. 5)"),
     "tendon_stiffness": ("tendon_stiffness", "N/m", "tendon stiffness (inf for a stiff tendon)"),
     "mtu_stiffness": ("mtu_stiffness", "N/m", "MTU stiffness, fibre and tendon in series (Eq. 4)"),
+    # bootstrap bands of a calibrated model (nmsctl.calibration.uncertainty), when it has them
+    "force_lower": ("muscle_forces_lower", "N", "MTU forces, lower end of the calibration bootstrap band"),
+    "force_upper": ("muscle_forces_upper", "N", "MTU forces, upper end of the calibration bootstrap band"),
 }
 DOF_OUTPUTS = {
     "joint_moments": ("joint_moments", "N*m", "joint moments sum(F r) (Eq. 3 x moment arms)"),
@@ -42,6 +45,11 @@ DOF_OUTPUTS = {
     "joint_stiffness": ("joint_stiffness", "N*m/rad", "joint stiffness (Eq. 6)"),
     "coactivation_index": ("coactivation_index", "1", "signed agonist-antagonist dominance, +1 positive-moment muscles"),
     "joint_angles": ("joint_angles", "rad", "joint angles (input)"),
+    # bootstrap bands of a calibrated model (nmsctl.calibration.uncertainty), when it has them
+    "joint_moments_lower": ("joint_moments_lower", "N*m", "joint moments, lower end of the calibration bootstrap band"),
+    "joint_moments_upper": ("joint_moments_upper", "N*m", "joint moments, upper end of the calibration bootstrap band"),
+    "joint_stiffness_lower": ("joint_stiffness_lower", "N*m/rad", "joint stiffness, lower end of the bootstrap band"),
+    "joint_stiffness_upper": ("joint_stiffness_upper", "N*m/rad", "joint stiffness, upper end of the bootstrap band"),
 }
 
 

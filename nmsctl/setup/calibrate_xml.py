@@ -57,6 +57,8 @@ class CalibrationSetup:
     input_files: list[Path]
     validation_trials: list[Trial] = field(default_factory=list)
     leave_one_trial_out: bool = False
+    #: ``{"bootstrap": n, "seed": s, "level": l}`` or empty (no prediction bands)
+    uncertainty: dict = field(default_factory=dict)
 
     def run_setup(self) -> RunSetup:
         """The equivalent run setup (for loading trials with the pipeline)."""
@@ -134,6 +136,17 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if loto and len(trials) < 2:
             issues.append(Issue(path, val_el.sourceline, "validation", "leaveOneTrialOut needs at least two "
                                 "calibration trials (each is held out in turn)"))
+    uncertainty = {}
+    unc_el = once(root, "uncertainty", path, issues)
+    if unc_el is not None:
+        uncertainty = {"bootstrap": int(unc_el.get("bootstrap")), "seed": int(unc_el.get("seed", "0")),
+                       "level": float(unc_el.get("level", "0.95"))}
+        if uncertainty["bootstrap"] < 2:
+            issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": "
+                                "a band needs at least 2 replicates (10-50 is usual)"))
+        if not 0 < uncertainty["level"] < 1:
+            issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"level={uncertainty['level']:g} must be in "
+                                "(0, 1), e.g. 0.95 for a 2.5-97.5 % band"))
     for trial in trials + validation:
         if not trial.moments:
             issues.append(Issue(path, trial.line, f"trial name='{trial.name}'", "a calibration or validation trial "
@@ -143,7 +156,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs,
-                            validation_trials=validation, leave_one_trial_out=loto)
+                            validation_trials=validation, leave_one_trial_out=loto, uncertainty=uncertainty)
 
 
 def _read_step(el, path, issues, model, activation) -> Step | None:

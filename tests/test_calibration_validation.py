@@ -1,0 +1,194 @@
+"""Cross-validated calibration without real data: the structured Jacobian equals brute-force
+finite differences, the evaluation budget is never exceeded, identifiability flags confounded
+parameters, <validation>/<uncertainty> setups (errors first), and the CLI end to end with
+leave-one-trial-out, held-out trials, bootstrap bands and `nmsctl run --model`."""
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import REPO
+from minimal import write_minimal
+from nmsctl.calibration.calibrate import identifiability
+from nmsctl.calibration.objective import CalibrationProblem
+from nmsctl.calibration.optimizers import least_squares_multistart
+from nmsctl.calibration.parameters import ParameterSpace, ParameterSpec
+from nmsctl.cli.main import cli
+from nmsctl.pipeline import curve_set, load_trial
+from nmsctl.setup.run_xml import read_run_setup
+
+GROUPS = [["soleus_r", "med_gas_r", "lat_gas_r"], ["tib_ant_r", "per_tert_r"], ["per_brev_r", "per_long_r"]]
+
+
+@pytest.fixture(scope="module")
+def ankle():
+    setup = read_run_setup(REPO / "setups" / "example_walk.xml")
+    setup.trials[0].time_range = (1.0, 2.2)
+    model = setup.model.subset(["ankle_angle_r"])
+    return model, load_trial(setup, setup.trials[0], model)
+
+
+def _problem(model, trial, specs, **kw):
+    return CalibrationProblem(ParameterSpace(model, specs), [trial], ["ankle_angle_r"], curve_set(model), **kw)
+
+
+SPECS = [ParameterSpec("c1", "single", -0.95, -0.05), ParameterSpec("shapeFactor", "single", -2.9, -0.1),
+         ParameterSpec("tendonSlackLength", "single", 0.9, 1.1, mode="relative"),
+         ParameterSpec("strengthCoefficient", "groups", 0.5, 2.0, groups=GROUPS)]
+
+
+@pytest.mark.parametrize("tendon, prior", [("stiff", 0.0), ("elastic", 3.0)])
+def test_structured_jacobian_equals_brute_force_differences(ankle, rng, tendon, prior):
+    model, trial = ankle
+    # fibre band narrow enough that the penalty is active and enters the Jacobian
+    p = _problem(model, trial, SPECS, tendon=tendon, prior_weight=prior, fibre_band=(0.8, 1.1))
+    k = p.space.size
+    z = np.clip(p.space.start() + rng.uniform(-0.3, 0.3, k), 0, 1)
+    z[0] = 1.0  # a parameter at its upper bound: backward step
+    r0, J = p.jacobian(z, 1e-3)
+    assert p.n_evaluations == k
+    steps = np.where(z + 1e-3 <= 1, 1e-3, -1e-3)
+    Z = np.repeat(z[None], k, axis=0)
+    Z[np.arange(k), np.arange(k)] += steps
+    R = p.residuals(Z)
+    r = p.residuals(z[None])[0]
+    J_ref = ((R - r[None]) / steps[:, None]).T
+    np.testing.assert_allclose(r0, r, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(J, J_ref, rtol=1e-9, atol=1e-9 * np.abs(J_ref).max())
+    assert np.abs(J_ref).max() > 0 and np.count_nonzero(J_ref[:-k if prior else None]) > 0
+
+
+@pytest.mark.parametrize("budget", [1, 17, 40, 150])
+def test_evaluation_budget_is_never_exceeded(ankle, budget):
+    model, trial = ankle
+    p = _problem(model, trial, SPECS)
+    found = least_squares_multistart(p, p.space.start(), starts=2, seed=1, max_evaluations=budget)
+    assert found.n_evaluations == p.n_evaluations <= budget
+    # the search stops only when the next Jacobian (k evaluations) or point no longer fits
+    assert budget - found.n_evaluations <= p.space.size
+    assert np.isfinite(found.objective) or budget < 1
+
+
+def test_identifiability_flags_parameters_the_data_cannot_separate(ankle):
+    model, trial = ankle
+    # strength and maximal isometric force scale every force identically: not separable;
+    # soleus' activation shape is separable from them
+    specs = [ParameterSpec("strengthCoefficient", "global", 0.5, 2.0),
+             ParameterSpec("maxIsometricForce", "global", 0.5, 2.0, mode="relative"),
+             ParameterSpec("shapeFactor", "groups", -2.9, -0.1, groups=[["soleus_r"]])]
+    p = _problem(model, trial, specs)
+    trial.recorded_moments = p.moments(p.space.start())[0] * 1.1 + 1.0  # something to fit
+    rep = identifiability(p, np.full(p.space.size, 0.4))
+    by = {q["parameter"]: q for q in rep["parameters"]}
+    assert p.n_evaluations == 0  # not counted against the budget
+    assert not by["strengthCoefficient"]["identifiable"] and not by["maxIsometricForce"]["identifiable"]
+    assert abs(by["strengthCoefficient"]["correlation"]) > 0.99
+    assert by["strengthCoefficient"]["most_correlated_with"] == "maxIsometricForce"
+    assert by["shapeFactor[soleus_r]"]["identifiable"]
+    assert rep["rank"] == 2 and set(rep["not_identifiable"]) == {"strengthCoefficient", "maxIsometricForce"}
+
+
+CAL = """<?xml version="1.0"?>
+<nmsctlCalibration version="1">
+  <model>model.xml</model>
+  <tendon>stiff</tendon>
+  <resultsDirectory>cal</resultsDirectory>
+  <optimizer><leastSquares starts="1" maxEvaluations="120" polishEvaluations="0"/></optimizer>
+  <validation leaveOneTrialOut="true">
+    <trial name="held">
+      <excitations file="emg.sto"><mtu name="extensor"><channel>ext</channel></mtu></excitations>
+      <jointAngles file="ik.mot"/><jointMoments file="id.sto"/><timeRange start="0.6" end="1.0"/>
+    </trial>
+  </validation>
+  <uncertainty bootstrap="3" seed="2"/>
+  <step name="s1">
+    <dofs>knee</dofs>
+    <objective><prior weight="0.5"/></objective>
+    <parameter name="strengthCoefficient" sharing="single"><absolute lo="0.3" hi="3"/></parameter>
+    <parameter name="shapeFactor" sharing="global"><absolute lo="-2.5" hi="-0.1"/></parameter>
+  </step>
+  <trial name="a">
+    <excitations file="emg.sto"><mtu name="extensor"><channel>ext</channel></mtu></excitations>
+    <jointAngles file="ik.mot"/><jointMoments file="id.sto"/><timeRange start="0.0" end="0.35"/>
+  </trial>
+  <trial name="b">
+    <excitations file="emg.sto"><mtu name="extensor"><channel>ext</channel></mtu></excitations>
+    <jointAngles file="ik.mot"/><jointMoments file="id.sto"/><timeRange start="0.3" end="0.65"/>
+  </trial>
+</nmsctlCalibration>
+"""
+
+
+def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
+    write_minimal(tmp_path)
+    (tmp_path / "cal.xml").write_text(CAL)
+    r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
+    assert r.exit_code == 0, r.output
+    assert "leave-one-trial-out" in r.output and "held-out validation trials" in r.output
+    assert "identifiability: rank" in r.output and "band coverage on held" in r.output
+    report = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    v = report["validation"]
+    assert set(v["leave_one_trial_out"]) == {"a", "b"} and set(v["validation_trials"]) == {"held"}
+    assert [f["trials"] for f in v["folds"]] == [["b"], ["a"]]
+    assert all(f["evaluations"] <= 120 for f in v["folds"])
+    for per in (v["leave_one_trial_out"], v["validation_trials"]):
+        for dofs in per.values():
+            assert set(dofs) == {"knee"} and np.isfinite(dofs["knee"]["rmse"])
+    assert 0.0 <= v["band_coverage"]["held"]["knee"] <= 1.0
+    ident = report["steps"][0]["identifiability"]
+    assert [p["parameter"] for p in ident["parameters"]] == [p["parameter"] for p in report["steps"][0]["parameters"]]
+    assert all({"sensitivity", "correlation", "at_bound", "identifiable", "std_error"} <= set(p)
+               for p in ident["parameters"])
+    assert len(report["bootstrap"]["replicates"]) == 3
+    assert (tmp_path / "cal" / "calibrated_model.xml.bootstrap.json").is_file()
+
+    run = (tmp_path / "run.xml").read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+    (tmp_path / "run2.xml").write_text(run)
+    r = CliRunner().invoke(cli, ["run", str(tmp_path / "run2.xml")])
+    assert r.exit_code == 0, r.output
+    assert "bands: 95 % over 3 calibration replicates" in r.output and "in band" in r.output
+    with h5py.File(tmp_path / "out" / "results.h5") as h5:
+        g = h5["t1"]
+        for q in ("joint_moments", "force", "joint_stiffness"):
+            lo, hi = g[f"{q}_lower"][()], g[f"{q}_upper"][()]
+            assert lo.shape == g[q].shape and np.all(lo <= hi + 1e-9)
+        assert np.any(g["joint_moments_upper"][()] - g["joint_moments_lower"][()] > 1e-6)
+        assert g["joint_moments_lower"].attrs["unit"] == "N*m"
+    assert (tmp_path / "out" / "t1" / "joint_moments_lower.sto").is_file()
+    assert (tmp_path / "out" / "t1" / "muscle_forces_upper.sto").is_file()
+
+    # a model changed after calibration no longer matches its replicates: said, not ignored
+    m = tmp_path / "cal" / "calibrated_model.xml"
+    m.write_text(m.read_text().replace("<description>", "<description>edited "))
+    m.write_bytes(m.read_bytes() + b"\n")
+    r = CliRunner().invoke(cli, ["run", str(tmp_path / "run2.xml")])
+    assert r.exit_code == 2 and "another version" in r.output, r.output
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('<trial name="held">', '<trial name="a">'), "a validation trial has the name of a calibration trial"),
+    (('<uncertainty bootstrap="3" seed="2"/>', '<uncertainty bootstrap="1"/>'), "at least 2 replicates"),
+    (('<prior weight="0.5"/>', '<prior weight="-1"/>'), "weight=-1 must be >= 0"),
+    (('<validation leaveOneTrialOut="true">', '<validation leaveOneTrialOut="maybe">'), "leaveOneTrialOut"),
+])
+def test_malformed_validation_setup_is_rejected_before_any_work(tmp_path, edit, message):
+    write_minimal(tmp_path)
+    (tmp_path / "cal.xml").write_text(CAL.replace(*edit))
+    r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
+    assert r.exit_code == 2, r.output
+    assert message in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "cal").exists()
+
+
+def test_leave_one_out_needs_two_trials(tmp_path):
+    write_minimal(tmp_path)
+    text = CAL
+    start = text.index('  <trial name="b">')
+    text = text[:start] + text[text.index("</trial>", start) + len("</trial>\n"):]
+    (tmp_path / "cal.xml").write_text(text)
+    r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
+    assert r.exit_code == 2 and "leaveOneTrialOut needs at least two calibration trials" in r.output, r.output

@@ -1,72 +1,125 @@
-"""Calibration benchmark: the walk36 set-up (knee + ankle, 11 MTUs, c1/c2/shape/tendon slack/EMD
-per MTU, strength per group; elastic tendon), nmsctl's default optimiser against CEINMS-style
-simulated annealing with a 100,000-evaluation budget.
+"""Calibration benchmark: wall and CPU time and evaluations of every shipped calibration setup,
+and CEINMS 0.9's own calibration problem (CrossOvers1, hip aa + hip fe + knee + ankle, 147
+parameters; 209,475 evaluations in 80 s in ../shared/data/ceinms09-reference) done by nmsctl,
+with the held-out R² of both on the four trials neither saw.
 
-    python benchmarks/bench_calibrate.py            # default optimiser only
-    python benchmarks/bench_calibrate.py --anneal   # also simulated annealing, 100k evaluations (minutes)
+    python benchmarks/bench_calibrate.py             # CEINMS 0.9's problem + every shipped setup
+    python benchmarks/bench_calibrate.py --quick     # CEINMS 0.9's problem only
+    python benchmarks/bench_calibrate.py --anneal    # also CEINMS-style annealing (100k evaluations) on walk36
 
-Prints wall time, evaluations, evaluations per second and the final objective of each; the
-last line is one JSON object. Needs ../shared/data.
+Cross-validation and bootstrap blocks of the setups are not run here (calibration only). The
+machine load (1-min load average before and after, and the number of cores) is printed with
+the timings: on a shared machine wall time is what a user waits, CPU time what the work costs.
+The last line is one JSON object. Needs ../shared/data.
 """
 from __future__ import annotations
 
 import json
+import os
 import resource
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-SETUP = REPO / "setups" / "calibrate_gait_ceinms_rt_walk36.xml"
+DATA = REPO.parent / "shared" / "data"
+CEINMS_PROBLEM = REPO / "setups" / "calibrate_ceinms_testdata_crossovers1.xml"
+CEINMS09 = {"wall_s": 80.0, "evaluations": 209475}
 
 
-def main() -> None:
-    from nmsctl.calibration.calibrate import build_problem, calibrate
+def _timed_calibration(setup):
+    from nmsctl.calibration.calibrate import calibrate
+
+    load0 = os.getloadavg()[0]
+    c0, t0 = time.process_time(), time.perf_counter()
+    result = calibrate(setup, identify=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return result, {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
+                    "evaluations": sum(s.n_evaluations for s in result.steps),
+                    "budget": setup.optimizer_options.get("maxEvaluations", setup.optimizer_options.get("maxNoEval")),
+                    "objective": result.objective, "load_1min": [load0, os.getloadavg()[0]]}
+
+
+def ceinms_problem() -> dict:
+    """CEINMS 0.9's calibration, by nmsctl, scored on the held-out trials next to 0.9's result."""
+    from nmsctl.calibration.calibrate import score
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from loto_table import ceinms_output_scores
+
+    setup = read_calibration_setup(CEINMS_PROBLEM, results_dir="/tmp/nmsctl-bench-calibrate")
+    setup = replace(setup, uncertainty={})
+    # warm-up (JIT compilation), not timed
+    from nmsctl.calibration.calibrate import build_problem
+    p = build_problem(setup, setup.steps[0], setup.model)
+    p.jacobian(p.space.start())
+    result, fig = _timed_calibration(setup)
+    dofs = ["R_hip_aa", "R_hip_fe", "R_knee_fe", "R_ankle_fe"]
+    ours = score(setup, result.model, setup.validation_trials, dofs)
+    theirs = {t.name: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t.name, dofs)
+              for t in setup.validation_trials}
+    held = {t: {d: {"nmsctl": round(ours[t][d]["r2"], 3), "ceinms09": round(theirs[t][d]["r2"], 3)} for d in dofs}
+            for t in ours}
+    mean = {d: {k: round(float(np.mean([held[t][d][k] for t in held])), 3) for k in ("nmsctl", "ceinms09")}
+            for d in dofs}
+    print(f"CEINMS 0.9's problem (CrossOvers1, 4 DOFs, {result.steps[0].parameters.__len__()} parameters): "
+          f"nmsctl {fig['wall_s']:.1f} s wall / {fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations "
+          f"(budget {fig['budget']}); CEINMS 0.9: {CEINMS09['wall_s']:.0f} s, {CEINMS09['evaluations']} evaluations; "
+          f"load {fig['load_1min'][0]:.1f} -> {fig['load_1min'][1]:.1f} on {os.cpu_count()} cores")
+    print("held-out R² (nmsctl | CEINMS 0.9):")
+    for t, dd in held.items():
+        print(f"  {t:<13s} " + "  ".join(f"{d} {v['nmsctl']:6.3f} | {v['ceinms09']:6.3f}" for d, v in dd.items()))
+    print("  mean          " + "  ".join(f"{d} {v['nmsctl']:6.3f} | {v['ceinms09']:6.3f}" for d, v in mean.items()))
+    return dict(fig, held_out_r2=held, held_out_mean_r2=mean, ceinms09=CEINMS09,
+                time_ratio=round(CEINMS09["wall_s"] / fig["wall_s"], 2))
+
+
+def shipped_setups() -> dict:
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    out = {}
+    for path in sorted((REPO / "setups").glob("calibrate_*.xml")):
+        setup = read_calibration_setup(path, results_dir="/tmp/nmsctl-bench-calibrate")
+        setup = replace(setup, validation_trials=[], leave_one_trial_out=False, uncertainty={})
+        _, fig = _timed_calibration(setup)
+        out[path.name] = fig
+        print(f"{path.name}: {fig['wall_s']:.1f} s wall / {fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations, "
+              f"objective {fig['objective']:.4g}, load {fig['load_1min'][0]:.1f} -> {fig['load_1min'][1]:.1f}")
+    return out
+
+
+def anneal_walk36() -> dict:
+    from nmsctl.calibration.calibrate import build_problem
     from nmsctl.calibration.optimizers import simulated_annealing
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
-    if not (REPO.parent / "shared" / "data" / "gait-ceinms-rt").is_dir():
-        sys.exit("needs ../shared/data/gait-ceinms-rt")
-    setup = read_calibration_setup(SETUP, results_dir="/tmp/nmsctl-bench-calibrate")
-    # warm-up: JIT compilation and a first evaluation, not counted
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_gait_ceinms_rt_walk36.xml",
+                                   results_dir="/tmp/nmsctl-bench-calibrate")
     problem = build_problem(setup, setup.steps[0], setup.model)
-    z0 = problem.space.start()
-    problem.objective(np.repeat(z0[None], problem.space.size + 1, axis=0))
-    t = time.perf_counter()
-    problem.objective(np.repeat(z0[None], 200, axis=0))
-    batch_rate = 200 / (time.perf_counter() - t)
-    t = time.perf_counter()
-    for _ in range(50):
-        problem.objective(z0[None])
-    single_rate = 50 / (time.perf_counter() - t)
-
     t0 = time.perf_counter()
-    result = calibrate(setup)
+    sa = simulated_annealing(problem, problem.space.start(), max_evaluations=100_000, seed=1,
+                             T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4)
     wall = time.perf_counter() - t0
-    step = result.steps[0]
-    figures = {
-        "setup": SETUP.name, "n_parameters": problem.space.size, "n_mtus": len(problem.space.mtu_names),
-        "frames": int(sum(t.time.size for t in problem.trials)),
-        "evals_per_s_batched": round(batch_rate, 1), "evals_per_s_single": round(single_rate, 1),
-        "default_wall_s": round(wall, 2), "default_evaluations": step.n_evaluations,
-        "default_objective": step.objective, "start_objective": step.objective_start,
-    }
-    print(f"default (least squares, {step.n_evaluations} evaluations): {wall:.1f} s, objective "
-          f"{step.objective_start:.4g} -> {step.objective:.4g}")
-    print(f"objective evaluations per second: {batch_rate:.0f} batched, {single_rate:.0f} one at a time")
+    print(f"walk36, simulated annealing ({sa.n_evaluations} evaluations): {wall:.1f} s, objective {sa.objective:.4g}")
+    return {"wall_s": round(wall, 1), "evaluations": sa.n_evaluations, "objective": sa.objective}
+
+
+def main() -> None:
+    if not DATA.is_dir():
+        sys.exit("needs ../shared/data")
+    figures = {"cores": os.cpu_count(), "load_start": os.getloadavg()}
+    figures["ceinms09_problem"] = ceinms_problem()
+    if "--quick" not in sys.argv:
+        figures["shipped_setups"] = shipped_setups()
     if "--anneal" in sys.argv:
-        problem = build_problem(setup, setup.steps[0], setup.model)
-        t0 = time.perf_counter()
-        sa = simulated_annealing(problem, problem.space.start(), max_evaluations=100_000, seed=1,
-                                 T=20.0, rt=0.3, NS=15, NT=5, epsilon=1e-5, no_epsilon=4)
-        sa_wall = time.perf_counter() - t0
-        figures.update({"anneal_wall_s": round(sa_wall, 1), "anneal_evaluations": sa.n_evaluations,
-                        "anneal_objective": sa.objective})
-        print(f"simulated annealing ({sa.n_evaluations} evaluations): {sa_wall:.1f} s, objective {sa.objective:.4g}")
+        figures["walk36_annealing"] = anneal_walk36()
+    figures["load_end"] = os.getloadavg()
     figures["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
-    print(json.dumps(figures))
+    print(json.dumps(figures, default=float))
 
 
 if __name__ == "__main__":

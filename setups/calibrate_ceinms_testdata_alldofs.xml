@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- Calibrate CEINMS' uncalibrated test subject on all four DOFs the data has (hip aa, hip fe,
      knee, ankle) and all five of CEINMS' test trials at once, with CEINMS' parameter set and
-     ranges (config/calibration.xml: c1, c2, shape factor, tendon slack length per MTU, 11 strength
-     groups; no electromechanical delay) plus a prior toward the uncalibrated values, and
+     ranges (config/calibration.xml) except that c1, c2 and the shape factor are shared by the 11
+     strength groups (tendon slack length per MTU; no electromechanical delay; 78 parameters),
+     plus a prior toward the uncalibrated values, and
      leave-one-trial-out cross-validation (each trial held out in turn, per-DOF R2/RMSE in
      calibration.json and on stderr). Why these defaults: README "Calibration that generalises".
        nmsctl calibrate setups/calibrate_ceinms_testdata_alldofs.xml -->
@@ -20,9 +21,48 @@
       <fibreLengthBand lower="0.5" upper="1.5" weight="100"/>
       <prior weight="1"/>
     </objective>
-    <parameter name="c1" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
-    <parameter name="c2" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
-    <parameter name="shapeFactor" sharing="single"><absolute lo="-2.999" hi="-0.001"/></parameter>
+    <parameter name="c1" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-0.95" hi="-0.05"/>
+    </parameter>
+    <parameter name="c2" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-0.95" hi="-0.05"/>
+    </parameter>
+    <parameter name="shapeFactor" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-2.999" hi="-0.001"/>
+    </parameter>
     <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
     <parameter name="strengthCoefficient" sharing="groups">
       <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>

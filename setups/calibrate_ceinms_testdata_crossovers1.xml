@@ -1,9 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The calibration CEINMS 0.9 ran in ../shared/data/ceinms09-reference (CrossOvers1 only; hip aa,
-     hip fe, knee and ankle; c1, c2, shape factor, tendon slack length per MTU and 11 strength
-     groups: 147 parameters, the same ranges), done by nmsctl, with the other four trials held out
-     (<validation>) and a bootstrap band over multi-start solutions. benchmarks/bench_calibrate.py
-     times it against CEINMS 0.9's 80 s.
+     hip fe, knee and ankle; CEINMS' ranges), done by nmsctl with its cross-validated defaults
+     (c1, c2, shape factor per strength group, tendon slack length per MTU, 11 strength groups:
+     78 parameters; prior weight 1), with the other four trials held out (<validation>) and a
+     bootstrap band (one calibration trial: over multi-start solutions).
+     benchmarks/bench_calibrate.py times it against CEINMS 0.9's 80 s.
        nmsctl calibrate setups/calibrate_ceinms_testdata_crossovers1.xml -->
 <nmsctlCalibration version="1">
   <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>
@@ -12,6 +13,7 @@
   <resultsDirectory>../results/calibrate_ceinms_testdata_crossovers1</resultsDirectory>
   <calibratedModel>../results/calibrate_ceinms_testdata_crossovers1/subject_nmsctl_calibrated.xml</calibratedModel>
   <optimizer><leastSquares starts="3" seed="1" maxEvaluations="6000" polishEvaluations="0"/></optimizer>
+  <uncertainty bootstrap="10" seed="0"/>
   <validation>
     <trial name="FastWalking">
       <excitations file="../../shared/data/gait-ceinms-testdata/FastWalking/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
@@ -68,9 +70,48 @@
       <fibreLengthBand lower="0.5" upper="1.5" weight="100"/>
       <prior weight="1"/>
     </objective>
-    <parameter name="c1" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
-    <parameter name="c2" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
-    <parameter name="shapeFactor" sharing="single"><absolute lo="-2.999" hi="-0.001"/></parameter>
+    <parameter name="c1" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-0.95" hi="-0.05"/>
+    </parameter>
+    <parameter name="c2" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-0.95" hi="-0.05"/>
+    </parameter>
+    <parameter name="shapeFactor" sharing="groups">
+      <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gmax1_r gmax2_r gmax3_r</group>
+      <group>gmed1_r gmed2_r gmed3_r gmin1_r gmin2_r gmin3_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>illiacus_r psoas_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="-2.999" hi="-0.001"/>
+    </parameter>
     <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
     <parameter name="strengthCoefficient" sharing="groups">
       <group>addbrev_r addlong_r addmag1_r addmag2_r addmag3_r</group>

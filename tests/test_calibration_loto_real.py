@@ -1,0 +1,56 @@
+"""Leave-one-trial-out over CEINMS' five test trials (slow; needs ../shared/data).
+
+setups/calibrate_ceinms_testdata_alldofs.xml (hip aa, hip fe, knee, ankle; all five trials;
+the defaults chosen by this cross-validation, README "Calibration that generalises") is
+cross-validated: each trial is predicted by a calibration on the other four. The held-out R²
+are pinned, and compared with CEINMS 0.9's own calibration (its Torques.sto in
+ceinms09-reference/out_cal; calibrated on CrossOvers1, so its other four trials are held out
+for it too). The full table, with the 2015 subject, is printed by benchmarks/loto_table.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import REPO, shared_path
+
+# held-out trial -> DOF -> R² of nmsctl's leave-one-trial-out calibration (measured)
+LOTO_R2 = {
+    "FastWalking": {"R_hip_aa": None, "R_hip_fe": None, "R_knee_fe": None, "R_ankle_fe": None},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.requires_data
+def test_leave_one_trial_out_over_ceinms_trials():
+    shared_path("gait-ceinms-testdata")
+    shared_path("ceinms09-reference", "out_cal")
+    import sys
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from loto_table import ceinms_output_scores
+
+    from nmsctl.calibration.calibrate import CalibrationResult, validate
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml", results_dir="/tmp/x")
+    v = validate(setup, CalibrationResult(model=setup.model))
+    loto = v["leave_one_trial_out"]
+    got = {t: {d: round(m["r2"], 3) for d, m in dd.items()} for t, dd in loto.items()}
+    print(got, v["folds"])
+    budget = setup.optimizer_options["maxEvaluations"]
+    assert all(f["evaluations"] <= budget for f in v["folds"])
+    for trial, dofs in LOTO_R2.items():
+        for dof, pinned in dofs.items():
+            assert got[trial][dof] == pytest.approx(pinned, abs=0.03), (trial, dof)
+    # against CEINMS 0.9's calibration on the trials neither calibration saw
+    dofs = ["R_hip_aa", "R_hip_fe", "R_knee_fe", "R_ankle_fe"]
+    held = ["FastWalking", "FastWalking1", "Running1", "SideStep1"]
+    theirs = {t: {d: m["r2"] for d, m in ceinms_output_scores(REPO.parent / "shared" / "data" / "ceinms09-reference"
+                                                               / "out_cal", t, dofs).items()} for t in held}
+    for d in dofs:
+        ours_mean = np.mean([loto[t][d]["r2"] for t in held])
+        theirs_mean = np.mean([theirs[t][d] for t in held])
+        print(d, round(ours_mean, 3), round(theirs_mean, 3))
+    below = sorted((t, d) for t in held for d in dofs if loto[t][d]["r2"] < theirs[t][d] - 0.05)
+    assert below == BELOW_CEINMS

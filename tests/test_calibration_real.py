@@ -18,11 +18,12 @@ from nmsctl.setup.run_xml import read_run_setup
 BUDGET = 8000
 # held-out trial -> DOF -> R2 measured with this budget (CEINMS' published calibrated subject
 # gives, through nmsctl: FastWalking1 knee 0.29 / ankle 0.50, Running1 0.41 / 0.16,
-# SideStep1 0.66 / 0.24)
+# SideStep1 0.66 / 0.24). With the bounded Levenberg-Marquardt that replaced the trust-region
+# solver (same budget) every figure went up (before: 0.483/0.735, 0.292/0.753, 0.447/0.671).
 HELD_OUT = {
-    "FastWalking1": {"R_knee_fe": 0.483, "R_ankle_fe": 0.735},
-    "Running1": {"R_knee_fe": 0.292, "R_ankle_fe": 0.753},
-    "SideStep1": {"R_knee_fe": 0.447, "R_ankle_fe": 0.671},
+    "FastWalking1": {"R_knee_fe": 0.579, "R_ankle_fe": 0.837},
+    "Running1": {"R_knee_fe": 0.348, "R_ankle_fe": 0.787},
+    "SideStep1": {"R_knee_fe": 0.499, "R_ankle_fe": 0.869},
 }
 
 
@@ -57,9 +58,12 @@ def test_walk36_calibration_predicts_walk45(tmp_path):
     got = {d: (m["r2"], m["rmse"]) for d, m in res.metrics.items()}
     print(after, got)
     # calibration window and held-out trial (uncalibrated imported model on walk45: knee 0.19,
-    # ankle 0.46; CEINMS-RT's calibrated subject: knee -0.13, ankle 0.44)
-    assert result.objective == pytest.approx(0.2348, rel=0.02)  # 91,500 annealing evaluations: 0.2342
-    assert after["knee_angle_r"]["r2"] == pytest.approx(0.834, abs=0.02)
-    assert after["ankle_angle_r"]["r2"] == pytest.approx(0.934, abs=0.02)
-    assert got["knee_angle_r"][0] == pytest.approx(0.428, abs=0.03)
-    assert got["ankle_angle_r"][0] == pytest.approx(0.399, abs=0.03)
+    # ankle 0.46; CEINMS-RT's calibrated subject: knee -0.13, ankle 0.44). The bounded
+    # Levenberg-Marquardt search fits walk36 less closely than the earlier trust-region one
+    # (objective 0.2489 against 0.2348; 91,500 annealing evaluations: 0.2342) and predicts
+    # walk45 better (knee 0.56 against 0.43, ankle 0.44 against 0.40).
+    assert result.objective == pytest.approx(0.2489, rel=0.02)
+    assert after["knee_angle_r"]["r2"] == pytest.approx(0.831, abs=0.02)
+    assert after["ankle_angle_r"]["r2"] == pytest.approx(0.921, abs=0.02)
+    assert got["knee_angle_r"][0] == pytest.approx(0.561, abs=0.03)
+    assert got["ankle_angle_r"][0] == pytest.approx(0.436, abs=0.03)

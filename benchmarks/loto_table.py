@@ -6,8 +6,8 @@ CEINMS 0.9's own calibration (on CrossOvers1, all four DOFs; ``ceinms09-referenc
     python benchmarks/loto_table.py --ceinms-only   # the five CEINMS trials only
 
 nmsctl's column: each trial is predicted by a calibration on the other trials of the setup
-(``setups/calibrate_ceinms_testdata_alldofs.xml``, ``setups/calibrate_gait_ceinms_rt_walk36_walk45.xml``).
-The CEINMS 0.9 calibration saw CrossOvers1 only: its CrossOvers1 row is a fit, not a
+(``setups/calibrate_ceinms_testdata_loto.xml``, ``setups/calibrate_gait_ceinms_rt_walk36_walk45.xml``).
+Knee and ankle (the DOFs the default calibrates). The CEINMS 0.9 calibration saw CrossOvers1 only: its CrossOvers1 row is a fit, not a
 prediction (marked ``*``). Prints markdown tables, then one JSON line with every figure and the
 machine load. Needs ../shared/data.
 """
@@ -66,8 +66,8 @@ def main() -> None:
     if not DATA.is_dir():
         sys.exit("needs ../shared/data")
     figures: dict = {"load_before": os.getloadavg()}
-    loto, v, secs, setup, cache = run_loto(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml")
-    dofs = ["R_hip_aa", "R_hip_fe", "R_knee_fe", "R_ankle_fe"]
+    loto, v, secs, setup, cache = run_loto(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml")
+    dofs = ["R_knee_fe", "R_ankle_fe"]
     shipped = score(setup, read_model(DATA / "gait-ceinms-testdata" / "config" / "subject_calibrated.xml"),
                     setup.trials, dofs, cache=cache)
     uncal = score(setup, setup.model, setup.trials, dofs, cache=cache)

@@ -5,7 +5,9 @@
      strength groups (tendon slack length per MTU; no electromechanical delay; 78 parameters),
      plus a prior toward the uncalibrated values, and
      leave-one-trial-out cross-validation (each trial held out in turn, per-DOF R2/RMSE in
-     calibration.json and on stderr). Why these defaults: README "Calibration that generalises".
+     calibration.json and on stderr). Of the all-DOF variants compared by leave-one-trial-out
+     this one predicted best; knee + ankle alone (calibrate_ceinms_testdata_loto.xml) predicted
+     the ankle better still (README "Calibration that generalises").
        nmsctl calibrate setups/calibrate_ceinms_testdata_alldofs.xml -->
 <nmsctlCalibration version="1">
   <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>

@@ -1,0 +1,100 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- The cross-validated default calibration of CEINMS' uncalibrated test subject: all five of
+     CEINMS' test trials at once, knee and ankle, CEINMS' parameters and ranges (c1, c2, shape
+     factor, tendon slack length per MTU, strength per muscle group; no electromechanical delay),
+     a prior toward the uncalibrated values (weight 1), three least-squares starts, 6,000
+     evaluations; leave-one-trial-out cross-validation reports each trial predicted by a
+     calibration on the other four. These choices won a leave-one-trial-out comparison of 17
+     variants (README "Calibration that generalises"); calibrate_ceinms_testdata_alldofs.xml is
+     the same on all four DOFs (hip too), which predicted the ankle worse.
+       nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->
+<nmsctlCalibration version="1">
+  <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>
+  <tendon>stiff</tendon>
+  <activation>exponential</activation>
+  <resultsDirectory>../results/calibrate_ceinms_testdata_loto</resultsDirectory>
+  <calibratedModel>../results/calibrate_ceinms_testdata_loto/subject_nmsctl_calibrated.xml</calibratedModel>
+  <optimizer><leastSquares starts="3" seed="1" maxEvaluations="6000" polishEvaluations="0"/></optimizer>
+  <validation leaveOneTrialOut="true"/>
+  <step name="knee_ankle">
+    <dofs>R_knee_fe R_ankle_fe</dofs>
+    <objective>
+      <fibreLengthBand lower="0.5" upper="1.5" weight="100"/>
+      <prior weight="1"/>
+    </objective>
+    <parameter name="c1" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
+    <parameter name="c2" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
+    <parameter name="shapeFactor" sharing="single"><absolute lo="-2.999" hi="-0.001"/></parameter>
+    <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
+    <parameter name="strengthCoefficient" sharing="groups">
+      <group>bicfemlh_r semimem_r semiten_r sar_r</group>
+      <group>bicfemsh_r</group>
+      <group>gaslat_r gasmed_r</group>
+      <group>gra_r recfem_r tfl_r</group>
+      <group>perbrev_r perlong_r perter_r tibant_r</group>
+      <group>sol_r</group>
+      <group>vasint_r vaslat_r vasmed_r</group>
+      <absolute lo="0.5" hi="2.5"/>
+    </parameter>
+  </step>
+  <trial name="FastWalking">
+    <excitations file="../../shared/data/gait-ceinms-testdata/FastWalking/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/FastWalking/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="FastWalking1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/FastWalking1/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/FastWalking1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/FastWalking1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="CrossOvers1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/CrossOvers1/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/CrossOvers1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/CrossOvers1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="Running1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/Running1/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/Running1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/Running1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/Running1/R_ankle_feTorque.txt"/>
+  </trial>
+  <trial name="SideStep1">
+    <excitations file="../../shared/data/gait-ceinms-testdata/SideStep1/emg.txt"><mapping file="../../shared/data/gait-ceinms-testdata/config/excitation_generator_16to34.xml"/></excitations>
+    <mtuLengths file="../../shared/data/gait-ceinms-testdata/SideStep1/lmt.txt"/>
+    <momentArms dof="R_hip_aa" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_aaMa.txt"/>
+    <momentArms dof="R_hip_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_feMa.txt"/>
+    <momentArms dof="R_knee_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_knee_feMa.txt"/>
+    <momentArms dof="R_ankle_fe" file="../../shared/data/gait-ceinms-testdata/SideStep1/R_ankle_feMa.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_aaTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_hip_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_knee_feTorque.txt"/>
+    <jointMoments file="../../shared/data/gait-ceinms-testdata/SideStep1/R_ankle_feTorque.txt"/>
+  </trial>
+</nmsctlCalibration>

@@ -1,8 +1,7 @@
 """Leave-one-trial-out over CEINMS' five test trials (slow; needs ../shared/data).
 
-setups/calibrate_ceinms_testdata_alldofs.xml (hip aa, hip fe, knee, ankle; all five trials;
-the defaults chosen by this cross-validation, README "Calibration that generalises") is
-cross-validated: each trial is predicted by a calibration on the other four. The held-out R²
+setups/calibrate_ceinms_testdata_loto.xml (knee and ankle, all five trials; the defaults chosen
+by this cross-validation, README "Calibration that generalises") is cross-validated: each trial is predicted by a calibration on the other four. The held-out R²
 are pinned, and compared with CEINMS 0.9's own calibration (its Torques.sto in
 ceinms09-reference/out_cal; calibrated on CrossOvers1, so its other four trials are held out
 for it too). The full table, with the 2015 subject, is printed by benchmarks/loto_table.py.
@@ -14,10 +13,20 @@ import pytest
 
 from conftest import REPO, shared_path
 
-# held-out trial -> DOF -> R² of nmsctl's leave-one-trial-out calibration (measured)
+# held-out trial -> DOF -> R² of nmsctl's leave-one-trial-out calibration (measured; the shipped
+# 2015 subject through nmsctl: knee 0.03, 0.29, 0.62, 0.41, 0.66 / ankle 0.59, 0.50, 0.60, 0.16,
+# 0.24; CEINMS 0.9's calibration: knee -2.63, -1.30, 0.67 (fit), 0.43, 0.63 / ankle 0.43, 0.33,
+# 0.97 (fit), 0.90, 0.66)
 LOTO_R2 = {
-    "FastWalking": {"R_hip_aa": None, "R_hip_fe": None, "R_knee_fe": None, "R_ankle_fe": None},
+    "FastWalking": {"R_knee_fe": 0.306, "R_ankle_fe": 0.772},
+    "FastWalking1": {"R_knee_fe": 0.461, "R_ankle_fe": 0.774},
+    "CrossOvers1": {"R_knee_fe": 0.491, "R_ankle_fe": 0.614},
+    "Running1": {"R_knee_fe": 0.591, "R_ankle_fe": 0.826},
+    "SideStep1": {"R_knee_fe": 0.399, "R_ankle_fe": 0.828},
 }
+# where nmsctl's held-out R² is more than 0.05 below CEINMS 0.9's (an honest shortfall, pinned so
+# that a change is seen): Running1 ankle by 0.08, SideStep1 knee by 0.23
+BELOW_CEINMS = [("Running1", "R_ankle_fe"), ("SideStep1", "R_knee_fe")]
 
 
 @pytest.mark.slow
@@ -33,7 +42,7 @@ def test_leave_one_trial_out_over_ceinms_trials():
     from nmsctl.calibration.calibrate import CalibrationResult, validate
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
-    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml", results_dir="/tmp/x")
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml", results_dir="/tmp/x")
     v = validate(setup, CalibrationResult(model=setup.model))
     loto = v["leave_one_trial_out"]
     got = {t: {d: round(m["r2"], 3) for d, m in dd.items()} for t, dd in loto.items()}
@@ -44,7 +53,7 @@ def test_leave_one_trial_out_over_ceinms_trials():
         for dof, pinned in dofs.items():
             assert got[trial][dof] == pytest.approx(pinned, abs=0.03), (trial, dof)
     # against CEINMS 0.9's calibration on the trials neither calibration saw
-    dofs = ["R_hip_aa", "R_hip_fe", "R_knee_fe", "R_ankle_fe"]
+    dofs = ["R_knee_fe", "R_ankle_fe"]
     held = ["FastWalking", "FastWalking1", "Running1", "SideStep1"]
     theirs = {t: {d: m["r2"] for d, m in ceinms_output_scores(REPO.parent / "shared" / "data" / "ceinms09-reference"
                                                                / "out_cal", t, dofs).items()} for t in held}
@@ -52,5 +61,6 @@ def test_leave_one_trial_out_over_ceinms_trials():
         ours_mean = np.mean([loto[t][d]["r2"] for t in held])
         theirs_mean = np.mean([theirs[t][d] for t in held])
         print(d, round(ours_mean, 3), round(theirs_mean, 3))
+        assert ours_mean > theirs_mean  # mean over the four trials both held out
     below = sorted((t, d) for t in held for d in dofs if loto[t][d]["r2"] < theirs[t][d] - 0.05)
     assert below == BELOW_CEINMS

@@ -2,7 +2,7 @@
 
     python tools/bootstrap_coverage.py [N_REPLICATES]     # default 10
 
-Calibrates with setups/calibrate_ceinms_testdata_alldofs.xml's steps and options on four of the
+Calibrates with setups/calibrate_ceinms_testdata_loto.xml's steps and options on four of the
 five CEINMS trials (FastWalking, CrossOvers1, Running1, SideStep1), bootstraps over those trials
 (N replicate calibrations on resamples with replacement), and reports on the held-out
 FastWalking1, per DOF: the fraction of frames whose recorded moment lies inside the 95 % band,
@@ -30,7 +30,7 @@ def main() -> None:
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 10
-    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml",
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                    results_dir="/tmp/nmsctl-bootstrap-coverage")
     held = next(t for t in setup.trials if t.name == HELD_OUT)
     setup = replace(setup, trials=[t for t in setup.trials if t.name != HELD_OUT], validation_trials=[held],

@@ -18,10 +18,11 @@ def calibrate(ctx, setup, output):
     """Calibrate the model of SETUP (an <nmsctlCalibration> XML file).
 
     Writes the calibrated model (same format as the input model, with a provenance block) and
-    calibration.json (objective history, final parameters with bounds, R2/RMSE before and after).
+    calibration.json (objective history, final parameters with bounds, R2/RMSE before and after,
+    the identifiability report, and held-out R2/RMSE when the setup has <validation>).
     """
     from nmsctl.calibration.calibrate import calibrate as run_calibration
-    from nmsctl.calibration.calibrate import summary_lines
+    from nmsctl.calibration.calibrate import summary_lines, validate
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import provenance
     from nmsctl.setup.calibrate_xml import read_calibration_setup
@@ -33,10 +34,12 @@ def calibrate(ctx, setup, output):
     announce_compilation(ctx)
     with results_transaction(s.results_dir, command="calibrate", inputs=[s.path, *s.input_files],
                              where=where) as stage:
-        _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, provenance, write_model_like_source)
+        _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, provenance,
+                   write_model_like_source)
 
 
-def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, provenance, write_model_like_source):
+def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, provenance, write_model_like_source):
+    """Calibrate, validate, bootstrap; write everything below ``stage`` (the results directory to be)."""
     last = {"t": 0.0}
 
     def progress(step, n, best):
@@ -45,21 +48,56 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, provenance, wr
             last["t"] = now
             info(ctx, f"  [{step}] {n} evaluations, best objective {best:.5g}")
 
-    result = run_calibration(s, progress=progress)
+    cache = {}
+    result = run_calibration(s, progress=progress, cache=cache)
+    if s.validation_trials or s.leave_one_trial_out:
+        result.validation = validate(s, result, progress=progress, cache=cache)
     prov = provenance(s.path, s.input_files, {"optimizer": s.optimizer, "tendon": s.tendon, "activation": s.activation})
     elapsed = time.perf_counter() - t0
     model_prov = {"calibration_setup": str(s.path.resolve()), "calibration_setup_sha256": prov["setup_sha256"],
                   "calibration_trials": " ".join(t.name for t in s.trials), "calibration_objective": f"{result.objective:.6g}",
                   "calibration_seconds": f"{elapsed:.1f}", "calibrated_by": f"nmsctl {prov['nmsctl_version']}",
                   "calibrated_utc": prov["created_utc"]}
-    model_rel = s.calibrated_model.relative_to(s.results_dir)
+    model_file = stage / s.calibrated_model.relative_to(s.results_dir)  # moves to s.calibrated_model
     report = {"provenance": prov, "optimizer": s.optimizer, "options": s.optimizer_options,
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
-              "steps": [vars(st) for st in result.steps]}
+              "steps": [vars(st) for st in result.steps], "validation": result.validation}
+    write_model_like_source(result.model, model_file, model_prov)
+    if s.uncertainty:
+        from nmsctl.calibration.uncertainty import bootstrap, write_sidecar
+
+        ensemble = bootstrap(s, s.uncertainty["bootstrap"], seed=s.uncertainty["seed"],
+                             level=s.uncertainty["level"], progress=progress, cache=cache)
+        info(ctx, f"bootstrap: {len(ensemble['replicates'])} replicate calibrations ({ensemble['method']}); "
+                  f"bands in nmsctl run --model {s.calibrated_model}")
+        if s.validation_trials:
+            report["validation"]["band_coverage"] = _coverage(s, result.model, ensemble, cache)
+            for trial, dofs in report["validation"]["band_coverage"].items():
+                info(ctx, "  band coverage on " + trial + ": " +
+                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()))
+        write_sidecar(ensemble, model_file)
+        report["bootstrap"] = ensemble
     with open(stage / "calibration.json", "w") as fh:
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")
-    write_model_like_source(result.model, stage / model_rel, model_prov)
     for line in summary_lines(result):
         info(ctx, line)
     info(ctx, f"wrote {s.calibrated_model} and {s.results_dir / 'calibration.json'} in {elapsed:.1f} s")
+
+
+def _coverage(s, model, ensemble, cache) -> dict:
+    """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF."""
+    from nmsctl.calibration.calibrate import _load, calibrated_dofs
+    from nmsctl.calibration.uncertainty import bands, coverage
+
+    dofs = calibrated_dofs(s)
+    out = {}
+    for trial in s.validation_trials:
+        inputs = _load(s, trial, model, dofs, cache)
+        b = bands(inputs, model.subset(dofs), ensemble, tendon=s.tendon, activation_model=s.activation,
+                  tolerance=s.tolerance)
+        cols = [inputs.dof_names.index(d) for d in dofs]
+        cov = coverage(b["joint_moments_lower"][:, cols], b["joint_moments_upper"][:, cols],
+                       inputs.recorded_moments[:, cols])
+        out[trial.name] = dict(zip(dofs, cov))
+    return out

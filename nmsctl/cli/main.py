@@ -44,3 +44,6 @@ cli.add_command(simulate)
 cli.add_command(report)
 cli.add_command(import_osim)
 cli.add_command(import_ceinms_rt)
+from nmsctl.cli.analyze import analyze  # noqa: E402
+
+cli.add_command(analyze)

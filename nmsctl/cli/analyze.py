@@ -1,0 +1,251 @@
+"""``nmsctl analyze``: motor-unit properties, coherence and synergies of decoded units."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from nmsctl.cli.common import error_boundary, info
+
+
+def _range(text, what):
+    from nmsctl.errors import SetupError
+
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.replace(",", ":").split(":"))
+    except ValueError:
+        raise SetupError.at(None, None, what, f"'{text}' is not START:END in seconds (e.g. 8:24)") from None
+    if not 0 <= a < b:
+        raise SetupError.at(None, None, what, f"{a:g}:{b:g}: need 0 <= start < end")
+    return a, b
+
+
+def _unit_sets(decomposition, emg, reference):
+    """(unit sets, EMG recordings by grid name or None, files read)."""
+    from nmsctl.errors import SetupError
+    from nmsctl.io.analysis_io import UnitSet, read_decomposition_dir
+    from nmsctl.io.emg import read_emg
+
+    inputs = []
+    if reference:
+        if emg is None:
+            raise SetupError.at(None, None, "--reference", "needs --emg FILE (the file holding the reference decomposition)")
+        rec = read_emg(emg)
+        if not rec.reference:
+            raise SetupError.at(Path(emg), None, None, "holds no reference decomposition; decompose it first "
+                                                       "(nmsctl decompose --emg FILE -o DIR) and give DIR")
+        from nmsctl.check import check_name
+
+        muscle = check_name((rec.muscle or "reference").replace(" ", "_"), "muscle name", element="--emg")
+        u = UnitSet(name=muscle, muscle=muscle, fs=rec.fs, n_samples=rec.n_samples, start_sample=0,
+                    discharges=[r.astype("int64") for r in rec.reference],
+                    sources=None if rec.reference_sources is None else rec.reference_sources.T,
+                    grid_layout=None if rec.grid is None else rec.grid.layout,
+                    ied_mm=None if rec.grid is None else rec.grid.ied_mm, source_file=str(emg))
+        return [u], {u.name: rec}, [Path(emg)]
+    if decomposition is None:
+        raise click.UsageError("give the results directory of `nmsctl decompose` (or --emg FILE --reference)")
+    sets = read_decomposition_dir(decomposition)
+    d = Path(decomposition)
+    inputs.append(d / "decomposition.h5" if d.is_dir() else d)
+    recs = {}
+    if emg is not None:
+        rec = read_emg(emg)
+        inputs.append(Path(emg))
+        for s in sets:
+            recs[s.name] = rec
+    else:
+        for s in sets:
+            if s.source_file and Path(s.source_file).is_file():
+                recs[s.name] = read_emg(s.source_file, grid=None)
+                inputs.append(Path(s.source_file))
+    return sets, recs, inputs
+
+
+@click.group()
+def analyze():
+    """Analyses of decoded motor units (properties, coherence, synergies).
+
+    \b
+    nmsctl analyze units DECOMP_DIR -o OUT        rates, CoV, thresholds, MUAPs, conduction velocity
+    nmsctl analyze units --emg rec.mat --reference -o OUT   the file's own reference decomposition
+    nmsctl analyze coherence DECOMP_DIR -o OUT    pooled coherence within and between muscles
+    nmsctl analyze synergies DECOMP_DIR -o OUT    NMF of smoothed CSTs, modules by VAF
+    """
+
+
+@analyze.command()
+@click.argument("decomposition", type=click.Path(exists=True), required=False)
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
+@click.option("--emg", type=click.Path(dir_okay=False, exists=True), default=None,
+              help="EMG file (templates, force); default: the file named in the decomposition.")
+@click.option("--reference", is_flag=True, help="Analyse the reference decomposition stored in --emg.")
+@click.option("--mvc", type=float, default=None, help="Force that is 100 %% (default: the record's maximum).")
+@click.option("--plateau", default=None, help="Steady state START:END (s); default: force >= 90 %% of its maximum.")
+@click.option("--fibre-axis", type=click.Choice(["rows", "columns"]), default="rows",
+              help="Fibres along the grid's rows index (default, the long side of a 13x5 grid) or its columns.")
+@click.option("--max-isi", type=float, default=None, help="Leave intervals longer than this (s) out of the rates.")
+@click.pass_context
+@error_boundary
+def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, max_isi):
+    """Per-unit properties: unit_properties.csv and muap_templates.h5."""
+    import h5py
+    import numpy as np
+    import pandas as pd
+
+    from nmsctl.analysis.units import plateau_from_force, unit_properties
+    from nmsctl.io.analysis_io import write_csv
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.io.emg import GridLayout
+    from nmsctl.provenance import provenance
+
+    pl_s = _range(plateau, "--plateau")
+    sets, recs, inputs = _unit_sets(decomposition, emg, reference)
+    prov = provenance(None, inputs, {"command_kind": "analyze units"})
+    frames, templates = [], {}
+    for s in sets:
+        rec = recs.get(s.name)
+        a = s.start_sample
+        force = None if rec is None or rec.force is None else rec.force[a:a + s.n_samples]
+        grid = GridLayout(np.asarray(s.grid_layout), s.ied_mm) if s.grid_layout is not None else (
+            rec.grid if rec is not None else None)
+        if pl_s is not None:
+            pl = (int(pl_s[0] * s.fs) - a, int(pl_s[1] * s.fs) - a)
+        elif force is not None:
+            pl = plateau_from_force(force, s.fs)
+        else:
+            pl = None
+        df = unit_properties(s.local(), s.fs, emg=None if rec is None else rec.emg[a:a + s.n_samples], grid=grid,
+                             force=force, mvc=mvc, plateau=pl, sources=s.sources,
+                             fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi)
+        templates[s.name] = df.attrs.pop("templates")
+        df.insert(0, "unit", np.arange(len(df)))
+        df.insert(0, "muscle", s.muscle)
+        if pl is not None:
+            df["plateau_start_s"], df["plateau_end_s"] = (pl[0] + a) / s.fs, (pl[1] + a) / s.fs
+        frames.append(df)
+        info(ctx, f"{s.name}: {len(df)} units" + ("" if rec is not None else " (no EMG: no MUAP/conduction velocity)"))
+    table = pd.concat(frames, ignore_index=True)
+    with results_transaction(output, command="analyze units", inputs=inputs) as stage:
+        write_csv(stage / "unit_properties.csv", table, prov)
+        with h5py.File(stage / "muap_templates.h5", "w") as f:
+            for k, v in prov.items():
+                f.attrs[f"provenance:{k}"] = str(v)
+            for name, t in templates.items():
+                if t is not None:
+                    ds = f.create_dataset(name, data=t.astype(np.float32), compression="gzip", shuffle=True)
+                    ds.attrs["description"] = "spike-triggered average of the band-passed EMG (units x channels x samples)"
+                    ds.attrs["unit"] = "uV"
+    info(ctx, f"wrote {output}")
+
+
+@analyze.command()
+@click.argument("decomposition", type=click.Path(exists=True))
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
+@click.option("--window", type=float, default=1.0, show_default=True, help="Welch segment (s).")
+@click.option("--iterations", type=int, default=100, show_default=True, help="Random splits averaged.")
+@click.option("--group-size", type=int, default=None, help="Units per group (default: as many as possible).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--alpha", type=float, default=0.95, show_default=True, help="Confidence of the confidence level.")
+@click.pass_context
+@error_boundary
+def coherence(ctx, decomposition, output, window, iterations, group_size, seed, alpha):
+    """Pooled coherence within each muscle and between muscle pairs: coherence.csv, coherence_bands.csv."""
+    import itertools
+
+    import numpy as np
+    import pandas as pd
+
+    from nmsctl.analysis.coherence import pooled_coherence
+    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.provenance import provenance
+
+    sets = read_decomposition_dir(decomposition)
+    d = Path(decomposition)
+    inputs = [d / "decomposition.h5" if d.is_dir() else d]
+    prov = provenance(None, inputs, {"command_kind": "analyze coherence", "seed": seed})
+    pairs = [(s, None) for s in sets] + list(itertools.combinations(sets, 2))
+    spectra, bands = [], []
+    for a, b in pairs:
+        label = a.muscle if b is None else f"{a.muscle}:{b.muscle}"
+        if b is None and len(a.discharges) < 2 or b is not None and min(len(a.discharges), len(b.discharges)) < 1:
+            info(ctx, f"{label}: too few units, skipped")
+            continue
+        # between grids: one time base (file samples) over the common span
+        start = a.start_sample if b is None else max(a.start_sample, b.start_sample)
+        end = a.start_sample + a.n_samples if b is None else min(a.start_sample + a.n_samples, b.start_sample + b.n_samples)
+        ua = [x[(x >= start) & (x < end)] - start for x in a.discharges]
+        ub = None if b is None else [x[(x >= start) & (x < end)] - start for x in b.discharges]
+        r = pooled_coherence(ua, end - start, a.fs, ub, group_size=group_size, n_iter=iterations, window_s=window,
+                             alpha=alpha, seed=seed)
+        spectra.append(pd.DataFrame({"pair": label, "frequency_hz": r.freqs, "coherence": r.coherence,
+                                     "coherence_sd": r.coherence_sd, "z": r.z, "z_corrected": r.z_corrected,
+                                     "confidence_level": r.confidence_level}))
+        for name, v in r.bands.items():
+            bands.append({"pair": label, "band": name, **v, "confidence_level": r.confidence_level,
+                          "n_segments": r.n_segments, "group_size": r.group_size, "n_iter": r.n_iter,
+                          "z_bias": r.z_bias})
+        info(ctx, f"{label}: groups of {r.group_size}, {r.n_segments} segments, CL {r.confidence_level:.3f}, "
+                  + ", ".join(f"{k} {v['area_above_cl']:.3f}" for k, v in r.bands.items()))
+    if not spectra:
+        from nmsctl.errors import DataFileError, Issue
+
+        raise DataFileError([Issue(inputs[0], None, None, "no muscle has 2 units (or two muscles 1 each); nothing to do")])
+    with results_transaction(output, command="analyze coherence", inputs=inputs) as stage:
+        write_csv(stage / "coherence.csv", pd.concat(spectra, ignore_index=True), prov)
+        write_csv(stage / "coherence_bands.csv", pd.DataFrame(bands), prov)
+    info(ctx, f"wrote {output}")
+
+
+@analyze.command()
+@click.argument("decomposition", type=click.Path(exists=True))
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
+@click.option("--smoothing", type=float, default=0.4, show_default=True, help="Hann window of the CSTs (s).")
+@click.option("--vaf", "vaf_threshold", type=float, default=0.9, show_default=True, help="VAF threshold.")
+@click.option("--muscle-vaf", type=float, default=0.75, show_default=True, help="Per-muscle VAF threshold.")
+@click.option("--rate", type=float, default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.pass_context
+@error_boundary
+def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed):
+    """NMF of the muscles' smoothed CSTs: synergy_weights.csv, synergy_activations.sto, synergy_vaf.csv."""
+    import numpy as np
+    import pandas as pd
+
+    from nmsctl.analysis.synergies import Synergies
+    from nmsctl.excitation import cst_excitation, cumulative_spike_train
+    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.io.sto import write_sto
+    from nmsctl.provenance import provenance
+
+    sets = read_decomposition_dir(decomposition)
+    d = Path(decomposition)
+    inputs = [d / "decomposition.h5" if d.is_dir() else d]
+    start = max(s.start_sample for s in sets)
+    end = min(s.start_sample + s.n_samples for s in sets)
+    fs = sets[0].fs
+    cols = []
+    for s in sets:
+        cst = cumulative_spike_train([x[(x >= start) & (x < end)] - start for x in s.discharges], end - start)
+        cols.append(cst_excitation(cst, fs, smoothing_s=smoothing)[:, 0])
+    step = max(1, int(round(fs / rate)))
+    X = np.array(cols)[:, ::step]
+    model = Synergies(vaf_threshold=vaf_threshold, muscle_vaf_threshold=muscle_vaf, seed=seed).fit(X)
+    prov = provenance(None, inputs, {"command_kind": "analyze synergies", "seed": seed})
+    muscles = [s.muscle for s in sets]
+    t = (start + np.arange(0, end - start, step)) / fs
+    with results_transaction(output, command="analyze synergies", inputs=inputs) as stage:
+        w = pd.DataFrame(model.weights_, columns=[f"module{j + 1}" for j in range(model.n_modules_)])
+        w.insert(0, "muscle", muscles)
+        write_csv(stage / "synergy_weights.csv", w, prov)
+        write_sto(stage / "synergy_activations.sto", t, model.activations_.T,
+                  [f"module{j + 1}" for j in range(model.n_modules_)], name="synergy_activations", provenance=prov)
+        v = pd.DataFrame({"n_modules": np.arange(1, len(model.vaf_curve_) + 1), "vaf": model.vaf_curve_,
+                          "min_muscle_vaf": np.nanmin(model.muscle_vaf_curve_, axis=1)})
+        write_csv(stage / "synergy_vaf.csv", v, prov)
+    info(ctx, f"{model.n_modules_} modules (VAF {model.vaf_:.3f}"
+              + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached") + f"); wrote {output}")

@@ -499,3 +499,117 @@ def activation(excitation, c1, c2, shape_factor, delay_s, fs, *, model="exponent
     else:
         a = piecewise_activation(u, A_b)
     return u, a
+
+
+# --------------------------------------------------------------------------------------------
+# Motor-unit-specific twitch models (one twitch filter per unit, summed per muscle)
+
+#: Fuglevand, Winter & Patla (1993), J Neurophysiol 70:2470: range of twitch forces (RP), of
+#: contraction times (RT), the contraction time of the smallest unit (TL, s) and of recruitment
+#: thresholds (RR) of their standard pool.
+FUGLEVAND_1993 = {"force_range": 100.0, "contraction_time_range": 3.0, "longest_contraction_time_s": 0.090,
+                  "threshold_range": 30.0}
+
+
+def motor_unit_twitch_parameters(thresholds, *, exponent: float = 1.0, force_range: float = 100.0,
+                                 contraction_time_range: float = 3.0, longest_contraction_time_s: float = 0.090):
+    """Twitch force and contraction time of each unit from its recruitment threshold.
+
+    Size principle: a unit's peak twitch force relative to the lowest-threshold unit is
+    ``P = (RT / RT_min) ** exponent``. With thresholds measured on a *force* channel the
+    relation is about linear (Milner-Brown, Stein & Yemm 1973, J Physiol 230:359: twitch
+    tension proportional to recruitment force), the default ``exponent = 1``; with thresholds
+    on the *excitation* scale of Fuglevand, Winter & Patla (1993, J Neurophysiol 70:2470)
+    it is ``ln RP / ln RR = ln 100 / ln 30 = 1.354``. The contraction time follows Fuglevand
+    et al.: ``T = TL * P ** (-1 / log_RT(RP))`` (larger units are faster), RP = ``force_range``,
+    RT = ``contraction_time_range``, TL = ``longest_contraction_time_s``. ``P`` spans at most
+    ``force_range``: thresholds below ``max / force_range ** (1 / exponent)`` are raised to
+    it (the bottom of the pool; e.g. the first unit, recruited at zero force).
+
+    Parameters
+    ----------
+    thresholds : array_like, shape (n_units,)
+        Recruitment thresholds (>= 0, the largest > 0; any unit, e.g. % of the maximal force).
+    exponent, force_range, contraction_time_range, longest_contraction_time_s : float
+
+    Returns
+    -------
+    peak_force : ndarray, shape (n_units,)
+        Relative twitch force (1 at the bottom of the pool).
+    contraction_time_s : ndarray, shape (n_units,)
+    """
+    rt = _check_range("thresholds", thresholds, 0.0, None, lo_closed=True)
+    rt = np.atleast_1d(rt).astype(np.float64)
+    if rt.max() <= 0:
+        raise ValueError("every threshold is 0; thresholds must be on a scale where the last unit is > 0")
+    exponent = float(_check_range("exponent", exponent, 0.0, None))
+    floor = rt.max() / force_range ** (1.0 / exponent)
+    P = (np.maximum(rt, floor) / floor) ** exponent
+    T = longest_contraction_time_s * P ** (-np.log(contraction_time_range) / np.log(force_range))
+    return P, T
+
+
+def _fuglevand_gain(normalised_rate):
+    """Fuglevand et al. (1993) twitch-force gain for the stimulus rate ``T / ISI``: 1 up to 0.4,
+    then the sigmoidal saturation ``[(1 - exp(-2 x^3)) / x] / [(1 - exp(-2 * 0.4^3)) / 0.4]``."""
+    x = np.asarray(normalised_rate, dtype=np.float64)
+    ref = (1.0 - np.exp(-2.0 * 0.4 ** 3)) / 0.4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = ((1.0 - np.exp(-2.0 * x ** 3)) / x) / ref
+    return np.where(x <= 0.4, 1.0, g)
+
+
+def motor_unit_twitch_force(discharges, fs: float, n_samples: int, peak_force, contraction_time_s, *,
+                            unit_to_muscle=None, n_muscles=None, saturation: bool = True):
+    """Force of each muscle as the sum of its units' twitches (one twitch filter per unit).
+
+    Each discharge of unit ``i`` adds the twitch ``P_i (t / T_i) exp(1 - t / T_i)`` (the
+    impulse response of a critically damped second-order filter, i.e. Eq. 1 with
+    ``c1 = c2 = -exp(-1 / (T_i fs))``, scaled), times Fuglevand's saturation gain for the
+    unit's instantaneous rate ``T_i / ISI`` (the interval to the previous discharge) when
+    ``saturation``.
+
+    Parameters
+    ----------
+    discharges : sequence of 1-D int arrays
+        Discharge samples per unit (``0 <= sample < n_samples``).
+    fs : float
+    n_samples : int
+    peak_force, contraction_time_s : array_like, shape (n_units,)
+        From :func:`motor_unit_twitch_parameters` or known.
+    unit_to_muscle : array_like of int, shape (n_units,), optional
+    n_muscles : int, optional
+    saturation : bool
+
+    Returns
+    -------
+    force : ndarray, shape (n_samples, n_muscles)
+        In units of the peak twitch force of ``peak_force == 1``.
+    """
+    from scipy.signal import lfilter
+
+    P = np.atleast_1d(np.asarray(peak_force, dtype=np.float64))
+    T = np.atleast_1d(_check_range("contraction_time_s", contraction_time_s, 0.0, None)).astype(np.float64)
+    fs = float(_check_range("fs", fs, 0.0, None))
+    units = [np.sort(np.asarray(d, dtype=np.int64)) for d in discharges]
+    if not (len(units) == len(P) == len(T)):
+        raise ValueError(f"{len(units)} units but {len(P)} peak forces and {len(T)} contraction times")
+    labels = np.zeros(len(units), np.int64) if unit_to_muscle is None else np.asarray(unit_to_muscle, np.int64)
+    n_muscles = int(labels.max()) + 1 if n_muscles is None else int(n_muscles)
+    out = np.zeros((int(n_samples), n_muscles))
+    for i, d in enumerate(units):
+        if not len(d):
+            continue
+        if d[0] < 0 or d[-1] >= n_samples:
+            raise ValueError(f"discharges[{i}] has samples outside 0..{n_samples - 1}")
+        w = np.ones(len(d))
+        if saturation and len(d) > 1:
+            isi = np.diff(d) / fs
+            w[1:] = _fuglevand_gain(T[i] / isi)
+        x = np.zeros(int(n_samples))
+        np.add.at(x, d, w)
+        p = np.exp(-1.0 / (T[i] * fs))
+        # h[n] = n p^n (one sample delay): (t/T) e^{1 - t/T} at t = n / fs is e/(T fs) * n p^n
+        h_scale = P[i] * np.e / (T[i] * fs)
+        out[:, labels[i]] += h_scale * lfilter([0.0, p], [1.0, -2.0 * p, p * p], x)
+    return out

@@ -613,3 +613,40 @@ def motor_unit_twitch_force(discharges, fs: float, n_samples: int, peak_force, c
         h_scale = P[i] * np.e / (T[i] * fs)
         out[:, labels[i]] += h_scale * lfilter([0.0, p], [1.0, -2.0 * p, p * p], x)
     return out
+
+
+def delayed_at(excitation, delay, positions, *, clip=True):
+    """``x(t - d)`` sampled at fractional sample positions, for every parameter set and MTU.
+
+    The counterpart of :func:`twitch_response_at` for excitations that already are twitch
+    responses (``<excitations type="muTwitch">``): only the electromechanical delay is applied.
+    Before the first sample ``x(0)`` is held.
+
+    Parameters
+    ----------
+    excitation : array_like, shape (n_samples, n_mtus)
+    delay : array_like, shape (n_sets, n_mtus) or (n_mtus,)
+        In samples (>= 0).
+    positions : array_like, shape (n_out,)
+    clip : bool
+        Clip to [0, 1] first.
+
+    Returns
+    -------
+    ndarray, shape (n_sets, n_out, n_mtus)
+    """
+    x = np.asarray(excitation, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}")
+    _check_range("excitation", x)
+    if clip:
+        x = np.clip(x, 0.0, 1.0)
+    d = np.atleast_2d(_check_range("delay", delay, 0.0, None, lo_closed=True))
+    d = np.broadcast_to(d, (d.shape[0], x.shape[1]))
+    pos = np.asarray(positions, dtype=float)
+    grid = np.arange(x.shape[0], dtype=float)
+    out = np.empty((d.shape[0], pos.shape[0], x.shape[1]))
+    for s in range(d.shape[0]):
+        for j in range(x.shape[1]):
+            out[s, :, j] = np.interp(pos - d[s, j], grid, x[:, j])
+    return out

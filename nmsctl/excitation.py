@@ -420,3 +420,59 @@ def spike_train_to_excitation(spikes, fs, n_samples=None, *, unit_to_muscle=None
     cst = cumulative_spike_train(spikes, n_samples, unit_to_muscle=unit_to_muscle,
                                  n_muscles=n_muscles)
     return cst_excitation(cst, fs, smoothing_s=smoothing_s, normalise_to=normalise_to)
+
+
+def motor_unit_twitch_excitation(discharges, fs, n_samples, thresholds, *, unit_to_muscle=None, n_muscles=None,
+                                 normalise_to=None, exponent=1.0, saturation=True):
+    """Motor-unit-specific activation per muscle: one twitch filter per unit, summed, in [0, 1].
+
+    Every unit's twitch force and contraction time follow its recruitment threshold
+    (:func:`nmsctl.activation.motor_unit_twitch_parameters`); its discharges drive its own
+    critically damped twitch filter with Fuglevand's rate saturation
+    (:func:`nmsctl.activation.motor_unit_twitch_force`); the units of a muscle are summed and
+    the sum divided by its maximum (or ``normalise_to``). Unlike a CST, this already is the
+    twitch response: ``<excitations type="muTwitch">`` bypasses Eq. 1 (only the
+    electromechanical delay and Eq. 2 follow).
+
+    Parameters
+    ----------
+    discharges : sequence of 1-D int arrays
+        Discharge samples per unit (``0 <= sample < n_samples``).
+    fs : float
+    n_samples : int
+    thresholds : array_like, shape (n_units,)
+        Recruitment thresholds (e.g. ``rt_pct_max`` of ``nmsctl analyze units``), per muscle
+        on one scale.
+    unit_to_muscle : array_like of int, optional
+    n_muscles : int, optional
+    normalise_to : array_like, shape (n_muscles,), optional
+        Divisors (e.g. the maximum of a maximal contraction); default this record's maxima.
+    exponent : float
+        Of the threshold -> twitch-force relation (1 for force thresholds).
+    saturation : bool
+
+    Returns
+    -------
+    excitation : ndarray, shape (n_samples, n_muscles)
+    peak_force, contraction_time_s : ndarray, shape (n_units,)
+        The twitch parameters used (peak force relative to the smallest unit of its muscle).
+    """
+    from nmsctl.activation import motor_unit_twitch_force, motor_unit_twitch_parameters
+
+    rt = np.asarray(thresholds, dtype=np.float64)
+    labels = np.zeros(len(rt), np.int64) if unit_to_muscle is None else np.asarray(unit_to_muscle, np.int64)
+    n_muscles = int(labels.max()) + 1 if n_muscles is None else int(n_muscles)
+    P = np.ones(len(rt))
+    T = np.full(len(rt), 0.09)
+    for m in range(n_muscles):
+        sel = np.flatnonzero(labels == m)
+        if len(sel):
+            P[sel], T[sel] = motor_unit_twitch_parameters(rt[sel], exponent=exponent)
+    force = motor_unit_twitch_force(discharges, fs, n_samples, P, T, unit_to_muscle=labels, n_muscles=n_muscles,
+                                    saturation=saturation)
+    if normalise_to is None:
+        peak = force.max(axis=0)
+        peak = np.where(peak > 0, peak, 1.0)
+    else:
+        peak = _divisors(normalise_to, n_muscles, "muscle")
+    return np.clip(force / peak, 0.0, 1.0), P, T

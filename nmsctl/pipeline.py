@@ -53,6 +53,8 @@ class TrialInputs:
     joint_angles: np.ndarray | None = None
     recorded_moments: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    #: the excitation already is the twitch response (type="muTwitch"): Eq. 1 is not applied again
+    twitch_applied: bool = False
 
 
 @dataclass
@@ -149,6 +151,7 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
         raise DataFileError.at(etab.path, etab.label_line, "excitation channels",
                                f"{e} (mapping in {setup.path.name} line {spec.line})") from None
     excitation = exc.map_excitations(data, weights)
+    twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -243,7 +246,8 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
     return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
                        excitation_time=etab.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
-                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings)
+                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
+                       twitch_applied=twitch_applied)
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)
@@ -285,7 +289,10 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     # The filter runs at the EMG rate (as CEINMS); u is read at the kinematic frames (the delay
     # applied there) and the instantaneous non-linearity applied at those frames only.
     positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
-    u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
+    if inputs.twitch_applied:  # motor-unit-specific twitches were summed already
+        u_k = act.delayed_at(inputs.excitation, p["em_delay"] * fs, positions)
+    else:
+        u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
     A = p["shape_factor"][:, None, :]
     a_k = act.piecewise_activation(u_k, A) if activation_model == "piecewise" else act.exponential_activation(u_k, A)
     a_k = np.clip(a_k, 0.0, 1.0)

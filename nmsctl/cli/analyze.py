@@ -73,6 +73,8 @@ def analyze():
     nmsctl analyze units --emg rec.mat --reference -o OUT   the file's own reference decomposition
     nmsctl analyze coherence DECOMP_DIR -o OUT    pooled coherence within and between muscles
     nmsctl analyze synergies DECOMP_DIR -o OUT    NMF of smoothed CSTs, modules by VAF
+    nmsctl analyze twitch DECOMP_DIR --properties UNITS/unit_properties.csv -o OUT
+                                                  motor-unit-specific twitch activation (mu_twitch.sto)
     """
 
 
@@ -249,3 +251,70 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
         write_csv(stage / "synergy_vaf.csv", v, prov)
     info(ctx, f"{model.n_modules_} modules (VAF {model.vaf_:.3f}"
               + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached") + f"); wrote {output}")
+
+
+@analyze.command()
+@click.argument("decomposition", type=click.Path(exists=True))
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
+@click.option("--properties", type=click.Path(dir_okay=False, exists=True), required=True,
+              help="unit_properties.csv of `nmsctl analyze units` (recruitment thresholds rt_pct_max).")
+@click.option("--exponent", type=float, default=1.0, show_default=True,
+              help="Twitch force = threshold ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
+@click.option("--no-saturation", is_flag=True, help="No Fuglevand rate saturation of the twitches.")
+@click.pass_context
+@error_boundary
+def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
+    """Motor-unit-specific twitch activation per muscle: mu_twitch.sto, twitch_parameters.csv.
+
+    mu_twitch.sto drives `nmsctl run` as <excitations type="muTwitch">.
+    """
+    import numpy as np
+    import pandas as pd
+
+    from nmsctl.errors import DataFileError, Issue
+    from nmsctl.excitation import motor_unit_twitch_excitation
+    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.io.sto import write_sto
+    from nmsctl.provenance import provenance
+
+    sets = read_decomposition_dir(decomposition)
+    d = Path(decomposition)
+    inputs = [d / "decomposition.h5" if d.is_dir() else d, Path(properties)]
+    props = pd.read_csv(properties, comment="#")
+    missing = [c for c in ("muscle", "unit", "rt_pct_max") if c not in props.columns]
+    if missing:
+        raise DataFileError([Issue(Path(properties), 1, None, f"no column(s) {', '.join(missing)}; give the "
+                                                              "unit_properties.csv of `nmsctl analyze units`")])
+    fs = sets[0].fs
+    if any(abs(s.fs - fs) > 1e-9 for s in sets):
+        raise DataFileError([Issue(inputs[0], None, None, "grids with different sampling rates; decompose them separately")])
+    start = min(s.start_sample for s in sets)
+    end = max(s.start_sample + s.n_samples for s in sets)
+    discharges, labels, rts, rows = [], [], [], []
+    problems = []
+    for m, s in enumerate(sets):
+        p = props[props.muscle == s.muscle].set_index("unit")
+        for k, x in enumerate(s.discharges):
+            if k not in p.index or not np.isfinite(p.loc[k, "rt_pct_max"]):
+                problems.append(Issue(Path(properties), None, None, f"{s.muscle} unit {k}: no recruitment threshold; "
+                                                                    "run `nmsctl analyze units` with a force channel"))
+                continue
+            discharges.append(x - start)
+            labels.append(m)
+            rts.append(float(p.loc[k, "rt_pct_max"]))
+            rows.append((s.muscle, k))
+    if problems:
+        raise DataFileError(problems)
+    exc, P, T = motor_unit_twitch_excitation(discharges, fs, end - start, rts, unit_to_muscle=labels,
+                                             n_muscles=len(sets), exponent=exponent, saturation=not no_saturation)
+    prov = provenance(None, inputs, {"command_kind": "analyze twitch", "exponent": exponent,
+                                     "saturation": not no_saturation})
+    table = pd.DataFrame({"muscle": [r[0] for r in rows], "unit": [r[1] for r in rows], "rt_pct_max": rts,
+                          "peak_force_rel": P, "contraction_time_s": T})
+    with results_transaction(output, command="analyze twitch", inputs=inputs) as stage:
+        write_sto(stage / "mu_twitch.sto", (start + np.arange(end - start)) / fs, exc, [s.muscle for s in sets],
+                  name="mu_twitch", provenance=prov,
+                  comments="motor-unit-specific twitch activation per muscle (sum of per-unit twitches / its maximum)")
+        write_csv(stage / "twitch_parameters.csv", table, prov)
+    info(ctx, f"{len(discharges)} units, {len(sets)} muscle(s); wrote {output}")

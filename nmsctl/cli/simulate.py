@@ -79,3 +79,24 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
     info(ctx, f"wrote {', '.join(str(f) for f in files)}: {sim.emg.shape[1]} channels, {duration:g} s at {fs:g} Hz, "
               f"{len(sim.active_units)} active units of {n_units}, SNR {snr}"
               + (f", bad channel {sim.bad_channel + 1}" if sim.bad_channel is not None else ""))
+
+
+@simulate.command("ankle")
+@click.option("-o", "--output", "output", type=click.Path(file_okay=False), required=True,
+              help="Folder for ta.h5, sol.h5, gm.h5, truth_activation.sto, isometric_ik.mot, truth.json.")
+@click.option("--duration", type=click.FloatRange(min=6.0, max=600.0), default=12.0, show_default=True, help="Seconds.")
+@click.option("--units", "n_units", type=click.IntRange(min=5, max=500), default=40, show_default=True,
+              help="Motor units per muscle.")
+@click.option("--snr", type=float, default=20.0, show_default=True, help="Signal-to-noise ratio in dB.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.pass_context
+@error_boundary
+def ankle(ctx, output, duration, n_units, snr, seed):
+    """The chapter's example: HD-EMG of tibialis anterior, soleus and medial gastrocnemius with ground truth."""
+    from nmsctl.provenance import provenance
+    from nmsctl.simulate.ankle import simulate_ankle
+
+    prov = provenance(None, [], {"simulator": "nmsctl.simulate.ankle", "duration_s": duration, "n_units": n_units,
+                                 "snr_db": snr, "seed": seed})
+    files = simulate_ankle(output, duration_s=duration, n_units=n_units, snr_db=snr, seed=seed, provenance=prov)
+    info(ctx, f"wrote {len(files)} files to {output}")

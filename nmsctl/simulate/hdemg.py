@@ -362,7 +362,7 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
 
 
 def write_simulation(sim: Simulation, path, *, muscle: str = "simulated", provenance=None,
-                     truth_csv: bool = True) -> list:
+                     truth_csv: bool = True, aux=None) -> list:
     """Write a simulation: the EMG in nmsctl's HDF5 layout plus the ground truth.
 
     ``path`` gets ``/emg`` (as :func:`nmsctl.io.emg.read_emg` reads it), ``/aux/excitation`` and
@@ -404,7 +404,7 @@ def write_simulation(sim: Simulation, path, *, muscle: str = "simulated", proven
 
     names = [f"ch{i + 1}" for i in range(sim.emg.shape[1])]
     out = [write_emg_hdf5(path, sim.emg, sim.fs, channel_names=names, grid=sim.grid, muscle=muscle,
-                          aux={"excitation": sim.excitation}, provenance=provenance, extra=truth)]
+                          aux={"excitation": sim.excitation, **(aux or {})}, provenance=provenance, extra=truth)]
     if truth_csv:
         cpath = path.with_name(path.stem + "_truth.csv")
         with atomic_write(cpath, newline="") as fh:

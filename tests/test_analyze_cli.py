@@ -1,0 +1,91 @@
+"""``nmsctl analyze``: the commands, their files and their errors."""
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pandas as pd
+from click.testing import CliRunner
+
+from test_io_emg import openhdemg_testfile
+
+from nmsctl.cli.main import cli
+from nmsctl.io.sto import read_table
+from nmsctl.simulate.pools import band_noise, lif_pool
+
+FS = 2048.0
+
+
+def _run(*args, code=0):
+    r = CliRunner().invoke(cli, [str(a) for a in args])
+    assert r.exit_code == code, r.output
+    return r
+
+
+def _decomposition(path, rng, dur=20.0):
+    """A decomposition.h5 in `nmsctl decompose`'s layout, from LIF pools: muscles a and b share a
+    beta-band input, c has none."""
+    n = int(dur * FS)
+    beta = band_noise(n, FS, (15, 35), rng, rms=0.15)
+    pools = {"a": lif_pool(6, dur, FS, rng, common=beta), "b": lif_pool(6, dur, FS, rng, common=beta),
+             "c": lif_pool(6, dur, FS, rng)}
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, units in pools.items():
+            g = f.create_group(name)
+            g.attrs.update({"muscle": f"muscle_{name}", "fs": FS, "n_samples": n, "start_sample": 0, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+            g["discharge_sample"] = np.concatenate(units)
+            g["n_discharges"] = np.array([len(u) for u in units])
+    return pools
+
+
+def test_units_of_the_reference_decomposition(tmp_path):
+    out = tmp_path / "units"
+    r = _run("analyze", "units", "--emg", openhdemg_testfile(), "--reference", "--mvc", 100, "-o", out)
+    assert "5 units" in r.output
+    head = (out / "unit_properties.csv").read_text().splitlines()
+    assert head[0].startswith("# nmsctl_version") and any(h.startswith("# input:") for h in head)
+    df = pd.read_csv(out / "unit_properties.csv", comment="#")
+    assert len(df) == 5 and df.cv_m_s.between(3, 5.5).all() and (df.source_lag == -8).all()
+    with h5py.File(out / "muap_templates.h5") as f:
+        assert f["Vastus_Lateralis"].shape == (5, 64, 103)
+
+
+def test_coherence_synergies_twitch_commands(tmp_path, rng):
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    _decomposition(dec / "decomposition.h5", rng)
+    _run("analyze", "coherence", dec, "-o", tmp_path / "coh", "--iterations", 10)
+    bands = pd.read_csv(tmp_path / "coh" / "coherence_bands.csv", comment="#").set_index(["pair", "band"])
+    shared = bands.loc[("muscle_a:muscle_b", "beta")]
+    assert shared.fraction_above_cl > 0.5 and shared.area_above_cl > 1.0  # 6 units, 20 s: less than 12 units, 40 s
+    assert bands.loc[("muscle_a:muscle_c", "beta")].area_above_cl < 0.1 * shared.area_above_cl
+    spec = pd.read_csv(tmp_path / "coh" / "coherence.csv", comment="#")
+    assert set(spec.pair) == {"muscle_a", "muscle_b", "muscle_c", "muscle_a:muscle_b", "muscle_a:muscle_c",
+                              "muscle_b:muscle_c"}
+    r = _run("analyze", "synergies", dec, "-o", tmp_path / "syn")
+    assert "modules" in r.output
+    w = pd.read_csv(tmp_path / "syn" / "synergy_weights.csv", comment="#")
+    assert list(w.muscle) == ["muscle_a", "muscle_b", "muscle_c"]
+    t = read_table(tmp_path / "syn" / "synergy_activations.sto")
+    assert t.data.shape[1] == w.shape[1] - 1 and (t.data >= 0).all()
+    v = pd.read_csv(tmp_path / "syn" / "synergy_vaf.csv", comment="#")
+    assert len(v) == 3 and v.vaf.iloc[-1] > 0.99
+    # twitch: thresholds from a properties table
+    props = pd.DataFrame([{"muscle": f"muscle_{m}", "unit": k, "rt_pct_max": 5.0 + 10 * k} for m in "abc" for k in range(6)])
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    t = read_table(tmp_path / "tw" / "mu_twitch.sto")
+    assert t.labels == ["muscle_a", "muscle_b", "muscle_c"] and np.allclose(t.data.max(axis=0), 1.0)
+    # a unit without a threshold: one line per problem, exit 2
+    props.iloc[:-2].to_csv(tmp_path / "props2.csv", index=False)
+    r = _run("analyze", "twitch", dec, "--properties", tmp_path / "props2.csv", "-o", tmp_path / "tw2", code=2)
+    assert r.output.count("no recruitment threshold") == 2 and not (tmp_path / "tw2").exists()
+
+
+def test_errors(tmp_path):
+    r = _run("analyze", "units", "--reference", "-o", tmp_path / "x", code=2)
+    assert "--reference" in r.output and "needs --emg" in r.output
+    (tmp_path / "empty").mkdir()
+    r = _run("analyze", "coherence", tmp_path / "empty", "-o", tmp_path / "y", code=2)
+    assert "no decomposition.h5" in r.output

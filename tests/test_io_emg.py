@@ -201,5 +201,5 @@ def test_unknown_extension_and_missing_file(tmp_path):
         read_emg(tmp_path / "nope.h5")
     q = tmp_path / "x.otb+"
     q.write_bytes(b"\x00")
-    with pytest.raises(DataFileError, match="export the recording as MATLAB"):
+    with pytest.raises(DataFileError, match=r"not a readable \.otb\+ \(tar\) archive"):
         read_emg(q)

@@ -53,7 +53,7 @@ def _parse_params(values):
 @click.option("--emg", "emg", type=click.Path(dir_okay=False), default=None,
               help="Quick look: decompose this EMG file (.mat, .h5, .csv) with the default parameters.")
 @click.option("--fs", type=float, default=None, help="Sampling rate in Hz (CSV without a time column; must match the file otherwise).")
-@click.option("--format", "fmt", type=click.Choice(["otb-mat", "hdf5", "csv"]), default=None,
+@click.option("--format", "fmt", type=click.Choice(["otb-mat", "hdf5", "csv", "otb+"]), default=None,
               help="EMG file format (default: from the extension).")
 @click.option("--muscle", default=None, help="Muscle name for the outputs (default: the file name).")
 @click.option("--grid", "select", default=None, help="Grid of a multi-grid OTBiolab+ file (number, muscle or code).")

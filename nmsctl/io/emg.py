@@ -38,7 +38,7 @@ from nmsctl.io.atomic import atomic_path
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",
            "KNOWN_GRIDS", "FORMATS"]
 
-FORMATS = ("otb-mat", "hdf5", "csv")
+FORMATS = ("otb-mat", "hdf5", "csv", "otb+")
 _EXT = {".mat": "otb-mat", ".h5": "hdf5", ".hdf5": "hdf5", ".hdf": "hdf5", ".csv": "csv", ".txt": "csv"}
 _TIME_NAMES = ("time", "time_s", "t", "time (s)", "time[s]")
 
@@ -262,9 +262,11 @@ def detect_format(path, fmt=None) -> str:
             raise _err(path, "format", f"unknown EMG format '{fmt}' (known: {', '.join(FORMATS)})")
         return f
     ext = path.suffix.lower()
-    if path.name.lower().endswith(".otb+") or ext in (".otb+", ".otb"):
-        raise _err(path, None, "OTBiolab+ .otb+ archives are not read directly yet; in OTBiolab+ "
-                   "export the recording as MATLAB (.mat) and give that file")
+    if path.name.lower().endswith(".otb+"):
+        return "otb+"  # tar of raw samples + XML description (nmsctl.io.otb_plus)
+    if ext == ".otb":
+        raise _err(path, None, "old OTBiolab .otb files are not read; open the recording in OTBiolab+ and "
+                   "save it as .otb+, or export it as MATLAB (.mat)")
     if ext not in _EXT:
         raise _err(path, None, f"cannot tell the EMG format from the extension '{ext}'; use .mat "
                    "(OTBiolab+), .h5/.hdf5 or .csv, or give the format explicitly")
@@ -306,6 +308,10 @@ def read_emg(path, *, fmt: str | None = None, fs: float | None = None, grid: str
     given = _given_fs(path, fs)
     if kind == "otb-mat":
         rec = _read_otb_mat(path, given, grid)
+    elif kind == "otb+":
+        from nmsctl.io.otb_plus import read_otb_plus
+
+        rec = read_otb_plus(path, given, grid)
     elif kind == "hdf5":
         rec = _read_hdf5(path, given)
     else:

@@ -77,7 +77,7 @@ def test_simulated_recording_round_trip(tmp_path):
     """Simulated HD-EMG stored as 16-bit .otb+ comes back in µV within the quantisation step."""
     from nmsctl.simulate.hdemg import simulate_hdemg
 
-    sim = simulate_hdemg(duration_s=2.0, n_units=10, seed=4)
+    sim = simulate_hdemg(duration_s=3.0, n_units=10, seed=4, ramp_s=0.5)
     gain = 150.0
     step_uv = 3.3 / 2 ** 16 / gain * 1e6
     raw = np.clip(np.rint(sim.emg / step_uv), -32768, 32767).astype("<i2")

@@ -179,7 +179,8 @@ class ExcitationSpec:
     """Where a trial's excitations come from and how channels map to MTUs.
 
     ``kind`` is ``"envelope"`` (normalised linear envelopes), ``"raw"`` (raw EMG: the envelope
-    is computed), or ``"cst"`` (cumulative spike trains). ``mapping`` maps an MTU name to a
+    is computed), ``"cst"`` (cumulative spike trains) or ``"muTwitch"`` (motor-unit-specific
+    twitch activations, used as the twitch response: Eq. 1 is not applied again). ``mapping`` maps an MTU name to a
     list of ``(channel, weight)``; an empty list means the MTU gets no excitation; MTUs not in
     the mapping use the channel of the same name.
     """

@@ -9,7 +9,7 @@ from openhdemg_peer import load_openhdemg
 from test_io_emg import openhdemg_testfile
 
 from nmsctl.analysis.units import (conduction_velocity, discharge_properties, double_differential,
-                                   plateau_from_force, source_lag, unit_properties)
+                                   plateau_from_force, unit_properties)
 from nmsctl.io.emg import read_emg
 from nmsctl.simulate.hdemg import simulate_hdemg
 

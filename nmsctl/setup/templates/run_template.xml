@@ -25,7 +25,8 @@
   <trial name="walk1">
     <!-- Excitations: type="envelope" (normalised linear envelopes, 0..1), "raw" (raw EMG: the
          envelope is computed: band-pass bandLow-bandHigh Hz, rectify, low-pass lowPass Hz,
-         normalise to the max), or "cst" (cumulative spike trains). -->
+         normalise to the max), "cst" (cumulative spike trains), or "muTwitch" (mu_twitch.sto of
+         nmsctl analyze twitch: motor-unit-specific twitches, Eq. 1 not applied again). -->
     <excitations file="../example_data/walk_excitations.sto" type="envelope">
       <!-- MTUs not listed use the channel of the same name. A CEINMS excitation generator can
            supply the mapping: <mapping file="excitation_generator.xml"/> -->

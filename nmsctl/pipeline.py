@@ -57,6 +57,8 @@ class TrialInputs:
     joint_angles: np.ndarray | None = None
     recorded_moments: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    #: the excitation already is the twitch response (type="muTwitch"): Eq. 1 is not applied again
+    twitch_applied: bool = False
 
 
 @dataclass
@@ -128,7 +130,7 @@ def _resample(t_src, values, t_dst, axis=0):
 #: power reaches 250-500 Hz); envelopes and CSTs drive the twitch filter at their own rate, which
 #: needs >= 50 Hz to resolve delays of 10-100 ms; kinematics and moments are interpolated and need
 #: >= 10 Hz for gait. A file with its time column in milliseconds reads 1000 times too slow.
-MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "kinematics": 10.0}
+MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "muTwitch": 50.0, "kinematics": 10.0}
 
 
 #: No human MTU is longer than a few metres: longer lengths are a unit slip (mm) or broken splines.
@@ -233,6 +235,7 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
     excitation = exc.map_excitations(data, weights)
+    twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -372,7 +375,8 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
                        excitation_time=etab.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
-                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings)
+                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
+                       twitch_applied=twitch_applied)
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)
@@ -420,13 +424,15 @@ def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet
     if compatibility == "ceinms09" and tendon != "stiff":
         raise ValueError("compatibility='ceinms09' is only reproduced for a stiff tendon")
     fs = 1.0 / np.median(np.diff(inputs.excitation_time))
+    positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
     if compatibility == "ceinms09":
         u_k = act.twitch_response_ceinms09(inputs.excitation, inputs.excitation_time, inputs.time,
                                            p["c1"], p["c2"], p["em_delay"])
+    elif inputs.twitch_applied:  # motor-unit-specific twitches were summed already
+        u_k = act.delayed_at(inputs.excitation, p["em_delay"] * fs, positions)
     else:
         # The filter runs at the EMG rate; u is read at the kinematic frames (the delay applied
         # there) and the instantaneous non-linearity applied at those frames only.
-        positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
         u_k = act.twitch_response_at(inputs.excitation, p["c1"], p["c2"], p["em_delay"] * fs, positions)
     A = p["shape_factor"][:, None, :]
     a_k = act.piecewise_activation(u_k, A) if activation_model == "piecewise" else act.exponential_activation(u_k, A)

@@ -234,3 +234,31 @@ class RunSetup:
     write_sto: bool = True
     input_files: list[Path] = field(default_factory=list)
     lines: dict[str, int] = field(default_factory=dict)
+    #: closed-loop mode (``<mode>``); None is open loop
+    mode: "ModeSpec | None" = None
+
+
+@dataclass
+class ModeSpec:
+    """A closed-loop mode (``<mode>`` of a run setup, or a CEINMS execution file).
+
+    ``kind`` is one of ``openLoop``, ``staticOptimisation``, ``emgAssisted``, ``hybrid``,
+    ``synergyExtrapolation``. Weights of the per-frame objective (see :mod:`nmsctl.closedloop`):
+    ``moment_weight`` (CEINMS alpha), ``tracking_weight`` (CEINMS beta), ``excitation_weight``
+    (CEINMS gamma). ``tracked``/``predicted`` are MTU names (None: the mode's default lists).
+    """
+
+    kind: str = "openLoop"
+    moment_weight: float = 1.0
+    excitation_weight: float = 1.0
+    tracking_weight: float = 1.0
+    tracked: list[str] | None = None
+    predicted: list[str] | None = None
+    lower: float = 0.0
+    upper: float = 1.0
+    max_adjustment: float | None = None
+    synergies: int = 4
+    source: Path | None = None
+    line: int | None = None
+    #: CEINMS execution settings read but not used (e.g. the annealing parameters), for the record
+    ignored: list[str] = field(default_factory=list)

@@ -347,12 +347,23 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
     inputs = load_trial(setup, trial, model)
     arrays = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation,
                       tolerance=setup.tolerance)
+    mode = getattr(setup, "mode", None)
+    if mode is not None and mode.kind != "openLoop":
+        from nmsctl.closedloop import run_closed_loop  # closed-loop modes: excitations adjusted per frame
+        arrays = run_closed_loop(inputs, model, mode, arrays, tendon=setup.tendon, activation_model=setup.activation,
+                                 tolerance=setup.tolerance)
+        arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}
     n_failed = int(arrays.pop("n_failed"))
     if inputs.recorded_moments is not None:
         arrays["recorded_moments"] = inputs.recorded_moments
         scored = [k for k in range(len(inputs.dof_names)) if not np.all(np.isnan(inputs.recorded_moments[:, k]))]
         m = metrics.moment_metrics(inputs.time, arrays["joint_moments"][:, scored],
                                    inputs.recorded_moments[:, scored], [inputs.dof_names[k] for k in scored])
+        if "open_loop_moments" in arrays:  # closed loop: keep the open-loop figures beside
+            ol = metrics.moment_metrics(inputs.time, arrays["open_loop_moments"][:, scored],
+                                        inputs.recorded_moments[:, scored], [inputs.dof_names[k] for k in scored])
+            for dof, v in ol.items():
+                m[dof].update({f"open_loop_{k}": x for k, x in v.items() if k in ("r2", "rmse")})
     else:
         m = {}
     if inputs.joint_angles is not None:

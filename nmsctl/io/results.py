@@ -35,6 +35,14 @@ MTU_OUTPUTS = {
     "muscle_stiffness": ("muscle_stiffness", "N/m", "fibre stiffness dF_m/dl_m (Eq. 5)"),
     "tendon_stiffness": ("tendon_stiffness", "N/m", "tendon stiffness (inf for a stiff tendon)"),
     "mtu_stiffness": ("mtu_stiffness", "N/m", "MTU stiffness, fibre and tendon in series (Eq. 4)"),
+    # closed-loop modes (nmsctl.closedloop); present only when <mode> is not openLoop
+    "closed_loop_excitation": ("closed_loop_excitations", "1", "excitations after closed-loop adjustment (tracked) "
+                               "or synthesis (predicted); recorded for the other MTUs"),
+    "excitation_adjustment": ("excitation_adjustments", "1", "closed-loop minus recorded excitation"),
+    "open_loop_activation": ("open_loop_activations", "1", "activations of the open-loop model (recorded excitations)"),
+    "objective_excitation_terms": ("objective_excitation_terms", "1", "per-frame objective: excitation weight x e^2"),
+    "objective_tracking_terms": ("objective_tracking_terms", "1",
+                                 "per-frame objective: tracking weight x (e - e_recorded)^2 (tracked MTUs)"),
 }
 DOF_OUTPUTS = {
     "joint_moments": ("joint_moments", "N*m", "joint moments sum(F r) (Eq. 3 x moment arms)"),
@@ -42,6 +50,12 @@ DOF_OUTPUTS = {
     "joint_stiffness": ("joint_stiffness", "N*m/rad", "joint stiffness (Eq. 6)"),
     "coactivation_index": ("coactivation_index", "1", "signed agonist-antagonist dominance, +1 positive-moment muscles"),
     "joint_angles": ("joint_angles", "rad", "joint angles (input)"),
+    # closed-loop modes (nmsctl.closedloop)
+    "open_loop_moments": ("open_loop_moments", "N*m", "joint moments of the open-loop model (recorded excitations)"),
+    "tracking_error": ("tracking_errors", "N*m", "closed-loop joint moment minus inverse dynamics"),
+    "objective_moment_terms": ("objective_moment_terms", "N^2*m^2",
+                               "per-frame objective: moment weight x (moment - inverse dynamics)^2"),
+    "table_error": ("closed_loop_table_errors", "N*m", "moments of the solver's force tables minus the full model's"),
 }
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
+from nmsctl.setup.mode_xml import read_mode_element
 from nmsctl.setup.model_xml import read_model
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 
@@ -84,11 +85,14 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
 
     trials, files = read_trials(root, path, issues, model, dofs)
     inputs += files
+    mode = read_mode_element(root, path, issues, model, tendon=tendon, activation=activation)
+    if mode is not None and mode.source is not None:
+        inputs.append(mode.source)
     if issues:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
                     dofs=dofs, results_dir=results_path, tolerance=tolerance, write_sto=write_sto,
-                    input_files=inputs, lines=lines)
+                    input_files=inputs, lines=lines, mode=mode)
 
 
 def load_model_element(root, path: Path, issues: list[Issue], *, override=None):

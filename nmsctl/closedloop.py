@@ -152,14 +152,16 @@ def force_tables(time, mtu_length, params: dict, curves, *, activation_model="ex
 
 @numba.njit(cache=True)
 def _hermite(F, dF, u):
-    """Cubic Hermite interpolation of one table row ``F``/``dF`` on linspace(0, 1, G) at ``u``;
-    linear extrapolation outside [0, 1]. Returns (value, slope)."""
+    """Cubic Hermite interpolation of one table row ``F``/``dF`` on linspace(0, 1, G) at ``u``,
+    value held outside [0, 1] (slope: the end slope). Returns (value, slope)."""
     G = F.shape[0]
     h = 1.0 / (G - 1)
+    # the forward model clips activation to [0, 1]: so does the table's value; the slope is the
+    # inner one so that a variable at u = 0 or 1 (the solver's bounds) can move back inside
     if u <= 0.0:
-        return F[0] + dF[0] * u, dF[0]
+        return F[0], dF[0]
     if u >= 1.0:
-        return F[G - 1] + dF[G - 1] * (u - 1.0), dF[G - 1]
+        return F[G - 1], dF[G - 1]
     s = u / h
     i = min(int(s), G - 2)
     t = s - i
@@ -170,6 +172,20 @@ def _hermite(F, dF, u):
     d = ((6 * t2 - 6 * t) * F[i] + (3 * t2 - 4 * t + 1) * h * dF[i]
          + (-6 * t2 + 6 * t) * F[i + 1] + (3 * t2 - 2 * t) * h * dF[i + 1]) / h
     return v, d
+
+
+@numba.njit(cache=True)
+def _hermite_curvature(F, dF, u):
+    """Second derivative of :func:`_hermite` at ``u`` (0 outside [0, 1])."""
+    G = F.shape[0]
+    h = 1.0 / (G - 1)
+    if u <= 0.0 or u >= 1.0:
+        return 0.0
+    s = u / h
+    i = min(int(s), G - 2)
+    t = s - i
+    return ((12 * t - 6) * F[i] + (6 * t - 4) * h * dF[i] + (-12 * t + 6) * F[i + 1]
+            + (6 * t - 2) * h * dF[i + 1]) / (h * h)
 
 
 @numba.njit(cache=True)
@@ -200,24 +216,24 @@ def table_force(force, slope, u):
 def _box_qp(H, q, lo, hi, x, max_iter):
     """min 0.5 x'Hx + q'x on lo <= x <= hi (H symmetric positive definite), from feasible ``x``.
 
-    Active set: variables at a bound whose gradient pushes outward are fixed; a Newton step
-    (Cholesky) on the others is taken up to the first bound it meets, variables at a bound that
-    the step would push outward being fixed first; repeat until the step is zero.
+    Primal active-set method: Newton step (Cholesky) on the variables not in the working set;
+    a step that leaves the box stops at the first bound and adds it to the set; at a subspace
+    minimum the bound with the most negative multiplier is released; done when none is negative.
     """
     n = x.shape[0]
     fixed = np.zeros(n, dtype=np.bool_)
+    g = H @ x + q
+    for i in range(n):
+        fixed[i] = (x[i] <= lo[i] and g[i] >= 0.0) or (x[i] >= hi[i] and g[i] <= 0.0) or lo[i] >= hi[i]
+    p = np.zeros(n)
     for _ in range(max_iter):
         g = H @ x + q
+        nf = 0
         for i in range(n):
-            fixed[i] = (x[i] <= lo[i] and g[i] > 0.0) or (x[i] >= hi[i] and g[i] < 0.0)
-        p = np.zeros(n)
-        for _inner in range(n + 1):
-            nf = 0
-            for i in range(n):
-                if not fixed[i]:
-                    nf += 1
-            if nf == 0:
-                return
+            if not fixed[i]:
+                nf += 1
+        p[:] = 0.0
+        if nf > 0:
             idx = np.empty(nf, dtype=np.int64)
             c = 0
             for i in range(n):
@@ -232,31 +248,38 @@ def _box_qp(H, q, lo, hi, x, max_iter):
                     Hf[a, b] = H[idx[a], idx[b]]
             L = np.linalg.cholesky(Hf)
             pf = np.linalg.solve(L.T, np.linalg.solve(L, gf))
-            blocked = False
-            for a in range(nf):
-                i = idx[a]
-                if (x[i] <= lo[i] and pf[a] < 0.0) or (x[i] >= hi[i] and pf[a] > 0.0):
-                    fixed[i] = True
-                    blocked = True
-            p[:] = 0.0
             for a in range(nf):
                 p[idx[a]] = pf[a]
-            if not blocked:
-                break
-        t = 1.0
+        size = 0.0
+        for i in range(n):
+            size = max(size, abs(p[i]))
+        if size <= 1e-14 * (1.0 + np.max(np.abs(x))):
+            # subspace minimum: release the bound with the most negative multiplier
+            worst, w = -1, 0.0
+            for i in range(n):
+                if fixed[i] and lo[i] < hi[i]:
+                    lam = g[i] if x[i] <= lo[i] else -g[i]
+                    if lam < w:
+                        worst, w = i, lam
+            if worst < 0:
+                return
+            fixed[worst] = False
+            continue
+        t, block = 1.0, -1
         for i in range(n):
             if p[i] > 0.0 and x[i] + p[i] > hi[i]:
-                t = min(t, (hi[i] - x[i]) / p[i])
+                ti = (hi[i] - x[i]) / p[i]
+                if ti < t:
+                    t, block = ti, i
             elif p[i] < 0.0 and x[i] + p[i] < lo[i]:
-                t = min(t, (lo[i] - x[i]) / p[i])
-        step = 0.0
+                ti = (lo[i] - x[i]) / p[i]
+                if ti < t:
+                    t, block = ti, i
         for i in range(n):
-            if p[i] != 0.0:
-                xn = min(max(x[i] + t * p[i], lo[i]), hi[i])
-                step = max(step, abs(xn - x[i]))
-                x[i] = xn
-        if step < 1e-13:
-            return
+            x[i] = min(max(x[i] + t * p[i], lo[i]), hi[i])
+        if block >= 0:
+            x[block] = hi[block] if p[block] > 0.0 else lo[block]
+            fixed[block] = True
 
 
 @numba.njit(cache=True)
@@ -303,6 +326,9 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
     g2 = np.empty(nf)
     xr = np.empty(nf)
     xt = np.empty(nf)
+    Hd = np.empty(nf)
+    lo = np.empty(nf)
+    hi = np.empty(nf)
     wd = np.empty(d)
     target_eff = np.empty(d)
     for a in range(nf):
@@ -342,12 +368,21 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
                 F, _ = _hermite(force[i, j], slope[i, j], u_open[i, j])
                 for k in range(d):
                     target_eff[k] -= F * arms[i, j, k]
-        lo = lower[i]
-        hi = upper[i]
+        # keep u in [0, 1] at the frame (a twitch response outside it is not physical, and the
+        # table is smooth inside): with u = c + g (x - x_rec) these are bounds on x
+        for a in range(nf):
+            lo[a] = lower[i, a]
+            hi[a] = upper[i, a]
+            if g[a] > 0.0:
+                lo[a] = max(lo[a], xr[a] - c[a] / g[a])
+                hi[a] = min(hi[a], xr[a] + (1.0 - c[a]) / g[a])
+            lo[a] = min(lo[a], upper[i, a])
+            hi[a] = max(hi[a], lo[a])
         for a in range(nf):            # warm start: the previous frame's solution
             x[a] = min(max(x[a], lo[a]), hi[a])
         f = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, x, target_eff, wd, wE, wT, tracked, tau, J)
         it = 0
+        mu = 0.0
         for it in range(1, max_gn + 1):
             # Gauss-Newton model: moments linear in x around the current x
             for a in range(nf):
@@ -364,30 +399,40 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
                     H[b, a] = s
             trace = 0.0
             for a in range(nf):
-                H[a, a] += wE + (wT if tracked[a] else 0.0)
+                # exact Hessian: the moments' curvature in x_a is diagonal (one MTU per variable);
+                # negative parts are limited so that H stays positive definite
+                j = free[a]
+                curv = _hermite_curvature(force[i, j], slope[i, j], c[a] + g[a] * (x[a] - xr[a])) * g[a] * g[a]
+                s = 0.0
+                for k in range(d):
+                    s += wd[k] * (tau[k] - target_eff[k]) * arms[i, j, k]
+                reg = wE + (wT if tracked[a] else 0.0)
+                H[a, a] += max(s * curv, -0.9 * reg) + reg
                 trace += H[a, a]
-            ridge = 1e-12 * trace / max(nf, 1) + 1e-300
-            for a in range(nf):
-                H[a, a] += ridge
-                # gradient of the quadratic model in the step p = xt - x, written for xt
+                # gradient of the objective (halved) at x
                 q[a] = q[a] + wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
-            # minimise 0.5 p'Hp + q'p on the box, as a QP in xt = x + p: linear term q - H x
-            lin = q - H @ x
-            for a in range(nf):
-                xt[a] = x[a]
-            _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
-            # backtracking on the true (tabulated) objective
-            step = 1.0
+            scale = trace / max(nf, 1) + 1e-300
+            # Levenberg-Marquardt: minimise q'p + 0.5 p'(H + mu I)p on the box (a QP in xt = x + p),
+            # accept when the tabulated objective decreases, else raise mu
             accepted = False
-            for _ in range(30):
+            ft = f
+            for _ in range(40):
                 for a in range(nf):
-                    xt[a] = x[a] + step * (xt[a] - x[a]) if step < 1.0 else xt[a]
+                    Hd[a] = H[a, a]
+                    H[a, a] += mu + 1e-12 * scale
+                lin = q - H @ x
+                for a in range(nf):
+                    xt[a] = x[a]
+                _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
+                for a in range(nf):
+                    H[a, a] = Hd[a]
                 ft = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, xt, target_eff, wd, wE, wT,
                                       tracked, tau_t, Jt)
-                if ft <= f + 1e-12 * abs(f):
+                if ft <= f:
                     accepted = True
+                    mu = mu / 4.0 if mu > 1e-8 * scale else 0.0
                     break
-                step = 0.5
+                mu = max(4.0 * mu, 1e-6 * scale)
             if not accepted:
                 break
             change = 0.0
@@ -398,7 +443,17 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
                 tau[k] = tau_t[k]
                 for a in range(nf):
                     J[k, a] = Jt[k, a]
-            done = change < tol or f - ft <= 1e-14 * max(f, 1e-300)
+            # converged: projected gradient ~ 0 (first-order optimality on the box), or a full
+            # undamped step that no longer moves
+            pg = 0.0
+            for a in range(nf):
+                s = wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
+                for k in range(d):
+                    s += wd[k] * J[k, a] * (tau[k] - target_eff[k])
+                if (x[a] <= lo[a] and s > 0.0) or (x[a] >= hi[a] and s < 0.0):
+                    s = 0.0
+                pg = max(pg, abs(s) * max(hi[a] - lo[a], 1e-12))
+            done = pg <= tol * max(ft, 1.0) or change < 1e-12 or f - ft <= 1e-12 * f
             f = ft
             if done:
                 break
@@ -425,7 +480,7 @@ def frame_blocks(excitation_time, time):
     return block
 
 
-def solve_frames(problem: ClosedLoopProblem, *, max_iterations=30, tol=1e-10):
+def solve_frames(problem: ClosedLoopProblem, *, max_iterations=50, tol=1e-6):
     """Solve every frame of ``problem`` in order (compiled; warm-started from the previous frame).
 
     Returns

@@ -38,6 +38,14 @@ MTU_OUTPUTS = {
     # bootstrap bands of a calibrated model (nmsctl.calibration.uncertainty), when it has them
     "force_lower": ("muscle_forces_lower", "N", "MTU forces, lower end of the calibration bootstrap band"),
     "force_upper": ("muscle_forces_upper", "N", "MTU forces, upper end of the calibration bootstrap band"),
+    # closed-loop modes (nmsctl.closedloop); present only when <mode> is not openLoop
+    "closed_loop_excitation": ("closed_loop_excitations", "1", "excitations after closed-loop adjustment (tracked) "
+                               "or synthesis (predicted); recorded for the other MTUs"),
+    "excitation_adjustment": ("excitation_adjustments", "1", "closed-loop minus recorded excitation"),
+    "open_loop_activation": ("open_loop_activations", "1", "activations of the open-loop model (recorded excitations)"),
+    "objective_excitation_terms": ("objective_excitation_terms", "1", "per-frame objective: excitation weight x e^2"),
+    "objective_tracking_terms": ("objective_tracking_terms", "1",
+                                 "per-frame objective: tracking weight x (e - e_recorded)^2 (tracked MTUs)"),
 }
 DOF_OUTPUTS = {
     "joint_moments": ("joint_moments", "N*m", "joint moments sum(F r) (Eq. 3 x moment arms)"),
@@ -50,6 +58,12 @@ DOF_OUTPUTS = {
     "joint_moments_upper": ("joint_moments_upper", "N*m", "joint moments, upper end of the calibration bootstrap band"),
     "joint_stiffness_lower": ("joint_stiffness_lower", "N*m/rad", "joint stiffness, lower end of the bootstrap band"),
     "joint_stiffness_upper": ("joint_stiffness_upper", "N*m/rad", "joint stiffness, upper end of the bootstrap band"),
+    # closed-loop modes (nmsctl.closedloop)
+    "open_loop_moments": ("open_loop_moments", "N*m", "joint moments of the open-loop model (recorded excitations)"),
+    "tracking_error": ("tracking_errors", "N*m", "closed-loop joint moment minus inverse dynamics"),
+    "objective_moment_terms": ("objective_moment_terms", "N^2*m^2",
+                               "per-frame objective: moment weight x (moment - inverse dynamics)^2"),
+    "table_error": ("closed_loop_table_errors", "N*m", "moments of the solver's force tables minus the full model's"),
 }
 
 

@@ -1,0 +1,339 @@
+"""Assemble the trial and cohort pages and the metric tables from run results."""
+from __future__ import annotations
+
+import csv
+import math
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from nmsctl.report import figures as F
+from nmsctl.report.cycles import cycles_from_events, detect_cycles, normalise_cycles
+from nmsctl.report.html import esc, figure, fmt, json_block, num_cell, page, provenance_table, window_figures
+from nmsctl.report.names import dof_label
+
+METRIC_KEYS = ("r2", "rmse", "nrmse", "pearson_r", "n_frames")
+CSV_FIELDS = ["run", "trial", "dof", "r2", "rmse_nm", "nrmse", "pearson_r", "n_frames"]
+MAX_WINDOWS = 12
+
+
+def metric_rows(run) -> list[dict]:
+    """One row per trial and DOF from ``metrics.json`` (numbers only, NaN where undefined)."""
+    rows = []
+    for tname, t in run.metrics.get("trials", {}).items():
+        for dof, m in (t.get("dofs") or {}).items():
+            rows.append({"run": run.name, "trial": tname, "dof": dof,
+                         "r2": _f(m.get("r2")), "rmse_nm": _f(m.get("rmse")), "nrmse": _f(m.get("nrmse")),
+                         "pearson_r": _f(m.get("pearson_r")), "n_frames": int(m.get("n_frames", 0))})
+    return rows
+
+
+def _f(v):
+    return float("nan") if v is None else float(v)
+
+
+def cohort_stats(rows) -> list[dict]:
+    """Per DOF: count, mean and sample sd of R², RMSE, NRMSE and r over runs and trials."""
+    out = []
+    for dof in sorted({r["dof"] for r in rows}, key=lambda d: [r["dof"] for r in rows].index(d)):
+        sel = [r for r in rows if r["dof"] == dof]
+        rec = {"dof": dof, "n": len(sel)}
+        for k in ("r2", "rmse_nm", "nrmse", "pearson_r"):
+            v = np.array([r[k] for r in sel], float)
+            v = v[np.isfinite(v)]
+            rec[f"{k}_mean"] = float(v.mean()) if v.size else float("nan")
+            rec[f"{k}_sd"] = float(v.std(ddof=1)) if v.size > 1 else float("nan")
+        out.append(rec)
+    return out
+
+
+def write_csv(path: Path, rows, fields) -> None:
+    """Plain numeric CSV (``repr`` precision, empty cell for NaN) that pandas reads without options."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if isinstance(r[k], float) and not math.isfinite(r[k]) else r[k]) for k in fields})
+
+
+# ---------------------------------------------------------------------------------------------
+def trial_cycles(trial, events=None):
+    """(cycles (c, 2), how they were found) for a trial; empty when none."""
+    t = trial["time"]
+    if events is not None:
+        c = cycles_from_events(events, t)
+        return c, "cycles between the given events"
+    ang = trial.get("joint_angles")
+    if ang is None:
+        return np.zeros((0, 2)), "no joint angles in the results: no cycles"
+    dofs = trial["dofs"]
+    order = sorted(range(len(dofs)), key=lambda k: ("knee" not in dofs[k].lower(), k))
+    for k in order:
+        if np.all(np.isnan(ang[:, k])):
+            continue
+        c = detect_cycles(t, ang[:, k])
+        if len(c) >= 2:
+            return c, (f"cycles detected from {dofs[k]}: start at the extension minimum after swing "
+                       "flexion (terminal swing, about foot strike)")
+    return np.zeros((0, 2)), "no periodic joint angle: no cycles (give --events to set them)"
+
+
+def dof_groups(trial):
+    """DOF groups with their spanning MTUs; DOFs spanned by the same MTUs are merged."""
+    arms = trial.get("moment_arms")
+    groups = []
+    for k, dof in enumerate(trial["dofs"]):
+        idx = (tuple(np.flatnonzero(np.any(arms[:, :, k] != 0, axis=0))) if arms is not None
+               else tuple(range(len(trial["mtus"]))))
+        for g in groups:
+            if g[1] == idx:
+                g[0].append(dof)
+                break
+        else:
+            groups.append(([dof], idx))
+    return groups
+
+
+def _windows(t, length):
+    t0, t1 = float(t[0]), float(t[-1])
+    if t1 - t0 <= length * 1.05:
+        return [(t0, t1)]
+    n = min(MAX_WINDOWS, int(np.ceil((t1 - t0) / length)))
+    return [(t0 + i * length, min(t1, t0 + (i + 1) * length)) for i in range(n)]
+
+
+def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=None):
+    """Sections (anchor, heading, html) of one trial."""
+    t = trial["time"]
+    dofs = trial["dofs"]
+    tm = run.metrics.get("trials", {}).get(tname, {})
+    mdofs = tm.get("dofs") or {}
+    rec = trial.get("recorded_moments")
+    pred = trial["joint_moments"]
+    cycles, cyc_note = trial_cycles(trial, events)
+    use_c = len(cycles) >= 2
+    pct = np.linspace(0, 100, 101)
+    a = f"{run.name}-{tname}"
+    secs = []
+    # --- metrics + moments
+    rows = []
+    for dof in dofs:
+        m = mdofs.get(dof)
+        if m is None:
+            continue
+        key = f"{run.name}/{tname}/{dof}"
+        rows.append(f'<tr><td class="l">{esc(dof_label(dof))}</td>' + "".join(
+            num_cell(m.get(k), f"{key}/{k}", 0 if k == "n_frames" else (2 if k == "rmse" else 3))
+            for k in METRIC_KEYS) + "</tr>")
+    table = ('<table class="metrics" data-run="%s" data-trial="%s"><tr><th class="l">DOF</th><th>R²</th>'
+             '<th>RMSE (N·m)</th><th>NRMSE</th><th>Pearson r</th><th>frames</th></tr>%s</table>'
+             % (esc(run.name), esc(tname), "".join(rows))) if rows else '<p class="note">no inverse dynamics: no scores</p>'
+    wins = _windows(t, window_s)
+    uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w)) for w in wins]
+    inner = table + '<p class="note">NRMSE = RMSE / range of the inverse-dynamics moment. Signs: a positive moment acts about the coordinate\'s positive direction (OpenSim).</p>'
+    inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")
+    if use_c:
+        pc = normalise_cycles(t, pred, cycles)
+        rc = normalise_cycles(t, rec, cycles) if rec is not None else None
+        inner += figure(F.to_data_uri(F.moments_cycles(pct, pc, rc, dofs, len(cycles), cyc_note)),
+                        f"{a}-moments-cycles", f"joint moments over the gait cycle, mean ± sd of {len(cycles)} cycles")
+    inner += f'<p class="note">{esc(cyc_note)}' + (f" ({len(cycles)} cycles, {np.mean(np.diff(cycles, axis=1)):.2f} s mean)" if use_c else "") + "</p>"
+    secs.append((f"{a}-moments", f"{tname}: joint moments", inner))
+    # --- activations / excitations by DOF group, forces, fibre lengths
+    if use_c:
+        xs, xlabel = pct, "gait cycle (%)"
+        norm = lambda v: normalise_cycles(t, v, cycles)  # noqa: E731
+    else:
+        w = wins[0]
+        sel = (t >= w[0]) & (t <= w[1])
+        xs, xlabel = t[sel], "time (s)"
+        norm = lambda v: v[sel]  # noqa: E731
+    view = f"mean ± sd over {len(cycles)} cycles" if use_c else f"{wins[0][0]:.1f}–{wins[0][1]:.1f} s"
+    mtus = trial["mtus"]
+    inner = ""
+    for gdofs, idx in dof_groups(trial):
+        if not idx:
+            continue
+        names = [mtus[j] for j in idx]
+        sub = list(idx)
+        act = norm(trial["activation"][:, sub]) if "activation" in trial else None
+        exc = norm(trial["excitation"][:, sub]) if "excitation" in trial else None
+        if act is None:
+            continue
+        title = "MTUs spanning " + ", ".join(dof_label(d) for d in gdofs) + f" — {view}"
+        fid = f"{a}-activations-{'-'.join(gdofs)}"
+        inner += figure(F.to_data_uri(F.small_multiples(xs, act, names, xlabel=xlabel, ylabel="activation (0–1)",
+                                                       title=title, overlay=exc, ylim=(0, 1), cycles=use_c,
+                                                       overlay_label="excitation", series_label="activation")),
+                        fid, "activation (blue) and excitation (grey) " + title)
+    if inner:
+        secs.append((f"{a}-activations", f"{tname}: activations and excitations by DOF", inner))
+    inner = ""
+    if "force" in trial:
+        inner += figure(F.to_data_uri(F.small_multiples(xs, norm(trial["force"]), mtus, xlabel=xlabel,
+                                                       ylabel="force (N)", title=f"MTU forces — {view}", cycles=use_c)),
+                        f"{a}-forces", "MTU (tendon) forces")
+    if "norm_fibre_length" in trial:
+        inner += figure(F.to_data_uri(F.small_multiples(
+            xs, norm(trial["norm_fibre_length"]), mtus, xlabel=xlabel, ylabel="l / l0", band=(0.5, 1.5), cycles=use_c,
+            title=f"normalised fibre lengths — {view}; shaded: 0.5–1.5 l0, the domain of the active force–length curve")),
+            f"{a}-fibre-lengths", "normalised fibre lengths with the active force–length domain shaded")
+    if inner:
+        secs.append((f"{a}-mtu", f"{tname}: muscle forces and fibre lengths", inner))
+    # --- stiffness and co-activation
+    inner = ""
+    js, ci = trial.get("joint_stiffness"), trial.get("coactivation_index")
+    if js is not None:
+        inner += figure(F.to_data_uri(F.stiffness_coactivation(xs, norm(js), norm(ci) if ci is not None else None,
+                                                              dofs, cycles=use_c, xlabel=xlabel)),
+                        f"{a}-joint-stiffness", f"joint stiffness (Eq. 6) and co-activation index — {view}")
+    if "mtu_stiffness" in trial:
+        inner += figure(F.to_data_uri(F.small_multiples(xs, norm(trial["mtu_stiffness"]) / 1e3, mtus, xlabel=xlabel,
+                                                       ylabel="K_MTU (kN/m)", title=f"MTU stiffness (Eq. 4) — {view}",
+                                                       cycles=use_c)),
+                        f"{a}-mtu-stiffness", "MTU stiffness, fibre and tendon in series")
+    if inner:
+        secs.append((f"{a}-stiffness", f"{tname}: stiffness and co-activation", inner))
+    # --- warnings
+    warns = Counter(tm.get("warnings") or trial.get("warnings") or [])
+    nf = int(tm.get("n_failed_equilibria", trial.get("n_failed_equilibria", 0)) or 0)
+    inner = "".join(f'<div class="warn">{esc(w)}{f" (× {c})" if c > 1 else ""}</div>' for w, c in warns.items())
+    if nf and not any("equilibrium" in w for w in warns):
+        inner += f'<div class="warn">tendon equilibrium had no root on {nf} MTU-frames (stiff tendon used there)</div>'
+    secs.append((f"{a}-warnings", f"{tname}: warnings", inner or '<p class="note">none</p>'))
+    return secs
+
+
+def calibration_section(cal) -> tuple[str, str, str]:
+    inner = f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
+    for st in cal.get("steps", []):
+        inner += (f"<h3>step {esc(str(st.get('name')))}: objective {fmt(st.get('objective_start'), 4)} → "
+                  f"{fmt(st.get('objective'), 4)} in {st.get('n_evaluations')} evaluations</h3>")
+        if st.get("history"):
+            inner += figure(F.to_data_uri(F.objective_history(st["history"])), f"calibration-history-{st.get('name')}",
+                            "objective history")
+        rows = []
+        for p in st.get("parameters", []):
+            cls = ' class="bound"' if p.get("at_bound") else ""
+            rows.append(f'<tr{cls}><td class="l">{esc(p["parameter"])}</td><td>{fmt(p.get("start"), 4)}</td>'
+                        f'<td>{fmt(p.get("value"), 4)}</td><td>{fmt(p.get("lower"), 4)}</td><td>{fmt(p.get("upper"), 4)}</td>'
+                        f'<td class="l">{"at a bound" if p.get("at_bound") else ""}</td></tr>')
+        nb = sum(bool(p.get("at_bound")) for p in st.get("parameters", []))
+        inner += (f'<p class="note">{nb} of {len(rows)} parameters at a bound (highlighted): widen the range or '
+                  "question the model there.</p>" if nb else "")
+        inner += ('<table><tr><th class="l">parameter</th><th>start</th><th>calibrated</th><th>lower</th><th>upper</th>'
+                  f'<th class="l"></th></tr>{"".join(rows)}</table>')
+        for title, key in (("before → after", None),):
+            before, after = st.get("metrics_before") or {}, st.get("metrics_after") or {}
+            r = []
+            for tr, dd in after.items():
+                for dof, m in dd.items():
+                    b = (before.get(tr) or {}).get(dof, {})
+                    r.append(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof)}</td><td>{fmt(b.get("r2"))}</td>'
+                             f'<td>{fmt(m.get("r2"))}</td><td>{fmt(b.get("rmse"), 2)}</td><td>{fmt(m.get("rmse"), 2)}</td></tr>')
+            if r:
+                inner += ('<h3>calibration trials, before → after</h3><table><tr><th class="l">trial</th><th class="l">DOF</th>'
+                          f'<th>R² before</th><th>R² after</th><th>RMSE before</th><th>RMSE after</th></tr>{"".join(r)}</table>')
+    for key in ("cross_validation", "uncertainty"):
+        if key in cal:
+            inner += f"<h3>{esc(key.replace('_', ' '))}</h3>" + json_block(cal[key])
+    if not any(k in cal for k in ("cross_validation", "uncertainty")):
+        inner += '<p class="note">no cross-validation or uncertainty in this calibration.json</p>'
+    return ("calibration", "calibration", inner)
+
+
+def decomposition_section(dec, run=None) -> tuple[str, str, str]:
+    inner = f'<p class="note">from <code>{esc(dec["path"])}</code></p>'
+    for gname, g in dec["grids"].items():
+        nu = int(g["sil"].size) if "sil" in g else 0
+        inner += f"<h3>grid {esc(gname)} ({esc(g['muscle'])}): {nu} motor units, {g['n_samples'] / g['fs']:.1f} s at {g['fs']:g} Hz</h3>"
+        if nu == 0:
+            continue
+        off = g["start_sample"] / g["fs"] * 0  # discharge samples already count from the file's first sample
+        inner += figure(F.to_data_uri(F.discharge_raster(g, off)), f"decomposition-raster-{gname}",
+                        "discharge raster and instantaneous discharge rates")
+        inner += '<div class="pair">' + figure(F.to_data_uri(F.sil_histogram(g["sil"])), f"decomposition-sil-{gname}",
+                                               "silhouette (SIL) of the units")
+        if g.get("muap_templates") is not None and len(g["muap_templates"]):
+            best = int(np.nanargmax(g["sil"]))
+            inner += figure(F.to_data_uri(F.muap_grid(g["muap_templates"], g.get("grid_layout"), g.get("channels_used"), best)),
+                            f"decomposition-muap-{gname}", f"MUAP template of unit {best} (highest SIL) on the grid")
+        inner += "</div>"
+        if run is not None:
+            for tname, tr in run.trials.items():
+                if g["muscle"] in tr["mtus"] and "force" in tr:
+                    j = tr["mtus"].index(g["muscle"])
+                    fs = g["fs"]
+                    tt = np.arange(g["n_samples"]) / fs + g["start_sample"] / fs
+                    cst = np.zeros(g["n_samples"])
+                    s = g["discharge_sample"] - g["start_sample"]
+                    np.add.at(cst, s[(s >= 0) & (s < cst.size)], 1.0)
+                    k = max(1, int(0.2 * fs))
+                    cst = np.convolve(cst, np.hanning(k) / np.hanning(k).sum(), mode="same")
+                    inner += figure(F.to_data_uri(F.cst_vs_force(tt, cst, tr["time"], tr["force"][:, j], g["muscle"])),
+                                    f"decomposition-cst-force-{gname}-{tname}",
+                                    f"cumulative spike train (200 ms Hann smoothing) vs model force, trial {tname}")
+        rows = "".join(f"<tr><td>{u}</td><td>{fmt(float(g['sil'][u]))}</td><td>{fmt(float(g['pnr'][u]), 1)}</td>"
+                       f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td></tr>"
+                       for u in range(nu)) if all(k in g for k in ("pnr", "mean_rate_hz", "n_discharges")) else ""
+        if rows:
+            inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th></tr>"
+                      f"{rows}</table>")
+    return ("decomposition", "motor-unit decomposition", inner)
+
+
+def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=None, progress=None) -> str:
+    secs = []
+    for tname, trial in run.trials.items():
+        if progress:
+            progress(f"{run.name}/{tname}")
+        secs += trial_sections(run, tname, trial, events=events, window_s=window_s)
+    if calibration is not None:
+        secs.append(calibration_section(calibration))
+    if decomposition is not None:
+        secs.append(decomposition_section(decomposition, run))
+    prov = run.provenance
+    secs.append(("provenance", "provenance", provenance_table(prov)))
+    sub = (f"{len(run.trials)} trial(s); results {run.path}; setup {prov.get('setup', '?')}; "
+           f"tendon {run.metrics.get('tendon', '?')}, activation {run.metrics.get('activation', '?')}")
+    return page(f"nmsctl report: {run.name}", sub, secs)
+
+
+def cohort_page(runs, rows, stats, links) -> str:
+    dofs = list(dict.fromkeys(r["dof"] for r in rows))
+    tr = []
+    for r in rows:
+        key = f"{r['run']}/{r['trial']}/{r['dof']}"
+        link = links.get(r["run"])
+        name = f'<a href="{esc(link)}">{esc(r["run"])}</a>' if link else esc(r["run"])
+        tr.append(f'<tr><td class="l">{name}</td><td class="l">{esc(r["trial"])}</td><td class="l">{esc(r["dof"])}</td>'
+                  + num_cell(r["r2"], f"{key}/r2") + num_cell(r["rmse_nm"], f"{key}/rmse", 2)
+                  + num_cell(r["nrmse"], f"{key}/nrmse") + num_cell(r["pearson_r"], f"{key}/pearson_r")
+                  + num_cell(r["n_frames"], f"{key}/n_frames", 0) + "</tr>")
+    table = ('<table class="metrics"><tr><th class="l">run</th><th class="l">trial</th><th class="l">DOF</th><th>R²</th>'
+             f'<th>RMSE (N·m)</th><th>NRMSE</th><th>Pearson r</th><th>frames</th></tr>{"".join(tr)}</table>')
+    st = "".join(f'<tr><td class="l">{esc(dof_label(s["dof"]))}</td><td>{s["n"]}</td>'
+                 + "".join(f"<td>{fmt(s[k + '_mean'], 3)} ± {fmt(s[k + '_sd'], 3)}</td>" for k in ("r2", "rmse_nm", "nrmse", "pearson_r"))
+                 + "</tr>" for s in stats)
+    stable = ('<table><tr><th class="l">DOF</th><th>n</th><th>R² mean ± sd</th><th>RMSE (N·m)</th><th>NRMSE</th>'
+              f'<th>Pearson r</th></tr>{st}</table>')
+    inner = stable + figure(F.to_data_uri(F.cohort_r2(rows, dofs)), "cohort-r2", "R² per DOF: every run and trial (blue), mean ± sd (red)")
+    per_run = []
+    pct = np.linspace(0, 100, 101)
+    for run in runs:
+        for tname, trial in run.trials.items():
+            c, _ = trial_cycles(trial)
+            if len(c) < 2:
+                continue
+            p = normalise_cycles(trial["time"], trial["joint_moments"], c).mean(axis=0)
+            rec = trial.get("recorded_moments")
+            r = normalise_cycles(trial["time"], rec, c).mean(axis=0) if rec is not None else None
+            per_run.append((f"{run.name}/{tname}", {d: r[:, k] for k, d in enumerate(trial["dofs"])} if r is not None else None,
+                            {d: p[:, k] for k, d in enumerate(trial["dofs"])}))
+    if per_run:
+        inner += figure(F.to_data_uri(F.cohort_cycles(pct, per_run, dofs)), "cohort-cycles", "cycle-mean moments of every run and trial")
+    runs_list = "".join(f'<li><a href="{esc(links[r.name])}">{esc(r.name)}</a> — <code>{esc(str(r.path))}</code></li>' for r in runs)
+    secs = [("summary", "cohort summary", inner), ("table", "every run, trial and DOF", table),
+            ("runs", "runs", f"<ul>{runs_list}</ul>")]
+    return page(f"nmsctl cohort report ({len(runs)} runs)", f"{len(rows)} scored DOF-trials", secs)

@@ -1,0 +1,113 @@
+"""Gait cycles from a joint angle, and time-normalisation over cycles (pure functions).
+
+A cycle is detected from the knee (or any flexing joint) angle: its largest excursion from the
+median is swing flexion; the first extension minimum after each swing peak (terminal swing,
+just before foot strike) starts a cycle. The period is estimated first from the autocorrelation,
+so peaks closer than 70 % of it are not taken as new cycles.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["estimate_period", "detect_cycles", "cycles_from_events", "normalise_cycles"]
+
+
+def estimate_period(time, x, min_period=0.5, max_period=3.0):
+    """Dominant period (s) of a quasi-periodic signal from its autocorrelation, or NaN.
+
+    Parameters
+    ----------
+    time, x : ndarray, shape (n,)
+        Uniformly sampled signal.
+    min_period, max_period : float
+        Search range (s).
+    """
+    time, x = np.asarray(time, float), np.asarray(x, float)
+    ok = np.isfinite(x)
+    if ok.sum() < 8:
+        return float("nan")
+    dt = float(np.median(np.diff(time)))
+    y = np.where(ok, x - np.nanmean(x), 0.0)
+    n = y.size
+    f = np.fft.rfft(y, 2 * n)
+    ac = np.fft.irfft(f * np.conj(f))[:n]
+    if ac[0] <= 0:
+        return float("nan")
+    ac = ac / ac[0]
+    lo, hi = int(np.ceil(min_period / dt)), min(int(max_period / dt), n // 2)
+    if hi <= lo + 2:
+        return float("nan")
+    k = lo + int(np.argmax(ac[lo:hi]))
+    return k * dt if ac[k] > 0.2 else float("nan")
+
+
+def detect_cycles(time, angle, *, min_period=0.5, max_period=3.0):
+    """Cycle start/end times from a flexing joint's angle.
+
+    Parameters
+    ----------
+    time, angle : ndarray, shape (n,)
+        Angle in any unit and either sign convention (flexion positive or negative).
+
+    Returns
+    -------
+    ndarray, shape (n_cycles, 2)
+        Start and end time of each complete cycle (empty when no periodicity is found).
+    """
+    from scipy.signal import find_peaks
+
+    time, angle = np.asarray(time, float), np.asarray(angle, float)
+    period = estimate_period(time, angle, min_period, max_period)
+    if not np.isfinite(period):
+        return np.zeros((0, 2))
+    dt = float(np.median(np.diff(time)))
+    med = np.nanmedian(angle)
+    # swing flexion is the largest excursion from the median, whichever the sign convention
+    s = 1.0 if np.nanmax(angle) - med >= med - np.nanmin(angle) else -1.0
+    y = s * (np.nan_to_num(angle, nan=med) - med)
+    peaks, _ = find_peaks(y, distance=max(1, int(0.7 * period / dt)), prominence=0.3 * np.ptp(y))
+    starts = []
+    w = int(0.45 * period / dt)
+    for p in peaks:
+        seg = y[p:p + w]
+        if seg.size == w:  # the extension minimum after swing (terminal swing)
+            starts.append(p + int(np.argmin(seg)))
+    starts = np.asarray(starts, dtype=int)
+    if starts.size < 2:
+        return np.zeros((0, 2))
+    t0, t1 = time[starts[:-1]], time[starts[1:]]
+    d = t1 - t0
+    keep = (d > 0.7 * period) & (d < 1.3 * period)
+    return np.column_stack([t0[keep], t1[keep]])
+
+
+def cycles_from_events(events, time):
+    """Cycles between consecutive event times (e.g. foot strikes) inside ``time``'s span."""
+    ev = np.sort(np.asarray(events, float))
+    ev = ev[(ev >= time[0]) & (ev <= time[-1])]
+    return np.column_stack([ev[:-1], ev[1:]]) if ev.size >= 2 else np.zeros((0, 2))
+
+
+def normalise_cycles(time, values, cycles, n_points=101):
+    """Resample every cycle onto 0-100 % of the cycle.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+    values : ndarray, shape (n,) or (n, k)
+    cycles : ndarray, shape (c, 2)
+    n_points : int
+
+    Returns
+    -------
+    ndarray, shape (c, n_points) or (c, n_points, k)
+    """
+    values = np.asarray(values, float)
+    flat = values.reshape(values.shape[0], -1)
+    out = np.empty((len(cycles), n_points, flat.shape[1]))
+    u = np.linspace(0.0, 1.0, n_points)
+    for i, (a, b) in enumerate(cycles):
+        tq = a + u * (b - a)
+        for j in range(flat.shape[1]):
+            out[i, :, j] = np.interp(tq, time, flat[:, j])
+    return out.reshape((len(cycles), n_points) + values.shape[1:])

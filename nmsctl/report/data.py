@@ -1,0 +1,104 @@
+"""Reading what a report shows: ``results.h5`` + ``metrics.json`` of a run, optionally
+``calibration.json`` of a calibration and ``decomposition.h5`` of a decomposition."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from nmsctl.errors import DataFileError
+
+__all__ = ["RunData", "read_run", "read_calibration", "read_decomposition"]
+
+
+@dataclass
+class RunData:
+    """One results directory: per trial every array of results.h5, plus metrics.json."""
+
+    name: str
+    path: Path
+    trials: dict
+    metrics: dict
+    provenance: dict
+    files: list = field(default_factory=list)
+
+
+def _json(path: Path) -> dict:
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as e:
+        raise DataFileError.at(path, e.lineno, None, f"not valid JSON ({e.msg}); re-run the command that wrote it") from None
+
+
+def read_run(results_dir, name: str | None = None) -> RunData:
+    """Read a run's ``results.h5`` and ``metrics.json``.
+
+    Raises
+    ------
+    DataFileError
+        When either file is missing (the message says which command makes it).
+    """
+    d = Path(results_dir).resolve()
+    h5p, mp = d / "results.h5", d / "metrics.json"
+    missing = [p for p in (h5p, mp) if not p.is_file()]
+    if missing:
+        raise DataFileError.at(missing[0], None, None,
+                               f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
+                               "(or pass its results directory with --results)")
+    trials = {}
+    with h5py.File(h5p, "r") as h5:
+        for tname, g in h5.items():
+            t = {"time": g["time"][()], "dofs": [str(x) for x in g.attrs["dof_names"]],
+                 "mtus": [str(x) for x in g.attrs["mtu_names"]],
+                 "warnings": [str(x) for x in g.attrs.get("warnings", [])],
+                 "n_failed_equilibria": int(g.attrs.get("n_failed_equilibria", 0))}
+            for key, ds in g.items():
+                if key != "time":
+                    t[key] = ds[()]
+            trials[tname] = t
+    metrics = _json(mp)
+    return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
+                   provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])
+
+
+def read_calibration(path) -> dict:
+    """``calibration.json`` (a file, or the calibration's results directory)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "calibration.json"
+    if not p.is_file():
+        raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
+                               "`nmsctl calibrate` first or name its calibration.json")
+    out = _json(p)
+    out["_path"] = str(p.resolve())
+    return out
+
+
+def read_decomposition(path) -> dict:
+    """Grids of ``decomposition.h5`` (a file, or the decomposition's results directory)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "decomposition.h5"
+    if not p.is_file():
+        raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
+                               "`nmsctl decompose` first or name its decomposition.h5")
+    grids = {}
+    with h5py.File(p, "r") as h5:
+        for gname, g in h5.items():
+            if not isinstance(g, h5py.Group) or "discharge_sample" not in g:
+                continue
+            grid = {k: g[k][()] for k in ("discharge_unit", "discharge_sample", "sil", "pnr", "mean_rate_hz",
+                                          "n_discharges") if k in g}
+            grid["muap_templates"] = g["muap_templates"][()] if "muap_templates" in g else None
+            grid["channels_used"] = g["channels_used"][()] if "channels_used" in g else None
+            grid["fs"] = float(g.attrs["fs"])
+            grid["n_samples"] = int(g.attrs["n_samples"])
+            grid["start_sample"] = int(g.attrs.get("start_sample", 0))
+            grid["muscle"] = str(g.attrs.get("muscle", gname))
+            grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
+            grids[gname] = grid
+    return {"path": str(p.resolve()), "grids": grids}

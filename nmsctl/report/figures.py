@@ -1,0 +1,290 @@
+"""Report figures (matplotlib, Agg), returned as inline PNG data URIs at 150 dpi.
+
+Every function takes arrays and returns a figure; nothing here reads or writes files.
+One colour per role, never a colour cycle: inverse dynamics black, model red, activation blue,
+excitation grey.
+"""
+from __future__ import annotations
+
+import base64
+import io
+
+import numpy as np
+
+from nmsctl.errors import NmsctlError
+from nmsctl.report.names import dof_label, sign_note
+
+DPI = 150
+C_ID, C_MODEL, C_ACT, C_EXC, C_AUX = "black", "#c0392b", "#1f5fa8", "0.55", "#2e8b57"
+
+
+def pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise NmsctlError('nmsctl report needs matplotlib: pip install "nmsctl[plot]"') from None
+    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
+                         "xtick.labelsize": 8, "ytick.labelsize": 8, "svg.hashsalt": "nmsctl",
+                         "axes.spines.top": False, "axes.spines.right": False})
+    return plt
+
+
+def to_data_uri(fig) -> str:
+    """PNG of ``fig`` at :data:`DPI` as a ``data:`` URI; the figure is closed."""
+    plt = pyplot()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _band(ax, x, stack, color, label=None, lw=1.4):
+    m, s = np.nanmean(stack, axis=0), np.nanstd(stack, axis=0)
+    ax.fill_between(x, m - s, m + s, color=color, alpha=0.22, lw=0)
+    ax.plot(x, m, color=color, lw=lw, label=label)
+
+
+def moments_time(time, pred, rec, dofs, metrics, window):
+    """Predicted vs inverse-dynamics moments over ``window`` (t0, t1), one row per DOF."""
+    plt = pyplot()
+    n = len(dofs)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n + 0.4), squeeze=False, sharex=True)
+    sel = (time >= window[0]) & (time <= window[1])
+    for k, dof in enumerate(dofs):
+        ax = axes[k, 0]
+        if rec is not None:
+            ax.plot(time[sel], rec[sel, k], color=C_ID, lw=1.5, label="inverse dynamics")
+        ax.plot(time[sel], pred[sel, k], color=C_MODEL, lw=1.2, label="nmsctl")
+        ax.set_title(f"{dof_label(dof)}{_metric_text(metrics.get(dof))}", loc="left")
+        ax.set_ylabel(f"moment (N·m)\n{sign_note(dof)}")
+        ax.axhline(0, color="0.85", lw=0.8, zorder=0)
+    axes[0, 0].legend(loc="upper right", frameon=False, ncol=2)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    return fig
+
+
+def _metric_text(m):
+    if not m:
+        return ""
+    return f" — R² {m['r2']:.2f}, RMSE {m['rmse']:.1f} N·m, NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.2f}"
+
+
+def moments_cycles(pct, pred_c, rec_c, dofs, n_cycles, source):
+    """Mean ± sd over gait cycles of predicted and inverse-dynamics moments."""
+    plt = pyplot()
+    n = len(dofs)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
+    for k, dof in enumerate(dofs):
+        ax = axes[0, k]
+        if rec_c is not None:
+            _band(ax, pct, rec_c[:, :, k], C_ID, "inverse dynamics")
+        _band(ax, pct, pred_c[:, :, k], C_MODEL, "nmsctl")
+        ax.set_title(dof_label(dof), loc="left")
+        ax.set_xlabel("gait cycle (%)")
+        ax.set_ylabel(f"moment (N·m)\n{sign_note(dof)}")
+        ax.axhline(0, color="0.85", lw=0.8, zorder=0)
+    axes[0, 0].legend(loc="best", frameon=False)
+    fig.suptitle(f"mean ± sd over {n_cycles} cycles", x=0.01, ha="left", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, band=None, ylim=None,
+                    ncols=4, overlay_label=None, series_label=None, cycles=True):
+    """One small panel per MTU, the same colours in every panel.
+
+    ``series`` (and ``overlay``) are (n_cycles, n_points, n_mtus) when ``cycles`` else (n, n_mtus).
+    ``band`` = (lo, hi) shades a horizontal domain in every panel.
+    """
+    plt = pyplot()
+    m = len(names)
+    ncols = min(ncols, m)
+    nrows = int(np.ceil(m / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.4 * ncols, 1.75 * nrows + 0.6), squeeze=False,
+                             sharex=True, sharey=ylim is not None)
+    for j, name in enumerate(names):
+        ax = axes[j // ncols, j % ncols]
+        if band is not None:
+            ax.axhspan(band[0], band[1], color="#f3e3b5", lw=0, zorder=0)
+        if overlay is not None:
+            if cycles:
+                _band(ax, x, overlay[:, :, j], C_EXC, overlay_label, lw=1.0)
+            else:
+                ax.plot(x, overlay[:, j], color=C_EXC, lw=0.9, label=overlay_label)
+        if cycles:
+            _band(ax, x, series[:, :, j], C_ACT, series_label)
+        else:
+            ax.plot(x, series[:, j], color=C_ACT, lw=1.1, label=series_label)
+        ax.set_title(name, loc="left")
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+    for j in range(m, nrows * ncols):
+        axes[j // ncols, j % ncols].set_visible(False)
+    for ax in axes[-1, :]:
+        ax.set_xlabel(xlabel)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(ylabel)
+    if overlay_label or series_label:
+        axes[0, 0].legend(loc="upper right", frameon=False, fontsize=7)
+    fig.suptitle(title, x=0.01, ha="left", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def stiffness_coactivation(x, stiff, coact, dofs, *, cycles, xlabel):
+    """Joint stiffness (top) and co-activation index (bottom) per DOF."""
+    plt = pyplot()
+    n = len(dofs)
+    fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 4.6), squeeze=False, sharex=True)
+    for k, dof in enumerate(dofs):
+        for row, (arr, color, ylabel) in enumerate([
+                (stiff, C_MODEL, "joint stiffness (N·m/rad)"),
+                (coact, C_AUX, "co-activation index\n+1 = only + moment MTUs")]):
+            ax = axes[row, k]
+            if arr is None:
+                ax.set_visible(False)
+                continue
+            if cycles:
+                _band(ax, x, arr[:, :, k], color)
+            else:
+                ax.plot(x, arr[:, k], color=color, lw=1.1)
+            ax.set_ylabel(ylabel)
+            ax.axhline(0, color="0.85", lw=0.8, zorder=0)
+        axes[0, k].set_title(dof_label(dof), loc="left")
+        axes[1, k].set_xlabel(xlabel)
+        axes[1, k].set_ylim(-1.05, 1.05)
+    fig.tight_layout()
+    return fig
+
+
+def objective_history(history):
+    """Objective against evaluations, one line per start/stage, log scale."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3))
+    groups = {}
+    for h in history:
+        key = f"{h.get('stage', 'fit')} {h.get('start', '')}".strip()
+        groups.setdefault(key, []).append((h.get("evaluations", np.nan), h.get("objective", np.nan)))
+    shades = np.linspace(0.15, 0.65, max(1, len(groups)))
+    for (key, pts), g in zip(groups.items(), shades):
+        pts = np.array(pts, float)
+        ax.plot(pts[:, 0], pts[:, 1], color=str(g), lw=1.2, marker=".", label=key)
+    ax.set_yscale("log")
+    ax.set_xlabel("evaluations (within each start)")
+    ax.set_ylabel("objective")
+    if len(groups) > 1:
+        ax.legend(frameon=False, fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def cohort_r2(rows, dofs):
+    """R² of every run/trial per DOF (dots) with the mean ± sd (bar)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(dofs) + 1.5), 3.2))
+    for k, dof in enumerate(dofs):
+        v = np.array([r["r2"] for r in rows if r["dof"] == dof and np.isfinite(r["r2"])])
+        if v.size == 0:
+            continue
+        jitter = np.linspace(-0.15, 0.15, v.size) if v.size > 1 else np.zeros(1)
+        ax.plot(k + jitter, v, "o", color=C_ACT, ms=4)
+        ax.errorbar(k + 0.3, v.mean(), yerr=v.std(ddof=1) if v.size > 1 else 0, fmt="s", color=C_MODEL, capsize=3)
+    ax.set_xticks(range(len(dofs)))
+    ax.set_xticklabels([dof_label(d).replace(" (", "\n(") for d in dofs], fontsize=7)
+    ax.set_ylabel("R² (moments vs inverse dynamics)")
+    ax.axhline(0, color="0.85", lw=0.8, zorder=0)
+    fig.tight_layout()
+    return fig
+
+
+def cohort_cycles(pct, per_run, dofs):
+    """Cycle-mean inverse-dynamics (black) and model (red) moments, one thin line per run."""
+    plt = pyplot()
+    n = len(dofs)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
+    for k, dof in enumerate(dofs):
+        ax = axes[0, k]
+        for label, rec_m, pred_m in per_run:
+            if rec_m is not None and dof in rec_m:
+                ax.plot(pct, rec_m[dof], color=C_ID, lw=0.9, alpha=0.7)
+            if dof in pred_m:
+                ax.plot(pct, pred_m[dof], color=C_MODEL, lw=0.9, alpha=0.7)
+        ax.set_title(dof_label(dof), loc="left")
+        ax.set_xlabel("gait cycle (%)")
+        ax.set_ylabel(f"moment (N·m)\n{sign_note(dof)}")
+    axes[0, 0].plot([], [], color=C_ID, label="inverse dynamics")
+    axes[0, 0].plot([], [], color=C_MODEL, label="nmsctl")
+    axes[0, 0].legend(frameon=False)
+    fig.suptitle("cycle means, one line per run and trial", x=0.01, ha="left", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def discharge_raster(grid, time_offset=0.0):
+    """Discharge times per motor unit and their instantaneous rates."""
+    plt = pyplot()
+    unit, sample, fs = grid["discharge_unit"], grid["discharge_sample"], grid["fs"]
+    nu = int(unit.max()) + 1 if unit.size else 0
+    fig, axes = plt.subplots(2, 1, figsize=(9, 1.2 + 0.25 * max(nu, 4) + 2.2), sharex=True,
+                             gridspec_kw={"height_ratios": [max(nu, 4) * 0.25 + 0.5, 2.0]})
+    for u in range(nu):
+        t = sample[unit == u] / fs + time_offset
+        axes[0].vlines(t, u + 0.6, u + 1.4, color=C_ID, lw=0.6)
+        if t.size > 1:
+            axes[1].plot(t[1:], 1.0 / np.diff(t), ".", ms=1.5, color=C_ACT)
+    axes[0].set_ylabel("motor unit")
+    axes[0].set_ylim(0.4, nu + 0.6)
+    axes[1].set_ylabel("discharge rate (Hz)")
+    axes[1].set_ylim(0, 60)
+    axes[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return fig
+
+
+def sil_histogram(sil):
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(4, 2.6))
+    ax.hist(sil, bins=np.linspace(0.5, 1.0, 26), color=C_ACT)
+    ax.axvline(0.9, color=C_MODEL, lw=1, ls="--", label="0.9")
+    ax.set_xlabel("silhouette (SIL)")
+    ax.set_ylabel("motor units")
+    ax.legend(frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def cst_vs_force(t_cst, cst, t_force, force, muscle):
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(9, 2.6))
+    ax.plot(t_cst, cst / (np.nanmax(cst) or 1.0), color=C_ACT, lw=1.0, label="CST (normalised)")
+    ax.plot(t_force, force / (np.nanmax(force) or 1.0), color=C_MODEL, lw=1.2, label=f"force of {muscle} (normalised)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("normalised (1 = max)")
+    ax.legend(frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def muap_grid(templates, layout, channels_used, unit):
+    """One unit's MUAP template drawn at each electrode's place on the grid."""
+    plt = pyplot()
+    tpl = templates[unit]  # channels x samples
+    rows, cols = (int(layout[0]), int(layout[1])) if layout is not None and len(layout) >= 2 else (1, tpl.shape[0])
+    fig, ax = plt.subplots(figsize=(min(9, 0.45 * cols + 1.5), 0.45 * rows + 1))
+    scale = np.nanmax(np.abs(tpl)) or 1.0
+    w = tpl.shape[1]
+    ch = channels_used if channels_used is not None else np.arange(tpl.shape[0])
+    for i, c in enumerate(ch):
+        r, q = divmod(int(c), cols)
+        ax.plot(q + 0.05 + 0.9 * np.arange(w) / w, -r + 0.45 * tpl[i] / scale, color=C_ID, lw=0.6)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(f"unit {unit}: MUAP template on the grid ({rows} × {cols})", loc="left")
+    for s in ax.spines.values():
+        s.set_visible(False)
+    fig.tight_layout()
+    return fig

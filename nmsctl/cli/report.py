@@ -1,33 +1,71 @@
-"""``nmsctl report``: figures and metrics from run results, for one setup or a cohort."""
+"""``nmsctl report``: self-contained HTML report and metric tables of run results."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info, output_option
+from nmsctl.cli.common import error_boundary, info
+
+
+def _read_events(path):
+    """Cycle start times, one number per line (blank lines and # comments ignored)."""
+    from nmsctl.check import parse_number
+    from nmsctl.errors import InputError
+
+    p = Path(path)
+    out, issues = [], []
+    for i, line in enumerate(p.read_text().splitlines(), 1):
+        s = line.split("#", 1)[0].strip()
+        if s:
+            v = parse_number(s, "event time (s)", path=p.resolve(), line=i, element="--events", issues=issues)
+            if v is not None:
+                out.append(v)
+    if issues:
+        raise InputError(issues)
+    return out
 
 
 @click.command()
-@click.argument("setups", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@output_option
+@click.argument("setups", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("-o", "--output", type=click.Path(file_okay=False), default=None,
+              help="Where the report goes (default: <results directory>/report, of the first setup).")
 @click.option("--results", "results_override", type=click.Path(file_okay=False), default=None,
-              help="Results directory of a single setup (when it was run with -o).")
+              help="Results directory of a single setup, when it was run with -o.")
+@click.option("--calibration", type=click.Path(), default=None,
+              help="calibration.json (or its directory) to show: objective history, parameters and bounds.")
+@click.option("--decomposition", type=click.Path(), default=None,
+              help="decomposition.h5 (or its directory) to show: raster, rates, SIL, MUAPs, CST vs force.")
+@click.option("--events", type=click.Path(dir_okay=False, exists=True), default=None,
+              help="Text file of cycle start times (s), one per line, instead of cycles detected from the knee angle.")
+@click.option("--window", "window_s", type=click.FloatRange(min=0.5), default=6.0, show_default=True,
+              help="Length (s) of the selectable windows of the time view.")
 @click.pass_context
 @error_boundary
-def report(ctx, setups, output, results_override):
-    """Plot and score the results of one or more run SETUPS (a cohort when several).
+def report(ctx, setups, output, results_override, calibration, decomposition, events, window_s):
+    """HTML report of the results of one or more run SETUPS (several: a cohort).
 
-    Writes one PNG per trial (moments vs inverse dynamics, activations, joint stiffness) and
-    metrics.csv into -o DIR (default: <results>/report).
+    Writes into -o DIR: <run>.html per setup (self-contained: figures inline, opens offline),
+    metrics.csv (one row per run, trial and DOF: R2, RMSE, NRMSE, Pearson r), and for several
+    setups cohort.html and cohort_metrics.csv (mean and sd per DOF in separate columns).
+    SETUPS may also be results directories (with results.h5 and metrics.json).
     """
+    from nmsctl.cli.progress import Progress
     from nmsctl.report import make_report
     from nmsctl.setup.run_xml import read_run_setup
 
     dirs = []
     for s in setups:
+        p = Path(s)
+        if p.is_dir():
+            dirs.append(p)
+            continue
         setup = read_run_setup(s, results_dir=results_override if len(setups) == 1 else None)
         dirs.append(setup.results_dir)
-    out = Path(output) if output else dirs[0] / "report"
-    written = make_report(dirs, out)
-    info(ctx, f"wrote {len(written)} files to {out}")
+    out = Path(output) if output else Path(dirs[0]) / "report"
+    ev = _read_events(events) if events else None
+    with Progress(ctx, total=0, desc="report", unit="page") as bar:
+        written = make_report(dirs, out, calibration=calibration, decomposition=decomposition, events=ev,
+                              window_s=window_s, progress=lambda what: bar.detail(f"report: {what}"))
+    for w in written:
+        info(ctx, f"wrote {w}")

@@ -11,7 +11,7 @@ import numpy as np
 from nmsctl.report import figures as F
 from nmsctl.report.cycles import cycles_from_events, detect_cycles, normalise_cycles
 from nmsctl.report.html import esc, figure, fmt, json_block, num_cell, page, provenance_table, window_figures
-from nmsctl.report.names import dof_label
+from nmsctl.report.names import dof_label, sign_note
 
 METRIC_KEYS = ("r2", "rmse", "nrmse", "pearson_r", "n_frames")
 CSV_FIELDS = ["run", "trial", "dof", "r2", "rmse_nm", "nrmse", "pearson_r", "n_frames"]
@@ -131,7 +131,9 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
              % (esc(run.name), esc(tname), "".join(rows))) if rows else '<p class="note">no inverse dynamics: no scores</p>'
     wins = _windows(t, window_s)
     uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w)) for w in wins]
-    inner = table + '<p class="note">NRMSE = RMSE / range of the inverse-dynamics moment. Signs: a positive moment acts about the coordinate\'s positive direction (OpenSim).</p>'
+    signs = "; ".join(f"{dof_label(d)}: {sign_note(d)}" for d in dofs)
+    inner = table + ('<p class="note">NRMSE = RMSE / range of the inverse-dynamics moment. Signs: a positive moment '
+                     f"acts about the coordinate's positive direction (OpenSim) — {esc(signs)}.</p>")
     inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")
     if use_c:
         pc = normalise_cycles(t, pred, cycles)

@@ -31,8 +31,10 @@ SCRIPT = """
 function nmsShowWindow(sel){var id=sel.getAttribute('data-target');var imgs=document.querySelectorAll('[data-window-of="'+id+'"]');
 for(var i=0;i<imgs.length;i++){imgs[i].style.display=(String(i)===sel.value)?'block':'none';}}
 document.addEventListener('DOMContentLoaded',function(){var s=document.querySelectorAll('select[data-target]');
-for(var i=0;i<s.length;i++){nmsShowWindow(s[i]);s[i].addEventListener('change',function(e){nmsShowWindow(e.target);});}
-var imgs=document.images,bad=0;for(var j=0;j<imgs.length;j++){if(!imgs[j].complete||imgs[j].naturalWidth===0){bad++;}}
+for(var i=0;i<s.length;i++){nmsShowWindow(s[i]);s[i].addEventListener('change',function(e){nmsShowWindow(e.target);});}});
+window.addEventListener('load',function(){var imgs=document.images,bad=0;
+for(var j=0;j<imgs.length;j++){if(!imgs[j].complete||imgs[j].naturalWidth===0){bad++;}}
+document.body.setAttribute('data-images',String(imgs.length));
 document.body.setAttribute('data-broken-images',String(bad));document.body.setAttribute('data-ready','1');});
 """
 

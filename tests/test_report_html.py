@@ -1,0 +1,113 @@
+"""nmsctl report: self-contained HTML pages checked in a real browser, numeric metric tables."""
+from __future__ import annotations
+
+import base64
+import json
+import math
+import re
+import struct
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from nmsctl.cli.main import cli
+from tests.browser import load
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow  # two runs, two pages, Chromium: about 30 s
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory):
+    """Run the real embedded example and the synthetic one, then report both as a cohort."""
+    tmp = tmp_path_factory.mktemp("report")
+    runner = CliRunner()
+    for setup, out in (("example_walk36.xml", "walk36_real"), ("example_walk.xml", "walk_synthetic")):
+        r = runner.invoke(cli, ["-q", "run", str(REPO / "setups" / setup), "-o", str(tmp / out)])
+        assert r.exit_code == 0, r.output
+    r = runner.invoke(cli, ["report", str(tmp / "walk36_real"), str(tmp / "walk_synthetic"), "-o", str(tmp / "rep")])
+    assert r.exit_code == 0, r.output
+    return tmp
+
+
+def _metrics(tmp, run):
+    return json.loads((tmp / run / "metrics.json").read_text())
+
+
+def test_metrics_csv_is_numeric_and_equals_metrics_json(reports):
+    df = pd.read_csv(reports / "rep" / "metrics.csv")
+    for col in ("r2", "rmse_nm", "nrmse", "pearson_r"):
+        assert df[col].dtype == np.float64, col
+    assert df["n_frames"].dtype == np.int64
+    assert len(df) == 4  # 2 runs x 1 trial x 2 DOFs
+    for row in df.itertuples():
+        m = _metrics(reports, row.run)["trials"][row.trial]["dofs"][row.dof]
+        assert row.r2 == m["r2"] and row.rmse_nm == m["rmse"] and row.nrmse == m["nrmse"]
+        assert row.pearson_r == m["pearson_r"] and row.n_frames == m["n_frames"]
+    cohort = pd.read_csv(reports / "rep" / "cohort_metrics.csv")
+    assert all(cohort[c].dtype == np.float64 for c in cohort.columns if c.endswith(("_mean", "_sd")))
+    knee = cohort[cohort.dof == "knee_angle_r"].iloc[0]
+    v = df[df.dof == "knee_angle_r"].r2.to_numpy()
+    assert knee.r2_mean == pytest.approx(v.mean(), rel=1e-12) and knee.r2_sd == pytest.approx(v.std(ddof=1), rel=1e-12)
+
+
+def test_pages_are_self_contained(reports):
+    for page in ("walk36_real.html", "walk_synthetic.html", "cohort.html"):
+        html = (reports / "rep" / page).read_text()
+        # no external resource: every src is inline data, links only to sibling pages or anchors
+        srcs = re.findall(r'\ssrc="([^"]*)"', html)
+        assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
+        assert all(h.startswith("#") or h.endswith(".html") for h in re.findall(r'\shref="([^"]*)"', html))
+        for s in srcs[:3]:  # PNGs at >= 150 dpi (pHYs chunk, pixels per metre)
+            png = base64.b64decode(s.split(",", 1)[1])
+            i = png.index(b"pHYs")
+            ppm = struct.unpack(">I", png[i + 4:i + 8])[0]
+            assert ppm / 39.3701 >= 149.5
+
+
+def _check_page(path, tmp):
+    dom, problems = load(path, tmp)
+    assert problems == [], problems
+    assert 'data-ready="1"' in dom and 'data-broken-images="0"' in dom
+    return dom
+
+
+def test_browser_trial_page_has_every_figure_and_exact_numbers(reports, tmp_path):
+    dom = _check_page(reports / "rep" / "walk36_real.html", tmp_path)
+    figs = set(re.findall(r'data-fig="([^"]+)"', dom))
+    a = "walk36_real-walk36"
+    for fid in ("moments-time", "moments-cycles", "activations-knee_angle_r", "activations-ankle_angle_r",
+                "forces", "fibre-lengths", "joint-stiffness", "mtu-stiffness"):
+        assert f"{a}-{fid}" in figs, fid
+    # the 12 s trial has two 6 s windows; the selector shows one at a time
+    assert len(re.findall(rf'data-window-of="{a}-moments-time"', dom)) == 2
+    m = _metrics(reports, "walk36_real")["trials"]["walk36"]["dofs"]
+    cells = re.findall(r'data-key="walk36_real/walk36/([^/"]+)/([^"]+)" data-value="([^"]+)">([^<]*)<', dom)
+    assert len(cells) == 2 * 5
+    for dof, key, full, shown in cells:
+        assert float(full) == m[dof][key]  # bit-exact
+        digits = 0 if key == "n_frames" else (2 if key == "rmse" else 3)
+        assert shown == (str(m[dof][key]) if key == "n_frames" else f"{m[dof][key]:.{digits}f}")
+    assert "right knee flexion–extension (knee_angle_r)" in dom and "+ = dorsiflexion" in dom
+
+
+def test_browser_cohort_page(reports, tmp_path):
+    dom = _check_page(reports / "rep" / "cohort.html", tmp_path)
+    assert {"cohort-r2", "cohort-cycles"} <= set(re.findall(r'data-fig="([^"]+)"', dom))
+    cells = re.findall(r'data-key="([^/"]+)/([^/"]+)/([^/"]+)/([^"]+)" data-value="([^"]+)"', dom)
+    assert len(cells) == 4 * 5
+    for run, trial, dof, key, full in cells:
+        want = _metrics(reports, run)["trials"][trial]["dofs"][dof][key]
+        assert float(full) == want or (math.isnan(float(full)) and math.isnan(want))
+
+
+def test_browser_check_detects_a_broken_page(tmp_path):
+    bad = tmp_path / "broken.html"
+    bad.write_text('<!DOCTYPE html><html><head><title>x</title></head><body><img src="missing.png">'
+                   "<script>console.error('deliberate'); notAFunction();</script></body></html>")
+    _, problems = load(bad, tmp_path / "b")
+    kinds = {p["kind"] for p in problems}
+    assert {"console.error", "exception", "resource"} <= kinds, problems
+    assert any("notAFunction" in p["message"] for p in problems)

@@ -20,7 +20,9 @@ def cli(ctx, verbose, quiet):
     nmsctl decompose SETUP.xml   HD-EMG -> motor-unit discharges and cumulative spike trains
     nmsctl simulate hdemg ...    synthetic HD-EMG with ground truth
     nmsctl calibrate SETUP.xml   subject-specific calibration against inverse dynamics
-    nmsctl report SETUP.xml ...  figures and metrics of run results (several setups: a cohort)
+    nmsctl report SETUP.xml ...  HTML report and metrics of run results (several setups: a cohort)
+    nmsctl batch SETUP.xml ... -j N        many setups on this machine, past failures
+    nmsctl slurm SETUP.xml ... -o jobs/    a SLURM job array, one task per setup
     nmsctl import-osim MODEL.osim --dofs ... -o model.xml   OpenSim model -> nmsctl model
     nmsctl import-ceinms-rt SUBJECT.xml --splines DIR -o model.xml
     """
@@ -34,6 +36,8 @@ from nmsctl.cli.calibrate import calibrate  # noqa: E402
 from nmsctl.cli.decompose import decompose  # noqa: E402
 from nmsctl.cli.importing import import_ceinms_rt, import_osim  # noqa: E402
 from nmsctl.cli.report import report  # noqa: E402
+from nmsctl.cli.batch import batch  # noqa: E402
+from nmsctl.cli.slurm import slurm  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
 from nmsctl.cli.simulate import simulate  # noqa: E402
 
@@ -42,5 +46,7 @@ cli.add_command(calibrate)
 cli.add_command(decompose)
 cli.add_command(simulate)
 cli.add_command(report)
+cli.add_command(batch)
+cli.add_command(slurm)
 cli.add_command(import_osim)
 cli.add_command(import_ceinms_rt)

@@ -1,0 +1,159 @@
+"""Many run setups on one machine: up-to-date checks against provenance hashes, and the
+per-setup job list shared by ``nmsctl batch`` and ``nmsctl slurm``.
+
+Each setup is run by its own ``python -m nmsctl run SETUP -o DIR`` process, so one failing or
+crashing setup cannot take the others down, and each writes its results directory atomically.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from nmsctl.provenance import file_sha256
+
+__all__ = ["Job", "plan_jobs", "up_to_date", "run_job", "summary_record"]
+
+
+@dataclass
+class Job:
+    """One setup to run. ``status``: pending, ok, failed, skipped."""
+
+    setup: Path
+    results_dir: Path | None
+    command: str = "run"
+    status: str = "pending"
+    reason: str = ""
+    seconds: float = 0.0
+    exit_code: int | None = None
+    inputs: list = field(default_factory=list)
+
+
+def plan_jobs(setups, output_root=None) -> list[Job]:
+    """Read each setup for its results directory and inputs; a setup that cannot be read is a
+    failed job (with the one-line reason), not an error of the whole batch.
+
+    Parameters
+    ----------
+    setups : list of path-like
+    output_root : path-like, optional
+        Results go to ``output_root/<setup file stem>`` instead of each setup's
+        ``<resultsDirectory>``.
+    """
+    from nmsctl.errors import NmsctlError
+
+    jobs = []
+    for s in setups:
+        p = Path(s).resolve()
+        rd = Path(output_root).resolve() / p.stem if output_root else None
+        try:
+            command, setup = read_any_setup(p, rd)
+        except NmsctlError as e:
+            jobs.append(Job(setup=p, results_dir=rd, status="failed", reason=one_line(str(e)), exit_code=e.exit_code))
+            continue
+        jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
+                        inputs=[Path(f).resolve() for f in setup.input_files]))
+    return jobs
+
+
+def read_any_setup(path: Path, results_dir=None):
+    """(command, setup) for a run setup (``<nmsctlRun>``) or a calibration setup (``<nmsctlCalibration>``)."""
+    from nmsctl.errors import SetupError
+    from nmsctl.setup.xml import parse_xml
+
+    if not path.is_file():
+        raise SetupError.at(None, None, None, f"setup not found (looked for {path}); check the path")
+    tag = parse_xml(path).getroot().tag
+    if tag == "nmsctlCalibration":
+        from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+        return "calibrate", read_calibration_setup(path, results_dir=results_dir)
+    if tag == "nmsctlRun":
+        from nmsctl.setup.run_xml import read_run_setup
+
+        return "run", read_run_setup(path, results_dir=results_dir)
+    raise SetupError.at(path, 1, tag, f"<{tag}> is neither a run setup (<nmsctlRun>) nor a calibration setup "
+                        "(<nmsctlCalibration>); batch and slurm take those two")
+
+
+def one_line(text: str) -> str:
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    if not lines:
+        return ""
+    return lines[0] + (f" (+{len(lines) - 1} more)" if len(lines) > 1 else "")
+
+
+def up_to_date(job: Job) -> bool:
+    """True when ``job.results_dir/metrics.json`` (calibration.json for a calibration) was made from exactly this setup and these
+    inputs (same SHA-256 of the setup and of every input file, same set of input files)."""
+    if job.results_dir is None:
+        return False
+    mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
+    if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
+        return False
+    try:
+        prov = json.loads(mj.read_text()).get("provenance", {})
+    except (OSError, json.JSONDecodeError):
+        return False
+    if prov.get("setup_sha256") != file_sha256(job.setup):
+        return False
+    recorded = {Path(k[len("input:"):]): v for k, v in prov.items() if k.startswith("input:")}
+    current = {p for p in job.inputs if p.is_file()}
+    if set(recorded) != current:
+        return False
+    return all(file_sha256(p) == h for p, h in recorded.items())
+
+
+def child_env(threads: int) -> dict:
+    env = dict(os.environ)
+    for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env[k] = str(max(1, threads))
+    return env
+
+
+def run_job(job: Job, *, threads: int = 1, register=None, extra_args=()) -> Job:
+    """Run one setup in a child process; fill in status, reason, time and exit code.
+
+    ``register(proc)`` / ``register(None)`` lets the caller track the child (to stop it on SIGTERM).
+    """
+    cmd = [sys.executable, "-m", "nmsctl", "-q", job.command, str(job.setup), *extra_args]
+    if job.results_dir is not None:
+        cmd += ["-o", str(job.results_dir)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(threads))
+    if register:
+        register(proc)
+    try:
+        out, err = proc.communicate()
+    finally:
+        if register:
+            register(None, proc)
+    job.seconds = time.perf_counter() - t0
+    job.exit_code = proc.returncode
+    if proc.returncode == 0:
+        job.status = "ok"
+    else:
+        job.status = "failed"
+        msgs = [ln.strip() for ln in err.splitlines() if ln.strip()]
+        errs = [m for m in msgs if m.startswith("nmsctl: ")]
+        reason = (errs[0] if errs else (msgs[-1] if msgs else f"exit code {proc.returncode}"))
+        job.reason = reason.removeprefix("nmsctl: error: ").removeprefix("nmsctl: ")
+        if len(errs) > 1:
+            job.reason += f" (+{len(errs) - 1} more)"
+    return job
+
+
+def summary_record(jobs, seconds: float) -> dict:
+    """The batch summary: counts and one entry per setup."""
+    def entry(j):
+        d = asdict(j)
+        d["setup"], d["results_dir"] = str(j.setup), (str(j.results_dir) if j.results_dir else None)
+        d.pop("inputs")
+        d["seconds"] = round(j.seconds, 3)
+        return d
+    counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped")}
+    return {"n_setups": len(jobs), **counts, "seconds": round(seconds, 3), "setups": [entry(j) for j in jobs]}

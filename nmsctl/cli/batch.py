@@ -1,0 +1,112 @@
+"""``nmsctl batch``: run many setups on this machine, in parallel, past failures."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+import click
+
+from nmsctl.cli.common import error_boundary
+
+#: exit code when at least one setup failed (the others ran; the summary says which and why)
+EXIT_SOME_FAILED = 4
+
+
+@click.command()
+@click.argument("setups", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Setups run at the same time (one process each).")
+@click.option("-o", "--output", "output_root", type=click.Path(file_okay=False), default=None,
+              help="Put each setup's results in DIR/<setup file name without .xml> (default: each "
+                   "setup's <resultsDirectory>).")
+@click.option("--force", is_flag=True, help="Run every setup, even those whose results are up to date.")
+@click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
+              help="Summary JSON (default: DIR/batch_summary.json with -o, else ./batch_summary.json).")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="Threads per setup (default: CPUs / jobs).")
+@click.pass_context
+@error_boundary
+def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
+    """Run every run SETUP (nmsctlRun XML), --jobs at a time; continue past failures.
+
+    A setup is skipped when its results directory holds results of exactly this setup and
+    these input files (SHA-256 in metrics.json's provenance), unless --force. Prints one line
+    per setup and writes a summary JSON (succeeded / failed with the one-line reason /
+    skipped, times). Exit code 0 when nothing failed, 4 when any setup failed.
+    """
+    from nmsctl.batch import plan_jobs, run_job, summary_record, up_to_date
+    from nmsctl.cli.progress import Progress
+    from nmsctl.errors import InputError, Issue
+    from nmsctl.io.atomic import atomic_write
+
+    t0 = time.perf_counter()
+    plan = plan_jobs(setups, output_root)
+    seen = {}
+    dup = []
+    for j in plan:
+        if j.results_dir is not None:
+            if j.results_dir in seen:
+                dup.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
+                                 f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
+            seen.setdefault(j.results_dir, j.setup)
+    if dup:
+        raise InputError(dup)
+    n_threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+    running: set = set()
+    lock = threading.Lock()
+    stopping = threading.Event()
+
+    def register(proc, done=None):
+        with lock:
+            if proc is not None:
+                running.add(proc)
+                if stopping.is_set():
+                    proc.terminate()
+            elif done is not None:
+                running.discard(done)
+
+    todo = []
+    with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
+        for j in plan:
+            if j.status == "failed":
+                bar.advance(f"FAILED  {j.setup}: {j.reason}")
+            elif not force and up_to_date(j):
+                j.status, j.reason = "skipped", "up to date (same setup and input hashes)"
+                bar.advance(f"skipped {j.setup} (up to date: {j.results_dir})")
+            else:
+                todo.append(j)
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futs = {pool.submit(run_job, j, threads=n_threads, register=register): j for j in todo}
+            try:
+                for f in as_completed(futs):
+                    j = f.result()
+                    if j.status == "ok":
+                        bar.advance(f"ok      {j.setup} -> {j.results_dir} ({j.seconds:.1f} s)")
+                    else:
+                        bar.advance(f"FAILED  {j.setup}: {j.reason}")
+            except BaseException:  # Ctrl-C / SIGTERM: stop the children (each leaves its results as they were)
+                stopping.set()
+                for f in futs:
+                    f.cancel()
+                with lock:
+                    for p in list(running):
+                        p.send_signal(signal.SIGTERM)
+                raise
+    rec = summary_record(plan, time.perf_counter() - t0)
+    spath = Path(summary_path) if summary_path else (Path(output_root) / "batch_summary.json" if output_root
+                                                     else Path("batch_summary.json"))
+    spath.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(spath) as fh:
+        json.dump(rec, fh, indent=2)
+        fh.write("\n")
+    v = ctx.find_root().obj.get("verbosity", 0)
+    if v >= 0:
+        click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
+                   f"in {rec['seconds']:.1f} s; summary {spath.resolve()}", err=True)
+    if rec["failed"]:
+        ctx.exit(EXIT_SOME_FAILED)

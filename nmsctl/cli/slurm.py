@@ -1,0 +1,132 @@
+"""``nmsctl slurm``: a SLURM job array, one task per setup, and (optionally) its submission."""
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import click
+
+from nmsctl.cli.common import error_boundary, info
+
+SCRIPT = """#!/bin/bash
+# nmsctl SLURM job array: task i runs line i of {list_name} (command<TAB>setup<TAB>results directory).
+# Written by: {command}
+#SBATCH --job-name={job_name}
+#SBATCH --array=1-{n}%{parallel}
+#SBATCH --cpus-per-task={cpus}
+#SBATCH --mem={mem}
+#SBATCH --time={time}
+#SBATCH --output={logs}/%A_%a.out
+#SBATCH --error={logs}/%A_%a.err
+{extra}set -euo pipefail
+LIST={list_path}
+IFS=$'\\t' read -r KIND SETUP OUT < <(sed -n "${{SLURM_ARRAY_TASK_ID}}p" "$LIST")
+if [ -z "${{SETUP:-}}" ]; then
+    echo "nmsctl: error: task ${{SLURM_ARRAY_TASK_ID}} has no line in $LIST" >&2
+    exit 2
+fi
+# one thread per allocated CPU (numba kernels, BLAS)
+export NUMBA_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}" OMP_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}"
+export OPENBLAS_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}" MKL_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}"
+echo "nmsctl task ${{SLURM_ARRAY_TASK_ID}}: $KIND $SETUP -> $OUT" >&2
+# exec: SLURM's SIGTERM at the time limit reaches nmsctl itself, which stops cleanly (exit 143)
+# and leaves the results directory as it was before the task
+exec {python} -m nmsctl {verbosity}"$KIND" "$SETUP" -o "$OUT"
+"""
+
+_MEM = re.compile(r"^\d+[KMGT]?$")
+_TIME = re.compile(r"^(\d+-)?\d+(:\d{1,2}){0,2}$")
+
+
+@click.command()
+@click.argument("setups", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "jobs_dir", type=click.Path(file_okay=False), required=True,
+              help="Job folder: the array script, the setup list and logs/ go here (replaced as a whole).")
+@click.option("--results-root", type=click.Path(file_okay=False), default=None,
+              help="Put each setup's results in DIR/<setup file name without .xml> (default: each setup's "
+                   "<resultsDirectory>).")
+@click.option("--cpus", type=click.IntRange(min=1), default=1, show_default=True, help="CPUs per task.")
+@click.option("--mem", default="2G", show_default=True, help="Memory per task (SLURM syntax: 2G, 500M).")
+@click.option("--time", "time_limit", default="01:00:00", show_default=True,
+              help="Time limit per task (SLURM syntax: minutes, HH:MM:SS, D-HH:MM:SS).")
+@click.option("--max-parallel", type=click.IntRange(min=1), default=10, show_default=True,
+              help="At most this many tasks at once (--array=1-N%K).")
+@click.option("--partition", default=None, help="SLURM partition.")
+@click.option("--account", default=None, help="SLURM account.")
+@click.option("--job-name", default="nmsctl", show_default=True)
+@click.option("--force", is_flag=True, help="Include setups whose results are already up to date.")
+@click.option("--submit", is_flag=True, help="Submit the array with sbatch and print the job id.")
+@click.pass_context
+@error_boundary
+def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parallel, partition, account, job_name,
+          force, submit):
+    """Write a SLURM job array running each SETUP (run or calibration XML) as one task.
+
+    Writes -o DIR/nmsctl_array.sbatch, DIR/setups.tsv (the list the array indexes) and DIR/logs/
+    (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
+    hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
+    """
+    from nmsctl.batch import plan_jobs, up_to_date
+    from nmsctl.check import check_name
+    from nmsctl.errors import InputError, Issue
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.provenance import command_line
+
+    issues = []
+    if not _MEM.match(mem):
+        issues.append(Issue(None, None, "--mem", f"{mem!r} is not a SLURM memory size; write e.g. 2G or 500M"))
+    if not _TIME.match(time_limit):
+        issues.append(Issue(None, None, "--time", f"{time_limit!r} is not a SLURM time; write minutes (30), "
+                            "HH:MM:SS (01:30:00) or D-HH:MM:SS"))
+    check_name(job_name, "job name", element="--job-name", issues=issues)
+    plan = plan_jobs(setups, results_root)
+    for j in plan:
+        if j.status == "failed":
+            issues.append(Issue(j.setup, None, None, j.reason))
+        elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
+            issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
+    seen = {}
+    for j in plan:
+        if j.results_dir in seen and j.status != "failed":
+            issues.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
+                                f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
+        seen.setdefault(j.results_dir, j.setup)
+    if issues:
+        raise InputError(issues)
+    tasks = [j for j in plan if force or not up_to_date(j)]
+    for j in plan:
+        if j not in tasks:
+            info(ctx, f"skipped {j.setup} (up to date: {j.results_dir})")
+    if not tasks:
+        info(ctx, "nothing to do: every setup is up to date (use --force to run them anyway)")
+        return
+    jd = Path(jobs_dir).resolve()
+    extra = "".join(f"#SBATCH --{k}={v}\n" for k, v in (("partition", partition), ("account", account)) if v)
+    v = ctx.find_root().obj.get("verbosity", 0)
+    script = SCRIPT.format(list_name="setups.tsv", command=command_line(), job_name=job_name, n=len(tasks),
+                           parallel=min(max_parallel, len(tasks)), cpus=cpus, mem=mem, time=time_limit,
+                           logs=shlex.quote(str(jd / "logs")), extra=extra,
+                           list_path=shlex.quote(str(jd / "setups.tsv")), python=shlex.quote(sys.executable),
+                           verbosity="-v " if v >= 1 else "")
+    with results_transaction(jd, command="slurm", inputs=[j.setup for j in tasks], where="job folder") as stage:
+        (stage / "logs").mkdir()
+        (stage / "setups.tsv").write_text("".join(f"{j.command}\t{j.setup}\t{j.results_dir}\n" for j in tasks))
+        (stage / "nmsctl_array.sbatch").write_text(script)
+        (stage / "nmsctl_array.sbatch").chmod(0o755)
+    info(ctx, f"wrote {jd / 'nmsctl_array.sbatch'} ({len(tasks)} tasks) and {jd / 'setups.tsv'}")
+    if submit:
+        sb = shutil.which("sbatch")
+        if sb is None:
+            raise InputError.at(None, None, "--submit", "sbatch not found on PATH; run this on a SLURM login node, "
+                                f"or submit later with: sbatch {jd / 'nmsctl_array.sbatch'}")
+        p = subprocess.run([sb, "--parsable", str(jd / "nmsctl_array.sbatch")], capture_output=True, text=True)
+        if p.returncode != 0:
+            raise InputError.at(None, None, "--submit", f"sbatch failed: {p.stderr.strip() or p.stdout.strip()}; "
+                                "check the options (--partition, --account, --mem, --time) against your cluster")
+        job_id = p.stdout.strip().split(";")[0]
+        (jd / "job_id").write_text(job_id + "\n")
+        click.echo(job_id)

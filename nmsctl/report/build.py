@@ -15,7 +15,7 @@ from nmsctl.report.names import dof_label, sign_note
 
 METRIC_KEYS = ("r2", "rmse", "nrmse", "pearson_r", "n_frames")
 CSV_FIELDS = ["run", "trial", "dof", "r2", "rmse_nm", "nrmse", "pearson_r", "n_frames"]
-MAX_WINDOWS = 12
+MAX_WINDOWS = 6
 
 
 def metric_rows(run) -> list[dict]:
@@ -99,7 +99,9 @@ def _windows(t, length):
     t0, t1 = float(t[0]), float(t[-1])
     if t1 - t0 <= length * 1.05:
         return [(t0, t1)]
+    # at most MAX_WINDOWS windows: longer ones on long trials, so the whole trial stays covered
     n = min(MAX_WINDOWS, int(np.ceil((t1 - t0) / length)))
+    length = max(length, (t1 - t0) / n)
     return [(t0 + i * length, min(t1, t0 + (i + 1) * length)) for i in range(n)]
 
 

@@ -104,7 +104,7 @@ def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, ba
     m = len(names)
     ncols = min(ncols, m)
     nrows = int(np.ceil(m / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(2.4 * ncols, 1.75 * nrows + 0.6), squeeze=False,
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.5 * ncols, 1.75 * nrows + 0.9), squeeze=False,
                              sharex=True, sharey=ylim is not None)
     for j, name in enumerate(names):
         ax = axes[j // ncols, j % ncols]
@@ -128,10 +128,16 @@ def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, ba
         ax.set_xlabel(xlabel)
     for ax in axes[:, 0]:
         ax.set_ylabel(ylabel)
+    for ax in axes.ravel():
+        ax.locator_params(axis="y", nbins=4)
+        ax.locator_params(axis="x", nbins=5)
     if overlay_label or series_label:
         axes[0, 0].legend(loc="upper right", frameon=False, fontsize=7)
     fig.suptitle(title, x=0.01, ha="left", fontsize=9)
-    fig.tight_layout()
+    # fixed margins in inches: tight_layout costs more than drawing with dozens of panels
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=0.8 / w, right=1 - 0.1 / w, bottom=0.5 / h, top=1 - 0.62 / h,
+                        wspace=0.38 if ylim is None else 0.18, hspace=0.45)
     return fig
 
 

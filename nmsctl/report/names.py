@@ -16,10 +16,10 @@ _KNOWN = {
     "hip_adduction": ("hip adduction–abduction", "+ = adduction"),
     "hip_rotation": ("hip rotation", "+ = internal rotation"),
     "subtalar_angle": ("subtalar inversion–eversion", "+ = inversion"),
-    "knee_fe": ("knee flexion–extension", "+ about the coordinate's positive direction"),
-    "ankle_fe": ("ankle dorsi–plantarflexion", "+ about the coordinate's positive direction"),
-    "hip_fe": ("hip flexion–extension", "+ about the coordinate's positive direction"),
-    "hip_aa": ("hip adduction–abduction", "+ about the coordinate's positive direction"),
+    "knee_fe": ("knee flexion–extension", "+ = coordinate direction"),
+    "ankle_fe": ("ankle dorsi–plantarflexion", "+ = coordinate direction"),
+    "hip_fe": ("hip flexion–extension", "+ = coordinate direction"),
+    "hip_aa": ("hip adduction–abduction", "+ = coordinate direction"),
 }
 _SIDE = {"r": "right", "l": "left"}
 
@@ -34,7 +34,7 @@ def dof_label(dof: str) -> str:
 def sign_note(dof: str) -> str:
     """What a positive value means for ``dof``."""
     stem, _ = _split(dof)
-    return _KNOWN.get(stem, ("", "+ about the coordinate's positive direction"))[1]
+    return _KNOWN.get(stem, ("", "+ = coordinate direction"))[1]
 
 
 def _split(dof: str):

@@ -31,7 +31,9 @@ def run(ctx, setup, output, template, model_path, check):
     Writes per-quantity .sto files, results.h5 and metrics.json into the results directory.
     """
     if template:
-        click.echo(_template("run_template.xml" if template == "run" else "model_template.xml"), nl=False)
+        from nmsctl.examples import localise_template  # absolute paths to the example data
+
+        click.echo(localise_template(_template("run_template.xml" if template == "run" else "model_template.xml")), nl=False)
         return
     if setup is None:
         raise click.UsageError("missing SETUP (or use --print-template)")

@@ -7,7 +7,7 @@
   <description>What this run is for.</description>
 
   <!-- Subject model: an nmsctl model XML (<nmsctlModel>) or a CEINMS subject XML (<subject>). -->
-  <model>../models/lower_limb_knee_ankle_r.xml</model>
+  <model>../models/gait2392_knee_ankle_r.xml</model>
 
   <!-- stiff: l_m from l_mt - l_ts;  elastic: fibre/tendon force equilibrium each frame. -->
   <tendon>elastic</tendon>
@@ -22,19 +22,19 @@
   <resultsDirectory>../results/example</resultsDirectory>
 
   <!-- One <trial> per trial; its name names the output folder. -->
-  <trial name="walk1">
+  <trial name="walk36">
     <!-- Excitations: type="envelope" (normalised linear envelopes, 0..1), "raw" (raw EMG: the
          envelope is computed: band-pass bandLow-bandHigh Hz, rectify, low-pass lowPass Hz,
          normalise to the max), or "cst" (cumulative spike trains). -->
-    <excitations file="../example_data/walk_excitations.sto" type="envelope">
+    <excitations file="../example_data/walk36/emg.sto" type="envelope">
       <!-- MTUs not listed use the channel of the same name. A CEINMS excitation generator can
            supply the mapping: <mapping file="excitation_generator.xml"/> -->
-      <mtu name="per_tert_r"><channel weight="1">per_long_r</channel></mtu>
       <mtu name="vas_int_r"><channel weight="0.5">vas_lat_r</channel><channel weight="0.5">vas_med_r</channel></mtu>
+      <mtu name="bifemsh_r"><channel weight="1">bifemlh_r</channel></mtu>
     </excitations>
     <!-- Kinematics, either joint angles (MTU lengths and moment arms from the model's B-splines)
          with optional DOF -> column mapping ... -->
-    <jointAngles file="../example_data/walk_ik.mot">
+    <jointAngles file="../example_data/walk36/ik.sto">
       <!-- <dof name="knee_angle_r" column="knee_angle_r"/> -->
     </jointAngles>
     <!-- ... or precomputed MTU lengths and one moment-arm file per DOF (CEINMS / OpenSim
@@ -44,10 +44,10 @@
     -->
     <!-- Optional inverse-dynamics moments (repeatable); columns '<dof>', '<dof>_moment' or
          '<dof>_force' are found automatically, or map them explicitly. -->
-    <jointMoments file="../example_data/walk_id.sto">
+    <jointMoments file="../example_data/walk36/id.sto">
       <!-- <dof name="knee_angle_r" column="knee_angle_r_moment"/> -->
     </jointMoments>
     <!-- Optional: the part of the trial to simulate, seconds. -->
-    <timeRange start="0.5" end="4.5"/>
+    <timeRange start="10" end="22"/>
   </trial>
 </nmsctlRun>

@@ -110,7 +110,7 @@ def test_slurm_array_on_a_real_one_node_cluster(cohort):
     cal = _setup_copy("calibrate_example_walk36.xml", tmp / "setups" / "C01.xml", {
         'maxEvaluations="4000"': 'maxEvaluations="10000000"', 'starts="2"': 'starts="50"'})
     cal.write_text(re.sub(r"<calibratedModel>[^<]*</calibratedModel>",
-                          f"<calibratedModel>{res}/C01/calibrated.xml</calibratedModel>", cal.read_text()))
+                          "<calibratedModel>C01_calibrated.xml</calibratedModel>", cal.read_text()))
     with local_cluster(tmp / "cluster", timeout=60) as env:
         def submit(args, jobs):
             p = subprocess.run([sys.executable, "-m", "nmsctl", "slurm", *args, "-o", str(jobs), "--results-root", str(res),
@@ -142,7 +142,7 @@ def test_slurm_array_on_a_real_one_node_cluster(cohort):
     # the task killed at its time limit: SIGTERM handled, nothing partial anywhere
     err = _logs(tmp / "jobs_cal")
     assert "terminated (SIGTERM)" in err, err
-    assert not (res / "C01").exists()
+    assert not (res / "C01").exists() and not list(tmp.rglob("C01_calibrated.xml"))
     assert not [p.name for p in res.iterdir() if p.name.startswith(".")], list(res.iterdir())
 
 

@@ -45,7 +45,8 @@ class Progress:
     ----------
     ctx : click.Context or None
         For the verbosity (-q / -v).
-    total : int
+    total : int or None
+        None when the count is not known beforehand (the bar then only counts).
     desc : str
         Short label (the command name).
     unit : str
@@ -54,9 +55,9 @@ class Progress:
         Force the bar on/off (default: stderr is a terminal and tqdm is importable).
     """
 
-    def __init__(self, ctx, total: int, desc: str, unit: str = "step", *, bar: bool | None = None):
+    def __init__(self, ctx, total: int | None, desc: str, unit: str = "step", *, bar: bool | None = None):
         self.v = verbosity(ctx)
-        self.total, self.desc, self.unit, self.n = int(total), desc, unit, 0
+        self.total, self.desc, self.unit, self.n = (None if total is None else int(total)), desc, unit, 0
         self._bar = None
         want = stderr_is_tty() if bar is None else bar
         if want and self.v >= 0:
@@ -97,7 +98,8 @@ class Progress:
             if message:
                 self._bar.write(message, file=sys.stderr)
         elif message and self.v >= 0:
-            click.echo(f"{self.desc} [{self.n}/{self.total}] {message}", err=True)
+            count = f"{self.n}" if self.total is None else f"{self.n}/{self.total}"
+            click.echo(f"{self.desc} [{count}] {message}", err=True)
 
     def close(self) -> None:
         if self._bar is not None:

@@ -64,8 +64,8 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
         dirs.append(setup.results_dir)
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
-    with Progress(ctx, total=0, desc="report", unit="page") as bar:
+    with Progress(ctx, total=None, desc="report", unit="part") as bar:
         written = make_report(dirs, out, calibration=calibration, decomposition=decomposition, events=ev,
-                              window_s=window_s, progress=lambda what: bar.detail(f"report: {what}"))
+                              window_s=window_s, progress=lambda what: bar.advance(what))
     for w in written:
         info(ctx, f"wrote {w}")

@@ -10,7 +10,7 @@ import re
 
 # coordinate stem -> (readable name, what a positive angle / moment means)
 _KNOWN = {
-    "knee_angle": ("knee flexion–extension", "+ = extension (gait2392: flexion is negative)"),
+    "knee_angle": ("knee flexion–extension", "+ = extension"),
     "ankle_angle": ("ankle dorsi–plantarflexion", "+ = dorsiflexion"),
     "hip_flexion": ("hip flexion–extension", "+ = flexion"),
     "hip_adduction": ("hip adduction–abduction", "+ = adduction"),

@@ -74,8 +74,8 @@ def trial_cycles(trial, events=None):
             continue
         c = detect_cycles(t, ang[:, k])
         if len(c) >= 2:
-            return c, (f"cycles detected from {dofs[k]}: start at the extension minimum after swing "
-                       "flexion (terminal swing, about foot strike)")
+            return c, (f"cycles detected from {dofs[k]}: each starts where the extension after swing flexion "
+                       "ends (within 10 % of its minimum: terminal swing, about foot strike)")
     return np.zeros((0, 2)), "no periodic joint angle: no cycles (give --events to set them)"
 
 

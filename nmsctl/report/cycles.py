@@ -1,8 +1,8 @@
 """Gait cycles from a joint angle, and time-normalisation over cycles (pure functions).
 
 A cycle is detected from the knee (or any flexing joint) angle: its largest excursion from the
-median is swing flexion; the first extension minimum after each swing peak (terminal swing,
-just before foot strike) starts a cycle. The period is estimated first from the autocorrelation,
+median is swing flexion; the end of the knee extension that follows each swing peak (the first
+frame within 10 % of the post-swing minimum: terminal swing, about foot strike) starts a cycle. The period is estimated first from the autocorrelation,
 so peaks closer than 70 % of it are not taken as new cycles.
 """
 from __future__ import annotations
@@ -70,8 +70,11 @@ def detect_cycles(time, angle, *, min_period=0.5, max_period=3.0):
     w = int(0.45 * period / dt)
     for p in peaks:
         seg = y[p:p + w]
-        if seg.size == w:  # the extension minimum after swing (terminal swing)
-            starts.append(p + int(np.argmin(seg)))
+        if seg.size == w:
+            # end of the extension after swing: the first frame within 10 % of the way from the
+            # post-swing minimum (the minimum itself is flat and noise would move it)
+            mn = seg.min()
+            starts.append(p + int(np.argmax(seg <= mn + 0.1 * (seg[0] - mn))))
     starts = np.asarray(starts, dtype=int)
     if starts.size < 2:
         return np.zeros((0, 2))

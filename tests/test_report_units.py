@@ -1,0 +1,79 @@
+"""Pure parts of the report: gait-cycle detection, DOF names, progress lines."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from nmsctl.cli.progress import Progress, WarningTally
+from nmsctl.report.cycles import detect_cycles, estimate_period, normalise_cycles
+from nmsctl.report.names import dof_label, sign_note
+
+
+def _knee_like(t, period, phase0, rng, flexion_sign=-1.0):
+    """A knee-angle-like curve: swing flexion peak (~60 deg) and a small stance bump, plus noise."""
+    ph = ((t - phase0) / period) % 1.0
+    swing = 60 * np.exp(-((ph - 0.72) / 0.09) ** 2)
+    stance = 15 * np.exp(-((ph - 0.15) / 0.07) ** 2)
+    return flexion_sign * (5 + swing + stance) + rng.normal(0, 0.5, t.size)
+
+
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+def test_cycles_found_at_a_constant_phase_whatever_the_sign(rng, sign):
+    period, phase0 = 1.13, 0.37
+    t = np.arange(0, 20, 0.01)
+    c = detect_cycles(t, _knee_like(t, period, phase0, rng, sign))
+    assert estimate_period(t, _knee_like(t, period, phase0, rng, sign)) == pytest.approx(period, abs=0.02)
+    assert len(c) >= 15
+    np.testing.assert_allclose(np.diff(c, axis=1).ravel(), period, atol=0.03)
+    # every start at the same phase: the extension minimum after swing, before the stance bump
+    phases = ((c[:, 0] - phase0) / period) % 1.0
+    assert np.ptp(phases) < 0.05
+    assert 0.85 < np.median(phases) or np.median(phases) < 0.1
+
+
+def test_no_cycles_in_a_non_periodic_signal(rng):
+    t = np.arange(0, 10, 0.01)
+    assert detect_cycles(t, np.cumsum(rng.normal(size=t.size)) * 0 + np.linspace(0, 1, t.size)).shape == (0, 2)
+
+
+def test_normalise_cycles_resamples_each_cycle():
+    t = np.linspace(0, 4, 401)
+    y = np.column_stack([t, 2 * t])
+    out = normalise_cycles(t, y, np.array([[0.0, 1.0], [2.0, 4.0]]), n_points=11)
+    assert out.shape == (2, 11, 2)
+    np.testing.assert_allclose(out[1, :, 0], np.linspace(2, 4, 11))
+    np.testing.assert_allclose(out[0, :, 1], np.linspace(0, 2, 11))
+
+
+def test_dof_labels_and_signs():
+    assert dof_label("knee_angle_r") == "right knee flexion–extension (knee_angle_r)"
+    assert dof_label("R_hip_aa") == "right hip adduction–abduction (R_hip_aa)"
+    assert sign_note("ankle_angle_l") == "+ = dorsiflexion"
+    assert dof_label("wrist_flex") == "wrist flex (wrist_flex)" and sign_note("wrist_flex").startswith("+")
+
+
+def test_progress_plain_lines_without_a_terminal(capsys):
+    with Progress(None, total=3, desc="batch", unit="setup", bar=False) as p:
+        p.advance("a ok")
+        p.detail("hidden without -v")
+        p.advance("b FAILED")
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["batch [1/3] a ok", "batch [2/3] b FAILED"]
+
+
+def test_progress_bar_on_request(capsys):
+    pytest.importorskip("tqdm")
+    with Progress(None, total=2, desc="batch", bar=True) as p:
+        p.advance("done one")
+        p.advance()
+    err = capsys.readouterr().err
+    assert "done one" in err and "2/2" in err
+
+
+def test_warning_tally_counts_repeats():
+    w = WarningTally()
+    for m in ["clamped", "clamped", "no root", "clamped"]:
+        w.add(m)
+    assert w.lines() == ["warning: clamped (× 3)", "warning: no root"]

@@ -265,19 +265,19 @@ def decomposition_section(dec, run=None) -> tuple[str, str, str]:
                             f"decomposition-muap-{gname}", f"MUAP template of unit {best} (highest SIL) on the grid")
         inner += "</div>"
         if run is not None:
+            fs = g["fs"]
+            tt = (np.arange(g["n_samples"]) + g["start_sample"]) / fs
+            cst = np.zeros(g["n_samples"])
+            idx = g["discharge_sample"] - g["start_sample"]
+            np.add.at(cst, idx[(idx >= 0) & (idx < cst.size)], 1.0)
+            k = max(1, int(0.2 * fs))
+            cst = np.convolve(cst, np.hanning(k) / np.hanning(k).sum(), mode="same")
             for tname, tr in run.trials.items():
-                if g["muscle"] in tr["mtus"] and "force" in tr:
-                    j = tr["mtus"].index(g["muscle"])
-                    fs = g["fs"]
-                    tt = np.arange(g["n_samples"]) / fs + g["start_sample"] / fs
-                    cst = np.zeros(g["n_samples"])
-                    s = g["discharge_sample"] - g["start_sample"]
-                    np.add.at(cst, s[(s >= 0) & (s < cst.size)], 1.0)
-                    k = max(1, int(0.2 * fs))
-                    cst = np.convolve(cst, np.hanning(k) / np.hanning(k).sum(), mode="same")
-                    inner += figure(F.to_data_uri(F.cst_vs_force(tt, cst, tr["time"], tr["force"][:, j], g["muscle"])),
+                j = _driven_mtu(g["muscle"], tt, cst, tr)
+                if j is not None and "force" in tr:
+                    inner += figure(F.to_data_uri(F.cst_vs_force(tt, cst, tr["time"], tr["force"][:, j], tr["mtus"][j])),
                                     f"decomposition-cst-force-{gname}-{tname}",
-                                    f"cumulative spike train (200 ms Hann smoothing) vs model force, trial {tname}")
+                                    f"cumulative spike train (200 ms Hann smoothing) vs the force of {tr['mtus'][j]}, trial {tname}")
         rows = "".join(f"<tr><td>{u}</td><td>{fmt(float(g['sil'][u]))}</td><td>{fmt(float(g['pnr'][u]), 1)}</td>"
                        f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td></tr>"
                        for u in range(nu)) if all(k in g for k in ("pnr", "mean_rate_hz", "n_discharges")) else ""
@@ -285,6 +285,22 @@ def decomposition_section(dec, run=None) -> tuple[str, str, str]:
             inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th></tr>"
                       f"{rows}</table>")
     return ("decomposition", "motor-unit decomposition", inner)
+
+
+def _driven_mtu(muscle, t_cst, cst, trial):
+    """The MTU this grid's CST drives: same name, else the MTU whose excitation follows the CST
+    best (Pearson r > 0.8 over the trial), else None."""
+    if muscle in trial["mtus"]:
+        return trial["mtus"].index(muscle)
+    exc = trial.get("excitation")
+    if exc is None:
+        return None
+    c = np.interp(trial["time"], t_cst, cst)
+    if np.std(c) == 0:
+        return None
+    r = [np.corrcoef(c, exc[:, j])[0, 1] if np.std(exc[:, j]) > 0 else -1.0 for j in range(exc.shape[1])]
+    j = int(np.nanargmax(r))
+    return j if r[j] > 0.8 else None
 
 
 def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=None, progress=None) -> str:

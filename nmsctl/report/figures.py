@@ -129,6 +129,7 @@ def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, ba
     for ax in axes[:, 0]:
         ax.set_ylabel(ylabel)
     for ax in axes.ravel():
+        ax.ticklabel_format(axis="y", useOffset=False, style="plain")
         ax.locator_params(axis="y", nbins=4)
         ax.locator_params(axis="x", nbins=5)
     if overlay_label or series_label:
@@ -276,21 +277,28 @@ def cst_vs_force(t_cst, cst, t_force, force, muscle):
 
 
 def muap_grid(templates, layout, channels_used, unit):
-    """One unit's MUAP template drawn at each electrode's place on the grid."""
+    """One unit's MUAP template drawn at each electrode's place on the grid.
+
+    ``layout`` is the grid as a 2-D array of channel indices (-1: no electrode), as in
+    decomposition.h5; without it the channels are drawn in one row.
+    """
     plt = pyplot()
-    tpl = templates[unit]  # channels x samples
-    rows, cols = (int(layout[0]), int(layout[1])) if layout is not None and len(layout) >= 2 else (1, tpl.shape[0])
-    fig, ax = plt.subplots(figsize=(min(9, 0.45 * cols + 1.5), 0.45 * rows + 1))
+    tpl = np.asarray(templates[unit], float)  # channels x samples
+    grid = np.asarray(layout) if layout is not None and np.ndim(layout) == 2 else np.arange(tpl.shape[0])[None, :]
+    rows, cols = grid.shape
+    fig, ax = plt.subplots(figsize=(min(9.0, 0.55 * cols + 1.5), min(9.0, 0.45 * rows + 1.0)))
     scale = np.nanmax(np.abs(tpl)) or 1.0
     w = tpl.shape[1]
-    ch = channels_used if channels_used is not None else np.arange(tpl.shape[0])
-    for i, c in enumerate(ch):
-        r, q = divmod(int(c), cols)
-        ax.plot(q + 0.05 + 0.9 * np.arange(w) / w, -r + 0.45 * tpl[i] / scale, color=C_ID, lw=0.6)
+    x = np.arange(w) / w
+    for r in range(rows):
+        for q in range(cols):
+            c = int(grid[r, q])
+            if 0 <= c < tpl.shape[0] and np.all(np.isfinite(tpl[c])):
+                ax.plot(q + 0.05 + 0.9 * x, -r + 0.45 * tpl[c] / scale, color=C_ID, lw=0.6)
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.set_title(f"unit {unit}: MUAP template on the grid ({rows} × {cols})", loc="left")
-    for s in ax.spines.values():
-        s.set_visible(False)
+    ax.set_title(f"unit {unit}: MUAP template on the grid ({rows} × {cols}), same scale everywhere", loc="left")
+    for sp in ax.spines.values():
+        sp.set_visible(False)
     fig.tight_layout()
     return fig

@@ -31,6 +31,7 @@ class Job:
     seconds: float = 0.0
     exit_code: int | None = None
     inputs: list = field(default_factory=list)
+    log: str = ""  # the child's stderr (shown with -vv, not in the summary)
 
 
 def plan_jobs(setups, output_root=None) -> list[Job]:
@@ -115,12 +116,14 @@ def child_env(threads: int) -> dict:
     return env
 
 
-def run_job(job: Job, *, threads: int = 1, register=None, extra_args=()) -> Job:
+def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosity: int = -1) -> Job:
     """Run one setup in a child process; fill in status, reason, time and exit code.
 
     ``register(proc)`` / ``register(None)`` lets the caller track the child (to stop it on SIGTERM).
+    ``verbosity`` is passed on (-1: -q, 1: -v, 2: -vv); the child's stderr is kept in ``job.log``.
     """
-    cmd = [sys.executable, "-m", "nmsctl", "-q", job.command, str(job.setup), *extra_args]
+    vflag = ["-q"] if verbosity < 0 else (["-" + "v" * verbosity] if verbosity > 0 else [])
+    cmd = [sys.executable, "-m", "nmsctl", *vflag, job.command, str(job.setup), *extra_args]
     if job.results_dir is not None:
         cmd += ["-o", str(job.results_dir)]
     t0 = time.perf_counter()
@@ -134,6 +137,7 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=()) -> Job:
             register(None, proc)
     job.seconds = time.perf_counter() - t0
     job.exit_code = proc.returncode
+    job.log = err
     if proc.returncode == 0:
         job.status = "ok"
     else:
@@ -153,6 +157,7 @@ def summary_record(jobs, seconds: float) -> dict:
         d = asdict(j)
         d["setup"], d["results_dir"] = str(j.setup), (str(j.results_dir) if j.results_dir else None)
         d.pop("inputs")
+        d.pop("log")
         d["seconds"] = round(j.seconds, 3)
         return d
     counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped")}

@@ -40,7 +40,7 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     skipped, times). Exit code 0 when nothing failed, 4 when any setup failed.
     """
     from nmsctl.batch import plan_jobs, run_job, summary_record, up_to_date
-    from nmsctl.cli.progress import Progress
+    from nmsctl.cli.progress import Progress, verbosity
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.atomic import atomic_write
 
@@ -81,10 +81,14 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
             else:
                 todo.append(j)
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(run_job, j, threads=n_threads, register=register): j for j in todo}
+            child_v = -1 if verbosity(ctx) < 2 else verbosity(ctx) - 1  # -vv: the children's -v output too
+            futs = {pool.submit(run_job, j, threads=n_threads, register=register, verbosity=child_v): j for j in todo}
             try:
                 for f in as_completed(futs):
                     j = f.result()
+                    bar.detail(f"{j.setup}: {j.command} exited {j.exit_code} after {j.seconds:.1f} s")
+                    if j.log.strip():
+                        bar.detail(j.log.rstrip(), level=2)
                     if j.status == "ok":
                         bar.advance(f"ok      {j.setup} -> {j.results_dir} ({j.seconds:.1f} s)")
                     else:

@@ -111,3 +111,52 @@ def test_browser_check_detects_a_broken_page(tmp_path):
     kinds = {p["kind"] for p in problems}
     assert {"console.error", "exception", "resource"} <= kinds, problems
     assert any("notAFunction" in p["message"] for p in problems)
+
+
+def _decomposition_h5(path, rng, n_units=4, fs=2048.0, seconds=5.0):
+    """A decomposition.h5 in nmsctl's format (what `nmsctl decompose` writes), with Poisson-like trains."""
+    import h5py
+
+    n = int(fs * seconds)
+    units, samples = [], []
+    for u in range(n_units):
+        isi = rng.normal(1 / (8 + 2 * u), 0.01, 200).clip(0.03)
+        s = (np.cumsum(isi) * fs).astype(int)
+        s = s[s < n]
+        units.append(np.full(s.size, u))
+        samples.append(s)
+    layout = np.r_[-1, np.arange(64)].reshape(13, 5)  # 13 x 5 grid, one corner without an electrode
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        g = f.create_group("ta")
+        g.attrs.update({"muscle": "tib_ant_r", "fs": fs, "n_samples": n, "start_sample": 0, "grid_layout": layout})
+        g["discharge_unit"] = np.concatenate(units).astype(np.int32)
+        g["discharge_sample"] = np.concatenate(samples).astype(np.int64)
+        g["sil"] = rng.uniform(0.88, 0.98, n_units)
+        g["pnr"] = rng.uniform(25, 35, n_units)
+        g["mean_rate_hz"] = 8 + 2 * np.arange(n_units, dtype=float)
+        g["n_discharges"] = np.array([s.size for s in samples])
+        g["channels_used"] = np.arange(64)
+        g["muap_templates"] = rng.normal(size=(n_units, 64, 40))
+
+
+def test_browser_decomposition_and_calibration_sections(reports, tmp_path, rng):
+    _decomposition_h5(tmp_path / "decomposition.h5", rng)
+    cal = {"optimizer": "leastSquares", "seconds": 1.0, "steps": [{
+        "name": "s1", "objective_start": 2.0, "objective": 0.5, "n_evaluations": 30,
+        "history": [{"start": 0, "evaluations": k * 10, "objective": 2.0 / (k + 1)} for k in range(4)],
+        "parameters": [{"parameter": "c1[tib_ant_r]", "start": -0.5, "value": -0.05, "lower": -0.95, "upper": -0.05,
+                        "at_bound": True},
+                       {"parameter": "c2[tib_ant_r]", "start": -0.5, "value": -0.4, "lower": -0.95, "upper": -0.05,
+                        "at_bound": False}],
+        "metrics_before": {}, "metrics_after": {}}]}
+    (tmp_path / "calibration.json").write_text(json.dumps(cal))
+    r = CliRunner().invoke(cli, ["report", str(reports / "walk_synthetic"), "--decomposition", str(tmp_path),
+                                 "--calibration", str(tmp_path), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    dom = _check_page(tmp_path / "rep" / "walk_synthetic.html", tmp_path / "b")
+    figs = set(re.findall(r'data-fig="([^"]+)"', dom))
+    assert {"decomposition-raster-ta", "decomposition-sil-ta", "decomposition-muap-ta",
+            "decomposition-cst-force-ta-walk", "calibration-history-s1"} <= figs
+    bound_rows = re.findall(r'<tr class="bound"><td class="l">([^<]+)</td>', dom)
+    assert bound_rows == ["c1[tib_ant_r]"]

@@ -209,12 +209,20 @@ def cohort_r2(rows, dofs):
 
 
 def cohort_cycles(pct, per_run, dofs):
-    """Cycle-mean inverse-dynamics (black) and model (red) moments, one thin line per run."""
+    """Cycle-mean inverse-dynamics (black) and model (red) moments, one thin line per run.
+
+    Only DOFs with cycles in at least one run are drawn, three panels per row.
+    """
     plt = pyplot()
+    dofs = [d for d in dofs if any(d in pred_m for _, _, pred_m in per_run)]
     n = len(dofs)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
+    ncols = min(3, n)
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.0 * nrows + 0.4), squeeze=False)
+    for j in range(n, nrows * ncols):
+        axes[j // ncols, j % ncols].set_visible(False)
     for k, dof in enumerate(dofs):
-        ax = axes[0, k]
+        ax = axes[k // ncols, k % ncols]
         for label, rec_m, pred_m in per_run:
             if rec_m is not None and dof in rec_m:
                 ax.plot(pct, rec_m[dof], color=C_ID, lw=0.9, alpha=0.7)

@@ -1,7 +1,6 @@
 """Pure parts of the report: gait-cycle detection, DOF names, progress lines."""
 from __future__ import annotations
 
-import io
 
 import numpy as np
 import pytest

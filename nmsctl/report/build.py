@@ -228,17 +228,16 @@ def calibration_section(cal) -> tuple[str, str, str]:
                   "question the model there.</p>" if nb else "")
         inner += ('<table><tr><th class="l">parameter</th><th>start</th><th>calibrated</th><th>lower</th><th>upper</th>'
                   f'<th class="l"></th></tr>{"".join(rows)}</table>')
-        for title, key in (("before → after", None),):
-            before, after = st.get("metrics_before") or {}, st.get("metrics_after") or {}
-            r = []
-            for tr, dd in after.items():
-                for dof, m in dd.items():
-                    b = (before.get(tr) or {}).get(dof, {})
-                    r.append(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof)}</td><td>{fmt(b.get("r2"))}</td>'
-                             f'<td>{fmt(m.get("r2"))}</td><td>{fmt(b.get("rmse"), 2)}</td><td>{fmt(m.get("rmse"), 2)}</td></tr>')
-            if r:
-                inner += ('<h3>calibration trials, before → after</h3><table><tr><th class="l">trial</th><th class="l">DOF</th>'
-                          f'<th>R² before</th><th>R² after</th><th>RMSE before</th><th>RMSE after</th></tr>{"".join(r)}</table>')
+        before, after = st.get("metrics_before") or {}, st.get("metrics_after") or {}
+        r = []
+        for tr, dd in after.items():
+            for dof, m in dd.items():
+                b = (before.get(tr) or {}).get(dof, {})
+                r.append(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof)}</td><td>{fmt(b.get("r2"))}</td>'
+                         f'<td>{fmt(m.get("r2"))}</td><td>{fmt(b.get("rmse"), 2)}</td><td>{fmt(m.get("rmse"), 2)}</td></tr>')
+        if r:
+            inner += ('<h3>calibration trials, before → after</h3><table><tr><th class="l">trial</th><th class="l">DOF</th>'
+                      f'<th>R² before</th><th>R² after</th><th>RMSE before</th><th>RMSE after</th></tr>{"".join(r)}</table>')
     for key in ("cross_validation", "uncertainty"):
         if key in cal:
             inner += f"<h3>{esc(key.replace('_', ' '))}</h3>" + json_block(cal[key])
@@ -254,8 +253,8 @@ def decomposition_section(dec, run=None) -> tuple[str, str, str]:
         inner += f"<h3>grid {esc(gname)} ({esc(g['muscle'])}): {nu} motor units, {g['n_samples'] / g['fs']:.1f} s at {g['fs']:g} Hz</h3>"
         if nu == 0:
             continue
-        off = g["start_sample"] / g["fs"] * 0  # discharge samples already count from the file's first sample
-        inner += figure(F.to_data_uri(F.discharge_raster(g, off)), f"decomposition-raster-{gname}",
+        # discharge samples count from the recording's first sample: times are recording times
+        inner += figure(F.to_data_uri(F.discharge_raster(g)), f"decomposition-raster-{gname}",
                         "discharge raster and instantaneous discharge rates")
         inner += '<div class="pair">' + figure(F.to_data_uri(F.sil_histogram(g["sil"])), f"decomposition-sil-{gname}",
                                                "silhouette (SIL) of the units")

@@ -160,3 +160,21 @@ def test_browser_decomposition_and_calibration_sections(reports, tmp_path, rng):
             "decomposition-cst-force-ta-walk", "calibration-history-s1"} <= figs
     bound_rows = re.findall(r'<tr class="bound"><td class="l">([^<]+)</td>', dom)
     assert bound_rows == ["c1[tib_ant_r]"]
+
+
+def test_cycle_starts_from_the_setup(reports, tmp_path):
+    text = (REPO / "setups" / "example_walk36.xml").read_text().replace('"../', f'"{REPO}/').replace(">../models", f">{REPO}/models")
+    text = text.replace("<resultsDirectory>../results/example_walk36</resultsDirectory>",
+                        f"<resultsDirectory>{reports / 'walk36_real'}</resultsDirectory>")
+    good = text.replace('<timeRange start="10" end="22"/>',
+                        '<timeRange start="10" end="22"/>\n    <cycleStarts>10.5 11.6 12.75 13.9</cycleStarts>')
+    (tmp_path / "good.xml").write_text(good)
+    r = CliRunner().invoke(cli, ["report", str(tmp_path / "good.xml"), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    html = (tmp_path / "rep" / "walk36_real.html").read_text()
+    assert "cycles between the 4 given cycle start times (3 cycles" in html
+    (tmp_path / "bad.xml").write_text(good.replace("11.6", "11,6").replace("13.9", "12.0"))
+    r = CliRunner().invoke(cli, ["report", str(tmp_path / "bad.xml"), "-o", str(tmp_path / "rep2")])
+    assert r.exit_code == 2
+    assert "'11,6' is not a number; use a point as the decimal separator ('11.6')" in r.output
+    assert "must increase" in r.output and "bad.xml:" in r.output

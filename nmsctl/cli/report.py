@@ -37,7 +37,8 @@ def _read_events(path):
 @click.option("--decomposition", type=click.Path(), default=None,
               help="decomposition.h5 (or its directory) to show: raster, rates, SIL, MUAPs, CST vs force.")
 @click.option("--events", type=click.Path(dir_okay=False, exists=True), default=None,
-              help="Text file of cycle start times (s), one per line, instead of cycles detected from the knee angle.")
+              help="Text file of cycle start times (s), one per line, for every trial (instead of the setups' "
+                   "<cycleStarts> or cycles detected from the knee angle).")
 @click.option("--window", "window_s", type=click.FloatRange(min=0.5), default=6.0, show_default=True,
               help="Length (s) of the selectable windows of the time view.")
 @click.pass_context
@@ -54,18 +55,22 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     from nmsctl.report import make_report
     from nmsctl.setup.run_xml import read_run_setup
 
-    dirs = []
+    from nmsctl.report.data import cycle_starts_from_setup
+
+    dirs, setup_events = [], []
     for s in setups:
         p = Path(s)
         if p.is_dir():
             dirs.append(p)
+            setup_events.append(None)
             continue
         setup = read_run_setup(s, results_dir=results_override if len(setups) == 1 else None)
         dirs.append(setup.results_dir)
+        setup_events.append(cycle_starts_from_setup(s) or None)
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:
         written = make_report(dirs, out, calibration=calibration, decomposition=decomposition, events=ev,
-                              window_s=window_s, progress=lambda what: bar.advance(what))
+                              setup_events=setup_events, window_s=window_s, progress=lambda what: bar.advance(what))
     for w in written:
         info(ctx, f"wrote {w}")

@@ -20,7 +20,7 @@ COHORT_FIELDS = ["dof", "n"] + [f"{k}_{s}" for k in ("r2", "rmse_nm", "nrmse", "
 
 
 def make_report(results_dirs, out_dir, *, names=None, calibration=None, decomposition=None, events=None,
-                window_s=6.0, progress=None) -> list[Path]:
+                setup_events=None, window_s=6.0, progress=None) -> list[Path]:
     """Write the report of one run, or of a cohort, into ``out_dir`` (replaced as a whole).
 
     Parameters
@@ -35,7 +35,9 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     calibration, decomposition : path-like, optional
         A calibration.json / decomposition.h5 (or their directories) shown on the (first) run page.
     events : array_like, optional
-        Cycle start times (s), instead of cycles detected from the joint angles.
+        Cycle start times (s) for every trial, instead of cycles detected from the joint angles.
+    setup_events : list of dict, optional
+        Per run, ``{trial: cycle start times}`` (a setup's ``<cycleStarts>``); ``events`` wins.
     window_s : float
         Length of the time-view windows.
     progress : callable, optional
@@ -59,6 +61,9 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     if issues:
         raise InputError(issues)
     runs = [read_run(d, n) for d, n in zip(results_dirs, names)]
+    for i, run in enumerate(runs):
+        run.events = ({t: list(events) for t in run.trials} if events is not None
+                      else (setup_events[i] if setup_events else None))
     cal = read_calibration(calibration) if calibration else None
     dec = read_decomposition(decomposition) if decomposition else None
     inputs = [f for r in runs for f in r.files]
@@ -71,7 +76,7 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     with results_transaction(out_dir, command="report", inputs=inputs, where="report directory") as stage:
         links = {}
         for i, run in enumerate(runs):
-            html = run_page(run, events=events, window_s=window_s, calibration=cal if i == 0 else None,
+            html = run_page(run, events=run.events, window_s=window_s, calibration=cal if i == 0 else None,
                             decomposition=dec if i == 0 else None, progress=progress)
             (stage / f"{run.name}.html").write_text(html, encoding="utf-8")
             links[run.name] = f"{run.name}.html"

@@ -59,11 +59,14 @@ def write_csv(path: Path, rows, fields) -> None:
 
 # ---------------------------------------------------------------------------------------------
 def trial_cycles(trial, events=None):
-    """(cycles (c, 2), how they were found) for a trial; empty when none."""
+    """(cycles (c, 2), how they were found) for a trial; empty when none.
+
+    ``events``: cycle start times (s) for this trial, or None to detect cycles from the angles.
+    """
     t = trial["time"]
     if events is not None:
         c = cycles_from_events(events, t)
-        return c, "cycles between the given events"
+        return c, f"cycles between the {len(events)} given cycle start times"
     ang = trial.get("joint_angles")
     if ang is None:
         return np.zeros((0, 2)), "no joint angles in the results: no cycles"
@@ -307,7 +310,8 @@ def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=
     for tname, trial in run.trials.items():
         if progress:
             progress(f"{run.name}/{tname}")
-        secs += trial_sections(run, tname, trial, events=events, window_s=window_s)
+        ev = events.get(tname) if isinstance(events, dict) else events
+        secs += trial_sections(run, tname, trial, events=ev, window_s=window_s)
     if calibration is not None:
         secs.append(calibration_section(calibration))
     if decomposition is not None:
@@ -342,7 +346,7 @@ def cohort_page(runs, rows, stats, links) -> str:
     pct = np.linspace(0, 100, 101)
     for run in runs:
         for tname, trial in run.trials.items():
-            c, _ = trial_cycles(trial)
+            c, _ = trial_cycles(trial, (run.events or {}).get(tname))
             if len(c) < 2:
                 continue
             p = normalise_cycles(trial["time"], trial["joint_moments"], c).mean(axis=0)

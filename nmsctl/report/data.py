@@ -11,7 +11,7 @@ import numpy as np
 
 from nmsctl.errors import DataFileError
 
-__all__ = ["RunData", "read_run", "read_calibration", "read_decomposition"]
+__all__ = ["RunData", "read_run", "read_calibration", "read_decomposition", "cycle_starts_from_setup"]
 
 
 @dataclass
@@ -24,6 +24,7 @@ class RunData:
     metrics: dict
     provenance: dict
     files: list = field(default_factory=list)
+    events: dict | None = None  # trial -> cycle start times (from the setup's <cycleStarts>)
 
 
 def _json(path: Path) -> dict:
@@ -102,3 +103,34 @@ def read_decomposition(path) -> dict:
             grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
             grids[gname] = grid
     return {"path": str(p.resolve()), "grids": grids}
+
+
+def cycle_starts_from_setup(setup_path) -> dict:
+    """``{trial name: [cycle start times]}`` from the ``<cycleStarts>`` of a run setup's trials.
+
+    The setup has already been validated by the run-setup reader (the schema allows
+    ``<cycleStarts>`` inside ``<trial>``); every number is checked, all problems reported at once.
+    """
+    from nmsctl.check import parse_number
+    from nmsctl.errors import SetupError
+    from nmsctl.setup.xml import parse_xml
+
+    path = Path(setup_path).resolve()
+    out, issues = {}, []
+    for trial in parse_xml(path).getroot().iter("trial"):
+        for el in trial.iter("cycleStarts"):
+            vals = [parse_number(tok, "cycle start time (s)", path=path, line=el.sourceline, element="cycleStarts",
+                                 issues=issues) for tok in (el.text or "").split()]
+            vals = [v for v in vals if v is not None]
+            if any(b <= a for a, b in zip(vals, vals[1:])):
+                issues.append(_issue(path, el.sourceline, "cycle start times must increase; sort them"))
+            out[trial.get("name")] = vals
+    if issues:
+        raise SetupError(issues)
+    return out
+
+
+def _issue(path, line, message):
+    from nmsctl.errors import Issue
+
+    return Issue(path, line, "cycleStarts", message)

@@ -6,6 +6,26 @@ from nmsctl._version import __version__
 __all__ = ["__version__"]
 
 
+def _sources_stamp() -> str:
+    """A short hash of this installation's source files (names, sizes, modification times).
+
+    numba re-validates a cached kernel against its own file only, so a kernel that inlines a
+    helper from another module would stay stale after that module changes; one cache folder per
+    state of the sources rules that out.
+    """
+    import hashlib
+
+    root = _os.path.dirname(_os.path.abspath(__file__))
+    h = hashlib.sha1(root.encode())
+    for folder, dirs, files in sorted(_os.walk(root)):
+        dirs.sort()
+        for f in sorted(files):
+            if f.endswith(".py"):
+                st = _os.stat(_os.path.join(folder, f))
+                h.update(f"{_os.path.relpath(_os.path.join(folder, f), root)}:{st.st_size}:{st.st_mtime_ns};".encode())
+    return h.hexdigest()[:16]
+
+
 def _default_numba_cache_dir() -> str:
     """A per-user cache directory for compiled kernels (never inside the installed package).
 
@@ -14,7 +34,7 @@ def _default_numba_cache_dir() -> str:
     shadows the new install. ``NUMBA_CACHE_DIR`` set by the user wins.
     """
     base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
-    path = _os.path.join(base, "nmsctl", "numba")
+    path = _os.path.join(base, "nmsctl", "numba", f"{__version__}-{_sources_stamp()}")
     try:
         _os.makedirs(path, exist_ok=True)
         if _os.access(path, _os.W_OK):

@@ -108,7 +108,9 @@ def test_slurm_array_on_a_real_one_node_cluster(cohort):
         '<timeRange start="10" end="22"/>': '<timeRange start="12" end="20"/>'})]
     res = tmp / "res"
     cal = _setup_copy("calibrate_example_walk36.xml", tmp / "setups" / "C01.xml", {
-        'maxEvaluations="4000"': 'maxEvaluations="10000000"', 'starts="2"': 'starts="50"'})
+        # an annealing budget that no machine finishes within the 1-minute limit (epsilon 0: no early stop)
+        '<leastSquares starts="2" seed="1" maxEvaluations="4000" polishEvaluations="0"/>':
+        '<simulatedAnnealing><epsilon>0</epsilon><maxNoEval>100000000</maxNoEval></simulatedAnnealing>'})
     cal.write_text(re.sub(r"<calibratedModel>[^<]*</calibratedModel>",
                           "<calibratedModel>C01_calibrated.xml</calibratedModel>", cal.read_text()))
     with local_cluster(tmp / "cluster", timeout=60) as env:

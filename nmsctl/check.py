@@ -227,12 +227,13 @@ def check_covers(table, start: float, end: float, what: str, *, element=None) ->
 
 
 def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
-                        warn_below: float = -0.01) -> tuple[list[Issue], list[str]]:
+                        warn_below: float = -0.01, tiny: float = 1e-3) -> tuple[list[Issue], list[str]]:
     """Excitations must lie in [0, 1].
 
     Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
     values in (1, error_above] and below ``warn_below`` become a warning with their count (they
-    are clipped to [0, 1] by the model). Returns (issues, warnings).
+    are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
+    (an envelope in volts). Returns (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -240,9 +241,13 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
         label = table.labels[j]
         above = x > 1.0 + 1e-6  # rounding of a normalised envelope written with few digits
         n_above = int(above.sum())
+        mx = float(x.max())
+        if 0 < mx < tiny:
+            warnings.append(f"{table.path.name if table.path else what}: column '{label}': maximum {mx:.3g} over "
+                            f"the whole file: the envelope does not look normalised (volts?); excitations this "
+                            "small give almost no force")
         if not n_above and not (x < warn_below).any():
             continue
-        mx = float(x.max())
         if mx > error_above:
             r = int(np.argmax(x))
             unit = " (it looks like percent: divide by 100)" if 5 < mx <= 150 else ""

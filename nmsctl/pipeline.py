@@ -131,8 +131,10 @@ def _resample(t_src, values, t_dst, axis=0):
 MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "kinematics": 10.0}
 
 
-#: No human MTU is longer than a few metres: longer lengths are a unit slip (mm) or broken splines.
+#: No human MTU is longer than a few metres, and no moment arm exceeds a few decimetres: beyond
+#: these a unit slip (millimetres) or a broken spline is certain.
 MAX_MTU_LENGTH_M = 5.0
+MAX_MOMENT_ARM_M = 0.5
 
 
 def _check_table(table, what, min_rate, issues):
@@ -289,6 +291,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                         f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
                                         f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
                                         "MTU lengths in metres)"))
+                big = np.abs(arms[:, c]).max(axis=1) > MAX_MOMENT_ARM_M
+                if big.any() and not bad.any():
+                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                        f"its B-spline gives moment arms beyond {MAX_MOMENT_ARM_M:g} m on {int(big.sum())} "
+                                        f"frames of trial '{trial.name}' (largest {np.abs(arms[:, c]).max():g} m); check "
+                                        "the spline coefficients (MTU lengths in metres, angles in radians)"))
         angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
     else:
         ltab = ktab
@@ -316,6 +324,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                 issues.extend(e.issues)
                 continue
             issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
+            for j, m in enumerate(spanning):
+                big = np.abs(vals[:, j]) > MAX_MOMENT_ARM_M
+                if big.any():
+                    r = int(np.argmax(big))
+                    issues.append(Issue(mtab.path, mtab.line_of(r), f"column '{m}'",
+                                        f"moment arm {vals[r, j]:g} m in row {r + 1} is beyond {MAX_MOMENT_ARM_M:g} m "
+                                        f"({int(big.sum())} such rows): moment arms are in metres (millimetres "
+                                        "given?)"))
             vals = _resample(mtab.time, vals, time)
             for j, m in enumerate(spanning):
                 arms[:, mtu_names.index(m), k] = vals[:, j]

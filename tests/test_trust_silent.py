@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from badinput import T_EMG, T_KIN, edit, error_text, invoke, setup_in, warning_lines, write_emg, write_id, write_ik
+from minimal import _sto
 from nmsctl.errors import DataFileError
 from nmsctl.io.emg import read_emg, write_emg_hdf5
 
@@ -260,3 +261,46 @@ def test_decompose_refuses_an_unknown_grid_code_with_exit_2(tmp_path):
     code, out = invoke("decompose", "--emg", path, "-o", tmp_path / "o", "--check")
     error_text(code, out, "rec.h5: '/emg' attribute grid_code: unknown grid_code 'GR99MM9999'")
     assert not (tmp_path / "o").exists()
+
+
+def test_envelope_in_volts_gives_one_warning(tmp_path):
+    run_xml = setup_in(tmp_path)
+    write_emg(tmp_path, ext=3e-4 * np.cos(2 * np.pi * T_EMG) ** 2)
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    assert [w for w in warning_lines(out) if "normalised" in w] == [
+        "warning: t1: emg.sto: column 'ext': maximum 0.0003 over the whole file: the envelope does not look "
+        "normalised (volts?); excitations this small give almost no force"]
+
+
+def _lengths_and_arms(d, arm_scale=1.0):
+    t = np.arange(0, 1.0 + 1e-9, 0.01)
+    _sto(d / "lmt.sto", "lmt", ["flexor", "extensor"], t, np.column_stack([0.3 + 0 * t, 0.3 + 0.01 * t]))
+    _sto(d / "ma.sto", "ma", ["flexor", "extensor"], t, np.column_stack([0.03 + 0 * t, -0.04 + 0 * t]) * arm_scale)
+    edit(d / "run.xml", '<jointAngles file="ik.mot"/>', '<mtuLengths file="lmt.sto"/><momentArms dof="knee" file="ma.sto"/>')
+
+
+def test_moment_arms_in_millimetres_are_an_error(tmp_path):
+    run_xml = setup_in(tmp_path)
+    _lengths_and_arms(tmp_path, 1000.0)
+    error_text(*invoke("run", run_xml, "--check"), "ma.sto:8: column 'flexor': moment arm 30 m in row 1 is beyond 0.5 m "
+               "(101 such rows): moment arms are in metres", "ma.sto:8: column 'extensor': moment arm -40 m")
+
+
+def test_moment_arms_in_metres_pass(tmp_path):
+    run_xml = setup_in(tmp_path)
+    _lengths_and_arms(tmp_path)
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+
+
+def test_spline_moment_arms_beyond_half_a_metre_are_an_error(tmp_path):
+    run_xml = setup_in(tmp_path)
+    text = (tmp_path / "model.xml").read_text()
+    start = text.index('<mtu name="flexor">0')
+    end = text.index("</mtu>", start)
+    knots = -0.5 + 1.25 * np.arange(-1, 4)
+    coefs = " ".join(repr(float(v)) for v in 3.0 - 1.0 * knots)  # 1 m of length per radian
+    (tmp_path / "model.xml").write_text(text[:start] + '<mtu name="flexor">' + coefs + text[end:])
+    error_text(*invoke("run", run_xml, "--check"), "model.xml:33: <mtu name='flexor'>: its B-spline gives moment arms "
+               "beyond 0.5 m on 101 frames of trial 't1' (largest 1 m)")

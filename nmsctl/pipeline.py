@@ -231,7 +231,21 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     # excitations
     data = etab.data
     if spec.kind == "raw":
-        data = exc.emg_envelope(data, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz)
+        # only the channels the mapping uses: an unused flat channel (a disconnected electrode) is fine
+        used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
+        flat = [etab.labels[j] for j in used if np.ptp(etab.data[:, j]) == 0]
+        if flat:
+            raise DataFileError([Issue(etab.path, etab.label_line, f"column '{c}'",
+                                       "raw EMG is constant over the whole file (a disconnected electrode?), so it "
+                                       "has no envelope to normalise; map another channel or none to this MTU")
+                                 for c in flat])
+        data = np.zeros_like(etab.data)
+        try:
+            data[:, used] = exc.emg_envelope(etab.data[:, used], etab.sampling_rate, band=spec.band_hz,
+                                             lowpass=spec.lowpass_hz)
+        except ValueError as e:  # a record too short for the zero-lag filters
+            raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
+                                   "give a longer record") from None
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
     excitation = exc.map_excitations(data, weights)

@@ -282,3 +282,36 @@ def test_calibration_reports_every_trial_before_optimising(tmp_path):
     code, out = invoke("calibrate", tmp_path / "cal.xml")
     error_text(code, out, "2 problems found:", "id.sto: column 'time'", "id2.sto:8: joint-moment file has 1 data row")
     assert not (tmp_path / "cal").exists()
+
+
+def _raw(d, flexor, ext, t=T_EMG):
+    write_emg(d, t, flexor, ext)
+    edit(d / "run.xml", 'type="envelope"', 'type="raw" bandLow="20" bandHigh="400"')
+
+
+def _short_raw(d, rng):
+    t = np.arange(12) / 1000.0  # 12 ms of everything
+    _raw(d, rng.normal(size=12), rng.normal(size=12), t)
+    write_ik(d, t, np.full(12, 30.0))
+    write_id(d, t)
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda d, rng: _raw(d, rng.normal(size=T_EMG.size), np.zeros(T_EMG.size)),
+     "emg.sto:7: column 'ext': raw EMG is constant over the whole file (a disconnected electrode?)"),
+    (_short_raw, "emg.sto: cannot compute the envelope of this raw EMG (raw has 12 samples, too few"),
+], ids=["flat-mapped-channel", "too-short-for-filters"])
+def test_raw_emg_that_has_no_envelope_is_exit_2(tmp_path, rng, make, needle):
+    run_xml = setup_in(tmp_path)
+    make(tmp_path, rng)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', "")
+    error_text(*invoke("run", run_xml), needle)
+
+
+def test_unused_flat_raw_channel_is_fine(tmp_path, rng):
+    """The flexor's channel is flat but the mapping gives flexor no excitation: nothing to complain about."""
+    run_xml = setup_in(tmp_path)
+    _raw(tmp_path, np.zeros(T_EMG.size), rng.normal(size=T_EMG.size))
+    edit(run_xml, '<mtu name="extensor">', '<mtu name="flexor"/><mtu name="extensor">')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out

@@ -157,7 +157,7 @@ def _line_of(table, row):
 
 
 def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, gap_factor: float = 2.5,
-                   min_rows: int = 2) -> list[Issue]:
+                   max_drift: float = 0.5, min_rows: int = 2) -> list[Issue]:
     """Time column of ``table`` (an :class:`nmsctl.io.sto.Table`): enough rows, a plausible
     sampling rate and no gaps.
 
@@ -172,6 +172,9 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
     gap_factor : float
         A step longer than ``gap_factor`` times the median step is a gap. Rounded time stamps
         (e.g. 2048 Hz written with 4 decimals) jitter by less than one step, never by 2.5.
+    max_drift : float
+        Without gaps, every stamp must lie within ``max_drift`` sampling intervals of the
+        least-squares constant-rate line through them (variable frame rates, clock drift).
     min_rows : int
 
     Returns
@@ -208,6 +211,19 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
                             f"{what} time jumps from {t[r]:g} to {t[r + 1]:g} s ({dt[r] / med:.1f} sampling "
                             f"intervals; {big.size} such gap(s) in all): the sampling must be uniform; fill the "
                             "gap (interpolate) or split the trial with <timeRange>"))
+        return issues
+    # Without gaps, the stamps must follow one constant rate: the least-squares line through them
+    # (not the median step, whose rounding error would add up over long records) must be within
+    # half a sampling interval of every stamp. Stamps rounded to a tenth of a step pass easily.
+    i = np.arange(t.size, dtype=float)
+    slope, intercept = np.polyfit(i, t, 1)
+    residual = np.abs(t - (intercept + slope * i))
+    worst = int(np.argmax(residual))
+    if residual[worst] > max_drift * slope:
+        issues.append(Issue(path, _line_of(table, worst), "column 'time'",
+                            f"{what} time stamps are not uniform: row {worst + 1} ({t[worst]:g} s) is "
+                            f"{residual[worst] / slope:.2f} sampling intervals away from a constant rate of "
+                            f"{1 / slope:.6g} Hz; resample the file to a constant rate"))
     return issues
 
 

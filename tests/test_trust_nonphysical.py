@@ -1,7 +1,7 @@
 """Kind 7 of issue 8: non-physical MTU states are counted per MTU and reported once per trial.
 
 Decision (see nmsctl/mtu/nonphysical.py): forces are not clamped for any curve set -- CEINMS 0.9
-itself writes negative muscle forces (down to -255 N on its own test data, checked below) -- and
+itself writes negative muscle forces (down to -255 N with the uncalibrated subject on its own test data, checked below) -- and
 the frames with negative force, fibre length outside the curves' domain, negative MTU stiffness
 or a failed equilibrium are counted, written to metrics.json and summarised in one warning line
 per kind.

@@ -226,7 +226,6 @@ CAL = """<?xml version="1.0"?>
 """
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("optimizer, bound", [
     ('<leastSquares starts="3" maxEvaluations="60" polishEvaluations="0"/>', 60),
     ('<leastSquares starts="1" maxEvaluations="25" polishEvaluations="0"/>', 25),

@@ -43,7 +43,8 @@ def run(ctx, setup, output, template, model_path, check):
     t0 = time.perf_counter()
     s = read_run_setup(setup, results_dir=output, model_path=model_path)
     if check:
-        model, _ = load_setup(s)  # every check that run makes before computing, all trials at once
+        model = s.model.subset(s.dofs) if s.dofs else s.model
+        load_setup(s)  # every check that run makes before computing, for all trials at once
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)

@@ -56,8 +56,12 @@ def invoke(*args):
 
 
 def error_text(code, out, *needles) -> str:
-    """Assert a clean exit-2 error containing every needle; return the message."""
+    """Assert a clean exit-2 error containing every needle; return the message.
+
+    A first run on a machine announces the compilation of the kernels on its own line first.
+    """
     assert code == 2, out
+    out = "\n".join(line for line in out.splitlines() if not line.startswith("nmsctl: compiling")) + "\n"
     assert "Traceback" not in out and "internal error" not in out, out
     assert out.startswith("nmsctl: error: "), out
     for n in needles:

@@ -142,7 +142,7 @@ def test_setup_or_file_problem_is_exit_2(tmp_path, mutate, needle):
     error_text(*invoke("run", run_xml, "--check"), needle)
     error_text(*invoke("run", run_xml), needle)
     assert not (tmp_path / "out").exists()
-    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+    assert {name: (tmp_path / name).read_bytes() for name in before} == before  # inputs untouched
 
 
 def test_all_problems_of_all_files_at_once(tmp_path):

@@ -173,7 +173,7 @@ def _line_of(table, row):
 
 
 def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, gap_factor: float = 2.5,
-                   min_rows: int = 2) -> list[Issue]:
+                   max_drift: float = 0.5, min_rows: int = 2) -> list[Issue]:
     """Time column of ``table`` (an :class:`nmsctl.io.sto.Table`): enough rows, a plausible
     sampling rate and no gaps.
 
@@ -188,6 +188,9 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
     gap_factor : float
         A step longer than ``gap_factor`` times the median step is a gap. Rounded time stamps
         (e.g. 2048 Hz written with 4 decimals) jitter by less than one step, never by 2.5.
+    max_drift : float
+        Without gaps, every stamp must lie within ``max_drift`` sampling intervals of the
+        least-squares constant-rate line through them (variable frame rates, clock drift).
     min_rows : int
 
     Returns
@@ -224,6 +227,19 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
                             f"{what} time jumps from {t[r]:g} to {t[r + 1]:g} s ({dt[r] / med:.1f} sampling "
                             f"intervals; {big.size} such gap(s) in all): the sampling must be uniform; fill the "
                             "gap (interpolate) or split the trial with <timeRange>"))
+        return issues
+    # Without gaps, the stamps must follow one constant rate: the least-squares line through them
+    # (not the median step, whose rounding error would add up over long records) must be within
+    # half a sampling interval of every stamp. Stamps rounded to a tenth of a step pass easily.
+    i = np.arange(t.size, dtype=float)
+    slope, intercept = np.polyfit(i, t, 1)
+    residual = np.abs(t - (intercept + slope * i))
+    worst = int(np.argmax(residual))
+    if residual[worst] > max_drift * slope:
+        issues.append(Issue(path, _line_of(table, worst), "column 'time'",
+                            f"{what} time stamps are not uniform: row {worst + 1} ({t[worst]:g} s) is "
+                            f"{residual[worst] / slope:.2f} sampling intervals away from a constant rate of "
+                            f"{1 / slope:.6g} Hz; resample the file to a constant rate"))
     return issues
 
 
@@ -243,12 +259,13 @@ def check_covers(table, start: float, end: float, what: str, *, element=None) ->
 
 
 def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
-                        warn_below: float = -0.01) -> tuple[list[Issue], list[str]]:
+                        warn_below: float = -0.01, tiny: float = 1e-3) -> tuple[list[Issue], list[str]]:
     """Excitations must lie in [0, 1].
 
     Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
     values in (1, error_above] and below ``warn_below`` become a warning with their count (they
-    are clipped to [0, 1] by the model). Returns (issues, warnings).
+    are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
+    (an envelope in volts). Returns (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -256,9 +273,13 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
         label = table.labels[j]
         above = x > 1.0 + 1e-6  # rounding of a normalised envelope written with few digits
         n_above = int(above.sum())
+        mx = float(x.max())
+        if 0 < mx < tiny:
+            warnings.append(f"{table.path.name if table.path else what}: column '{label}': maximum {mx:.3g} over "
+                            f"the whole file: the envelope does not look normalised (volts?); excitations this "
+                            "small give almost no force")
         if not n_above and not (x < warn_below).any():
             continue
-        mx = float(x.max())
         if mx > error_above:
             r = int(np.argmax(x))
             unit = " (it looks like percent: divide by 100)" if 5 < mx <= 150 else ""

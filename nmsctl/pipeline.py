@@ -133,8 +133,10 @@ def _resample(t_src, values, t_dst, axis=0):
 MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "muTwitch": 50.0, "kinematics": 10.0}
 
 
-#: No human MTU is longer than a few metres: longer lengths are a unit slip (mm) or broken splines.
+#: No human MTU is longer than a few metres, and no moment arm exceeds a few decimetres: beyond
+#: these a unit slip (millimetres) or a broken spline is certain.
 MAX_MTU_LENGTH_M = 5.0
+MAX_MOMENT_ARM_M = 0.5
 
 
 def _check_table(table, what, min_rate, issues):
@@ -231,7 +233,21 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     # excitations
     data = etab.data
     if spec.kind == "raw":
-        data = exc.emg_envelope(data, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz)
+        # only the channels the mapping uses: an unused flat channel (a disconnected electrode) is fine
+        used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
+        flat = [etab.labels[j] for j in used if np.ptp(etab.data[:, j]) == 0]
+        if flat:
+            raise DataFileError([Issue(etab.path, etab.label_line, f"column '{c}'",
+                                       "raw EMG is constant over the whole file (a disconnected electrode?), so it "
+                                       "has no envelope to normalise; map another channel or none to this MTU")
+                                 for c in flat])
+        data = np.zeros_like(etab.data)
+        try:
+            data[:, used] = exc.emg_envelope(etab.data[:, used], etab.sampling_rate, band=spec.band_hz,
+                                             lowpass=spec.lowpass_hz)
+        except ValueError as e:  # a record too short for the zero-lag filters
+            raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
+                                   "give a longer record") from None
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
     excitation = exc.map_excitations(data, weights)
@@ -292,6 +308,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                         f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
                                         f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
                                         "MTU lengths in metres)"))
+                big = np.abs(arms[:, c]).max(axis=1) > MAX_MOMENT_ARM_M
+                if big.any() and not bad.any():
+                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                        f"its B-spline gives moment arms beyond {MAX_MOMENT_ARM_M:g} m on {int(big.sum())} "
+                                        f"frames of trial '{trial.name}' (largest {np.abs(arms[:, c]).max():g} m); check "
+                                        "the spline coefficients (MTU lengths in metres, angles in radians)"))
         angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
     else:
         ltab = ktab
@@ -319,6 +341,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                 issues.extend(e.issues)
                 continue
             issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
+            for j, m in enumerate(spanning):
+                big = np.abs(vals[:, j]) > MAX_MOMENT_ARM_M
+                if big.any():
+                    r = int(np.argmax(big))
+                    issues.append(Issue(mtab.path, mtab.line_of(r), f"column '{m}'",
+                                        f"moment arm {vals[r, j]:g} m in row {r + 1} is beyond {MAX_MOMENT_ARM_M:g} m "
+                                        f"({int(big.sum())} such rows): moment arms are in metres (millimetres "
+                                        "given?)"))
             vals = _resample(mtab.time, vals, time)
             for j, m in enumerate(spanning):
                 arms[:, mtu_names.index(m), k] = vals[:, j]

@@ -49,7 +49,8 @@ def run(ctx, setup, output, template, model_path, check):
     inputs = [s.path, *s.input_files]
     if check:
         prepare_results_dir(s.results_dir, where=where)
-        model, _ = load_setup(s)  # every check that run makes before computing, all trials at once
+        model = s.model.subset(s.dofs) if s.dofs else s.model
+        load_setup(s)  # every check that run makes before computing, for all trials at once
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     announce_compilation(ctx)

@@ -33,12 +33,26 @@ def pyplot():
 
 
 def to_data_uri(fig) -> str:
-    """PNG of ``fig`` at :data:`DPI` as a ``data:`` URI; the figure is closed."""
+    """PNG of ``fig`` at :data:`DPI` as a ``data:`` URI; the figure is closed.
+
+    The PNG is reduced to a 128-colour palette (Pillow, which matplotlib requires): line plots
+    lose nothing visible and the pages get about 3 times smaller.
+    """
     plt = pyplot()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
     plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+    data = buf.getvalue()
+    try:
+        from PIL import Image
+
+        im = Image.open(io.BytesIO(data)).convert("RGB")
+        out = io.BytesIO()
+        im.quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(out, format="PNG", optimize=True, dpi=(DPI, DPI))
+        data = out.getvalue()
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        pass
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
 
 
 def _band(ax, x, stack, color, label=None, lw=1.4):
@@ -124,8 +138,10 @@ def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, ba
             ax.set_ylim(*ylim)
     for j in range(m, nrows * ncols):
         axes[j // ncols, j % ncols].set_visible(False)
-    for ax in axes[-1, :]:
-        ax.set_xlabel(xlabel)
+    for q in range(ncols):  # x labels on the lowest panel of each column
+        r = (m - 1 - q) // ncols
+        axes[r, q].xaxis.set_tick_params(labelbottom=True)
+        axes[r, q].set_xlabel(xlabel)
     for ax in axes[:, 0]:
         ax.set_ylabel(ylabel)
     for ax in axes.ravel():

@@ -155,9 +155,9 @@ def test_report_after_run(runner, setup, tmp_path):
     assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
     r = runner.invoke(cli, ["report", str(setup), "-o", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.output
-    assert (tmp_path / "rep" / "out_t1.png").stat().st_size > 10_000
+    assert (tmp_path / "rep" / "out.html").stat().st_size > 10_000  # one self-contained page per setup
     rows = (tmp_path / "rep" / "metrics.csv").read_text().splitlines()
-    assert rows[0] == "run,trial,dof,r2,rmse_nm" and rows[1].startswith("out,t1,knee,")
+    assert rows[0] == "run,trial,dof,r2,rmse_nm,nrmse,pearson_r,n_frames" and rows[1].startswith("out,t1,knee,")
 
 
 def test_cohort_report(runner, setup, tmp_path):
@@ -171,8 +171,9 @@ def test_cohort_report(runner, setup, tmp_path):
         setups.append(str(setup.parent / f"{d}.xml"))
     r = runner.invoke(cli, ["report", *setups, "-o", str(tmp_path / "cohort")])
     assert r.exit_code == 0, r.output
-    text = (tmp_path / "cohort" / "metrics.csv").read_text()
-    assert "cohort,mean±sd of 2,knee," in text
+    stats = (tmp_path / "cohort" / "cohort_metrics.csv").read_text().splitlines()
+    assert stats[0].startswith("dof,n,r2_mean,r2_sd,") and stats[1].startswith("knee,2,")
+    assert (tmp_path / "cohort" / "cohort.html").is_file()
 
 
 def test_report_before_run_says_what_to_do(runner, setup):

@@ -149,7 +149,7 @@ def small_multiples(x, series, names, *, xlabel, ylabel, title, overlay=None, ba
         ax.locator_params(axis="y", nbins=4)
         ax.locator_params(axis="x", nbins=5)
     if overlay_label or series_label:
-        axes[0, 0].legend(loc="upper right", frameon=False, fontsize=7)
+        axes[0, 0].legend(loc="upper right", frameon=False, fontsize=8)
     fig.suptitle(title, x=0.01, ha="left", fontsize=9)
     # fixed margins in inches: tight_layout costs more than drawing with dozens of panels
     w, h = fig.get_size_inches()

@@ -43,14 +43,13 @@ def ceinms_output_scores(folder: Path, trial: str, dofs) -> dict:
 
 
 def run_loto(setup_path: Path) -> tuple[dict, dict, float, object, dict]:
-    from nmsctl.calibration.calibrate import calibrate, validate
+    from nmsctl.calibration.calibrate import CalibrationResult, validate
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
     setup = read_calibration_setup(setup_path, results_dir="/tmp/nmsctl-loto-table")
     cache: dict = {}
     t0 = time.perf_counter()
     # the folds only: the final all-trial calibration is not needed for the table
-    from nmsctl.calibration.calibrate import CalibrationResult
     v = validate(setup, CalibrationResult(model=setup.model), cache=cache)
     return v["leave_one_trial_out"], v, time.perf_counter() - t0, setup, cache
 

@@ -24,7 +24,7 @@ HELD_OUT = "FastWalking1"
 
 
 def main() -> None:
-    from nmsctl.calibration.calibrate import _load, calibrate, calibrated_dofs
+    from nmsctl.calibration.calibrate import trial_inputs, calibrate, calibrated_dofs
     from nmsctl.calibration.uncertainty import bands, bootstrap, coverage
     from nmsctl.pipeline import simulate
     from nmsctl.setup.calibrate_xml import read_calibration_setup
@@ -40,7 +40,7 @@ def main() -> None:
     main_fit = calibrate(setup, cache=cache, identify=False)
     ensemble = bootstrap(setup, n, seed=0, cache=cache)
     dofs = calibrated_dofs(setup)
-    inputs = _load(setup, held, main_fit.model, dofs, cache)
+    inputs = trial_inputs(setup, held, main_fit.model, dofs, cache)
     model = main_fit.model.subset(dofs)
     b = bands(inputs, model, ensemble, tendon=setup.tendon, activation_model=setup.activation)
     pred = simulate(inputs, model, tendon=setup.tendon, activation_model=setup.activation)["joint_moments"]

@@ -54,9 +54,13 @@ def _scores(problem: CalibrationProblem, z) -> dict:
     return out
 
 
-def _load(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict | None):
-    """A trial's inputs on the MTUs and DOFs of ``dofs`` (kinematics do not depend on the
-    calibrated parameters, so they are loaded once per trial and DOF set)."""
+def trial_inputs(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict | None = None):
+    """A trial's inputs on the MTUs spanning ``dofs`` of ``model``.
+
+    Kinematics and excitations do not depend on the calibrated parameters, so with a ``cache``
+    dict each trial is loaded once per DOF set and MTU set (cross-validation folds, bootstrap
+    replicates and scoring share it).
+    """
     sub = model.subset(dofs)
     key = (trial.name, tuple(dofs), tuple(sub.mtu_names))
     if cache is not None and key in cache:
@@ -74,7 +78,7 @@ def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cach
     trial inputs between calls.
     """
     step_model = model.subset(step.dofs)
-    loaded = [_load(setup, t, model, step.dofs, cache) for t in (setup.trials if trials is None else trials)]
+    loaded = [trial_inputs(setup, t, model, step.dofs, cache) for t in (setup.trials if trials is None else trials)]
     space = ParameterSpace(step_model, step.parameters)
     return CalibrationProblem(space, loaded, step.dofs, curve_set(model), tendon=setup.tendon,
                               activation_model=setup.activation, dof_weights=step.dof_weights,
@@ -97,7 +101,7 @@ def score(setup: CalibrationSetup, model: Model, trials, dofs=None, cache=None) 
     dofs = calibrated_dofs(setup) if dofs is None else list(dofs)
     out = {}
     for trial in trials:
-        inputs = _load(setup, trial, model, dofs, cache)
+        inputs = trial_inputs(setup, trial, model, dofs, cache)
         pred = simulate(inputs, model.subset(dofs), tendon=setup.tendon, activation_model=setup.activation,
                         tolerance=setup.tolerance)["joint_moments"]
         cols = [inputs.dof_names.index(d) for d in dofs]

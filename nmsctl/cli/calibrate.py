@@ -80,13 +80,13 @@ def calibrate(ctx, setup, output):
 
 def _coverage(s, model, ensemble, cache) -> dict:
     """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF."""
-    from nmsctl.calibration.calibrate import _load, calibrated_dofs
+    from nmsctl.calibration.calibrate import trial_inputs, calibrated_dofs
     from nmsctl.calibration.uncertainty import bands, coverage
 
     dofs = calibrated_dofs(s)
     out = {}
     for trial in s.validation_trials:
-        inputs = _load(s, trial, model, dofs, cache)
+        inputs = trial_inputs(s, trial, model, dofs, cache)
         b = bands(inputs, model.subset(dofs), ensemble, tendon=s.tendon, activation_model=s.activation,
                   tolerance=s.tolerance)
         cols = [inputs.dof_names.index(d) for d in dofs]

@@ -185,6 +185,33 @@ def map_excitations(envelopes, weights):
     return out
 
 
+def remove_baseline(envelopes, percentile=5.0):
+    """Subtract each channel's floor (its ``percentile``-th percentile over the record), clip at 0.
+
+    Envelopes recorded with an offset or noise floor drive the muscles all the time: on
+    gait-ceinms-rt's walks the soleus envelope never falls below a third of its stance peak, and
+    that floor alone gives about -20 N·m of plantar-flexor moment in swing (README "Calibration
+    that generalises").
+
+    Parameters
+    ----------
+    envelopes : array_like, shape (n_samples, n_channels)
+    percentile : float
+        In [0, 50); NaN samples are ignored.
+
+    Returns
+    -------
+    ndarray, same shape
+    """
+    x = np.asarray(envelopes, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"envelopes must have shape (n_samples, n_channels); got {x.shape}")
+    if not 0 <= percentile < 50:
+        raise ValueError(f"percentile={percentile!r} must be in [0, 50)")
+    floor = np.nanpercentile(x, percentile, axis=0)
+    return np.clip(x - floor[None, :], 0.0, None)
+
+
 def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise_to=None):
     """Linear envelope of raw EMG (MOtoNMS recipe).
 

@@ -190,6 +190,8 @@ class ExcitationSpec:
     band_hz: tuple[float, float] = (30.0, 300.0)
     lowpass_hz: float = 6.0
     smoothing_s: float | None = None
+    #: subtract each channel's value at this percentile over the trial (its floor), clip at 0
+    baseline_percentile: float | None = None
     line: int | None = None
 
 

@@ -141,6 +141,8 @@ def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
         data = exc.emg_envelope(data, fs, band=spec.band_hz, lowpass=spec.lowpass_hz)
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
+    if spec.baseline_percentile is not None:
+        data = exc.remove_baseline(data, spec.baseline_percentile)
     try:
         # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
         mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}

@@ -3,7 +3,10 @@
      (10 s of each, 8-18 s: about 9 gait cycles), knee and ankle (the imported model has no hip
      DOF): leave-one-trial-out calibrates on walk36 and predicts walk45 and the other way round;
      the final model is calibrated on both. Same parameters as calibrate_gait_ceinms_rt_walk36.xml
-     without the electromechanical delay, plus a prior toward the imported values.
+     without the electromechanical delay, plus a prior toward the imported values, and each EMG
+     envelope's floor (5th percentile) removed: these envelopes never fall to zero (soleus stays
+     at a third of its stance peak in swing), and leave-one-trial-out says removing the floor
+     lifts walk45's held-out ankle R2 from 0.24 to 0.89 (README "Calibration that generalises").
        nmsctl calibrate setups/calibrate_gait_ceinms_rt_walk36_walk45.xml -->
 <nmsctlCalibration version="1">
   <model>../models/gait2392_knee_ankle_r.xml</model>
@@ -31,7 +34,7 @@
     </parameter>
   </step>
   <trial name="walk36">
-    <excitations file="../../shared/data/gait-ceinms-rt/walk36/emgFilt.sto" type="envelope">
+    <excitations file="../../shared/data/gait-ceinms-rt/walk36/emgFilt.sto" type="envelope" baselinePercentile="5">
       <mtu name="vas_int_r"><channel weight="0.5">vas_lat_r</channel><channel weight="0.5">vas_med_r</channel></mtu>
       <mtu name="bifemsh_r"><channel>bifemlh_r</channel></mtu>
     </excitations>
@@ -40,7 +43,7 @@
     <timeRange start="8" end="18"/>
   </trial>
   <trial name="walk45">
-    <excitations file="../../shared/data/gait-ceinms-rt/walk45/emgFilt.sto" type="envelope">
+    <excitations file="../../shared/data/gait-ceinms-rt/walk45/emgFilt.sto" type="envelope" baselinePercentile="5">
       <mtu name="vas_int_r"><channel weight="0.5">vas_lat_r</channel><channel weight="0.5">vas_med_r</channel></mtu>
       <mtu name="bifemsh_r"><channel>bifemlh_r</channel></mtu>
     </excitations>

@@ -192,3 +192,30 @@ def test_leave_one_out_needs_two_trials(tmp_path):
     (tmp_path / "cal.xml").write_text(text)
     r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
     assert r.exit_code == 2 and "leaveOneTrialOut needs at least two calibration trials" in r.output, r.output
+
+
+def test_baseline_removal_subtracts_each_channels_floor(tmp_path, rng):
+    from nmsctl.excitation import remove_baseline
+    from nmsctl.setup.run_xml import read_run_setup as read
+
+    x = np.column_stack([0.3 + 0.5 * rng.random(1000), 0.05 * rng.random(1000)])
+    y = remove_baseline(x, 5)
+    floor = np.percentile(x, 5, axis=0)
+    above = x > floor
+    np.testing.assert_allclose(y[above], (x - floor)[above])
+    assert np.all(y[~above] == 0) and np.allclose((y == 0).mean(axis=0), 0.05, atol=0.002)
+    with pytest.raises(ValueError, match="must be in"):
+        remove_baseline(x, 50)
+    # in a setup: applied to the trial's channels before mapping; a bad value is a setup error
+    write_minimal(tmp_path)
+    run = tmp_path / "run.xml"
+    run.write_text(run.read_text().replace('type="envelope">', 'type="envelope" baselinePercentile="5">'))
+    s = read(run)
+    model = s.model
+    inputs = load_trial(s, s.trials[0], model)
+    s.trials[0].excitations.baseline_percentile = None
+    raw = load_trial(s, s.trials[0], model)
+    assert inputs.excitation.min() == pytest.approx(0.0, abs=1e-12) and raw.excitation.min() > 0.05
+    run.write_text(run.read_text().replace('baselinePercentile="5"', 'baselinePercentile="60"'))
+    r = CliRunner().invoke(cli, ["run", str(run), "--check"])
+    assert r.exit_code == 2 and "baselinePercentile=60 must be in [0, 50)" in r.output, r.output

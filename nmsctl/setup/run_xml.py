@@ -178,10 +178,16 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         if smoothing is not None and (kind != "cst" or float(smoothing) <= 0):
             issues.append(Issue(path, exc_el.sourceline, "excitations",
                                 f"smoothing={smoothing} applies to type=\"cst\" only and must be > 0 (seconds)"))
+        baseline = exc_el.get("baselinePercentile")
+        if baseline is not None and not 0 <= float(baseline) < 50:
+            issues.append(Issue(path, exc_el.sourceline, "excitations",
+                                f"baselinePercentile={baseline} must be in [0, 50) (e.g. 5: each channel's floor "
+                                "is its 5th percentile over the trial)"))
         excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
                                     mapping=mapping, band_hz=band,
                                     lowpass_hz=float(exc_el.get("lowPass", 6.0)),
                                     smoothing_s=float(smoothing) if smoothing is not None else None,
+                                    baseline_percentile=float(baseline) if baseline is not None else None,
                                     line=exc_el.sourceline)
     ja = once(el, "jointAngles", path, issues)
     lm = once(el, "mtuLengths", path, issues)

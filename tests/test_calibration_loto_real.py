@@ -64,3 +64,25 @@ def test_leave_one_trial_out_over_ceinms_trials():
         assert ours_mean > theirs_mean  # mean over the four trials both held out
     below = sorted((t, d) for t in held for d in dofs if loto[t][d]["r2"] < theirs[t][d] - 0.05)
     assert below == BELOW_CEINMS
+
+
+@pytest.mark.slow
+@pytest.mark.requires_data
+def test_walk36_walk45_both_ways():
+    """gait2392 import, 8-18 s of each walk, envelope floors removed: each walk predicted by a
+    calibration on the other (uncalibrated: walk36 knee 0.43 / ankle 0.82, walk45 0.24 / 0.79;
+    without the floor removal the walk45 ankle fell to 0.24 after calibration)."""
+    shared_path("gait-ceinms-rt")
+    from nmsctl.calibration.calibrate import CalibrationResult, validate
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_gait_ceinms_rt_walk36_walk45.xml",
+                                   results_dir="/tmp/x")
+    loto = validate(setup, CalibrationResult(model=setup.model))["leave_one_trial_out"]
+    got = {t: {d: round(m["r2"], 3) for d, m in dd.items()} for t, dd in loto.items()}
+    print(got)
+    pinned = {"walk36": {"knee_angle_r": 0.660, "ankle_angle_r": 0.884},
+              "walk45": {"knee_angle_r": 0.665, "ankle_angle_r": 0.884}}
+    for trial, dofs in pinned.items():
+        for dof, r2 in dofs.items():
+            assert got[trial][dof] == pytest.approx(r2, abs=0.03), (trial, dof)

@@ -38,7 +38,7 @@ class StepResult:
 class CalibrationResult:
     model: Model
     steps: list[StepResult] = field(default_factory=list)
-    #: held-out scores: ``{"trials": {trial: {dof: metrics}}, "folds": [...], "mean": {dof: {...}}}``
+    #: held-out scores (see :func:`validate`); empty without ``<validation>``
     validation: dict = field(default_factory=dict)
 
     @property
@@ -131,8 +131,8 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
     dict
         ``validation_trials``: ``{trial: {dof: metrics}}`` of ``result.model``;
         ``leave_one_trial_out``: ``{trial: {dof: metrics}}`` with each trial scored by the model
-        calibrated without it, plus ``folds`` (evaluations, seconds, objective per fold);
-        ``mean``: mean per DOF of each.
+        calibrated without it, plus ``folds`` (trials, evaluations, seconds, objective per fold);
+        ``validation_trials_mean`` / ``leave_one_trial_out_mean``: per DOF mean R², RMSE.
     """
     cache = {} if cache is None else cache
     out = {}

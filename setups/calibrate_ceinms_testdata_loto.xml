@@ -4,7 +4,7 @@
      factor, tendon slack length per MTU, strength per muscle group; no electromechanical delay),
      a prior toward the uncalibrated values (weight 1), three least-squares starts, 6,000
      evaluations; leave-one-trial-out cross-validation reports each trial predicted by a
-     calibration on the other four. These choices won a leave-one-trial-out comparison of 17
+     calibration on the other four. These choices won a leave-one-trial-out comparison of 20
      variants (README "Calibration that generalises"); calibrate_ceinms_testdata_alldofs.xml is
      the same on all four DOFs (hip too), which predicted the ankle worse.
        nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->

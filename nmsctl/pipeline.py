@@ -250,6 +250,8 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                    "give a longer record") from None
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
+    if spec.baseline_percentile is not None:
+        data = exc.remove_baseline(data, spec.baseline_percentile)
     excitation = exc.map_excitations(data, weights)
     twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
     # kinematics

@@ -59,6 +59,7 @@ def main():
     t = time.perf_counter()
     ours = [u.discharges for u in Decomposer().fit(rec.emg, rec.fs).units_]
     out["nmsctl"] = {"seconds": time.perf_counter() - t, "units": len(ours)}
+    print(f"nmsctl: {out['nmsctl']}", flush=True)
     t = time.perf_counter()
     model = cbss.FastIcaCBSS(verbose=False)
     res = model.fit_predict(np.ascontiguousarray(rec.emg.T, dtype=np.float64), rec.fs)

@@ -63,6 +63,8 @@ def test_coherence_synergies_twitch_commands(tmp_path, rng):
     spec = pd.read_csv(tmp_path / "coh" / "coherence.csv", comment="#")
     assert set(spec.pair) == {"muscle_a", "muscle_b", "muscle_c", "muscle_a:muscle_b", "muscle_a:muscle_c",
                               "muscle_b:muscle_c"}
+    r = _run("analyze", "units", dec, "--emg", openhdemg_testfile(), "-o", tmp_path / "u", code=2)
+    assert "3 grids" in r.output and "leave --emg out" in r.output
     r = _run("analyze", "synergies", dec, "-o", tmp_path / "syn")
     assert "modules" in r.output
     w = pd.read_csv(tmp_path / "syn" / "synergy_weights.csv", comment="#")

@@ -52,6 +52,10 @@ def _unit_sets(decomposition, emg, reference):
     inputs.append(d / "decomposition.h5" if d.is_dir() else d)
     recs = {}
     if emg is not None:
+        if len(sets) > 1:
+            raise SetupError.at(Path(emg), None, "--emg", f"names one file but the decomposition has {len(sets)} grids "
+                                                          "(" + ", ".join(s.name for s in sets) + "); leave --emg out: "
+                                                          "each grid's own file is read")
         rec = read_emg(emg)
         inputs.append(Path(emg))
         for s in sets:

@@ -213,57 +213,102 @@ def table_force(force, slope, u):
 
 
 @numba.njit(cache=True)
+def _cholesky_solve(A, idx, nf, rhs, L, out):
+    """Solve A[idx, idx] y = rhs (first ``nf`` entries) by Cholesky into ``out``; L is scratch.
+    Returns False when the submatrix is not positive definite."""
+    for a in range(nf):
+        for b in range(a + 1):
+            s = A[idx[a], idx[b]]
+            for k in range(b):
+                s -= L[a, k] * L[b, k]
+            if a == b:
+                if s <= 0.0:
+                    return False
+                L[a, a] = math.sqrt(s)
+            else:
+                L[a, b] = s / L[b, b]
+    for a in range(nf):
+        s = rhs[a]
+        for k in range(a):
+            s -= L[a, k] * out[k]
+        out[a] = s / L[a, a]
+    for a in range(nf - 1, -1, -1):
+        s = out[a]
+        for k in range(a + 1, nf):
+            s -= L[k, a] * out[k]
+        out[a] = s / L[a, a]
+    return True
+
+
+@numba.njit(cache=True)
 def _box_qp(H, q, lo, hi, x, max_iter):
     """min 0.5 x'Hx + q'x on lo <= x <= hi (H symmetric positive definite), from feasible ``x``.
 
     Primal active-set method: Newton step (Cholesky) on the variables not in the working set;
     a step that leaves the box stops at the first bound and adds it to the set; at a subspace
-    minimum the bound with the most negative multiplier is released; done when none is negative.
+    minimum the bounds with negative multipliers are released (all at once, then one at a time
+    if that cycles); done when none is negative. Returns the number of iterations.
     """
     n = x.shape[0]
     fixed = np.zeros(n, dtype=np.bool_)
-    g = H @ x + q
-    for i in range(n):
-        fixed[i] = (x[i] <= lo[i] and g[i] >= 0.0) or (x[i] >= hi[i] and g[i] <= 0.0) or lo[i] >= hi[i]
+    g = np.empty(n)
     p = np.zeros(n)
-    for _ in range(max_iter):
-        g = H @ x + q
+    idx = np.empty(n, dtype=np.int64)
+    rhs = np.empty(n)
+    sol = np.empty(n)
+    L = np.empty((n, n))
+    for i in range(n):
+        s = q[i]
+        for k in range(n):
+            s += H[i, k] * x[k]
+        g[i] = s
+        fixed[i] = (x[i] <= lo[i] and g[i] >= 0.0) or (x[i] >= hi[i] and g[i] <= 0.0) or lo[i] >= hi[i]
+    releases = 0
+    it = 0
+    for it in range(max_iter):
+        for i in range(n):
+            s = q[i]
+            for k in range(n):
+                s += H[i, k] * x[k]
+            g[i] = s
         nf = 0
         for i in range(n):
             if not fixed[i]:
+                idx[nf] = i
+                rhs[nf] = -g[i]
                 nf += 1
         p[:] = 0.0
         if nf > 0:
-            idx = np.empty(nf, dtype=np.int64)
-            c = 0
-            for i in range(n):
-                if not fixed[i]:
-                    idx[c] = i
-                    c += 1
-            Hf = np.empty((nf, nf))
-            gf = np.empty(nf)
+            if not _cholesky_solve(H, idx, nf, rhs, L, sol):
+                return it
             for a in range(nf):
-                gf[a] = -g[idx[a]]
-                for b in range(nf):
-                    Hf[a, b] = H[idx[a], idx[b]]
-            L = np.linalg.cholesky(Hf)
-            pf = np.linalg.solve(L.T, np.linalg.solve(L, gf))
-            for a in range(nf):
-                p[idx[a]] = pf[a]
+                p[idx[a]] = sol[a]
         size = 0.0
+        xmax = 1.0
         for i in range(n):
             size = max(size, abs(p[i]))
-        if size <= 1e-14 * (1.0 + np.max(np.abs(x))):
-            # subspace minimum: release the bound with the most negative multiplier
-            worst, w = -1, 0.0
+            xmax = max(xmax, abs(x[i]))
+        if size <= 1e-14 * xmax:
+            # subspace minimum: release bounds with negative multipliers
+            worst, w, n_neg = -1, 0.0, 0
             for i in range(n):
                 if fixed[i] and lo[i] < hi[i]:
                     lam = g[i] if x[i] <= lo[i] else -g[i]
-                    if lam < w:
-                        worst, w = i, lam
+                    if lam < -1e-14 * (1.0 + abs(g[i])):
+                        n_neg += 1
+                        if lam < w:
+                            worst, w = i, lam
             if worst < 0:
-                return
-            fixed[worst] = False
+                return it
+            releases += 1
+            if releases <= 3:
+                for i in range(n):
+                    if fixed[i] and lo[i] < hi[i]:
+                        lam = g[i] if x[i] <= lo[i] else -g[i]
+                        if lam < -1e-14 * (1.0 + abs(g[i])):
+                            fixed[i] = False
+            else:
+                fixed[worst] = False
             continue
         t, block = 1.0, -1
         for i in range(n):
@@ -280,6 +325,107 @@ def _box_qp(H, q, lo, hi, x, max_iter):
         if block >= 0:
             x[block] = hi[block] if p[block] > 0.0 else lo[block]
             fixed[block] = True
+    return it
+
+
+@numba.njit(cache=True)
+def _box_qp_lowrank(D, Jw, q, lo, hi, x, max_iter):
+    """:func:`_box_qp` for ``H = diag(D) + Jw' Jw`` (D > 0, Jw of few rows), the structure of
+    the per-frame problem: the Newton step on the free set uses the Woodbury identity, a
+    (d x d) Cholesky instead of an (n_free x n_free) one. Returns the number of iterations."""
+    n = x.shape[0]
+    d = Jw.shape[0]
+    fixed = np.zeros(n, dtype=np.bool_)
+    g = np.empty(n)
+    p = np.zeros(n)
+    z = np.empty(d)
+    M = np.empty((d, d))
+    L = np.empty((d, d))
+    idxd = np.arange(d)
+    y = np.empty(d)
+
+    def grad():
+        for k in range(d):
+            s = 0.0
+            for i in range(n):
+                s += Jw[k, i] * x[i]
+            z[k] = s
+        for i in range(n):
+            s = q[i] + D[i] * x[i]
+            for k in range(d):
+                s += Jw[k, i] * z[k]
+            g[i] = s
+
+    grad()
+    for i in range(n):
+        fixed[i] = (x[i] <= lo[i] and g[i] >= 0.0) or (x[i] >= hi[i] and g[i] <= 0.0) or lo[i] >= hi[i]
+    releases = 0
+    it = 0
+    for it in range(max_iter):
+        grad()
+        # p_F = -(D_F + Jw_F' Jw_F)^-1 g_F = -[D^-1 g - D^-1 Jw' (I + Jw D^-1 Jw')^-1 Jw D^-1 g]_F
+        for a in range(d):
+            s = 0.0
+            for i in range(n):
+                if not fixed[i]:
+                    s += Jw[a, i] * g[i] / D[i]
+            z[a] = s
+            for b in range(a + 1):
+                s = 1.0 if a == b else 0.0
+                for i in range(n):
+                    if not fixed[i]:
+                        s += Jw[a, i] * Jw[b, i] / D[i]
+                M[a, b] = s
+                M[b, a] = s
+        if not _cholesky_solve(M, idxd, d, z, L, y):
+            return -1
+        size = 0.0
+        xmax = 1.0
+        for i in range(n):
+            if fixed[i]:
+                p[i] = 0.0
+            else:
+                s = g[i]
+                for k in range(d):
+                    s -= Jw[k, i] * y[k]
+                p[i] = -s / D[i]
+            size = max(size, abs(p[i]))
+            xmax = max(xmax, abs(x[i]))
+        if size <= 1e-14 * xmax:
+            worst, w = -1, 0.0
+            for i in range(n):
+                if fixed[i] and lo[i] < hi[i]:
+                    lam = g[i] if x[i] <= lo[i] else -g[i]
+                    if lam < -1e-14 * (1.0 + abs(g[i])) and lam < w:
+                        worst, w = i, lam
+            if worst < 0:
+                return it
+            releases += 1
+            if releases <= 3:
+                for i in range(n):
+                    if fixed[i] and lo[i] < hi[i]:
+                        lam = g[i] if x[i] <= lo[i] else -g[i]
+                        if lam < -1e-14 * (1.0 + abs(g[i])):
+                            fixed[i] = False
+            else:
+                fixed[worst] = False
+            continue
+        t, block = 1.0, -1
+        for i in range(n):
+            if p[i] > 0.0 and x[i] + p[i] > hi[i]:
+                ti = (hi[i] - x[i]) / p[i]
+                if ti < t:
+                    t, block = ti, i
+            elif p[i] < 0.0 and x[i] + p[i] < lo[i]:
+                ti = (lo[i] - x[i]) / p[i]
+                if ti < t:
+                    t, block = ti, i
+        for i in range(n):
+            x[i] = min(max(x[i] + t * p[i], lo[i]), hi[i])
+        if block >= 0:
+            x[block] = hi[block] if p[block] > 0.0 else lo[block]
+            fixed[block] = True
+    return it
 
 
 @numba.njit(cache=True)
@@ -326,7 +472,11 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
     g2 = np.empty(nf)
     xr = np.empty(nf)
     xt = np.empty(nf)
-    Hd = np.empty(nf)
+    Dg = np.empty(nf)
+    Dm = np.empty(nf)
+    lin = np.empty(nf)
+    Jw = np.empty((d, nf))
+    zk = np.empty(d)
     lo = np.empty(nf)
     hi = np.empty(nf)
     wd = np.empty(d)
@@ -339,7 +489,7 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
             j = free[a]
             p1, p2 = y1[a], y2[a]      # free response
             q1, q2 = 0.0, 0.0          # response to a unit hold
-            for s in range(block[i]):
+            for _smp in range(block[i]):
                 p0 = -b1[j] * p1 - b2[j] * p2
                 q0 = alpha[j] - b1[j] * q1 - b2[j] * q2
                 p2, p1 = p1, p0
@@ -384,48 +534,62 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
         it = 0
         mu = 0.0
         for it in range(1, max_gn + 1):
-            # Gauss-Newton model: moments linear in x around the current x
-            for a in range(nf):
-                s = 0.0
-                for k in range(d):
-                    s += wd[k] * J[k, a] * (tau[k] - target_eff[k])
-                q[a] = s
-            for a in range(nf):
-                for b in range(a, nf):
-                    s = 0.0
-                    for k in range(d):
-                        s += wd[k] * J[k, a] * J[k, b]
-                    H[a, b] = s
-                    H[b, a] = s
+            # Gauss-Newton model (moments linear in x around the current x) plus the exact
+            # curvature of each MTU's force, which is diagonal: H = diag(Dg) + Jw'Jw, Jw = sqrt(w) J
             trace = 0.0
+            for k in range(d):
+                sw = math.sqrt(wd[k])
+                for a in range(nf):
+                    Jw[k, a] = sw * J[k, a]
             for a in range(nf):
-                # exact Hessian: the moments' curvature in x_a is diagonal (one MTU per variable);
-                # negative parts are limited so that H stays positive definite
                 j = free[a]
-                curv = _hermite_curvature(force[i, j], slope[i, j], c[a] + g[a] * (x[a] - xr[a])) * g[a] * g[a]
                 s = 0.0
+                jj = 0.0
                 for k in range(d):
                     s += wd[k] * (tau[k] - target_eff[k]) * arms[i, j, k]
+                    jj += Jw[k, a] * Jw[k, a]
+                curv = _hermite_curvature(force[i, j], slope[i, j], c[a] + g[a] * (x[a] - xr[a])) * g[a] * g[a]
                 reg = wE + (wT if tracked[a] else 0.0)
-                H[a, a] += max(s * curv, -0.9 * reg) + reg
-                trace += H[a, a]
+                # negative curvature is limited so that H stays positive definite
+                Dg[a] = max(s * curv, -0.9 * reg) + reg
+                trace += Dg[a] + jj
                 # gradient of the objective (halved) at x
-                q[a] = q[a] + wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
+                gs = 0.0
+                for k in range(d):
+                    gs += wd[k] * J[k, a] * (tau[k] - target_eff[k])
+                q[a] = gs + wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
             scale = trace / max(nf, 1) + 1e-300
             # Levenberg-Marquardt: minimise q'p + 0.5 p'(H + mu I)p on the box (a QP in xt = x + p),
             # accept when the tabulated objective decreases, else raise mu
             accepted = False
             ft = f
             for _ in range(40):
+                dmin = np.inf
                 for a in range(nf):
-                    Hd[a] = H[a, a]
-                    H[a, a] += mu + 1e-12 * scale
-                lin = q - H @ x
+                    Dm[a] = Dg[a] + mu + 1e-12 * scale
+                    dmin = min(dmin, Dm[a])
+                for k in range(d):
+                    s = 0.0
+                    for a in range(nf):
+                        s += Jw[k, a] * x[a]
+                    zk[k] = s
                 for a in range(nf):
+                    s = Dm[a] * x[a]
+                    for k in range(d):
+                        s += Jw[k, a] * zk[k]
+                    lin[a] = q[a] - s
                     xt[a] = x[a]
-                _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
-                for a in range(nf):
-                    H[a, a] = Hd[a]
+                if dmin > 1e-9 * scale:
+                    _box_qp_lowrank(Dm, Jw, lin, lo, hi, xt, 4 * nf + 10)
+                else:  # no excitation weight: the diagonal may vanish, use the dense form
+                    for a in range(nf):
+                        for bb in range(nf):
+                            s = 0.0
+                            for k in range(d):
+                                s += Jw[k, a] * Jw[k, bb]
+                            H[a, bb] = s
+                        H[a, a] += Dm[a]
+                    _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
                 ft = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, xt, target_eff, wd, wE, wT,
                                       tracked, tau_t, Jt)
                 if ft <= f:

@@ -39,6 +39,9 @@ def read_results(results_dir) -> dict:
             for key in ("joint_moments", "recorded_moments", "activation", "joint_stiffness", "moment_arms"):
                 if key in g:
                     trial[key] = g[key][()]
+            for key in CLOSED_LOOP_KEYS:  # closed-loop modes: recorded vs adjusted excitations
+                if key in g:
+                    trial[key] = g[key][()]
             out[name] = trial
     return out
 
@@ -103,6 +106,34 @@ def trial_figure(trial: dict, title: str, path: Path) -> None:
     plt.close(fig)
 
 
+CLOSED_LOOP_KEYS = ("excitation", "closed_loop_excitation", "closed_loop_role")
+
+
+def excitation_figure(trial: dict, title: str, path: Path) -> None:
+    """Recorded vs closed-loop excitations of the adjusted and synthesised MTUs of one trial."""
+    plt = _pyplot()
+    role = trial["closed_loop_role"]
+    free = np.flatnonzero(role > 0)
+    ncol = min(6, max(1, free.size))
+    nrow = int(np.ceil(free.size / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(2.6 * ncol, 1.9 * nrow), squeeze=False, sharex=True, sharey=True)
+    t = trial["time"]
+    for ax, j in zip(axes.ravel(), free):
+        ax.plot(t, trial["excitation"][:, j], color="k", lw=0.8, label="recorded")
+        ax.plot(t, trial["closed_loop_excitation"][:, j], color="tab:red", lw=0.8,
+                label="adjusted" if role[j] == 1 else "synthesised")
+        ax.set_title(f"{trial['mtus'][j]} ({'adjusted' if role[j] == 1 else 'synthesised'})", fontsize=7)
+        ax.tick_params(labelsize=6)
+    for ax in axes.ravel()[free.size:]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+
+
 def make_report(results_dirs, out_dir) -> list[Path]:
     """Write one PNG per trial and ``metrics.csv`` (every run, trial and DOF) into ``out_dir``.
 
@@ -121,6 +152,10 @@ def make_report(results_dirs, out_dir) -> list[Path]:
             png = out_dir / f"{run_name}_{trial}.png"
             trial_figure(t, f"{run_name} / {trial}", png)
             written.append(png)
+            if "closed_loop_role" in t and np.any(t["closed_loop_role"] > 0):
+                png = out_dir / f"{run_name}_{trial}_excitations.png"
+                excitation_figure(t, f"{run_name} / {trial}: recorded vs closed-loop excitations", png)
+                written.append(png)
     if len(results_dirs) > 1:
         for dof in sorted({r["dof"] for r in rows}):
             sel = [r for r in rows if r["dof"] == dof and np.isfinite(r["r2"])]

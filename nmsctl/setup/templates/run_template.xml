@@ -18,6 +18,10 @@
   <tolerance>1e-6</tolerance>
   <!-- Optional: only these DOFs (and the MTUs spanning them). Default: all model DOFs. -->
   <dofs>knee_angle_r ankle_angle_r</dofs>
+  <!-- Optional: a closed-loop mode (default open loop), e.g.
+       <mode type="hybrid"><predictedMTUs>psoas_r iliacus_r</predictedMTUs></mode>
+       or CEINMS' execution file as it is: <mode file="execution_hybrid.xml"/>
+       (types: openLoop staticOptimisation emgAssisted hybrid synergyExtrapolation). -->
   <!-- Where results go (nmsctl run -o DIR overrides it). -->
   <resultsDirectory>../results/example</resultsDirectory>
 

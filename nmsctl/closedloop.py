@@ -59,6 +59,7 @@ import numpy as np
 
 from nmsctl import activation as act
 from nmsctl import joints
+from nmsctl.errors import InputError, Issue
 
 MODES = ("openLoop", "staticOptimisation", "emgAssisted", "hybrid", "synergyExtrapolation")
 
@@ -879,8 +880,12 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     curves = curve_set(model)
     fs = 1.0 / np.median(np.diff(inputs.excitation_time))
     delay_s = params["em_delay"]
-    target = inputs.recorded_moments if inputs.recorded_moments is not None else \
-        np.full((inputs.time.shape[0], len(inputs.dof_names)), np.nan)
+    def fail(message):
+        raise InputError(Issue(spec.source, spec.line, "mode", f"trial '{inputs.name}': {message}"))
+
+    if inputs.recorded_moments is None or np.all(np.isnan(inputs.recorded_moments)):
+        fail(f"mode '{spec.kind}' tracks inverse-dynamics moments; give the trial <jointMoments file=.../>")
+    target = inputs.recorded_moments
     positions = np.interp(inputs.time, inputs.excitation_time, np.arange(inputs.excitation_time.shape[0]))
     u_open = act.twitch_response_at(inputs.excitation, params["c1"], params["c2"], delay_s * fs, positions)[0]
     force, slope = force_tables(inputs.time, inputs.mtu_length, params, curves, activation_model=activation_model,
@@ -897,7 +902,8 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     if spec.kind == "synergyExtrapolation":
         measured = np.setdiff1d(measured_mtus(inputs.excitation), predicted)
         if measured.size == 0 or predicted.size == 0:
-            raise ValueError("synergy extrapolation needs measured and predicted MTUs")
+            fail("synergy extrapolation needs MTUs with recorded excitations and MTUs to predict "
+                 f"({measured.size} measured, {predicted.size} predicted); list them in <predictedMTUs>")
         E = np.clip(inputs.excitation[:, measured], 0.0, 1.0)
         _, first = np.unique(np.round(E, 12), axis=1, return_index=True)
         channels = E[:, np.sort(first)]   # one column per distinct recorded channel

@@ -155,6 +155,13 @@ def test_mode_element_errors_are_collected(tmp_path):
         read_run_setup(setup)
 
 
+def test_mode_without_moments_is_a_setup_error(tmp_path):
+    setup = _minimal_with_mode(tmp_path, '<mode type="staticOptimisation"/>')
+    setup.write_text(setup.read_text().replace('<jointMoments file="id.sto"/>', ""))
+    r = CliRunner().invoke(cli, ["run", str(setup)])
+    assert r.exit_code == 2 and "jointMoments" in r.output and "Traceback" not in r.output, r.output
+
+
 def test_mode_run_writes_closed_loop_outputs(tmp_path):
     """emgAssisted on the tiny model (elastic tendon): outputs registered, tracking improved."""
     setup = _minimal_with_mode(tmp_path, """<mode type="emgAssisted">

@@ -279,3 +279,18 @@ def test_walk45_withheld_channels_hybrid_and_synergies():
     # measured (README): hybrid r = 0.44 (tib_ant), 0.26 (med_gas); synergies 0.50, 0.83
     assert r["hybrid"][0] > 0.35 and r["hybrid"][1] > 0.15, r
     assert r["synergyExtrapolation"][0] > 0.4 and r["synergyExtrapolation"][1] > 0.7, r
+
+
+def test_report_shows_recorded_vs_closed_loop_excitations(tmp_path):
+    """The HTML report of a closed-loop run has the recorded vs adjusted/synthesised figure."""
+    setup = _minimal_with_mode(tmp_path, """<mode type="emgAssisted">
+    <momentWeight>1</momentWeight><trackingWeight>0.01</trackingWeight><excitationWeight>0.01</excitationWeight>
+    <predictedMTUs>flexor</predictedMTUs>
+  </mode>""")
+    assert CliRunner().invoke(cli, ["run", str(setup)]).exit_code == 0
+    r = CliRunner().invoke(cli, ["report", str(setup), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    page = next((tmp_path / "rep").glob("*.html")).read_text()
+    assert 'id="out-t1-closed-loop"' in page or "out-t1-closed-loop" in page
+    assert "flexor (synthesised)" not in page or "closed-loop excitations" in page
+    assert "closed-loop excitations" in page

@@ -176,6 +176,20 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
                         fid, "activation (blue) and excitation (grey) " + title)
     if inner:
         secs.append((f"{a}-activations", f"{tname}: activations and excitations by DOF", inner))
+    # --- closed-loop modes: recorded vs adjusted (tracked) or synthesised (predicted) excitations
+    role = trial.get("closed_loop_role")
+    if role is not None and "closed_loop_excitation" in trial and np.any(np.asarray(role) > 0):
+        free = [int(j) for j in np.flatnonzero(np.asarray(role) > 0)]
+        names = [f"{mtus[j]} ({'adjusted' if role[j] == 1 else 'synthesised'})" for j in free]
+        rec_e = norm(trial["excitation"][:, free]) if "excitation" in trial else None
+        title = f"closed-loop excitations — {view}"
+        inner = figure(F.to_data_uri(F.small_multiples(xs, norm(trial["closed_loop_excitation"][:, free]), names,
+                                                      xlabel=xlabel, ylabel="excitation (0–1)", title=title,
+                                                      overlay=rec_e, ylim=(0, 1), cycles=use_c,
+                                                      overlay_label="recorded", series_label="closed loop")),
+                       f"{a}-closed-loop", "recorded (grey) vs closed-loop (blue) excitations of the adjusted and "
+                       "synthesised MTUs")
+        secs.append((f"{a}-closed-loop", f"{tname}: closed-loop excitations", inner))
     inner = ""
     if "force" in trial:
         inner += figure(F.to_data_uri(F.small_multiples(xs, norm(trial["force"]), mtus, xlabel=xlabel,

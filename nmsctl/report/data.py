@@ -51,16 +51,21 @@ def read_run(results_dir, name: str | None = None) -> RunData:
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
     trials = {}
-    with h5py.File(h5p, "r") as h5:
-        for tname, g in h5.items():
-            t = {"time": g["time"][()], "dofs": [str(x) for x in g.attrs["dof_names"]],
-                 "mtus": [str(x) for x in g.attrs["mtu_names"]],
-                 "warnings": [str(x) for x in g.attrs.get("warnings", [])],
-                 "n_failed_equilibria": int(g.attrs.get("n_failed_equilibria", 0))}
-            for key, ds in g.items():
-                if key != "time":
-                    t[key] = ds[()]
-            trials[tname] = t
+    try:
+        with h5py.File(h5p, "r") as h5:
+            for tname, g in h5.items():
+                t = {"time": g["time"][()], "dofs": [str(x) for x in g.attrs["dof_names"]],
+                     "mtus": [str(x) for x in g.attrs["mtu_names"]],
+                     "warnings": [str(x) for x in g.attrs.get("warnings", [])],
+                     "n_failed_equilibria": int(g.attrs.get("n_failed_equilibria", 0))}
+                for key, ds in g.items():
+                    if key != "time":
+                        t[key] = ds[()]
+                trials[tname] = t
+    except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:  # truncated, corrupt or not ours
+        raise DataFileError.at(h5p, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
+                               f"{str(exc).splitlines()[0][:120] if str(exc) else 'unreadable'}); run `nmsctl run` "
+                               "again to rewrite it") from None
     metrics = _json(mp)
     return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
                    provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])

@@ -279,3 +279,34 @@ def test_walk45_withheld_channels_hybrid_and_synergies():
     # measured (README): hybrid r = 0.44 (tib_ant), 0.26 (med_gas); synergies 0.50, 0.83
     assert r["hybrid"][0] > 0.35 and r["hybrid"][1] > 0.15, r
     assert r["synergyExtrapolation"][0] > 0.4 and r["synergyExtrapolation"][1] > 0.7, r
+
+
+@pytest.mark.requires_data
+def test_synergy_extrapolation_run_through_the_cli(tmp_path):
+    """One CEINMS trial, psoas/iliacus from 4 synergies of the 16 channels, via `nmsctl run`."""
+    shared_path("gait-ceinms-testdata")
+    text = (REPO / "setups" / "ceinms_testdata_calibrated.xml").read_text()
+    text = text.replace('../../shared/', f'{REPO.parent}/shared/')
+    start, end = text.index('  <trial name="FastWalking1">'), text.index("</nmsctlRun>")
+    text = text[:start] + text[end:]                       # FastWalking only
+    text = text.replace("<tendon>", '<mode type="synergyExtrapolation"><excitationWeight>0</excitationWeight>'
+                        "<predictedMTUs>psoas_r illiacus_r</predictedMTUs><synergies>4</synergies></mode>\n  <tendon>")
+    setup = tmp_path / "syn.xml"
+    setup.write_text(text)
+    r = CliRunner().invoke(cli, ["run", str(setup), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "out" / "results.h5") as h5:
+        g = h5["FastWalking"]
+        assert h5.attrs["mode"] == "synergyExtrapolation"
+        w = g["synergy_weights"][:]
+        assert w.shape == (2, 4) and np.all(w >= 0) and w.sum() > 0
+        assert g["synergy_vaf"][0] > 0.9
+        names = list(g.attrs["mtu_names"])
+        ex = g["closed_loop_excitation"][:]
+        psoas = [names.index("psoas_r"), names.index("illiacus_r")]
+        others = [j for j in range(len(names)) if j not in psoas]
+        np.testing.assert_array_equal(ex[:, others], np.clip(g["excitation"][:, others], 0, 1))
+        assert np.all(ex[:, psoas] >= 0)
+        rec, cl_m, ol_m = g["recorded_moments"][:], g["joint_moments"][:], g["open_loop_moments"][:]
+    hip = 1  # R_hip_fe: psoas and iliacus are hip flexors
+    assert np.mean((cl_m[:, hip] - rec[:, hip]) ** 2) < np.mean((ol_m[:, hip] - rec[:, hip]) ** 2)

@@ -49,7 +49,8 @@ def run(ctx, setup, output, template, model_path, check):
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
-    prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation})
+    prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation,
+                                               "mode": s.mode.kind if s.mode is not None else "openLoop"})
     write_run_results(results, s.results_dir, prov, tendon=s.tendon, activation=s.activation,
                       write_sto_files=s.write_sto)
     for res in results:

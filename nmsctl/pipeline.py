@@ -353,6 +353,12 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialResult:
         arrays = run_closed_loop(inputs, model, mode, arrays, tendon=setup.tendon, activation_model=setup.activation,
                                  tolerance=setup.tolerance)
         arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}
+        err = float(np.sqrt(np.mean(arrays["table_error"] ** 2)))
+        if setup.tendon == "elastic" or err > 0.5:
+            inputs.warnings.append(f"{trial.name}: closed-loop solver's force tables differ from the full model's moments "
+                                   f"by {err:.2f} N*m RMS (closed_loop_table_errors); the {setup.tendon} tendon's "
+                                   "tables are approximate" + ("; a stiff tendon makes them exact up to interpolation"
+                                                               if setup.tendon == "elastic" else ""))
     n_failed = int(arrays.pop("n_failed"))
     if inputs.recorded_moments is not None:
         arrays["recorded_moments"] = inputs.recorded_moments

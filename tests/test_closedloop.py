@@ -155,6 +155,18 @@ def test_mode_element_errors_are_collected(tmp_path):
         read_run_setup(setup)
 
 
+def test_open_loop_mode_is_the_plain_run(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    plain = read_run_setup(write_minimal(tmp_path / "a"))
+    ol = read_run_setup(_minimal_with_mode(tmp_path / "b", '<mode type="openLoop"/>'))
+    assert ol.mode.kind == "openLoop"
+    ra, rb = pipeline.run_trial(plain, plain.trials[0], plain.model), pipeline.run_trial(ol, ol.trials[0], ol.model)
+    assert ra.arrays.keys() == rb.arrays.keys()
+    for k in ra.arrays:
+        np.testing.assert_array_equal(ra.arrays[k], rb.arrays[k])
+
+
 def test_mode_without_moments_is_a_setup_error(tmp_path):
     setup = _minimal_with_mode(tmp_path, '<mode type="staticOptimisation"/>')
     setup.write_text(setup.read_text().replace('<jointMoments file="id.sto"/>', ""))

@@ -981,9 +981,8 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     eterm = np.zeros((n, m))
     tterm = np.zeros((n, m))
     eterm[:, free] = wE * x_free_input ** 2
-    tr = np.isin(np.arange(m), tracked)
-    tterm[:, tr] = wT * (x_free_input[:, np.isin(free, tracked)] - x_rec[:, tr]) ** 2 if spec.kind != \
-        "synergyExtrapolation" else 0.0
+    if spec.kind != "synergyExtrapolation" and tracked.size:   # free and tracked are both sorted
+        tterm[:, tracked] = wT * (x_free_input[:, np.isin(free, tracked)] - x_rec[:, tracked]) ** 2
     out["objective_excitation_terms"] = eterm
     out["objective_tracking_terms"] = tterm
     out["closed_loop_role"] = kind_code

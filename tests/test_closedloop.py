@@ -155,6 +155,18 @@ def test_mode_element_errors_are_collected(tmp_path):
         read_run_setup(setup)
 
 
+def test_open_loop_mode_is_the_plain_run(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    plain = read_run_setup(write_minimal(tmp_path / "a"))
+    ol = read_run_setup(_minimal_with_mode(tmp_path / "b", '<mode type="openLoop"/>'))
+    assert ol.mode.kind == "openLoop"
+    ra, rb = pipeline.run_trial(plain, plain.trials[0], plain.model), pipeline.run_trial(ol, ol.trials[0], ol.model)
+    assert ra.arrays.keys() == rb.arrays.keys()
+    for k in ra.arrays:
+        np.testing.assert_array_equal(ra.arrays[k], rb.arrays[k])
+
+
 def test_mode_without_moments_is_a_setup_error(tmp_path):
     setup = _minimal_with_mode(tmp_path, '<mode type="staticOptimisation"/>')
     setup.write_text(setup.read_text().replace('<jointMoments file="id.sto"/>', ""))
@@ -294,3 +306,34 @@ def test_report_shows_recorded_vs_closed_loop_excitations(tmp_path):
     assert 'id="out-t1-closed-loop"' in page or "out-t1-closed-loop" in page
     assert "flexor (synthesised)" not in page or "closed-loop excitations" in page
     assert "closed-loop excitations" in page
+
+
+@pytest.mark.requires_data
+def test_synergy_extrapolation_run_through_the_cli(tmp_path):
+    """One CEINMS trial, psoas/iliacus from 4 synergies of the 16 channels, via `nmsctl run`."""
+    shared_path("gait-ceinms-testdata")
+    text = (REPO / "setups" / "ceinms_testdata_calibrated.xml").read_text()
+    text = text.replace('../../shared/', f'{REPO.parent}/shared/')
+    start, end = text.index('  <trial name="FastWalking1">'), text.index("</nmsctlRun>")
+    text = text[:start] + text[end:]                       # FastWalking only
+    text = text.replace("<tendon>", '<mode type="synergyExtrapolation"><excitationWeight>0</excitationWeight>'
+                        "<predictedMTUs>psoas_r illiacus_r</predictedMTUs><synergies>4</synergies></mode>\n  <tendon>")
+    setup = tmp_path / "syn.xml"
+    setup.write_text(text)
+    r = CliRunner().invoke(cli, ["run", str(setup), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "out" / "results.h5") as h5:
+        g = h5["FastWalking"]
+        assert h5.attrs["mode"] == "synergyExtrapolation"
+        w = g["synergy_weights"][:]
+        assert w.shape == (2, 4) and np.all(w >= 0) and w.sum() > 0
+        assert g["synergy_vaf"][0] > 0.9
+        names = list(g.attrs["mtu_names"])
+        ex = g["closed_loop_excitation"][:]
+        psoas = [names.index("psoas_r"), names.index("illiacus_r")]
+        others = [j for j in range(len(names)) if j not in psoas]
+        np.testing.assert_array_equal(ex[:, others], np.clip(g["excitation"][:, others], 0, 1))
+        assert np.all(ex[:, psoas] >= 0)
+        rec, cl_m, ol_m = g["recorded_moments"][:], g["joint_moments"][:], g["open_loop_moments"][:]
+    hip = 1  # R_hip_fe: psoas and iliacus are hip flexors
+    assert np.mean((cl_m[:, hip] - rec[:, hip]) ** 2) < np.mean((ol_m[:, hip] - rec[:, hip]) ** 2)

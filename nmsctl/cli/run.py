@@ -63,7 +63,8 @@ def run(ctx, setup, output, template, model_path, check):
             info(ctx, f"bands: {100 * ensemble['level']:g} % over {len(ensemble['replicates'])} calibration "
                       f"replicates ({ensemble['method']}): <quantity>_lower/_upper in results.h5 and .sto")
         prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation,
-                                                  "compatibility": s.compatibility or "none"})
+                                                  "compatibility": s.compatibility or "none",
+                                                  "mode": s.mode.kind if s.mode is not None else "openLoop"})
         write_run_results(results, stage, prov, tendon=s.tendon, activation=s.activation,
                           write_sto_files=s.write_sto)
     for res in results:

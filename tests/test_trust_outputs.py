@@ -589,6 +589,6 @@ def test_ci_runs_the_readme_setup_commands_in_order():
                        capture_output=True, text=True, check=True)
     commands = r.stdout.strip().splitlines()
     assert len(commands) == 2
-    assert "nmsctl " in commands[0] and "pip install ." in commands[0]
+    assert "nmsctl " in commands[0] and ("pip install . " in commands[0] or 'pip install ".[' in commands[0])
     assert "pytest" in commands[1] and 'pip install -e ".[test]"' in commands[1]
     assert "readme_commands.py" in (REPO / ".ci" / "run").read_text()

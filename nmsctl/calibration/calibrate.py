@@ -11,7 +11,7 @@ from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
 from nmsctl.model import Model
-from nmsctl.pipeline import curve_set, load_trial, simulate
+from nmsctl.pipeline import curve_set, load_trial, load_trials, simulate
 from nmsctl.setup.calibrate_xml import CalibrationSetup
 
 
@@ -69,6 +69,20 @@ def trial_inputs(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict
     if cache is not None:
         cache[key] = inputs
     return inputs
+
+
+def preload_trials(setup: CalibrationSetup, model: Model, cache: dict) -> None:
+    """Read and check every trial of every step (and the validation trials) before any work.
+
+    All problems of all trials are reported at once (:func:`nmsctl.pipeline.load_trials`), and the
+    loaded inputs fill ``cache`` for :func:`trial_inputs`.
+    """
+    trials = list(setup.trials) + list(getattr(setup, "validation_trials", []) or [])
+    for step in setup.steps:
+        sub = model.subset(step.dofs)
+        todo = [t for t in trials if (t.name, tuple(step.dofs), tuple(sub.mtu_names)) not in cache]
+        for t, inputs in zip(todo, load_trials(setup.run_setup(), todo, sub)):
+            cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] = inputs
 
 
 def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None) -> CalibrationProblem:
@@ -171,6 +185,8 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
         Compute the identifiability report of every step from its final Jacobian.
     """
     model = setup.model
+    cache = {} if cache is None else cache
+    preload_trials(setup, model, cache)
     result = CalibrationResult(model=model)
     opts = setup.optimizer_options
     for step in setup.steps:

@@ -101,6 +101,14 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
                         history=history, message=message)
 
 
+def _check_budget(problem, n: int) -> None:
+    """Refuse ``n`` more evaluations beyond ``problem.max_evaluations`` (for problems that do not
+    enforce it themselves, e.g. a plain residual function wrapped in an object)."""
+    limit = getattr(problem, "max_evaluations", None)
+    if limit is not None and problem.n_evaluations + n > limit:
+        raise BudgetExhausted(f"{n} more evaluations would exceed the budget of {limit}")
+
+
 def _bounded_levenberg_marquardt(problem, z, max_iter, fd_step, best, history, label, first, progress,
                                  ftol=1e-8, xtol=1e-8):
     """Levenberg–Marquardt on the unit box with a projected step and an active set.
@@ -114,6 +122,7 @@ def _bounded_levenberg_marquardt(problem, z, max_iter, fd_step, best, history, l
     z = np.clip(np.asarray(z, float), 0.0, 1.0)
 
     def evaluate(x):
+        _check_budget(problem, 1)
         r = problem.residuals(x[None])[0]
         val = float(r @ r)
         if val < best["objective"]:
@@ -129,6 +138,7 @@ def _bounded_levenberg_marquardt(problem, z, max_iter, fd_step, best, history, l
             steps = np.where(z + fd_step <= 1.0, fd_step, -fd_step)
             Z = np.repeat(z[None], z.size, axis=0)
             Z[np.arange(z.size), np.arange(z.size)] += steps
+            _check_budget(problem, z.size)
             J = ((problem.residuals(Z) - r[None]) / steps[:, None]).T
         history.append({"start": label, "evaluations": problem.n_evaluations - first, "objective": f})
         if progress:

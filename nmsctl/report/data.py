@@ -45,7 +45,7 @@ def read_run(results_dir, name: str | None = None) -> RunData:
     """
     d = Path(results_dir).resolve()
     h5p, mp = d / "results.h5", d / "metrics.json"
-    missing = [p for p in (h5p, mp) if not p.is_file()]
+    missing = [p for p in (h5p,) if not p.is_file()]
     if missing:
         raise DataFileError.at(missing[0], None, None,
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
@@ -66,6 +66,9 @@ def read_run(results_dir, name: str | None = None) -> RunData:
         raise DataFileError.at(h5p, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
                                f"{str(exc).splitlines()[0][:120] if str(exc) else 'unreadable'}); run `nmsctl run` "
                                "again to rewrite it") from None
+    if not mp.is_file():
+        raise DataFileError.at(mp, None, None, f"not found (looked for {mp}); run `nmsctl run` on the setup first "
+                               "(or pass its results directory with --results)")
     metrics = _json(mp)
     return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
                    provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])

@@ -225,11 +225,11 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                                     f"smoothing={exc_el.get('smoothing')} applies to type=\"cst\" only; remove it"))
             else:
                 smoothing = _number(exc_el, "smoothing", None, path, issues, *SMOOTHING_RANGE_S, unit="s")
-        baseline = _number(exc_el, "baselinePercentile", None, path, issues, 0.0, 50.0, low_open=False)
-        if baseline is not None and baseline >= 50:
+        baseline = _number(exc_el, "baselinePercentile", None, path, issues)
+        if baseline is not None and not 0 <= baseline < 50:
             issues.append(Issue(path, exc_el.sourceline, "excitations",
-                                f"baselinePercentile={baseline:g} must be below 50 (e.g. 5: each channel's floor "
-                                "is its 5th percentile over the trial)"))
+                                f"baselinePercentile={exc_el.get('baselinePercentile')} must be in [0, 50) (e.g. 5: "
+                                "each channel's floor is its 5th percentile over the trial)"))
             baseline = None
         excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
                                     mapping=mapping, band_hz=band,

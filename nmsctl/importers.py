@@ -114,13 +114,14 @@ class ImportResult:
         rows = [head, "-" * len(head)]
         for f in self.fits:
             sw = ", ".join(f"{c} {math.degrees(v):.0f}" for c, v in f.switches) or "-"
-            rows.append(f"{f.name:14s} {'+'.join(f.dofs):28s} {1e3 * f.rms_error:8.3f} "
-                        f"{1e3 * f.max_length_error:9.3f} {1e3 * f.max_moment_arm_error:9.3f} "
-                        f"{1e3 * f.switch_length_error:8.3f} {1e3 * f.switch_moment_arm_error:8.3f}  {sw}")
+            mm = lambda v, w: f"{1e3 * v:{w}.3f}" if math.isfinite(v) else f"{'-':>{w}s}"  # noqa: E731
+            rows.append(f"{f.name:14s} {'+'.join(f.dofs):28s} {mm(f.rms_error, 8)} "
+                        f"{mm(f.max_length_error, 9)} {mm(f.max_moment_arm_error, 9)} "
+                        f"{mm(f.switch_length_error, 8)} {mm(f.switch_moment_arm_error, 8)}  {sw}")
         return "\n".join(rows) + ("\n(mm; max errors at random validation poses between the fit samples, vs "
                                   "OpenSim's lengths and -dL/dq; 'sw': within two node spacings of a "
                                   "conditional path-point switch, where the path has a kink or a jump and "
-                                  "a finite-difference moment arm means little)")
+                                  "a finite-difference moment arm means little; '-': does not apply)")
 
 
 def _parse_ranges(ranges, osim: OsimModel, dofs) -> dict[str, tuple[float, float]]:

@@ -165,7 +165,8 @@ def once(element, tag: str, path: Path, issues: list[Issue], *, required: bool =
 def resolve(base: Path, value: str) -> Path:
     """Resolve a path written in an XML file against that file's folder."""
     p = Path(value.strip()).expanduser()
-    return Path(os.path.normpath(p if p.is_absolute() else (Path(base).parent / p)))
+    # absolute, so that messages ("not found (looked for ...)") and provenance name the real place
+    return Path(os.path.normpath(p if p.is_absolute() else (Path(base).absolute().parent / p)))
 
 
 def missing_files(root, path: Path) -> list[Issue]:

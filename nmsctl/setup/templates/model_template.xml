@@ -14,7 +14,7 @@
     <!-- analytic sets take their published parameters unless given, e.g. for thelen2003:
     <curveParameters><FmaxTendonStrain>0.033</FmaxTendonStrain></curveParameters> -->
     <activation>exponential</activation>   <!-- exponential | piecewise -->
-    <emDelay>0.015</emDelay>               <!-- electromechanical delay d, s -->
+    <emDelay>0</emDelay>                   <!-- electromechanical delay d, s (the reference default) -->
     <percentageChange>0.15</percentageChange>  <!-- l0(a) = l0 (gamma (1 - a) + 1) -->
     <damping>0.1</damping>                 <!-- fibre damping, x normalised velocity -->
     <maxContractionVelocity>10</maxContractionVelocity>  <!-- optimal lengths / s -->

@@ -40,18 +40,27 @@ def calibrate(ctx, setup, output):
 
 def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, provenance, write_model_like_source):
     """Calibrate, validate, bootstrap; write everything below ``stage`` (the results directory to be)."""
-    last = {"t": 0.0}
+    from nmsctl.cli.progress import Progress
+
+    last = {"t": 0.0, "n": {}}
+    bar = Progress(ctx, None, "calibrate", unit="eval")
 
     def progress(step, n, best):
+        # evaluations counted per step label (each fold and replicate restarts its count)
+        bar.advance(None, max(0, n - last["n"].get(step, 0)))
+        last["n"][step] = n
         now = time.perf_counter()
-        if now - last["t"] > 2.0:
+        if bar._bar is None and now - last["t"] > 2.0:  # plain, timestamp-free lines in logs
             last["t"] = now
             info(ctx, f"  [{step}] {n} evaluations, best objective {best:.5g}")
+        else:
+            bar.detail(f"  [{step}] {n} evaluations, best objective {best:.5g}", level=2)
 
     cache = {}
-    result = run_calibration(s, progress=progress, cache=cache)
-    if s.validation_trials or s.leave_one_trial_out:
-        result.validation = validate(s, result, progress=progress, cache=cache)
+    with bar:
+        result = run_calibration(s, progress=progress, cache=cache)
+        if s.validation_trials or s.leave_one_trial_out:
+            result.validation = validate(s, result, progress=progress, cache=cache)
     prov = provenance(s.path, s.input_files, {"optimizer": s.optimizer, "tendon": s.tendon, "activation": s.activation})
     elapsed = time.perf_counter() - t0
     model_prov = {"calibration_setup": str(s.path.resolve()), "calibration_setup_sha256": prov["setup_sha256"],

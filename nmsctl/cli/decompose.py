@@ -115,7 +115,12 @@ def decompose(ctx, setup, output, emg, fs, fmt, muscle, select, layout_code, bad
     where = "-o" if output is not None else (f"{setup}: <resultsDirectory>" if setup else "default results directory")
     inputs = [p for p in [s.path, *s.input_files] if p is not None]
     with results_transaction(s.results_dir, command="decompose", inputs=inputs, where=where) as stage:
-        results = decompose_setup(s, progress=lambda name, msg: info(ctx, f"{name}: {msg}") if "units in" in msg else None)
+        from nmsctl.cli.progress import Progress
+
+        with Progress(ctx, len(s.grids), "decompose", unit="grid") as bar:
+            # a grid done advances the bar (a line in logs); candidate counts with -v
+            results = decompose_setup(s, progress=lambda name, msg: bar.advance(f"{name}: {msg}") if "units in" in msg
+                                      else bar.detail(f"{name}: {msg}"))
         prov = provenance(s.path, s.input_files, {"command_kind": "decompose"})
         write_decomposition_results(results, stage, prov, openhdemg=s.write_openhdemg and not no_openhdemg,
                                     store_sources=s.write_sources)

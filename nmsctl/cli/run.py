@@ -7,6 +7,7 @@ from importlib import resources
 import click
 
 from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
+from nmsctl.cli.progress import Progress
 
 
 def _template(name: str) -> str:
@@ -55,7 +56,12 @@ def run(ctx, setup, output, template, model_path, check):
         return
     announce_compilation(ctx)
     with results_transaction(s.results_dir, command="run", inputs=inputs, where=where) as stage:
-        results = run_setup(s, progress=lambda i, n, name: info(ctx, f"[{i + 1}/{n}] {name}") if n > 1 else None)
+        with Progress(ctx, len(s.trials), "run", unit="trial", bar=None if len(s.trials) > 1 else False) as bar:
+            # a bar on a terminal, "run [i/n] trial" lines in logs; one trial needs neither
+            results = run_setup(s, progress=(lambda i, n, name: bar.advance(s.trials[i - 1].name) if i else None)
+                                if len(s.trials) > 1 else None)
+            if len(s.trials) > 1:
+                bar.advance(s.trials[-1].name)
         from nmsctl.calibration.uncertainty import add_bands
 
         ensemble = add_bands(s, results)  # a calibrated model with bootstrap replicates beside it

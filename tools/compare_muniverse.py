@@ -64,12 +64,14 @@ def main():
     model = cbss.FastIcaCBSS(verbose=False)
     res = model.fit_predict(np.ascontiguousarray(rec.emg.T, dtype=np.float64), rec.fs)
     out["muniverse"] = {"seconds": time.perf_counter() - t}
-    spikes, _, scores = res
+    spikes, _, scores = res  # spikes: long table (onset, duration, sample, unit_id, event_type)
+    by_unit = {int(u): g["sample"].to_numpy().astype(np.int64) for u, g in spikes.groupby("unit_id")}
+    sil, cov = np.asarray(scores["sil"], float), np.asarray(scores["cov_isi"], float)
     # accepted as muniverse's own peel-off criterion does: SIL >= 0.9 and CoV of ISI <= 0.35
-    keep = [i for i in spikes if len(spikes[i]) >= 10 and scores["sil"][i] >= 0.9 and scores["cov_isi"][i] <= 0.35]
-    trains = [np.asarray(spikes[i], dtype=np.int64) for i in keep]
+    keep = [i for i, x in by_unit.items() if len(x) >= 10 and sil[i] >= 0.9 and cov[i] <= 0.35]
+    trains = [by_unit[i] for i in keep]
     out["muniverse"]["units"] = len(trains)
-    out["muniverse"]["candidates"] = len(spikes)
+    out["muniverse"]["candidates"] = len(sil)
     for name, est in (("nmsctl", ours), ("muniverse", trains)):
         pairs, _ = match_units(rec.reference, est, rec.fs) if est else ([(None, None)] * 5, None)
         out[name]["roa_reference"] = [round(ag.roa, 3) if ag is not None else 0.0 for _, ag in pairs]

@@ -24,7 +24,8 @@ def command_line() -> str:
     """The command line of this process, shell-quoted."""
     argv = list(sys.argv)
     if argv:
-        argv[0] = Path(argv[0]).name
+        # `python -m nmsctl` runs nmsctl/__main__.py: record it as the command people type
+        argv[0] = "nmsctl" if Path(argv[0]).name == "__main__.py" else Path(argv[0]).name
     return " ".join(shlex.quote(a) for a in argv)
 
 

@@ -592,3 +592,78 @@ def test_ci_runs_the_readme_setup_commands_in_order():
     assert "nmsctl " in commands[0] and ("pip install . " in commands[0] or 'pip install ".[' in commands[0])
     assert "pytest" in commands[1] and 'pip install -e ".[test]"' in commands[1]
     assert "readme_commands.py" in (REPO / ".ci" / "run").read_text()
+
+
+# ------------------------------------------------- found by an adversarial review (kinds 1-4)
+def test_symlinked_results_path_cannot_hide_an_input(runner, setup, tmp_path):
+    """-o through a symlinked folder is the same place as the real one: an input inside it is refused."""
+    real = tmp_path / "preal"
+    real.mkdir()
+    (tmp_path / "plink").symlink_to(real)
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(real / "r")]).exit_code == 0
+    model = real / "r" / "model_copy.xml"
+    model.write_bytes((setup.parent / "model.xml").read_bytes())
+    before = snapshot(real)
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(tmp_path / "plink" / "r")])
+    error_line(r, 2, "inside the results directory")
+    assert snapshot(real) == before
+
+
+def test_results_directory_that_is_a_symlink(runner, setup, tmp_path):
+    """-o naming a symlink to a results directory replaces the real directory and leaves nothing behind."""
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / "real")]).exit_code == 0
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    set_trial_name(setup, "renamed")
+    for _ in range(2):
+        assert runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / "link")]).exit_code == 0
+    assert (tmp_path / "link").is_symlink()
+    assert sorted(p.name for p in (tmp_path / "real").iterdir() if p.is_dir()) == ["renamed"]
+    assert no_leftovers(tmp_path)
+
+
+@pytest.mark.parametrize("target", ["emg.sto", "run.xml", "out/metrics.json", "notes.json"])
+def test_batch_summary_never_replaces_another_file(runner, setup, target):
+    folder = setup.parent
+    (folder / "notes.json").write_text('{"mine": 1}')
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    before = snapshot(folder)
+    r = runner.invoke(cli, ["batch", str(setup), "--summary", str(folder / target)])
+    assert r.exit_code == 2, r.output
+    assert "--summary" in r.output and "Traceback" not in r.output
+    assert snapshot(folder) == before
+
+
+def test_simulate_ankle_output_is_a_results_directory(runner, tmp_path):
+    mine = tmp_path / "foreign"
+    mine.mkdir()
+    (mine / "ta.h5").write_text("mine")
+    r = runner.invoke(cli, ["simulate", "ankle", "-o", str(mine), "--duration", "6", "--units", "5"])
+    error_line(r, 2, "not written by nmsctl")
+    assert (mine / "ta.h5").read_text() == "mine" and len(list(mine.iterdir())) == 1
+
+
+def test_simulate_hdemg_writes_its_pair_together(runner, tmp_path, monkeypatch):
+    """An interrupt while writing the truth file leaves neither file of the pair (and the old pair intact)."""
+    import nmsctl.simulate.hdemg as hd
+
+    out = tmp_path / "s.h5"
+    assert runner.invoke(cli, ["simulate", "hdemg", "-o", str(out), "--duration", "6", "--units", "5"]).exit_code == 0
+    before = snapshot(tmp_path)
+    real = hd.write_simulation
+
+    def interrupted(sim, path, **kw):
+        real(sim, path, **kw)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hd, "write_simulation", interrupted)
+    r = runner.invoke(cli, ["simulate", "hdemg", "-o", str(out), "--duration", "6", "--units", "5", "--seed", "3"])
+    assert r.exit_code == 130
+    assert snapshot(tmp_path) == before
+    assert no_leftovers(tmp_path)
+
+
+@pytest.mark.parametrize("partition", ["x\n#SBATCH --wrap=evil", "a b", "p;rm"])
+def test_slurm_options_cannot_inject_directives(runner, setup, tmp_path, partition):
+    r = runner.invoke(cli, ["slurm", str(setup), "-o", str(tmp_path / "jobs"), "--partition", partition])
+    error_line(r, 2, "--partition")
+    assert not (tmp_path / "jobs").exists()

@@ -56,6 +56,9 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
             seen.setdefault(j.results_dir, j.setup)
     if dup:
         raise InputError(dup)
+    spath = Path(summary_path) if summary_path else (Path(output_root) / "batch_summary.json" if output_root
+                                                     else Path("batch_summary.json"))
+    _check_summary_path(spath, plan)
     n_threads = threads or max(1, (os.cpu_count() or 1) // jobs)
     running: set = set()
     lock = threading.Lock()
@@ -102,8 +105,6 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         p.send_signal(signal.SIGTERM)
                 raise
     rec = summary_record(plan, time.perf_counter() - t0)
-    spath = Path(summary_path) if summary_path else (Path(output_root) / "batch_summary.json" if output_root
-                                                     else Path("batch_summary.json"))
     spath.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(spath) as fh:
         json.dump(rec, fh, indent=2)
@@ -114,3 +115,35 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                    f"in {rec['seconds']:.1f} s; summary {spath.resolve()}", err=True)
     if rec["failed"]:
         ctx.exit(EXIT_SOME_FAILED)
+
+
+def _check_summary_path(spath: Path, plan) -> None:
+    """The summary may replace only an earlier summary: never a setup, an input or a results folder."""
+    from nmsctl.errors import InputError, Issue
+
+    where = "--summary"
+    real = Path(os.path.realpath(spath))
+    problems = []
+    if real.suffix.lower() != ".json":
+        problems.append(f"{spath} must end with .json (it is a JSON summary)")
+    if real.is_dir():
+        problems.append(f"{spath} is a directory")
+    for j in plan:
+        if Path(os.path.realpath(j.setup)) == real:
+            problems.append(f"{spath} is one of the setups")
+        if j.results_dir is not None:
+            rd = Path(os.path.realpath(j.results_dir))
+            if real == rd or rd in real.parents:
+                problems.append(f"{spath} lies inside the results directory {rd} of {j.setup}, which is replaced")
+    if real.is_file() and not problems:
+        try:
+            earlier = json.loads(real.read_text())
+            ours = isinstance(earlier, dict) and "n_setups" in earlier
+        except (OSError, UnicodeDecodeError, ValueError):
+            ours = False
+        if not ours:
+            problems.append(f"{spath} exists and is not an earlier batch summary; nmsctl never replaces "
+                            "other files: choose another --summary path")
+    if problems:
+        raise InputError([Issue(None, None, where, m) for m in problems])
+

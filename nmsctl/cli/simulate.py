@@ -80,7 +80,10 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
     except ValueError as exc:  # e.g. too short for the ramps
         raise InputError([Issue(None, None, None, str(exc))]) from None
     prov = provenance(None, [], {"simulator": "nmsctl.simulate.hdemg", **{k: str(v) for k, v in sim.params.items()}})
-    files = write_simulation(sim, out, muscle=muscle, provenance=prov)
+    from nmsctl.io.commit import files_transaction
+
+    with files_transaction(out) as stage:  # the EMG file and its _truth.csv appear together
+        files = [out.parent / f.name for f in write_simulation(sim, stage / out.name, muscle=muscle, provenance=prov)]
     info(ctx, f"wrote {', '.join(str(f) for f in files)}: {sim.emg.shape[1]} channels, {duration:g} s at {fs:g} Hz, "
               f"{len(sim.active_units)} active units of {n_units}, SNR {snr}"
               + (f", bad channel {sim.bad_channel + 1}" if sim.bad_channel is not None else ""))
@@ -103,5 +106,9 @@ def ankle(ctx, output, duration, n_units, snr, seed):
 
     prov = provenance(None, [], {"simulator": "nmsctl.simulate.ankle", "duration_s": duration, "n_units": n_units,
                                  "snr_db": snr, "seed": seed})
-    files = simulate_ankle(output, duration_s=duration, n_units=n_units, snr_db=snr, seed=seed, provenance=prov)
+    from nmsctl.io.commit import results_transaction
+
+    # the folder is a results directory like any other: built completely beside it, then swapped in
+    with results_transaction(output, command="simulate ankle", where="-o") as stage:
+        files = simulate_ankle(stage, duration_s=duration, n_units=n_units, snr_db=snr, seed=seed, provenance=prov)
     info(ctx, f"wrote {len(files)} files to {output}")

@@ -83,6 +83,13 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
         issues.append(Issue(None, None, "--time", f"{time_limit!r} is not a SLURM time; write minutes (30), "
                             "HH:MM:SS (01:30:00) or D-HH:MM:SS"))
     check_name(job_name, "job name", element="--job-name", issues=issues)
+    for opt, value in (("--partition", partition), ("--account", account)):
+        # written into '#SBATCH' lines: a newline or a space would inject or break directives
+        if value is not None and not re.fullmatch(r"[A-Za-z0-9_.,+\-]+", value):
+            issues.append(Issue(None, None, opt, f"{value!r} is not a SLURM {opt[2:]} name; use letters, digits "
+                                "and _ . , + - (a comma-separated list for several)"))
+    if re.fullmatch(r"0+[KMGT]?", mem.strip(), re.I):
+        issues.append(Issue(None, None, "--mem", f"{mem!r}: a task needs memory; write e.g. 2G"))
     plan = plan_jobs(setups, results_root)
     for j in plan:
         if j.status == "failed":

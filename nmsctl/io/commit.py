@@ -32,7 +32,7 @@ from pathlib import Path
 
 from nmsctl.errors import InputError, Issue, NmsctlError
 
-__all__ = ["MARKER", "OutputError", "results_transaction", "check_not_inputs", "describe_os_error"]
+__all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error"]
 
 MARKER = ".nmsctl-results"
 _STAGE = ".nmsctl-stage-"
@@ -189,25 +189,29 @@ def _fsync_tree(root: Path) -> None:
 
 def prepare_results_dir(results_dir, *, where: str = "results directory") -> Path:
     """Resolve and check a results directory before any work is done (exit 2 on problems)."""
-    rd = Path(os.path.abspath(os.path.expanduser(str(results_dir))))
+    # realpath: a symlink anywhere in the path (or the directory itself being one) must not let
+    # the containment and input checks compare different spellings of the same place
+    given = os.path.abspath(os.path.expanduser(str(results_dir)))
+    rd = Path(os.path.realpath(given))
+    shown = given if given == str(rd) else f"{given} (= {rd})"
     if rd == Path(rd.anchor) or str(rd) in ("/dev", "/proc", "/sys") or rd.is_relative_to("/dev") \
             or rd.is_relative_to("/proc") or rd.is_relative_to("/sys"):
-        raise InputError.at(None, None, None, f"{where} {rd} is not a place for results; name a new or "
+        raise InputError.at(None, None, None, f"{where} {shown} is not a place for results; name a new or "
                             "earlier nmsctl results directory")
     if rd.exists() and not rd.is_dir():
-        raise InputError.at(None, None, None, f"{where} {rd} exists and is not a directory; choose another path")
+        raise InputError.at(None, None, None, f"{where} {shown} exists and is not a directory; choose another path")
     for anc in rd.parents:
         if anc.exists():
             if not anc.is_dir():
-                raise InputError.at(None, None, None, f"{where} {rd}: {anc} is a file, not a directory; "
+                raise InputError.at(None, None, None, f"{where} {shown}: {anc} is a file, not a directory; "
                                     "choose another path")
             if not os.access(anc, os.W_OK | os.X_OK) and not (rd.parent.exists() and rd.parent != anc):
-                raise InputError.at(None, None, None, f"{where} {rd}: cannot create it in {anc} (not writable); "
+                raise InputError.at(None, None, None, f"{where} {shown}: cannot create it in {anc} (not writable); "
                                     "choose a writable place")
             break
     if rd.is_dir() and any(rd.iterdir()) and not (rd / MARKER).exists():
         raise InputError.at(None, None, None,
-                            f"{where} {rd} exists, is not empty and was not written by nmsctl (no {MARKER} "
+                            f"{where} {shown} exists, is not empty and was not written by nmsctl (no {MARKER} "
                             "file); nmsctl replaces a results directory as a whole, so name a new or empty "
                             "directory, or an earlier nmsctl results directory")
     return rd
@@ -286,9 +290,45 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         _unlock(lock, lock_path)
 
 
+@contextmanager
+def files_transaction(target):
+    """A set of files written next to ``target`` that appear together or not at all.
+
+    For commands whose output is a file plus companions (``simulate hdemg -o sim.h5`` also writes
+    ``sim_truth.csv``): yields a hidden staging folder beside ``target``; every file written there
+    is moved next to ``target`` when the block succeeds, with SIGINT/SIGTERM/SIGHUP held during the
+    renames, and the folder is removed in every case.
+    """
+    target = Path(os.path.realpath(os.path.expanduser(str(target))))
+    stage = target.parent / f".{target.name}{_STAGE}{secrets.token_hex(4)}"
+    stage.mkdir()
+    try:
+        try:
+            yield stage
+        except OSError as e:
+            reason = describe_os_error(e)
+            if reason is None:
+                raise
+            raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or target}; files written "
+                              "before are untouched") from None
+        names = sorted(p.name for p in stage.iterdir())
+        blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
+        try:
+            for name in names:
+                os.replace(stage / name, target.parent / name)
+            _fsync_dir(target.parent)
+        finally:
+            if old_mask is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
 def _swap(stage: Path, rd: Path) -> None:
-    """The two renames, with SIGINT/SIGTERM held until both are done."""
-    blocked = {signal.SIGINT, signal.SIGTERM}
+    """The two renames and the removal of the previous results, with SIGINT, SIGTERM and SIGHUP
+    held until all are done (a signal then arrives after a complete commit, with nothing left over)."""
+    blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
     old = None
     try:
@@ -302,8 +342,8 @@ def _swap(stage: Path, rd: Path) -> None:
                 os.replace(old, rd)
             raise
         _fsync_dir(rd.parent)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
     finally:
         if old_mask is not None:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)

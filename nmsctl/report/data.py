@@ -61,6 +61,9 @@ def read_run(results_dir, name: str | None = None) -> RunData:
                 for key, ds in g.items():
                     if key != "time":
                         t[key] = ds[()]
+                if "joint_moments" not in t:
+                    raise DataFileError.at(h5p, None, f"'/{tname}/joint_moments'", "missing: this results file "
+                                           "is incomplete or not written by `nmsctl run`; run it again")
                 trials[tname] = t
     except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:  # truncated, corrupt or not ours
         raise DataFileError.at(h5p, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
@@ -96,20 +99,25 @@ def read_decomposition(path) -> dict:
         raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
                                "`nmsctl decompose` first or name its decomposition.h5")
     grids = {}
-    with h5py.File(p, "r") as h5:
-        for gname, g in h5.items():
-            if not isinstance(g, h5py.Group) or "discharge_sample" not in g:
-                continue
-            grid = {k: g[k][()] for k in ("discharge_unit", "discharge_sample", "sil", "pnr", "mean_rate_hz",
-                                          "n_discharges") if k in g}
-            grid["muap_templates"] = g["muap_templates"][()] if "muap_templates" in g else None
-            grid["channels_used"] = g["channels_used"][()] if "channels_used" in g else None
-            grid["fs"] = float(g.attrs["fs"])
-            grid["n_samples"] = int(g.attrs["n_samples"])
-            grid["start_sample"] = int(g.attrs.get("start_sample", 0))
-            grid["muscle"] = str(g.attrs.get("muscle", gname))
-            grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
-            grids[gname] = grid
+    try:
+        with h5py.File(p, "r") as h5:
+            for gname, g in h5.items():
+                if not isinstance(g, h5py.Group) or "discharge_sample" not in g:
+                    continue
+                grid = {k: g[k][()] for k in ("discharge_unit", "discharge_sample", "sil", "pnr", "mean_rate_hz",
+                                              "n_discharges") if k in g}
+                grid["muap_templates"] = g["muap_templates"][()] if "muap_templates" in g else None
+                grid["channels_used"] = g["channels_used"][()] if "channels_used" in g else None
+                grid["fs"] = float(g.attrs["fs"])
+                grid["n_samples"] = int(g.attrs["n_samples"])
+                grid["start_sample"] = int(g.attrs.get("start_sample", 0))
+                grid["muscle"] = str(g.attrs.get("muscle", gname))
+                grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
+                grids[gname] = grid
+    except (OSError, KeyError, TypeError, ValueError) as exc:  # not HDF5, truncated, or not a decomposition
+        raise DataFileError.at(p.resolve(), None, None, f"cannot be read as an nmsctl decomposition "
+                               f"({type(exc).__name__}); name the decomposition.h5 that `nmsctl decompose` "
+                               "wrote") from None
     return {"path": str(p.resolve()), "grids": grids}
 
 

@@ -110,6 +110,10 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
             info(ctx, f"skipped {j.setup} (up to date: {j.results_dir})")
     if not tasks:
         info(ctx, "nothing to do: every setup is up to date (use --force to run them anyway)")
+        old_list = Path(jobs_dir) / "setups.tsv"
+        if old_list.is_file():  # an earlier script there would run them all again: say so, keep its logs
+            info(ctx, f"warning: {Path(jobs_dir).resolve() / 'nmsctl_array.sbatch'} is from an earlier call and lists "
+                      "setups that are now up to date; do not submit it")
         return
     jd = Path(jobs_dir).resolve()
     extra = "".join(f"#SBATCH --{k}={v}\n" for k, v in (("partition", partition), ("account", account)) if v)

@@ -185,6 +185,13 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
         end = a.start_sample + a.n_samples if b is None else min(a.start_sample + a.n_samples, b.start_sample + b.n_samples)
         ua = [x[(x >= start) & (x < end)] - start for x in a.discharges]
         ub = None if b is None else [x[(x >= start) & (x < end)] - start for x in b.discharges]
+        n_units = len(ua) // 2 if ub is None else min(len(ua), len(ub))
+        if group_size is not None and group_size > n_units:
+            raise click.BadParameter(f"{group_size} units per group, but {label} allows at most {n_units} "
+                                     "(two disjoint groups within a muscle)", param_hint="--group-size")
+        if window * a.fs > end - start:
+            raise click.BadParameter(f"{window:g} s is longer than the record of {label} "
+                                     f"({(end - start) / a.fs:g} s)", param_hint="--window")
         r = pooled_coherence(ua, end - start, a.fs, ub, group_size=group_size, n_iter=iterations, window_s=window,
                              alpha=alpha, seed=seed)
         spectra.append(pd.DataFrame({"pair": label, "frequency_hz": r.freqs, "coherence": r.coherence,

@@ -667,3 +667,11 @@ def test_slurm_options_cannot_inject_directives(runner, setup, tmp_path, partiti
     r = runner.invoke(cli, ["slurm", str(setup), "-o", str(tmp_path / "jobs"), "--partition", partition])
     error_line(r, 2, "--partition")
     assert not (tmp_path / "jobs").exists()
+
+
+@pytest.mark.parametrize("bad, needle", [("999", "channel 999 does not exist"), ("1-64", "every channel")])
+def test_decompose_check_validates_bad_channels_like_the_run(runner, tmp_path, emg_example, bad, needle):
+    r = runner.invoke(cli, ["decompose", "--emg", str(emg_example), "--bad-channels", bad, "--check",
+                            "-o", str(tmp_path / "o")])
+    error_line(r, 2, needle)
+    assert not (tmp_path / "o").exists()

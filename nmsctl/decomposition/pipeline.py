@@ -116,7 +116,11 @@ def decompose_setup(setup, progress=None, load_only: bool = False):
     for spec in setup.grids:
         t0 = time.perf_counter()
         rec = load_grid(spec, setup.path)
-        if load_only:
+        if load_only:  # --check: the setup's channel choices must fit the file, as the real run requires
+            bad = _bad_indices(spec, rec, setup.path)
+            if len(set(bad)) >= rec.n_channels:
+                raise SetupError.at(setup.path, spec.lines.get("badChannels"), "badChannels",
+                                    f"every channel of {spec.file.name} is marked bad; leave some to decompose")
             out.append(rec)
             continue
         cb = None

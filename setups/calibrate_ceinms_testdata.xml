@@ -10,7 +10,7 @@
   <activation>exponential</activation>
   <resultsDirectory>../results/calibrate_ceinms_testdata</resultsDirectory>
   <calibratedModel>subject_nmsctl_calibrated.xml</calibratedModel>
-  <optimizer><leastSquares starts="6" seed="1" maxEvaluations="20000"/></optimizer>
+  <optimizer><leastSquares starts="6" seed="1" maxEvaluations="8000" polishEvaluations="0"/></optimizer>
   <step name="knee_ankle">
     <dofs>R_knee_fe R_ankle_fe</dofs>
     <objective><fibreLengthBand lower="0.5" upper="1.5" weight="100"/></objective>

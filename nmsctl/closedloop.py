@@ -242,6 +242,56 @@ def _cholesky_solve(A, idx, nf, rhs, L, out):
 
 
 @numba.njit(cache=True)
+def _release_bounds(g, x, lo, hi, fixed, releases):
+    """Active-set release of the box QPs: free the bound constraints whose multipliers are negative.
+
+    The first three times every such bound is freed at once (fast on warm starts), later only the
+    most negative one (guarantees termination). Returns the updated release count, or -1 when no
+    multiplier is negative (the point is optimal).
+    """
+    n = x.shape[0]
+    worst, w = -1, 0.0
+    for i in range(n):
+        if fixed[i] and lo[i] < hi[i]:
+            lam = g[i] if x[i] <= lo[i] else -g[i]
+            if lam < -1e-14 * (1.0 + abs(g[i])) and lam < w:
+                worst, w = i, lam
+    if worst < 0:
+        return -1
+    releases += 1
+    if releases <= 3:
+        for i in range(n):
+            if fixed[i] and lo[i] < hi[i]:
+                lam = g[i] if x[i] <= lo[i] else -g[i]
+                if lam < -1e-14 * (1.0 + abs(g[i])):
+                    fixed[i] = False
+    else:
+        fixed[worst] = False
+    return releases
+
+
+@numba.njit(cache=True)
+def _step_to_bounds(x, p, lo, hi, fixed):
+    """Take the step ``p`` from ``x`` up to the first bound it meets; that bound becomes fixed."""
+    n = x.shape[0]
+    t, block = 1.0, -1
+    for i in range(n):
+        if p[i] > 0.0 and x[i] + p[i] > hi[i]:
+            ti = (hi[i] - x[i]) / p[i]
+            if ti < t:
+                t, block = ti, i
+        elif p[i] < 0.0 and x[i] + p[i] < lo[i]:
+            ti = (lo[i] - x[i]) / p[i]
+            if ti < t:
+                t, block = ti, i
+    for i in range(n):
+        x[i] = min(max(x[i] + t * p[i], lo[i]), hi[i])
+    if block >= 0:
+        x[block] = hi[block] if p[block] > 0.0 else lo[block]
+        fixed[block] = True
+
+
+@numba.njit(cache=True)
 def _box_qp(H, q, lo, hi, x, max_iter):
     """min 0.5 x'Hx + q'x on lo <= x <= hi (H symmetric positive definite), from feasible ``x``.
 
@@ -291,41 +341,11 @@ def _box_qp(H, q, lo, hi, x, max_iter):
             xmax = max(xmax, abs(x[i]))
         if size <= 1e-14 * xmax:
             # subspace minimum: release bounds with negative multipliers
-            worst, w, n_neg = -1, 0.0, 0
-            for i in range(n):
-                if fixed[i] and lo[i] < hi[i]:
-                    lam = g[i] if x[i] <= lo[i] else -g[i]
-                    if lam < -1e-14 * (1.0 + abs(g[i])):
-                        n_neg += 1
-                        if lam < w:
-                            worst, w = i, lam
-            if worst < 0:
+            releases = _release_bounds(g, x, lo, hi, fixed, releases)
+            if releases < 0:
                 return it
-            releases += 1
-            if releases <= 3:
-                for i in range(n):
-                    if fixed[i] and lo[i] < hi[i]:
-                        lam = g[i] if x[i] <= lo[i] else -g[i]
-                        if lam < -1e-14 * (1.0 + abs(g[i])):
-                            fixed[i] = False
-            else:
-                fixed[worst] = False
             continue
-        t, block = 1.0, -1
-        for i in range(n):
-            if p[i] > 0.0 and x[i] + p[i] > hi[i]:
-                ti = (hi[i] - x[i]) / p[i]
-                if ti < t:
-                    t, block = ti, i
-            elif p[i] < 0.0 and x[i] + p[i] < lo[i]:
-                ti = (lo[i] - x[i]) / p[i]
-                if ti < t:
-                    t, block = ti, i
-        for i in range(n):
-            x[i] = min(max(x[i] + t * p[i], lo[i]), hi[i])
-        if block >= 0:
-            x[block] = hi[block] if p[block] > 0.0 else lo[block]
-            fixed[block] = True
+        _step_to_bounds(x, p, lo, hi, fixed)
     return it
 
 
@@ -393,39 +413,11 @@ def _box_qp_lowrank(D, Jw, q, lo, hi, x, max_iter):
             size = max(size, abs(p[i]))
             xmax = max(xmax, abs(x[i]))
         if size <= 1e-14 * xmax:
-            worst, w = -1, 0.0
-            for i in range(n):
-                if fixed[i] and lo[i] < hi[i]:
-                    lam = g[i] if x[i] <= lo[i] else -g[i]
-                    if lam < -1e-14 * (1.0 + abs(g[i])) and lam < w:
-                        worst, w = i, lam
-            if worst < 0:
+            releases = _release_bounds(g, x, lo, hi, fixed, releases)
+            if releases < 0:
                 return it
-            releases += 1
-            if releases <= 3:
-                for i in range(n):
-                    if fixed[i] and lo[i] < hi[i]:
-                        lam = g[i] if x[i] <= lo[i] else -g[i]
-                        if lam < -1e-14 * (1.0 + abs(g[i])):
-                            fixed[i] = False
-            else:
-                fixed[worst] = False
             continue
-        t, block = 1.0, -1
-        for i in range(n):
-            if p[i] > 0.0 and x[i] + p[i] > hi[i]:
-                ti = (hi[i] - x[i]) / p[i]
-                if ti < t:
-                    t, block = ti, i
-            elif p[i] < 0.0 and x[i] + p[i] < lo[i]:
-                ti = (lo[i] - x[i]) / p[i]
-                if ti < t:
-                    t, block = ti, i
-        for i in range(n):
-            x[i] = min(max(x[i] + t * p[i], lo[i]), hi[i])
-        if block >= 0:
-            x[block] = hi[block] if p[block] > 0.0 else lo[block]
-            fixed[block] = True
+        _step_to_bounds(x, p, lo, hi, fixed)
     return it
 
 

@@ -76,3 +76,25 @@ def test_warning_tally_counts_repeats():
     for m in ["clamped", "clamped", "no root", "clamped"]:
         w.add(m)
     assert w.lines() == ["warning: clamped (× 3)", "warning: no root"]
+
+
+def test_calibration_section_shows_cross_validation_identifiability_and_bootstrap():
+    """The report renders calibration.json's validation, identifiability and bootstrap, not raw JSON."""
+    from nmsctl.report.build import calibration_section
+
+    cal = {"optimizer": "leastSquares", "seconds": 2.0, "steps": [{
+        "name": "s", "objective_start": 1.5, "objective": 0.4, "n_evaluations": 100, "parameters": [],
+        "identifiability": {"rank": 3, "n_parameters": 4, "condition_number": 1e6, "sensitivity_limit": 1e-3,
+                            "correlation_limit": 0.95, "parameters": [
+                                {"parameter": "c1[a]", "identifiable": False, "sensitivity": 0.5,
+                                 "most_correlated_with": "c2[a]", "correlation": 0.99},
+                                {"parameter": "c2[b]", "identifiable": True, "sensitivity": 1.0}]}}],
+        "validation": {"leave_one_trial_out": {"T1": {"knee_angle_r": {"r2": 0.61, "rmse": 5.25}}},
+                       "leave_one_trial_out_mean": {"knee_angle_r": {"r2": 0.61, "rmse": 5.25, "n_trials": 1}},
+                       "band_coverage": {"T1": {"knee_angle_r": 0.286}}},
+        "bootstrap": {"replicates": [{}, {}, {}], "method": "trials", "level": 0.95}}
+    _, _, html = calibration_section(cal)
+    assert 'data-kind="leave_one_trial_out"' in html and "0.610" in html and "5.25" in html
+    assert "rank 3 of 4" in html and "c1[a]" in html and "c2[b]" not in html
+    assert "28.6 %" in html and "3 bootstrap replicate" in html
+    assert "no cross-validation" not in html

@@ -10,7 +10,7 @@ import numpy as np
 
 from nmsctl.report import figures as F
 from nmsctl.report.cycles import cycles_from_events, detect_cycles, normalise_cycles
-from nmsctl.report.html import esc, figure, fmt, json_block, num_cell, page, provenance_table, window_figures
+from nmsctl.report.html import esc, figure, fmt, num_cell, page, provenance_table, window_figures
 from nmsctl.report.names import dof_label, sign_note
 
 METRIC_KEYS = ("r2", "rmse", "nrmse", "pearson_r", "n_frames")
@@ -255,12 +255,57 @@ def calibration_section(cal) -> tuple[str, str, str]:
         if r:
             inner += ('<h3>calibration trials, before → after</h3><table><tr><th class="l">trial</th><th class="l">DOF</th>'
                       f'<th>R² before</th><th>R² after</th><th>RMSE before</th><th>RMSE after</th></tr>{"".join(r)}</table>')
-    for key in ("cross_validation", "uncertainty"):
-        if key in cal:
-            inner += f"<h3>{esc(key.replace('_', ' '))}</h3>" + json_block(cal[key])
-    if not any(k in cal for k in ("cross_validation", "uncertainty")):
+        ident = st.get("identifiability") or {}
+        if ident.get("parameters"):
+            bad = [q for q in ident["parameters"] if not q.get("identifiable", True)]
+            rows = "".join(f'<tr><td class="l">{esc(q["parameter"])}</td><td>{fmt(q.get("sensitivity"), 4)}</td>'
+                           f'<td class="l">{esc(str(q.get("most_correlated_with") or ""))}</td>'
+                           f'<td>{fmt(q.get("correlation"), 2)}</td></tr>' for q in bad)
+            inner += (f'<h3>identifiability: rank {ident.get("rank")} of {ident.get("n_parameters")}, condition '
+                      f'number {fmt(ident.get("condition_number"), 3)}</h3><p class="note">{len(bad)} parameters the '
+                      "data cannot separate (relative sensitivity below "
+                      f'{fmt(ident.get("sensitivity_limit"), 4)} or |correlation| above '
+                      f'{fmt(ident.get("correlation_limit"), 2)} with another parameter)</p>')
+            if rows:
+                inner += ('<table class="identifiability"><tr><th class="l">parameter</th><th>sensitivity</th>'
+                          f'<th class="l">most correlated with</th><th>correlation</th></tr>{rows}</table>')
+    inner += validation_tables(cal.get("validation") or {})
+    boot = cal.get("bootstrap")
+    if boot:
+        inner += (f'<h3>uncertainty</h3><p class="note">{len(boot.get("replicates", []))} bootstrap replicate '
+                  f'calibrations ({esc(str(boot.get("method", "")))}), {fmt(100 * boot.get("level", 0.95), 0)} % bands '
+                  "in the results of <code>nmsctl run --model</code> of this calibration</p>")
+    if not cal.get("validation") and not boot:
         inner += '<p class="note">no cross-validation or uncertainty in this calibration.json</p>'
     return ("calibration", "calibration", inner)
+
+
+def validation_tables(val: dict) -> str:
+    """Held-out R² and RMSE per trial and DOF (named validation trials, leave-one-trial-out), and the
+    coverage of the bootstrap band on held-out frames, from ``calibration.json``'s ``validation``."""
+    out = ""
+    titles = {"validation_trials": "held-out validation trials (the calibrated model)",
+              "leave_one_trial_out": "leave-one-trial-out (each trial predicted by a calibration on the others)"}
+    for key, title in titles.items():
+        per = val.get(key)
+        if not per:
+            continue
+        rows = "".join(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof_label(dof))}</td>'
+                       f'<td>{fmt(m.get("r2"))}</td><td>{fmt(m.get("rmse"), 2)}</td></tr>'
+                       for tr, dofs in per.items() for dof, m in dofs.items())
+        mean = val.get(f"{key}_mean") or {}
+        rows += "".join(f'<tr class="mean"><td class="l">mean of {m.get("n_trials")}</td>'
+                        f'<td class="l">{esc(dof_label(dof))}</td><td>{fmt(m.get("r2"))}</td>'
+                        f'<td>{fmt(m.get("rmse"), 2)}</td></tr>' for dof, m in mean.items())
+        out += (f'<h3>{esc(title)}</h3><table class="validation" data-kind="{key}"><tr><th class="l">trial</th>'
+                f'<th class="l">DOF</th><th>R²</th><th>RMSE (N·m)</th></tr>{rows}</table>')
+    cov = val.get("band_coverage")
+    if cov:
+        rows = "".join(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof_label(dof))}</td>'
+                       f'<td>{fmt(100 * c, 1)} %</td></tr>' for tr, dofs in cov.items() for dof, c in dofs.items())
+        out += ('<h3>bootstrap band coverage on held-out frames</h3><table><tr><th class="l">trial</th>'
+                f'<th class="l">DOF</th><th>recorded moment inside the band</th></tr>{rows}</table>')
+    return out
 
 
 def decomposition_section(dec, run=None) -> tuple[str, str, str]:

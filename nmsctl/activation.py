@@ -72,6 +72,15 @@ def _check_range(name, values, lo=None, hi=None, *, lo_closed=False, hi_closed=F
     raise ValueError(f"{where} is outside the allowed range {''.join(parts)}{more}")
 
 
+def _excitation_matrix(excitation, clip: bool) -> np.ndarray:
+    """Excitations as a checked float array (n_frames, n_mtus), clipped to [0, 1] when ``clip``."""
+    x = np.asarray(excitation, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}")
+    _check_range("excitation", x)
+    return np.clip(x, 0.0, 1.0) if clip else x
+
+
 def filter_coefficients(c1, c2):
     """Coefficients of the twitch filter (Eq. 1) from the two pole parameters.
 
@@ -297,12 +306,7 @@ def twitch_response_at(excitation, c1, c2, delay, positions, *, clip=True):
     -------
     ndarray, shape (n_sets, n_out, n_mtus)
     """
-    x = np.asarray(excitation, dtype=float)
-    if x.ndim != 2:
-        raise ValueError(f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}")
-    _check_range("excitation", x)
-    if clip:
-        x = np.clip(x, 0.0, 1.0)
+    x = _excitation_matrix(excitation, clip)
     m = x.shape[1]
     c1 = np.atleast_2d(np.asarray(c1, dtype=float))
     shape = (c1.shape[0], m)
@@ -759,12 +763,7 @@ def delayed_at(excitation, delay, positions, *, clip=True):
     -------
     ndarray, shape (n_sets, n_out, n_mtus)
     """
-    x = np.asarray(excitation, dtype=float)
-    if x.ndim != 2:
-        raise ValueError(f"excitation must have shape (n_frames, n_mtus); got shape {x.shape}")
-    _check_range("excitation", x)
-    if clip:
-        x = np.clip(x, 0.0, 1.0)
+    x = _excitation_matrix(excitation, clip)
     d = np.atleast_2d(_check_range("delay", delay, 0.0, None, lo_closed=True))
     d = np.broadcast_to(d, (d.shape[0], x.shape[1]))
     pos = np.asarray(positions, dtype=float)

@@ -238,6 +238,15 @@ def _equilibrium_model(muscle_class: str, params: dict, m: int, curve_properties
     return model, state, muscles, coords
 
 
+def _set_frame(model, state, muscles, coords, lengths, activations) -> None:
+    """Put one frame's MTU lengths (slider coordinates, at rest) and activations into ``state``."""
+    for j in range(len(muscles)):
+        coords[j].setValue(state, float(lengths[j]), False)
+        coords[j].setSpeedValue(state, 0.0)
+        muscles[j].setActivation(state, float(activations[j]))
+    model.realizeVelocity(state)
+
+
 def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
                        curve_properties: dict | None = None) -> dict:
     """OpenSim's ``computeEquilibrium`` for straight-line MTUs at zero velocity.
@@ -269,11 +278,7 @@ def static_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
                                                  "active_force_length_multiplier", "passive_force_multiplier")}
     out["converged"] = np.zeros((n, m), dtype=bool)
     for i in range(n):
-        for j in range(m):
-            coords[j].setValue(state, float(lmt[i, j]), False)
-            coords[j].setSpeedValue(state, 0.0)
-            muscles[j].setActivation(state, float(a[i, j]))
-        model.realizeVelocity(state)
+        _set_frame(model, state, muscles, coords, lmt[i], a[i])
         for j in range(m):
             try:
                 muscles[j].computeEquilibrium(state)
@@ -322,11 +327,7 @@ def timed_equilibrium(muscle_class: str, params: dict, activation, mtu_length,
     clock = time.perf_counter
     cpu_clock = time.thread_time
     for i in range(n):
-        for j in range(m):
-            coords[j].setValue(state, float(lmt[i, j]), False)
-            coords[j].setSpeedValue(state, 0.0)
-            muscles[j].setActivation(state, float(a[i, j]))
-        model.realizeVelocity(state)
+        _set_frame(model, state, muscles, coords, lmt[i], a[i])
         for j in range(m):
             c0 = cpu_clock()
             t0 = clock()

@@ -591,7 +591,9 @@ def test_ci_runs_the_readme_setup_commands_in_order():
     assert len(commands) == 2
     assert "nmsctl " in commands[0] and ("pip install . " in commands[0] or 'pip install ".[' in commands[0])
     assert "pytest" in commands[1] and 'pip install -e ".[test]"' in commands[1]
-    assert "readme_commands.py" in (REPO / ".ci" / "run").read_text()
+    ci = (REPO / ".ci" / "run").read_text()
+    assert "readme_commands.py" in ci
+    assert f"TEST_COMMAND='{commands[1]}'" in ci and "\npython -m pytest\n" in ci
 
 
 # ------------------------------------------------- found by an adversarial review (kinds 1-4)
@@ -675,3 +677,20 @@ def test_decompose_check_validates_bad_channels_like_the_run(runner, tmp_path, e
                             "-o", str(tmp_path / "o")])
     error_line(r, 2, needle)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["simulate", "hdemg", "-o", "{t}/s.h5", "--duration", "nan"],
+    ["simulate", "hdemg", "-o", "{t}/s.h5", "--duration", "6", "--snr", "nan"],
+    ["simulate", "hdemg", "-o", "{t}/s.h5", "--duration", "6", "--snr", "inf"],
+    ["simulate", "ankle", "-o", "{t}/an", "--duration", "nan"],
+    ["simulate", "ankle", "-o", "{t}/an", "--snr", "inf"],
+    ["decompose", "--emg", "{emg}", "--fs", "nan", "-o", "{t}/d"],
+    ["report", "{t}", "--window", "nan", "-o", "{t}/r"],
+])
+def test_non_finite_option_values_are_usage_errors(runner, tmp_path, emg_example, args):
+    """NaN and inf pass click's ranges; every float option refuses them (exit 2, nothing written)."""
+    r = runner.invoke(cli, [a.format(t=tmp_path / "w", emg=emg_example) for a in args])
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output and ("finite" in r.output or "nan" in r.output or "inf" in r.output)
+    assert not (tmp_path / "w").exists()

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info
+from nmsctl.cli.common import FiniteFloat, error_boundary, info
 
 
 def _range(text, what):
@@ -88,11 +88,11 @@ def analyze():
 @click.option("--emg", type=click.Path(dir_okay=False, exists=True), default=None,
               help="EMG file (templates, force); default: the file named in the decomposition.")
 @click.option("--reference", is_flag=True, help="Analyse the reference decomposition stored in --emg.")
-@click.option("--mvc", type=click.FloatRange(min=0, min_open=True), default=None, help="Force that is 100 %% (default: the record's maximum).")
+@click.option("--mvc", type=FiniteFloat(min=0, min_open=True), default=None, help="Force that is 100 %% (default: the record's maximum).")
 @click.option("--plateau", default=None, help="Steady state START:END (s); default: force >= 90 %% of its maximum.")
 @click.option("--fibre-axis", type=click.Choice(["rows", "columns"]), default="rows",
               help="Fibres along the grid's rows index (default, the long side of a 13x5 grid) or its columns.")
-@click.option("--max-isi", type=click.FloatRange(min=0, min_open=True), default=None, help="Leave intervals longer than this (s) out of the rates.")
+@click.option("--max-isi", type=FiniteFloat(min=0, min_open=True), default=None, help="Leave intervals longer than this (s) out of the rates.")
 @click.pass_context
 @error_boundary
 def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, max_isi):
@@ -150,11 +150,11 @@ def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, 
 @analyze.command()
 @click.argument("decomposition", type=click.Path(exists=True))
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
-@click.option("--window", type=click.FloatRange(min=0.05, max=60.0), default=1.0, show_default=True, help="Welch segment (s).")
+@click.option("--window", type=FiniteFloat(min=0.05, max=60.0), default=1.0, show_default=True, help="Welch segment (s).")
 @click.option("--iterations", type=click.IntRange(min=1, max=100000), default=100, show_default=True, help="Random splits averaged.")
 @click.option("--group-size", type=click.IntRange(min=1), default=None, help="Units per group (default: as many as possible).")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--alpha", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), default=0.95, show_default=True, help="Confidence of the confidence level.")
+@click.option("--alpha", type=FiniteFloat(min=0, max=1, min_open=True, max_open=True), default=0.95, show_default=True, help="Confidence of the confidence level.")
 @click.pass_context
 @error_boundary
 def coherence(ctx, decomposition, output, window, iterations, group_size, seed, alpha):
@@ -216,10 +216,10 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
 @analyze.command()
 @click.argument("decomposition", type=click.Path(exists=True))
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
-@click.option("--smoothing", type=click.FloatRange(min=0, max=10, min_open=True), default=0.4, show_default=True, help="Hann window of the CSTs (s).")
-@click.option("--vaf", "vaf_threshold", type=click.FloatRange(min=0, max=1, min_open=True), default=0.9, show_default=True, help="VAF threshold.")
-@click.option("--muscle-vaf", type=click.FloatRange(min=0, max=1), default=0.75, show_default=True, help="Per-muscle VAF threshold.")
-@click.option("--rate", type=click.FloatRange(min=1, max=100000), default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
+@click.option("--smoothing", type=FiniteFloat(min=0, max=10, min_open=True), default=0.4, show_default=True, help="Hann window of the CSTs (s).")
+@click.option("--vaf", "vaf_threshold", type=FiniteFloat(min=0, max=1, min_open=True), default=0.9, show_default=True, help="VAF threshold.")
+@click.option("--muscle-vaf", type=FiniteFloat(min=0, max=1), default=0.75, show_default=True, help="Per-muscle VAF threshold.")
+@click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.pass_context
 @error_boundary
@@ -269,7 +269,7 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
 @click.option("--properties", type=click.Path(dir_okay=False, exists=True), required=True,
               help="unit_properties.csv of `nmsctl analyze units` (recruitment thresholds rt_pct_max).")
-@click.option("--exponent", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--exponent", type=FiniteFloat(min=0, min_open=True), default=1.0, show_default=True,
               help="Twitch force = threshold ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
 @click.option("--no-saturation", is_flag=True, help="No Fuglevand rate saturation of the twitches.")
 @click.pass_context

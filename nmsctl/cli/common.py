@@ -129,3 +129,21 @@ def announce_compilation(ctx: click.Context) -> None:
     verbosity = ctx.find_root().obj.get("verbosity", 0)
     if (verbosity >= 1 or (verbosity >= 0 and sys.stderr.isatty())) and not kernels_cached():
         click.echo("nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)", err=True)
+
+
+class FiniteFloat(click.FloatRange):
+    """A float option that must be finite (click's FloatRange lets NaN through every bound).
+
+    Used for every float option, so ``--duration nan`` is a usage error (exit 2) on every command
+    instead of a crash or a silently NaN result.
+    """
+
+    name = "finite float"
+
+    def convert(self, value, param, ctx):
+        import math
+
+        v = super().convert(value, param, ctx)
+        if v is not None and not math.isfinite(v):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return v

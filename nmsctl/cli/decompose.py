@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info, output_option
+from nmsctl.cli.common import FiniteFloat, error_boundary, info, output_option
 
 
 def _quick_setup(emg, fs, fmt, muscle, select, layout_code, bad, time_range, params, output):
@@ -57,7 +57,7 @@ def _parse_params(values):
 @output_option
 @click.option("--emg", "emg", type=click.Path(dir_okay=False), default=None,
               help="Quick look: decompose this EMG file (.mat, .h5, .csv) with the default parameters.")
-@click.option("--fs", type=float, default=None, help="Sampling rate in Hz (CSV without a time column; must match the file otherwise).")
+@click.option("--fs", type=FiniteFloat(), default=None, help="Sampling rate in Hz (CSV without a time column; must match the file otherwise).")
 @click.option("--format", "fmt", type=click.Choice(["otb-mat", "hdf5", "csv", "otb+"]), default=None,
               help="EMG file format (default: from the extension).")
 @click.option("--muscle", default=None, help="Muscle name for the outputs (default: the file name).")

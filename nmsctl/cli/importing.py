@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info
+from nmsctl.cli.common import FiniteFloat, error_boundary, info
 from nmsctl.errors import InputError, Issue, NmsctlError
 
 
@@ -84,7 +84,7 @@ def _write(ctx, result, output, extra_provenance):
                    "modelled DOFs, e.g. hip_flexion_r for the hamstrings of a knee model.")
 @click.option("--range", "ranges", multiple=True, metavar="NAME=MIN:MAX",
               help="Grid range of a coordinate in degrees (default: its range in the .osim). Repeatable.")
-@click.option("--node-spacing", type=float, default=5.0, show_default=True,
+@click.option("--node-spacing", type=FiniteFloat(), default=5.0, show_default=True,
               help="Largest B-spline node spacing, degrees.")
 @click.option("--samples-per-interval", type=click.IntRange(1, 10), default=2, show_default=True,
               help="OpenSim length samples per node interval along each coordinate.")
@@ -93,10 +93,10 @@ def _write(ctx, result, output, extra_provenance):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the validation poses.")
 @click.option("--curve-set", type=click.Choice(["auto", "ceinms", "deGrooteFregly2016", "thelen2003"]),
               default="auto", show_default=True, help="Muscle curves; auto: from the muscles' OpenSim class.")
-@click.option("--c1", type=float, default=None, help="Activation c1 of every MTU (default -0.9).")
-@click.option("--c2", type=float, default=None, help="Activation c2 of every MTU (default -0.85).")
-@click.option("--shape-factor", type=float, default=None, help="Activation shape factor A (default -1.5).")
-@click.option("--em-delay", type=float, default=None, help="Electromechanical delay, s (default 0.015).")
+@click.option("--c1", type=FiniteFloat(), default=None, help="Activation c1 of every MTU (default -0.9).")
+@click.option("--c2", type=FiniteFloat(), default=None, help="Activation c2 of every MTU (default -0.85).")
+@click.option("--shape-factor", type=FiniteFloat(), default=None, help="Activation shape factor A (default -1.5).")
+@click.option("--em-delay", type=FiniteFloat(), default=None, help="Electromechanical delay, s (default 0.015).")
 @click.option("--no-kinematics", is_flag=True,
               help="Parameters only: no B-splines, no OpenSim needed (use MuscleAnalysis lengths/moment arms).")
 @click.option("--name", default=None, help="Model name (default: the OpenSim model's).")
@@ -138,7 +138,7 @@ def import_osim(ctx, osim, dofs, muscles, extra_coordinates, ranges, node_spacin
               help="Folder of CEINMS-RT spline coefficient files (or one file).")
 @click.option("--activation", type=click.Choice(["exponential", "piecewise"]), default="exponential",
               show_default=True, help="Activation model the model is meant for (checks the shape factors).")
-@click.option("--em-delay", type=float, default=None,
+@click.option("--em-delay", type=FiniteFloat(), default=None,
               help="Electromechanical delay for every MTU, s (CEINMS-RT keeps it in its setups as <EMD>).")
 @click.option("--all-mtus", is_flag=True, help="Keep MTUs that span none of the subject's DOFs.")
 @click.option("--name", default=None, help="Model name (default: the subject file's stem).")

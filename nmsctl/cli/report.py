@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info
+from nmsctl.cli.common import FiniteFloat, error_boundary, info
 
 
 def _read_events(path):
@@ -39,7 +39,7 @@ def _read_events(path):
 @click.option("--events", type=click.Path(dir_okay=False, exists=True), default=None,
               help="Text file of cycle start times (s), one per line, for every trial (instead of the setups' "
                    "<cycleStarts> or cycles detected from the knee angle).")
-@click.option("--window", "window_s", type=click.FloatRange(min=0.5), default=6.0, show_default=True,
+@click.option("--window", "window_s", type=FiniteFloat(min=0.5), default=6.0, show_default=True,
               help="Length (s) of the selectable windows of the time view.")
 @click.pass_context
 @error_boundary

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import error_boundary, info
+from nmsctl.cli.common import FiniteFloat, error_boundary, info
 
 
 @click.group()
@@ -16,19 +16,19 @@ def simulate():
 @simulate.command("hdemg")
 @click.option("-o", "--output", "output", type=click.Path(dir_okay=False), required=True,
               help="HDF5 file to write (/emg + /truth); the true discharges also go to <stem>_truth.csv.")
-@click.option("--duration", type=click.FloatRange(min=1.0, max=3600.0), default=20.0, show_default=True, help="Seconds.")
-@click.option("--fs", type=click.FloatRange(min=500.0, max=100000.0), default=2048.0, show_default=True, help="Sampling rate, Hz.")
+@click.option("--duration", type=FiniteFloat(min=1.0, max=3600.0), default=20.0, show_default=True, help="Seconds.")
+@click.option("--fs", type=FiniteFloat(min=500.0, max=100000.0), default=2048.0, show_default=True, help="Sampling rate, Hz.")
 @click.option("--grid", "grid_code", default="GR08MM1305", show_default=True, help="Electrode grid code.")
 @click.option("--units", "n_units", type=click.IntRange(min=1, max=2000), default=40, show_default=True,
               help="Motor units in the pool under the grid.")
-@click.option("--level", type=click.FloatRange(min=0.0, max=1.0, min_open=True), default=0.25, show_default=True,
+@click.option("--level", type=FiniteFloat(min=0.0, max=1.0, min_open=True), default=0.25, show_default=True,
               help="Plateau of the trapezoidal excitation (fraction of the excitation that recruits the whole pool).")
-@click.option("--ramp", type=click.FloatRange(min=0.0), default=2.0, show_default=True, help="Ramp duration, s.")
+@click.option("--ramp", type=FiniteFloat(min=0.0), default=2.0, show_default=True, help="Ramp duration, s.")
 @click.option("--snr", default="20", show_default=True, help="Signal-to-noise ratio in dB, or 'none'.")
 @click.option("--powerline", type=click.Choice(["none", "50", "60"]), default="none", show_default=True,
               help="Add power-line interference.")
 @click.option("--bad-channel", "bad_channel", default=None, help="Make one channel bad: its number (from 1) or 'random'.")
-@click.option("--isi-cov", type=click.FloatRange(min=0.0, max=1.0), default=0.2, show_default=True,
+@click.option("--isi-cov", type=FiniteFloat(min=0.0, max=1.0), default=0.2, show_default=True,
               help="Coefficient of variation of the inter-discharge intervals.")
 @click.option("--muscle", default="simulated", show_default=True, help="Muscle name stored in the file.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed (same seed, same data).")
@@ -49,10 +49,10 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
     if snr.lower() == "none":
         snr_db = None
     else:
-        try:
-            snr_db = float(snr)
-        except ValueError:
-            raise InputError([Issue(None, None, "--snr", f"'{snr}' is not a number of dB or 'none'")]) from None
+        from nmsctl.check import parse_number
+
+        # finite dB (NaN or inf would make the noise NaN or zero silently); 'none' means no noise
+        snr_db = parse_number(snr, "--snr", element="--snr")
     n_ch = int(grid.layout.max()) + 1
     bad = None
     if bad_channel is not None:
@@ -92,10 +92,10 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
 @simulate.command("ankle")
 @click.option("-o", "--output", "output", type=click.Path(file_okay=False), required=True,
               help="Folder for ta.h5, sol.h5, gm.h5, truth_activation.sto, isometric_ik.mot, truth.json.")
-@click.option("--duration", type=click.FloatRange(min=6.0, max=600.0), default=12.0, show_default=True, help="Seconds.")
+@click.option("--duration", type=FiniteFloat(min=6.0, max=600.0), default=12.0, show_default=True, help="Seconds.")
 @click.option("--units", "n_units", type=click.IntRange(min=5, max=500), default=40, show_default=True,
               help="Motor units per muscle.")
-@click.option("--snr", type=float, default=20.0, show_default=True, help="Signal-to-noise ratio in dB.")
+@click.option("--snr", type=FiniteFloat(), default=20.0, show_default=True, help="Signal-to-noise ratio in dB.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.pass_context
 @error_boundary

@@ -1,6 +1,7 @@
 """``nmsctl simulate``: synthetic data with ground truth (``hdemg``: HD-EMG of a motor-neuron pool)."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -49,10 +50,13 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
     if snr.lower() == "none":
         snr_db = None
     else:
-        from nmsctl.check import parse_number
-
-        # finite dB (NaN or inf would make the noise NaN or zero silently); 'none' means no noise
-        snr_db = parse_number(snr, "--snr", element="--snr")
+        try:
+            snr_db = float(snr)
+        except ValueError:
+            raise InputError([Issue(None, None, "--snr", f"'{snr}' is not a number of dB or 'none'")]) from None
+        if not math.isfinite(snr_db):  # NaN or inf would make the noise NaN or zero silently
+            raise InputError([Issue(None, None, "--snr", f"'{snr}' is not a finite number of dB; give one, "
+                                    "or 'none' for no noise")])
     n_ch = int(grid.layout.max()) + 1
     bad = None
     if bad_channel is not None:

@@ -161,6 +161,48 @@ def inside(path, folder) -> bool:
     return p == f or f in p.parents
 
 
+__all__ += ["MIN_EMG_RATE_HZ", "MIN_EMG_DURATION_S", "check_emg_record"]
+
+#: Lowest sampling rate (Hz) and shortest record (s) the HD-EMG decomposition accepts.
+MIN_EMG_RATE_HZ = 500.0
+MIN_EMG_DURATION_S = 1.0
+
+
+def check_emg_record(n_samples: int, n_channels: int, fs: float, *, source=None):
+    """Check that an HD-EMG record of this shape and rate can be decomposed.
+
+    The one check behind both ``nmsctl decompose`` and its ``--check`` (and
+    :meth:`~nmsctl.decomposition.Decomposer.fit`), so that both refuse the same records with the
+    same message.
+
+    Parameters
+    ----------
+    n_samples, n_channels : int
+        Shape of the (selected, cropped) EMG, samples x channels.
+    fs : float
+        Sampling rate in Hz.
+    source : str or Path, optional
+        Where the EMG came from, for the message.
+
+    Raises
+    ------
+    InputError
+        The first problem found: a sampling rate that is not positive or too low for MUAPs, a
+        record shorter than :data:`MIN_EMG_DURATION_S`, or fewer samples than channels.
+    """
+    if not math.isfinite(fs) or fs <= 0:
+        raise InputError(Issue(source, None, "fs", f"sampling rate {fs:g} Hz must be a positive number"))
+    if fs < MIN_EMG_RATE_HZ:
+        raise InputError(Issue(source, None, "fs", f"sampling rate {fs:g} Hz is too low for HD-EMG "
+                               "decomposition (MUAPs need >= 1000 Hz; 2048 Hz is usual); check the value"))
+    if n_samples < MIN_EMG_DURATION_S * fs:
+        raise InputError(Issue(source, None, None, f"the EMG has {n_samples} samples ({n_samples / fs:.2f} s); "
+                               f"at least {MIN_EMG_DURATION_S:g} s is needed (10 s or more for reliable units)"))
+    if n_samples < n_channels:
+        raise InputError(Issue(source, None, None, f"the EMG has {n_samples} rows and {n_channels} columns; "
+                               "expected samples x channels (transpose it?)"))
+
+
 __all__ += ["check_sampling", "check_covers", "check_unit_interval", "check_outliers", "check_angle_units"]
 
 

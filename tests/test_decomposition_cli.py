@@ -237,6 +237,27 @@ def test_wrong_rate_in_the_file_is_caught(tmp_path):
     one_line_error(run("--emg", f, "-o", tmp_path / "o"), "204.8 Hz is too low for HD-EMG")
 
 
+@pytest.mark.parametrize("case", ["short window, --emg", "short window, setup", "rate too low, setup"])
+def test_check_refuses_what_the_run_refuses(tmp_path, case):
+    """``--check`` runs the run's record checks: same exit code, same one line, nothing written."""
+    if case == "short window, --emg":
+        args = ["--emg", EXAMPLE, "--time-range", "1:1.01", "-o", tmp_path / "o"]
+        needle = "the EMG has 20 samples (0.01 s); at least 1 s is needed"
+    elif case == "short window, setup":
+        args = [setup_file(tmp_path, [f'<grid name="ta"><file>{EXAMPLE}</file><timeRange start="1" end="1.01"/></grid>'])]
+        needle = "<grid 'ta'>: the EMG has 20 samples (0.01 s); at least 1 s is needed"
+    else:
+        from nmsctl.io.emg import read_emg
+
+        rec = read_emg(EXAMPLE)
+        f = write_emg_hdf5(tmp_path / "slow.h5", rec.emg, 204.8)
+        args = [setup_file(tmp_path, [f'<grid name="ta"><file>{f}</file></grid>'])]
+        needle = "204.8 Hz is too low for HD-EMG"
+    checked = one_line_error(run(*args, "--check"), needle)
+    assert one_line_error(run(*args), needle) == checked
+    assert not (tmp_path / "o").exists() and not (tmp_path / "out").exists()
+
+
 def test_no_units_still_writes_valid_outputs(tmp_path, rng):
     f = write_emg_hdf5(tmp_path / "noise.h5", rng.normal(size=(4096, 16)), 2048.0)
     r = run("--emg", f, "-o", tmp_path / "o", "--param", "maxSources=16", "--param", "threads=1")

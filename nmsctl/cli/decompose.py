@@ -68,7 +68,7 @@ def _parse_params(values):
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
               help="A setup parameter for --emg (e.g. silThreshold=0.88); repeatable.")
 @click.option("--no-openhdemg", is_flag=True, help="Do not write the openhdemg JSON files.")
-@click.option("--check", is_flag=True, help="Validate the setup and read its EMG files; decompose nothing.")
+@click.option("--check", is_flag=True, help="Validate the setup, read its EMG files and make the checks the run makes first (rate, length, channels); decompose nothing.")
 @click.option("--print-template", "template", is_flag=True, help="Print a commented decomposition-setup template and exit.")
 @click.pass_context
 @error_boundary

@@ -42,6 +42,7 @@ from nmsctl.decomposition.preprocessing import (bandpass, choose_extension_facto
 from nmsctl.decomposition.refine import reestimate, refine, spike_triggered_vector
 from nmsctl.decomposition.spikes import classify_spikes, isi_cov, pulse_to_noise_ratio
 from nmsctl.decomposition.whitening import extended_covariance, whiten, whitening_matrix
+from nmsctl.check import check_emg_record
 from nmsctl.errors import InputError, Issue
 
 __all__ = ["Decomposer", "MotorUnit", "DEFAULTS"]
@@ -313,6 +314,30 @@ class Decomposer:
         if issues:
             raise InputError(issues)
 
+    def check_input(self, n_samples: int, n_channels: int, fs: float, *, source=None):
+        """The checks :meth:`fit` makes before any work, without the EMG itself.
+
+        ``nmsctl decompose --check`` calls this on each loaded grid, so it refuses what the run
+        refuses, with the same message.
+
+        Parameters
+        ----------
+        n_samples, n_channels : int
+            Shape of the EMG that would be given to :meth:`fit`.
+        fs : float
+            Sampling rate in Hz.
+        source : str or Path, optional
+            Where the EMG came from, for messages.
+
+        Raises
+        ------
+        InputError
+            A sampling rate, record length or shape :func:`~nmsctl.check.check_emg_record`
+            refuses, or parameters that do not fit ``fs``.
+        """
+        check_emg_record(n_samples, n_channels, fs, source=source)
+        self._check_params(fs)
+
     def _select_channels(self, emg, fs, exclude, names, source):
         n_samples, n_ch = emg.shape
         excluded: dict[int, str] = {}
@@ -396,19 +421,8 @@ class Decomposer:
             fs = float(fs)
         except (TypeError, ValueError):
             raise InputError([Issue(source, None, "fs", f"sampling rate {fs!r} is not a number")]) from None
-        if not np.isfinite(fs) or fs <= 0:
-            raise InputError([Issue(source, None, "fs", f"sampling rate {fs:g} Hz must be a positive number")])
-        if fs < 500:
-            raise InputError([Issue(source, None, "fs", f"sampling rate {fs:g} Hz is too low for HD-EMG "
-                                    "decomposition (MUAPs need >= 1000 Hz; 2048 Hz is usual); check the value")])
-        self._check_params(fs)
         n_samples, n_ch = emg.shape
-        if n_samples < fs:
-            raise InputError([Issue(source, None, None, f"the EMG has {n_samples} samples ({n_samples / fs:.2f} s); "
-                                    "at least 1 s is needed (10 s or more for reliable units)")])
-        if n_samples < n_ch:
-            raise InputError([Issue(source, None, None, f"the EMG has {n_samples} rows and {n_ch} columns; "
-                                    "expected samples x channels (transpose it?)")])
+        self.check_input(n_samples, n_ch, fs, source=source)
         keep, excluded = self._select_channels(emg, fs, exclude, channel_names, source)
         dtype = np.float32 if self.dtype == "float32" else np.float64
         timings["channels"] = time.perf_counter() - t_start

@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import logging
 import time
-
+from contextlib import contextmanager
 
 from nmsctl.decomposition.estimator import Decomposer
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.decomposition_out import GridDecomposition
 from nmsctl.io.emg import GridLayout, read_emg, select_channels
 
-__all__ = ["load_grid", "decompose_grid", "decompose_setup", "layout_from_spec"]
+__all__ = ["load_grid", "check_grid", "decompose_grid", "decompose_setup", "layout_from_spec"]
 
 log = logging.getLogger("nmsctl.decompose")
 
@@ -75,17 +75,34 @@ def _bad_indices(spec, rec, setup_path):
     return out
 
 
+@contextmanager
+def _grid_errors(spec):
+    """The estimator's input errors as data-file errors that name the grid and its file."""
+    try:
+        yield
+    except (DataFileError, SetupError):
+        raise
+    except InputError as exc:
+        raise DataFileError([Issue(i.path or spec.file, i.line, i.element or f"grid '{spec.name}'", i.message)
+                             for i in exc.issues]) from None
+
+
+def check_grid(spec, rec, setup_path=None) -> None:
+    """What :func:`decompose_grid` would refuse before any work (``--check``), with the same message."""
+    bad = _bad_indices(spec, rec, setup_path)
+    if len(set(bad)) >= rec.n_channels:
+        raise SetupError.at(setup_path, spec.lines.get("badChannels"), "badChannels",
+                            f"every channel of {spec.file.name} is marked bad; leave some to decompose")
+    with _grid_errors(spec):
+        Decomposer(**spec.parameters).check_input(rec.emg.shape[0], rec.emg.shape[1], rec.fs, source=spec.file)
+
+
 def decompose_grid(spec, rec, setup_path=None, progress=None) -> GridDecomposition:
     """Decompose one loaded grid; returns what the writers need."""
     dec = Decomposer(**spec.parameters)
-    try:
+    with _grid_errors(spec):
         dec.fit(rec.emg, rec.fs, exclude=_bad_indices(spec, rec, setup_path), channel_names=rec.channel_names,
                 source=spec.file, progress=progress)
-    except (DataFileError, SetupError):
-        raise
-    except InputError as exc:  # from the estimator: say which grid and file
-        raise DataFileError([Issue(i.path or spec.file, i.line, i.element or f"grid '{spec.name}'", i.message)
-                             for i in exc.issues]) from None
     force = rec.force
     return GridDecomposition(
         name=spec.name, muscle=spec.muscle, decomposer=dec, emg=rec.emg, fs=rec.fs,
@@ -116,11 +133,8 @@ def decompose_setup(setup, progress=None, load_only: bool = False):
     for spec in setup.grids:
         t0 = time.perf_counter()
         rec = load_grid(spec, setup.path)
-        if load_only:  # --check: the setup's channel choices must fit the file, as the real run requires
-            bad = _bad_indices(spec, rec, setup.path)
-            if len(set(bad)) >= rec.n_channels:
-                raise SetupError.at(setup.path, spec.lines.get("badChannels"), "badChannels",
-                                    f"every channel of {spec.file.name} is marked bad; leave some to decompose")
+        if load_only:  # --check: the channel choices, record and parameters must pass the run's checks
+            check_grid(spec, rec, setup.path)
             out.append(rec)
             continue
         cb = None

@@ -635,6 +635,32 @@ def test_batch_summary_never_replaces_another_file(runner, setup, target):
     assert snapshot(folder) == before
 
 
+def test_batch_without_output_writes_nothing_outside_the_results_directories(setup, tmp_path):
+    """No -o, no --summary: the summary JSON is standard output (alone there); the working folder stays empty."""
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    before = snapshot(setup.parent)
+    r = subprocess.run(nmsctl_cmd("batch", setup), env=subprocess_env(), capture_output=True, text=True, cwd=cwd,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert (summary["n_setups"], summary["ok"]) == (1, 1) and "summary on standard output" in r.stderr
+    assert list(cwd.iterdir()) == []
+    out = setup.parent / "out"  # the setup's own <resultsDirectory>: the only thing added
+    assert sorted(set(snapshot(setup.parent)) - set(before)) == sorted(
+        str(p.relative_to(setup.parent)) for p in out.rglob("*") if p.is_file())
+    assert summary["setups"][0]["results_dir"] == str(out)
+
+
+def test_batch_summary_dash_is_standard_output(runner, setup, tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<nmsctlRun version='1'>\n")
+    r = runner.invoke(cli, ["batch", str(bad), "-o", str(tmp_path / "res"), "--summary", "-"])
+    assert r.exit_code == 4
+    assert json.loads(r.stdout)["failed"] == 1 and "not well-formed XML" in r.stderr
+    assert not (tmp_path / "res" / "batch_summary.json").exists()
+
+
 def test_simulate_ankle_output_is_a_results_directory(runner, tmp_path):
     mine = tmp_path / "foreign"
     mine.mkdir()

@@ -25,8 +25,10 @@ EXIT_SOME_FAILED = 4
               help="Put each setup's results in DIR/<setup file name without .xml> (default: each "
                    "setup's <resultsDirectory>).")
 @click.option("--force", is_flag=True, help="Run every setup, even those whose results are up to date.")
-@click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
-              help="Summary JSON (default: DIR/batch_summary.json with -o, else ./batch_summary.json).")
+@click.option("--summary", "summary_path", type=click.Path(dir_okay=False, allow_dash=True), default=None,
+              help="Summary JSON file, or - for standard output (default: DIR/batch_summary.json with -o; "
+                   "without -o it goes to standard output, so nothing is written outside the results "
+                   "directories).")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="Threads per setup (default: CPUs / jobs).")
 @click.pass_context
@@ -36,8 +38,9 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
 
     A setup is skipped when its results directory holds results of exactly this setup and
     these input files (SHA-256 in metrics.json's provenance), unless --force. Prints one line
-    per setup and writes a summary JSON (succeeded / failed with the one-line reason /
-    skipped, times). Exit code 0 when nothing failed, 4 when any setup failed.
+    per setup (on standard error) and writes a summary JSON (succeeded / failed with the
+    one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
+    unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
     from nmsctl.batch import plan_jobs, run_job, summary_record, up_to_date
     from nmsctl.cli.progress import Progress, verbosity
@@ -56,9 +59,12 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
             seen.setdefault(j.results_dir, j.setup)
     if dup:
         raise InputError(dup)
-    spath = Path(summary_path) if summary_path else (Path(output_root) / "batch_summary.json" if output_root
-                                                     else Path("batch_summary.json"))
-    _check_summary_path(spath, plan)
+    # without -o there is no one results directory to hold the summary: standard output, not the cwd
+    if summary_path == "-" or (summary_path is None and output_root is None):
+        spath = None
+    else:
+        spath = Path(summary_path) if summary_path else Path(output_root) / "batch_summary.json"
+        _check_summary_path(spath, plan)
     n_threads = threads or max(1, (os.cpu_count() or 1) // jobs)
     running: set = set()
     lock = threading.Lock()
@@ -105,14 +111,17 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         p.send_signal(signal.SIGTERM)
                 raise
     rec = summary_record(plan, time.perf_counter() - t0)
-    spath.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(spath) as fh:
-        json.dump(rec, fh, indent=2)
-        fh.write("\n")
+    if spath is None:
+        click.echo(json.dumps(rec, indent=2))
+    else:
+        spath.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_write(spath) as fh:
+            json.dump(rec, fh, indent=2)
+            fh.write("\n")
     v = ctx.find_root().obj.get("verbosity", 0)
     if v >= 0:
         click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
-                   f"in {rec['seconds']:.1f} s; summary {spath.resolve()}", err=True)
+                   f"in {rec['seconds']:.1f} s; summary {spath.resolve() if spath else 'on standard output'}", err=True)
     if rec["failed"]:
         ctx.exit(EXIT_SOME_FAILED)
 

@@ -218,3 +218,31 @@ def test_ceinms_subject_round_trip(tmp_path):
         assert numbers(a) == pytest.approx(numbers(b), rel=1e-12)
     for name, (x, y) in m.curves.items():
         assert (again.curves[name][0] == x).all() and (again.curves[name][1] == y).all()
+
+
+def test_setup_readers_do_not_import_the_numerics_packages():
+    """Setup readers share parameter definitions with the numerics through nmsctl.specs only."""
+    import ast
+    from pathlib import Path
+
+    import nmsctl.setup
+
+    # (model_xml builds the selected MTU curve set to validate its parameters: nmsctl.mtu is allowed)
+    numerics = ("nmsctl.calibration", "nmsctl.decomposition", "nmsctl.simulate", "nmsctl.analysis", "nmsctl.closedloop")
+    found = []
+    for f in sorted(Path(nmsctl.setup.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):  # function-level imports too
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            found += [f"{f.name}:{node.lineno}: {n}" for n in names if n.startswith(numerics)]
+    assert found == []
+
+
+def test_shared_specs_are_the_numerics_own():
+    from nmsctl import specs
+    from nmsctl.calibration import parameters
+    from nmsctl.decomposition import DEFAULTS, Decomposer
+
+    assert DEFAULTS is specs.DECOMPOSER_DEFAULTS and Decomposer().get_params() == specs.DECOMPOSER_DEFAULTS
+    assert parameters.ParameterSpec is specs.ParameterSpec and parameters.CALIBRATABLE is specs.CALIBRATABLE
+    assert parameters.ADMISSIBLE is specs.ADMISSIBLE

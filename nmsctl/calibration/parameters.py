@@ -1,52 +1,16 @@
-"""Calibrated parameters: sharing (global / single / groups), ranges, vector <-> model arrays."""
+"""Calibrated parameters: sharing (global / single / groups), ranges, vector <-> model arrays.
+
+The definitions the setup reader shares (admissible ranges, calibratable names,
+:class:`ParameterSpec`) live in :mod:`nmsctl.specs` and are re-exported here.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from nmsctl.model import MTU_PARAMETERS, Model
-
-#: admissible open/closed ranges of each attribute (what the model reader accepts)
-ADMISSIBLE = {
-    "c1": (-1.0, 0.0), "c2": (-1.0, 0.0), "shape_factor": (-3.0, 0.12), "em_delay": (0.0, 1.0),
-    "optimal_fibre_length": (0.0, np.inf), "tendon_slack_length": (0.0, np.inf),
-    "max_isometric_force": (0.0, np.inf), "strength_coefficient": (0.0, np.inf),
-    "max_contraction_velocity": (0.0, np.inf), "damping": (0.0, np.inf), "percentage_change": (0.0, 1.0),
-}
-#: XML names of the calibratable parameters (every one of them reaches the forward model)
-CALIBRATABLE = {k: v for k, v in MTU_PARAMETERS.items() if v in ADMISSIBLE}
-
-
-@dataclass
-class ParameterSpec:
-    """One calibrated parameter as written in a calibration step.
-
-    Attributes
-    ----------
-    name : str
-        XML name (``c1``, ``strengthCoefficient`` …).
-    sharing : {"global", "single", "groups"}
-    groups : list of list of str
-        For ``groups``: the MTU names of each group.
-    mode : {"absolute", "relative"}
-        ``absolute``: the calibrated value is the value; ``relative``: a factor on each MTU's
-        model value.
-    lo, hi : float
-    line : int or None
-    """
-
-    name: str
-    sharing: str
-    lo: float
-    hi: float
-    mode: str = "absolute"
-    groups: list[list[str]] = field(default_factory=list)
-    line: int | None = None
-
-    @property
-    def attribute(self) -> str:
-        return CALIBRATABLE[self.name]
+from nmsctl.model import Model
+from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec  # noqa: F401 (re-exported)
 
 
 @dataclass

@@ -44,42 +44,11 @@ from nmsctl.decomposition.spikes import classify_spikes, isi_cov, pulse_to_noise
 from nmsctl.decomposition.whitening import extended_covariance, whiten, whitening_matrix
 from nmsctl.check import check_emg_record
 from nmsctl.errors import InputError, Issue
+from nmsctl.specs import DECOMPOSER_DEFAULTS as DEFAULTS
 
 __all__ = ["Decomposer", "MotorUnit", "DEFAULTS"]
 
 log = logging.getLogger("nmsctl.decompose")
-
-#: Default parameters (also the defaults of the decomposition setup XML).
-DEFAULTS = dict(
-    band_low=20.0,
-    band_high=500.0,
-    powerline="auto",
-    bad_channels="auto",
-    extension_factor=None,
-    extension_target=1000,
-    whitening_threshold="auto",
-    contrast="skew",
-    max_sources=128,
-    batch_size=16,
-    max_iter=25,
-    tol=1e-4,
-    fixed_point_stride=2,
-    refine_iter=10,
-    min_distance_s=0.02,
-    sil_threshold=0.9,
-    min_discharges=10,
-    duplicate_roa=0.3,
-    duplicate_tolerance_s=0.001,
-    duplicate_max_lag_s=0.03,
-    deflation="peel",
-    deflation_lags=None,
-    patience=2,
-    final_iter=3,
-    final_peel=True,
-    template_window_s=0.025,
-    dtype="float32",
-    n_threads="auto",
-)
 
 
 @dataclass(eq=False)

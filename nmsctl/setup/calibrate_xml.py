@@ -10,13 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.calibration.parameters import ADMISSIBLE, CALIBRATABLE, ParameterSpec
 from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
+from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec
 
 OPTIMIZER_DEFAULTS = {
     "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},

@@ -16,11 +16,11 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.decomposition.estimator import DEFAULTS
 from nmsctl.check import check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
+from nmsctl.specs import DECOMPOSER_DEFAULTS
 
 __all__ = ["DecomposeSetup", "GridSpec", "read_decompose_setup", "parse_channel_list", "PARAMETERS",
            "TEMPLATE", "parameters_from_options"]
@@ -166,8 +166,8 @@ def _read_parameters(el, path, issues) -> dict:
 
 
 def _check_band(params, path, line, issues):
-    lo = params.get("band_low", DEFAULTS["band_low"])
-    hi = params.get("band_high", DEFAULTS["band_high"])
+    lo = params.get("band_low", DECOMPOSER_DEFAULTS["band_low"])
+    hi = params.get("band_high", DECOMPOSER_DEFAULTS["band_high"])
     if not lo < hi:
         issues.append(Issue(path, line, "bandLow", f"bandLow {lo:g} Hz must be below bandHigh {hi:g} Hz"))
 

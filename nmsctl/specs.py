@@ -1,0 +1,91 @@
+"""Parameter definitions shared by the setup readers and the numerics (plain data, no numerics).
+
+The setup readers in :mod:`nmsctl.setup` check values against these definitions and the
+numerics packages (:mod:`nmsctl.decomposition`, :mod:`nmsctl.calibration`) use them, so neither
+side imports the other's internals.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nmsctl.model import MTU_PARAMETERS
+
+__all__ = ["DECOMPOSER_DEFAULTS", "ADMISSIBLE", "CALIBRATABLE", "ParameterSpec"]
+
+# ------------------------------------------------------------------------------ decomposition
+#: Default parameters of :class:`~nmsctl.decomposition.Decomposer` (also the defaults of the
+#: decomposition setup XML).
+DECOMPOSER_DEFAULTS = dict(
+    band_low=20.0,
+    band_high=500.0,
+    powerline="auto",
+    bad_channels="auto",
+    extension_factor=None,
+    extension_target=1000,
+    whitening_threshold="auto",
+    contrast="skew",
+    max_sources=128,
+    batch_size=16,
+    max_iter=25,
+    tol=1e-4,
+    fixed_point_stride=2,
+    refine_iter=10,
+    min_distance_s=0.02,
+    sil_threshold=0.9,
+    min_discharges=10,
+    duplicate_roa=0.3,
+    duplicate_tolerance_s=0.001,
+    duplicate_max_lag_s=0.03,
+    deflation="peel",
+    deflation_lags=None,
+    patience=2,
+    final_iter=3,
+    final_peel=True,
+    template_window_s=0.025,
+    dtype="float32",
+    n_threads="auto",
+)
+
+# -------------------------------------------------------------------------------- calibration
+#: admissible open/closed ranges of each attribute (what the model reader accepts)
+ADMISSIBLE = {
+    "c1": (-1.0, 0.0), "c2": (-1.0, 0.0), "shape_factor": (-3.0, 0.12), "em_delay": (0.0, 1.0),
+    "optimal_fibre_length": (0.0, np.inf), "tendon_slack_length": (0.0, np.inf),
+    "max_isometric_force": (0.0, np.inf), "strength_coefficient": (0.0, np.inf),
+    "max_contraction_velocity": (0.0, np.inf), "damping": (0.0, np.inf), "percentage_change": (0.0, 1.0),
+}
+#: XML names of the calibratable parameters (every one of them reaches the forward model)
+CALIBRATABLE = {k: v for k, v in MTU_PARAMETERS.items() if v in ADMISSIBLE}
+
+
+@dataclass
+class ParameterSpec:
+    """One calibrated parameter as written in a calibration step.
+
+    Attributes
+    ----------
+    name : str
+        XML name (``c1``, ``strengthCoefficient`` …).
+    sharing : {"global", "single", "groups"}
+    groups : list of list of str
+        For ``groups``: the MTU names of each group.
+    mode : {"absolute", "relative"}
+        ``absolute``: the calibrated value is the value; ``relative``: a factor on each MTU's
+        model value.
+    lo, hi : float
+    line : int or None
+    """
+
+    name: str
+    sharing: str
+    lo: float
+    hi: float
+    mode: str = "absolute"
+    groups: list[list[str]] = field(default_factory=list)
+    line: int | None = None
+
+    @property
+    def attribute(self) -> str:
+        return CALIBRATABLE[self.name]

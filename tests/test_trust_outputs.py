@@ -12,7 +12,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -594,6 +596,48 @@ def test_ci_runs_the_readme_setup_commands_in_order():
     ci = (REPO / ".ci" / "run").read_text()
     assert "readme_commands.py" in ci
     assert f"TEST_COMMAND='{commands[1]}'" in ci and "\npython -m pytest\n" in ci
+
+
+def test_package_list_names_every_subpackage():
+    """pyproject.toml lists the packages (two are mapped example folders): none may be forgotten."""
+    tomllib = pytest.importorskip("tomllib")
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "nmsctl").rglob("__init__.py")}
+    assert found <= set(config["packages"])
+    for package, folder in config["package-dir"].items():
+        assert package in config["packages"] and (REPO / folder).is_dir()
+
+
+@pytest.mark.slow
+def test_printed_run_template_finds_the_example_after_a_plain_install(tmp_path):
+    """``pip install .`` (not editable), then the printed template names installed files that exist."""
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
+    for name in ("nmsctl", "example_data", "models"):
+        shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
+    site = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--target", str(site),
+                        str(src)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    shutil.rmtree(src)  # nothing may point back at the source tree
+    env = dict(os.environ, PYTHONPATH=str(site), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    home = tmp_path / "home"
+    home.mkdir()
+    where = subprocess.run([sys.executable, "-c", "import nmsctl; print(nmsctl.__file__)"], env=env, cwd=home,
+                           capture_output=True, text=True, check=True).stdout.strip()
+    assert Path(where).is_relative_to(site), where
+    tpl = subprocess.run(nmsctl_cmd("run", "--print-template"), env=env, cwd=home, capture_output=True, text=True)
+    assert tpl.returncode == 0, tpl.stderr
+    assert f"<model>{site / 'nmsctl' / 'example_models' / 'gait2392_knee_ankle_r.xml'}</model>" in tpl.stdout
+    assert f'file="{site / "nmsctl" / "example_data" / "walk36" / "emg.sto"}"' in tpl.stdout
+    body = re.sub(r"<!--.*?-->", "", tpl.stdout, flags=re.S)
+    assert "../" not in body.replace("<resultsDirectory>results/", "") and str(REPO) not in tpl.stdout
+    (home / "my_run.xml").write_text(tpl.stdout)
+    r = subprocess.run(nmsctl_cmd("run", "my_run.xml", "--check"), env=env, cwd=home, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "my_run.xml: OK (1 trials, 11 MTUs, DOFs knee_angle_r, ankle_angle_r)" in r.stderr
 
 
 # ------------------------------------------------- found by an adversarial review (kinds 1-4)

@@ -625,17 +625,20 @@ def test_printed_run_template_finds_the_example_after_a_plain_install(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(site), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     home = tmp_path / "home"
     home.mkdir()
-    where = subprocess.run([sys.executable, "-c", "import nmsctl; print(nmsctl.__file__)"], env=env, cwd=home,
-                           capture_output=True, text=True, check=True).stdout.strip()
+
+    def installed(*cmd):
+        return subprocess.run(cmd, env=env, cwd=home, capture_output=True, text=True, timeout=600)
+
+    where = installed(sys.executable, "-c", "import nmsctl; print(nmsctl.__file__)").stdout.strip()
     assert Path(where).is_relative_to(site), where
-    tpl = subprocess.run(nmsctl_cmd("run", "--print-template"), env=env, cwd=home, capture_output=True, text=True)
+    tpl = installed(*nmsctl_cmd("run", "--print-template"))
     assert tpl.returncode == 0, tpl.stderr
     assert f"<model>{site / 'nmsctl' / 'example_models' / 'gait2392_knee_ankle_r.xml'}</model>" in tpl.stdout
     assert f'file="{site / "nmsctl" / "example_data" / "walk36" / "emg.sto"}"' in tpl.stdout
     body = re.sub(r"<!--.*?-->", "", tpl.stdout, flags=re.S)
     assert "../" not in body.replace("<resultsDirectory>results/", "") and str(REPO) not in tpl.stdout
     (home / "my_run.xml").write_text(tpl.stdout)
-    r = subprocess.run(nmsctl_cmd("run", "my_run.xml", "--check"), env=env, cwd=home, capture_output=True, text=True)
+    r = installed(*nmsctl_cmd("run", "my_run.xml", "--check"))
     assert r.returncode == 0, r.stderr
     assert "my_run.xml: OK (1 trials, 11 MTUs, DOFs knee_angle_r, ankle_angle_r)" in r.stderr
 
@@ -696,7 +699,7 @@ def test_batch_without_output_writes_nothing_outside_the_results_directories(set
     assert summary["setups"][0]["results_dir"] == str(out)
 
 
-def test_batch_summary_dash_is_standard_output(runner, setup, tmp_path):
+def test_batch_summary_dash_is_standard_output(runner, tmp_path):
     bad = tmp_path / "bad.xml"
     bad.write_text("<nmsctlRun version='1'>\n")
     r = runner.invoke(cli, ["batch", str(bad), "-o", str(tmp_path / "res"), "--summary", "-"])

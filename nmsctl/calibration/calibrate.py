@@ -85,11 +85,13 @@ def preload_trials(setup: CalibrationSetup, model: Model, cache: dict) -> None:
             cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] = inputs
 
 
-def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None) -> CalibrationProblem:
+def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None,
+                  frame_weights=None) -> CalibrationProblem:
     """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs).
 
     ``trials`` defaults to the setup's calibration trials; ``cache`` (a dict) keeps loaded
-    trial inputs between calls.
+    trial inputs between calls; ``frame_weights`` (one array or None per trial) weight the
+    frames in the objective (:class:`CalibrationProblem`).
     """
     step_model = model.subset(step.dofs)
     loaded = [trial_inputs(setup, t, model, step.dofs, cache) for t in (setup.trials if trials is None else trials)]
@@ -98,7 +100,7 @@ def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cach
                               activation_model=setup.activation, dof_weights=step.dof_weights,
                               fibre_band=step.fibre_band, fibre_weight=step.fibre_weight,
                               failure_weight=step.failure_weight, tolerance=setup.tolerance,
-                              prior_weight=step.prior_weight)
+                              prior_weight=step.prior_weight, frame_weights=frame_weights)
 
 
 def calibrated_dofs(setup: CalibrationSetup) -> list[str]:
@@ -171,7 +173,8 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
     return out
 
 
-def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True) -> CalibrationResult:
+def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True,
+              frame_weights=None) -> CalibrationResult:
     """Calibrate every step in order; each step starts from the previous step's model.
 
     Parameters
@@ -183,6 +186,9 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
         Loaded trial inputs shared between calls (cross-validation folds).
     identify : bool
         Compute the identifiability report of every step from its final Jacobian.
+    frame_weights : list of (ndarray or None), optional
+        Per calibration trial (in ``setup.trials`` order), a weight per frame in every step's
+        objective (the cycle bootstrap's multiplicities); None: every frame counts once.
     """
     model = setup.model
     cache = {} if cache is None else cache
@@ -191,7 +197,7 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
     opts = setup.optimizer_options
     for step in setup.steps:
         t0 = time.perf_counter()
-        problem = build_problem(setup, step, model, cache=cache)
+        problem = build_problem(setup, step, model, cache=cache, frame_weights=frame_weights)
         z0 = problem.space.start()
         j0 = float(problem.objective(z0[None])[0])
         before = _scores(problem, z0)

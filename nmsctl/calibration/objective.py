@@ -5,6 +5,11 @@ J(z) = Σ_trials Σ_dofs w_d · SSE_d / (var(M_d) · n_frames)
      + w_f · (failed tendon equilibria / MTU-frames)
      + w_p · Σ_k (z_k − z0_k)² / k                         (prior: pull toward the uncalibrated values)
 
+Optional per-frame weights ω_t (``frame_weights``; the cycle bootstrap's multiplicities) make
+every frame sum, count and variance above a weighted one (SSE_d = Σ_t ω_t r_t², n_frames = Σ_t ω_t,
+var the ω-weighted variance): the objective of the data set in which frame t appears ω_t times,
+while each trial is still simulated once, whole (activation and tendon states run through it).
+
 ``z`` are the parameters in unit coordinates of their ranges and ``z0`` the uncalibrated model's
 values, so the prior treats every parameter alike whatever its physical unit.
 
@@ -52,12 +57,15 @@ class CalibrationProblem:
     max_evaluations : int, optional
         Hard budget: an evaluation that would exceed it raises :class:`BudgetExhausted`
         before any work, so ``n_evaluations`` never exceeds it.
+    frame_weights : list of (ndarray or None), optional
+        Per trial, a non-negative weight per frame (``time``) or None (every frame 1, the
+        default). Weight 0 drops a frame from the objective; an integer weight repeats it.
     """
 
     def __init__(self, space: ParameterSpace, trials: list[TrialInputs], dofs: list[str], curves: CurveSet, *,
                  tendon="stiff", activation_model="exponential", dof_weights=None, fibre_band=(0.5, 1.5),
                  fibre_weight=100.0, failure_weight=100.0, tolerance=1e-6, prior_weight=0.0,
-                 max_evaluations=None):
+                 max_evaluations=None, frame_weights=None):
         self.space = space
         self.trials = trials
         self.dofs = list(dofs)
@@ -73,16 +81,36 @@ class CalibrationProblem:
         self.max_evaluations = max_evaluations
         self.base = model_parameters(space.model, space.mtu_names)
         weights = dof_weights or {}
+        fw_list = list(frame_weights) if frame_weights is not None else [None] * len(trials)
+        if len(fw_list) != len(trials):
+            raise ValueError(f"{len(fw_list)} frame-weight arrays for {len(trials)} trials")
         self._targets = []
-        for t in trials:
+        #: per trial, (frame weights (n,) or None, their sum) for the penalty terms
+        self._frames = []
+        for t, fw in zip(trials, fw_list):
             cols = [t.dof_names.index(d) for d in self.dofs]
             rec = t.recorded_moments[:, cols]
             valid = ~np.isnan(rec)
-            n_valid = valid.sum(axis=0)
-            var = np.array([np.var(rec[valid[:, k], k]) if n_valid[k] > 1 else np.nan for k in range(len(cols))])
+            if fw is None:
+                n_valid = valid.sum(axis=0)
+                var = np.array([np.var(rec[valid[:, k], k]) if n_valid[k] > 1 else np.nan
+                                for k in range(len(cols))])
+                self._frames.append((None, float(t.time.shape[0])))
+            else:
+                fw = np.asarray(fw, dtype=float)
+                if fw.shape != t.time.shape or np.any(~np.isfinite(fw)) or np.any(fw < 0):
+                    raise ValueError(f"trial {t.name}: frame weights must be {t.time.shape[0]} finite values >= 0")
+                wv = valid * fw[:, None]
+                n_valid = wv.sum(axis=0)
+                var = np.array([_weighted_var(rec[valid[:, k], k], fw[valid[:, k]]) if n_valid[k] > 0 else np.nan
+                                for k in range(len(cols))])
+                self._frames.append((fw, float(fw.sum())))
             scale = np.array([np.sqrt(weights.get(d, 1.0) / (var[k] * n_valid[k])) if n_valid[k] > 1 and var[k] > 0
                               else 0.0 for k, d in enumerate(self.dofs)])
-            self._targets.append((cols, np.where(valid, rec, 0.0), valid, scale))
+            if fw is not None:
+                # sqrt(ω_t) on every residual: its square is the frame's weight in SSE
+                valid = valid * np.sqrt(fw)[:, None]
+            self._targets.append((cols, np.where(valid != 0, rec, 0.0), valid, scale))
         self.n_evaluations = 0
         self.seconds = 0.0
 
@@ -116,7 +144,7 @@ class CalibrationProblem:
     def _residuals(self, z, t0) -> np.ndarray:
         parts = []
         lo, hi = self.fibre_band
-        for trial, (cols, rec, valid, scale) in zip(self.trials, self._targets):
+        for trial, (cols, rec, valid, scale), (fw, n_w) in zip(self.trials, self._targets, self._frames):
             out = self.simulate(z, trial)
             m = out["joint_moments"][:, :, cols]  # (P, n, d)
             r = (m - rec[None]) * valid[None] * scale[None, None, :]
@@ -124,10 +152,12 @@ class CalibrationProblem:
             n = trial.time.shape[0]
             x = np.asarray(out["state"].norm_fibre_length).reshape(n, z.shape[0], -1)
             excess = np.maximum(lo - x, 0.0) + np.maximum(x - hi, 0.0)
-            parts.append(np.sqrt(self.fibre_weight / n * np.sum(excess * excess, axis=0)))  # (P, m)
+            sq = excess * excess if fw is None else excess * excess * fw[:, None, None]
+            parts.append(np.sqrt(self.fibre_weight / n_w * np.sum(sq, axis=0)))  # (P, m)
             if self.tendon == "elastic":
                 failed = ~np.asarray(out["state"].converged).reshape(n, z.shape[0], -1)
-                frac = failed.mean(axis=(0, 2))
+                frac = (failed.mean(axis=(0, 2)) if fw is None
+                        else np.einsum("t,tpm->p", fw, failed.astype(float)) / (n_w * failed.shape[2]))
                 parts.append(np.sqrt(self.failure_weight * frac)[:, None])
         if self.prior_weight > 0:
             parts.append(np.sqrt(self.prior_weight / z.shape[1]) * (z - self.z_prior[None]))
@@ -167,7 +197,7 @@ class CalibrationProblem:
         lo, hi = self.fibre_band
         r0_parts, j_parts = [], []
         try:
-            for trial, (cols, rec, valid, scale) in zip(self.trials, self._targets):
+            for trial, (cols, rec, valid, scale), (fw, n_w) in zip(self.trials, self._targets, self._frames):
                 n = trial.time.shape[0]
                 base = self.simulate(z[None], trial)
                 sub = replace(trial, mtu_names=[trial.mtu_names[i] for i in cols_mtu],
@@ -185,22 +215,33 @@ class CalibrationProblem:
                 J_m = (dcol * (valid * scale[None, :])[:, None, :]).transpose(0, 2, 1).reshape(n * len(cols), k)
                 x0 = np.asarray(base["state"].norm_fibre_length)
                 x1 = np.asarray(pert["state"].norm_fibre_length)
-                s0 = np.sum((np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0)) ** 2, axis=0)  # (m,)
-                s1 = np.sum((np.maximum(lo - x1, 0.0) + np.maximum(x1 - hi, 0.0)) ** 2, axis=0)  # (M,)
-                e0 = np.sqrt(self.fibre_weight / n * s0)
+                q0 = (np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0)) ** 2
+                q1 = (np.maximum(lo - x1, 0.0) + np.maximum(x1 - hi, 0.0)) ** 2
+                if fw is not None:
+                    q0, q1 = q0 * fw[:, None], q1 * fw[:, None]
+                s0 = np.sum(q0, axis=0)  # (m,)
+                s1 = np.sum(q1, axis=0)  # (M,)
+                e0 = np.sqrt(self.fibre_weight / n_w * s0)
                 m = x0.shape[1]
                 J_f = np.zeros((m, k))
-                np.add.at(J_f, (cols_mtu, owner), np.sqrt(self.fibre_weight / n * s1) - e0[cols_mtu])
+                np.add.at(J_f, (cols_mtu, owner), np.sqrt(self.fibre_weight / n_w * s1) - e0[cols_mtu])
                 r0_parts += [r_m0.ravel(), e0]
                 j_parts += [J_m, J_f]
                 if self.tendon == "elastic":
                     fail0 = ~np.asarray(base["state"].converged)
                     fail1 = ~np.asarray(pert["state"].converged)
-                    count0 = fail0.sum()
-                    dcount = np.zeros(k)
-                    np.add.at(dcount, owner, (fail1.astype(int) - fail0[:, cols_mtu]).sum(axis=0))
-                    rf0 = np.sqrt(self.failure_weight * count0 / fail0.size)
-                    rf1 = np.sqrt(self.failure_weight * np.maximum(count0 + dcount, 0) / fail0.size)
+                    if fw is None:
+                        count0 = fail0.sum()
+                        dcount = np.zeros(k)
+                        np.add.at(dcount, owner, (fail1.astype(int) - fail0[:, cols_mtu]).sum(axis=0))
+                        size = fail0.size
+                    else:  # frame-weighted counts (as in the residuals)
+                        count0 = float(fw @ fail0.sum(axis=1))
+                        dcount = np.zeros(k)
+                        np.add.at(dcount, owner, fw @ (fail1.astype(float) - fail0[:, cols_mtu]))
+                        size = n_w * fail0.shape[1]
+                    rf0 = np.sqrt(self.failure_weight * count0 / size)
+                    rf1 = np.sqrt(self.failure_weight * np.maximum(count0 + dcount, 0) / size)
                     r0_parts.append(np.array([rf0]))
                     j_parts.append((rf1 - rf0)[None, :])
         finally:
@@ -228,6 +269,15 @@ class CalibrationProblem:
         """Predicted moments per trial for one parameter set: list of (n, n_dofs)."""
         return [self.simulate(np.atleast_2d(z), t)["joint_moments"][0][:, cols]
                 for t, (cols, *_rest) in zip(self.trials, self._targets)]
+
+
+def _weighted_var(x, w) -> float:
+    """Variance of ``x`` with frequency weights ``w`` (population form, as :func:`numpy.var`)."""
+    sw = w.sum()
+    if sw <= 0:
+        return float("nan")
+    mean = float(w @ x) / sw
+    return float(w @ (x - mean) ** 2) / sw
 
 
 class BudgetExhausted(RuntimeError):

@@ -1,19 +1,41 @@
 """Prediction uncertainty of a calibrated model by bootstrap.
 
 Each replicate repeats the whole calibration (every step, from the uncalibrated model) on a
-resample of the calibration trials drawn with replacement, with its own multi-start seed. With
-one calibration trial the resample is that trial, so the spread is over multi-start solutions
-only. The replicates' parameter sets give, on any trial, a band (pointwise quantiles over the
+resample drawn with replacement, with its own multi-start seed, of either
+
+- the calibration **trials** (``over="trials"``): a trial drawn k times counts k times; with one
+  calibration trial the resample is that trial, so the spread is over multi-start solutions
+  only; or
+- the calibration trials' **gait cycles** (``over="cycles"``): in each trial, its c complete
+  cycles are drawn c times with replacement (a stratified bootstrap: every trial keeps its
+  number of cycles); a cycle drawn k times weights its frames k in the objective
+  (:class:`~nmsctl.calibration.objective.CalibrationProblem` ``frame_weights``), while the trial
+  is still simulated once, whole. Cycles are found exactly as ``nmsctl report`` finds them
+  (:func:`nmsctl.report.cycles.find_cycles`: the trial's ``<cycleStarts>``, else detected from
+  the knee angle). Frames outside every complete cycle (before the first, after the last, or in
+  a gap the detector left) keep weight 1 in every replicate: they are fitted as in the main
+  calibration but not resampled, so each replicate's objective has the main one's structure and
+  the spread comes from the cycles alone. A trial with fewer than 2 complete cycles cannot be
+  resampled that way and is refused (file:line).
+
+Default: ``trials`` with more than one calibration trial (trials are the units that differ most
+— task, day, electrode placement — and resampling them asks "which trials did the calibration
+get"); with one trial ``cycles`` when it has at least 2 complete cycles (a trial bootstrap of one
+trial is multi-start only), else multi-start.
+
+The replicates' parameter sets give, on any trial, a band (pointwise quantiles over the
 replicates) of the predicted joint moments, MTU forces and joint stiffness.
 
-What the band means: the spread of predictions caused by which trials (and which local optimum)
-the calibration happened to get. It is not a prediction interval for the recorded moment: the
-model's own error (EMG, moment arms, model form) is not in it, so its coverage of the recorded
-moment on held-out frames is expected to be below its nominal level; that coverage is reported.
+What the band means: the spread of predictions caused by which trials or cycles (and which local
+optimum) the calibration happened to get. It is not a prediction interval for the recorded
+moment: the model's own error (EMG, moment arms, model form) is not in it, so its coverage of the
+recorded moment on held-out frames is expected to be below its nominal level; that coverage is
+reported.
 
 The replicates are stored beside the calibrated model as ``<model file>.bootstrap.json``
-(:func:`sidecar_path`); ``nmsctl run --model <calibrated model>`` finds it there and adds
-``<quantity>_lower`` / ``<quantity>_upper`` arrays to the results.
+(:func:`sidecar_path`) with what was resampled (``over``; for cycles the cycle boundaries of
+every trial and each replicate's multiplicities); ``nmsctl run --model <calibrated model>``
+finds it there and adds ``<quantity>_lower`` / ``<quantity>_upper`` arrays to the results.
 """
 from __future__ import annotations
 
@@ -41,8 +63,93 @@ def _calibrated_attributes(setup) -> list[str]:
     return sorted({p.attribute for st in setup.steps for p in st.parameters})
 
 
-def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, progress=None, cache=None) -> dict:
-    """Calibrate ``n_replicates`` times on trial resamples; return the replicates.
+def cycle_plan(setup, cache=None, *, strict=True) -> list[dict]:
+    """The complete gait cycles of every calibration trial, for the cycle bootstrap.
+
+    Parameters
+    ----------
+    setup : CalibrationSetup
+        Cycle start times come from its trials' ``<cycleStarts>`` (``setup.uncertainty``);
+        otherwise cycles are detected from the joint angles of the calibrated DOFs.
+    cache : dict, optional
+        Loaded trial inputs (see :func:`nmsctl.calibration.calibrate.trial_inputs`).
+    strict : bool
+        Raise when a trial has fewer than 2 complete cycles (else return the plan as is).
+
+    Returns
+    -------
+    list of dict
+        Per trial (``setup.trials`` order): ``trial``, ``cycles`` (c, 2) start/end times,
+        ``how`` they were found, ``frame_cycle`` (n,) cycle index of each frame (-1 outside).
+
+    Raises
+    ------
+    SetupError
+        ``strict`` and a trial with fewer than 2 complete cycles (all such trials at once).
+    """
+    from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
+    from nmsctl.errors import SetupError
+    from nmsctl.report.cycles import find_cycles, frame_cycles
+
+    dofs = calibrated_dofs(setup)
+    starts = (setup.uncertainty or {}).get("cycle_starts") or {}
+    plan, issues = [], []
+    for trial in setup.trials:
+        inputs = trial_inputs(setup, trial, setup.model, dofs, cache)
+        cyc, how = find_cycles(inputs.time, inputs.joint_angles, inputs.dof_names, starts.get(trial.name))
+        plan.append({"trial": trial.name, "cycles": cyc, "how": how, "frame_cycle": frame_cycles(inputs.time, cyc)})
+        if len(cyc) < 2:
+            issues.append(Issue(setup.path, trial.line, f"trial name='{trial.name}'",
+                                f"the cycle bootstrap (<uncertainty over=\"cycles\">) needs at least 2 complete gait "
+                                f"cycles in every calibration trial; found {len(cyc)} ({how}, "
+                                f"{inputs.time[0]:g}-{inputs.time[-1]:g} s); give the cycle start times in "
+                                "<cycleStarts> or use over=\"trials\""))
+    if issues and strict:
+        raise SetupError(issues)
+    return plan
+
+
+def cycle_multiplicities(rng, plan) -> list[np.ndarray]:
+    """One replicate's draw: per trial, how often each of its cycles was drawn (sums to c)."""
+    out = []
+    for p in plan:
+        c = len(p["cycles"])
+        out.append(np.bincount(rng.integers(0, c, c), minlength=c))
+    return out
+
+
+def cycle_frame_weights(frame_cycle, multiplicity) -> np.ndarray:
+    """Frame weights from cycle multiplicities: a frame of cycle j weighs ``multiplicity[j]``,
+    a frame outside every cycle (index -1) weighs 1."""
+    idx = np.asarray(frame_cycle)
+    m = np.asarray(multiplicity, dtype=float)
+    return np.where(idx >= 0, m[np.clip(idx, 0, None)], 1.0)
+
+
+def resampling(setup, cache=None) -> tuple[str, list[dict] | None, str]:
+    """What a bootstrap of ``setup`` resamples: (``"trials"`` | ``"cycles"``, cycle plan, why).
+
+    ``over`` given in ``<uncertainty>`` is used as is (cycles: every trial must have at least 2
+    complete cycles, see :func:`cycle_plan`). By default: trials when there are several, cycles
+    when the one trial has at least 2 complete cycles, else trials (multi-start only).
+    """
+    unc = setup.uncertainty or {}
+    over = unc.get("over")
+    if over == "trials":
+        return "trials", None, "over=\"trials\" in the setup"
+    if over == "cycles":
+        return "cycles", cycle_plan(setup, cache), "over=\"cycles\" in the setup"
+    if len(setup.trials) > 1:
+        return "trials", None, "default with several calibration trials"
+    plan = cycle_plan(setup, cache, strict=False)
+    if len(plan[0]["cycles"]) >= 2:
+        return "cycles", plan, "default with one calibration trial that has at least 2 complete cycles"
+    return "trials", None, f"default with one calibration trial and no 2 complete cycles ({plan[0]['how']})"
+
+
+def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, progress=None, cache=None,
+              over: str | None = None) -> dict:
+    """Calibrate ``n_replicates`` times on resamples of the trials or cycles; return the replicates.
 
     Parameters
     ----------
@@ -50,38 +157,64 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
     n_replicates : int
         Number of bootstrap calibrations (>= 2).
     seed : int
-        Seed of the resampling; replicate ``i`` also uses optimiser seed ``seed + i``.
+        Seed of the resampling; replicate ``i`` also uses optimiser seed ``seed + i + 1`` (plus
+        the setup's optimiser seed).
     level : float
         Nominal level of the bands later computed from the replicates (0.95: 2.5–97.5 %).
     progress : callable, optional
         ``progress(step_name, n_evaluations, best_objective)``.
     cache : dict, optional
         Loaded trial inputs shared with other calibrations.
+    over : {"trials", "cycles"}, optional
+        What to resample; default ``setup.uncertainty["over"]``, then :func:`resampling`'s rule.
 
     Returns
     -------
     dict
-        ``method``, ``level``, ``seed``, ``attributes`` and ``replicates``: per replicate the
-        trials used, its objective and ``parameters`` ``{mtu: {attribute: value}}``.
+        ``method``, ``over``, ``over_reason``, ``level``, ``seed``, ``attributes`` and
+        ``replicates``: per replicate the trials used, its objective, evaluations and
+        ``parameters`` ``{mtu: {attribute: value}}``; with cycles also ``cycles`` (per trial the
+        boundaries in s, how they were found, frames inside and outside cycles) and per
+        replicate ``multiplicities`` ``{trial: [count per cycle]}``.
     """
     from nmsctl.calibration.calibrate import calibrate
 
+    if over is not None:
+        setup = replace(setup, uncertainty=dict(setup.uncertainty or {}, over=over))
+    over, plan, why = resampling(setup, cache)
     rng = np.random.default_rng(seed)
     attrs = _calibrated_attributes(setup)
     names = [t.name for t in setup.trials]
     reps = []
     for i in range(n_replicates):
-        pick = rng.integers(0, len(setup.trials), len(setup.trials))
-        trials = [setup.trials[j] for j in pick]
+        rec = {}
+        weights = None
+        if over == "cycles":
+            mult = cycle_multiplicities(rng, plan)
+            weights = [cycle_frame_weights(p["frame_cycle"], m) for p, m in zip(plan, mult)]
+            trials, rec["trials"] = list(setup.trials), list(names)
+            rec["multiplicities"] = {p["trial"]: [int(v) for v in m] for p, m in zip(plan, mult)}
+        else:
+            pick = rng.integers(0, len(setup.trials), len(setup.trials))
+            trials, rec["trials"] = [setup.trials[j] for j in pick], [names[j] for j in pick]
         opts = dict(setup.optimizer_options, seed=int(setup.optimizer_options.get("seed", 0)) + seed + i + 1)
         sub = replace(setup, trials=trials, optimizer_options=opts, validation_trials=[], leave_one_trial_out=False)
         res = calibrate(sub, progress=(lambda s, n, b, i=i: progress(f"bootstrap {i + 1}/{n_replicates}: {s}", n, b))
-                        if progress else None, cache=cache, identify=False)
-        reps.append({"trials": [names[j] for j in pick], "objective": res.objective,
-                     "evaluations": sum(st.n_evaluations for st in res.steps),
-                     "parameters": {m.name: {a: float(getattr(m, a)) for a in attrs} for m in res.model.mtus}})
-    return {"method": "bootstrap over calibration trials" if len(names) > 1 else "multi-start (one calibration trial)",
-            "level": level, "seed": seed, "attributes": attrs, "replicates": reps}
+                        if progress else None, cache=cache, identify=False, frame_weights=weights)
+        reps.append(dict(rec, objective=res.objective, evaluations=sum(st.n_evaluations for st in res.steps),
+                         parameters={m.name: {a: float(getattr(m, a)) for a in attrs} for m in res.model.mtus}))
+    if over == "cycles":
+        method = "bootstrap over gait cycles (stratified by calibration trial)"
+    else:
+        method = "bootstrap over calibration trials" if len(names) > 1 else "multi-start (one calibration trial)"
+    out = {"method": method, "over": over, "over_reason": why, "level": level, "seed": seed, "attributes": attrs}
+    if over == "cycles":
+        out["cycles"] = {p["trial"]: {"boundaries_s": [[float(a), float(b)] for a, b in p["cycles"]], "how": p["how"],
+                                      "frames_in_cycles": int((p["frame_cycle"] >= 0).sum()),
+                                      "frames_outside_cycles_weight_1": int((p["frame_cycle"] < 0).sum())}
+                         for p in plan}
+    out["replicates"] = reps
+    return out
 
 
 def replicate_models(model: Model, ensemble: dict) -> list[Model]:

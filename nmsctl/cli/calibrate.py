@@ -57,6 +57,10 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
             bar.detail(f"  [{step}] {n} evaluations, best objective {best:.5g}", level=2)
 
     cache = {}
+    if s.uncertainty:
+        from nmsctl.calibration.uncertainty import resampling
+
+        resampling(s, cache)  # a cycle bootstrap the trials cannot support is refused before any work
     with bar:
         result = run_calibration(s, progress=progress, cache=cache)
         if s.validation_trials or s.leave_one_trial_out:
@@ -77,8 +81,11 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
 
         ensemble = bootstrap(s, s.uncertainty["bootstrap"], seed=s.uncertainty["seed"],
                              level=s.uncertainty["level"], progress=progress, cache=cache)
-        info(ctx, f"bootstrap: {len(ensemble['replicates'])} replicate calibrations ({ensemble['method']}); "
-                  f"bands in nmsctl run --model {s.calibrated_model}")
+        info(ctx, f"bootstrap: {len(ensemble['replicates'])} replicate calibrations ({ensemble['method']}: "
+                  f"{ensemble['over_reason']}); bands in nmsctl run --model {s.calibrated_model}")
+        for trial, c in ensemble.get("cycles", {}).items():
+            info(ctx, f"  {trial}: {len(c['boundaries_s'])} cycles resampled, {c['frames_outside_cycles_weight_1']} "
+                      "frames outside complete cycles kept with weight 1")
         if s.validation_trials:
             report["validation"]["band_coverage"] = _coverage(s, result.model, ensemble, cache)
             for trial, dofs in report["validation"]["band_coverage"].items():

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from nmsctl.report import figures as F
-from nmsctl.report.cycles import cycles_from_events, detect_cycles, normalise_cycles
+from nmsctl.report.cycles import find_cycles, normalise_cycles
 from nmsctl.report.html import esc, figure, fmt, num_cell, page, provenance_table, window_figures
 from nmsctl.report.names import dof_label, sign_note
 
@@ -61,25 +61,10 @@ def write_csv(path: Path, rows, fields) -> None:
 def trial_cycles(trial, events=None):
     """(cycles (c, 2), how they were found) for a trial; empty when none.
 
-    ``events``: cycle start times (s) for this trial, or None to detect cycles from the angles.
+    ``events``: cycle start times (s) for this trial, or None to detect cycles from the angles
+    (:func:`nmsctl.report.cycles.find_cycles`, which calibration's cycle bootstrap uses too).
     """
-    t = trial["time"]
-    if events is not None:
-        c = cycles_from_events(events, t)
-        return c, f"cycles between the {len(events)} given cycle start times"
-    ang = trial.get("joint_angles")
-    if ang is None:
-        return np.zeros((0, 2)), "no joint angles in the results: no cycles"
-    dofs = trial["dofs"]
-    order = sorted(range(len(dofs)), key=lambda k: ("knee" not in dofs[k].lower(), k))
-    for k in order:
-        if np.all(np.isnan(ang[:, k])):
-            continue
-        c = detect_cycles(t, ang[:, k])
-        if len(c) >= 2:
-            return c, (f"cycles detected from {dofs[k]}: each starts where the extension after swing flexion "
-                       "ends (within 10 % of its minimum: terminal swing, about foot strike)")
-    return np.zeros((0, 2)), "no periodic joint angle: no cycles (give --events to set them)"
+    return find_cycles(trial["time"], trial.get("joint_angles"), trial["dofs"], events)
 
 
 def dof_groups(trial):

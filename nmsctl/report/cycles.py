@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["estimate_period", "detect_cycles", "cycles_from_events", "normalise_cycles"]
+__all__ = ["estimate_period", "detect_cycles", "cycles_from_events", "find_cycles", "frame_cycles",
+           "normalise_cycles"]
 
 
 def estimate_period(time, x, min_period=0.5, max_period=3.0):
@@ -89,6 +90,69 @@ def cycles_from_events(events, time):
     ev = np.sort(np.asarray(events, float))
     ev = ev[(ev >= time[0]) & (ev <= time[-1])]
     return np.column_stack([ev[:-1], ev[1:]]) if ev.size >= 2 else np.zeros((0, 2))
+
+
+def find_cycles(time, angles, dof_names, events=None):
+    """A trial's complete cycles, the way ``nmsctl report`` finds them.
+
+    ``events`` (cycle start times, s: a setup's ``<cycleStarts>`` or ``report --events``) win;
+    otherwise cycles are detected (:func:`detect_cycles`) from the first knee DOF's angle, then
+    from the other DOFs in order, the first DOF giving at least two cycles.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+    angles : ndarray, shape (n, n_dofs), or None
+        Joint angles (None: only ``events`` can give cycles).
+    dof_names : list of str
+    events : sequence of float, optional
+
+    Returns
+    -------
+    cycles : ndarray, shape (c, 2)
+        Start and end time of each complete cycle (empty when none).
+    how : str
+        How they were found (for reports and error messages).
+    """
+    t = np.asarray(time, float)
+    if events is not None:
+        c = cycles_from_events(events, t)
+        return c, f"cycles between the {len(events)} given cycle start times"
+    if angles is None:
+        return np.zeros((0, 2)), "no joint angles in the results: no cycles"
+    ang = np.asarray(angles, float)
+    order = sorted(range(len(dof_names)), key=lambda k: ("knee" not in dof_names[k].lower(), k))
+    for k in order:
+        if np.all(np.isnan(ang[:, k])):
+            continue
+        c = detect_cycles(t, ang[:, k])
+        if len(c) >= 2:
+            return c, (f"cycles detected from {dof_names[k]}: each starts where the extension after swing flexion "
+                       "ends (within 10 % of its minimum: terminal swing, about foot strike)")
+    return np.zeros((0, 2)), "no periodic joint angle: no cycles (give --events to set them)"
+
+
+def frame_cycles(time, cycles):
+    """Index of the cycle each frame belongs to, -1 outside every cycle.
+
+    A cycle holds the frames ``start <= t < end`` (consecutive cycles share a boundary time; the
+    frame at it starts the next cycle). Frames before the first start, after the last end, or in
+    a gap between non-consecutive cycles get -1.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+    cycles : ndarray, shape (c, 2)
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+    """
+    t = np.asarray(time, float)
+    c = np.asarray(cycles, float).reshape(-1, 2)
+    k = np.searchsorted(c[:, 0], t, side="right") - 1  # last cycle starting at or before t
+    inside = (k >= 0) & (t < c[np.clip(k, 0, None), 1]) if len(c) else np.zeros(t.shape, bool)
+    return np.where(inside, k, -1)
 
 
 def normalise_cycles(time, values, cycles, n_points=101):

@@ -59,7 +59,9 @@ class CalibrationSetup:
     input_files: list[Path]
     validation_trials: list[Trial] = field(default_factory=list)
     leave_one_trial_out: bool = False
-    #: ``{"bootstrap": n, "seed": s, "level": l}`` or empty (no prediction bands)
+    #: ``{"bootstrap": n, "seed": s, "level": l, "over": "trials" | "cycles" | None (default),
+    #: "line": line of <uncertainty>, "cycle_starts": {trial: [s, ...]} (from <cycleStarts>)}``
+    #: or empty (no prediction bands)
     uncertainty: dict = field(default_factory=dict)
 
     def run_setup(self) -> RunSetup:
@@ -155,7 +157,14 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     unc_el = once(root, "uncertainty", path, issues)
     if unc_el is not None:
         uncertainty = {"bootstrap": int(unc_el.get("bootstrap")), "seed": int(unc_el.get("seed", "0")),
-                       "level": float(unc_el.get("level", "0.95"))}
+                       "level": float(unc_el.get("level", "0.95")), "over": unc_el.get("over"),
+                       "line": unc_el.sourceline, "cycle_starts": {}}
+        from nmsctl.report.data import cycle_starts_from_setup
+
+        try:  # cycle start times of the calibration trials, for the cycle bootstrap
+            uncertainty["cycle_starts"] = cycle_starts_from_setup(path)
+        except SetupError as e:
+            issues.extend(e.issues)
         if uncertainty["bootstrap"] < 2:
             issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": "
                                 "a band needs at least 2 replicates (10-50 is usual)"))

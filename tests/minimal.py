@@ -92,3 +92,35 @@ def write_minimal(folder: Path) -> Path:
     _sto(folder / "ik.mot", "ik", ["knee"], t, np.degrees(0.6 + 0.4 * np.sin(2 * np.pi * t))[:, None], in_degrees=True)
     _sto(folder / "id.sto", "id", ["knee_moment"], t, (10 * np.sin(2 * np.pi * t))[:, None])
     return folder / "run.xml"
+
+
+def write_gait_cycles(folder: Path, n_cycles: int = 5, period: float = 1.0, seed: int = 0) -> Path:
+    """Write the minimal model and run setup with a gait-like trial of about ``n_cycles`` cycles.
+
+    The knee angle has a small stance flexion and a large swing flexion per cycle (as the report's
+    cycle detector expects), the excitations and the "recorded" moment follow the cycle with a
+    per-cycle amplitude drawn from ``seed``; the trial starts and ends inside a cycle, so some
+    frames lie outside every complete cycle. Returns the run setup path.
+    """
+    folder = Path(folder)
+    write_minimal(folder)
+    rng = np.random.default_rng(seed)
+    amp = 1.0 + 0.25 * rng.standard_normal(n_cycles + 2)
+    t_end = (n_cycles + 0.6) * period
+
+    def phase(t):
+        x = t / period + 0.3  # starts at 30 % of a cycle
+        return x - np.floor(x), np.floor(x).astype(int)
+
+    t_emg = np.arange(0, t_end + 1e-9, 0.001)
+    ph, k = phase(t_emg)
+    flex = 0.1 + 0.3 * amp[k] * np.exp(-((ph - 0.65) / 0.12) ** 2)
+    ext = 0.1 + 0.4 * amp[k] * np.exp(-((ph - 0.15) / 0.1) ** 2)
+    _sto(folder / "emg.sto", "emg", ["flexor", "ext"], t_emg, np.column_stack([flex, ext]))
+    t = np.arange(0, t_end + 1e-9, 0.01)
+    ph, k = phase(t)
+    knee = 0.15 + 0.2 * np.exp(-((ph - 0.15) / 0.07) ** 2) + 0.9 * np.exp(-((ph - 0.72) / 0.09) ** 2)
+    _sto(folder / "ik.mot", "ik", ["knee"], t, np.degrees(knee)[:, None], in_degrees=True)
+    moment = amp[k] * (-30 * np.exp(-((ph - 0.15) / 0.1) ** 2) + 12 * np.exp(-((ph - 0.65) / 0.12) ** 2))
+    _sto(folder / "id.sto", "id", ["knee_moment"], t, (moment + rng.normal(0, 0.5, t.size))[:, None])
+    return folder / "run.xml"

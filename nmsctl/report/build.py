@@ -64,7 +64,10 @@ def trial_cycles(trial, events=None):
     ``events``: cycle start times (s) for this trial, or None to detect cycles from the angles
     (:func:`nmsctl.report.cycles.find_cycles`, which calibration's cycle bootstrap uses too).
     """
-    return find_cycles(trial["time"], trial.get("joint_angles"), trial["dofs"], events)
+    cycles, how = find_cycles(trial["time"], trial.get("joint_angles"), trial["dofs"], events)
+    if events is None and len(cycles) == 0 and trial.get("joint_angles") is not None:
+        how += " (give --events to set them)"
+    return cycles, how
 
 
 def dof_groups(trial):

@@ -129,7 +129,7 @@ def find_cycles(time, angles, dof_names, events=None):
         if len(c) >= 2:
             return c, (f"cycles detected from {dof_names[k]}: each starts where the extension after swing flexion "
                        "ends (within 10 % of its minimum: terminal swing, about foot strike)")
-    return np.zeros((0, 2)), "no periodic joint angle: no cycles (give --events to set them)"
+    return np.zeros((0, 2)), "no periodic joint angle: no cycles"
 
 
 def frame_cycles(time, cycles):

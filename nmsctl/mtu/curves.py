@@ -50,6 +50,9 @@ __all__ = [
     "fmm_eval_both",
     "fmm_locate",
     "fmm_eval_both_hint",
+    "curve_table",
+    "table_locate",
+    "table_eval_both",
     "CURVE_NAMES",
     "CURVE_SETS",
     "CURVE_SET_PARAMETERS",
@@ -259,6 +262,140 @@ def fmm_eval_both_hint(xk, y, b, c, d, u, hint):
     return (y[i] + t * (b[i] + t * (c[i] + t * d[i])), b[i] + t * (2.0 * c[i] + 3.0 * t * d[i]), i)
 
 
+# ----------------------------------------------------------------------------------------------
+# One flat table per curve, for the compiled MTU kernels
+# ----------------------------------------------------------------------------------------------
+#: Tables with more knots than this get a uniform piece grid; below it the remembered piece and a
+#: binary search of a few steps are as fast.
+GRID_MIN_KNOTS = 64
+#: Header of a curve table: n, grid origin, grid cells per unit, number of grid cells.
+_TABLE_HEADER = 4
+
+
+def curve_table(x, y, b, c, d):
+    """One contiguous float64 array holding a piecewise cubic and a lookup grid for its pieces.
+
+    The kernels take one array per curve instead of five: fewer arguments keep the compiled
+    helpers small enough for LLVM to inline them (each extra array argument is seven machine
+    words), and a piece's four coefficients share a cache line.
+
+    Layout: ``[n, origin, cells_per_unit, n_cells]``, then the ``n`` knots, then ``y, b, c, d``
+    interleaved per piece (``4 n`` values), then ``n_cells`` start pieces. The dense Hermite tables
+    of the analytic curve sets (200–2,200 knots) get a uniform grid over ``[x[1], x[n-1])`` with
+    about one knot per cell: a Newton iterate moves several knots per step, so the remembered piece
+    rarely holds there and a binary search (~11 unpredictable branches) was most of a curve
+    evaluation. Tables with at most :data:`GRID_MIN_KNOTS` knots get no grid (``n_cells = 0``).
+    The grid only decides where the search starts: :func:`table_locate` returns exactly the piece
+    of :func:`fmm_locate`.
+
+    Parameters
+    ----------
+    x, y, b, c, d : ndarray, shape (n,)
+        Knots (strictly increasing), values and coefficients (as :meth:`Curve.packed`).
+
+    Returns
+    -------
+    ndarray of float64, read-only
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.size
+    coef = np.stack([np.asarray(a, dtype=np.float64) for a in (y, b, c, d)], axis=1).ravel()
+    if n > GRID_MIN_KNOTS:
+        lo, hi = x[1], x[n - 1]
+        span = hi - lo
+        # about one knot per cell where the knots are densest, at most 4 cells per knot
+        n_cells = int(min(4 * n, math.ceil(span / np.diff(x[1:]).min()) + 1))
+        per_unit = n_cells / span
+        edges = lo + np.arange(n_cells) / per_unit
+        start = np.clip(np.searchsorted(x, edges, side="right") - 1, 1, n - 2).astype(np.float64)
+    else:
+        lo, per_unit, n_cells, start = 0.0, 0.0, 0, np.empty(0)
+    head = np.array([n, lo, per_unit, n_cells], dtype=np.float64)
+    return _readonly(np.concatenate((head, x, coef, start)))
+
+
+@numba.njit(cache=True, inline="always")
+def table_locate(tab, u, hint):
+    """Piece index of ``u`` in a :func:`curve_table`: ``hint`` if it holds, else grid or bisection.
+
+    Parameters
+    ----------
+    tab : ndarray
+        A :func:`curve_table`.
+    u : float
+        Evaluation point.
+    hint : int
+        Guess of the piece index (any integer is safe).
+
+    Returns
+    -------
+    int
+        The same index as :func:`fmm_locate` on the table's knots, for every ``u`` (NaN included)
+        and every hint.
+    """
+    n = int(tab[0])
+    k0 = _TABLE_HEADER  # tab[k0 + i] is knot i
+    if 0 <= hint < n:
+        if (hint == 0 or tab[k0 + hint] <= u) and (hint == n - 1 or u < tab[k0 + hint + 1]):
+            return hint
+    n_cells = int(tab[3])
+    if n_cells == 0:
+        i = 0
+        j = n
+        while j > i + 1:
+            k = (i + j) // 2
+            if u < tab[k0 + k]:
+                j = k
+            else:
+                i = k
+        return i
+    if u < tab[k0 + 1]:
+        return 0
+    if not u < tab[k0 + n - 1]:  # at/after the last knot, or NaN (as the bisection)
+        return n - 1
+    cell = int((u - tab[1]) * tab[2])
+    if cell >= n_cells:
+        cell = n_cells - 1
+    elif cell < 0:
+        cell = 0
+    i = int(tab[k0 + 5 * n + cell])
+    # x[1] <= u < x[n-1] keeps both walks inside [1, n-2]
+    while u < tab[k0 + i]:
+        i -= 1
+    while u >= tab[k0 + i + 1]:
+        i += 1
+    return i
+
+
+@numba.njit(cache=True, inline="always")
+def table_eval_both(tab, u, hint):
+    """Value, first derivative and piece index at ``u`` of a :func:`curve_table`.
+
+    Parameters
+    ----------
+    tab : ndarray
+        A :func:`curve_table`.
+    u : float
+        Evaluation point.
+    hint : int
+        Guess of the piece index (pass the returned index back).
+
+    Returns
+    -------
+    value, derivative : float
+    index : int
+    """
+    i = table_locate(tab, u, hint)
+    n = int(tab[0])
+    t = u - tab[_TABLE_HEADER + i]
+    q = _TABLE_HEADER + n + 4 * i
+    yi = tab[q]
+    bi = tab[q + 1]
+    ci = tab[q + 2]
+    di = tab[q + 3]
+    return (yi + t * (bi + t * (ci + t * di)), bi + t * (2.0 * ci + 3.0 * t * di), i)
+
+
 def _readonly(a):
     a = np.ascontiguousarray(a, dtype=np.float64)
     a.setflags(write=False)
@@ -290,7 +427,7 @@ class Curve:
         or ``x`` is not strictly increasing (the message names the curve and the offending index).
     """
 
-    __slots__ = ("x", "y", "b", "c", "d", "name", "kind")
+    __slots__ = ("x", "y", "b", "c", "d", "name", "kind", "_table")
 
     def __init__(self, x, y, name: str = ""):
         label = f"curve '{name}'" if name else "curve"
@@ -502,6 +639,15 @@ class Curve:
         """The arrays ``(x, y, b, c, d)`` for the compiled evaluators."""
         return (self.x, self.y, self.b, self.c, self.d)
 
+    @property
+    def table(self):
+        """The :func:`curve_table` of this curve (built once, on first use)."""
+        try:
+            return self._table
+        except AttributeError:
+            self._table = curve_table(self.x, self.y, self.b, self.c, self.d)
+            return self._table
+
     def scaled(self, y_factor: float, name: str | None = None) -> "Curve":
         """A copy with the ordinates multiplied by ``y_factor`` (the spline scales linearly)."""
         if self.kind == "fmm":
@@ -671,6 +817,10 @@ class CurveSet:
             ``(x, y, b, c, d)`` for each curve in :data:`CURVE_NAMES` order.
         """
         return tuple(getattr(self, key).packed() for key in CURVE_NAMES)
+
+    def tables(self):
+        """One :func:`curve_table` per curve, in :data:`CURVE_NAMES` order (for the MTU kernels)."""
+        return tuple(getattr(self, key).table for key in CURVE_NAMES)
 
     def items(self):
         """``(name, Curve)`` pairs in :data:`CURVE_NAMES` order."""

@@ -37,7 +37,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from nmsctl.mtu.curves import CurveSet, fmm_coefficients, fmm_eval_both_hint
+from nmsctl.mtu.curves import CurveSet, fmm_coefficients, table_eval_both
 from nmsctl.mtu.stiffness import (
     projected_fibre_stiffness_scalar,
     series_stiffness_scalar,
@@ -300,7 +300,7 @@ _OK, _NO_BRACKET, _MAX_ITER = 0, 1, 2
 
 
 @numba.njit(**_JIT)
-def _velocity_terms(v, a, l0, gamma, vmax, iv, fv_x, fv_y, fv_b, fv_c, fv_d):
+def _velocity_terms(v, a, l0, gamma, vmax, iv, tab_fv):
     """l0(a), clipped normalised velocity, force–velocity multiplier and its piece index."""
     l0a = l0 * (gamma * (1.0 - a) + 1.0)
     vn = v / (l0a * vmax)
@@ -308,14 +308,14 @@ def _velocity_terms(v, a, l0, gamma, vmax, iv, fv_x, fv_y, fv_b, fv_c, fv_d):
         vn = 1.0
     elif vn < -1.0:
         vn = -1.0
-    fv, _, iv = fmm_eval_both_hint(fv_x, fv_y, fv_b, fv_c, fv_d, vn, iv)
+    fv, _, iv = table_eval_both(tab_fv, vn, iv)
     return l0a, vn, fv, iv
 
 
 @numba.njit(**_JIT)
 def _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
-               ia, ip, it, fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-               ft_x, ft_y, ft_b, ft_c, ft_d):
+               ia, ip, it, tab_fa, tab_fp,
+               tab_ft):
     """Everything at x = lm/l0, with w = lm cos(phi) = sqrt(lm^2 - h^2) and 1/lm, 1/w given.
 
     Forces are in units of F_iso, derivatives per unit x. Returns the equilibrium residual
@@ -325,13 +325,13 @@ def _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_l
     """
     s = h * inv_lm
     c = w * inv_lm
-    fa, dfa, ia = fmm_eval_both_hint(fa_x, fa_y, fa_b, fa_c, fa_d, x * k_act, ia)
-    fp, dfp, ip = fmm_eval_both_hint(fp_x, fp_y, fp_b, fp_c, fp_d, x, ip)
+    fa, dfa, ia = table_eval_both(tab_fa, x * k_act, ia)
+    fp, dfp, ip = table_eval_both(tab_fp, x, ip)
     act = a * fa * fv
     fm = act + fp + damping * vn
     dfm = a * fv * dfa * k_act + dfp
     eps = (lmt - w - lts) * inv_lts
-    ft, dft, it = fmm_eval_both_hint(ft_x, ft_y, ft_b, ft_c, ft_d, eps, it)
+    ft, dft, it = table_eval_both(tab_ft, eps, it)
     r = fm * c - ft
     # With dw/dlm = 1/cos(phi) and d(cos phi)/dlm = sin^2(phi)/w:
     # dr/dx = dF_m/dx cos(phi) + (F_m sin^2(phi) + ft'(eps) lm / l_ts) l0 / w.
@@ -367,8 +367,8 @@ _H_V, _H_A, _H_P, _H_T, _H_ALO, _H_PLO, _H_TLO, _H_AHI, _H_PHI, _H_THI, _N_OK = 
 @numba.njit(parallel=True, **_JIT)
 def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         damping, gamma, tol, max_iter, n_groups,
-                        fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                        fv_x, fv_y, fv_b, fv_c, fv_d, ft_x, ft_y, ft_b, ft_c, ft_d,
+                        tab_fa, tab_fp,
+                        tab_fv, tab_ft,
                         x_out, status, max_change, iterations):
     """One pass of the elastic-tendon equilibrium: x_out = l_m/l0 and status per (MTU, frame).
 
@@ -420,7 +420,7 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                 a = act[i, j]
                 lmt_i = lmt[i, j]
                 l0a, vn, fv, iv = _velocity_terms(vel[j, i], a, l0j, gamma[j], vmax[j],
-                                                  ints[jj, _H_V], fv_x, fv_y, fv_b, fv_c, fv_d)
+                                                  ints[jj, _H_V], tab_fv)
                 ints[jj, _H_V] = iv
                 k_act = l0j / l0a
                 # Fast path: plain Newton from the continuation predictor. When it converges
@@ -444,8 +444,7 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         lm, w, ilm, iw = _geometry(x, l0j, h2)
                         res = _mtu_terms(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj,
                                          ltsj, inv_lts, dj, ia, ip, it,
-                                         fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c,
-                                         fp_d, ft_x, ft_y, ft_b, ft_c, ft_d)
+                                         tab_fa, tab_fp, tab_ft)
                         r = res[0]
                         dr = res[1]
                         ia = res[11]
@@ -475,13 +474,13 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                     e_lo = _mtu_terms(lo[jj], end_geo[jj, 0], end_geo[jj, 1], end_geo[jj, 2], 0.0,
                                       a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
                                       ints[jj, _H_ALO], ints[jj, _H_PLO], ints[jj, _H_TLO],
-                                      fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                                      ft_x, ft_y, ft_b, ft_c, ft_d)
+                                      tab_fa, tab_fp,
+                                      tab_ft)
                     e_hi = _mtu_terms(hi[jj], end_geo[jj, 3], end_geo[jj, 4], end_geo[jj, 5], 0.0,
                                       a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
                                       ints[jj, _H_AHI], ints[jj, _H_PHI], ints[jj, _H_THI],
-                                      fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                                      ft_x, ft_y, ft_b, ft_c, ft_d)
+                                      tab_fa, tab_fp,
+                                      tab_ft)
                     ints[jj, _H_ALO] = e_lo[11]
                     ints[jj, _H_PLO] = e_lo[12]
                     ints[jj, _H_TLO] = e_lo[13]
@@ -533,8 +532,7 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                             lm, w, ilm, iw = _geometry(x, l0j, h2)
                             res = _mtu_terms(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj,
                                              ltsj, inv_lts, dj, ia, ip, it,
-                                             fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c,
-                                             fp_d, ft_x, ft_y, ft_b, ft_c, ft_d)
+                                             tab_fa, tab_fp, tab_ft)
                             r = res[0]
                             dr = res[1]
                             ia = res[11]
@@ -603,8 +601,8 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
 
 @numba.njit(parallel=True, **_JIT)
 def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vmax, damping, gamma,
-                  fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c, fp_d,
-                  fv_x, fv_y, fv_b, fv_c, fv_d, ft_x, ft_y, ft_b, ft_c, ft_d, out):
+                  tab_fa, tab_fp,
+                  tab_fv, tab_ft, out):
     """All reported quantities at the solved fibre lengths, into out[field, MTU, frame]."""
     n, m = act.shape
     for j in prange(m):
@@ -622,7 +620,7 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
             a = act[i, j]
             lmt_i = lmt[i, j]
             l0a, vn, fv, iv = _velocity_terms(vel[j, i], a, l0j, gamma[j], vmax[j], iv,
-                                              fv_x, fv_y, fv_b, fv_c, fv_d)
+                                              tab_fv)
             rigid = stiff_tendon or status[j, i] == _NO_BRACKET
             x = xs[j, i]
             if rigid:
@@ -641,11 +639,10 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
                 hj_eff = hj
             (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ia, ip, it) = _mtu_terms(
                 x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, hj_eff, ltsj, inv_lts,
-                damping[j], ia, ip, it, fa_x, fa_y, fa_b, fa_c, fa_d, fp_x, fp_y, fp_b, fp_c,
-                fp_d, ft_x, ft_y, ft_b, ft_c, ft_d)
+                damping[j], ia, ip, it, tab_fa, tab_fp, tab_ft)
             if not lm > 0.0:
                 c = 1.0
-                r = fm - fmm_eval_both_hint(ft_x, ft_y, ft_b, ft_c, ft_d, eps, it)[0]
+                r = fm - table_eval_both(tab_ft, eps, it)[0]
             fm_n = fj * fm
             km = fj * dfm / l0j
             kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if lm > 0.0 else km
@@ -832,7 +829,7 @@ def _stiff_x(lmt, p):
 
 
 def _flat(curves):
-    return [arr for curve in curves.packed() for arr in curve]
+    return list(curves.tables())
 
 
 def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pass_change=math.nan,

@@ -335,11 +335,11 @@ def table_locate(tab, u, hint):
     """
     n = int(tab[0])
     k0 = _TABLE_HEADER  # tab[k0 + i] is knot i
-    if 0 <= hint < n:
-        if (hint == 0 or tab[k0 + hint] <= u) and (hint == n - 1 or u < tab[k0 + hint + 1]):
-            return hint
     n_cells = int(tab[3])
     if n_cells == 0:
+        if 0 <= hint < n:
+            if (hint == 0 or tab[k0 + hint] <= u) and (hint == n - 1 or u < tab[k0 + hint + 1]):
+                return hint
         i = 0
         j = n
         while j > i + 1:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from nmsctl.mtu.curves import Curve, CurveSet, fmm_eval, fmm_eval_both_hint, fmm_eval_deriv
+from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
+                               fmm_eval_deriv, fmm_locate, table_eval_both)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
     fibre_velocity_from_history,
@@ -198,6 +199,40 @@ def test_compiled_evaluators_match_curve(rng):
         np.testing.assert_array_equal(res[:, 2], 0.0, err_msg=name)
 
 
+@pytest.mark.parametrize("set_name", ["ceinms", "deGrooteFregly2016", "thelen2003"])
+def test_curve_tables_give_the_same_piece_and_bits(set_name, rng):
+    """The kernels' flat tables (with the piece grid for dense tables) find exactly the piece the
+    bisection finds, for any hint, at knots, between them, outside the table and at NaN."""
+    cs = CurveSet.named(set_name)
+
+    @numba.njit
+    def both(x, y, b, c, d, tab, u, hints):
+        out = np.empty((u.size, 6))
+        for k in range(u.size):
+            v0, d0, i0 = fmm_eval_both_hint(x, y, b, c, d, u[k], -1)
+            v1, d1, i1 = table_eval_both(tab, u[k], hints[k])
+            out[k, 0] = v0
+            out[k, 1] = v1
+            out[k, 2] = d0
+            out[k, 3] = d1
+            out[k, 4] = i0 - i1
+            out[k, 5] = fmm_locate(x, u[k], hints[k]) - i1
+        return out
+
+    for name, curve in cs.items():
+        x = curve.x
+        mid = 0.5 * (x[1:] + x[:-1])
+        u = np.concatenate([np.linspace(x[0] - 1, x[-1] + 1, 3001), x, np.nextafter(x, -np.inf),
+                            np.nextafter(x, np.inf), mid, [np.nan, np.inf, -np.inf]])
+        hints = rng.integers(-3, x.size + 3, u.size)
+        res = both(*curve.packed(), curve.table, u, hints)
+        np.testing.assert_array_equal(res[:, 0], res[:, 1], err_msg=name)
+        np.testing.assert_array_equal(res[:, 2], res[:, 3], err_msg=name)
+        assert not np.any(res[:, 4]) and not np.any(res[:, 5]), name
+        n_cells = int(curve.table[3])
+        assert (n_cells > 0) == (x.size > GRID_MIN_KNOTS), name
+
+
 def test_ceinms_default_curves_at_knots():
     cs = CurveSet.ceinms_default()
     assert cs.name == "ceinms-default"
@@ -236,6 +271,8 @@ def test_curve_validation_messages():
     packed = new.packed()
     assert len(packed) == 4 and all(len(p) == 5 for p in packed)
     assert all(arr.dtype == np.float64 for p in packed for arr in p)
+    tables = new.tables()
+    assert len(tables) == 4 and all(t.dtype == np.float64 and not t.flags.writeable for t in tables)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -98,3 +98,36 @@ def test_calibration_section_shows_cross_validation_identifiability_and_bootstra
     assert "rank 3 of 4" in html and "c1[a]" in html and "c2[b]" not in html
     assert "28.6 %" in html and "3 bootstrap replicate" in html
     assert "no cross-validation" not in html
+
+
+def test_trial_section_shades_the_bootstrap_band(rng):
+    """A run of a calibration with bootstrap replicates: the moment figures shade its band (time
+    view), draw its cycle means (cycle view), and the title gives the measured coverage."""
+    from pathlib import Path
+
+    from nmsctl.report import figures as F
+    from nmsctl.report.build import trial_sections
+    from nmsctl.report.data import RunData
+
+    t = np.arange(0, 8, 0.01)
+    knee = np.radians(_knee_like(t, 1.1, 0.2, rng))
+    pred = np.stack([np.sin(2 * np.pi * t / 1.1), np.cos(2 * np.pi * t / 1.1)], axis=1) * 20
+    trial = {"time": t, "dofs": ["knee_angle_r", "ankle_angle_r"], "mtus": ["m1"], "joint_moments": pred,
+             "recorded_moments": pred + rng.normal(0, 2, pred.shape), "joint_angles": np.stack([knee, knee], 1),
+             "joint_moments_lower": pred - 3.0, "joint_moments_upper": pred + 3.0}
+    m = {"r2": 0.9, "rmse": 2.0, "nrmse": 0.05, "pearson_r": 0.95, "n_frames": t.size, "band_coverage": 0.864}
+    run = RunData(name="r", path=Path("."), trials={"T": trial}, provenance={},
+                  metrics={"trials": {"T": {"dofs": {"knee_angle_r": m, "ankle_angle_r": m}}}})
+    html = trial_sections(run, "T", trial)[0][2]
+    assert "bootstrap band" in html and "not a prediction interval" in html
+    fig = F.moments_time(t, pred, trial["recorded_moments"], trial["dofs"], run.metrics["trials"]["T"]["dofs"],
+                         (0.0, 4.0), band=(trial["joint_moments_lower"], trial["joint_moments_upper"]))
+    ax = fig.axes[0]
+    assert "86 % of frames in the band" in ax.get_title(loc="left")
+    shaded = [c for c in ax.collections if c.get_label() == "bootstrap band"]
+    assert len(shaded) == 1
+    lo, hi = shaded[0].get_paths()[0].vertices[:, 1].min(), shaded[0].get_paths()[0].vertices[:, 1].max()
+    sel = t <= 4.0
+    assert lo == pytest.approx(pred[sel, 0].min() - 3.0) and hi == pytest.approx(pred[sel, 0].max() + 3.0)
+    del trial["joint_moments_lower"]
+    assert "bootstrap band" not in trial_sections(run, "T", trial)[0][2]

@@ -134,16 +134,24 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
     table = ('<table class="metrics" data-run="%s" data-trial="%s"><tr><th class="l">DOF</th><th>R²</th>'
              '<th>RMSE (N·m)</th><th>NRMSE</th><th>Pearson r</th><th>frames</th></tr>%s</table>'
              % (esc(run.name), esc(tname), "".join(rows))) if rows else '<p class="note">no inverse dynamics: no scores</p>'
+    band = None
+    if "joint_moments_lower" in trial and "joint_moments_upper" in trial:
+        band = (trial["joint_moments_lower"], trial["joint_moments_upper"])
     wins = _windows(t, window_s)
-    uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w)) for w in wins]
+    uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w, band=band)) for w in wins]
     signs = "; ".join(f"{dof_label(d)}: {sign_note(d)}" for d in dofs)
     inner = table + ('<p class="note">NRMSE = RMSE / range of the inverse-dynamics moment. Signs: a positive moment '
                      f"acts about the coordinate's positive direction (OpenSim) — {esc(signs)}.</p>")
+    if band is not None:
+        inner += ('<p class="note">Shaded: the calibration bootstrap band (pointwise quantiles over the '
+                  "bootstrap calibrations). It is the spread caused by which data the calibration got and which "
+                  "optimum it found, not a prediction interval for the recorded moment.</p>")
     inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")
     if use_c:
         pc = normalise_cycles(t, pred, cycles)
         rc = normalise_cycles(t, rec, cycles) if rec is not None else None
-        inner += figure(F.to_data_uri(F.moments_cycles(pct, pc, rc, dofs, len(cycles), cyc_note)),
+        bc = tuple(normalise_cycles(t, edge, cycles) for edge in band) if band is not None else None
+        inner += figure(F.to_data_uri(F.moments_cycles(pct, pc, rc, dofs, len(cycles), cyc_note, band_c=bc)),
                         f"{a}-moments-cycles", f"joint moments over the gait cycle, mean ± sd of {len(cycles)} cycles")
     inner += f'<p class="note">{esc(cyc_note)}' + (f" ({len(cycles)} cycles, {np.mean(np.diff(cycles, axis=1)):.2f} s mean)" if use_c else "") + "</p>"
     secs.append((f"{a}-moments", f"{tname}: joint moments", inner))

@@ -61,14 +61,20 @@ def _band(ax, x, stack, color, label=None, lw=1.4):
     ax.plot(x, m, color=color, lw=lw, label=label)
 
 
-def moments_time(time, pred, rec, dofs, metrics, window):
-    """Predicted vs inverse-dynamics moments over ``window`` (t0, t1), one row per DOF."""
+def moments_time(time, pred, rec, dofs, metrics, window, band=None):
+    """Predicted vs inverse-dynamics moments over ``window`` (t0, t1), one row per DOF.
+
+    ``band`` = (lower, upper), arrays shaped like ``pred``: the calibration bootstrap band,
+    shaded around the prediction."""
     plt = pyplot()
     n = len(dofs)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n + 0.4), squeeze=False, sharex=True)
     sel = (time >= window[0]) & (time <= window[1])
     for k, dof in enumerate(dofs):
         ax = axes[k, 0]
+        if band is not None:
+            ax.fill_between(time[sel], band[0][sel, k], band[1][sel, k], color=C_MODEL, alpha=0.2, lw=0,
+                            label="bootstrap band")
         if rec is not None:
             ax.plot(time[sel], rec[sel, k], color=C_ID, lw=1.5, label="inverse dynamics")
         ax.plot(time[sel], pred[sel, k], color=C_MODEL, lw=1.2, label="nmsctl")
@@ -84,16 +90,26 @@ def moments_time(time, pred, rec, dofs, metrics, window):
 def _metric_text(m):
     if not m:
         return ""
-    return f" — R² {m['r2']:.2f}, RMSE {m['rmse']:.1f} N·m, NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.2f}"
+    text = f" — R² {m['r2']:.2f}, RMSE {m['rmse']:.1f} N·m, NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.2f}"
+    if m.get("band_coverage") is not None:
+        text += f", {100 * m['band_coverage']:.0f} % of frames in the band"
+    return text
 
 
-def moments_cycles(pct, pred_c, rec_c, dofs, n_cycles, source):
-    """Mean ± sd over gait cycles of predicted and inverse-dynamics moments."""
+def moments_cycles(pct, pred_c, rec_c, dofs, n_cycles, source, band_c=None):
+    """Mean ± sd over gait cycles of predicted and inverse-dynamics moments.
+
+    ``band_c`` = (lower, upper) cycle stacks of the bootstrap band: their cycle means are drawn as
+    dashed lines."""
     plt = pyplot()
     n = len(dofs)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
     for k, dof in enumerate(dofs):
         ax = axes[0, k]
+        if band_c is not None:
+            for j, edge in enumerate(band_c):
+                ax.plot(pct, np.nanmean(edge[:, :, k], axis=0), color=C_MODEL, lw=0.9, ls="--",
+                        label="bootstrap band (cycle mean)" if j == 0 else None)
         if rec_c is not None:
             _band(ax, pct, rec_c[:, :, k], C_ID, "inverse dynamics")
         _band(ax, pct, pred_c[:, :, k], C_MODEL, "nmsctl")

@@ -46,5 +46,23 @@ def _default_numba_cache_dir() -> str:
     return _os.path.join(tempfile.gettempdir(), f"nmsctl-numba-{_os.getuid() if hasattr(_os, 'getuid') else 'user'}")
 
 
-# must happen before numba is first imported (it reads the variable once, at import)
+# numba reads the variable when it is first imported ...
 _os.environ.setdefault("NUMBA_CACHE_DIR", _default_numba_cache_dir())
+
+
+def _point_imported_numba_at_cache() -> None:
+    """... so when numba came first (``import numba, nmsctl``), set its config too.
+
+    Otherwise numba caches next to the sources and checks a kernel only against its own file:
+    after an edit of a helper that a kernel inlines, that kernel would be loaded stale.
+    """
+    import sys
+
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        if not config.CACHE_DIR:
+            config.CACHE_DIR = _os.environ["NUMBA_CACHE_DIR"]
+
+
+_point_imported_numba_at_cache()

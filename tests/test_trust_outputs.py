@@ -570,6 +570,31 @@ def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, 
     assert {p for p in package.rglob("*.nb[ic]")} == before
 
 
+def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
+    """A script that imports numba before nmsctl (as the benchmarks do) must not get numba's
+    in-tree cache: there a kernel is re-validated only against its own file, so after an edit of
+    a helper it inlines (curves.py) the stale kernel would be loaded."""
+    import nmsctl
+
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    code = ("import numba, numpy as np\n"
+            "import nmsctl\n"
+            "from numba.core import config\n"
+            "from nmsctl.mtu.dynamics import _stiff_x_kernel\n"
+            "out = np.empty((1, 3))\n"
+            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
+            "print(config.CACHE_DIR)\n")
+    env = subprocess_env(XDG_CACHE_HOME=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    used = Path(r.stdout.strip())
+    assert tmp_path / "nmsctl" / "numba" in used.parents
+    assert list(used.rglob("*.nbi")), "the kernel was not cached in nmsctl's per-sources folder"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
 def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
     from nmsctl.cli import common
 

@@ -27,6 +27,7 @@ __all__ = [
     "exponential_activation",
     "piecewise_activation",
     "piecewise_coefficients",
+    "piecewise_equivalent",
     "activation",
 ]
 
@@ -575,6 +576,34 @@ def piecewise_activation(u, A):
     with np.errstate(invalid="ignore"):
         log_part = d * np.log1p(beta * u)
     return np.where(use_log, log_part, linear_part)
+
+
+def piecewise_equivalent(A_exponential, n_grid: int = 201, n_candidates: int = 1201):
+    """Piecewise shape factors whose curves are closest to given exponential curves.
+
+    For each exponential shape factor ``A_e`` the piecewise ``A_p`` in [0, 0.12] minimising
+    ``∫_0^1 (a_p(u) - a_e(u))² du`` (trapezoid rule on ``n_grid`` points, exhaustive search over
+    ``n_candidates`` equally spaced ``A_p``). Used to start a piecewise calibration from the same
+    non-linearity as an exponential model.
+
+    Parameters
+    ----------
+    A_exponential : array_like
+        Exponential shape factors in (-3, 0].
+    n_grid, n_candidates : int, optional
+
+    Returns
+    -------
+    ndarray
+        Piecewise shape factors, same shape as ``A_exponential``.
+    """
+    A_e = np.atleast_1d(_check_range("A", A_exponential, -3.0, 0.0, hi_closed=True))
+    u = np.linspace(0.0, 1.0, n_grid)
+    cand = np.linspace(0.0, _PW_A_MAX, n_candidates)
+    a_p = piecewise_activation(u[:, None], cand[None, :])          # (n_grid, n_candidates)
+    a_e = exponential_activation(u[:, None], A_e.ravel()[None, :])  # (n_grid, n)
+    err = np.trapezoid((a_p[:, :, None] - a_e[:, None, :]) ** 2, u, axis=0)
+    return cand[np.argmin(err, axis=0)].reshape(np.shape(A_exponential))
 
 
 def activation(excitation, c1, c2, shape_factor, delay_s, fs, *, model="exponential",

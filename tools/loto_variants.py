@@ -8,13 +8,28 @@ Base: setups/calibrate_ceinms_testdata_alldofs.xml with c1, c2 and shape factor 
 comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, ``weights``
 (per-DOF), ``drop`` (parameter names), ``emd`` (add the electromechanical delay per MTU, 0-0.08 s),
 ``share`` + ``share_mode`` ("groups": the strength groups, or "global"), ``starts``,
-``maxEvaluations``. One JSON line per variant: mean held-out knee/ankle R² over the
+``maxEvaluations``, and (issue 9, second round) ``base`` ("alldofs", the default, or "loto":
+``setups/calibrate_ceinms_testdata_loto.xml`` exactly as shipped), ``tendon`` ("stiff" or
+"elastic": calibration and held-out prediction both with that tendon), ``activation``
+("exponential" or "piecewise": Manal & Buchanan; the model's shape factors are replaced by the
+piecewise ones closest to their exponential curves, :func:`nmsctl.activation.piecewise_equivalent`,
+and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
+MTU and not calibrated, a = u). One JSON line per variant: mean held-out knee/ankle R² over the
 walking-like trials and over all five, and per trial and DOF.
+
+    python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
+
+Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
+of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
+if its score beats the default's (same run, same code) by at least 0.01 *and* its walking-like
+knee + ankle mean (FastWalking, FastWalking1, CrossOvers1) is not lower. A held-out trial's own
+fit is never used to choose.
 """
 from __future__ import annotations
 
 import copy
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -37,7 +52,15 @@ VARIANTS = [
     {"prior": 1, "starts": 1, **GROUPED, "dofs": KA}, {"prior": 10, "starts": 3, **GROUPED},
     {"prior": 1, "starts": 3, **GROUPED, "dofs": KA}, {"prior": 1, "starts": 3, "emd": True, "dofs": KA},
 ]
+#: issue 9, second round: the shipped default against the elastic tendon and the activation forms
+ROUND2 = [
+    {"base": "loto"},
+    {"base": "loto", "activation": "piecewise"},
+    {"base": "loto", "linear": True},
+    {"base": "loto", "tendon": "elastic"},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
+PIECEWISE_RANGE = (0.001, 0.119)
 
 
 def main() -> None:
@@ -45,15 +68,38 @@ def main() -> None:
     from nmsctl.calibration.parameters import ParameterSpec
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
-    base = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml",
-                                  results_dir="/tmp/nmsctl-loto-variants")
+    from nmsctl.activation import piecewise_equivalent
+
+    alldofs = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_alldofs.xml",
+                                     results_dir="/tmp/nmsctl-loto-variants")
     per_mtu = ("c1", "c2", "shapeFactor")
-    base.steps[0].parameters = [replace(p, sharing="single", groups=[]) if p.name in per_mtu else p
-                                for p in base.steps[0].parameters]
-    variants = json.loads(sys.argv[1]) if len(sys.argv) > 1 else VARIANTS
+    alldofs.steps[0].parameters = [replace(p, sharing="single", groups=[]) if p.name in per_mtu else p
+                                   for p in alldofs.steps[0].parameters]
+    bases = {"alldofs": alldofs,
+             "loto": read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
+                                            results_dir="/tmp/nmsctl-loto-variants")}
+    args = sys.argv[1:]
+    variants = ROUND2 if args == ["--round2"] else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:
-        s = copy.deepcopy(base)
+        s = copy.deepcopy(bases[cfg.get("base", "alldofs")])
+        s.tendon = cfg.get("tendon", s.tendon)
+        if cfg.get("activation", s.activation) != s.activation or cfg.get("linear"):
+            mtus = s.model.mtus
+            if cfg.get("linear"):
+                mtus = [replace(m, shape_factor=0.0) for m in mtus]
+            else:
+                s.activation = cfg["activation"]
+                pw = piecewise_equivalent([m.shape_factor for m in mtus])
+                pw = np.clip(pw, *PIECEWISE_RANGE)
+                mtus = [replace(m, shape_factor=float(a)) for m, a in zip(mtus, pw)]
+            s.model = replace(s.model, mtus=mtus, activation=s.activation)
+            for st_ in s.steps:
+                if cfg.get("linear"):
+                    st_.parameters = [p for p in st_.parameters if p.name != "shapeFactor"]
+                else:
+                    st_.parameters = [replace(p, lo=PIECEWISE_RANGE[0], hi=PIECEWISE_RANGE[1], mode="absolute")
+                                      if p.name == "shapeFactor" else p for p in st_.parameters]
         st = s.steps[0]
         st.prior_weight = cfg.get("prior", st.prior_weight)
         st.dofs = cfg.get("dofs", st.dofs)
@@ -69,14 +115,18 @@ def main() -> None:
             if k in cfg:
                 s.optimizer_options[k] = cfg[k]
         t = time.perf_counter()
-        loto = validate(s, CalibrationResult(model=s.model), cache=cache)["leave_one_trial_out"]
+        val = validate(s, CalibrationResult(model=s.model), cache=cache)
+        loto, folds = val["leave_one_trial_out"], val["folds"]
         knee = {t_: loto[t_]["R_knee_fe"]["r2"] for t_ in loto}
         ankle = {t_: loto[t_]["R_ankle_fe"]["r2"] for t_ in loto}
-        print(json.dumps({"variant": cfg, "seconds": round(time.perf_counter() - t, 1),
+        load = os.getloadavg()[0]
+        print(json.dumps({"variant": cfg, "seconds": round(time.perf_counter() - t, 1), "load_1min": round(load, 2),
+                          "evaluations": [f["evaluations"] for f in folds],
                           "walking_knee": round(float(np.mean([knee[w] for w in WALKING])), 3),
                           "walking_ankle": round(float(np.mean([ankle[w] for w in WALKING])), 3),
                           "all_knee": round(float(np.mean(list(knee.values()))), 3),
                           "all_ankle": round(float(np.mean(list(ankle.values()))), 3),
+                          "score": round(float(np.mean(list(knee.values()) + list(ankle.values()))), 4),
                           "per_trial": {t_: {d: round(m["r2"], 3) for d, m in dd.items()} for t_, dd in loto.items()}}),
               flush=True)
 

@@ -14,10 +14,12 @@ comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, 
 ("exponential" or "piecewise": Manal & Buchanan; the model's shape factors are replaced by the
 piecewise ones closest to their exponential curves, :func:`nmsctl.activation.piecewise_equivalent`,
 and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
-MTU and not calibrated, a = u). One JSON line per variant: mean held-out knee/ankle R² over the
+MTU and not calibrated, a = u), ``add`` (extra parameters, each ``[name, sharing, mode, lo, hi]``,
+e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``). One JSON line per variant: mean held-out knee/ankle R² over the
 walking-like trials and over all five, and per trial and DOF.
 
     python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
+    python tools/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -59,6 +61,17 @@ ROUND2 = [
     {"base": "loto", "linear": True},
     {"base": "loto", "tendon": "elastic"},
 ]
+#: issue 9, third round (declared after the second round and the knee diagnosis, before running;
+#: same criterion): the elastic tendon with a weaker/stronger prior (the fit itself is low, so is
+#: the prior holding the knee back?), a larger budget, optimal fibre length per MTU (the error sits
+#: in late stance, where the force-length operating point moves), and all four DOFs.
+ROUND3 = [
+    {"base": "loto", "tendon": "elastic", "prior": 0},
+    {"base": "loto", "tendon": "elastic", "prior": 10},
+    {"base": "loto", "tendon": "elastic", "maxEvaluations": 12000},
+    {"base": "loto", "tendon": "elastic", "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
+    {"tendon": "elastic", "prior": 1, "starts": 3},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -79,7 +92,8 @@ def main() -> None:
              "loto": read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                             results_dir="/tmp/nmsctl-loto-variants")}
     args = sys.argv[1:]
-    variants = ROUND2 if args == ["--round2"] else json.loads(args[0]) if args else VARIANTS
+    rounds = {"--round2": ROUND2, "--round3": ROUND3}
+    variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:
         s = copy.deepcopy(bases[cfg.get("base", "alldofs")])
@@ -105,6 +119,8 @@ def main() -> None:
         st.dofs = cfg.get("dofs", st.dofs)
         st.dof_weights = cfg.get("weights", {})
         st.parameters = [p for p in st.parameters if p.name not in cfg.get("drop", [])]
+        for name, sharing, mode, lo, hi in cfg.get("add", []):
+            st.parameters = st.parameters + [ParameterSpec(name, sharing, lo, hi, mode=mode)]
         if cfg.get("emd"):
             st.parameters = st.parameters + [ParameterSpec("emDelay", "single", 0.0, 0.08)]
         if "share" in cfg:

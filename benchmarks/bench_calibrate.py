@@ -6,6 +6,9 @@ with the held-out R² of both on the four trials neither saw.
     python benchmarks/bench_calibrate.py             # CEINMS 0.9's problem + every shipped setup
     python benchmarks/bench_calibrate.py --quick     # CEINMS 0.9's problem only
     python benchmarks/bench_calibrate.py --anneal    # also CEINMS-style annealing (100k evaluations) on walk36
+    python benchmarks/bench_calibrate.py --defaults-crossovers1 [--tendon=elastic]
+        # the default setup's choices (calibrate_ceinms_testdata_loto.xml: knee + ankle ...)
+        # calibrated on CrossOvers1 only, as CEINMS 0.9 was; held out on the other four
 
 Cross-validation and bootstrap blocks of the setups are not run here (calibration only). The
 machine load (1-min load average before and after, and the number of cores) is printed with
@@ -78,6 +81,40 @@ def ceinms_problem() -> dict:
                 time_ratio=round(CEINMS09["wall_s"] / fig["wall_s"], 2))
 
 
+def defaults_on_crossovers1(tendon: str | None = None) -> dict:
+    """The default setup's choices calibrated on CrossOvers1 only (CEINMS 0.9's calibration trial):
+    wall time, and knee and ankle R² on the four other trials next to CEINMS 0.9's calibration."""
+    from nmsctl.calibration.calibrate import build_problem, score
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from loto_table import ceinms_output_scores
+
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
+                                   results_dir="/tmp/nmsctl-bench-calibrate")
+    train = [t for t in setup.trials if t.name == "CrossOvers1"]
+    held = [t for t in setup.trials if t.name != "CrossOvers1"]
+    setup = replace(setup, trials=train, validation_trials=held, leave_one_trial_out=False, uncertainty={},
+                    tendon=tendon or setup.tendon)
+    p = build_problem(setup, setup.steps[0], setup.model)  # warm-up (JIT compilation), not timed
+    p.jacobian(p.space.start())
+    result, fig = _timed_calibration(setup)
+    dofs = ["R_knee_fe", "R_ankle_fe"]
+    ours = score(setup, result.model, held, dofs)
+    theirs = {t.name: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t.name, dofs) for t in held}
+    table = {t: {d: {"nmsctl": round(ours[t][d]["r2"], 3), "ceinms09": round(theirs[t][d]["r2"], 3)} for d in dofs}
+             for t in ours}
+    mean = {d: {k: round(float(np.mean([table[t][d][k] for t in table])), 3) for k in ("nmsctl", "ceinms09")}
+            for d in dofs}
+    print(f"default choices ({setup.tendon} tendon, knee + ankle) on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
+          f"{fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations (budget {fig['budget']}); load "
+          f"{fig['load_1min'][0]:.1f} -> {fig['load_1min'][1]:.1f} on {os.cpu_count()} cores")
+    print("held-out R² (nmsctl | CEINMS 0.9):")
+    for t, dd in {**table, "mean": mean}.items():
+        print(f"  {t:<13s} " + "  ".join(f"{d} {v['nmsctl']:6.3f} | {v['ceinms09']:6.3f}" for d, v in dd.items()))
+    return dict(fig, tendon=setup.tendon, held_out_r2=table, held_out_mean_r2=mean, ceinms09=CEINMS09)
+
+
 def shipped_setups() -> dict:
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
@@ -112,6 +149,12 @@ def main() -> None:
     if not DATA.is_dir():
         sys.exit("needs ../shared/data")
     figures = {"cores": os.cpu_count(), "load_start": os.getloadavg()}
+    if "--defaults-crossovers1" in sys.argv:
+        tendon = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--tendon=")), None)
+        figures["defaults_crossovers1"] = defaults_on_crossovers1(tendon)
+        figures["load_end"] = os.getloadavg()
+        print(json.dumps(figures, default=float))
+        return
     figures["ceinms09_problem"] = ceinms_problem()
     if "--quick" not in sys.argv:
         figures["shipped_setups"] = shipped_setups()

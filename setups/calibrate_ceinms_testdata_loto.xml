@@ -1,16 +1,19 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The cross-validated default calibration of CEINMS' uncalibrated test subject: all five of
-     CEINMS' test trials at once, knee and ankle, CEINMS' parameters and ranges (c1, c2, shape
-     factor, tendon slack length per MTU, strength per muscle group; no electromechanical delay),
-     a prior toward the uncalibrated values (weight 1), three least-squares starts, 6,000
-     evaluations; leave-one-trial-out cross-validation reports each trial predicted by a
-     calibration on the other four. These choices won a leave-one-trial-out comparison of 20
-     variants (README "Calibration that generalises"); calibrate_ceinms_testdata_alldofs.xml is
-     the same on all four DOFs (hip too), which predicted the ankle worse.
+     CEINMS' test trials at once, knee and ankle, an elastic tendon, CEINMS' parameters and ranges
+     (c1, c2, shape factor, tendon slack length per MTU, strength per muscle group; no
+     electromechanical delay), a prior toward the uncalibrated values (weight 10), three
+     least-squares starts, 6,000 evaluations; leave-one-trial-out cross-validation reports each
+     trial predicted by a calibration on the other four. These choices won leave-one-trial-out
+     comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
+     and the fibre length; README "Calibration that generalises", tools/loto_variants.py); the
+     stiff tendon with prior 1 (the previous default) predicted the knee worse (0.450 vs 0.567
+     over the five trials) and the ankle better (0.763 vs 0.715).
+     calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
        nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->
 <nmsctlCalibration version="1">
   <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>
-  <tendon>stiff</tendon>
+  <tendon>elastic</tendon>
   <activation>exponential</activation>
   <resultsDirectory>../results/calibrate_ceinms_testdata_loto</resultsDirectory>
   <calibratedModel>../results/calibrate_ceinms_testdata_loto/subject_nmsctl_calibrated.xml</calibratedModel>
@@ -20,7 +23,7 @@
     <dofs>R_knee_fe R_ankle_fe</dofs>
     <objective>
       <fibreLengthBand lower="0.5" upper="1.5" weight="100"/>
-      <prior weight="1"/>
+      <prior weight="10"/>
     </objective>
     <parameter name="c1" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
     <parameter name="c2" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>

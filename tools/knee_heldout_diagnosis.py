@@ -3,6 +3,7 @@ stance (the five CEINMS test trials are stance phases) and by muscle group.
 
     python tools/knee_heldout_diagnosis.py            # all five trials held out in turn (about 2-4 min)
     python tools/knee_heldout_diagnosis.py FastWalking CrossOvers1
+    python tools/knee_heldout_diagnosis.py --tendon=stiff --prior=1   # the previous default
 
 For every held-out trial the default setup (``setups/calibrate_ceinms_testdata_loto.xml``) is
 calibrated on the other trials (as its leave-one-trial-out does), then on the held-out trial:
@@ -12,9 +13,12 @@ calibrated on the other trials (as its leave-one-trial-out does), then on the he
   calibrated and the uncalibrated model;
 * the fit: the same calibration's knee R² on its own calibration trials (a low fit means the
   model cannot represent the knee moment even where it is fitted);
-* a diagnostic only (never used to choose anything): the least-squares scale per muscle group
-  that would make the held-out knee moment best, i.e. ``recorded ≈ Σ_g s_g M_g`` — how far each
-  group's force is from what the held-out trial needs.
+* a diagnostic only: the time shift (within ±100 ms) of the predicted knee moment that best
+  matches the recorded one, and the R² it gives (a timing error shows as a large gain);
+* a diagnostic only (never used to choose anything): the non-negative least-squares scale per
+  muscle group that would make the held-out knee moment best, ``recorded ≈ Σ_g s_g M_g``,
+  ``s_g ≥ 0``, and the R² it would reach — an upper bound of what rescaling each group's force
+  (strength) could do; a low bound says the force time courses, not their sizes, are wrong.
 
 One JSON line per held-out trial.
 """
@@ -26,6 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import nnls
 
 REPO = Path(__file__).resolve().parents[1]
 GROUPS = {
@@ -61,6 +66,24 @@ def knee_contributions(setup, model, trial, cache):
     return inputs.recorded_moments[:, k], out["joint_moments"][:, k], groups
 
 
+def held_time(setup, model, trial, cache):
+    from nmsctl.calibration.calibrate import trial_inputs
+
+    return trial_inputs(setup, trial, model, ["R_knee_fe", "R_ankle_fe"], cache).time
+
+
+def best_lag(pred, rec, max_shift):
+    """Shift (frames; positive: the prediction is moved later) of ``pred`` that maximises R² over
+    the overlapping frames, within ±``max_shift``; returns (shift, R²)."""
+    best = (0, _r2(pred, rec))
+    for s in range(-max_shift, max_shift + 1):
+        p_, r_ = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])
+        r2 = _r2(p_, r_)
+        if r2 > best[1]:
+            best = (s, r2)
+    return best
+
+
 def quarters(x):
     n = len(x)
     edges = np.linspace(0, n, 5).round().astype(int)
@@ -73,7 +96,13 @@ def main() -> None:
 
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                    results_dir="/tmp/nmsctl-knee-diagnosis")
-    held_names = sys.argv[1:] or [t.name for t in setup.trials]
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    opt = {a[2:].split("=", 1)[0]: a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--")}
+    setup = replace(setup, tendon=opt.get("tendon", setup.tendon))
+    if "prior" in opt:
+        for st in setup.steps:
+            st.prior_weight = float(opt["prior"])
+    held_names = args or [t.name for t in setup.trials]
     cache: dict = {}
     for held_name in held_names:
         held = next(t for t in setup.trials if t.name == held_name)
@@ -86,10 +115,12 @@ def main() -> None:
         for t in rest:
             r_, p_, _ = knee_contributions(setup, fold.model, t, cache)
             fit[t.name] = round(_r2(p_, r_), 3)
-        scale, *_ = np.linalg.lstsq(groups, rec, rcond=None)
+        scale, _ = nnls(groups, rec)
         err = pred - rec
+        dt = float(np.median(np.diff(held_time(setup, fold.model, held, cache))))
+        lag, r2_lag = best_lag(pred, rec, int(round(0.1 / dt)))
         line = {
-            "held_out": held_name, "frames": len(rec),
+            "held_out": held_name, "tendon": setup.tendon, "prior": setup.steps[0].prior_weight, "frames": len(rec),
             "knee_r2": round(_r2(pred, rec), 3), "knee_rmse": round(float(np.sqrt(np.mean(err ** 2))), 1),
             "knee_r2_uncalibrated": round(_r2(pred0, rec), 3),
             "mean_error": round(float(err.mean()), 1),
@@ -104,6 +135,7 @@ def main() -> None:
             "fit_knee_r2_on_calibration_trials": fit,
             "diagnostic_best_group_scale_on_held_out": {g: round(float(s), 2) for g, s in zip(GROUPS, scale)},
             "diagnostic_r2_with_those_scales": round(_r2(groups @ scale, rec), 3),
+            "diagnostic_best_lag_ms": round(1000 * lag * dt, 1), "diagnostic_r2_at_best_lag": round(r2_lag, 3),
         }
         print(json.dumps(line), flush=True)
 

@@ -9,7 +9,8 @@ comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, 
 (per-DOF), ``drop`` (parameter names), ``emd`` (add the electromechanical delay per MTU, 0-0.08 s),
 ``share`` + ``share_mode`` ("groups": the strength groups, or "global"), ``starts``,
 ``maxEvaluations``, and (issue 9, second round) ``base`` ("alldofs", the default, or "loto":
-``setups/calibrate_ceinms_testdata_loto.xml`` exactly as shipped), ``tendon`` ("stiff" or
+``setups/calibrate_ceinms_testdata_loto.xml`` as shipped; the rounds below name its tendon and
+prior explicitly, so they mean the same after the default changed to the elastic tendon, prior 10), ``tendon`` ("stiff" or
 "elastic": calibration and held-out prediction both with that tendon), ``activation``
 ("exponential" or "piecewise": Manal & Buchanan; the model's shape factors are replaced by the
 piecewise ones closest to their exponential curves, :func:`nmsctl.activation.piecewise_equivalent`,
@@ -56,10 +57,10 @@ VARIANTS = [
 ]
 #: issue 9, second round: the shipped default against the elastic tendon and the activation forms
 ROUND2 = [
-    {"base": "loto"},
-    {"base": "loto", "activation": "piecewise"},
-    {"base": "loto", "linear": True},
-    {"base": "loto", "tendon": "elastic"},
+    {"base": "loto", "tendon": "stiff", "prior": 1},
+    {"base": "loto", "tendon": "stiff", "prior": 1, "activation": "piecewise"},
+    {"base": "loto", "tendon": "stiff", "prior": 1, "linear": True},
+    {"base": "loto", "tendon": "elastic", "prior": 1},
 ]
 #: issue 9, third round (declared after the second round and the knee diagnosis, before running;
 #: same criterion): the elastic tendon with a weaker/stronger prior (the fit itself is low, so is
@@ -68,8 +69,8 @@ ROUND2 = [
 ROUND3 = [
     {"base": "loto", "tendon": "elastic", "prior": 0},
     {"base": "loto", "tendon": "elastic", "prior": 10},
-    {"base": "loto", "tendon": "elastic", "maxEvaluations": 12000},
-    {"base": "loto", "tendon": "elastic", "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
+    {"base": "loto", "tendon": "elastic", "prior": 1, "maxEvaluations": 12000},
+    {"base": "loto", "tendon": "elastic", "prior": 1, "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
     {"tendon": "elastic", "prior": 1, "starts": 3},
 ]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
@@ -143,7 +144,8 @@ def main() -> None:
                           "all_knee": round(float(np.mean(list(knee.values()))), 3),
                           "all_ankle": round(float(np.mean(list(ankle.values()))), 3),
                           "score": round(float(np.mean(list(knee.values()) + list(ankle.values()))), 4),
-                          "per_trial": {t_: {d: round(m["r2"], 3) for d, m in dd.items()} for t_, dd in loto.items()}}),
+                          "walking_score": round(float(np.mean([knee[w] for w in WALKING] + [ankle[w] for w in WALKING])), 4),
+                          "per_trial": {t_: {d: round(m["r2"], 4) for d, m in dd.items()} for t_, dd in loto.items()}}),
               flush=True)
 
 

@@ -21,6 +21,7 @@ walking-like trials and over all five, and per trial and DOF.
 
     python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
     python tools/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
+    python tools/loto_variants.py --round4        # issue 9, one shared electromechanical delay
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -73,6 +74,14 @@ ROUND3 = [
     {"base": "loto", "tendon": "elastic", "prior": 1, "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
     {"tendon": "elastic", "prior": 1, "starts": 3},
 ]
+#: issue 9, fourth round (declared after the held-out knee diagnosis found the predicted knee
+#: moment 20-36 ms early on every trial, before running; same criterion, now against the new
+#: default, elastic tendon + prior 10): one electromechanical delay shared by all MTUs (one
+#: parameter, 0-0.1 s; the per-MTU delay of the first round bought fit, not prediction).
+ROUND4 = [
+    {"base": "loto", "tendon": "elastic", "prior": 10, "add": [["emDelay", "global", "absolute", 0.0, 0.1]]},
+    {"base": "loto", "tendon": "stiff", "prior": 1, "add": [["emDelay", "global", "absolute", 0.0, 0.1]]},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -93,7 +102,7 @@ def main() -> None:
              "loto": read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                             results_dir="/tmp/nmsctl-loto-variants")}
     args = sys.argv[1:]
-    rounds = {"--round2": ROUND2, "--round3": ROUND3}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:

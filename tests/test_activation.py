@@ -10,6 +10,7 @@ from nmsctl.activation import (
     filter_coefficients,
     piecewise_activation,
     piecewise_coefficients,
+    piecewise_equivalent,
     twitch_response,
 )
 
@@ -224,6 +225,28 @@ def test_piecewise_linear_limit_and_broadcast():
 def test_piecewise_invalid(A):
     with pytest.raises(ValueError, match=r"A = .* outside the allowed range 0 <= A <= 0.12"):
         piecewise_activation(0.5, A)
+
+
+def test_piecewise_equivalent_matches_curves():
+    # linear maps to linear; a mildly bent exponential curve has a piecewise twin within 0.03
+    # everywhere; stronger bending is monotonic in A and saturates at the piecewise maximum
+    A_e = np.array([0.0, -0.5, -1.0, -2.0, -2.999])
+    A_p = piecewise_equivalent(A_e)
+    assert A_p.shape == A_e.shape
+    assert A_p[0] == 0.0
+    assert np.all(np.diff(A_p) >= 0) and A_p[-1] == pytest.approx(0.12)
+    u = np.linspace(0, 1, 101)
+    gap = np.abs(piecewise_activation(u, A_p[1]) - exponential_activation(u, A_e[1]))
+    assert gap.max() < 0.03  # measured 0.025 at A = -0.5
+    # the chosen twin is the best of its neighbours in the L2 sense
+    for d in (-0.005, 0.005):
+        other = np.clip(A_p[1] + d, 0, 0.12)
+        e_best = np.trapezoid((piecewise_activation(u, A_p[1]) - exponential_activation(u, A_e[1])) ** 2, u)
+        e_other = np.trapezoid((piecewise_activation(u, other) - exponential_activation(u, A_e[1])) ** 2, u)
+        assert e_best <= e_other + 1e-12
+    assert piecewise_equivalent(-1.0).shape == ()
+    with pytest.raises(ValueError):
+        piecewise_equivalent([0.5])
 
 
 # --- composition ------------------------------------------------------------------------------

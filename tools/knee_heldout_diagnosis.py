@@ -74,13 +74,15 @@ def held_time(setup, model, trial, cache):
 
 def best_lag(pred, rec, max_shift):
     """Shift (frames; positive: the prediction is moved later) of ``pred`` that maximises R² over
-    the overlapping frames, within ±``max_shift``; returns (shift, R²)."""
-    best = (0, _r2(pred, rec))
+    the overlapping frames, within ±``max_shift``; returns (shift, R², R² without the shift on
+    the same recorded frames — the fair comparison, since a shift drops frames at one end)."""
+    best = (0, _r2(pred, rec), _r2(pred, rec))
     for s in range(-max_shift, max_shift + 1):
         p_, r_ = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])
+        same = (pred[s:], rec[s:]) if s >= 0 else (pred[:len(pred) + s], rec[:len(rec) + s])
         r2 = _r2(p_, r_)
         if r2 > best[1]:
-            best = (s, r2)
+            best = (s, r2, _r2(*same))
     return best
 
 
@@ -118,7 +120,7 @@ def main() -> None:
         scale, _ = nnls(groups, rec)
         err = pred - rec
         dt = float(np.median(np.diff(held_time(setup, fold.model, held, cache))))
-        lag, r2_lag = best_lag(pred, rec, int(round(0.1 / dt)))
+        lag, r2_lag, r2_nolag = best_lag(pred, rec, int(round(0.1 / dt)))
         line = {
             "held_out": held_name, "tendon": setup.tendon, "prior": setup.steps[0].prior_weight, "frames": len(rec),
             "knee_r2": round(_r2(pred, rec), 3), "knee_rmse": round(float(np.sqrt(np.mean(err ** 2))), 1),
@@ -136,6 +138,7 @@ def main() -> None:
             "diagnostic_best_group_scale_on_held_out": {g: round(float(s), 2) for g, s in zip(GROUPS, scale)},
             "diagnostic_r2_with_those_scales": round(_r2(groups @ scale, rec), 3),
             "diagnostic_best_lag_ms": round(1000 * lag * dt, 1), "diagnostic_r2_at_best_lag": round(r2_lag, 3),
+            "diagnostic_r2_same_frames_without_lag": round(r2_nolag, 3),
         }
         print(json.dumps(line), flush=True)
 

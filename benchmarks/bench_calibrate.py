@@ -6,7 +6,7 @@ with the held-out R² of both on the four trials neither saw.
     python benchmarks/bench_calibrate.py             # CEINMS 0.9's problem + every shipped setup
     python benchmarks/bench_calibrate.py --quick     # CEINMS 0.9's problem only
     python benchmarks/bench_calibrate.py --anneal    # also CEINMS-style annealing (100k evaluations) on walk36
-    python benchmarks/bench_calibrate.py --defaults-crossovers1 [--tendon=elastic]
+    python benchmarks/bench_calibrate.py --defaults-crossovers1 [--tendon=stiff] [--prior=1]
         # the default setup's choices (calibrate_ceinms_testdata_loto.xml: knee + ankle ...)
         # calibrated on CrossOvers1 only, as CEINMS 0.9 was; held out on the other four
 
@@ -81,7 +81,7 @@ def ceinms_problem() -> dict:
                 time_ratio=round(CEINMS09["wall_s"] / fig["wall_s"], 2))
 
 
-def defaults_on_crossovers1(tendon: str | None = None) -> dict:
+def defaults_on_crossovers1(tendon: str | None = None, prior: float | None = None) -> dict:
     """The default setup's choices calibrated on CrossOvers1 only (CEINMS 0.9's calibration trial):
     wall time, and knee and ankle R² on the four other trials next to CEINMS 0.9's calibration."""
     from nmsctl.calibration.calibrate import build_problem, score
@@ -96,6 +96,9 @@ def defaults_on_crossovers1(tendon: str | None = None) -> dict:
     held = [t for t in setup.trials if t.name != "CrossOvers1"]
     setup = replace(setup, trials=train, validation_trials=held, leave_one_trial_out=False, uncertainty={},
                     tendon=tendon or setup.tendon)
+    if prior is not None:
+        for st in setup.steps:
+            st.prior_weight = prior
     p = build_problem(setup, setup.steps[0], setup.model)  # warm-up (JIT compilation), not timed
     p.jacobian(p.space.start())
     result, fig = _timed_calibration(setup)
@@ -106,7 +109,7 @@ def defaults_on_crossovers1(tendon: str | None = None) -> dict:
              for t in ours}
     mean = {d: {k: round(float(np.mean([table[t][d][k] for t in table])), 3) for k in ("nmsctl", "ceinms09")}
             for d in dofs}
-    print(f"default choices ({setup.tendon} tendon, knee + ankle) on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
+    print(f"default choices ({setup.tendon} tendon, prior {setup.steps[0].prior_weight:g}, knee + ankle) on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
           f"{fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations (budget {fig['budget']}); load "
           f"{fig['load_1min'][0]:.1f} -> {fig['load_1min'][1]:.1f} on {os.cpu_count()} cores")
     print("held-out R² (nmsctl | CEINMS 0.9):")
@@ -151,7 +154,8 @@ def main() -> None:
     figures = {"cores": os.cpu_count(), "load_start": os.getloadavg()}
     if "--defaults-crossovers1" in sys.argv:
         tendon = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--tendon=")), None)
-        figures["defaults_crossovers1"] = defaults_on_crossovers1(tendon)
+        prior = next((float(a.split("=", 1)[1]) for a in sys.argv if a.startswith("--prior=")), None)
+        figures["defaults_crossovers1"] = defaults_on_crossovers1(tendon, prior)
         figures["load_end"] = os.getloadavg()
         print(json.dumps(figures, default=float))
         return

@@ -16,12 +16,14 @@ prior explicitly, so they mean the same after the default changed to the elastic
 piecewise ones closest to their exponential curves, :func:`nmsctl.activation.piecewise_equivalent`,
 and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
 MTU and not calibrated, a = u), ``add`` (extra parameters, each ``[name, sharing, mode, lo, hi]``,
-e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``). One JSON line per variant: mean held-out knee/ankle R² over the
+e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``; sharing "groups" uses the
+strength groups). One JSON line per variant: mean held-out knee/ankle R² over the
 walking-like trials and over all five, and per trial and DOF.
 
     python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
     python tools/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
     python tools/loto_variants.py --round4        # issue 9, one shared electromechanical delay
+    python tools/loto_variants.py --round5        # issue 9, one delay per strength group
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -82,6 +84,13 @@ ROUND4 = [
     {"base": "loto", "tendon": "elastic", "prior": 10, "add": [["emDelay", "global", "absolute", 0.0, 0.1]]},
     {"base": "loto", "tendon": "stiff", "prior": 1, "add": [["emDelay", "global", "absolute", 0.0, 0.1]]},
 ]
+#: issue 9, fifth round (declared after round 4: one shared delay settled at 19-24 ms, helped
+#: the knee a little and cost the ankle, i.e. muscles want different delays; before running; same
+#: criterion against the elastic + prior 10 default): one delay per strength group (7 parameters,
+#: fewer than per MTU), 0-0.1 s.
+ROUND5 = [
+    {"base": "loto", "tendon": "elastic", "prior": 10, "add": [["emDelay", "groups", "absolute", 0.0, 0.1]]},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -102,7 +111,7 @@ def main() -> None:
              "loto": read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                             results_dir="/tmp/nmsctl-loto-variants")}
     args = sys.argv[1:]
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:
@@ -129,8 +138,11 @@ def main() -> None:
         st.dofs = cfg.get("dofs", st.dofs)
         st.dof_weights = cfg.get("weights", {})
         st.parameters = [p for p in st.parameters if p.name not in cfg.get("drop", [])]
+        strength_groups = next(p for p in st.parameters if p.name == "strengthCoefficient").groups
         for name, sharing, mode, lo, hi in cfg.get("add", []):
-            st.parameters = st.parameters + [ParameterSpec(name, sharing, lo, hi, mode=mode)]
+            # "groups": the step's strength groups
+            st.parameters = st.parameters + [ParameterSpec(name, sharing, lo, hi, mode=mode,
+                                                           groups=strength_groups if sharing == "groups" else [])]
         if cfg.get("emd"):
             st.parameters = st.parameters + [ParameterSpec("emDelay", "single", 0.0, 0.08)]
         if "share" in cfg:

@@ -13,8 +13,8 @@ calibrated on the other trials (as its leave-one-trial-out does), then on the he
   calibrated and the uncalibrated model;
 * the fit: the same calibration's knee R² on its own calibration trials (a low fit means the
   model cannot represent the knee moment even where it is fitted);
-* a diagnostic only: the time shift (within ±100 ms) of the predicted knee moment that best
-  matches the recorded one, and the R² it gives (a timing error shows as a large gain);
+* a diagnostic only: the time shift (within ±100 ms) of the predicted knee (and ankle) moment
+  that best matches the recorded one, and the R² it gives (a timing error shows as a large gain);
 * a diagnostic only (never used to choose anything): the non-negative least-squares scale per
   muscle group that would make the held-out knee moment best, ``recorded ≈ Σ_g s_g M_g``,
   ``s_g ≥ 0``, and the R² it would reach — an upper bound of what rescaling each group's force
@@ -63,6 +63,8 @@ def knee_contributions(setup, model, trial, cache):
                        for ms in GROUPS.values()], axis=1)
     rest = per_mtu.sum(axis=1) - groups.sum(axis=1)
     assert np.allclose(rest, 0.0, atol=1e-6), "a knee-spanning MTU is in no group"
+    a = inputs.dof_names.index("R_ankle_fe")
+    knee_contributions.ankle = (inputs.recorded_moments[:, a], out["joint_moments"][:, a])
     return inputs.recorded_moments[:, k], out["joint_moments"][:, k], groups
 
 
@@ -112,6 +114,7 @@ def main() -> None:
         fold = calibrate(replace(setup, trials=rest, validation_trials=[], leave_one_trial_out=False),
                          cache=cache, identify=False)
         rec, pred, groups = knee_contributions(setup, fold.model, held, cache)
+        ankle_rec, ankle_pred = knee_contributions.ankle
         _, pred0, groups0 = knee_contributions(setup, setup.model, held, cache)
         fit = {}
         for t in rest:
@@ -121,6 +124,7 @@ def main() -> None:
         err = pred - rec
         dt = float(np.median(np.diff(held_time(setup, fold.model, held, cache))))
         lag, r2_lag, r2_nolag = best_lag(pred, rec, int(round(0.1 / dt)))
+        a_lag, a_r2_lag, a_r2_nolag = best_lag(ankle_pred, ankle_rec, int(round(0.1 / dt)))
         line = {
             "held_out": held_name, "tendon": setup.tendon, "prior": setup.steps[0].prior_weight, "frames": len(rec),
             "knee_r2": round(_r2(pred, rec), 3), "knee_rmse": round(float(np.sqrt(np.mean(err ** 2))), 1),
@@ -139,6 +143,9 @@ def main() -> None:
             "diagnostic_r2_with_those_scales": round(_r2(groups @ scale, rec), 3),
             "diagnostic_best_lag_ms": round(1000 * lag * dt, 1), "diagnostic_r2_at_best_lag": round(r2_lag, 3),
             "diagnostic_r2_same_frames_without_lag": round(r2_nolag, 3),
+            "ankle_r2": round(_r2(ankle_pred, ankle_rec), 3), "diagnostic_ankle_best_lag_ms": round(1000 * a_lag * dt, 1),
+            "diagnostic_ankle_r2_at_best_lag": round(a_r2_lag, 3),
+            "diagnostic_ankle_r2_same_frames_without_lag": round(a_r2_nolag, 3),
         }
         print(json.dumps(line), flush=True)
 

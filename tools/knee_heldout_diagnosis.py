@@ -4,6 +4,7 @@ stance (the five CEINMS test trials are stance phases) and by muscle group.
     python tools/knee_heldout_diagnosis.py            # all five trials held out in turn (about 2-4 min)
     python tools/knee_heldout_diagnosis.py FastWalking CrossOvers1
     python tools/knee_heldout_diagnosis.py --tendon=stiff --prior=1   # the previous default
+    python tools/knee_heldout_diagnosis.py --delays   # + held-out R² with 10/20/30 ms excitation delays added
 
 For every held-out trial the default setup (``setups/calibrate_ceinms_testdata_loto.xml``) is
 calibrated on the other trials (as its leave-one-trial-out does), then on the held-out trial:
@@ -95,13 +96,13 @@ def quarters(x):
 
 
 def main() -> None:
-    from nmsctl.calibration.calibrate import calibrate
+    from nmsctl.calibration.calibrate import calibrate, score
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                    results_dir="/tmp/nmsctl-knee-diagnosis")
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    opt = {a[2:].split("=", 1)[0]: a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--")}
+    opt = {a[2:].split("=", 1)[0]: (a.split("=", 1) + [""])[1] for a in sys.argv[1:] if a.startswith("--")}
     setup = replace(setup, tendon=opt.get("tendon", setup.tendon))
     if "prior" in opt:
         for st in setup.steps:
@@ -147,6 +148,14 @@ def main() -> None:
             "diagnostic_ankle_r2_at_best_lag": round(a_r2_lag, 3),
             "diagnostic_ankle_r2_same_frames_without_lag": round(a_r2_nolag, 3),
         }
+        if "delays" in opt:
+            # diagnostic only: the fold's model with every MTU's excitation delayed, not refitted
+            line["diagnostic_r2_with_excitation_delay_added"] = {}
+            for d in (0.0, 0.01, 0.02, 0.03):
+                m = replace(fold.model, mtus=[replace(u, em_delay=u.em_delay + d) for u in fold.model.mtus])
+                sc = score(setup, m, [held], dofs=["R_knee_fe", "R_ankle_fe"], cache=cache)[held_name]
+                line["diagnostic_r2_with_excitation_delay_added"][f"{1000 * d:.0f} ms"] = {
+                    k: round(v["r2"], 3) for k, v in sc.items()}
         print(json.dumps(line), flush=True)
 
 

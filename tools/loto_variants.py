@@ -8,7 +8,7 @@ Base: setups/calibrate_ceinms_testdata_alldofs.xml with c1, c2 and shape factor 
 comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, ``weights``
 (per-DOF), ``drop`` (parameter names), ``emd`` (add the electromechanical delay per MTU, 0-0.08 s),
 ``share`` + ``share_mode`` ("groups": the strength groups, or "global"), ``starts``,
-``maxEvaluations``, and (issue 9, second round) ``base`` ("alldofs", the default, or "loto":
+``maxEvaluations``, ``seed`` (of the multi-start), and (issue 9, second round) ``base`` ("alldofs", the default, or "loto":
 ``setups/calibrate_ceinms_testdata_loto.xml`` as shipped; the rounds below name its tendon and
 prior explicitly, so they mean the same after the default changed to the elastic tendon, prior 10), ``tendon`` ("stiff" or
 "elastic": calibration and held-out prediction both with that tendon), ``activation``
@@ -149,7 +149,7 @@ def main() -> None:
             groups = next(p for p in st.parameters if p.name == "strengthCoefficient").groups
             st.parameters = [replace(p, sharing=cfg["share_mode"], groups=groups if cfg["share_mode"] == "groups" else [])
                              if p.name in cfg["share"] else p for p in st.parameters]
-        for k in ("maxEvaluations", "starts"):
+        for k in ("maxEvaluations", "starts", "seed"):
             if k in cfg:
                 s.optimizer_options[k] = cfg[k]
         t = time.perf_counter()

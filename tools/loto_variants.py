@@ -8,10 +8,11 @@ Base: setups/calibrate_ceinms_testdata_alldofs.xml with c1, c2 and shape factor 
 comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, ``weights``
 (per-DOF), ``drop`` (parameter names), ``emd`` (add the electromechanical delay per MTU, 0-0.08 s),
 ``share`` + ``share_mode`` ("groups": the strength groups, or "global"), ``starts``,
-``maxEvaluations``, ``seed`` (of the multi-start), and (issue 9, second round) ``base`` ("alldofs", the default, or "loto":
-``setups/calibrate_ceinms_testdata_loto.xml`` as shipped; the rounds below name its tendon and
-prior explicitly, so they mean the same after the default changed to the elastic tendon, prior 10), ``tendon`` ("stiff" or
-"elastic": calibration and held-out prediction both with that tendon), ``activation``
+``maxEvaluations``, ``seed`` (of the multi-start), and (issue 9, second round) ``base``
+("alldofs", the default, or "loto": ``setups/calibrate_ceinms_testdata_loto.xml`` as shipped;
+the rounds below name its tendon and prior explicitly, so they mean the same after the default
+changed to the elastic tendon, prior 10), ``tendon`` ("stiff" or "elastic": calibration and
+held-out prediction both with that tendon), ``activation``
 ("exponential" or "piecewise": Manal & Buchanan; the model's shape factors are replaced by the
 piecewise ones closest to their exponential curves, :func:`nmsctl.activation.piecewise_equivalent`,
 and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
@@ -29,7 +30,8 @@ Criterion of the issue-9 round, declared before it was run: the score of a varia
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
 if its score beats the default's (same run, same code) by at least 0.01 *and* its walking-like
 knee + ankle mean (FastWalking, FastWalking1, CrossOvers1) is not lower. A held-out trial's own
-fit is never used to choose.
+fit is never used to choose. (Among variants that pass, the highest score was taken; that
+tie-break was not written here before the runs, it reads the score as the primary figure.)
 """
 from __future__ import annotations
 

@@ -109,7 +109,8 @@ def defaults_on_crossovers1(tendon: str | None = None, prior: float | None = Non
              for t in ours}
     mean = {d: {k: round(float(np.mean([table[t][d][k] for t in table])), 3) for k in ("nmsctl", "ceinms09")}
             for d in dofs}
-    print(f"default choices ({setup.tendon} tendon, prior {setup.steps[0].prior_weight:g}, knee + ankle) on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
+    print(f"default choices ({setup.tendon} tendon, prior {setup.steps[0].prior_weight:g}, knee + ankle) "
+          f"on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
           f"{fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations (budget {fig['budget']}); load "
           f"{fig['load_1min'][0]:.1f} -> {fig['load_1min'][1]:.1f} on {os.cpu_count()} cores")
     print("held-out R² (nmsctl | CEINMS 0.9):")

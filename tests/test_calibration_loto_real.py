@@ -1,6 +1,7 @@
 """Leave-one-trial-out over CEINMS' five test trials (slow; needs ../shared/data).
 
-setups/calibrate_ceinms_testdata_loto.xml (knee and ankle, all five trials, elastic tendon, prior 10; the defaults chosen
+setups/calibrate_ceinms_testdata_loto.xml (knee and ankle, all five trials, elastic tendon,
+prior 10; the defaults chosen
 by this cross-validation, README "Calibration that generalises") is cross-validated: each trial is predicted by a calibration on the other four. The held-out R²
 are pinned, and compared with CEINMS 0.9's own calibration (its Torques.sto in
 ceinms09-reference/out_cal; calibrated on CrossOvers1, so its other four trials are held out

@@ -144,7 +144,8 @@ def main() -> None:
             "diagnostic_r2_with_those_scales": round(_r2(groups @ scale, rec), 3),
             "diagnostic_best_lag_ms": round(1000 * lag * dt, 1), "diagnostic_r2_at_best_lag": round(r2_lag, 3),
             "diagnostic_r2_same_frames_without_lag": round(r2_nolag, 3),
-            "ankle_r2": round(_r2(ankle_pred, ankle_rec), 3), "diagnostic_ankle_best_lag_ms": round(1000 * a_lag * dt, 1),
+            "ankle_r2": round(_r2(ankle_pred, ankle_rec), 3),
+            "diagnostic_ankle_best_lag_ms": round(1000 * a_lag * dt, 1),
             "diagnostic_ankle_r2_at_best_lag": round(a_r2_lag, 3),
             "diagnostic_ankle_r2_same_frames_without_lag": round(a_r2_nolag, 3),
         }

@@ -75,7 +75,8 @@ ROUND3 = [
     {"base": "loto", "tendon": "elastic", "prior": 0},
     {"base": "loto", "tendon": "elastic", "prior": 10},
     {"base": "loto", "tendon": "elastic", "prior": 1, "maxEvaluations": 12000},
-    {"base": "loto", "tendon": "elastic", "prior": 1, "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
+    {"base": "loto", "tendon": "elastic", "prior": 1,
+     "add": [["optimalFibreLength", "single", "relative", 0.85, 1.15]]},
     {"tendon": "elastic", "prior": 1, "starts": 3},
 ]
 #: issue 9, fourth round (declared after the held-out knee diagnosis found the predicted knee
@@ -167,7 +168,8 @@ def main() -> None:
                           "all_knee": round(float(np.mean(list(knee.values()))), 3),
                           "all_ankle": round(float(np.mean(list(ankle.values()))), 3),
                           "score": round(float(np.mean(list(knee.values()) + list(ankle.values()))), 4),
-                          "walking_score": round(float(np.mean([knee[w] for w in WALKING] + [ankle[w] for w in WALKING])), 4),
+                          "walking_score": round(float(np.mean([knee[w] for w in WALKING]
+                                                               + [ankle[w] for w in WALKING])), 4),
                           "per_trial": {t_: {d: round(m["r2"], 4) for d, m in dd.items()} for t_, dd in loto.items()}}),
               flush=True)
 

@@ -387,6 +387,13 @@ def has_stage(parent: Path) -> bool:
     return any(".nmsctl-stage-" in p.name for p in parent.iterdir())
 
 
+def _interactive_sigint() -> None:
+    """In the child: SIGINT as in a terminal. A suite started as a background job of a
+    non-interactive shell inherits SIGINT ignored (as shells do for background jobs, and as nmsctl
+    then rightly keeps), which would make the SIGINT case test nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_and_freeze_mid_work(cmd, parent: Path, **popen):
     """Start ``cmd`` and stop it (SIGSTOP) while its staging directory exists, i.e. mid-work.
 
@@ -394,7 +401,7 @@ def start_and_freeze_mid_work(cmd, parent: Path, **popen):
     exactly at a point where the command has started writing but not committed.
     """
     for _ in range(5):
-        proc = subprocess.Popen(cmd, env=subprocess_env(), **popen)
+        proc = subprocess.Popen(cmd, env=subprocess_env(), preexec_fn=_interactive_sigint, **popen)
         assert wait_for(lambda: has_stage(parent) or proc.poll() is not None, timeout=180)
         os.kill(proc.pid, signal.SIGSTOP)
         if has_stage(parent) and proc.poll() is None:

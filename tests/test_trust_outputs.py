@@ -436,6 +436,54 @@ def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     assert no_leftovers(parent)
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_signal_lost_where_it_arrived_still_stops_the_commit(tmp_path):
+    """Python runs signal handlers between any two bytecodes; raised inside a weakref callback the
+    exception is printed and lost (seen in CI: SIGTERM during decompose, exit 0 with new
+    results). The signal is remembered, and the commit raises it before swapping anything in."""
+    import weakref
+
+    from nmsctl import interrupts
+    from nmsctl.io.commit import results_transaction
+
+    rd = tmp_path / "out"
+    with results_transaction(rd, command="test") as stage:
+        (stage / "a.txt").write_text("old")
+    interrupts.reset()
+    try:
+        class Thing:
+            pass
+
+        with pytest.raises(interrupts.Terminated):
+            with results_transaction(rd, command="test") as stage:
+                (stage / "a.txt").write_text("new")
+                thing = Thing()
+                weakref.finalize(thing, interrupts.handle, signal.SIGTERM, None)
+                del thing  # the handler's exception is lost here ("Exception ignored in ...")
+        assert (rd / "a.txt").read_text() == "old"
+        assert no_leftovers(tmp_path)
+    finally:
+        interrupts.reset()
+
+
+def test_sigint_inherited_ignored_stays_ignored():
+    """A background job of a shell gets SIGINT ignored; nmsctl keeps it so (as every tool)."""
+    from nmsctl import interrupts
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        interrupts.install()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        interrupts.install()
+        assert signal.getsignal(signal.SIGINT) is interrupts.handle
+    finally:
+        signal.signal(signal.SIGINT, before)
+        for name in ("SIGTERM", "SIGHUP"):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
 def test_sigkill_then_rerun_recovers(slow_setup):
     _previous_results(slow_setup)
     parent = slow_setup.parent

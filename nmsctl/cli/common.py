@@ -8,7 +8,9 @@ import sys
 
 import click
 
+from nmsctl import interrupts
 from nmsctl.errors import NmsctlError
+from nmsctl.interrupts import Terminated
 
 log = logging.getLogger("nmsctl")
 
@@ -23,27 +25,11 @@ def configure_logging(verbosity: int) -> None:
     root.propagate = False
 
 
-class Terminated(BaseException):
-    """Raised in the main thread when SIGTERM (or SIGHUP) arrives, so clean-up runs as for Ctrl-C.
-
-    SLURM and other schedulers send SIGTERM at a time limit; like KeyboardInterrupt it is a
-    BaseException, so no ``except Exception`` swallows it.
-    """
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated(signum)
-
-
 def install_signal_handlers() -> None:
-    """SIGTERM/SIGHUP -> :class:`Terminated`; SIGXFSZ ignored so a file-size limit is an error, not a crash."""
-    for name in ("SIGTERM", "SIGHUP"):
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), _raise_terminated)
+    """SIGTERM/SIGHUP -> :class:`Terminated`, SIGINT -> KeyboardInterrupt, each also remembered
+    (:mod:`nmsctl.interrupts`); SIGXFSZ ignored so a file-size limit is an error, not a crash."""
+    interrupts.reset()
+    interrupts.install()
     if hasattr(signal, "SIGXFSZ"):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
@@ -54,7 +40,7 @@ def error_boundary(func):
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
-            return func(*args, **kwargs)
+            out = func(*args, **kwargs)
         except NmsctlError as exc:
             click.echo(f"nmsctl: error: {exc}", err=True)
             sys.exit(exc.exit_code)
@@ -89,6 +75,13 @@ def error_boundary(func):
             click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
                        "run with -vv for the traceback)", err=True)
             sys.exit(1)
+        signum = interrupts.received()
+        if signum is not None:
+            # lost where it arrived and received after the commit: the results are complete
+            name = signal.Signals(signum).name
+            click.echo(f"nmsctl: {name} received after the results were written; they are complete", err=True)
+            sys.exit(128 + signum)
+        return out
 
     return wrapper
 

@@ -12,6 +12,8 @@ import secrets
 from contextlib import contextmanager
 from pathlib import Path
 
+from nmsctl import interrupts
+
 __all__ = ["atomic_write", "atomic_path"]
 
 _MAX_NAME_TRIES = 100
@@ -96,6 +98,7 @@ def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: st
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
+        interrupts.raise_if_signalled()
         os.replace(tmp, path)
     except BaseException:
         _remove_quietly(tmp)
@@ -141,6 +144,7 @@ def atomic_path(path):
             os.fsync(fd)
         finally:
             os.close(fd)
+        interrupts.raise_if_signalled()
         os.replace(tmp, path)
     except BaseException:
         _remove_quietly(tmp)

@@ -30,6 +30,7 @@ import signal
 from contextlib import contextmanager
 from pathlib import Path
 
+from nmsctl import interrupts
 from nmsctl.errors import InputError, Issue, NmsctlError
 
 __all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error"]
@@ -282,6 +283,7 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
                 raise
             raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or rd}; the previous "
                               f"results in {rd} are untouched") from None
+        interrupts.raise_if_signalled()  # a signal whose exception was lost (see nmsctl.interrupts)
         _swap(stage, rd)
         stage = None
     finally:
@@ -312,6 +314,7 @@ def files_transaction(target):
             raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or target}; files written "
                               "before are untouched") from None
         names = sorted(p.name for p in stage.iterdir())
+        interrupts.raise_if_signalled()
         blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
         try:

@@ -1,0 +1,64 @@
+"""Termination signals: raised as exceptions where they arrive, *and* remembered.
+
+Python runs a signal handler between two bytecodes of the main thread, wherever that is. If it
+is inside a weakref callback or a ``__del__`` (numba and h5py create and drop many), the
+exception the handler raises is printed as "Exception ignored in ..." and lost, and the command
+would go on to write complete results and exit 0 (observed on a SIGTERM during ``decompose``).
+So the handler also records the signal, and :func:`raise_if_signalled` (called by the results
+commit, before anything is swapped in) raises it again at a point where it cannot be lost.
+"""
+from __future__ import annotations
+
+import signal
+
+__all__ = ["Terminated", "handle", "install", "raise_if_signalled", "received", "reset"]
+
+_received: list[int] = []
+
+
+class Terminated(BaseException):
+    """Raised in the main thread when SIGTERM (or SIGHUP) arrives, so clean-up runs as for Ctrl-C.
+
+    SLURM and other schedulers send SIGTERM at a time limit; like KeyboardInterrupt it is a
+    BaseException, so no ``except Exception`` swallows it.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _exception(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+
+
+def handle(signum, frame=None):
+    """Signal handler: remember the signal, then raise KeyboardInterrupt (SIGINT) or Terminated."""
+    if not _received:
+        _received.append(int(signum))
+    raise _exception(signum)
+
+
+def install() -> None:
+    """Handle SIGTERM and SIGHUP, and SIGINT unless it was inherited ignored (a background job)."""
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), handle)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, handle)
+
+
+def received() -> int | None:
+    """The first termination signal received since :func:`reset` (None if none)."""
+    return _received[0] if _received else None
+
+
+def raise_if_signalled() -> None:
+    """Raise the first termination signal received, if any (it may have been lost where it arrived)."""
+    if _received:
+        raise _exception(_received[0])
+
+
+def reset() -> None:
+    """Forget received signals (a new command in the same process, e.g. in tests)."""
+    _received.clear()

@@ -209,3 +209,16 @@ def test_malformed_uncertainty_is_rejected_before_any_work(gait, edit, message):
     r = CliRunner().invoke(cli, ["calibrate", str(gait / "cal.xml")])
     assert r.exit_code == 2 and message in r.output and "cal.xml:" in r.output, r.output
     assert not (gait / "cal").exists()
+
+
+def test_cycles_come_from_the_knee_also_when_only_the_ankle_is_calibrated():
+    """As in the report: the knee angle finds the cycles even when the knee is not calibrated
+    (the ankle's angle would give irregular 'cycles' about foot strike)."""
+    s = read_calibration_setup(REPO / "setups" / "calibrate_example_walk36.xml", results_dir="/tmp/nmsctl-x")
+    s.steps[0].dofs = ["ankle_angle_r"]
+    s = replace(s, uncertainty={"bootstrap": 2, "over": "cycles"})
+    plan = cycle_plan(s, strict=False)
+    inputs = load_trial(s.run_setup(), s.trials[0], s.model)
+    report = trial_cycles({"time": inputs.time, "joint_angles": inputs.joint_angles, "dofs": inputs.dof_names})
+    assert "knee_angle_r" in plan[0]["how"] and plan[0]["how"] == report[1]
+    np.testing.assert_array_equal(plan[0]["cycles"], report[0])

@@ -70,7 +70,8 @@ def cycle_plan(setup, cache=None, *, strict=True) -> list[dict]:
     ----------
     setup : CalibrationSetup
         Cycle start times come from its trials' ``<cycleStarts>`` (``setup.uncertainty``);
-        otherwise cycles are detected from the joint angles of the calibrated DOFs.
+        otherwise cycles are detected as the report detects them: from the knee angle (also when
+        the knee is not calibrated), else from the calibrated DOFs' angles.
     cache : dict, optional
         Loaded trial inputs (see :func:`nmsctl.calibration.calibrate.trial_inputs`).
     strict : bool
@@ -88,14 +89,22 @@ def cycle_plan(setup, cache=None, *, strict=True) -> list[dict]:
         ``strict`` and a trial with fewer than 2 complete cycles (all such trials at once).
     """
     from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
-    from nmsctl.errors import SetupError
+    from nmsctl.errors import NmsctlError, SetupError
     from nmsctl.report.cycles import find_cycles, frame_cycles
 
     dofs = calibrated_dofs(setup)
+    # the report finds cycles from the knee angle first: give it the knee even when only other
+    # DOFs are calibrated (if the trial has no data for it, the calibrated DOFs are used)
+    knees = [d for d in setup.model.dof_names if "knee" in d.lower() and d not in dofs]
     starts = (setup.uncertainty or {}).get("cycle_starts") or {}
     plan, issues = [], []
     for trial in setup.trials:
         inputs = trial_inputs(setup, trial, setup.model, dofs, cache)
+        if knees and trial.name not in starts:
+            try:
+                inputs = trial_inputs(setup, trial, setup.model, dofs + knees, cache)
+            except NmsctlError:
+                pass
         cyc, how = find_cycles(inputs.time, inputs.joint_angles, inputs.dof_names, starts.get(trial.name))
         plan.append({"trial": trial.name, "cycles": cyc, "how": how, "frame_cycle": frame_cycles(inputs.time, cyc)})
         if len(cyc) < 2:

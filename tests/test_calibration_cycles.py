@@ -222,3 +222,13 @@ def test_cycles_come_from_the_knee_also_when_only_the_ankle_is_calibrated():
     report = trial_cycles({"time": inputs.time, "joint_angles": inputs.joint_angles, "dofs": inputs.dof_names})
     assert "knee_angle_r" in plan[0]["how"] and plan[0]["how"] == report[1]
     np.testing.assert_array_equal(plan[0]["cycles"], report[0])
+
+
+def test_cycle_bootstrap_setup_reports_every_trials_problems_at_once(gait):
+    trial = CAL[CAL.index("  <trial"):CAL.index("</nmsctlCalibration>")]
+    bad = [trial.replace("<channel>ext</channel>", f"<channel>nope{k}</channel>").replace('name="walk"', f'name="w{k}"')
+           for k in (1, 2)]
+    (gait / "two.xml").write_text(CAL.replace(trial, "".join(bad)))
+    r = CliRunner().invoke(cli, ["calibrate", str(gait / "two.xml")])
+    assert r.exit_code == 2, r.output
+    assert "2 problems found" in r.output and "nope1" in r.output and "nope2" in r.output

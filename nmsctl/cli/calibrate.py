@@ -58,8 +58,10 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
 
     cache = {}
     if s.uncertainty:
+        from nmsctl.calibration.calibrate import preload_trials
         from nmsctl.calibration.uncertainty import resampling
 
+        preload_trials(s, s.model, cache)  # every trial's problems at once, before the cycle check
         resampling(s, cache)  # a cycle bootstrap the trials cannot support is refused before any work
     with bar:
         result = run_calibration(s, progress=progress, cache=cache)

@@ -237,7 +237,8 @@ def test_wrong_rate_in_the_file_is_caught(tmp_path):
     one_line_error(run("--emg", f, "-o", tmp_path / "o"), "204.8 Hz is too low for HD-EMG")
 
 
-@pytest.mark.parametrize("case", ["short window, --emg", "short window, setup", "rate too low, setup"])
+@pytest.mark.parametrize("case", ["short window, --emg", "short window, setup", "rate too low, setup",
+                                  "one channel left", "NaN in most channels"])
 def test_check_refuses_what_the_run_refuses(tmp_path, case):
     """``--check`` runs the run's record checks: same exit code, same one line, nothing written."""
     if case == "short window, --emg":
@@ -246,6 +247,17 @@ def test_check_refuses_what_the_run_refuses(tmp_path, case):
     elif case == "short window, setup":
         args = [setup_file(tmp_path, [f'<grid name="ta"><file>{EXAMPLE}</file><timeRange start="1" end="1.01"/></grid>'])]
         needle = "<grid 'ta'>: the EMG has 20 samples (0.01 s); at least 1 s is needed"
+    elif case == "one channel left":
+        args = ["--emg", EXAMPLE, "--bad-channels", ",".join(map(str, range(1, 64))), "-o", tmp_path / "o"]
+        needle = "only 1 usable channel(s) of 64"
+    elif case == "NaN in most channels":
+        from nmsctl.io.emg import read_emg
+
+        rec = read_emg(EXAMPLE)
+        emg = rec.emg.copy()
+        emg[100:200, :40] = np.nan
+        args = ["--emg", write_emg_hdf5(tmp_path / "nan.h5", emg, rec.fs), "-o", tmp_path / "o"]
+        needle = "non-finite (NaN/inf) values in 40 of 64 channels"
     else:
         from nmsctl.io.emg import read_emg
 
@@ -253,8 +265,11 @@ def test_check_refuses_what_the_run_refuses(tmp_path, case):
         f = write_emg_hdf5(tmp_path / "slow.h5", rec.emg, 204.8)
         args = [setup_file(tmp_path, [f'<grid name="ta"><file>{f}</file></grid>'])]
         needle = "204.8 Hz is too low for HD-EMG"
-    checked = one_line_error(run(*args, "--check"), needle)
-    assert one_line_error(run(*args), needle) == checked
+    # -q: the run's per-channel warnings (also made by --check) stay out of the one line
+    from nmsctl.cli.main import cli
+
+    checked = one_line_error(CliRunner().invoke(cli, ["-q", "decompose", *map(str, args), "--check"]), needle)
+    assert one_line_error(CliRunner().invoke(cli, ["-q", "decompose", *map(str, args)]), needle) == checked
     assert not (tmp_path / "o").exists() and not (tmp_path / "out").exists()
 
 

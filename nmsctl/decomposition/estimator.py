@@ -307,6 +307,35 @@ class Decomposer:
         check_emg_record(n_samples, n_channels, fs, source=source)
         self._check_params(fs)
 
+    def select_channels(self, emg, fs, *, exclude=(), channel_names=None, source=None):
+        """The channels :meth:`fit` would decompose, with the same checks and messages.
+
+        Parameters
+        ----------
+        emg : ndarray, shape (n_samples, n_channels)
+        fs : float
+            Sampling rate in Hz.
+        exclude : sequence of int, optional
+            Channel indices left out by the user.
+        channel_names : sequence of str, optional
+        source : str or Path, optional
+            Where the EMG came from, for messages.
+
+        Returns
+        -------
+        keep : ndarray of int
+            Indices of the channels used.
+        excluded : dict
+            Index -> why it is left out.
+
+        Raises
+        ------
+        InputError
+            An index out of range, non-finite values in more than half of the channels, or fewer
+            than 2 usable channels.
+        """
+        return self._select_channels(np.asarray(emg, dtype=float), float(fs), exclude, channel_names, source)
+
     def _select_channels(self, emg, fs, exclude, names, source):
         n_samples, n_ch = emg.shape
         excluded: dict[int, str] = {}

@@ -90,11 +90,11 @@ def _grid_errors(spec):
 def check_grid(spec, rec, setup_path=None) -> None:
     """What :func:`decompose_grid` would refuse before any work (``--check``), with the same message."""
     bad = _bad_indices(spec, rec, setup_path)
-    if len(set(bad)) >= rec.n_channels:
-        raise SetupError.at(setup_path, spec.lines.get("badChannels"), "badChannels",
-                            f"every channel of {spec.file.name} is marked bad; leave some to decompose")
     with _grid_errors(spec):
-        Decomposer(**spec.parameters).check_input(rec.emg.shape[0], rec.emg.shape[1], rec.fs, source=spec.file)
+        dec = Decomposer(**spec.parameters)
+        dec.check_input(rec.emg.shape[0], rec.emg.shape[1], rec.fs, source=spec.file)
+        # the run's channel selection itself (excluded, non-finite and noisy channels; at least 2 left)
+        dec.select_channels(rec.emg, rec.fs, exclude=bad, channel_names=rec.channel_names, source=spec.file)
 
 
 def decompose_grid(spec, rec, setup_path=None, progress=None) -> GridDecomposition:

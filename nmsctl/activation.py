@@ -602,7 +602,10 @@ def piecewise_equivalent(A_exponential, n_grid: int = 201, n_candidates: int = 1
     cand = np.linspace(0.0, _PW_A_MAX, n_candidates)
     a_p = piecewise_activation(u[:, None], cand[None, :])          # (n_grid, n_candidates)
     a_e = exponential_activation(u[:, None], A_e.ravel()[None, :])  # (n_grid, n)
-    err = np.trapezoid((a_p[:, :, None] - a_e[:, None, :]) ** 2, u, axis=0)
+    # trapezoid rule on the uniform grid, written out (np.trapezoid needs numpy >= 2)
+    w = np.full(n_grid, u[1] - u[0])
+    w[[0, -1]] *= 0.5
+    err = np.tensordot(w, (a_p[:, :, None] - a_e[:, None, :]) ** 2, axes=(0, 0))
     return cand[np.argmin(err, axis=0)].reshape(np.shape(A_exponential))
 
 

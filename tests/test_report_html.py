@@ -172,7 +172,7 @@ def test_cycle_starts_from_the_setup(reports, tmp_path):
     r = CliRunner().invoke(cli, ["report", str(tmp_path / "good.xml"), "-o", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.output
     html = (tmp_path / "rep" / "walk36_real.html").read_text()
-    assert "cycles between the 4 given cycle start times (3 cycles" in html
+    assert "cycles between the 4 given cycle start times inside the trial (3 cycles" in html
     (tmp_path / "bad.xml").write_text(good.replace("11.6", "11,6").replace("13.9", "12.0"))
     r = CliRunner().invoke(cli, ["report", str(tmp_path / "bad.xml"), "-o", str(tmp_path / "rep2")])
     assert r.exit_code == 2

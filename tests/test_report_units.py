@@ -131,3 +131,12 @@ def test_trial_section_shades_the_bootstrap_band(rng):
     assert lo == pytest.approx(pred[sel, 0].min() - 3.0) and hi == pytest.approx(pred[sel, 0].max() + 3.0)
     del trial["joint_moments_lower"]
     assert "bootstrap band" not in trial_sections(run, "T", trial)[0][2]
+
+
+def test_given_cycle_starts_outside_the_trial_are_said_to_be_ignored():
+    from nmsctl.report.cycles import find_cycles
+
+    t = np.arange(0, 5, 0.01)
+    cycles, how = find_cycles(t, None, ["knee"], [1, 2.5, 4, 100])
+    assert cycles.tolist() == [[1, 2.5], [2.5, 4]]
+    assert how == "cycles between the 3 given cycle start times inside the trial (1 outside it ignored)"

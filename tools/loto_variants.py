@@ -114,6 +114,9 @@ def main() -> None:
              "loto": read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                             results_dir="/tmp/nmsctl-loto-variants")}
     args = sys.argv[1:]
+    if args and args[0] in ("-h", "--help"):
+        print(__doc__)
+        return
     rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}

@@ -25,6 +25,9 @@ SCORED = ((8.0, 18.0), (40.0, 58.0))
 
 
 def main(argv) -> None:
+    if argv and argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return
     setup = read_calibration_setup(REPO / "setups" / "calibrate_gait_ceinms_rt_walk36_walk45.xml",
                                    results_dir="/tmp/nmsctl-walk-windows")
     setup = replace(setup, leave_one_trial_out=False, validation_trials=[])

@@ -117,7 +117,10 @@ def find_cycles(time, angles, dof_names, events=None):
     t = np.asarray(time, float)
     if events is not None:
         c = cycles_from_events(events, t)
-        return c, f"cycles between the {len(events)} given cycle start times"
+        inside = int(np.count_nonzero((np.asarray(events, float) >= t[0]) & (np.asarray(events, float) <= t[-1])))
+        outside = len(events) - inside
+        return c, (f"cycles between the {inside} given cycle start times inside the trial"
+                   + (f" ({outside} outside it ignored)" if outside else ""))
     if angles is None:
         return np.zeros((0, 2)), "no joint angles in the results: no cycles"
     ang = np.asarray(angles, float)

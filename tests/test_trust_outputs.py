@@ -824,11 +824,13 @@ def test_slurm_options_cannot_inject_directives(runner, setup, tmp_path, partiti
     assert not (tmp_path / "jobs").exists()
 
 
-@pytest.mark.parametrize("bad, needle", [("999", "channel 999 does not exist"), ("1-64", "every channel")])
+@pytest.mark.parametrize("bad, needle", [("999", "channel 999 does not exist"),
+                                         ("1-64", "only 0 usable channel(s) of 64")])
 def test_decompose_check_validates_bad_channels_like_the_run(runner, tmp_path, emg_example, bad, needle):
-    r = runner.invoke(cli, ["decompose", "--emg", str(emg_example), "--bad-channels", bad, "--check",
-                            "-o", str(tmp_path / "o")])
-    error_line(r, 2, needle)
+    args = ["-q", "decompose", "--emg", str(emg_example), "--bad-channels", bad, "-o", str(tmp_path / "o")]
+    checked = runner.invoke(cli, args + ["--check"])
+    error_line(checked, 2, needle)
+    assert runner.invoke(cli, args).output == checked.output  # the run's own line
     assert not (tmp_path / "o").exists()
 
 

@@ -18,13 +18,14 @@ piecewise ones closest to their exponential curves, :func:`nmsctl.activation.pie
 and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
 MTU and not calibrated, a = u), ``add`` (extra parameters, each ``[name, sharing, mode, lo, hi]``,
 e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``; sharing "groups" uses the
-strength groups). One JSON line per variant: mean held-out knee/ankle R² over the
+strength groups), ``bounds`` (``{name: [lo, hi]}``: absolute range of a calibrated parameter). One JSON line per variant: mean held-out knee/ankle R² over the
 walking-like trials and over all five, and per trial and DOF.
 
     python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
     python tools/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
     python tools/loto_variants.py --round4        # issue 9, one shared electromechanical delay
     python tools/loto_variants.py --round5        # issue 9, one delay per strength group
+    python tools/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -94,6 +95,18 @@ ROUND4 = [
 ROUND5 = [
     {"base": "loto", "tendon": "elastic", "prior": 10, "add": [["emDelay", "groups", "absolute", 0.0, 0.1]]},
 ]
+#: issue 9, sixth round (declared before running, after reading the default's identifiability
+#: report: c1 and c2 of 8 MTUs sit at the slowest bound, -0.95; the uncalibrated subject has
+#: c1, c2 of -0.99 to -0.995 for many MTUs and the shipped 2015 calibrated subject goes down to
+#: -0.995, so the setup's range [-0.95, -0.05] (copied from CEINMS' test calibration.xml) cuts
+#: the start and CEINMS' own earlier calibration off. At the 2 kHz excitation rate of these trials
+#: -0.95 is a 10 ms pole, -0.995 a 100 ms one. Same criterion, against the elastic + prior 10
+#: default): the range [-0.995, -0.05] for c1 and c2 (``bounds``: {name: [lo, hi]}), with the
+#: default's tendon and prior, and with the previous stiff + prior 1 for information.
+ROUND6 = [
+    {"base": "loto", "tendon": "elastic", "prior": 10, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
+    {"base": "loto", "tendon": "stiff", "prior": 1, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -117,7 +130,7 @@ def main() -> None:
     if args and args[0] in ("-h", "--help"):
         print(__doc__)
         return
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:
@@ -149,6 +162,8 @@ def main() -> None:
             # "groups": the step's strength groups
             st.parameters = st.parameters + [ParameterSpec(name, sharing, lo, hi, mode=mode,
                                                            groups=strength_groups if sharing == "groups" else [])]
+        for name, (lo, hi) in cfg.get("bounds", {}).items():
+            st.parameters = [replace(p, lo=lo, hi=hi, mode="absolute") if p.name == name else p for p in st.parameters]
         if cfg.get("emd"):
             st.parameters = st.parameters + [ParameterSpec("emDelay", "single", 0.0, 0.08)]
         if "share" in cfg:

@@ -1,12 +1,12 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The cross-validated default calibration of CEINMS' uncalibrated test subject: all five of
      CEINMS' test trials at once, knee and ankle, an elastic tendon, CEINMS' parameters and ranges
-     (c1, c2, shape factor, tendon slack length per MTU, strength per muscle group; no
+     but c1, c2 down to -0.995 (c1, c2, shape factor, tendon slack length per MTU, strength per muscle group; no
      electromechanical delay), a prior toward the uncalibrated values (weight 10), three
      least-squares starts, 6,000 evaluations; leave-one-trial-out cross-validation reports each
      trial predicted by a calibration on the other four. These choices won leave-one-trial-out
      comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
-     and the fibre length; README "Calibration that generalises", tools/loto_variants.py); the
+     and the fibre length, then the c1/c2 range; README "Calibration that generalises", tools/loto_variants.py); the
      stiff tendon with prior 1 (the previous default) predicted the knee worse (0.450 vs 0.567
      over the five trials) and the ankle better (0.763 vs 0.715).
      calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
@@ -25,8 +25,11 @@
       <fibreLengthBand lower="0.5" upper="1.5" weight="100"/>
       <prior weight="10"/>
     </objective>
-    <parameter name="c1" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
-    <parameter name="c2" sharing="single"><absolute lo="-0.95" hi="-0.05"/></parameter>
+    <!-- c1, c2 down to -0.995, not CEINMS' test range -0.95: the uncalibrated subject starts at
+         -0.99 to -0.995 for many MTUs and the 2015 calibrated subject reaches -0.995; at these
+         trials' 2 kHz excitation rate -0.95 is a 10 ms pole, -0.995 a 100 ms one (round 6) -->
+    <parameter name="c1" sharing="single"><absolute lo="-0.995" hi="-0.05"/></parameter>
+    <parameter name="c2" sharing="single"><absolute lo="-0.995" hi="-0.05"/></parameter>
     <parameter name="shapeFactor" sharing="single"><absolute lo="-2.999" hi="-0.001"/></parameter>
     <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
     <parameter name="strengthCoefficient" sharing="groups">

@@ -7,8 +7,8 @@
      trial predicted by a calibration on the other four. These choices won leave-one-trial-out
      comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
      and the fibre length, then the c1/c2 range; README "Calibration that generalises", tools/loto_variants.py); the
-     stiff tendon with prior 1 (the previous default) predicted the knee worse (0.450 vs 0.567
-     over the five trials) and the ankle better (0.763 vs 0.715).
+     stiff tendon with prior 1 (the first default) predicted the knee worse (0.450 vs 0.561
+     over the five trials) and the ankle about as well (0.763 vs 0.748).
      calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
        nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->
 <nmsctlCalibration version="1">

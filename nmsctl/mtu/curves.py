@@ -316,7 +316,10 @@ def curve_table(x, y, b, c, d):
 
 @numba.njit(cache=True, inline="always")
 def table_locate(tab, u, hint):
-    """Piece index of ``u`` in a :func:`curve_table`: ``hint`` if it holds, else grid or bisection.
+    """Piece index of ``u`` in a :func:`curve_table`.
+
+    Small tables (no grid): ``hint`` if it holds, else bisection. Tables with a grid: the grid's
+    start piece, walked a step or two (the hint is not tried: it rarely holds there).
 
     Parameters
     ----------

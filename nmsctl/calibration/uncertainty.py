@@ -99,12 +99,14 @@ def cycle_plan(setup, cache=None, *, strict=True) -> list[dict]:
     starts = (setup.uncertainty or {}).get("cycle_starts") or {}
     plan, issues = [], []
     for trial in setup.trials:
-        inputs = trial_inputs(setup, trial, setup.model, dofs, cache)
+        inputs = None
         if knees and trial.name not in starts:
             try:
                 inputs = trial_inputs(setup, trial, setup.model, dofs + knees, cache)
             except NmsctlError:
                 pass
+        if inputs is None:
+            inputs = trial_inputs(setup, trial, setup.model, dofs, cache)
         cyc, how = find_cycles(inputs.time, inputs.joint_angles, inputs.dof_names, starts.get(trial.name))
         plan.append({"trial": trial.name, "cycles": cyc, "how": how, "frame_cycle": frame_cycles(inputs.time, cyc)})
         if len(cyc) < 2:

@@ -203,6 +203,20 @@ def test_cycle_bootstrap_refuses_a_trial_with_fewer_than_two_cycles(gait):
     (('over="cycles"', 'over="frames"'), "over"),
     (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>1 x 3</cycleStarts>'),
      "cycle start time"),
+    # adversary's cases: non-finite, huge, unordered, empty, all outside the trial, bad counts
+    (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>1 nan 3</cycleStarts>'),
+     "cycle start time"),
+    (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>1 inf</cycleStarts>'),
+     "cycle start time"),
+    (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>1 1e400</cycleStarts>'),
+     "cycle start time"),
+    (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>3 2 1</cycleStarts>'),
+     "increase"),
+    (('<timeRange start="0.0" end="5.6"/>', '<timeRange start="0.0" end="5.6"/><cycleStarts>100 200 300</cycleStarts>'),
+     "at least 2 complete gait cycles"),
+    (('bootstrap="3"', 'bootstrap="0"'), "bootstrap"),
+    (('bootstrap="3"', 'bootstrap="nan"'), "bootstrap"),
+    (('bootstrap="3"', 'bootstrap="1e9"'), "bootstrap"),
 ])
 def test_malformed_uncertainty_is_rejected_before_any_work(gait, edit, message):
     (gait / "cal.xml").write_text(CAL.replace(*edit))

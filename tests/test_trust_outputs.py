@@ -466,6 +466,36 @@ def test_a_signal_lost_where_it_arrived_still_stops_the_commit(tmp_path):
         interrupts.reset()
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_signal_lost_after_the_commit_is_still_the_exit_code():
+    """Lost where it arrived and after the results were complete: the command still exits
+    128 + n (a scheduler sees the termination) and says the results are complete."""
+    import weakref
+
+    import click
+
+    from nmsctl import interrupts
+    from nmsctl.cli.common import error_boundary
+
+    class Thing:
+        pass
+
+    @click.command()
+    @error_boundary
+    def work():
+        thing = Thing()
+        weakref.finalize(thing, interrupts.handle, signal.SIGTERM, None)
+        del thing  # the handler's exception is lost here
+
+    interrupts.reset()
+    try:
+        r = CliRunner().invoke(work, [])
+    finally:
+        interrupts.reset()
+    assert r.exit_code == 143, r.output
+    assert r.output.strip() == "nmsctl: SIGTERM received after the results were written; they are complete"
+
+
 def test_sigint_inherited_ignored_stays_ignored():
     """A background job of a shell gets SIGINT ignored; nmsctl keeps it so (as every tool)."""
     from nmsctl import interrupts

@@ -26,6 +26,7 @@ walking-like trials and over all five, and per trial and DOF.
     python tools/loto_variants.py --round4        # issue 9, one shared electromechanical delay
     python tools/loto_variants.py --round5        # issue 9, one delay per strength group
     python tools/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
+    python tools/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -107,6 +108,22 @@ ROUND6 = [
     {"base": "loto", "tendon": "elastic", "prior": 10, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
     {"base": "loto", "tendon": "stiff", "prior": 1, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
 ]
+#: issue 9, seventh round (declared before running, after tools/knee_lead_diagnosis.py found that
+#: the predicted knee moment's lead on the recorded one comes from the velocity-dependent force
+#: (force-velocity and damping), not from excitation timing: delaying the MTU lengths by 20 ms
+#: lifts the uncalibrated knee on every trial, delaying the excitations does not, and with a flat
+#: force-velocity curve and no damping the lead is gone; CEINMS 0.9's own outputs lead alike.
+#: Same criterion against the round-6 default): the maximum contraction velocity (it scales the
+#: velocity axis of force-velocity and damping) calibrated within a physiological range, 5-20
+#: optimal fibre lengths per second (CEINMS' subject has 10): one value for all MTUs, one per
+#: strength group, and one value plus one shared damping coefficient in [0, 0.1].
+ROUND7 = [
+    {"base": "loto"},  # the default itself, same run and code
+    {"base": "loto", "add": [["maxContractionVelocity", "global", "absolute", 5.0, 20.0]]},
+    {"base": "loto", "add": [["maxContractionVelocity", "groups", "absolute", 5.0, 20.0]]},
+    {"base": "loto", "add": [["maxContractionVelocity", "global", "absolute", 5.0, 20.0],
+                             ["damping", "global", "absolute", 0.0, 0.1]]},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -130,7 +147,7 @@ def main() -> None:
     if args and args[0] in ("-h", "--help"):
         print(__doc__)
         return
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:

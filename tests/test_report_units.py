@@ -140,3 +140,23 @@ def test_given_cycle_starts_outside_the_trial_are_said_to_be_ignored():
     cycles, how = find_cycles(t, None, ["knee"], [1, 2.5, 4, 100])
     assert cycles.tolist() == [[1, 2.5], [2.5, 4]]
     assert how == "cycles between the 3 given cycle start times inside the trial (1 outside it ignored)"
+
+
+def test_calibration_section_counts_what_the_bootstrap_resampled():
+    """The uncertainty part says how many cycles per trial (cycle bootstrap), or which trials the
+    replicates drew (trial bootstrap)."""
+    from nmsctl.report.build import calibration_section
+
+    base = {"optimizer": "leastSquares", "seconds": 1.0, "steps": []}
+    cyc = dict(base, bootstrap={"method": "cycles", "over": "cycles", "level": 0.9, "replicates": [{}, {}],
+                                "cycles": {"walk36": {"boundaries_s": [[8.0, 9.1], [9.1, 10.2], [10.2, 11.3]],
+                                                      "how": "knee angle maxima", "frames_in_cycles": 330,
+                                                      "frames_outside_cycles_weight_1": 70}}})
+    html = calibration_section(cyc)[2]
+    assert 'class="bootstrap-units"' in html
+    row = html.split("<td class=\"l\">walk36</td>")[1].split("</tr>")[0]
+    assert "<td>3</td>" in row and "knee angle maxima" in row and "<td>330</td>" in row and "<td>70</td>" in row
+    tri = dict(base, bootstrap={"method": "trials", "over": "trials", "level": 0.95,
+                                "replicates": [{"trials": ["A", "A", "B"]}, {"trials": ["B", "C", "C"]}]})
+    html = calibration_section(tri)[2]
+    assert "over the 2 replicates" in html and "A 2, B 2, C 2" in html

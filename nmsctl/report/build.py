@@ -271,9 +271,29 @@ def calibration_section(cal) -> tuple[str, str, str]:
         inner += (f'<h3>uncertainty</h3><p class="note">{len(boot.get("replicates", []))} bootstrap replicate '
                   f'calibrations ({esc(str(boot.get("method", "")))}), {fmt(100 * boot.get("level", 0.95), 0)} % bands '
                   "in the results of <code>nmsctl run --model</code> of this calibration</p>")
+        inner += _bootstrap_units(boot)
     if not cal.get("validation") and not boot:
         inner += '<p class="note">no cross-validation or uncertainty in this calibration.json</p>'
     return ("calibration", "calibration", inner)
+
+
+def _bootstrap_units(boot: dict) -> str:
+    """What the bootstrap resampled: per trial its gait cycles (count, how they were found, frames
+    inside and outside them), or the trials each replicate drew."""
+    if boot.get("over") == "cycles" and boot.get("cycles"):
+        rows = "".join(
+            f'<tr><td class="l">{esc(t)}</td><td>{len(c.get("boundaries_s", []))}</td><td class="l">{esc(str(c.get("how", "")))}</td>'
+            f'<td>{c.get("frames_in_cycles", "")}</td><td>{c.get("frames_outside_cycles_weight_1", "")}</td></tr>'
+            for t, c in boot["cycles"].items())
+        return ('<table class="bootstrap-units"><tr><th class="l">trial</th><th>cycles resampled</th>'
+                '<th class="l">cycles from</th><th>frames in cycles</th><th>frames outside (weight 1)</th></tr>'
+                f"{rows}</table>")
+    drawn = [r.get("trials") for r in boot.get("replicates", []) if r.get("trials")]
+    if drawn:
+        names = sorted({t for d in drawn for t in d})
+        counts = ", ".join(f"{esc(t)} {sum(d.count(t) for d in drawn)}" for t in names)
+        return f'<p class="note">trials drawn over the {len(drawn)} replicates (with repetition): {counts}</p>'
+    return ""
 
 
 def validation_tables(val: dict) -> str:

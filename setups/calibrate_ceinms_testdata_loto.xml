@@ -2,13 +2,15 @@
 <!-- The cross-validated default calibration of CEINMS' uncalibrated test subject: all five of
      CEINMS' test trials at once, knee and ankle, an elastic tendon, CEINMS' parameters and ranges
      but c1, c2 down to -0.995 (c1, c2, shape factor, tendon slack length per MTU, strength per muscle group; no
-     electromechanical delay), a prior toward the uncalibrated values (weight 10), three
+     electromechanical delay), one maximum contraction velocity (5-20 l0/s) and one damping
+     coefficient (0-0.1) shared by all MTUs, a prior toward the uncalibrated values (weight 10), three
      least-squares starts, 6,000 evaluations; leave-one-trial-out cross-validation reports each
      trial predicted by a calibration on the other four. These choices won leave-one-trial-out
      comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
-     and the fibre length, then the c1/c2 range; README "Calibration that generalises", tools/loto_variants.py); the
-     stiff tendon with prior 1 (the first default) predicted the knee worse (0.450 vs 0.561
-     over the five trials) and the ankle about as well (0.763 vs 0.748).
+     and the fibre length, then the c1/c2 range, then the velocity scale; README "Calibration that
+     generalises", tools/loto_variants.py); the
+     stiff tendon with prior 1 (the first default) predicted the knee worse (0.450 vs 0.590
+     over the five trials) and the ankle about as well (0.763 vs 0.747).
      calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
        nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->
 <nmsctlCalibration version="1">
@@ -32,6 +34,12 @@
     <parameter name="c2" sharing="single"><absolute lo="-0.995" hi="-0.05"/></parameter>
     <parameter name="shapeFactor" sharing="single"><absolute lo="-2.999" hi="-0.001"/></parameter>
     <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
+    <!-- one maximum contraction velocity and one damping coefficient for all MTUs (round 7): the
+         held-out knee moment led the recorded one through the velocity-dependent force
+         (tools/knee_lead_diagnosis.py); calibrating the velocity scale within 5-20 l0/s
+         predicted better than CEINMS' fixed 10 l0/s and 0.1 -->
+    <parameter name="maxContractionVelocity" sharing="global"><absolute lo="5" hi="20"/></parameter>
+    <parameter name="damping" sharing="global"><absolute lo="0" hi="0.1"/></parameter>
     <parameter name="strengthCoefficient" sharing="groups">
       <group>bicfemlh_r semimem_r semiten_r sar_r</group>
       <group>bicfemsh_r</group>

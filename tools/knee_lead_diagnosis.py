@@ -1,0 +1,136 @@
+"""Where the lead of the predicted knee moment on the recorded one comes from (issue 9).
+
+    python tools/knee_lead_diagnosis.py        # about 1 min; needs ../shared/data
+
+The default calibration's held-out knee moment leads the recorded one by 12-24 ms
+(tools/knee_heldout_diagnosis.py). Three diagnostics, none of which is used by the tool itself:
+
+1. **CEINMS 0.9's own outputs** (``ceinms09-reference``, three subjects, five trials): the time
+   shift within +/-100 ms of CEINMS' predicted knee/ankle torque that best matches the recorded
+   torque. A lead there too says the cause is shared by both implementations (data or the common
+   muscle model), not nmsctl.
+2. **Which input's timing**: nmsctl with CEINMS' uncalibrated subject (elastic and stiff tendon),
+   knee and ankle R² with the MTU lengths delayed by 20 ms, with the moment arms and MTU lengths
+   delayed, and with the excitations delayed (first frames repeated; the first 32 ms are left out
+   of every R² alike). The excitations reach the force through activation only; the MTU lengths
+   through the fibre length and, above all, the fibre velocity.
+3. **Which term**: the same with a flat force-velocity curve and no damping, with no damping, and
+   with the force-velocity curve's deviation from 1 halved. If the lead disappears without the
+   velocity terms, it is the instantaneous force-velocity relation (fed by the MTU velocity) that
+   makes the prediction early.
+
+Prints one JSON line per table.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO.parent / "shared" / "data"
+TRIALS = ["FastWalking", "FastWalking1", "CrossOvers1", "Running1", "SideStep1"]
+DOFS = ["R_knee_fe", "R_ankle_fe"]
+
+
+def _r2(pred, rec):
+    return float(1.0 - np.sum((pred - rec) ** 2) / np.sum((rec - rec.mean()) ** 2))
+
+
+def best_shift(pred, rec, max_shift):
+    """(shift in frames, R²) of the best match of ``pred`` delayed by ``shift`` frames (negative:
+    advanced) with ``rec`` on the overlapping frames."""
+    best = (0, -np.inf)
+    for s in range(-max_shift, max_shift + 1):
+        p, r = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])
+        v = _r2(p, r)
+        if v > best[1]:
+            best = (s, v)
+    return best
+
+
+def _delayed(a, s):
+    """``a`` delayed by ``s`` rows, its first row repeated in front."""
+    return a if s == 0 else np.concatenate([np.repeat(a[:1], s, axis=0), a[:-s]], axis=0)
+
+
+def ceinms_lags() -> dict:
+    import pandas as pd
+
+    out = {}
+    for subject in ("uncal", "ref2015", "cal"):
+        for trial in TRIALS:
+            tq = pd.read_csv(DATA / "ceinms09-reference" / f"out_{subject}" / trial / "Torques.sto",
+                             sep="\t", skiprows=4).dropna(axis=1, how="all")
+            row = {}
+            for dof in DOFS:
+                rec = pd.read_csv(DATA / "gait-ceinms-testdata" / trial / f"{dof}Torque.txt", sep="\t",
+                                  skiprows=2)[dof].to_numpy()
+                pred = tq[dof].to_numpy()
+                n = min(len(rec), len(pred))
+                dt = float(tq["time"].iloc[1] - tq["time"].iloc[0])
+                s, r2 = best_shift(pred[:n], rec[:n], int(round(0.1 / dt)))
+                row[dof] = {"r2": round(_r2(pred[:n], rec[:n]), 3), "best_delay_ms": round(1000 * s * dt, 1),
+                            "r2_at_best_delay": round(r2, 3)}
+            out[f"{subject}/{trial}"] = row
+    return out
+
+
+def input_timing_and_terms() -> dict:
+    from nmsctl.calibration.calibrate import trial_inputs
+    from nmsctl.pipeline import simulate
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+    from nmsctl.setup.model_xml import read_model
+
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
+                                   results_dir="/tmp/nmsctl-knee-lead")
+    base = read_model(DATA / "gait-ceinms-testdata" / "config" / "subject.xml")
+    fv_x, fv_y = base.curves["forceVelocity"]
+    no_damping = [replace(m, damping=0.0) for m in base.mtus]
+    models = {
+        "subject": base,
+        "flat force-velocity, no damping": replace(base, mtus=no_damping, curves=dict(
+            base.curves, forceVelocity=(np.array([-10.0, 0.0, 10.0]), np.ones(3)))),
+        "no damping": replace(base, mtus=no_damping),
+        "force-velocity deviation halved": replace(base, curves=dict(
+            base.curves, forceVelocity=(fv_x, 1.0 + 0.5 * (fv_y - 1.0)))),
+    }
+    out = {}
+    for tendon in ("elastic", "stiff"):
+        for label, model in models.items():
+            cache: dict = {}
+            sub = model.subset(DOFS)
+            for trial in setup.trials:
+                inp = trial_inputs(setup, trial, model, DOFS, cache)
+                dt = float(inp.time[1] - inp.time[0])
+                s = int(round(0.020 / dt))
+                se = int(round(0.020 / float(inp.excitation_time[1] - inp.excitation_time[0])))
+                skip = int(round(0.032 / dt))
+                cases = {"as recorded": inp,
+                         "MTU lengths +20 ms": replace(inp, mtu_length=_delayed(inp.mtu_length, s))}
+                if label == "subject":
+                    cases["MTU lengths and moment arms +20 ms"] = replace(
+                        inp, mtu_length=_delayed(inp.mtu_length, s), moment_arms=_delayed(inp.moment_arms, s))
+                    cases["excitations +20 ms"] = replace(inp, excitation=_delayed(inp.excitation, se))
+                row = {}
+                for case, vi in cases.items():
+                    jm = simulate(vi, sub, tendon=tendon, activation_model=setup.activation)["joint_moments"]
+                    row[case] = [round(_r2(jm[skip:, d], inp.recorded_moments[skip:, d]), 3) for d in range(2)]
+                out[f"{tendon} | {label} | {trial.name}"] = row
+    return out
+
+
+def main() -> None:
+    if not DATA.is_dir():
+        sys.exit(f"{DATA} not found")
+    print(json.dumps({"table": "CEINMS 0.9 predicted torque: best delay vs recorded (positive: prediction early)",
+                      "rows": ceinms_lags()}))
+    print(json.dumps({"table": "nmsctl, CEINMS' uncalibrated subject: [knee R², ankle R²] per input delay and model term",
+                      "rows": input_timing_and_terms()}))
+
+
+if __name__ == "__main__":
+    main()

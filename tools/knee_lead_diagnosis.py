@@ -18,12 +18,18 @@ The default calibration's held-out knee moment leads the recorded one by 12-24 m
    with the force-velocity curve's deviation from 1 halved. If the lead disappears without the
    velocity terms, it is the instantaneous force-velocity relation (fed by the MTU velocity) that
    makes the prediction early.
+4. **Not the offline velocity passes**: the same model with the fibre length as a state,
+   integrated by implicit Euler (at each frame the equilibrium with the fibre velocity
+   ``(l_m - l_m,prev) / dt``, solved by Brent's method; a slow reference loop written here, not
+   the tool's solver), against the tool's two offline passes (CEINMS' scheme). If the two agree,
+   the lead is a property of the muscle model, not of how the velocity is estimated.
 
 Prints one JSON line per table.
 """
 from __future__ import annotations
 
 import json
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -123,6 +129,69 @@ def input_timing_and_terms() -> dict:
     return out
 
 
+def implicit_euler_forces(time, activation, mtu_length, params, curves, x_start):
+    """MTU forces [N] with the normalised fibre length as a state: at every frame the elastic
+    equilibrium with fibre velocity (x - x_prev) l0 / dt (implicit Euler), by Brent's method on
+    the tool's bracket. ``x_start`` (m,) is the first frame's length (the static equilibrium)."""
+    from scipy.optimize import brentq
+
+    n, m = activation.shape
+    l0, lts = params["optimal_fibre_length"], params["tendon_slack_length"]
+    h = l0 * np.sin(params["pennation_angle"])
+    fiso = params["max_isometric_force"] * params["strength_coefficient"]
+    fa, fp, fv, ft = (curves.active_force_length, curves.passive_force_length, curves.force_velocity,
+                      curves.tendon_force_strain)
+    force = np.empty((n, m))
+    x_prev = np.array(x_start, dtype=float)
+    for i in range(n):
+        dt = time[i] - time[i - 1] if i else math.inf
+        for j in range(m):
+            a = activation[i, j]
+            l0a = l0[j] * (params["percentage_change"][j] * (1.0 - a) + 1.0)
+
+            def balance(x, i=i, j=j, a=a, l0a=l0a, dt=dt):
+                lm = x * l0[j]
+                w = math.sqrt(lm * lm - h[j] ** 2)
+                vn = min(1.0, max(-1.0, (x - x_prev[j]) * l0[j] / dt / (l0a * params["max_contraction_velocity"][j])))
+                fm = a * float(fa(lm / l0a)) * float(fv(vn)) + float(fp(x)) + params["damping"][j] * vn
+                return fm * w / lm - float(ft((mtu_length[i, j] - w - lts[j]) / lts[j])), fm * w / lm
+
+            lo, hi = max(0.2, 1.0001 * h[j] / l0[j]), 2.0
+            if balance(lo)[0] * balance(hi)[0] > 0:  # no equilibrium: the stiff-tendon length
+                x = math.sqrt(h[j] ** 2 + (mtu_length[i, j] - lts[j]) ** 2) / l0[j]
+            else:
+                x = brentq(lambda z: balance(z)[0], lo, hi, xtol=1e-12)
+            force[i, j] = balance(x)[1] * fiso[j]
+            x_prev[j] = x
+    return force
+
+
+def offline_vs_implicit() -> dict:
+    from nmsctl.calibration.calibrate import trial_inputs
+    from nmsctl.pipeline import curve_set, model_parameters, simulate
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+    from nmsctl.setup.model_xml import read_model
+
+    setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
+                                   results_dir="/tmp/nmsctl-knee-lead")
+    model = read_model(DATA / "gait-ceinms-testdata" / "config" / "subject.xml").subset(DOFS)
+    cache: dict = {}
+    out = {}
+    for trial in setup.trials:
+        inp = trial_inputs(setup, trial, model, DOFS, cache)
+        res = simulate(inp, model, tendon="elastic", activation_model=setup.activation)
+        force = implicit_euler_forces(inp.time, res["activation"], inp.mtu_length,
+                                      model_parameters(model, inp.mtu_names), curve_set(model),
+                                      np.asarray(res["norm_fibre_length"])[0])
+        implicit = np.einsum("nm,nmd->nd", force, inp.moment_arms)
+        skip = int(round(0.032 / float(inp.time[1] - inp.time[0])))
+        rec = inp.recorded_moments
+        out[trial.name] = {
+            "two offline passes": [round(_r2(res["joint_moments"][skip:, d], rec[skip:, d]), 3) for d in range(2)],
+            "implicit Euler": [round(_r2(implicit[skip:, d], rec[skip:, d]), 3) for d in range(2)]}
+    return out
+
+
 def main() -> None:
     if not DATA.is_dir():
         sys.exit(f"{DATA} not found")
@@ -130,6 +199,8 @@ def main() -> None:
                       "rows": ceinms_lags()}))
     print(json.dumps({"table": "nmsctl, CEINMS' uncalibrated subject: [knee R², ankle R²] per input delay and model term",
                       "rows": input_timing_and_terms()}))
+    print(json.dumps({"table": "uncalibrated subject, elastic: [knee R², ankle R²], offline passes vs implicit Euler",
+                      "rows": offline_vs_implicit()}))
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ walking-like trials and over all five, and per trial and DOF.
     python tools/loto_variants.py --round5        # issue 9, one delay per strength group
     python tools/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
     python tools/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
+    python tools/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -124,6 +125,19 @@ ROUND7 = [
     {"base": "loto", "add": [["maxContractionVelocity", "global", "absolute", 5.0, 20.0],
                              ["damping", "global", "absolute", 0.0, 0.1]]},
 ]
+#: issue 9, eighth round (declared before running, after round 7 and a replication of the lead on
+#: walk36/walk45 — another subject, lab and curve set (Thelen 2003): there too the uncalibrated
+#: knee moment leads by 40-50 ms and a flat force-velocity curve without damping lifts knee and
+#: ankle; same criterion against the round-7 default): the force-velocity curve's deviation from 1
+#: scaled by a fixed kappa, fv_k(v) = 1 + kappa (fv(v) - 1) (the model's curve points scaled: the
+#: interpolating spline is linear in them, so this is exact), not calibrated (calibration keeps
+#: the velocity effect: round 7's fit chose 10.8 l0/s): kappa 0.5 with the round-7 parameters, and
+#: kappa 0 (no velocity effect) with no damping and without the two velocity parameters (they
+#: would then act on nothing). walk36 <-> walk45 is checked afterwards, not used to choose.
+ROUND8 = [
+    {"base": "loto", "fv_scale": 0.5},
+    {"base": "loto", "fv_scale": 0.0, "damping0": True, "drop": ["maxContractionVelocity", "damping"]},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -147,7 +161,7 @@ def main() -> None:
     if args and args[0] in ("-h", "--help"):
         print(__doc__)
         return
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:
@@ -169,6 +183,12 @@ def main() -> None:
                 else:
                     st_.parameters = [replace(p, lo=PIECEWISE_RANGE[0], hi=PIECEWISE_RANGE[1], mode="absolute")
                                       if p.name == "shapeFactor" else p for p in st_.parameters]
+        if "fv_scale" in cfg:
+            k = float(cfg["fv_scale"])
+            fx, fy = s.model.curves["forceVelocity"]
+            s.model = replace(s.model, curves=dict(s.model.curves, forceVelocity=(fx, 1.0 + k * (np.asarray(fy) - 1.0))))
+        if cfg.get("damping0"):
+            s.model = replace(s.model, mtus=[replace(m, damping=0.0) for m in s.model.mtus])
         st = s.steps[0]
         st.prior_weight = cfg.get("prior", st.prior_weight)
         st.dofs = cfg.get("dofs", st.dofs)

@@ -69,7 +69,8 @@ def main() -> None:
     dofs = ["R_knee_fe", "R_ankle_fe"]
     shipped = score(setup, read_model(DATA / "gait-ceinms-testdata" / "config" / "subject_calibrated.xml"),
                     setup.trials, dofs, cache=cache)
-    uncal = score(setup, setup.model, setup.trials, dofs, cache=cache)
+    # the uncalibrated subject as CEINMS ships it (the setup's model has its force-velocity scale)
+    uncal = score(setup, read_model(setup.model.path), setup.trials, dofs, cache=cache)
     cal09 = {t.name: ceinms_output_scores(REF / "out_cal", t.name, dofs) for t in setup.trials}
     ref09 = {t.name: ceinms_output_scores(REF / "out_ref2015", t.name, dofs) for t in setup.trials}
     print(f"CEINMS test data, leave-one-trial-out over {len(setup.trials)} trials ({secs:.0f} s): R² / RMSE (N·m)")

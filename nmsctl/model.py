@@ -167,6 +167,47 @@ class Model:
         by_name = {m.name: m for m in self.mtus}
         return np.array([getattr(by_name[n], attribute) for n in names], dtype=float)
 
+    def with_force_velocity_scale(self, kappa: float) -> "Model":
+        """The model with its force–velocity curve pulled toward 1: ``1 + kappa (fv(v) - 1)``.
+
+        ``kappa = 1`` is the model itself, ``0`` removes the velocity dependence of the active
+        force. The curve's points are scaled, which is exact because the interpolating spline
+        through them is linear in the values; the result is an ordinary point curve, so the model
+        is written (nmsctl or CEINMS format) and read back unchanged.
+
+        Parameters
+        ----------
+        kappa : float
+            Scale of the curve's deviation from 1, in [0, 1].
+
+        Returns
+        -------
+        Model
+
+        Raises
+        ------
+        ValueError
+            ``kappa`` outside [0, 1], or a force–velocity curve that is not given by points (the
+            analytic curve sets of OpenSim's muscle classes).
+        """
+        kappa = float(kappa)
+        if not 0.0 <= kappa <= 1.0:
+            raise ValueError(f"force-velocity scale {kappa!r} must be in [0, 1]")
+        if "forceVelocity" in self.curves:
+            x, y = self.curves["forceVelocity"]
+        elif self.curve_set == "ceinms":
+            from nmsctl.mtu.curves import CurveSet  # CEINMS' default points
+
+            x, y = CurveSet.ceinms_default().force_velocity.x, CurveSet.ceinms_default().force_velocity.y
+        else:
+            raise ValueError(f"the model's force-velocity curve is the analytic '{self.curve_set}' one, not points; "
+                             "a force-velocity scale needs a point curve (CEINMS curves, or "
+                             "<curve name=\"forceVelocity\"> in the model)")
+        y = 1.0 + kappa * (np.asarray(y, dtype=float) - 1.0)
+        return replace(self, curves={**self.curves, "forceVelocity": (np.array(x, dtype=float), y)},
+                       provenance={**self.provenance, "forceVelocityScale":
+                                   f"{kappa * float(self.provenance.get('forceVelocityScale', 1.0)):g}"})
+
     def subset(self, dof_names) -> "Model":
         """The model restricted to ``dof_names`` and the MTUs spanning them (model order kept)."""
         dofs = [self.dof(n) for n in dof_names]

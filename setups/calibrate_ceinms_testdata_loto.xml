@@ -3,20 +3,26 @@
      CEINMS' test trials at once, knee and ankle, an elastic tendon, CEINMS' parameters and ranges
      but c1, c2 down to -0.995 (c1, c2, shape factor, tendon slack length per MTU, strength per muscle group; no
      electromechanical delay), one maximum contraction velocity (5-20 l0/s) and one damping
-     coefficient (0-0.1) shared by all MTUs, a prior toward the uncalibrated values (weight 10), three
+     coefficient (0-0.1) shared by all MTUs, the force-velocity curve's deviation from 1 halved,
+     a prior toward the uncalibrated values (weight 10), three
      least-squares starts, 6,000 evaluations; leave-one-trial-out cross-validation reports each
      trial predicted by a calibration on the other four. These choices won leave-one-trial-out
      comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
-     and the fibre length, then the c1/c2 range, then the velocity scale; README "Calibration that
+     and the fibre length, then the c1/c2 range, then the velocity scale, then the force-velocity curve; README "Calibration that
      generalises", tools/loto_variants.py); the
-     stiff tendon with prior 1 (the first default) predicted the knee worse (0.450 vs 0.590
-     over the five trials) and the ankle about as well (0.763 vs 0.747).
+     stiff tendon with prior 1 (the first default) predicted the knee and the ankle worse
+     (0.450 vs 0.641 and 0.763 vs 0.822 over the five trials).
      calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
        nmsctl calibrate setups/calibrate_ceinms_testdata_loto.xml -->
 <nmsctlCalibration version="1">
   <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>
   <tendon>elastic</tendon>
   <activation>exponential</activation>
+  <!-- half of the force-velocity curve's deviation from 1 (round 8): with the full curve the
+       predicted moments lead the recorded ones (the force follows the fibre velocity), on these
+       trials and on walk36/walk45 alike (tools/knee_lead_diagnosis.py); halving it predicted the
+       held-out trials better (score 0.668 -> 0.731) -->
+  <forceVelocityScale>0.5</forceVelocityScale>
   <resultsDirectory>../results/calibrate_ceinms_testdata_loto</resultsDirectory>
   <calibratedModel>../results/calibrate_ceinms_testdata_loto/subject_nmsctl_calibrated.xml</calibratedModel>
   <optimizer><leastSquares starts="3" seed="1" maxEvaluations="6000" polishEvaluations="0"/></optimizer>

@@ -1,8 +1,8 @@
 """Leave-one-trial-out over CEINMS' five test trials (slow; needs ../shared/data).
 
 setups/calibrate_ceinms_testdata_loto.xml (knee and ankle, all five trials, elastic tendon,
-prior 10, c1/c2 down to -0.995, one calibrated maximum contraction velocity and damping; the
-defaults chosen
+prior 10, c1/c2 down to -0.995, one calibrated maximum contraction velocity and damping, half the
+force-velocity curve's deviation from 1; the defaults chosen
 by this cross-validation, README "Calibration that generalises") is cross-validated: each trial is predicted by a calibration on the other four. The held-out R²
 are pinned, and compared with CEINMS 0.9's own calibration (its Torques.sto in
 ceinms09-reference/out_cal; calibrated on CrossOvers1, so its other four trials are held out
@@ -22,16 +22,18 @@ from conftest import REPO, shared_path
 # [-0.95, -0.05]: knee 0.306, 0.461, 0.491, 0.591, 0.399 / ankle 0.772, 0.774, 0.614, 0.826, 0.828;
 # elastic, prior 10, same c range: knee 0.300, 0.536, 0.652, 0.683, 0.662 / ankle 0.742, 0.698,
 # 0.491, 0.826, 0.816; c1/c2 down to -0.995 (round 6) without the velocity scale: knee 0.321,
-# 0.552, 0.642, 0.645, 0.644 / ankle 0.812, 0.763, 0.484, 0.866, 0.818.
+# 0.552, 0.642, 0.645, 0.644 / ankle 0.812, 0.763, 0.484, 0.866, 0.818; + velocity and damping
+# (round 7), full force-velocity curve: knee 0.350, 0.562, 0.717, 0.649, 0.673 / ankle 0.841,
+# 0.783, 0.397, 0.890, 0.822.
 LOTO_R2 = {
-    "FastWalking": {"R_knee_fe": 0.350, "R_ankle_fe": 0.841},
-    "FastWalking1": {"R_knee_fe": 0.562, "R_ankle_fe": 0.783},
-    "CrossOvers1": {"R_knee_fe": 0.717, "R_ankle_fe": 0.397},
-    "Running1": {"R_knee_fe": 0.649, "R_ankle_fe": 0.890},
-    "SideStep1": {"R_knee_fe": 0.673, "R_ankle_fe": 0.822},
+    "FastWalking": {"R_knee_fe": 0.326, "R_ankle_fe": 0.914},
+    "FastWalking1": {"R_knee_fe": 0.579, "R_ankle_fe": 0.859},
+    "CrossOvers1": {"R_knee_fe": 0.757, "R_ankle_fe": 0.510},
+    "Running1": {"R_knee_fe": 0.835, "R_ankle_fe": 0.925},
+    "SideStep1": {"R_knee_fe": 0.708, "R_ankle_fe": 0.899},
 }
 # where nmsctl's held-out R² is more than 0.05 below CEINMS 0.9's (pinned so that a change is
-# seen): none with c1/c2 down to -0.995 (Running1 ankle 0.890 vs 0.902); the elastic default with
+# seen): none with c1/c2 down to -0.995 (Running1 ankle now 0.925 vs 0.902); the elastic default with
 # CEINMS' c range missed Running1 ankle by 0.08, the stiff one also SideStep1 knee by 0.23
 BELOW_CEINMS = []
 

@@ -23,6 +23,10 @@ The default calibration's held-out knee moment leads the recorded one by 12-24 m
    ``(l_m - l_m,prev) / dt``, solved by Brent's method; a slow reference loop written here, not
    the tool's solver), against the tool's two offline passes (CEINMS' scheme). If the two agree,
    the lead is a property of the muscle model, not of how the velocity is estimated.
+5. **Another subject, lab and curve set**: walk36/walk45 through the imported gait2392 model
+   (Thelen 2003 curves, ``setups/gait_ceinms_rt_walk_gait2392_imported.xml``): the best delay of
+   the predicted knee/ankle moment, and knee/ankle R² with a flat force-velocity curve and no
+   damping.
 
 Prints one JSON line per table.
 """
@@ -192,6 +196,35 @@ def offline_vs_implicit() -> dict:
     return out
 
 
+def walks() -> dict:
+    from nmsctl.pipeline import curve_set, load_trial, simulate
+    from nmsctl.setup.run_xml import read_run_setup
+
+    setup = read_run_setup(REPO / "setups" / "gait_ceinms_rt_walk_gait2392_imported.xml",
+                           results_dir="/tmp/nmsctl-knee-lead")
+    model = setup.model
+    v = np.linspace(-1.0, 1.0, 401)
+    flat = replace(model, mtus=[replace(m, damping=0.0) for m in model.mtus],
+                   curves=dict(model.curves, forceVelocity=(v, np.ones_like(v))))
+    assert np.allclose(curve_set(flat).force_velocity(v), 1.0)
+    out = {}
+    for trial in setup.trials:
+        row = {}
+        for label, m in (("model", model), ("flat force-velocity, no damping", flat)):
+            inp = load_trial(setup, trial, m)
+            jm = simulate(inp, m, tendon=setup.tendon, activation_model=setup.activation)["joint_moments"]
+            ok = np.all(np.isfinite(inp.recorded_moments), axis=1)
+            dt = float(inp.time[1] - inp.time[0])
+            row[label] = {}
+            for d, dof in enumerate(inp.dof_names):
+                p, r = jm[ok, d], inp.recorded_moments[ok, d]
+                s, r2 = best_shift(p, r, int(round(0.1 / dt)))
+                row[label][dof] = {"r2": round(_r2(p, r), 3), "best_delay_ms": round(1000 * s * dt, 1),
+                                   "r2_at_best_delay": round(r2, 3)}
+        out[trial.name] = row
+    return out
+
+
 def main() -> None:
     if not DATA.is_dir():
         sys.exit(f"{DATA} not found")
@@ -201,6 +234,8 @@ def main() -> None:
                       "rows": input_timing_and_terms()}))
     print(json.dumps({"table": "uncalibrated subject, elastic: [knee R², ankle R²], offline passes vs implicit Euler",
                       "rows": offline_vs_implicit()}))
+    print(json.dumps({"table": "walk36/walk45, imported gait2392 (Thelen curves), uncalibrated: R² and best delay",
+                      "rows": walks()}))
 
 
 if __name__ == "__main__":

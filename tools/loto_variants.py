@@ -184,9 +184,7 @@ def main() -> None:
                     st_.parameters = [replace(p, lo=PIECEWISE_RANGE[0], hi=PIECEWISE_RANGE[1], mode="absolute")
                                       if p.name == "shapeFactor" else p for p in st_.parameters]
         if "fv_scale" in cfg:
-            k = float(cfg["fv_scale"])
-            fx, fy = s.model.curves["forceVelocity"]
-            s.model = replace(s.model, curves=dict(s.model.curves, forceVelocity=(fx, 1.0 + k * (np.asarray(fy) - 1.0))))
+            s.model = s.model.with_force_velocity_scale(float(cfg["fv_scale"]))
         if cfg.get("damping0"):
             s.model = replace(s.model, mtus=[replace(m, damping=0.0) for m in s.model.mtus])
         st = s.steps[0]

@@ -75,6 +75,7 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
                   "calibrated_utc": prov["created_utc"]}
     model_file = stage / s.calibrated_model.relative_to(s.results_dir)  # moves to s.calibrated_model
     report = {"provenance": prov, "optimizer": s.optimizer, "options": s.optimizer_options,
+              "force_velocity_scale": s.force_velocity_scale,
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
               "steps": [vars(st) for st in result.steps], "validation": result.validation}
     write_model_like_source(result.model, model_file, model_prov)

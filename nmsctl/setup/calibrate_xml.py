@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import check_name
+from nmsctl.check import check_name, check_range
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -63,6 +63,9 @@ class CalibrationSetup:
     #: "line": line of <uncertainty>, "cycle_starts": {trial: [s, ...]} (from <cycleStarts>)}``
     #: or empty (no prediction bands)
     uncertainty: dict = field(default_factory=dict)
+    #: ``<forceVelocityScale>``: the model's force-velocity curve was replaced by
+    #: ``1 + kappa (fv - 1)`` on reading (:meth:`nmsctl.model.Model.with_force_velocity_scale`)
+    force_velocity_scale: float = 1.0
 
     def run_setup(self) -> RunSetup:
         """The equivalent run setup (for loading trials with the pipeline)."""
@@ -96,6 +99,21 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         el = once(root, tag, path, issues)
         return default if el is None else text(el)
 
+    fv_scale = 1.0
+    fv_el = once(root, "forceVelocityScale", path, issues)
+    if fv_el is not None:
+        fv_scale = parse_number(text(fv_el), "forceVelocityScale", path=path, line=fv_el.sourceline,
+                                element="forceVelocityScale", issues=issues)
+        if fv_scale is not None:
+            fv_scale = check_range(fv_scale, "forceVelocityScale", 0.0, 1.0, path=path, line=fv_el.sourceline,
+                                   element="forceVelocityScale", issues=issues)
+        if fv_scale is not None and model is not None:
+            try:
+                model = model.with_force_velocity_scale(fv_scale)
+            except ValueError as exc:
+                issues.append(Issue(path, fv_el.sourceline, "forceVelocityScale", f"{exc}; remove <forceVelocityScale> "
+                                    "or use a model with point curves"))
+        fv_scale = 1.0 if fv_scale is None else fv_scale
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
     tolerance = float(value("tolerance", "1e-6"))
@@ -180,7 +198,8 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     return CalibrationSetup(path=path, model=model, trials=trials, steps=steps, optimizer=optimizer,
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs,
-                            validation_trials=validation, leave_one_trial_out=loto, uncertainty=uncertainty)
+                            validation_trials=validation, leave_one_trial_out=loto, uncertainty=uncertainty,
+                            force_velocity_scale=fv_scale)
 
 
 def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:

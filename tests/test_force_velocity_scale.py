@@ -1,0 +1,102 @@
+"""<forceVelocityScale>: the model's force-velocity curve pulled toward 1 before calibration."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from minimal import write_minimal
+from nmsctl.cli.main import cli
+from nmsctl.mtu.curves import CurveSet
+from nmsctl.pipeline import curve_set
+from nmsctl.setup.model_xml import read_model
+
+CAL = """<?xml version="1.0" encoding="UTF-8"?>
+<nmsctlCalibration version="1">
+  <model>model.xml</model>
+  <tendon>stiff</tendon>
+  <forceVelocityScale>{kappa}</forceVelocityScale>
+  <resultsDirectory>cal</resultsDirectory>
+  <optimizer><leastSquares starts="1" maxEvaluations="60" polishEvaluations="0"/></optimizer>
+  <step name="s1">
+    <dofs>knee</dofs>
+    <parameter name="strengthCoefficient" sharing="single"><absolute lo="0.3" hi="3"/></parameter>
+  </step>
+  <trial name="a">
+    <excitations file="emg.sto"><mtu name="extensor"><channel>ext</channel></mtu></excitations>
+    <jointAngles file="ik.mot"/><jointMoments file="id.sto"/><timeRange start="0.0" end="0.5"/>
+  </trial>
+</nmsctlCalibration>
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    write_minimal(tmp_path)
+    return tmp_path
+
+
+@pytest.mark.parametrize("kappa", [0.0, 0.3, 0.5, 1.0])
+def test_scaled_curve_is_one_plus_kappa_times_the_deviation(tiny, rng, kappa):
+    model = read_model(tiny / "model.xml")  # CEINMS' default curves (no point lists in the file)
+    scaled = model.with_force_velocity_scale(kappa)
+    v = rng.uniform(-1.2, 1.2, 500)
+    fv = CurveSet.ceinms_default().force_velocity
+    got = curve_set(scaled).force_velocity(v)
+    assert np.allclose(got, 1.0 + kappa * (fv(v) - 1.0), rtol=0, atol=1e-12)
+    assert np.allclose(curve_set(scaled).force_velocity.derivative(v), kappa * fv.derivative(v), rtol=0, atol=1e-10)
+    # the other curves and the MTUs are untouched; twice is the product
+    assert curve_set(scaled).active_force_length == curve_set(model).active_force_length
+    assert scaled.mtus == model.mtus
+    twice = scaled.with_force_velocity_scale(0.5)
+    assert twice.provenance["forceVelocityScale"] == f"{0.5 * kappa:g}"
+    assert np.allclose(curve_set(twice).force_velocity(v), 1.0 + 0.5 * kappa * (fv(v) - 1.0), atol=1e-12)
+
+
+def test_refused_outside_unit_interval_and_for_analytic_curves(tiny):
+    model = read_model(tiny / "model.xml")
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="must be in"):
+            model.with_force_velocity_scale(bad)
+    with pytest.raises(ValueError, match="analytic 'thelen2003'"):
+        replace(model, curve_set="thelen2003").with_force_velocity_scale(0.5)
+
+
+def test_calibrate_applies_it_and_writes_the_scaled_curve(tiny):
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 0, r.output
+    report = json.loads((tiny / "cal" / "calibration.json").read_text())
+    assert report["force_velocity_scale"] == 0.5
+    written = read_model(tiny / "cal" / "calibrated_model.xml")
+    x, y = written.curves["forceVelocity"]
+    fv = CurveSet.ceinms_default().force_velocity
+    assert np.allclose(x, fv.x) and np.allclose(y, 1.0 + 0.5 * (fv.y - 1.0), rtol=0, atol=1e-12)
+    assert "forceVelocityScale" in (tiny / "cal" / "calibrated_model.xml").read_text()
+
+
+@pytest.mark.parametrize("kappa, message", [
+    ("1.5", "forceVelocityScale = 1.5 is outside [0, 1]"),
+    ("-0.2", "forceVelocityScale = -0.2 is outside [0, 1]"),
+    ("nan", "give a finite number"),
+    ("0,5", "use a point as the decimal separator"),
+    ("half", "is not a number"),
+])
+def test_bad_scale_is_exit_2_with_the_line(tiny, kappa, message):
+    (tiny / "cal.xml").write_text(CAL.format(kappa=kappa))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 2, r.output
+    assert message in r.output and "cal.xml:5" in r.output and "Traceback" not in r.output
+    assert not (tiny / "cal").exists()
+
+
+def test_analytic_curve_set_is_exit_2(tiny):
+    m = (tiny / "model.xml").read_text().replace("<defaults>", "<defaults>\n    <curveSet>thelen2003</curveSet>")
+    (tiny / "model.xml").write_text(m)
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 2, r.output
+    assert "cal.xml:5" in r.output and "analytic 'thelen2003'" in r.output and "Traceback" not in r.output

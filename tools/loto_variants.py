@@ -28,6 +28,7 @@ walking-like trials and over all five, and per trial and DOF.
     python tools/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
     python tools/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
     python tools/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
+    python tools/loto_variants.py --round9        # issue 9, the prior weight again, with the round-8 model
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -138,6 +139,15 @@ ROUND8 = [
     {"base": "loto", "fv_scale": 0.5},
     {"base": "loto", "fv_scale": 0.0, "damping0": True, "drop": ["maxContractionVelocity", "damping"]},
 ]
+#: issue 9, ninth round (declared before running, after reading the knee diagnosis of the round-8
+#: default: the uncalibrated subject with the halved force-velocity curve predicts the walks' knee
+#: better than the calibration does (FastWalking 0.545 vs 0.326, FastWalking1 0.631 vs 0.579), so
+#: the prior weight, chosen in round 3 with the full curve, is compared again; same criterion
+#: against the round-8 default): prior 30 and 100.
+ROUND9 = [
+    {"base": "loto", "prior": 30},
+    {"base": "loto", "prior": 100},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -161,7 +171,7 @@ def main() -> None:
     if args and args[0] in ("-h", "--help"):
         print(__doc__)
         return
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8, "--round9": ROUND9}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:

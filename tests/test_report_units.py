@@ -160,3 +160,13 @@ def test_calibration_section_counts_what_the_bootstrap_resampled():
                                 "replicates": [{"trials": ["A", "A", "B"]}, {"trials": ["B", "C", "C"]}]})
     html = calibration_section(tri)[2]
     assert "over the 2 replicates" in html and "A 2, B 2, C 2" in html
+
+
+def test_calibration_section_states_the_force_velocity_scale():
+    from nmsctl.report.build import calibration_section
+
+    base = {"optimizer": "leastSquares", "seconds": 1.0, "steps": []}
+    assert "forceVelocityScale" not in calibration_section(base)[2]
+    assert "forceVelocityScale" not in calibration_section(dict(base, force_velocity_scale=1.0))[2]
+    html = calibration_section(dict(base, force_velocity_scale=0.5))[2]
+    assert "1 + 0.500 (fv − 1)" in html and "&lt;forceVelocityScale&gt;" in html

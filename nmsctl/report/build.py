@@ -224,6 +224,10 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
 
 def calibration_section(cal) -> tuple[str, str, str]:
     inner = f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
+    kappa = cal.get("force_velocity_scale", 1.0)
+    if kappa is not None and kappa != 1.0:
+        inner += (f'<p class="note">force–velocity curve pulled toward 1 before calibrating: 1 + {fmt(kappa, 3)} '
+                  "(fv − 1) (<code>&lt;forceVelocityScale&gt;</code>); the calibrated model carries that curve</p>")
     for st in cal.get("steps", []):
         inner += (f"<h3>step {esc(str(st.get('name')))}: objective {fmt(st.get('objective_start'), 4)} → "
                   f"{fmt(st.get('objective'), 4)} in {st.get('n_evaluations')} evaluations</h3>")

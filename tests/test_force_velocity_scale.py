@@ -100,3 +100,32 @@ def test_analytic_curve_set_is_exit_2(tiny):
     r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
     assert r.exit_code == 2, r.output
     assert "cal.xml:5" in r.output and "analytic 'thelen2003'" in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("fmt", ["nmsctl", "ceinms"])
+def test_written_model_reads_back_with_its_scale_and_scaling_again_compounds(tiny, tmp_path, fmt):
+    """A calibrated model scaled again (e.g. re-calibrated with the element) records the product of
+    the scales in its provenance in both formats: the CEINMS writer's provenance comments are read back."""
+    from nmsctl.setup.model_xml import model_to_ceinms_xml, model_to_xml
+
+    scaled = read_model(tiny / "model.xml").with_force_velocity_scale(0.5)
+    path = tmp_path / f"written_{fmt}.xml"
+    path.write_bytes((model_to_ceinms_xml if fmt == "ceinms" else model_to_xml)(scaled, {"calibrated_by": "nmsctl"}))
+    back = read_model(path)
+    assert back.source_format == fmt
+    assert np.array_equal(back.curves["forceVelocity"][1], scaled.curves["forceVelocity"][1])
+    assert back.provenance["forceVelocityScale"] == "0.5" and back.provenance["calibrated_by"] == "nmsctl"
+    again = back.with_force_velocity_scale(0.5)
+    fv = CurveSet.ceinms_default().force_velocity
+    assert np.allclose(again.curves["forceVelocity"][1], 1.0 + 0.25 * (fv.y - 1.0), rtol=0, atol=1e-12)
+    assert again.provenance["forceVelocityScale"] == "0.25"
+
+
+def test_ceinms_subject_not_written_by_nmsctl_has_no_provenance(tmp_path):
+    (tmp_path / "s.xml").write_text(
+        "<subject><!-- forceVelocityScale: 0.5 --><mtuDefault><emDelay>0.01</emDelay></mtuDefault><mtuSet><mtu>"
+        "<name>m</name><c1>-0.5</c1><c2>-0.5</c2><shapeFactor>-1</shapeFactor><optimalFibreLength>0.1</optimalFibreLength>"
+        "<pennationAngle>0</pennationAngle><tendonSlackLength>0.2</tendonSlackLength>"
+        "<maxIsometricForce>1000</maxIsometricForce><strengthCoefficient>1</strengthCoefficient></mtu></mtuSet>"
+        "<dofSet><dof><name>knee</name><mtuNameSet>m</mtuNameSet></dof></dofSet></subject>")
+    assert read_model(tmp_path / "s.xml").provenance == {}

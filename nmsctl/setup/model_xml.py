@@ -419,7 +419,27 @@ def _read_ceinms(tree, path: Path) -> Model:
     if issues:
         raise SetupError(issues)
     return Model(name=path.stem, mtus=mtus, dofs=dofs, curves=curves, path=path,
-                 source_format="ceinms", description=f"CEINMS subject {path.name}")
+                 source_format="ceinms", description=f"CEINMS subject {path.name}",
+                 provenance=_ceinms_provenance(root))
+
+
+def _ceinms_provenance(root) -> dict:
+    """The provenance nmsctl wrote into a CEINMS subject (``<!-- key: value -->`` comments after
+    ``<!-- written by nmsctl ... -->``, :func:`model_to_ceinms_xml`); empty for other subjects."""
+    prov: dict = {}
+    ours = False
+    for node in root:
+        if isinstance(node.tag, str):
+            break  # nmsctl writes them before <mtuDefault>
+        if not isinstance(node, etree._Comment):
+            continue
+        body = (node.text or "").strip()
+        if body.startswith("written by nmsctl"):
+            ours = True
+        elif ours and ": " in body:
+            key, value = body.split(": ", 1)
+            prov[key] = value
+    return prov
 
 
 # --- writing ------------------------------------------------------------------------------
@@ -494,7 +514,8 @@ def model_to_ceinms_xml(model: Model, provenance: dict | None = None) -> bytes:
     """Serialise ``model`` as a CEINMS 0.9 subject XML (pennation in degrees).
 
     Per-MTU ``percentageChange`` (which CEINMS only has as a default) is written inside each
-    ``<mtu>`` when the MTUs differ; nmsctl reads it back, CEINMS would ignore it.
+    ``<mtu>`` when the MTUs differ; nmsctl reads it back, CEINMS would ignore it. The provenance
+    is written as ``<!-- key: value -->`` comments, which nmsctl reads back too.
     """
     root = etree.Element("subject")
     prov = {**model.provenance, **(provenance or {})}

@@ -170,8 +170,8 @@ class Model:
     def with_force_velocity_scale(self, kappa: float) -> "Model":
         """The model with its force–velocity curve pulled toward 1: ``1 + kappa (fv(v) - 1)``.
 
-        ``kappa = 1`` is the model itself, ``0`` removes the velocity dependence of the active
-        force. The curve's points are scaled, which is exact because the interpolating spline
+        ``kappa = 1`` is the model itself (its points bit for bit), ``0`` removes the velocity
+        dependence of the active force (every point exactly 1). The curve's points are scaled, which is exact because the interpolating spline
         through them is linear in the values; the result is an ordinary point curve, so the model
         is written (nmsctl or CEINMS format) and read back unchanged.
 
@@ -203,7 +203,8 @@ class Model:
             raise ValueError(f"the model's force-velocity curve is the analytic '{self.curve_set}' one, not points; "
                              "a force-velocity scale needs a point curve (CEINMS curves, or "
                              "<curve name=\"forceVelocity\"> in the model)")
-        y = 1.0 + kappa * (np.asarray(y, dtype=float) - 1.0)
+        # kappa y + (1 - kappa) is 1 + kappa (y - 1), and exactly y at kappa 1 and 1 at kappa 0
+        y = kappa * np.asarray(y, dtype=float) + (1.0 - kappa)
         return replace(self, curves={**self.curves, "forceVelocity": (np.array(x, dtype=float), y)},
                        provenance={**self.provenance, "forceVelocityScale":
                                    f"{kappa * float(self.provenance.get('forceVelocityScale', 1.0)):g}"})

@@ -129,3 +129,27 @@ def test_ceinms_subject_not_written_by_nmsctl_has_no_provenance(tmp_path):
         "<maxIsometricForce>1000</maxIsometricForce><strengthCoefficient>1</strengthCoefficient></mtu></mtuSet>"
         "<dofSet><dof><name>knee</name><mtuNameSet>m</mtuNameSet></dof></dofSet></subject>")
     assert read_model(tmp_path / "s.xml").provenance == {}
+
+
+def test_point_override_of_an_analytic_set_is_scaled(tiny, rng):
+    """An analytic curve set whose force-velocity curve the model gives as points: those points are
+    scaled, the analytic set's other curves stay."""
+    v = np.linspace(-1.0, 1.0, 41)
+    model = replace(read_model(tiny / "model.xml"), curve_set="thelen2003",
+                    curves={"forceVelocity": (v, 1.0 + 0.8 * v)})
+    scaled = model.with_force_velocity_scale(0.25)
+    u = rng.uniform(-1.0, 1.0, 200)
+    assert np.allclose(curve_set(scaled).force_velocity(u), 1.0 + 0.2 * u, rtol=0, atol=1e-12)
+    assert curve_set(scaled).active_force_length == curve_set(model).active_force_length
+
+
+def test_kappa_one_is_the_model_bit_for_bit_and_zero_is_exactly_flat():
+    """1 + kappa (y - 1) rounds: 1 + (0.08 - 1) is 0.07999999999999996, which moved a
+    leave-one-trial-out R² by 0.008 when the round-6 default was rebuilt with kappa 1."""
+    from nmsctl.model import Model
+
+    y = np.array([0, 0, 0.08, 0.2, 0.55, 1, 1.4, 1.6, 1.7, 1.75, 1.75])
+    x = np.array([-10, -1, -0.6, -0.3, -0.1, 0, 0.1, 0.3, 0.6, 0.8, 10.0])
+    model = Model(name="m", mtus=[], dofs=[], curves={"forceVelocity": (x, y)})
+    assert np.array_equal(model.with_force_velocity_scale(1.0).curves["forceVelocity"][1], y)
+    assert np.array_equal(model.with_force_velocity_scale(0.0).curves["forceVelocity"][1], np.ones_like(y))

@@ -98,15 +98,13 @@ def input_timing_and_terms() -> dict:
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                    results_dir="/tmp/nmsctl-knee-lead")
     base = read_model(DATA / "gait-ceinms-testdata" / "config" / "subject.xml")
-    fv_x, fv_y = base.curves["forceVelocity"]
     no_damping = [replace(m, damping=0.0) for m in base.mtus]
     models = {
         "subject": base,
         "flat force-velocity, no damping": replace(base, mtus=no_damping, curves=dict(
             base.curves, forceVelocity=(np.array([-10.0, 0.0, 10.0]), np.ones(3)))),
         "no damping": replace(base, mtus=no_damping),
-        "force-velocity deviation halved": replace(base, curves=dict(
-            base.curves, forceVelocity=(fv_x, 1.0 + 0.5 * (fv_y - 1.0)))),
+        "force-velocity deviation halved": base.with_force_velocity_scale(0.5),
     }
     out = {}
     for tendon in ("elastic", "stiff"):

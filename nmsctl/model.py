@@ -6,6 +6,7 @@ seconds, radians.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -187,8 +188,9 @@ class Model:
         Raises
         ------
         ValueError
-            ``kappa`` outside [0, 1], or a force–velocity curve that is not given by points (the
-            analytic curve sets of OpenSim's muscle classes).
+            ``kappa`` outside [0, 1], a force–velocity curve that is not given by points (the
+            analytic curve sets of OpenSim's muscle classes), or a ``forceVelocityScale``
+            provenance item (the scale the model's curve already has) that is not in [0, 1].
         """
         kappa = float(kappa)
         if not 0.0 <= kappa <= 1.0:
@@ -205,9 +207,17 @@ class Model:
                              "<curve name=\"forceVelocity\"> in the model)")
         # kappa y + (1 - kappa) is 1 + kappa (y - 1), and exactly y at kappa 1 and 1 at kappa 0
         y = kappa * np.asarray(y, dtype=float) + (1.0 - kappa)
+        earlier = self.provenance.get("forceVelocityScale", "1")
+        try:
+            earlier_kappa = float(earlier)
+        except ValueError:
+            earlier_kappa = math.nan
+        if not 0.0 <= earlier_kappa <= 1.0:
+            raise ValueError(f"the model's provenance item forceVelocityScale is {earlier!r}, not a number in [0, 1] "
+                             f"(the scale its curve already has); correct or delete that item in "
+                             f"{self.path or 'the model file'}")
         return replace(self, curves={**self.curves, "forceVelocity": (np.array(x, dtype=float), y)},
-                       provenance={**self.provenance, "forceVelocityScale":
-                                   f"{kappa * float(self.provenance.get('forceVelocityScale', 1.0)):g}"})
+                       provenance={**self.provenance, "forceVelocityScale": f"{kappa * earlier_kappa:g}"})
 
     def subset(self, dof_names) -> "Model":
         """The model restricted to ``dof_names`` and the MTUs spanning them (model order kept)."""

@@ -153,3 +153,17 @@ def test_kappa_one_is_the_model_bit_for_bit_and_zero_is_exactly_flat():
     model = Model(name="m", mtus=[], dofs=[], curves={"forceVelocity": (x, y)})
     assert np.array_equal(model.with_force_velocity_scale(1.0).curves["forceVelocity"][1], y)
     assert np.array_equal(model.with_force_velocity_scale(0.0).curves["forceVelocity"][1], np.ones_like(y))
+
+
+@pytest.mark.parametrize("earlier", ["half", "2", "nan"])
+def test_model_with_a_bad_earlier_scale_in_its_provenance_is_exit_2_naming_it(tiny, earlier):
+    m = (tiny / "model.xml").read_text()
+    assert "<provenance>" not in m
+    m = m.replace("<defaults>", f'<provenance><item key="forceVelocityScale">{earlier}</item></provenance>\n  <defaults>', 1)
+    (tiny / "model.xml").write_text(m)
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 2, r.output
+    assert "cal.xml:5" in r.output and f"provenance item forceVelocityScale is '{earlier}'" in r.output
+    assert "model.xml" in r.output and "use a model with point curves" not in r.output
+    assert not (tiny / "cal").exists()

@@ -111,8 +111,9 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             try:
                 model = model.with_force_velocity_scale(fv_scale)
             except ValueError as exc:
-                issues.append(Issue(path, fv_el.sourceline, "forceVelocityScale", f"{exc}; remove <forceVelocityScale> "
-                                    "or use a model with point curves"))
+                points = "forceVelocity" in model.curves or model.curve_set == "ceinms"
+                issues.append(Issue(path, fv_el.sourceline, "forceVelocityScale", f"{exc}" if points else
+                                    f"{exc}; remove <forceVelocityScale> or use a model with point curves"))
         fv_scale = 1.0 if fv_scale is None else fv_scale
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")

@@ -100,3 +100,70 @@ def test_analytic_curve_set_is_exit_2(tiny):
     r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
     assert r.exit_code == 2, r.output
     assert "cal.xml:5" in r.output and "analytic 'thelen2003'" in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("fmt", ["nmsctl", "ceinms"])
+def test_written_model_reads_back_with_its_scale_and_scaling_again_compounds(tiny, tmp_path, fmt):
+    """A calibrated model scaled again (e.g. re-calibrated with the element) records the product of
+    the scales in its provenance in both formats: the CEINMS writer's provenance comments are read back."""
+    from nmsctl.setup.model_xml import model_to_ceinms_xml, model_to_xml
+
+    scaled = read_model(tiny / "model.xml").with_force_velocity_scale(0.5)
+    path = tmp_path / f"written_{fmt}.xml"
+    path.write_bytes((model_to_ceinms_xml if fmt == "ceinms" else model_to_xml)(scaled, {"calibrated_by": "nmsctl"}))
+    back = read_model(path)
+    assert back.source_format == fmt
+    assert np.array_equal(back.curves["forceVelocity"][1], scaled.curves["forceVelocity"][1])
+    assert back.provenance["forceVelocityScale"] == "0.5" and back.provenance["calibrated_by"] == "nmsctl"
+    again = back.with_force_velocity_scale(0.5)
+    fv = CurveSet.ceinms_default().force_velocity
+    assert np.allclose(again.curves["forceVelocity"][1], 1.0 + 0.25 * (fv.y - 1.0), rtol=0, atol=1e-12)
+    assert again.provenance["forceVelocityScale"] == "0.25"
+
+
+def test_ceinms_subject_not_written_by_nmsctl_has_no_provenance(tmp_path):
+    (tmp_path / "s.xml").write_text(
+        "<subject><!-- forceVelocityScale: 0.5 --><mtuDefault><emDelay>0.01</emDelay></mtuDefault><mtuSet><mtu>"
+        "<name>m</name><c1>-0.5</c1><c2>-0.5</c2><shapeFactor>-1</shapeFactor><optimalFibreLength>0.1</optimalFibreLength>"
+        "<pennationAngle>0</pennationAngle><tendonSlackLength>0.2</tendonSlackLength>"
+        "<maxIsometricForce>1000</maxIsometricForce><strengthCoefficient>1</strengthCoefficient></mtu></mtuSet>"
+        "<dofSet><dof><name>knee</name><mtuNameSet>m</mtuNameSet></dof></dofSet></subject>")
+    assert read_model(tmp_path / "s.xml").provenance == {}
+
+
+def test_point_override_of_an_analytic_set_is_scaled(tiny, rng):
+    """An analytic curve set whose force-velocity curve the model gives as points: those points are
+    scaled, the analytic set's other curves stay."""
+    v = np.linspace(-1.0, 1.0, 41)
+    model = replace(read_model(tiny / "model.xml"), curve_set="thelen2003",
+                    curves={"forceVelocity": (v, 1.0 + 0.8 * v)})
+    scaled = model.with_force_velocity_scale(0.25)
+    u = rng.uniform(-1.0, 1.0, 200)
+    assert np.allclose(curve_set(scaled).force_velocity(u), 1.0 + 0.2 * u, rtol=0, atol=1e-12)
+    assert curve_set(scaled).active_force_length == curve_set(model).active_force_length
+
+
+def test_kappa_one_is_the_model_bit_for_bit_and_zero_is_exactly_flat():
+    """1 + kappa (y - 1) rounds: 1 + (0.08 - 1) is 0.07999999999999996, which moved a
+    leave-one-trial-out R² by 0.008 when the round-6 default was rebuilt with kappa 1."""
+    from nmsctl.model import Model
+
+    y = np.array([0, 0, 0.08, 0.2, 0.55, 1, 1.4, 1.6, 1.7, 1.75, 1.75])
+    x = np.array([-10, -1, -0.6, -0.3, -0.1, 0, 0.1, 0.3, 0.6, 0.8, 10.0])
+    model = Model(name="m", mtus=[], dofs=[], curves={"forceVelocity": (x, y)})
+    assert np.array_equal(model.with_force_velocity_scale(1.0).curves["forceVelocity"][1], y)
+    assert np.array_equal(model.with_force_velocity_scale(0.0).curves["forceVelocity"][1], np.ones_like(y))
+
+
+@pytest.mark.parametrize("earlier", ["half", "2", "nan"])
+def test_model_with_a_bad_earlier_scale_in_its_provenance_is_exit_2_naming_it(tiny, earlier):
+    m = (tiny / "model.xml").read_text()
+    assert "<provenance>" not in m
+    m = m.replace("<defaults>", f'<provenance><item key="forceVelocityScale">{earlier}</item></provenance>\n  <defaults>', 1)
+    (tiny / "model.xml").write_text(m)
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 2, r.output
+    assert "cal.xml:5" in r.output and f"provenance item forceVelocityScale is '{earlier}'" in r.output
+    assert "model.xml" in r.output and "use a model with point curves" not in r.output
+    assert not (tiny / "cal").exists()

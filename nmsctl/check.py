@@ -20,7 +20,7 @@ from nmsctl.errors import InputError, Issue
 
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
-    "check_finite_array", "parse_number", "inside",
+    "check_finite_array", "parse_number", "inside", "check_calibration_range",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -153,6 +153,76 @@ def check_finite_array(values, what: str, *, path=None, line=None, element=None,
         return _fail(Issue(path, line, element, f"{what} has {int(bad.sum())} non-finite values (first at index "
                            f"{tuple(int(i) for i in first)}: {a[first]!r}); replace them with finite numbers"), issues)
     return a
+
+
+def _interval(lo, hi, lo_open, hi_open) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+def _round_in(x: float, up: bool, digits: int = 4) -> float:
+    """``x`` to ``digits`` significant digits, rounded up (a lower end) or down (an upper end)."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(abs(x))))
+    return (math.ceil(x * scale) if up else math.floor(x * scale)) / scale
+
+
+def _within(v, lo, hi, lo_open, hi_open) -> bool:
+    return (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+
+
+def check_calibration_range(name: str, lo: float, hi: float, admissible, *, base=None, mtu_names=None,
+                            path=None, line=None, element=None, issues=None):
+    """Check that every value a calibrated parameter can take is one the model accepts.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's XML name (``c1``, ``damping`` ...).
+    lo, hi : float
+        The range of ``<absolute>`` (the values) or ``<relative>`` (factors on each MTU's value);
+        ``lo < hi`` already checked.
+    admissible : tuple
+        ``(low, high, low_open, high_open)``: what the model reader accepts
+        (:data:`nmsctl.specs.ADMISSIBLE`).
+    base : array_like, optional
+        For a relative range: the model values of the MTUs the parameter sets (``mtu_names``
+        names them); the values are ``factor * base``.
+
+    Returns
+    -------
+    tuple or None
+        ``(lo, hi)``; None (problem appended to ``issues``) when some value would leave the
+        admissible range, since the optimiser may reach either end of the range and a calibrated
+        model with such a value could not be read back.
+    """
+    a_lo, a_hi, lo_open, hi_open = admissible
+    adm = _interval(a_lo, a_hi, lo_open, hi_open)
+    if base is None:
+        if _within(lo, *admissible) and _within(hi, *admissible):
+            return lo, hi
+        return _fail(Issue(path, line, element, f"range [{lo:g}, {hi:g}] for {name} leaves its admissible range "
+                           f"{adm} (a calibrated model with such a value cannot be read); give a range inside it"),
+                     issues)
+    base = np.asarray(base, dtype=float)
+    names = list(mtu_names) if mtu_names is not None else [str(i) for i in range(base.size)]
+    for b, m in zip(base, names):
+        for f in (lo, hi):
+            if not _within(f * b, *admissible):
+                # the factors that keep every MTU inside: the admissible range divided by each
+                # MTU's value, intersected (relative factors are > 0)
+                (f_lo, fl_open), (f_hi, fh_open) = (0.0, True), (math.inf, True)
+                for bb in base[base != 0]:
+                    (e_lo, o_lo), (e_hi, o_hi) = sorted([(a_lo / bb, lo_open), (a_hi / bb, hi_open)])
+                    f_lo, fl_open = (e_lo, o_lo) if e_lo > f_lo else (f_lo, fl_open or (e_lo == f_lo and o_lo))
+                    f_hi, fh_open = (e_hi, o_hi) if e_hi < f_hi else (f_hi, fh_open or (e_hi == f_hi and o_hi))
+                # shown with 4 significant digits rounded inward, so that the printed ends are safe
+                fix = (f"give factors inside {_interval(_round_in(f_lo, up=True), _round_in(f_hi, up=False), fl_open, fh_open)}"
+                       " for this step's MTUs" if f_lo < f_hi else "use an <absolute> range")
+                return _fail(Issue(path, line, element,
+                                   f"relative range [{lo:g}, {hi:g}] for {name} gives {name} = {f * b:g} for MTU "
+                                   f"'{m}' (model value {b:g}), outside its admissible range {adm}; {fix}"), issues)
+    return lo, hi
 
 
 def inside(path, folder) -> bool:

@@ -12,7 +12,8 @@ import numpy as np
 
 from nmsctl.model import MTU_PARAMETERS
 
-__all__ = ["DECOMPOSER_DEFAULTS", "ADMISSIBLE", "CALIBRATABLE", "ParameterSpec"]
+__all__ = ["DECOMPOSER_DEFAULTS", "MTU_RANGES", "SHAPE_FACTOR_RANGES", "ADMISSIBLE", "CALIBRATABLE",
+           "ParameterSpec"]
 
 # ------------------------------------------------------------------------------ decomposition
 #: Default parameters of :class:`~nmsctl.decomposition.Decomposer` (also the defaults of the
@@ -49,13 +50,32 @@ DECOMPOSER_DEFAULTS = dict(
 )
 
 # -------------------------------------------------------------------------------- calibration
-#: admissible open/closed ranges of each attribute (what the model reader accepts)
-ADMISSIBLE = {
-    "c1": (-1.0, 0.0), "c2": (-1.0, 0.0), "shape_factor": (-3.0, 0.12), "em_delay": (0.0, 1.0),
-    "optimal_fibre_length": (0.0, np.inf), "tendon_slack_length": (0.0, np.inf),
-    "max_isometric_force": (0.0, np.inf), "strength_coefficient": (0.0, np.inf),
-    "max_contraction_velocity": (0.0, np.inf), "damping": (0.0, np.inf), "percentage_change": (0.0, 1.0),
-}
+#: Admissible ranges of the MTU parameters, the one definition the model reader
+#: (:mod:`nmsctl.setup.model_xml`) and the calibration setup reader check against:
+#: (attribute, low, high, low open, high open, XML name). The upper bounds are far beyond any human
+#: muscle (e.g. 100 kN, a 1 m fibre) and catch unit slips (millimetres for metres) and absurd values
+#: such as 1e300. The shape factor's range depends on the activation model (``SHAPE_FACTOR_RANGES``).
+MTU_RANGES = (
+    ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
+    ("optimal_fibre_length", 0.0, 1.0, True, False, "optimalFibreLength"),
+    ("tendon_slack_length", 0.0, 2.0, True, False, "tendonSlackLength"),
+    ("max_isometric_force", 0.0, 1e5, True, False, "maxIsometricForce"),
+    ("strength_coefficient", 0.0, 100.0, True, False, "strengthCoefficient"),
+    ("max_contraction_velocity", 0.0, 100.0, True, False, "maxContractionVelocity"),
+    ("pennation_angle", 0.0, np.pi / 2, False, True, "pennationAngle"),
+    ("em_delay", 0.0, 1.0, False, False, "emDelay"),
+    ("damping", 0.0, 100.0, False, False, "damping"),
+    ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
+)
+#: Shape factor A of Eq. 2 per activation model: (low, high); exponential -3 < A <= 0, piecewise
+#: 0 < A <= 0.12.
+SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
+#: admissible ranges (low, high, low open, high open) of each calibratable attribute: exactly what
+#: the model reader accepts, so that a calibrated model can always be read back (the shape
+#: factor's is the union over the activation models; a setup is checked against its own model's)
+ADMISSIBLE = {attr: (lo, hi, lo_open, hi_open) for attr, lo, hi, lo_open, hi_open, _ in MTU_RANGES
+              if attr != "pennation_angle"}
+ADMISSIBLE["shape_factor"] = (-3.0, 0.12, True, False)
 #: XML names of the calibratable parameters (every one of them reaches the forward model)
 CALIBRATABLE = {k: v for k, v in MTU_PARAMETERS.items() if v in ADMISSIBLE}
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import check_name
+from nmsctl.check import check_calibration_range, check_name
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -295,21 +295,25 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         issues.append(Issue(path, rng.sourceline, mode, f"lo={lo:g} must be below hi={hi:g}"))
         return None
     attr = CALIBRATABLE[name]
-    if mode == "absolute":
-        a_lo, a_hi = ADMISSIBLE[attr]
-        if attr == "shape_factor":
-            a_lo, a_hi = SHAPE_FACTOR_RANGES[activation]
-            ok = lo > a_lo and hi <= a_hi
-        elif attr in ("c1", "c2"):
-            ok = lo > a_lo and hi < a_hi
-        else:
-            ok = lo >= a_lo and hi <= a_hi and (lo > 0 or a_lo < 0 or attr in ("em_delay", "damping", "percentage_change"))
-        if not ok:
-            issues.append(Issue(path, rng.sourceline, mode, f"range [{lo:g}, {hi:g}] for {name} leaves its admissible range "
-                                f"({a_lo:g}, {a_hi:g}{']' if attr == 'shape_factor' and activation == 'piecewise' else ')'})"))
-    elif lo <= 0:
-        issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
     sharing = p.get("sharing", "single")
+    admissible = ADMISSIBLE[attr]
+    if attr == "shape_factor":
+        a_lo, a_hi = SHAPE_FACTOR_RANGES[activation]
+        admissible = (a_lo, a_hi, True, False)
+    if mode == "relative" and lo <= 0:
+        issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
+    elif mode == "absolute":
+        check_calibration_range(name, lo, hi, admissible, path=path, line=rng.sourceline, element=mode, issues=issues)
+    elif model is not None and step_mtus:
+        # the values are factors on each MTU's own value: every MTU the parameter sets must stay
+        # admissible at both ends (the forward model and the model reader refuse anything else)
+        mtus = step_mtus
+        if sharing == "groups":
+            members = {m for g in children(p, "group") for m in text(g).split()}
+            mtus = [m for m in step_mtus if m in members]
+        if mtus:
+            check_calibration_range(name, lo, hi, admissible, base=model.parameter_array(attr, mtus), mtu_names=mtus,
+                                    path=path, line=rng.sourceline, element=mode, issues=issues)
     groups = [text(g).split() for g in children(p, "group")]
     if sharing == "groups":
         if not groups:

@@ -19,6 +19,7 @@ from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
+from nmsctl.specs import MTU_RANGES  # noqa: F401 (re-exported)
 
 #: Defaults used when neither the MTU nor the model's defaults give a value (CEINMS' defaults).
 BUILTIN_DEFAULTS = {
@@ -28,21 +29,7 @@ BUILTIN_DEFAULTS = {
     "maxContractionVelocity": 10.0,
     "strengthCoefficient": 1.0,
 }
-#: Admissible ranges of the MTU parameters: (attribute, low, high, low open, high open, XML name).
-#: The upper bounds are far beyond any human muscle (e.g. 100 kN, a 1 m fibre) and catch unit slips
-#: (millimetres for metres) and absurd values such as 1e300, which the range check let through.
-MTU_RANGES = (
-    ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
-    ("optimal_fibre_length", 0.0, 1.0, True, False, "optimalFibreLength"),
-    ("tendon_slack_length", 0.0, 2.0, True, False, "tendonSlackLength"),
-    ("max_isometric_force", 0.0, 1e5, True, False, "maxIsometricForce"),
-    ("strength_coefficient", 0.0, 100.0, True, False, "strengthCoefficient"),
-    ("max_contraction_velocity", 0.0, 100.0, True, False, "maxContractionVelocity"),
-    ("pennation_angle", 0.0, math.pi / 2, False, True, "pennationAngle"),
-    ("em_delay", 0.0, 1.0, False, False, "emDelay"),
-    ("damping", 0.0, 100.0, False, False, "damping"),
-    ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
-)
+# MTU_RANGES (admissible ranges of the MTU parameters) is shared with the calibration setup reader
 MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
              "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",

@@ -15,8 +15,7 @@ from nmsctl.setup.mode_xml import read_mode_element
 from nmsctl.setup.model_xml import read_model
 from nmsctl.check import check_range, parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
-
-SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
+from nmsctl.specs import SHAPE_FACTOR_RANGES  # noqa: F401 (re-exported)
 
 
 def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:

@@ -1,0 +1,84 @@
+"""Calibration setups whose values the model, the optimiser or the objective cannot take.
+
+Each case used to be an internal error (exit 1), a calibrated model that ``nmsctl run`` then
+refused, or a silent result (an objective that ignores a DOF, a negative penalty weight). Each
+must now be exit 2 with one line naming the setup's line and element and how to fix it, before
+any work, and nothing may be written.
+"""
+from __future__ import annotations
+
+import pytest
+
+from badinput import edit, error_text, invoke, setup_in
+
+CAL = """<?xml version="1.0"?>
+<nmsctlCalibration version="1">
+  <model>model.xml</model>
+  <tendon>stiff</tendon>
+  <resultsDirectory>cal</resultsDirectory>
+  <optimizer><leastSquares starts="1" maxEvaluations="20" polishEvaluations="0"/></optimizer>
+  <step name="s1">
+    <dofs>knee</dofs>
+    <objective><fibreLengthBand lower="0.5" upper="1.5" weight="100"/></objective>
+    <parameter name="strengthCoefficient" sharing="global"><absolute lo="0.5" hi="2"/></parameter>
+  </step>
+  <trial name="t1">
+    <excitations file="emg.sto"><mtu name="extensor"><channel>ext</channel></mtu></excitations>
+    <jointAngles file="ik.mot"/>
+    <jointMoments file="id.sto"/>
+    <timeRange start="0.1" end="0.9"/>
+  </trial>
+</nmsctlCalibration>
+"""
+PARAMETER = '<parameter name="strengthCoefficient" sharing="global"><absolute lo="0.5" hi="2"/></parameter>'
+
+
+def _param(name, mode, lo, hi, sharing="global"):
+    return f'<parameter name="{name}" sharing="{sharing}"><{mode} lo="{lo}" hi="{hi}"/></parameter>'
+
+
+# (id, replacement of PARAMETER, needles); the minimal model's values: c1 -0.5 / -0.6,
+# emDelay 0.01, percentageChange 0.15 (default), shapeFactor -1 / -0.5, optimalFibreLength 0.1 / 0.08
+RANGES = [
+    ("damping-above-the-model-range", _param("damping", "absolute", 200, 500),
+     ["cal.xml:10: <absolute>: range [200, 500] for damping leaves its admissible range [0, 100]"]),
+    ("vmax-above-the-model-range", _param("maxContractionVelocity", "absolute", 50, 300),
+     ["range [50, 300] for maxContractionVelocity leaves its admissible range (0, 100]"]),
+    ("vmax-zero", _param("maxContractionVelocity", "absolute", 0, 20),
+     ["range [0, 20] for maxContractionVelocity leaves its admissible range (0, 100]"]),
+    ("damping-negative", _param("damping", "absolute", -0.1, 0.1),
+     ["range [-0.1, 0.1] for damping leaves its admissible range [0, 100]"]),
+    ("strength-1e300", _param("strengthCoefficient", "absolute", 0.5, "1e300"),
+     ["range [0.5, 1e+300] for strengthCoefficient leaves its admissible range (0, 100]"]),
+    ("c1-relative-crosses-minus-one", _param("c1", "relative", 0.5, 3, "single"),
+     ["cal.xml:10: <relative>: relative range [0.5, 3] for c1 gives c1 = -1.5 for MTU 'flexor' (model value -0.5), "
+      "outside its admissible range (-1, 0); give factors inside (0, 1.666) for this step's MTUs"]),
+    ("emdelay-relative-beyond-1-s", _param("emDelay", "relative", 1, 200),
+     ["relative range [1, 200] for emDelay gives emDelay = 2 for MTU 'flexor'", "give factors inside (0, 100]"]),
+    ("percentage-change-relative-beyond-1", _param("percentageChange", "relative", 0.5, 10),
+     ["gives percentageChange = 1.5 for MTU 'flexor' (model value 0.15)", "give factors inside (0, 6.666]"]),
+    ("shape-factor-relative-below-minus-3", _param("shapeFactor", "relative", 0.5, 4),
+     ["gives shapeFactor = -4 for MTU 'flexor' (model value -1)", "(-3, 0]"]),
+    ("fibre-length-relative-beyond-1-m", _param("optimalFibreLength", "relative", 1, 20, "single"),
+     ["gives optimalFibreLength = 2 for MTU 'flexor' (model value 0.1)", "give factors inside (0, 10]"]),
+]
+
+
+@pytest.mark.parametrize("new, needles", [c[1:] for c in RANGES], ids=[c[0] for c in RANGES])
+def test_calibration_range_the_model_cannot_take_is_exit_2(tmp_path, new, needles):
+    """A range the model reader refuses used to reach the forward model (internal error) or the
+    calibrated model file (which ``nmsctl run`` then refused)."""
+    setup_in(tmp_path)
+    (tmp_path / "cal.xml").write_text(CAL.replace(PARAMETER, new))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), *needles)
+    assert not (tmp_path / "cal").exists()
+
+
+def test_calibration_range_inside_the_model_range_still_runs(tmp_path):
+    setup_in(tmp_path)
+    (tmp_path / "cal.xml").write_text(CAL.replace(PARAMETER, _param("c1", "relative", 0.5, 1.6, "single")
+                                                  + _param("damping", "absolute", 0, 100)))
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    assert code == 0, out
+    code, out = invoke("run", tmp_path / "run.xml", "--check", "--model", tmp_path / "cal" / "calibrated_model.xml")
+    assert code == 0, out

@@ -82,3 +82,27 @@ def test_calibration_range_inside_the_model_range_still_runs(tmp_path):
     assert code == 0, out
     code, out = invoke("run", tmp_path / "run.xml", "--check", "--model", tmp_path / "cal" / "calibrated_model.xml")
     assert code == 0, out
+
+
+OBJECTIVE = [
+    ("tolerance-zero", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>0</tolerance>"),
+     "cal.xml:4: <tolerance>: 0 must be in (0, 0.01)"),
+    ("tolerance-negative", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>-1</tolerance>"),
+     "<tolerance>: -1 must be in (0, 0.01)"),
+    ("tolerance-huge", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>5</tolerance>"),
+     "<tolerance>: 5 must be in (0, 0.01)"),
+    ("prior-weight-inf", ('weight="100"/>', 'weight="100"/><prior weight="1e400"/>'),
+     "cal.xml:9: <prior>: weight is '1e400'; give a finite number"),
+    ("band-weight-negative", ('weight="100"', 'weight="-100"'),
+     "cal.xml:9: <fibreLengthBand>: weight=-100 must be >= 0"),
+    ("failure-weight-negative", ('weight="100"/>', 'weight="100"/><failedEquilibriumWeight>-5</failedEquilibriumWeight>'),
+     "cal.xml:9: <failedEquilibriumWeight>: -5 must be >= 0"),
+]
+
+
+@pytest.mark.parametrize("edit_, needle", [c[1:] for c in OBJECTIVE], ids=[c[0] for c in OBJECTIVE])
+def test_calibration_objective_value_the_optimiser_cannot_take_is_exit_2(tmp_path, edit_, needle):
+    setup_in(tmp_path)
+    (tmp_path / "cal.xml").write_text(CAL.replace(*edit_, 1))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), needle)
+    assert not (tmp_path / "cal").exists()

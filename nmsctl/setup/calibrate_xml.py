@@ -124,6 +124,8 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
     tol_el = once(root, "tolerance", path, [])
     if tol_el is not None:  # the schema lets NaN and INF through as numbers
         tolerance = _num(text(tol_el), "tolerance", path, tol_el, issues, 1e-6)
+        if not 0 < tolerance < 1e-2:  # as in a run setup: the equilibrium solver needs 0 < tol
+            issues.append(Issue(path, tol_el.sourceline, "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
     steps = []
     for el in children(root, "step"):
@@ -253,11 +255,17 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
             band = (_num(b.get("lower", "0.5"), "lower", path, b, issues, 0.5),
                     _num(b.get("upper", "1.5"), "upper", path, b, issues, 1.5))
             fw = _num(b.get("weight", "100"), "weight", path, b, issues, 100.0)
+            if fw < 0:
+                issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"weight={fw:g} must be >= 0 (a negative "
+                                    "weight would reward fibre lengths outside the band; 0 switches the penalty off)"))
             if not 0 < band[0] < band[1]:
                 issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"lower={band[0]:g}, upper={band[1]:g}: need 0 < lower < upper"))
         f = once(obj, "failedEquilibriumWeight", path, issues)
         if f is not None:
             ffail = _num(text(f), "failedEquilibriumWeight", path, f, issues, 100.0)
+            if ffail < 0:
+                issues.append(Issue(path, f.sourceline, "failedEquilibriumWeight", f"{ffail:g} must be >= 0 (a negative "
+                                    "weight would reward failed equilibria; 0 switches the penalty off)"))
         for w in children(obj, "dofWeight"):
             if w.get("dof") not in dofs:
                 issues.append(Issue(path, w.sourceline, "dofWeight", f"DOF '{w.get('dof')}' is not one of this step's DOFs ({', '.join(dofs)}){suggestion(w.get('dof'), dofs)}"))
@@ -266,8 +274,8 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
                 issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
         pr = once(obj, "prior", path, issues)
         if pr is not None:
-            prior = float(pr.get("weight"))
-            if not prior >= 0:
+            prior = _num(pr.get("weight"), "weight", path, pr, issues, 0.0)
+            if prior < 0:
                 issues.append(Issue(path, pr.sourceline, "prior", f"weight={pr.get('weight')} must be >= 0 "
                                     "(0 switches the pull toward the uncalibrated values off)"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,

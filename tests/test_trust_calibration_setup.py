@@ -10,6 +10,7 @@ from __future__ import annotations
 import pytest
 
 from badinput import edit, error_text, invoke, setup_in
+from conftest import REPO
 
 CAL = """<?xml version="1.0"?>
 <nmsctlCalibration version="1">
@@ -105,4 +106,25 @@ def test_calibration_objective_value_the_optimiser_cannot_take_is_exit_2(tmp_pat
     setup_in(tmp_path)
     (tmp_path / "cal.xml").write_text(CAL.replace(*edit_, 1))
     error_text(*invoke("calibrate", tmp_path / "cal.xml"), needle)
+    assert not (tmp_path / "cal").exists()
+
+
+def test_step_dof_without_recorded_moments_is_exit_2(tmp_path):
+    """The ankle is fitted but the trial's inverse dynamics has no ankle column: the objective
+    used to ignore the ankle silently (R2 nan, its parameters left at their start, exit 0)."""
+    src = (REPO / "setups" / "calibrate_example_walk36.xml").read_text()
+    src = src.replace("../models/", f"{REPO}/models/").replace("../example_data/", f"{REPO}/example_data/")
+    src = src.replace("../results/calibrate_example_walk36", "cal").replace(f"{REPO}/example_data/walk36/id.sto",
+                                                                             "id.sto")
+    lines = (REPO / "example_data" / "walk36" / "id.sto").read_text().splitlines()
+    end = next(k for k, line in enumerate(lines) if line.strip().lower() == "endheader")
+    labels = lines[end + 1].split("\t")
+    drop = labels.index("ankle_angle_r_moment")
+    body = ["\t".join(c for k, c in enumerate(line.split("\t")) if k != drop) for line in lines[end + 1:]]
+    (tmp_path / "id.sto").write_text("\n".join(lines[:end + 1] + body).replace(f"nColumns={len(labels)}",
+                                                                                f"nColumns={len(labels) - 1}") + "\n")
+    (tmp_path / "cal.xml").write_text(src)
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    error_text(code, out, "cal.xml:", "<step name='knee_ankle'>: DOF 'ankle_angle_r' has no recorded moment in any "
+               "calibration trial", "id.sto", "<dof name=... column=.../>")
     assert not (tmp_path / "cal").exists()

@@ -10,6 +10,7 @@ from nmsctl import metrics
 from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
+from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model
 from nmsctl.pipeline import curve_set, load_trial, load_trials, simulate
 from nmsctl.setup.calibrate_xml import CalibrationSetup
@@ -71,11 +72,13 @@ def trial_inputs(setup: CalibrationSetup, trial, model: Model, dofs, cache: dict
     return inputs
 
 
-def preload_trials(setup: CalibrationSetup, model: Model, cache: dict) -> None:
+def preload_trials(setup: CalibrationSetup, model: Model, cache: dict, *, require_moments: bool = True) -> None:
     """Read and check every trial of every step (and the validation trials) before any work.
 
     All problems of all trials are reported at once (:func:`nmsctl.pipeline.load_trials`), and the
-    loaded inputs fill ``cache`` for :func:`trial_inputs`.
+    loaded inputs fill ``cache`` for :func:`trial_inputs`. With ``require_moments``, a step DOF
+    that no calibration trial has recorded moments for is a problem too (:func:`missing_moments`);
+    cross-validation folds and bootstrap replicates, subsets of checked trials, skip that check.
     """
     trials = list(setup.trials) + list(getattr(setup, "validation_trials", []) or [])
     for step in setup.steps:
@@ -83,6 +86,32 @@ def preload_trials(setup: CalibrationSetup, model: Model, cache: dict) -> None:
         todo = [t for t in trials if (t.name, tuple(step.dofs), tuple(sub.mtu_names)) not in cache]
         for t, inputs in zip(todo, load_trials(setup.run_setup(), todo, sub)):
             cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] = inputs
+    issues = []
+    for step in setup.steps if require_moments else []:
+        sub = model.subset(step.dofs)
+        loaded = [cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] for t in setup.trials]
+        issues += missing_moments(setup, step, loaded)
+    if issues:
+        raise SetupError(issues)
+
+
+def missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
+    """Problems: DOFs of ``step`` that no calibration trial (``loaded``, their inputs) has moments for.
+
+    Such a DOF adds nothing to the objective (its scale is 0), so the parameters that only it
+    determines would silently keep their start values; a misnamed column is the usual cause.
+    """
+    issues = []
+    for d in step.dofs:
+        if any(d in t.dof_names and t.recorded_moments is not None
+               and not np.all(np.isnan(t.recorded_moments[:, t.dof_names.index(d)])) for t in loaded):
+            continue
+        files = sorted({m.file.name for t in setup.trials for m in t.moments})
+        issues.append(Issue(setup.path, step.line, f"step name='{step.name}'",
+                            f"DOF '{d}' has no recorded moment in any calibration trial (looked for '{d}', "
+                            f"'{d}_moment', '{d}_force' in {', '.join(files)}); add the column, map it with "
+                            f"<dof name=... column=.../> inside <jointMoments>, or remove '{d}' from this step's <dofs>"))
+    return issues
 
 
 def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None,
@@ -162,7 +191,7 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
             rest = [t for t in setup.trials if t.name != held.name]
             fold = calibrate(replace(setup, trials=rest, validation_trials=[], leave_one_trial_out=False),
                              progress=(lambda s, n, b, h=held.name: progress(f"without {h}: {s}", n, b))
-                             if progress else None, cache=cache, identify=False)
+                             if progress else None, cache=cache, identify=False, require_moments=False)
             per[held.name] = score(setup, fold.model, [held], cache=cache)[held.name]
             folds.append({"held_out": held.name, "trials": [t.name for t in rest],
                           "objective": fold.objective, "evaluations": sum(st.n_evaluations for st in fold.steps),
@@ -174,7 +203,7 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
 
 
 def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True,
-              frame_weights=None) -> CalibrationResult:
+              frame_weights=None, require_moments=True) -> CalibrationResult:
     """Calibrate every step in order; each step starts from the previous step's model.
 
     Parameters
@@ -189,10 +218,13 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
     frame_weights : list of (ndarray or None), optional
         Per calibration trial (in ``setup.trials`` order), a weight per frame in every step's
         objective (the cycle bootstrap's multiplicities); None: every frame counts once.
+    require_moments : bool
+        Refuse a step DOF without recorded moments in every calibration trial
+        (:func:`preload_trials`); False for folds and replicates of a checked setup.
     """
     model = setup.model
     cache = {} if cache is None else cache
-    preload_trials(setup, model, cache)
+    preload_trials(setup, model, cache, require_moments=require_moments)
     result = CalibrationResult(model=model)
     opts = setup.optimizer_options
     for step in setup.steps:

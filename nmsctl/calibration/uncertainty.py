@@ -211,7 +211,8 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         opts = dict(setup.optimizer_options, seed=int(setup.optimizer_options.get("seed", 0)) + seed + i + 1)
         sub = replace(setup, trials=trials, optimizer_options=opts, validation_trials=[], leave_one_trial_out=False)
         res = calibrate(sub, progress=(lambda s, n, b, i=i: progress(f"bootstrap {i + 1}/{n_replicates}: {s}", n, b))
-                        if progress else None, cache=cache, identify=False, frame_weights=weights)
+                        if progress else None, cache=cache, identify=False, frame_weights=weights,
+                        require_moments=False)
         reps.append(dict(rec, objective=res.objective, evaluations=sum(st.n_evaluations for st in res.steps),
                          parameters={m.name: {a: float(getattr(m, a)) for a in attrs} for m in res.model.mtus}))
     if over == "cycles":

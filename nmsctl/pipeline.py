@@ -370,6 +370,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     else:
         start, end = t0, t1
     keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
+    if trial.time_range is None and keep.sum() >= 4:
+        # no window given: the trial is the kinematics, and the frames the excitations do not
+        # cover are dropped -- say so, with the count, so that a short EMG file is not missed
+        dropped = int((~keep).sum())
+        if dropped:
+            warnings.append(f"{trial.name}: the excitations in {trial.excitations.file.name} cover {t0:g}-{t1:g} s "
+                            f"but the kinematics {time[0]:g}-{time[-1]:g} s; {dropped} of {time.shape[0]} kinematic "
+                            "frames outside the excitations are not simulated (give <timeRange> to choose the window)")
     if keep.sum() < 4:
         raise DataFileError.at(trial.excitations.file, None, "time",
                                f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "

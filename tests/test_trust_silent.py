@@ -307,3 +307,27 @@ def test_spline_moment_arms_beyond_half_a_metre_are_an_error(tmp_path):
     (tmp_path / "model.xml").write_text(text[:start] + '<mtu name="flexor">' + coefs + text[end:])
     error_text(*invoke("run", run_xml, "--check"), "model.xml:33: <mtu name='flexor'>: its B-spline gives moment arms "
                "beyond 0.5 m on 101 frames of trial 't1' (largest 1 m)")
+
+
+def test_excitations_shorter_than_the_kinematics_give_one_warning(tmp_path):
+    """Without <timeRange> the trial is the kinematics; an EMG file that ends half-way used to
+    halve the simulated trial without a word."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', "")
+    write_emg(tmp_path, time=np.arange(0, 0.5 + 1e-9, 0.001))
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    line = ("t1: the excitations in emg.sto cover 0-0.5 s but the kinematics 0-1 s; 50 of 101 kinematic frames "
+            "outside the excitations are not simulated (give <timeRange> to choose the window)")
+    assert [w for w in warning_lines(out) if "kinematic frames" in w] == [f"warning: {line}"]
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert line in metrics["trials"]["t1"]["warnings"]
+    assert metrics["trials"]["t1"]["n_frames"] == 51
+
+
+def test_excitations_covering_the_kinematics_give_no_coverage_warning(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', "")
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    assert not [w for w in warning_lines(out) if "kinematic frames" in w]

@@ -331,3 +331,14 @@ def test_excitations_covering_the_kinematics_give_no_coverage_warning(tmp_path):
     code, out = invoke("run", run_xml)
     assert code == 0, out
     assert not [w for w in warning_lines(out) if "kinematic frames" in w]
+
+
+def test_check_prints_the_input_warnings_of_the_run(tmp_path):
+    """``run --check`` said OK and nothing else where ``run`` warns about the same inputs."""
+    run_xml = setup_in(tmp_path)
+    write_emg(tmp_path, ext=np.where(np.arange(T_EMG.size) % 20 == 0, 1.2, 0.3))
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+    assert warning_lines(out) == ["warning: t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"]
+    assert "OK (1 trials" in out
+    assert not (tmp_path / "out").exists()

@@ -51,7 +51,10 @@ def run(ctx, setup, output, template, model_path, check):
     if check:
         prepare_results_dir(s.results_dir, where=where)
         model = s.model.subset(s.dofs) if s.dofs else s.model
-        load_setup(s)  # every check that run makes before computing, for all trials at once
+        _, loaded = load_setup(s)  # every check that run makes before computing, for all trials at once
+        for inputs in loaded:  # and the input warnings that run prints (clipped samples, units...)
+            for w in inputs.warnings:
+                info(ctx, f"warning: {w}")
         info(ctx, f"{setup}: OK ({len(s.trials)} trials, {len(model.mtus)} MTUs, DOFs {', '.join(model.dof_names)})")
         return
     announce_compilation(ctx)

@@ -315,3 +315,19 @@ def test_unused_flat_raw_channel_is_fine(tmp_path, rng):
     edit(run_xml, '<mtu name="extensor">', '<mtu name="flexor"/><mtu name="extensor">')
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
+
+
+@pytest.mark.parametrize("name, reason", [("../knee", "contains a path separator"), ("CON", "is reserved"),
+                                          ("knee angle", "contains characters that are not allowed")])
+def test_unsafe_model_dof_name_is_found_before_any_work(tmp_path, name, reason):
+    """A DOF name becomes <trial>/moment_arms_<dof>.sto: the run used to compute everything and
+    then fail at the write with a message naming no file."""
+    run_xml = setup_in(tmp_path)
+    for f in ("model.xml",):
+        edit(tmp_path / f, '<dof name="knee">', f'<dof name="{name}">')
+        edit(tmp_path / f, '<grid dof="knee"', f'<grid dof="{name}"')
+    edit(tmp_path / "ik.mot", "time\tknee", f"time\t{name}")
+    edit(tmp_path / "id.sto", "time\tknee_moment", f"time\t{name}_moment")
+    for args in (["run", run_xml, "--check"], ["run", run_xml]):
+        error_text(*invoke(*args), f"model.xml:30: <dof name='{name}'>: DOF name '{name}' {reason}")
+    assert not (tmp_path / "out").exists()

@@ -82,6 +82,9 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
             for d in dofs:
                 if d not in model.dof_names:
                     issues.append(Issue(path, lines["dofs"], "dofs", f"DOF '{d}' is not in the model{suggestion(d, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+        for d in model.dofs:  # they become file names (<trial>/moment_arms_<dof>.sto): checked before any work
+            if d.name in (dofs or model.dof_names):
+                check_name(d.name, "DOF name", path=model.path, line=d.line, element=f"dof name='{d.name}'", issues=issues)
         lo, hi = SHAPE_FACTOR_RANGES[activation]
         used = model.subset([d for d in (dofs or model.dof_names) if d in model.dof_names]).mtus
         for m in used:

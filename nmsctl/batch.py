@@ -16,7 +16,7 @@ from pathlib import Path
 
 from nmsctl.provenance import file_sha256
 
-__all__ = ["Job", "plan_jobs", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "plan_jobs", "producers", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -59,6 +59,21 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
                         inputs=[Path(f).resolve() for f in setup.input_files]))
     return jobs
+
+
+def producers(jobs) -> dict[int, list[int]]:
+    """For each job (by index), the other jobs whose results directory holds one of its inputs.
+
+    A run setup whose model is the calibrated model of a calibration setup in the same batch
+    depends on it: it must run after it, and whether it is up to date can only be decided once
+    its input has been made (before, the old calibrated model would make it look up to date).
+    """
+    dirs = {k: Path(os.path.realpath(j.results_dir)) for k, j in enumerate(jobs) if j.results_dir is not None}
+    out = {}
+    for i, j in enumerate(jobs):
+        ins = [Path(os.path.realpath(p)) for p in j.inputs]
+        out[i] = [k for k, rd in dirs.items() if k != i and any(p == rd or rd in p.parents for p in ins)]
+    return out
 
 
 def read_any_setup(path: Path, results_dir=None):

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from badinput import edit
 from minimal import write_minimal
 from nmsctl.cli.main import cli
 
@@ -879,3 +880,26 @@ def test_non_finite_option_values_are_usage_errors(runner, tmp_path, emg_example
     assert r.exit_code == 2, r.output
     assert "Traceback" not in r.output and ("finite" in r.output or "nan" in r.output or "inf" in r.output)
     assert not (tmp_path / "w").exists()
+
+
+def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
+    """A run of the calibrated model and its calibration in one batch: the run used to be judged
+    up to date against the old calibrated model (skipped, stale) or to run beside the calibration."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    run_cal = folder / "run_cal.xml"
+    run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+                       .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    assert runner.invoke(cli, ["run", str(run_cal)]).exit_code == 0
+    edit(cal, 'hi="2"', 'hi="1.5"')  # the calibration changes: its model will, so must the run's results
+    r = subprocess.run(nmsctl_cmd("batch", run_cal, cal, "-j", "2", "--summary", str(folder / "s.json")),
+                       env=subprocess_env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((folder / "s.json").read_text())
+    assert [(Path(e["setup"]).name, e["status"]) for e in summary["setups"]] == [("run_cal.xml", "ok"),
+                                                                                 ("calibrate.xml", "ok")]
+    prov = json.loads((folder / "out_cal" / "metrics.json").read_text())["provenance"]
+    model = folder / "cal" / "calibrated_model.xml"
+    assert prov[f"input:{model.resolve()}"] == hashlib.sha256(model.read_bytes()).hexdigest()
+    assert r.stderr.index("calibrate.xml ->") < r.stderr.index("run_cal.xml ->")

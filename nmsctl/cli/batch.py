@@ -42,7 +42,7 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, run_job, summary_record, up_to_date
+    from nmsctl.batch import plan_jobs, producers, run_job, summary_record, up_to_date
     from nmsctl.cli.progress import Progress, verbosity
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.atomic import atomic_write
@@ -79,37 +79,52 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
             elif done is not None:
                 running.discard(done)
 
-    todo = []
+    # setups that read another setup's results (a run of a calibrated model) wait for it: waves
+    deps = producers(plan)
+    pending = [k for k, j in enumerate(plan) if j.status != "failed"]
     with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
         for j in plan:
             if j.status == "failed":
                 bar.advance(f"FAILED  {j.setup}: {j.reason}")
-            elif not force and up_to_date(j):
-                j.status, j.reason = "skipped", "up to date (same setup and input hashes)"
-                bar.advance(f"skipped {j.setup} (up to date: {j.results_dir})")
-            else:
-                todo.append(j)
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             child_v = -1 if verbosity(ctx) < 2 else verbosity(ctx) - 1  # -vv: the children's -v output too
-            futs = {pool.submit(run_job, j, threads=n_threads, register=register, verbosity=child_v): j for j in todo}
-            try:
-                for f in as_completed(futs):
-                    j = f.result()
-                    bar.detail(f"{j.setup}: {j.command} exited {j.exit_code} after {j.seconds:.1f} s")
-                    if j.log.strip():
-                        bar.detail(j.log.rstrip(), level=2)
-                    if j.status == "ok":
-                        bar.advance(f"ok      {j.setup} -> {j.results_dir} ({j.seconds:.1f} s)")
-                    else:
+            while pending:
+                wave = [k for k in pending if not any(d in pending for d in deps[k])] or list(pending)
+                pending = [k for k in pending if k not in wave]
+                todo = []
+                for k in wave:
+                    j = plan[k]
+                    failed = [plan[d] for d in deps[k] if plan[d].status == "failed"]
+                    if failed:
+                        j.status, j.exit_code = "failed", None
+                        j.reason = (f"not run: it reads the results of {failed[0].setup}, which failed "
+                                    f"({failed[0].results_dir})")
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
-            except BaseException:  # Ctrl-C / SIGTERM: stop the children (each leaves its results as they were)
-                stopping.set()
-                for f in futs:
-                    f.cancel()
-                with lock:
-                    for p in list(running):
-                        p.send_signal(signal.SIGTERM)
-                raise
+                    elif not force and up_to_date(j):
+                        j.status, j.reason = "skipped", "up to date (same setup and input hashes)"
+                        bar.advance(f"skipped {j.setup} (up to date: {j.results_dir})")
+                    else:
+                        todo.append(j)
+                futs = {pool.submit(run_job, j, threads=n_threads, register=register, verbosity=child_v): j
+                        for j in todo}
+                try:
+                    for f in as_completed(futs):
+                        j = f.result()
+                        bar.detail(f"{j.setup}: {j.command} exited {j.exit_code} after {j.seconds:.1f} s")
+                        if j.log.strip():
+                            bar.detail(j.log.rstrip(), level=2)
+                        if j.status == "ok":
+                            bar.advance(f"ok      {j.setup} -> {j.results_dir} ({j.seconds:.1f} s)")
+                        else:
+                            bar.advance(f"FAILED  {j.setup}: {j.reason}")
+                except BaseException:  # Ctrl-C / SIGTERM: stop the children (each leaves its results as they were)
+                    stopping.set()
+                    for f in futs:
+                        f.cancel()
+                    with lock:
+                        for p in list(running):
+                            p.send_signal(signal.SIGTERM)
+                    raise
     rec = summary_record(plan, time.perf_counter() - t0)
     if spath is None:
         click.echo(json.dumps(rec, indent=2))

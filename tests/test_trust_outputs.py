@@ -903,3 +903,19 @@ def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
     model = folder / "cal" / "calibrated_model.xml"
     assert prov[f"input:{model.resolve()}"] == hashlib.sha256(model.read_bytes()).hexdigest()
     assert r.stderr.index("calibrate.xml ->") < r.stderr.index("run_cal.xml ->")
+
+
+def test_slurm_refuses_a_setup_that_reads_another_tasks_results(runner, setup, tmp_path):
+    """Array tasks run at once: the run of a calibrated model would read the old calibration."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    run_cal = folder / "run_cal.xml"
+    run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+                       .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    before = snapshot(folder)
+    r = runner.invoke(cli, ["slurm", str(cal), str(run_cal), "-o", str(tmp_path / "jobs"), "--force"])
+    error_line(r, 2, f"{run_cal}: reads {folder / 'cal'} (the results of {cal})", "make two arrays")
+    assert not (tmp_path / "jobs").exists() and snapshot(folder) == before
+    r = runner.invoke(cli, ["slurm", str(run_cal), "-o", str(tmp_path / "jobs")])  # the calibration alone is done
+    assert r.exit_code == 0, r.output

@@ -70,7 +70,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
-    from nmsctl.batch import plan_jobs, up_to_date
+    from nmsctl.batch import plan_jobs, producers, up_to_date
     from nmsctl.check import check_name
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
@@ -105,6 +105,18 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     if issues:
         raise InputError(issues)
     tasks = [j for j in plan if force or not up_to_date(j)]
+    # array tasks run at the same time: a setup that reads what another task writes (a run of a
+    # calibrated model) would read the old version, or be left out as up to date against it
+    for i, deps in producers(plan).items():
+        for k in deps:
+            if plan[k] in tasks:
+                issues.append(Issue(plan[i].setup, None, None,
+                                    f"reads {plan[k].results_dir} (the results of {plan[k].setup}), which a task of "
+                                    "this array writes while the others run; make two arrays: first `nmsctl slurm "
+                                    f"{plan[k].setup} ...`, then this setup with `sbatch --dependency=afterok:<job id>`"))
+                break
+    if issues:
+        raise InputError(issues)
     for j in plan:
         if j not in tasks:
             info(ctx, f"skipped {j.setup} (up to date: {j.results_dir})")

@@ -342,3 +342,22 @@ def test_check_prints_the_input_warnings_of_the_run(tmp_path):
     assert warning_lines(out) == ["warning: t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"]
     assert "OK (1 trials" in out
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("attrs, needle", [
+    ('min="-30" max="120"', "model.xml:34: <grid>: DOF 'knee': the grid -30 to 120 rad goes beyond a full turn"),
+    ('min="-30" max="120" unit="rad"', "the grid -30 to 120 rad goes beyond a full turn"),
+    ('min="-500" max="120" unit="deg"', "the grid -500 to 120 degrees goes beyond a full turn"),
+])
+def test_spline_grid_in_degrees_declared_radians_is_an_error(tmp_path, attrs, needle):
+    """A grid in degrees without unit="deg" used to be read as radians silently."""
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "model.xml", 'min="-0.5" max="2.0"', attrs)
+    error_text(*invoke("run", run_xml, "--check"), needle, 'add unit="deg" if these are degrees')
+
+
+def test_spline_grid_in_degrees_declared_as_degrees_is_fine(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "model.xml", 'min="-0.5" max="2.0"', 'min="-28.6479" max="114.5916" unit="deg"')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out

@@ -30,6 +30,9 @@ BUILTIN_DEFAULTS = {
     "strengthCoefficient": 1.0,
 }
 # MTU_RANGES (admissible ranges of the MTU parameters) is shared with the calibration setup reader
+#: Largest |angle| of a B-spline grid: a full turn. A knee grid of -120..10 without unit="deg" is
+#: degrees read as radians (the moment arms would then be per degree, 57 times too small).
+MAX_GRID_ANGLE_RAD = 2 * math.pi
 MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
              "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
@@ -278,6 +281,13 @@ def _read_spline_group(g, path, issues, mtu_names):
         if gr.get("unit", "rad") == "deg":
             lo, hi = math.radians(lo), math.radians(hi)
         n = int(gr.get("nodes"))
+        if max(abs(lo), abs(hi)) > MAX_GRID_ANGLE_RAD:
+            raw = f"{gr.get('min')} to {gr.get('max')}"
+            issues.append(Issue(path, gr.sourceline, "grid", f"DOF '{gr.get('dof')}': the grid {raw} "
+                                f"{'degrees' if gr.get('unit', 'rad') == 'deg' else 'rad'} goes beyond a full turn "
+                                f"(|angle| <= {MAX_GRID_ANGLE_RAD:.4g} rad); grids are in radians unless unit=\"deg\": "
+                                "add unit=\"deg\" if these are degrees, or give radians"))
+            return None
         if not hi > lo or n < 2:
             issues.append(Issue(path, gr.sourceline, "grid", f"needs min < max and nodes >= 2 (got min={gr.get('min')}, max={gr.get('max')}, nodes={n})"))
             return None

@@ -919,3 +919,24 @@ def test_slurm_refuses_a_setup_that_reads_another_tasks_results(runner, setup, t
     assert not (tmp_path / "jobs").exists() and snapshot(folder) == before
     r = runner.invoke(cli, ["slurm", str(run_cal), "-o", str(tmp_path / "jobs")])  # the calibration alone is done
     assert r.exit_code == 0, r.output
+
+
+def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, setup):
+    """The replicates beside a calibrated model give the run's bands: a stale file used to pass
+    --check and stop the run only after all the work; it is now an input (hashed, checked first)."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    edit(cal, "<trial name=", '<uncertainty bootstrap="2"/><trial name=')
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    model = folder / "cal" / "calibrated_model.xml"
+    sidecar = folder / "cal" / "calibrated_model.xml.bootstrap.json"
+    assert sidecar.is_file()
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    prov = json.loads((folder / "o1" / "metrics.json").read_text())["provenance"]
+    assert prov[f"input:{sidecar.resolve()}"] == hashlib.sha256(sidecar.read_bytes()).hexdigest()
+    model.write_text(model.read_text().replace("</nmsctlModel>", "<!-- edited -->\n</nmsctlModel>"))
+    for args in (["--check"], []):
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2"), *args])
+        error_line(r, 2, f"{sidecar}: <model_sha256>: was written for another version of calibrated_model.xml")
+    assert not (folder / "o2").exists()

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from nmsctl.check import check_name
-from nmsctl.errors import Issue, SetupError
+from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
 from nmsctl.setup.model_xml import read_model
@@ -48,6 +48,16 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     lines = {}
     model, model_file = load_model_element(root, path, issues, override=model_path)
     inputs = [model_file] if model is not None else []
+    if model is not None and model_file is not None:
+        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
+        # in the provenance, and a stale or unreadable file is found now, not after the run
+        from nmsctl.calibration.uncertainty import read_sidecar, sidecar_path
+
+        try:
+            if read_sidecar(model_file) is not None:
+                inputs.append(sidecar_path(model_file))
+        except InputError as e:
+            issues.extend(e.issues)
     if children(root, "model"):
         lines["model"] = children(root, "model")[0].sourceline
 

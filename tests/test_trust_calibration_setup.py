@@ -86,6 +86,8 @@ def test_calibration_range_inside_the_model_range_still_runs(tmp_path):
 
 
 OBJECTIVE = [
+    ("starts-beyond-the-budget", ('starts="1"', 'starts="100000000000000000000"'),
+     "cal.xml:6: <leastSquares>: starts=100000000000000000000 exceeds maxEvaluations=20: every start needs"),
     ("tolerance-zero", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>0</tolerance>"),
      "cal.xml:4: <tolerance>: 0 must be in (0, 0.01)"),
     ("tolerance-negative", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>-1</tolerance>"),

@@ -118,6 +118,10 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         for c in method:
             if isinstance(c.tag, str):
                 options[c.tag] = type(options[c.tag])(_num(text(c), c.tag, path, c, issues, options[c.tag]))
+        if optimizer == "leastSquares" and options["starts"] > options["maxEvaluations"]:
+            issues.append(Issue(path, method.sourceline, "leastSquares", f"starts={options['starts']} exceeds "
+                                f"maxEvaluations={options['maxEvaluations']}: every start needs evaluations of its "
+                                "own; give fewer starts (3-10 is usual) or a larger budget"))
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
 

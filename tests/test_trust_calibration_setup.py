@@ -88,6 +88,13 @@ def test_calibration_range_inside_the_model_range_still_runs(tmp_path):
 OBJECTIVE = [
     ("starts-beyond-the-budget", ('starts="1"', 'starts="100000000000000000000"'),
      "cal.xml:6: <leastSquares>: starts=100000000000000000000 exceeds maxEvaluations=20: every start needs"),
+    ("annealing-T-zero", ('<leastSquares starts="1" maxEvaluations="20" polishEvaluations="0"/>',
+                          "<simulatedAnnealing><T>0</T></simulatedAnnealing>"), "cal.xml:6: <T>: T = 0 must be > 0"),
+    ("annealing-T-negative", ('<leastSquares starts="1" maxEvaluations="20" polishEvaluations="0"/>',
+                              "<simulatedAnnealing><T>-5</T></simulatedAnnealing>"), "cal.xml:6: <T>: T = -5 must be > 0"),
+    ("annealing-epsilon-negative", ('<leastSquares starts="1" maxEvaluations="20" polishEvaluations="0"/>',
+                                    "<simulatedAnnealing><epsilon>-1</epsilon></simulatedAnnealing>"),
+     "cal.xml:6: <epsilon>: epsilon = -1 must be >= 0"),
     ("tolerance-zero", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>0</tolerance>"),
      "cal.xml:4: <tolerance>: 0 must be in (0, 0.01)"),
     ("tolerance-negative", ("<tendon>stiff</tendon>", "<tendon>elastic</tendon><tolerance>-1</tolerance>"),

@@ -124,6 +124,12 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
                                 "own; give fewer starts (3-10 is usual) or a larger budget"))
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
+        if optimizer == "simulatedAnnealing" and not options["T"] > 0:
+            issues.append(Issue(path, method.sourceline, "T", f"T = {options['T']:g} must be > 0 (the starting "
+                                "temperature; CEINMS uses 20)"))
+        if optimizer == "simulatedAnnealing" and options["epsilon"] < 0:
+            issues.append(Issue(path, method.sourceline, "epsilon", f"epsilon = {options['epsilon']:g} must be >= 0 "
+                                "(the convergence tolerance on the objective; CEINMS uses 1e-5)"))
 
     tol_el = once(root, "tolerance", path, [])
     if tol_el is not None:  # the schema lets NaN and INF through as numbers

@@ -51,7 +51,7 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if model is not None and model_file is not None:
         # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
         # in the provenance, and a stale or unreadable file is found now, not after the run
-        from nmsctl.calibration.uncertainty import read_sidecar, sidecar_path
+        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
 
         try:
             if read_sidecar(model_file) is not None:

@@ -1,0 +1,61 @@
+"""The bootstrap replicates file beside a calibrated model (``<model>.bootstrap.json``).
+
+``nmsctl calibrate`` with ``<uncertainty>`` writes it; ``nmsctl run`` with that model reads it
+(prediction bands) and the run setup reader takes it as one of the run's inputs. The numerics
+that make and use the replicates are in :mod:`nmsctl.calibration.uncertainty`.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from nmsctl.errors import DataFileError, Issue
+
+__all__ = ["sidecar_path", "read_sidecar", "write_sidecar"]
+
+
+def sidecar_path(model_path) -> Path:
+    """Where the bootstrap replicates of a calibrated model file are stored."""
+    p = Path(model_path)
+    return p.with_name(p.name + ".bootstrap.json")
+
+
+def write_sidecar(ensemble: dict, model_path) -> Path:
+    """Write the replicates beside the calibrated model (with the model file's hash)."""
+    from nmsctl.io.atomic import atomic_write
+
+    path = sidecar_path(model_path)
+    data = dict(ensemble, model_file=Path(model_path).name,
+                model_sha256=hashlib.sha256(Path(model_path).read_bytes()).hexdigest())
+    with atomic_write(path) as fh:
+        json.dump(data, fh, indent=1)
+        fh.write("\n")
+    return path
+
+
+def read_sidecar(model_path) -> dict | None:
+    """The bootstrap replicates stored beside ``model_path``, or None when there are none.
+
+    Raises
+    ------
+    DataFileError
+        When the file exists but is not readable or belongs to another version of the model.
+    """
+    path = sidecar_path(model_path)
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        reps = data["replicates"]
+        if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
+            raise ValueError("no replicates")
+    except (ValueError, KeyError, TypeError) as e:
+        raise DataFileError([Issue(path, None, "bootstrap", f"not a readable bootstrap file ({e}); delete it or "
+                                   "re-run nmsctl calibrate with <uncertainty bootstrap=...>")]) from None
+    sha = hashlib.sha256(Path(model_path).read_bytes()).hexdigest()
+    if data.get("model_sha256") != sha:
+        raise DataFileError([Issue(path, None, "model_sha256", f"was written for another version of "
+                                   f"{Path(model_path).name} (the model file changed since calibration); delete it or "
+                                   "re-run nmsctl calibrate")])
+    return data

@@ -940,3 +940,28 @@ def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, 
         r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2"), *args])
         error_line(r, 2, f"{sidecar}: <model_sha256>: was written for another version of calibrated_model.xml")
     assert not (folder / "o2").exists()
+
+
+def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setup, tmp_path):
+    """README's flow with --model forgotten: the page showed the calibration beside results of the
+    uncalibrated model without a word."""
+    from nmsctl.report.data import RunData, calibration_mismatch, read_calibration
+
+    folder = setup.parent
+    cal = write_calibration(setup)
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    model = folder / "cal" / "calibrated_model.xml"
+    calib = read_calibration(folder / "cal")
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    used = RunData("r", folder / "o", {}, {}, {f"input:{model}": sha, "input:/x/emg.sto": "00"})
+    other = RunData("r", folder / "o", {}, {}, {"input:/x/model.xml": "11", "input:/x/emg.sto": "00"})
+    assert calibration_mismatch(used, calib) is None
+    assert "were not computed with the calibrated model" in calibration_mismatch(other, calib)
+    assert calibration_mismatch(RunData("r", folder / "o", {}, {}, {}), calib) is None  # nothing to compare
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(folder / "plain")]).exit_code == 0
+    r = runner.invoke(cli, ["report", str(setup), "--results", str(folder / "plain"), "--calibration",
+                            str(folder / "cal"), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    assert f"warning: the results in {folder / 'plain'} were not computed with the calibrated model" in r.output
+    assert f"--model {model}" in r.output
+    assert 'class="warn">the results in' in (tmp_path / "rep" / "plain.html").read_text()

@@ -71,6 +71,7 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:
         written = make_report(dirs, out, calibration=calibration, decomposition=decomposition, events=ev,
-                              setup_events=setup_events, window_s=window_s, progress=lambda what: bar.advance(what))
+                              setup_events=setup_events, window_s=window_s, progress=lambda what: bar.advance(what),
+                              warn=lambda w: info(ctx, f"warning: {w}"))
     for w in written:
         info(ctx, f"wrote {w}")

@@ -12,7 +12,7 @@ from pathlib import Path
 from nmsctl.check import check_name
 from nmsctl.errors import InputError, Issue
 from nmsctl.report.build import CSV_FIELDS, cohort_page, cohort_stats, metric_rows, run_page, write_csv
-from nmsctl.report.data import RunData, read_calibration, read_decomposition, read_run
+from nmsctl.report.data import RunData, calibration_mismatch, read_calibration, read_decomposition, read_run
 
 __all__ = ["make_report", "read_run", "metric_rows", "cohort_stats", "RunData"]
 
@@ -20,7 +20,7 @@ COHORT_FIELDS = ["dof", "n"] + [f"{k}_{s}" for k in ("r2", "rmse_nm", "nrmse", "
 
 
 def make_report(results_dirs, out_dir, *, names=None, calibration=None, decomposition=None, events=None,
-                setup_events=None, window_s=6.0, progress=None) -> list[Path]:
+                setup_events=None, window_s=6.0, progress=None, warn=None) -> list[Path]:
     """Write the report of one run, or of a cohort, into ``out_dir`` (replaced as a whole).
 
     Parameters
@@ -42,6 +42,9 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
         Length of the time-view windows.
     progress : callable, optional
         Called with a short label before each page part.
+    warn : callable, optional
+        Called with each warning (e.g. a calibration whose model did not make the first run), which
+        the page shows too.
 
     Returns
     -------
@@ -65,6 +68,10 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
         run.events = ({t: list(events) for t in run.trials} if events is not None
                       else (setup_events[i] if setup_events else None))
     cal = read_calibration(calibration) if calibration else None
+    if cal:
+        cal["_warning"] = calibration_mismatch(runs[0], cal)
+        if cal["_warning"] and warn:
+            warn(cal["_warning"])
     dec = read_decomposition(decomposition) if decomposition else None
     inputs = [f for r in runs for f in r.files]
     if cal:

@@ -223,7 +223,8 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
 
 
 def calibration_section(cal) -> tuple[str, str, str]:
-    inner = f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
+    inner = f'<div class="warn">{esc(cal["_warning"])}</div>' if cal.get("_warning") else ""
+    inner += f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
     for st in cal.get("steps", []):
         inner += (f"<h3>step {esc(str(st.get('name')))}: objective {fmt(st.get('objective_start'), 4)} → "
                   f"{fmt(st.get('objective'), 4)} in {st.get('n_evaluations')} evaluations</h3>")

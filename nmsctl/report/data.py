@@ -11,7 +11,8 @@ import numpy as np
 
 from nmsctl.errors import DataFileError
 
-__all__ = ["RunData", "read_run", "read_calibration", "read_decomposition", "cycle_starts_from_setup"]
+__all__ = ["RunData", "read_run", "read_calibration", "calibration_mismatch", "read_decomposition",
+           "cycle_starts_from_setup"]
 
 
 @dataclass
@@ -88,6 +89,32 @@ def read_calibration(path) -> dict:
     out = _json(p)
     out["_path"] = str(p.resolve())
     return out
+
+
+def calibration_mismatch(run: RunData, cal: dict) -> str | None:
+    """A warning when ``run`` was not computed with the calibrated model of ``cal``, else None.
+
+    The run's provenance holds the SHA-256 of every input file; the calibrated model (where
+    calibration.json says it is, or beside calibration.json) must be one of them, or the page would
+    show a calibration next to results of another model (e.g. the run was made without --model).
+    """
+    hashes = {v for k, v in run.provenance.items() if k.startswith("input:")}
+    named = cal.get("calibrated_model")
+    if not hashes or not named:
+        return None  # older results or calibration files: nothing to compare
+    model = Path(named)
+    if not model.is_file():
+        model = Path(cal["_path"]).parent / model.name
+    if not model.is_file():
+        return (f"the calibrated model {named} of {cal['_path']} is not found, so whether the results in "
+                f"{run.path} were computed with it cannot be checked")
+    from nmsctl.provenance import file_sha256
+
+    if file_sha256(model) in hashes:
+        return None
+    return (f"the results in {run.path} were not computed with the calibrated model of {cal['_path']} ({model}: "
+            "no input of the run has its SHA-256), so the calibration shown is not the model of these results; "
+            f"run the setup with --model {model} first")
 
 
 def read_decomposition(path) -> dict:

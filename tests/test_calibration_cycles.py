@@ -217,6 +217,7 @@ def test_cycle_bootstrap_refuses_a_trial_with_fewer_than_two_cycles(gait):
     (('bootstrap="3"', 'bootstrap="0"'), "bootstrap"),
     (('bootstrap="3"', 'bootstrap="nan"'), "bootstrap"),
     (('bootstrap="3"', 'bootstrap="1e9"'), "bootstrap"),
+    (('bootstrap="3"', 'bootstrap="1000000000"'), 'bootstrap="1000000000": at most 10000 replicates'),
 ])
 def test_malformed_uncertainty_is_rejected_before_any_work(gait, edit, message):
     (gait / "cal.xml").write_text(CAL.replace(*edit))

@@ -26,6 +26,11 @@ OPTIMIZER_DEFAULTS = {
 }
 
 
+#: Most bootstrap replicates a setup may ask for: each is a whole calibration, so more is a typo
+#: (bootstrap="1000000000" would run for ever).
+MAX_BOOTSTRAP = 10000
+
+
 @dataclass
 class Step:
     """One calibration step."""
@@ -177,6 +182,9 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             uncertainty["cycle_starts"] = cycle_starts_from_setup(path)
         except SetupError as e:
             issues.extend(e.issues)
+        if uncertainty["bootstrap"] > MAX_BOOTSTRAP:
+            issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": at "
+                                f"most {MAX_BOOTSTRAP} replicates (each is a whole calibration; 10-50 is usual)"))
         if uncertainty["bootstrap"] < 2:
             issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": "
                                 "a band needs at least 2 replicates (10-50 is usual)"))

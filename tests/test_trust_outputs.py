@@ -274,6 +274,23 @@ def test_import_ceinms_rt_cannot_overwrite_its_subject(runner, shared_data):
     assert subject.read_bytes() == before
 
 
+@pytest.mark.requires_data
+def test_import_never_replaces_a_file_nmsctl_did_not_write(runner, shared_data, tmp_path):
+    """-o onto someone's file used to replace it silently (any name, even notes.txt)."""
+    subject = shared_data / "gait-ceinms-rt" / "subject_calibrated.xml"
+    splines = shared_data / "gait-ceinms-rt" / "spline_coefficients"
+    args = ["import-ceinms-rt", str(subject), "--splines", str(splines), "-o"]
+    for name, needle in (("notes.xml", "exists and was not written by nmsctl"), ("notes.txt", "must end with .xml")):
+        (tmp_path / name).write_text("precious\n")
+        error_line(runner.invoke(cli, [*args, str(tmp_path / name)]), 2, f"{tmp_path / name}", needle)
+        assert (tmp_path / name).read_text() == "precious\n"
+    out = tmp_path / "model.xml"
+    for _ in range(2):  # a model nmsctl wrote is replaced
+        r = runner.invoke(cli, [*args, str(out)])
+        assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.xml", "notes.txt", "notes.xml"]
+
+
 def test_inputs_byte_identical_after_a_full_run_and_calibration(runner, setup):
     folder = setup.parent
     cal = write_calibration(setup)

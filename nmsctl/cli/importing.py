@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import click
@@ -69,10 +70,36 @@ def _write(ctx, result, output, extra_provenance):
     out = Path(output).absolute()
     if out.parent.exists() and not out.parent.is_dir():
         raise InputError([Issue(None, None, "-o", f"{out.parent} is a file, not a folder; choose another path")])
+    problems = []
+    if out.suffix.lower() != ".xml":
+        problems.append(f"{output} must end with .xml (it is a model file)")
+    if out.is_dir():
+        problems.append(f"{output} is a directory; name the model file to write")
+    elif out.exists() and not _written_by_nmsctl(out):
+        problems.append(f"{output} exists and was not written by nmsctl; nmsctl never replaces other files: "
+                        "choose another path (or delete it yourself)")
+    if problems:
+        raise InputError([Issue(None, None, "-o", m) for m in problems])
     out.parent.mkdir(parents=True, exist_ok=True)
     prov = provenance(None, inputs, extra_provenance)
-    write_model(result.model, output, provenance=prov)
-    read_model(output)  # what we wrote must read back (schema and range checks)
+    # what we write must read back (schema and range checks) before it replaces anything
+    check = out.with_name(f".{out.name}.nmsctl-check-{os.getpid()}.xml")
+    try:
+        write_model(result.model, check, provenance=prov)
+        read_model(check)
+        os.replace(check, out)
+    finally:
+        check.unlink(missing_ok=True)
+
+
+def _written_by_nmsctl(path: Path) -> bool:
+    """True for a model file nmsctl wrote (its first lines say so)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return b"<!-- written by nmsctl " in head
 
 
 @click.command("import-osim")

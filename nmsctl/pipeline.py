@@ -393,6 +393,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                        element="column 'time'"))
             for k, d in enumerate(dof_names):
                 cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
+                found = [c for c in cands if c in mt.labels]
+                if len(found) > 1:  # e.g. the angle 'knee' beside 'knee_moment': which one is the moment?
+                    issues.append(Issue(mt.path, mt.label_line or None,
+                                        f"column '{found[0]}'",
+                                        f"{len(found)} columns could be the joint moment of '{d}' "
+                                        f"({', '.join(repr(c) for c in found)}); name the one to use with "
+                                        f"<dof name=\"{d}\" column=\"...\"/> inside <jointMoments>"))
+                    continue
                 for c in cands:
                     if c in mt.labels:
                         recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)

@@ -361,3 +361,16 @@ def test_spline_grid_in_degrees_declared_as_degrees_is_fine(tmp_path):
     edit(tmp_path / "model.xml", 'min="-0.5" max="2.0"', 'min="-28.6479" max="114.5916" unit="deg"')
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
+
+
+def test_two_candidate_moment_columns_are_an_error(tmp_path):
+    """A moment file with the angle 'knee' beside 'knee_moment' used the angle as the moment."""
+    run_xml = setup_in(tmp_path)
+    _sto(tmp_path / "id.sto", "id", ["knee", "knee_moment"], T_KIN,
+         np.column_stack([np.degrees(0.6 + 0.4 * np.sin(2 * np.pi * T_KIN)), 10 * np.sin(2 * np.pi * T_KIN)]))
+    error_text(*invoke("run", run_xml, "--check"), "id.sto:7: column 'knee': 2 columns could be the joint moment of "
+               "'knee' ('knee', 'knee_moment')", '<dof name="knee" column="..."/> inside <jointMoments>')
+    edit(run_xml, '<jointMoments file="id.sto"/>',
+         '<jointMoments file="id.sto"><dof name="knee" column="knee_moment"/></jointMoments>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out

@@ -254,6 +254,15 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         data = exc.remove_baseline(data, spec.baseline_percentile)
     excitation = exc.map_excitations(data, weights)
     twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
+    # channel weights summing above 1 can lift an excitation made of normalised channels above 1,
+    # where the model clips it: count those samples (a mean's weights sum to 1)
+    for i, m in enumerate(mtu_names):
+        total = float(weights[i].sum())
+        over = excitation[:, i] > 1.0 + 1e-6
+        if total > 1.0 + 1e-9 and over.any():
+            warnings.append(f"{trial.name}: MTU '{m}': its channel weights sum to {total:g} (mapping in "
+                            f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
+                            f"of {over.size} samples (max {float(np.nanmax(excitation[:, i])):.4g}); clipped to 1")
     # kinematics
     angles = None
     if trial.joint_angles is not None:

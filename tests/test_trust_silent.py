@@ -374,3 +374,18 @@ def test_two_candidate_moment_columns_are_an_error(tmp_path):
          '<jointMoments file="id.sto"><dof name="knee" column="knee_moment"/></jointMoments>')
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
+
+
+def test_mapping_weights_above_one_count_the_clipped_excitation(tmp_path):
+    """Weights summing to 3 lifted the excitation above 1, where it was clipped without a word."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<channel weight="1">ext</channel>', '<channel weight="3">ext</channel>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+    lines = [w for w in warning_lines(out) if "weights sum" in w]
+    assert len(lines) == 1 and lines[0].startswith("warning: t1: MTU 'extensor': its channel weights sum to 3 "
+                                                   "(mapping in run.xml line 8), so its excitation exceeds 1 on ")
+    assert "; clipped to 1" in lines[0]
+    edit(run_xml, '<channel weight="3">ext</channel>', '<channel weight="1.5">ext</channel>')  # 0.4 x 1.5 < 1
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0 and not [w for w in warning_lines(out) if "weights sum" in w], out

@@ -982,3 +982,33 @@ def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setu
     assert f"warning: the results in {folder / 'plain'} were not computed with the calibrated model" in r.output
     assert f"--model {model}" in r.output
     assert 'class="warn">the results in' in (tmp_path / "rep" / "plain.html").read_text()
+
+
+def test_report_inside_a_run_holds_the_runs_lock(runner, setup):
+    """The default report folder is inside the run's results: a run replacing them meanwhile used
+    to make the report fail with an internal error (its staging folder was gone) or vanish."""
+    from nmsctl.io import commit
+
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    seen = {}
+    real_lock = commit._lock
+
+    def spy(lock_path):
+        fh = real_lock(lock_path)
+        if lock_path.name == ".report.nmsctl-lock":  # the report's own lock: the run's is held now
+            r = subprocess.run(nmsctl_cmd("run", setup), env=subprocess_env(), capture_output=True, text=True,
+                               timeout=600)
+            seen["run"] = (r.returncode, r.stderr)
+        return fh
+
+    commit._lock = spy
+    try:
+        r = runner.invoke(cli, ["report", str(setup)])
+    finally:
+        commit._lock = real_lock
+    assert r.exit_code == 0, r.output
+    code, err = seen["run"]
+    assert code == 2 and f"results directory {out.resolve()} is being written by nmsctl pid" in err, err
+    assert (out / "report" / "out.html").is_file()
+    assert not list(setup.parent.glob(".out.nmsctl-*"))  # the run's lock is released again

@@ -219,7 +219,7 @@ def prepare_results_dir(results_dir, *, where: str = "results directory") -> Pat
 
 
 @contextmanager
-def results_transaction(results_dir, *, command: str, inputs=(), where: str = "results directory"):
+def results_transaction(results_dir, *, command: str, inputs=(), where: str = "results directory", hold=()):
     """Build a results directory completely, then swap it in atomically.
 
     Parameters
@@ -232,6 +232,10 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         Files the command reads: none may lie inside ``results_dir`` (the directory is replaced).
     where : str
         How the directory was named (for messages), e.g. ``"setup.xml:5: <resultsDirectory>"``.
+    hold : iterable of Path
+        Other results directories whose lock is held too, for the whole block: those that contain
+        ``results_dir`` (a report written inside the run it shows), so that they cannot be
+        replaced, taking the new directory with them, while it is being built.
 
     Yields
     ------
@@ -260,12 +264,24 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
     except OSError as e:
         raise InputError.at(None, None, None, f"{where} {rd}: cannot create {rd.parent} ({e.strerror}); "
                             "choose a writable place") from None
+    held = []
+    try:
+        for h in dict.fromkeys(Path(os.path.realpath(h)) for h in hold):
+            held.append((_lock(h.parent / f".{h.name}.nmsctl-lock"), h.parent / f".{h.name}.nmsctl-lock"))
+    except BaseException:
+        for fh, lp in held:
+            _unlock(fh, lp)
+        raise
     lock_path = rd.parent / f".{rd.name}.nmsctl-lock"
     try:
         lock = _lock(lock_path)
-    except OSError as e:
-        raise InputError.at(None, None, None, f"{where} {rd}: cannot write in {rd.parent} ({e.strerror}); "
-                            "choose a writable place") from None
+    except BaseException as e:
+        for fh, lp in held:
+            _unlock(fh, lp)
+        if isinstance(e, OSError):
+            raise InputError.at(None, None, None, f"{where} {rd}: cannot write in {rd.parent} ({e.strerror}); "
+                                "choose a writable place") from None
+        raise
     stage = None
     try:
         _recover(rd)
@@ -290,6 +306,8 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
         _unlock(lock, lock_path)
+        for fh, lp in held:
+            _unlock(fh, lp)
 
 
 @contextmanager

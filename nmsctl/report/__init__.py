@@ -7,6 +7,7 @@ matplotlib is an optional dependency (``pip install "nmsctl[plot]"``).
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from nmsctl.check import check_name
@@ -63,24 +64,33 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
                             "directories); give them distinct results directories"))
     if issues:
         raise InputError(issues)
-    runs = [read_run(d, n) for d, n in zip(results_dirs, names)]
-    for i, run in enumerate(runs):
-        run.events = ({t: list(events) for t in run.trials} if events is not None
-                      else (setup_events[i] if setup_events else None))
+    for d, n in zip(results_dirs, names):
+        if not all((Path(d) / f).is_file() for f in ("results.h5", "metrics.json")):
+            read_run(d, n)  # raises the message that says which command makes them, before anything is created
     cal = read_calibration(calibration) if calibration else None
-    if cal:
-        cal["_warning"] = calibration_mismatch(runs[0], cal)
-        if cal["_warning"] and warn:
-            warn(cal["_warning"])
     dec = read_decomposition(decomposition) if decomposition else None
-    inputs = [f for r in runs for f in r.files]
+    inputs = [Path(d).resolve() / f for d in results_dirs for f in ("results.h5", "metrics.json")]
     if cal:
         inputs.append(Path(cal["_path"]))
     if dec:
         inputs.append(Path(dec["path"]))
-    rows = [row for r in runs for row in metric_rows(r)]
     written = []
-    with results_transaction(out_dir, command="report", inputs=inputs, where="report directory") as stage:
+    # a report written inside a run's results (the default) holds that run's lock, and reads the
+    # runs under it: a run replacing them meanwhile would take the half-built report with it
+    out_real = Path(os.path.realpath(out_dir))
+    hold = [d for d in results_dirs if out_real == Path(os.path.realpath(d))
+            or Path(os.path.realpath(d)) in out_real.parents]
+    with results_transaction(out_dir, command="report", inputs=inputs, where="report directory",
+                             hold=hold) as stage:
+        runs = [read_run(d, n) for d, n in zip(results_dirs, names)]
+        for i, run in enumerate(runs):
+            run.events = ({t: list(events) for t in run.trials} if events is not None
+                          else (setup_events[i] if setup_events else None))
+        if cal:
+            cal["_warning"] = calibration_mismatch(runs[0], cal)
+            if cal["_warning"] and warn:
+                warn(cal["_warning"])
+        rows = [row for r in runs for row in metric_rows(r)]
         links = {}
         for i, run in enumerate(runs):
             html = run_page(run, events=run.events, window_s=window_s, calibration=cal if i == 0 else None,

@@ -331,3 +331,21 @@ def test_unsafe_model_dof_name_is_found_before_any_work(tmp_path, name, reason):
     for args in (["run", run_xml, "--check"], ["run", run_xml]):
         error_text(*invoke(*args), f"model.xml:30: <dof name='{name}'>: DOF name '{name}' {reason}")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ('<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+     '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="extensor"><channel>flexor</channel></mtu>',
+     "run.xml:9: <mtu name='extensor'>: MTU 'extensor' is mapped twice (also line 9)"),
+    ('<jointAngles file="ik.mot"/>', '<jointAngles file="ik.mot"><dof name="kne" column="knee"/></jointAngles>',
+     "run.xml:11: <dof name='kne'>: DOF 'kne' is not in the model; did you mean 'knee'?"),
+    ('<jointMoments file="id.sto"/>', '<jointMoments file="id.sto"><dof name="kne" column="knee_moment"/></jointMoments>',
+     "run.xml:12: <dof name='kne'>: DOF 'kne' is not in the model"),
+    ('<jointMoments file="id.sto"/>', '<jointMoments file="id.sto"><dof name="knee" column="a"/>'
+     '<dof name="knee" column="knee_moment"/></jointMoments>', "<dof name='knee'>: DOF 'knee' given twice"),
+], ids=["mtu-mapped-twice", "angle-column-of-unknown-dof", "moment-column-of-unknown-dof", "moment-dof-twice"])
+def test_mapping_typos_are_not_ignored(tmp_path, old, new, needle):
+    """A second <mtu> mapping replaced the first, and a <dof column> for a misspelt DOF was ignored."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, old, new)
+    error_text(*invoke("run", run_xml, "--check"), needle)

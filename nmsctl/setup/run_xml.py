@@ -196,6 +196,21 @@ LOWPASS_RANGE_HZ = (0.0, 1000.0)
 SMOOTHING_RANGE_S = (0.0, 10.0)
 
 
+def _check_dof_columns(el, path, issues, model) -> None:
+    """``<dof name=... column=.../>`` children of ``el`` must name model DOFs, each once (a typo
+    used to be ignored, and the column looked for under the DOF's own name instead)."""
+    seen = {}
+    for d in children(el, "dof"):
+        name = d.get("name")
+        if model is not None and name not in model.dof_names:
+            issues.append(Issue(path, d.sourceline, f"dof name='{name}'", f"DOF '{name}' is not in the model"
+                                f"{suggestion(name, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+        if name in seen:
+            issues.append(Issue(path, d.sourceline, f"dof name='{name}'", f"DOF '{name}' given twice in "
+                                f"<{el.tag}> (also line {seen[name]}); keep one"))
+        seen.setdefault(name, d.sourceline)
+
+
 def _read_trial(el, path, issues, model, dofs) -> Trial | None:
     name = el.get("name")
     lines = {}
@@ -212,7 +227,13 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                     mapping.update(read_ceinms_excitation_mapping(mp))
                 except SetupError as exc:
                     issues.extend(exc.issues)
+        mapped_at = {}
         for m in children(exc_el, "mtu"):
+            if m.get("name") in mapped_at:
+                issues.append(Issue(path, m.sourceline, f"mtu name='{m.get('name')}'", f"MTU '{m.get('name')}' is mapped "
+                                    f"twice (also line {mapped_at[m.get('name')]}); give one <mtu> with a <channel> "
+                                    "for each channel it takes"))
+            mapped_at.setdefault(m.get("name"), m.sourceline)
             chans = []
             for c in children(m, "channel"):
                 w = _number(c, "weight", 1.0, path, issues, 0.0, None, low_open=False)
@@ -261,6 +282,7 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         lines["jointAngles"] = ja.sourceline
         joint_angles = _file(ja, "file", path, issues, "joint-angle")
         angle_columns = {d.get("name"): d.get("column") for d in children(ja, "dof")}
+        _check_dof_columns(ja, path, issues, model)
         angle_deg = {"deg": True, "rad": False}.get(ja.get("unit"))
         if model is not None:
             covered = {d for g in model.spline_groups for d in g.dofs}
@@ -287,6 +309,7 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         issues.append(Issue(path, children(el, "momentArms")[0].sourceline, "momentArms", "<momentArms> goes with <mtuLengths>; with <jointAngles> the moment arms come from the B-splines"))
     moments = []
     for m in children(el, "jointMoments"):
+        _check_dof_columns(m, path, issues, model)
         moments.append(MomentsSpec(file=_file(m, "file", path, issues, "joint-moment"),
                                    columns={d.get("name"): d.get("column") for d in children(m, "dof")},
                                    line=m.sourceline))

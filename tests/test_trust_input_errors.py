@@ -349,3 +349,15 @@ def test_mapping_typos_are_not_ignored(tmp_path, old, new, needle):
     run_xml = setup_in(tmp_path)
     edit(run_xml, old, new)
     error_text(*invoke("run", run_xml, "--check"), needle)
+
+
+def test_dof_listed_twice_is_exit_2(tmp_path):
+    """<dofs>knee knee</dofs>: the run computed everything, then stopped with an internal error."""
+    from test_trust_calibration_setup import CAL
+
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, "<tendon>elastic</tendon>", "<tendon>elastic</tendon><dofs>knee knee</dofs>")
+    error_text(*invoke("run", run_xml), "run.xml:4: <dofs>: DOF 'knee' listed twice")
+    (tmp_path / "cal.xml").write_text(CAL.replace("<dofs>knee</dofs>", "<dofs>knee knee</dofs>"))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), "cal.xml:8: <dofs>: DOF 'knee' listed twice in this step")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cal").exists()

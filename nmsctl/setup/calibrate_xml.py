@@ -246,6 +246,11 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
     name = el.get("name", f"step{el.sourceline}")
     dofs_el = once(el, "dofs", path, issues, required=True)
     dofs = text(dofs_el).split() if dofs_el is not None else []
+    twice = sorted({d for d in dofs if dofs.count(d) > 1})
+    if twice:
+        issues.append(Issue(path, dofs_el.sourceline, "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice "
+                            "in this step (its moments would count twice); list each DOF once"))
+        dofs = list(dict.fromkeys(dofs))
     if model is not None:
         for d in dofs:
             if d not in model.dof_names:

@@ -87,6 +87,10 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if not (0 < tolerance < 1e-2):
         issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
+    twice = sorted({d for d in dofs or [] if dofs.count(d) > 1})
+    if twice:
+        issues.append(Issue(path, lines.get("dofs"), "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice; "
+                            "list each DOF once"))
     if model is not None:
         if dofs:
             for d in dofs:

@@ -1012,3 +1012,25 @@ def test_report_inside_a_run_holds_the_runs_lock(runner, setup):
     assert code == 2 and f"results directory {out.resolve()} is being written by nmsctl pid" in err, err
     assert (out / "report" / "out.html").is_file()
     assert not list(setup.parent.glob(".out.nmsctl-*"))  # the run's lock is released again
+
+
+def test_results_directories_do_not_nest(runner, setup, tmp_path):
+    """A calibration written inside a run's results was deleted, without a word, when the run was
+    made again (a results directory is replaced as a whole); the report of a run may go inside it."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    res = tmp_path / "res"
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(res)]).exit_code == 0
+    before = snapshot(tmp_path)
+    error_line(runner.invoke(cli, ["calibrate", str(cal), "-o", str(res / "calib")]), 2,
+               f"{res / 'calib'} lies inside {res}, the results of an earlier `nmsctl run`")
+    error_line(runner.invoke(cli, ["run", str(setup), "--check", "-o", str(res / "t1" / "again")]), 2, "lies inside")
+    assert snapshot(tmp_path) == before
+    assert runner.invoke(cli, ["report", str(setup), "--results", str(res)]).exit_code == 0  # res/report
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(res)]).exit_code == 0  # the report goes with it
+    assert runner.invoke(cli, ["calibrate", str(cal), "-o", str(tmp_path / "calib")]).exit_code == 0
+    shutil.copytree(tmp_path / "calib", res / "calib")  # nested by hand (or by an older nmsctl)
+    before = snapshot(tmp_path)
+    error_line(runner.invoke(cli, ["run", str(setup), "-o", str(res)]), 2,
+               f"holds {res / 'calib'}, the results of an `nmsctl calibrate`")
+    assert snapshot(tmp_path) == before and (folder / "cal").exists() is False

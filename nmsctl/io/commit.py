@@ -188,8 +188,25 @@ def _fsync_tree(root: Path) -> None:
         _fsync_dir(Path(dirpath))
 
 
-def prepare_results_dir(results_dir, *, where: str = "results directory") -> Path:
-    """Resolve and check a results directory before any work is done (exit 2 on problems)."""
+def _marker_command(folder: Path) -> str | None:
+    """The command named by ``folder``'s marker file (``"?"`` when unreadable), or None without one."""
+    marker = folder / MARKER
+    if not marker.is_file():
+        return None
+    try:
+        return str(json.loads(marker.read_text()).get("command", "?"))
+    except (OSError, ValueError, AttributeError):
+        return "?"
+
+
+def prepare_results_dir(results_dir, *, where: str = "results directory", inside=()) -> Path:
+    """Resolve and check a results directory before any work is done (exit 2 on problems).
+
+    ``inside``: results directories this one may lie in (a report inside the run it shows). Any
+    other nesting is refused both ways, since a results directory is replaced as a whole: one
+    inside another command's results would be deleted when that command runs again, and
+    replacing one that holds another command's results would delete those.
+    """
     # realpath: a symlink anywhere in the path (or the directory itself being one) must not let
     # the containment and input checks compare different spellings of the same place
     given = os.path.abspath(os.path.expanduser(str(results_dir)))
@@ -215,6 +232,21 @@ def prepare_results_dir(results_dir, *, where: str = "results directory") -> Pat
                             f"{where} {shown} exists, is not empty and was not written by nmsctl (no {MARKER} "
                             "file); nmsctl replaces a results directory as a whole, so name a new or empty "
                             "directory, or an earlier nmsctl results directory")
+    allowed = {Path(os.path.realpath(d)) for d in inside}
+    for anc in rd.parents:
+        cmd = _marker_command(anc)
+        if cmd is not None and anc not in allowed:
+            raise InputError.at(None, None, None,
+                                f"{where} {shown} lies inside {anc}, the results of an earlier `nmsctl {cmd}`, "
+                                "which replaces that directory as a whole (and would delete these results); "
+                                "choose a directory outside it")
+    if rd.is_dir() and (rd / MARKER).exists():
+        for sub in sorted(rd.iterdir()):
+            cmd = _marker_command(sub) if sub.is_dir() and not sub.is_symlink() else None
+            if cmd is not None and cmd != "report":  # a report of these results goes with them
+                raise InputError.at(None, None, None,
+                                    f"{where} {shown} holds {sub}, the results of an `nmsctl {cmd}`, which "
+                                    "replacing it would delete; move them out first or choose another directory")
     return rd
 
 
@@ -252,7 +284,7 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
     OutputError
         Writing failed for lack of space, a file-size limit or an I/O error.
     """
-    rd = prepare_results_dir(results_dir, where=where)
+    rd = prepare_results_dir(results_dir, where=where, inside=hold)
     bad = [p for p in inputs if p is not None and Path(p).exists()
            and (rd == Path(p).resolve() or rd in Path(p).resolve().parents)]
     if bad:

@@ -137,3 +137,21 @@ def test_step_dof_without_recorded_moments_is_exit_2(tmp_path):
     error_text(code, out, "cal.xml:", "<step name='knee_ankle'>: DOF 'ankle_angle_r' has no recorded moment in any "
                "calibration trial", "id.sto", "<dof name=... column=.../>")
     assert not (tmp_path / "cal").exists()
+
+
+def test_calibration_prints_the_trials_input_warnings(tmp_path):
+    """calibrate fitted on clipped excitations (and every other input warning run prints) silently."""
+    import json
+
+    import numpy as np
+
+    from badinput import T_EMG, warning_lines, write_emg
+
+    setup_in(tmp_path)
+    write_emg(tmp_path, ext=np.where(np.arange(T_EMG.size) % 20 == 0, 1.2, 0.3))
+    (tmp_path / "cal.xml").write_text(CAL)
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    assert code == 0, out
+    line = "t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"
+    assert warning_lines(out) == [f"warning: {line}"]
+    assert json.loads((tmp_path / "cal" / "calibration.json").read_text())["warnings"] == [line]

@@ -95,9 +95,15 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
                      ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()))
         write_sidecar(ensemble, model_file)
         report["bootstrap"] = ensemble
+    # the trials' input warnings (clipped excitation samples, angles outside the splines, frames the
+    # excitations do not cover...), once each: the calibration fits on those inputs as a run would
+    warnings = list(dict.fromkeys(w for inputs in cache.values() for w in getattr(inputs, "warnings", [])))
+    report["warnings"] = warnings
     with open(stage / "calibration.json", "w") as fh:
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")
+    for w in warnings:
+        info(ctx, f"warning: {w}")
     for line in summary_lines(result):
         info(ctx, line)
     info(ctx, f"wrote {s.calibrated_model} and {s.results_dir / 'calibration.json'} in {elapsed:.1f} s")

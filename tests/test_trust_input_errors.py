@@ -361,3 +361,16 @@ def test_dof_listed_twice_is_exit_2(tmp_path):
     (tmp_path / "cal.xml").write_text(CAL.replace("<dofs>knee</dofs>", "<dofs>knee knee</dofs>"))
     error_text(*invoke("calibrate", tmp_path / "cal.xml"), "cal.xml:8: <dofs>: DOF 'knee' listed twice in this step")
     assert not (tmp_path / "out").exists() and not (tmp_path / "cal").exists()
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("0.5\n0.2\n", "ev.txt:2: <--events>: event time 0.2 s is not after the one on line 1 (0.5 s)"),
+    ("0.2\n0.2\n", "ev.txt:2: <--events>: event time 0.2 s is not after"),
+    ("# nothing\n\n", "ev.txt: <--events>: no event times in the file"),
+], ids=["unsorted", "repeated", "empty"])
+def test_report_events_must_increase(tmp_path, content, needle):
+    """--events was sorted silently (<cycleStarts> must increase) and an empty file accepted."""
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "ev.txt").write_text(content)
+    error_text(*invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep"), needle)
+    assert not (tmp_path / "rep").exists()

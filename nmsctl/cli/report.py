@@ -13,6 +13,8 @@ def _read_events(path):
     from nmsctl.check import parse_number
     from nmsctl.errors import InputError
 
+    from nmsctl.errors import Issue
+
     p = Path(path)
     out, issues = [], []
     for i, line in enumerate(p.read_text().splitlines(), 1):
@@ -20,10 +22,16 @@ def _read_events(path):
         if s:
             v = parse_number(s, "event time (s)", path=p.resolve(), line=i, element="--events", issues=issues)
             if v is not None:
-                out.append(v)
+                if out and v <= out[-1][1]:  # as <cycleStarts>: unsorted or repeated times are a mistake
+                    issues.append(Issue(p.resolve(), i, "--events", f"event time {v:g} s is not after the one on "
+                                        f"line {out[-1][0]} ({out[-1][1]:g} s); cycle start times must increase"))
+                out.append((i, v))
+    if not out and not issues:
+        issues.append(Issue(p.resolve(), None, "--events", "no event times in the file; give one cycle start time "
+                            "(s) per line"))
     if issues:
         raise InputError(issues)
-    return out
+    return [v for _, v in out]
 
 
 @click.command()

@@ -1034,3 +1034,11 @@ def test_results_directories_do_not_nest(runner, setup, tmp_path):
     error_line(runner.invoke(cli, ["run", str(setup), "-o", str(res)]), 2,
                f"holds {res / 'calib'}, the results of an `nmsctl calibrate`")
     assert snapshot(tmp_path) == before and (folder / "cal").exists() is False
+
+
+def test_slurm_results_inside_the_job_folder_are_refused(runner, setup, tmp_path):
+    """Every task would have refused its results directory on the cluster, after queueing."""
+    jobs = tmp_path / "jobs"
+    r = runner.invoke(cli, ["slurm", str(setup), "-o", str(jobs), "--results-root", str(jobs / "res")])
+    error_line(r, 2, f"results directory {jobs / 'res' / 'run'} lies inside the job folder {jobs}")
+    assert not jobs.exists()

@@ -128,6 +128,13 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
                       "setups that are now up to date; do not submit it")
         return
     jd = Path(jobs_dir).resolve()
+    # the job folder is replaced as a whole by the next `nmsctl slurm`: results inside it would go too
+    # (and each task refuses such a results directory, after waiting in the queue)
+    inside = [j for j in tasks if j.results_dir is not None and (j.results_dir == jd or jd in j.results_dir.parents)]
+    if inside:
+        raise InputError([Issue(j.setup, None, None, f"results directory {j.results_dir} lies inside the job folder "
+                                f"{jd}, which the next `nmsctl slurm` replaces; give --results-root outside it")
+                          for j in inside])
     extra = "".join(f"#SBATCH --{k}={v}\n" for k, v in (("partition", partition), ("account", account)) if v)
     v = ctx.find_root().obj.get("verbosity", 0)
     script = SCRIPT.format(list_name="setups.tsv", command=command_line(), job_name=job_name, n=len(tasks),

@@ -254,6 +254,15 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         data = exc.remove_baseline(data, spec.baseline_percentile)
     excitation = exc.map_excitations(data, weights)
     twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
+    # channel weights summing above 1 can lift an excitation made of normalised channels above 1,
+    # where the model clips it: count those samples (a mean's weights sum to 1)
+    for i, m in enumerate(mtu_names):
+        total = float(weights[i].sum())
+        over = excitation[:, i] > 1.0 + 1e-6
+        if total > 1.0 + 1e-9 and over.any():
+            warnings.append(f"{trial.name}: MTU '{m}': its channel weights sum to {total:g} (mapping in "
+                            f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
+                            f"of {over.size} samples (max {float(np.nanmax(excitation[:, i])):.4g}); clipped to 1")
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -370,6 +379,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     else:
         start, end = t0, t1
     keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
+    if trial.time_range is None and keep.sum() >= 4:
+        # no window given: the trial is the kinematics, and the frames the excitations do not
+        # cover are dropped -- say so, with the count, so that a short EMG file is not missed
+        dropped = int((~keep).sum())
+        if dropped:
+            warnings.append(f"{trial.name}: the excitations in {trial.excitations.file.name} cover {t0:g}-{t1:g} s "
+                            f"but the kinematics {time[0]:g}-{time[-1]:g} s; {dropped} of {time.shape[0]} kinematic "
+                            "frames outside the excitations are not simulated (give <timeRange> to choose the window)")
     if keep.sum() < 4:
         raise DataFileError.at(trial.excitations.file, None, "time",
                                f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
@@ -385,6 +402,14 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                        element="column 'time'"))
             for k, d in enumerate(dof_names):
                 cands = [spec_m.columns[d]] if d in spec_m.columns else [d, f"{d}_moment", f"{d}_force"]
+                found = [c for c in cands if c in mt.labels]
+                if len(found) > 1:  # e.g. the angle 'knee' beside 'knee_moment': which one is the moment?
+                    issues.append(Issue(mt.path, mt.label_line or None,
+                                        f"column '{found[0]}'",
+                                        f"{len(found)} columns could be the joint moment of '{d}' "
+                                        f"({', '.join(repr(c) for c in found)}); name the one to use with "
+                                        f"<dof name=\"{d}\" column=\"...\"/> inside <jointMoments>"))
+                    continue
                 for c in cands:
                     if c in mt.labels:
                         recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)

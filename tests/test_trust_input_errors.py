@@ -315,3 +315,62 @@ def test_unused_flat_raw_channel_is_fine(tmp_path, rng):
     edit(run_xml, '<mtu name="extensor">', '<mtu name="flexor"/><mtu name="extensor">')
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
+
+
+@pytest.mark.parametrize("name, reason", [("../knee", "contains a path separator"), ("CON", "is reserved"),
+                                          ("knee angle", "contains characters that are not allowed")])
+def test_unsafe_model_dof_name_is_found_before_any_work(tmp_path, name, reason):
+    """A DOF name becomes <trial>/moment_arms_<dof>.sto: the run used to compute everything and
+    then fail at the write with a message naming no file."""
+    run_xml = setup_in(tmp_path)
+    for f in ("model.xml",):
+        edit(tmp_path / f, '<dof name="knee">', f'<dof name="{name}">')
+        edit(tmp_path / f, '<grid dof="knee"', f'<grid dof="{name}"')
+    edit(tmp_path / "ik.mot", "time\tknee", f"time\t{name}")
+    edit(tmp_path / "id.sto", "time\tknee_moment", f"time\t{name}_moment")
+    for args in (["run", run_xml, "--check"], ["run", run_xml]):
+        error_text(*invoke(*args), f"model.xml:30: <dof name='{name}'>: DOF name '{name}' {reason}")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ('<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+     '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="extensor"><channel>flexor</channel></mtu>',
+     "run.xml:9: <mtu name='extensor'>: MTU 'extensor' is mapped twice (also line 9)"),
+    ('<jointAngles file="ik.mot"/>', '<jointAngles file="ik.mot"><dof name="kne" column="knee"/></jointAngles>',
+     "run.xml:11: <dof name='kne'>: DOF 'kne' is not in the model; did you mean 'knee'?"),
+    ('<jointMoments file="id.sto"/>', '<jointMoments file="id.sto"><dof name="kne" column="knee_moment"/></jointMoments>',
+     "run.xml:12: <dof name='kne'>: DOF 'kne' is not in the model"),
+    ('<jointMoments file="id.sto"/>', '<jointMoments file="id.sto"><dof name="knee" column="a"/>'
+     '<dof name="knee" column="knee_moment"/></jointMoments>', "<dof name='knee'>: DOF 'knee' given twice"),
+], ids=["mtu-mapped-twice", "angle-column-of-unknown-dof", "moment-column-of-unknown-dof", "moment-dof-twice"])
+def test_mapping_typos_are_not_ignored(tmp_path, old, new, needle):
+    """A second <mtu> mapping replaced the first, and a <dof column> for a misspelt DOF was ignored."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, old, new)
+    error_text(*invoke("run", run_xml, "--check"), needle)
+
+
+def test_dof_listed_twice_is_exit_2(tmp_path):
+    """<dofs>knee knee</dofs>: the run computed everything, then stopped with an internal error."""
+    from test_trust_calibration_setup import CAL
+
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, "<tendon>elastic</tendon>", "<tendon>elastic</tendon><dofs>knee knee</dofs>")
+    error_text(*invoke("run", run_xml), "run.xml:4: <dofs>: DOF 'knee' listed twice")
+    (tmp_path / "cal.xml").write_text(CAL.replace("<dofs>knee</dofs>", "<dofs>knee knee</dofs>"))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), "cal.xml:8: <dofs>: DOF 'knee' listed twice in this step")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cal").exists()
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("0.5\n0.2\n", "ev.txt:2: <--events>: event time 0.2 s is not after the one on line 1 (0.5 s)"),
+    ("0.2\n0.2\n", "ev.txt:2: <--events>: event time 0.2 s is not after"),
+    ("# nothing\n\n", "ev.txt: <--events>: no event times in the file"),
+], ids=["unsorted", "repeated", "empty"])
+def test_report_events_must_increase(tmp_path, content, needle):
+    """--events was sorted silently (<cycleStarts> must increase) and an empty file accepted."""
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "ev.txt").write_text(content)
+    error_text(*invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep"), needle)
+    assert not (tmp_path / "rep").exists()

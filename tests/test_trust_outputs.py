@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from badinput import edit
 from minimal import write_minimal
 from nmsctl.cli.main import cli
 
@@ -271,6 +272,23 @@ def test_import_ceinms_rt_cannot_overwrite_its_subject(runner, shared_data):
     r = runner.invoke(cli, ["import-ceinms-rt", str(subject), "--splines", str(splines), "-o", str(subject)])
     error_line(r, 2, "-o", "also an input")
     assert subject.read_bytes() == before
+
+
+@pytest.mark.requires_data
+def test_import_never_replaces_a_file_nmsctl_did_not_write(runner, shared_data, tmp_path):
+    """-o onto someone's file used to replace it silently (any name, even notes.txt)."""
+    subject = shared_data / "gait-ceinms-rt" / "subject_calibrated.xml"
+    splines = shared_data / "gait-ceinms-rt" / "spline_coefficients"
+    args = ["import-ceinms-rt", str(subject), "--splines", str(splines), "-o"]
+    for name, needle in (("notes.xml", "exists and was not written by nmsctl"), ("notes.txt", "must end with .xml")):
+        (tmp_path / name).write_text("precious\n")
+        error_line(runner.invoke(cli, [*args, str(tmp_path / name)]), 2, f"{tmp_path / name}", needle)
+        assert (tmp_path / name).read_text() == "precious\n"
+    out = tmp_path / "model.xml"
+    for _ in range(2):  # a model nmsctl wrote is replaced
+        r = runner.invoke(cli, [*args, str(out)])
+        assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.xml", "notes.txt", "notes.xml"]
 
 
 def test_inputs_byte_identical_after_a_full_run_and_calibration(runner, setup):
@@ -879,3 +897,148 @@ def test_non_finite_option_values_are_usage_errors(runner, tmp_path, emg_example
     assert r.exit_code == 2, r.output
     assert "Traceback" not in r.output and ("finite" in r.output or "nan" in r.output or "inf" in r.output)
     assert not (tmp_path / "w").exists()
+
+
+def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
+    """A run of the calibrated model and its calibration in one batch: the run used to be judged
+    up to date against the old calibrated model (skipped, stale) or to run beside the calibration."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    run_cal = folder / "run_cal.xml"
+    run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+                       .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    assert runner.invoke(cli, ["run", str(run_cal)]).exit_code == 0
+    edit(cal, 'hi="2"', 'hi="1.5"')  # the calibration changes: its model will, so must the run's results
+    r = subprocess.run(nmsctl_cmd("batch", run_cal, cal, "-j", "2", "--summary", str(folder / "s.json")),
+                       env=subprocess_env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((folder / "s.json").read_text())
+    assert [(Path(e["setup"]).name, e["status"]) for e in summary["setups"]] == [("run_cal.xml", "ok"),
+                                                                                 ("calibrate.xml", "ok")]
+    prov = json.loads((folder / "out_cal" / "metrics.json").read_text())["provenance"]
+    model = folder / "cal" / "calibrated_model.xml"
+    assert prov[f"input:{model.resolve()}"] == hashlib.sha256(model.read_bytes()).hexdigest()
+    assert r.stderr.index("calibrate.xml ->") < r.stderr.index("run_cal.xml ->")
+
+
+def test_slurm_refuses_a_setup_that_reads_another_tasks_results(runner, setup, tmp_path):
+    """Array tasks run at once: the run of a calibrated model would read the old calibration."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    run_cal = folder / "run_cal.xml"
+    run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+                       .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    before = snapshot(folder)
+    r = runner.invoke(cli, ["slurm", str(cal), str(run_cal), "-o", str(tmp_path / "jobs"), "--force"])
+    error_line(r, 2, f"{run_cal}: reads {folder / 'cal'} (the results of {cal})", "make two arrays")
+    assert not (tmp_path / "jobs").exists() and snapshot(folder) == before
+    r = runner.invoke(cli, ["slurm", str(run_cal), "-o", str(tmp_path / "jobs")])  # the calibration alone is done
+    assert r.exit_code == 0, r.output
+
+
+def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, setup):
+    """The replicates beside a calibrated model give the run's bands: a stale file used to pass
+    --check and stop the run only after all the work; it is now an input (hashed, checked first)."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    edit(cal, "<trial name=", '<uncertainty bootstrap="2"/><trial name=')
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    model = folder / "cal" / "calibrated_model.xml"
+    sidecar = folder / "cal" / "calibrated_model.xml.bootstrap.json"
+    assert sidecar.is_file()
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    prov = json.loads((folder / "o1" / "metrics.json").read_text())["provenance"]
+    assert prov[f"input:{sidecar.resolve()}"] == hashlib.sha256(sidecar.read_bytes()).hexdigest()
+    model.write_text(model.read_text().replace("</nmsctlModel>", "<!-- edited -->\n</nmsctlModel>"))
+    for args in (["--check"], []):
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2"), *args])
+        error_line(r, 2, f"{sidecar}: <model_sha256>: was written for another version of calibrated_model.xml")
+    assert not (folder / "o2").exists()
+
+
+def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setup, tmp_path):
+    """README's flow with --model forgotten: the page showed the calibration beside results of the
+    uncalibrated model without a word."""
+    from nmsctl.report.data import RunData, calibration_mismatch, read_calibration
+
+    folder = setup.parent
+    cal = write_calibration(setup)
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    model = folder / "cal" / "calibrated_model.xml"
+    calib = read_calibration(folder / "cal")
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    used = RunData("r", folder / "o", {}, {}, {f"input:{model}": sha, "input:/x/emg.sto": "00"})
+    other = RunData("r", folder / "o", {}, {}, {"input:/x/model.xml": "11", "input:/x/emg.sto": "00"})
+    assert calibration_mismatch(used, calib) is None
+    assert "were not computed with the calibrated model" in calibration_mismatch(other, calib)
+    assert calibration_mismatch(RunData("r", folder / "o", {}, {}, {}), calib) is None  # nothing to compare
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(folder / "plain")]).exit_code == 0
+    r = runner.invoke(cli, ["report", str(setup), "--results", str(folder / "plain"), "--calibration",
+                            str(folder / "cal"), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    assert f"warning: the results in {folder / 'plain'} were not computed with the calibrated model" in r.output
+    assert f"--model {model}" in r.output
+    assert 'class="warn">the results in' in (tmp_path / "rep" / "plain.html").read_text()
+
+
+def test_report_inside_a_run_holds_the_runs_lock(runner, setup):
+    """The default report folder is inside the run's results: a run replacing them meanwhile used
+    to make the report fail with an internal error (its staging folder was gone) or vanish."""
+    from nmsctl.io import commit
+
+    assert runner.invoke(cli, ["run", str(setup)]).exit_code == 0
+    out = setup.parent / "out"
+    seen = {}
+    real_lock = commit._lock
+
+    def spy(lock_path):
+        fh = real_lock(lock_path)
+        if lock_path.name == ".report.nmsctl-lock":  # the report's own lock: the run's is held now
+            r = subprocess.run(nmsctl_cmd("run", setup), env=subprocess_env(), capture_output=True, text=True,
+                               timeout=600)
+            seen["run"] = (r.returncode, r.stderr)
+        return fh
+
+    commit._lock = spy
+    try:
+        r = runner.invoke(cli, ["report", str(setup)])
+    finally:
+        commit._lock = real_lock
+    assert r.exit_code == 0, r.output
+    code, err = seen["run"]
+    assert code == 2 and f"results directory {out.resolve()} is being written by nmsctl pid" in err, err
+    assert (out / "report" / "out.html").is_file()
+    assert not list(setup.parent.glob(".out.nmsctl-*"))  # the run's lock is released again
+
+
+def test_results_directories_do_not_nest(runner, setup, tmp_path):
+    """A calibration written inside a run's results was deleted, without a word, when the run was
+    made again (a results directory is replaced as a whole); the report of a run may go inside it."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    res = tmp_path / "res"
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(res)]).exit_code == 0
+    before = snapshot(tmp_path)
+    error_line(runner.invoke(cli, ["calibrate", str(cal), "-o", str(res / "calib")]), 2,
+               f"{res / 'calib'} lies inside {res}, the results of an earlier `nmsctl run`")
+    error_line(runner.invoke(cli, ["run", str(setup), "--check", "-o", str(res / "t1" / "again")]), 2, "lies inside")
+    assert snapshot(tmp_path) == before
+    assert runner.invoke(cli, ["report", str(setup), "--results", str(res)]).exit_code == 0  # res/report
+    assert runner.invoke(cli, ["run", str(setup), "-o", str(res)]).exit_code == 0  # the report goes with it
+    assert runner.invoke(cli, ["calibrate", str(cal), "-o", str(tmp_path / "calib")]).exit_code == 0
+    shutil.copytree(tmp_path / "calib", res / "calib")  # nested by hand (or by an older nmsctl)
+    before = snapshot(tmp_path)
+    error_line(runner.invoke(cli, ["run", str(setup), "-o", str(res)]), 2,
+               f"holds {res / 'calib'}, the results of an `nmsctl calibrate`")
+    assert snapshot(tmp_path) == before and (folder / "cal").exists() is False
+
+
+def test_slurm_results_inside_the_job_folder_are_refused(runner, setup, tmp_path):
+    """Every task would have refused its results directory on the cluster, after queueing."""
+    jobs = tmp_path / "jobs"
+    r = runner.invoke(cli, ["slurm", str(setup), "-o", str(jobs), "--results-root", str(jobs / "res")])
+    error_line(r, 2, f"results directory {jobs / 'res' / 'run'} lies inside the job folder {jobs}")
+    assert not jobs.exists()

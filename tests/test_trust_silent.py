@@ -307,3 +307,85 @@ def test_spline_moment_arms_beyond_half_a_metre_are_an_error(tmp_path):
     (tmp_path / "model.xml").write_text(text[:start] + '<mtu name="flexor">' + coefs + text[end:])
     error_text(*invoke("run", run_xml, "--check"), "model.xml:33: <mtu name='flexor'>: its B-spline gives moment arms "
                "beyond 0.5 m on 101 frames of trial 't1' (largest 1 m)")
+
+
+def test_excitations_shorter_than_the_kinematics_give_one_warning(tmp_path):
+    """Without <timeRange> the trial is the kinematics; an EMG file that ends half-way used to
+    halve the simulated trial without a word."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', "")
+    write_emg(tmp_path, time=np.arange(0, 0.5 + 1e-9, 0.001))
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    line = ("t1: the excitations in emg.sto cover 0-0.5 s but the kinematics 0-1 s; 50 of 101 kinematic frames "
+            "outside the excitations are not simulated (give <timeRange> to choose the window)")
+    assert [w for w in warning_lines(out) if "kinematic frames" in w] == [f"warning: {line}"]
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert line in metrics["trials"]["t1"]["warnings"]
+    assert metrics["trials"]["t1"]["n_frames"] == 51
+
+
+def test_excitations_covering_the_kinematics_give_no_coverage_warning(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', "")
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    assert not [w for w in warning_lines(out) if "kinematic frames" in w]
+
+
+def test_check_prints_the_input_warnings_of_the_run(tmp_path):
+    """``run --check`` said OK and nothing else where ``run`` warns about the same inputs."""
+    run_xml = setup_in(tmp_path)
+    write_emg(tmp_path, ext=np.where(np.arange(T_EMG.size) % 20 == 0, 1.2, 0.3))
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+    assert warning_lines(out) == ["warning: t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"]
+    assert "OK (1 trials" in out
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("attrs, needle", [
+    ('min="-30" max="120"', "model.xml:34: <grid>: DOF 'knee': the grid -30 to 120 rad goes beyond a full turn"),
+    ('min="-30" max="120" unit="rad"', "the grid -30 to 120 rad goes beyond a full turn"),
+    ('min="-500" max="120" unit="deg"', "the grid -500 to 120 degrees goes beyond a full turn"),
+])
+def test_spline_grid_in_degrees_declared_radians_is_an_error(tmp_path, attrs, needle):
+    """A grid in degrees without unit="deg" used to be read as radians silently."""
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "model.xml", 'min="-0.5" max="2.0"', attrs)
+    error_text(*invoke("run", run_xml, "--check"), needle, 'add unit="deg" if these are degrees')
+
+
+def test_spline_grid_in_degrees_declared_as_degrees_is_fine(tmp_path):
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "model.xml", 'min="-0.5" max="2.0"', 'min="-28.6479" max="114.5916" unit="deg"')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+
+
+def test_two_candidate_moment_columns_are_an_error(tmp_path):
+    """A moment file with the angle 'knee' beside 'knee_moment' used the angle as the moment."""
+    run_xml = setup_in(tmp_path)
+    _sto(tmp_path / "id.sto", "id", ["knee", "knee_moment"], T_KIN,
+         np.column_stack([np.degrees(0.6 + 0.4 * np.sin(2 * np.pi * T_KIN)), 10 * np.sin(2 * np.pi * T_KIN)]))
+    error_text(*invoke("run", run_xml, "--check"), "id.sto:7: column 'knee': 2 columns could be the joint moment of "
+               "'knee' ('knee', 'knee_moment')", '<dof name="knee" column="..."/> inside <jointMoments>')
+    edit(run_xml, '<jointMoments file="id.sto"/>',
+         '<jointMoments file="id.sto"><dof name="knee" column="knee_moment"/></jointMoments>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+
+
+def test_mapping_weights_above_one_count_the_clipped_excitation(tmp_path):
+    """Weights summing to 3 lifted the excitation above 1, where it was clipped without a word."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<channel weight="1">ext</channel>', '<channel weight="3">ext</channel>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+    lines = [w for w in warning_lines(out) if "weights sum" in w]
+    assert len(lines) == 1 and lines[0].startswith("warning: t1: MTU 'extensor': its channel weights sum to 3 "
+                                                   "(mapping in run.xml line 8), so its excitation exceeds 1 on ")
+    assert "; clipped to 1" in lines[0]
+    edit(run_xml, '<channel weight="3">ext</channel>', '<channel weight="1.5">ext</channel>')  # 0.4 x 1.5 < 1
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0 and not [w for w in warning_lines(out) if "weights sum" in w], out

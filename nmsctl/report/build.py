@@ -223,7 +223,8 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
 
 
 def calibration_section(cal) -> tuple[str, str, str]:
-    inner = f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
+    inner = f'<div class="warn">{esc(cal["_warning"])}</div>' if cal.get("_warning") else ""
+    inner += f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
     kappa = cal.get("force_velocity_scale", 1.0)
     if kappa is not None and kappa != 1.0:
         inner += (f'<p class="note">force–velocity curve pulled toward 1 before calibrating: 1 + {fmt(kappa, 3)} '

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import check_name, check_range
+from nmsctl.check import check_calibration_range, check_name, check_range
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -24,6 +24,11 @@ OPTIMIZER_DEFAULTS = {
     "simulatedAnnealing": {"T": 20.0, "rt": 0.3, "NS": 15, "NT": 5, "epsilon": 1e-5, "noEpsilon": 4,
                            "maxNoEval": 200000, "seed": 0},
 }
+
+
+#: Most bootstrap replicates a setup may ask for: each is a whole calibration, so more is a typo
+#: (bootstrap="1000000000" would run for ever).
+MAX_BOOTSTRAP = 10000
 
 
 @dataclass
@@ -137,12 +142,24 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         for c in method:
             if isinstance(c.tag, str):
                 options[c.tag] = type(options[c.tag])(_num(text(c), c.tag, path, c, issues, options[c.tag]))
+        if optimizer == "leastSquares" and options["starts"] > options["maxEvaluations"]:
+            issues.append(Issue(path, method.sourceline, "leastSquares", f"starts={options['starts']} exceeds "
+                                f"maxEvaluations={options['maxEvaluations']}: every start needs evaluations of its "
+                                "own; give fewer starts (3-10 is usual) or a larger budget"))
         if optimizer == "simulatedAnnealing" and not 0 < options["rt"] < 1:
             issues.append(Issue(path, method.sourceline, "rt", f"rt = {options['rt']:g} must be in (0, 1)"))
+        if optimizer == "simulatedAnnealing" and not options["T"] > 0:
+            issues.append(Issue(path, method.sourceline, "T", f"T = {options['T']:g} must be > 0 (the starting "
+                                "temperature; CEINMS uses 20)"))
+        if optimizer == "simulatedAnnealing" and options["epsilon"] < 0:
+            issues.append(Issue(path, method.sourceline, "epsilon", f"epsilon = {options['epsilon']:g} must be >= 0 "
+                                "(the convergence tolerance on the objective; CEINMS uses 1e-5)"))
 
     tol_el = once(root, "tolerance", path, [])
     if tol_el is not None:  # the schema lets NaN and INF through as numbers
         tolerance = _num(text(tol_el), "tolerance", path, tol_el, issues, 1e-6)
+        if not 0 < tolerance < 1e-2:  # as in a run setup: the equilibrium solver needs 0 < tol
+            issues.append(Issue(path, tol_el.sourceline, "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
     steps = []
     for el in children(root, "step"):
@@ -184,6 +201,9 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             uncertainty["cycle_starts"] = cycle_starts_from_setup(path)
         except SetupError as e:
             issues.extend(e.issues)
+        if uncertainty["bootstrap"] > MAX_BOOTSTRAP:
+            issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": at "
+                                f"most {MAX_BOOTSTRAP} replicates (each is a whole calibration; 10-50 is usual)"))
         if uncertainty["bootstrap"] < 2:
             issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"bootstrap=\"{uncertainty['bootstrap']}\": "
                                 "a band needs at least 2 replicates (10-50 is usual)"))
@@ -246,6 +266,11 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
     name = el.get("name", f"step{el.sourceline}")
     dofs_el = once(el, "dofs", path, issues, required=True)
     dofs = text(dofs_el).split() if dofs_el is not None else []
+    twice = sorted({d for d in dofs if dofs.count(d) > 1})
+    if twice:
+        issues.append(Issue(path, dofs_el.sourceline, "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice "
+                            "in this step (its moments would count twice); list each DOF once"))
+        dofs = list(dict.fromkeys(dofs))
     if model is not None:
         for d in dofs:
             if d not in model.dof_names:
@@ -273,11 +298,17 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
             band = (_num(b.get("lower", "0.5"), "lower", path, b, issues, 0.5),
                     _num(b.get("upper", "1.5"), "upper", path, b, issues, 1.5))
             fw = _num(b.get("weight", "100"), "weight", path, b, issues, 100.0)
+            if fw < 0:
+                issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"weight={fw:g} must be >= 0 (a negative "
+                                    "weight would reward fibre lengths outside the band; 0 switches the penalty off)"))
             if not 0 < band[0] < band[1]:
                 issues.append(Issue(path, b.sourceline, "fibreLengthBand", f"lower={band[0]:g}, upper={band[1]:g}: need 0 < lower < upper"))
         f = once(obj, "failedEquilibriumWeight", path, issues)
         if f is not None:
             ffail = _num(text(f), "failedEquilibriumWeight", path, f, issues, 100.0)
+            if ffail < 0:
+                issues.append(Issue(path, f.sourceline, "failedEquilibriumWeight", f"{ffail:g} must be >= 0 (a negative "
+                                    "weight would reward failed equilibria; 0 switches the penalty off)"))
         for w in children(obj, "dofWeight"):
             if w.get("dof") not in dofs:
                 issues.append(Issue(path, w.sourceline, "dofWeight", f"DOF '{w.get('dof')}' is not one of this step's DOFs ({', '.join(dofs)}){suggestion(w.get('dof'), dofs)}"))
@@ -286,8 +317,8 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
                 issues.append(Issue(path, w.sourceline, "dofWeight", "weights must be >= 0"))
         pr = once(obj, "prior", path, issues)
         if pr is not None:
-            prior = float(pr.get("weight"))
-            if not prior >= 0:
+            prior = _num(pr.get("weight"), "weight", path, pr, issues, 0.0)
+            if prior < 0:
                 issues.append(Issue(path, pr.sourceline, "prior", f"weight={pr.get('weight')} must be >= 0 "
                                     "(0 switches the pull toward the uncalibrated values off)"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
@@ -315,21 +346,25 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         issues.append(Issue(path, rng.sourceline, mode, f"lo={lo:g} must be below hi={hi:g}"))
         return None
     attr = CALIBRATABLE[name]
-    if mode == "absolute":
-        a_lo, a_hi = ADMISSIBLE[attr]
-        if attr == "shape_factor":
-            a_lo, a_hi = SHAPE_FACTOR_RANGES[activation]
-            ok = lo > a_lo and hi <= a_hi
-        elif attr in ("c1", "c2"):
-            ok = lo > a_lo and hi < a_hi
-        else:
-            ok = lo >= a_lo and hi <= a_hi and (lo > 0 or a_lo < 0 or attr in ("em_delay", "damping", "percentage_change"))
-        if not ok:
-            issues.append(Issue(path, rng.sourceline, mode, f"range [{lo:g}, {hi:g}] for {name} leaves its admissible range "
-                                f"({a_lo:g}, {a_hi:g}{']' if attr == 'shape_factor' and activation == 'piecewise' else ')'})"))
-    elif lo <= 0:
-        issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
     sharing = p.get("sharing", "single")
+    admissible = ADMISSIBLE[attr]
+    if attr == "shape_factor":
+        a_lo, a_hi = SHAPE_FACTOR_RANGES[activation]
+        admissible = (a_lo, a_hi, True, False)
+    if mode == "relative" and lo <= 0:
+        issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
+    elif mode == "absolute":
+        check_calibration_range(name, lo, hi, admissible, path=path, line=rng.sourceline, element=mode, issues=issues)
+    elif model is not None and step_mtus:
+        # the values are factors on each MTU's own value: every MTU the parameter sets must stay
+        # admissible at both ends (the forward model and the model reader refuse anything else)
+        mtus = step_mtus
+        if sharing == "groups":
+            members = {m for g in children(p, "group") for m in text(g).split()}
+            mtus = [m for m in step_mtus if m in members]
+        if mtus:
+            check_calibration_range(name, lo, hi, admissible, base=model.parameter_array(attr, mtus), mtu_names=mtus,
+                                    path=path, line=rng.sourceline, element=mode, issues=issues)
     groups = [text(g).split() for g in children(p, "group")]
     if sharing == "groups":
         if not groups:

@@ -19,6 +19,7 @@ from nmsctl.check import parse_number
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
+from nmsctl.specs import MTU_RANGES  # noqa: F401 (re-exported)
 
 #: Defaults used when neither the MTU nor the model's defaults give a value (CEINMS' defaults).
 BUILTIN_DEFAULTS = {
@@ -28,21 +29,10 @@ BUILTIN_DEFAULTS = {
     "maxContractionVelocity": 10.0,
     "strengthCoefficient": 1.0,
 }
-#: Admissible ranges of the MTU parameters: (attribute, low, high, low open, high open, XML name).
-#: The upper bounds are far beyond any human muscle (e.g. 100 kN, a 1 m fibre) and catch unit slips
-#: (millimetres for metres) and absurd values such as 1e300, which the range check let through.
-MTU_RANGES = (
-    ("c1", -1.0, 0.0, True, True, "c1"), ("c2", -1.0, 0.0, True, True, "c2"),
-    ("optimal_fibre_length", 0.0, 1.0, True, False, "optimalFibreLength"),
-    ("tendon_slack_length", 0.0, 2.0, True, False, "tendonSlackLength"),
-    ("max_isometric_force", 0.0, 1e5, True, False, "maxIsometricForce"),
-    ("strength_coefficient", 0.0, 100.0, True, False, "strengthCoefficient"),
-    ("max_contraction_velocity", 0.0, 100.0, True, False, "maxContractionVelocity"),
-    ("pennation_angle", 0.0, math.pi / 2, False, True, "pennationAngle"),
-    ("em_delay", 0.0, 1.0, False, False, "emDelay"),
-    ("damping", 0.0, 100.0, False, False, "damping"),
-    ("percentage_change", 0.0, 1.0, False, False, "percentageChange"),
-)
+# MTU_RANGES (admissible ranges of the MTU parameters) is shared with the calibration setup reader
+#: Largest |angle| of a B-spline grid: a full turn. A knee grid of -120..10 without unit="deg" is
+#: degrees read as radians (the moment arms would then be per degree, 57 times too small).
+MAX_GRID_ANGLE_RAD = 2 * math.pi
 MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
              "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
@@ -291,6 +281,13 @@ def _read_spline_group(g, path, issues, mtu_names):
         if gr.get("unit", "rad") == "deg":
             lo, hi = math.radians(lo), math.radians(hi)
         n = int(gr.get("nodes"))
+        if max(abs(lo), abs(hi)) > MAX_GRID_ANGLE_RAD:
+            raw = f"{gr.get('min')} to {gr.get('max')}"
+            issues.append(Issue(path, gr.sourceline, "grid", f"DOF '{gr.get('dof')}': the grid {raw} "
+                                f"{'degrees' if gr.get('unit', 'rad') == 'deg' else 'rad'} goes beyond a full turn "
+                                f"(|angle| <= {MAX_GRID_ANGLE_RAD:.4g} rad); grids are in radians unless unit=\"deg\": "
+                                "add unit=\"deg\" if these are degrees, or give radians"))
+            return None
         if not hi > lo or n < 2:
             issues.append(Issue(path, gr.sourceline, "grid", f"needs min < max and nodes >= 2 (got min={gr.get('min')}, max={gr.get('max')}, nodes={n})"))
             return None

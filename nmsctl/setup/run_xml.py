@@ -9,14 +9,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from nmsctl.check import check_name
-from nmsctl.errors import Issue, SetupError
+from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
 from nmsctl.setup.model_xml import read_model
 from nmsctl.check import check_range, parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
-
-SHAPE_FACTOR_RANGES = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
+from nmsctl.specs import SHAPE_FACTOR_RANGES  # noqa: F401 (re-exported)
 
 
 def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
@@ -49,6 +48,16 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     lines = {}
     model, model_file = load_model_element(root, path, issues, override=model_path)
     inputs = [model_file] if model is not None else []
+    if model is not None and model_file is not None:
+        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
+        # in the provenance, and a stale or unreadable file is found now, not after the run
+        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
+
+        try:
+            if read_sidecar(model_file) is not None:
+                inputs.append(sidecar_path(model_file))
+        except InputError as e:
+            issues.extend(e.issues)
     if children(root, "model"):
         lines["model"] = children(root, "model")[0].sourceline
 
@@ -78,11 +87,18 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if not (0 < tolerance < 1e-2):
         issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
+    twice = sorted({d for d in dofs or [] if dofs.count(d) > 1})
+    if twice:
+        issues.append(Issue(path, lines.get("dofs"), "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice; "
+                            "list each DOF once"))
     if model is not None:
         if dofs:
             for d in dofs:
                 if d not in model.dof_names:
                     issues.append(Issue(path, lines["dofs"], "dofs", f"DOF '{d}' is not in the model{suggestion(d, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+        for d in model.dofs:  # they become file names (<trial>/moment_arms_<dof>.sto): checked before any work
+            if d.name in (dofs or model.dof_names):
+                check_name(d.name, "DOF name", path=model.path, line=d.line, element=f"dof name='{d.name}'", issues=issues)
         lo, hi = SHAPE_FACTOR_RANGES[activation]
         used = model.subset([d for d in (dofs or model.dof_names) if d in model.dof_names]).mtus
         for m in used:
@@ -184,6 +200,21 @@ LOWPASS_RANGE_HZ = (0.0, 1000.0)
 SMOOTHING_RANGE_S = (0.0, 10.0)
 
 
+def _check_dof_columns(el, path, issues, model) -> None:
+    """``<dof name=... column=.../>`` children of ``el`` must name model DOFs, each once (a typo
+    used to be ignored, and the column looked for under the DOF's own name instead)."""
+    seen = {}
+    for d in children(el, "dof"):
+        name = d.get("name")
+        if model is not None and name not in model.dof_names:
+            issues.append(Issue(path, d.sourceline, f"dof name='{name}'", f"DOF '{name}' is not in the model"
+                                f"{suggestion(name, model.dof_names)} (model DOFs: {', '.join(model.dof_names)})"))
+        if name in seen:
+            issues.append(Issue(path, d.sourceline, f"dof name='{name}'", f"DOF '{name}' given twice in "
+                                f"<{el.tag}> (also line {seen[name]}); keep one"))
+        seen.setdefault(name, d.sourceline)
+
+
 def _read_trial(el, path, issues, model, dofs) -> Trial | None:
     name = el.get("name")
     lines = {}
@@ -200,7 +231,13 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                     mapping.update(read_ceinms_excitation_mapping(mp))
                 except SetupError as exc:
                     issues.extend(exc.issues)
+        mapped_at = {}
         for m in children(exc_el, "mtu"):
+            if m.get("name") in mapped_at:
+                issues.append(Issue(path, m.sourceline, f"mtu name='{m.get('name')}'", f"MTU '{m.get('name')}' is mapped "
+                                    f"twice (also line {mapped_at[m.get('name')]}); give one <mtu> with a <channel> "
+                                    "for each channel it takes"))
+            mapped_at.setdefault(m.get("name"), m.sourceline)
             chans = []
             for c in children(m, "channel"):
                 w = _number(c, "weight", 1.0, path, issues, 0.0, None, low_open=False)
@@ -249,6 +286,7 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         lines["jointAngles"] = ja.sourceline
         joint_angles = _file(ja, "file", path, issues, "joint-angle")
         angle_columns = {d.get("name"): d.get("column") for d in children(ja, "dof")}
+        _check_dof_columns(ja, path, issues, model)
         angle_deg = {"deg": True, "rad": False}.get(ja.get("unit"))
         if model is not None:
             covered = {d for g in model.spline_groups for d in g.dofs}
@@ -275,6 +313,7 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         issues.append(Issue(path, children(el, "momentArms")[0].sourceline, "momentArms", "<momentArms> goes with <mtuLengths>; with <jointAngles> the moment arms come from the B-splines"))
     moments = []
     for m in children(el, "jointMoments"):
+        _check_dof_columns(m, path, issues, model)
         moments.append(MomentsSpec(file=_file(m, "file", path, issues, "joint-moment"),
                                    columns={d.get("name"): d.get("column") for d in children(m, "dof")},
                                    line=m.sourceline))

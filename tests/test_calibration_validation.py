@@ -219,3 +219,24 @@ def test_baseline_removal_subtracts_each_channels_floor(tmp_path, rng):
     run.write_text(run.read_text().replace('baselinePercentile="5"', 'baselinePercentile="60"'))
     r = CliRunner().invoke(cli, ["run", str(run), "--check"])
     assert r.exit_code == 2 and "baselinePercentile=60 must be in [0, 50)" in r.output, r.output
+
+
+def test_model_values_outside_an_absolute_range_are_a_warning(tmp_path):
+    """The start is clipped into an absolute range that excludes the model's values: said before
+    the work, counted, and kept in calibration.json (it used to happen without a word)."""
+    write_minimal(tmp_path)
+    cal = CAL.replace('<absolute lo="0.3" hi="3"/>', '<absolute lo="1.5" hi="3"/>')  # strength is 1 in the model
+    cal = cal.replace('<uncertainty bootstrap="3" seed="2"/>', "").replace('<validation leaveOneTrialOut="true">',
+                                                                         '<validation leaveOneTrialOut="false">')
+    (tmp_path / "cal.xml").write_text(cal)
+    r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
+    assert r.exit_code == 0, r.output
+    line = next(x for x in r.output.splitlines() if "start values of the model lie outside" in x)
+    assert "parameter strengthCoefficient: 2 of 2" in line and "[1.5, 3]" in line and "flexor 1" in line
+    assert r.output.index(line) < r.output.index("wrote ")
+    report = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert any("strengthCoefficient: 2 of 2" in w for w in report["warnings"])
+    # inside the range: no such warning
+    (tmp_path / "cal.xml").write_text(cal.replace('lo="1.5"', 'lo="0.5"'))
+    r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
+    assert r.exit_code == 0 and "lie outside" not in r.output, r.output

@@ -139,6 +139,40 @@ def test_step_dof_without_recorded_moments_is_exit_2(tmp_path):
     assert not (tmp_path / "cal").exists()
 
 
+def test_dof_whose_moments_only_one_trial_has_is_exit_2_with_leave_one_out(tmp_path):
+    """Two trials, the second without ankle moments, and leave-one-trial-out: the fold without the
+    first would fit no ankle (its parameters reported at the start), so it is refused up front."""
+    import re
+
+    src = (REPO / "setups" / "calibrate_example_walk36.xml").read_text()
+    src = src.replace("../models/", f"{REPO}/models/").replace("../example_data/", f"{REPO}/example_data/")
+    src = src.replace("../results/calibrate_example_walk36", "cal")
+    trial = re.search(r'  <trial name="walk36">.*?</trial>\n', src, re.S).group(0)
+    second = (trial.replace('name="walk36"', 'name="walk36b"').replace(f"{REPO}/example_data/walk36/id.sto", "id.sto")
+              .replace('<timeRange start="6" end="10"/>', '<timeRange start="10" end="14"/>'))
+    src = src.replace(trial, trial + second).replace("</nmsctlCalibration>",
+                                                     '  <validation leaveOneTrialOut="true"/>\n</nmsctlCalibration>')
+    lines = (REPO / "example_data" / "walk36" / "id.sto").read_text().splitlines()
+    end = next(k for k, line in enumerate(lines) if line.strip().lower() == "endheader")
+    labels = lines[end + 1].split("\t")
+    drop = labels.index("ankle_angle_r_moment")
+    body = ["\t".join(c for k, c in enumerate(line.split("\t")) if k != drop) for line in lines[end + 1:]]
+    (tmp_path / "id.sto").write_text("\n".join(lines[:end + 1] + body).replace(f"nColumns={len(labels)}",
+                                                                                f"nColumns={len(labels) - 1}") + "\n")
+    (tmp_path / "cal.xml").write_text(src)
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    error_text(code, out, "cal.xml:", "DOF 'ankle_angle_r' has recorded moments only in trial 'walk36'",
+               "leave-one-trial-out fold without 'walk36'", 'leaveOneTrialOut="false"')
+    assert not (tmp_path / "cal").exists()
+    # without leave-one-trial-out the same trials pass the check (the ankle is fitted on walk36)
+    from nmsctl.calibration.calibrate import preload_trials
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    (tmp_path / "cal.xml").write_text(src.replace('<validation leaveOneTrialOut="true"/>', ""))
+    setup = read_calibration_setup(tmp_path / "cal.xml")
+    preload_trials(setup, setup.model, {})
+
+
 def test_calibration_prints_the_trials_input_warnings(tmp_path):
     """calibrate fitted on clipped excitations (and every other input warning run prints) silently."""
     import json

@@ -90,9 +90,33 @@ def preload_trials(setup: CalibrationSetup, model: Model, cache: dict, *, requir
     for step in setup.steps if require_moments else []:
         sub = model.subset(step.dofs)
         loaded = [cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] for t in setup.trials]
-        issues += missing_moments(setup, step, loaded)
+        found = missing_moments(setup, step, loaded)
+        issues += found
+        if not found and getattr(setup, "leave_one_trial_out", False):
+            issues += _fold_missing_moments(setup, step, loaded)
     if issues:
         raise SetupError(issues)
+
+
+def _has_moments(inputs, dof) -> bool:
+    return (dof in inputs.dof_names and inputs.recorded_moments is not None
+            and not np.all(np.isnan(inputs.recorded_moments[:, inputs.dof_names.index(dof)])))
+
+
+def _fold_missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
+    """Problems: step DOFs whose moments only one calibration trial has, so that the
+    leave-one-trial-out fold without it would fit nothing there (and report its parameters at the
+    start values as if calibrated)."""
+    issues = []
+    for d in step.dofs:
+        having = [t.name for t, inputs in zip(setup.trials, loaded) if _has_moments(inputs, d)]
+        if len(having) == 1:
+            issues.append(Issue(setup.path, step.line, f"step name='{step.name}'",
+                                f"DOF '{d}' has recorded moments only in trial '{having[0]}', so the "
+                                f"leave-one-trial-out fold without '{having[0]}' cannot fit it; give another "
+                                f"calibration trial '{d}' moments, remove '{d}' from this step's <dofs>, or "
+                                "set leaveOneTrialOut=\"false\""))
+    return issues
 
 
 def missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
@@ -103,8 +127,7 @@ def missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
     """
     issues = []
     for d in step.dofs:
-        if any(d in t.dof_names and t.recorded_moments is not None
-               and not np.all(np.isnan(t.recorded_moments[:, t.dof_names.index(d)])) for t in loaded):
+        if any(_has_moments(t, d) for t in loaded):
             continue
         files = sorted({m.file.name for t in setup.trials for m in t.moments})
         issues.append(Issue(setup.path, step.line, f"step name='{step.name}'",

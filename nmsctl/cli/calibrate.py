@@ -56,6 +56,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
         else:
             bar.detail(f"  [{step}] {n} evaluations, best objective {best:.5g}", level=2)
 
+    for w in s.warnings:  # setup warnings before the work (they are kept in calibration.json too)
+        info(ctx, f"warning: {w}")
     cache = {}
     if s.uncertainty:
         from nmsctl.calibration.calibrate import preload_trials
@@ -98,12 +100,13 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
         report["bootstrap"] = ensemble
     # the trials' input warnings (clipped excitation samples, angles outside the splines, frames the
     # excitations do not cover...), once each: the calibration fits on those inputs as a run would
-    warnings = list(dict.fromkeys(w for inputs in cache.values() for w in getattr(inputs, "warnings", [])))
+    warnings = list(dict.fromkeys(list(s.warnings) + [w for inputs in cache.values()
+                                                      for w in getattr(inputs, "warnings", [])]))
     report["warnings"] = warnings
     with open(stage / "calibration.json", "w") as fh:
         json.dump(report, fh, indent=2, default=float)
         fh.write("\n")
-    for w in warnings:
+    for w in warnings[len(dict.fromkeys(s.warnings)):]:  # the trials' (the setup's came first)
         info(ctx, f"warning: {w}")
     for line in summary_lines(result):
         info(ctx, line)

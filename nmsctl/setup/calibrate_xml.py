@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from nmsctl.check import check_calibration_range, check_name, check_range
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
@@ -71,6 +73,8 @@ class CalibrationSetup:
     #: ``<forceVelocityScale>``: the model's force-velocity curve was replaced by
     #: ``1 + kappa (fv - 1)`` on reading (:meth:`nmsctl.model.Model.with_force_velocity_scale`)
     force_velocity_scale: float = 1.0
+    #: setup warnings (e.g. model values outside an absolute range), printed and kept by calibrate
+    warnings: list[str] = field(default_factory=list)
 
     def run_setup(self) -> RunSetup:
         """The equivalent run setup (for loading trials with the pipeline)."""
@@ -161,9 +165,9 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if not 0 < tolerance < 1e-2:  # as in a run setup: the equilibrium solver needs 0 < tol
             issues.append(Issue(path, tol_el.sourceline, "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
-    steps = []
+    steps, warnings = [], []
     for el in children(root, "step"):
-        step = _read_step(el, path, issues, model, activation)
+        step = _read_step(el, path, issues, model, activation, warnings)
         if step is not None:
             steps.append(step)
     if not children(root, "step"):
@@ -220,7 +224,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs,
                             validation_trials=validation, leave_one_trial_out=loto, uncertainty=uncertainty,
-                            force_velocity_scale=fv_scale)
+                            force_velocity_scale=fv_scale, warnings=warnings)
 
 
 def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:
@@ -262,7 +266,30 @@ def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:
     return name
 
 
-def _read_step(el, path, issues, model, activation) -> Step | None:
+def _starts_outside(spec: ParameterSpec, model: Model, step_mtus, path: Path) -> str | None:
+    """A warning when the model's values (for shared parameters: each group's mean, the step's mean)
+    lie outside an absolute range: the calibration starts from them clipped into it."""
+    if spec.mode != "absolute" or model is None or not step_mtus:
+        return None
+    attr = CALIBRATABLE[spec.name]
+    if spec.sharing == "single":
+        units = [(m, model.parameter_array(attr, [m])[0]) for m in step_mtus]
+    elif spec.sharing == "groups":
+        units = [(" ".join(g), float(np.mean(model.parameter_array(attr, [m for m in g if m in step_mtus]))))
+                 for g in spec.groups if any(m in step_mtus for m in g)]
+    else:
+        units = [("all MTUs", float(np.mean(model.parameter_array(attr, step_mtus))))]
+    slack = 1e-12 * max(1.0, abs(spec.lo), abs(spec.hi))  # a group's mean of equal values may round past
+    out = [(u, v) for u, v in units if not spec.lo - slack <= v <= spec.hi + slack]
+    if not out:
+        return None
+    shown = ", ".join(f"{u} {v:g}" for u, v in out[:4]) + (f", ... ({len(out) - 4} more)" if len(out) > 4 else "")
+    return (f"{path.name}:{spec.line}: parameter {spec.name}: {len(out)} of {len(units)} start values of the model lie "
+            f"outside [{spec.lo:g}, {spec.hi:g}] ({shown}); the calibration starts from them clipped into the "
+            "range, and the 'before' figures are of the model itself; widen the range if that is not meant")
+
+
+def _read_step(el, path, issues, model, activation, warnings=None) -> Step | None:
     name = el.get("name", f"step{el.sourceline}")
     dofs_el = once(el, "dofs", path, issues, required=True)
     dofs = text(dofs_el).split() if dofs_el is not None else []
@@ -288,6 +315,9 @@ def _read_step(el, path, issues, model, activation) -> Step | None:
             issues.append(Issue(path, p.sourceline, "parameter", f"'{spec.name}' is calibrated twice in this step (also line {seen[spec.name]})"))
         seen[spec.name] = p.sourceline
         params.append(spec)
+        w = _starts_outside(spec, model, step_mtus, path)
+        if w is not None and warnings is not None:
+            warnings.append(w)
     if not children(el, "parameter"):
         issues.append(Issue(path, el.sourceline, "step", "no <parameter> to calibrate in this step"))
     band, fw, ffail, weights, prior = (0.5, 1.5), 100.0, 100.0, {}, 0.0

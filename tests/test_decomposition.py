@@ -184,6 +184,18 @@ def test_fixed_point_separates_sparse_sources(rng):
         fixed_point(Z, W, contrast="nope")
 
 
+def test_orthonormal_extend_skips_diverged_vectors_without_a_warning(rng):
+    import warnings
+
+    B = orthonormal_extend(np.zeros((4, 0)), rng.normal(size=(4, 2)))
+    V = np.column_stack([np.full(4, np.inf), np.array([np.nan, 1.0, 0.0, 0.0]), rng.normal(size=4)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = orthonormal_extend(B, V)
+    assert out.shape == (4, 3) and np.all(np.isfinite(out))
+    assert np.allclose(out.T @ out, np.eye(3), atol=1e-12)
+
+
 def test_refine_improves_a_noisy_start(rng):
     n = 30000
     S = np.zeros((4, n))

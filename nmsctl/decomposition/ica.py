@@ -71,8 +71,8 @@ def orthonormal_extend(B, V, min_norm: float = 1e-3):
     for j in range(V.shape[1]):
         v = V[:, j]
         n0 = float(np.linalg.norm(v))
-        if n0 == 0:
-            continue
+        if n0 == 0 or not np.isfinite(n0):  # a diverged (inf/NaN) vector adds nothing (it was
+            continue                          # skipped below too, after an invalid-value warning)
         # Two passes of Gram-Schmidt keep the basis orthonormal to float precision.
         for _ in range(2):
             if cur.shape[1]:

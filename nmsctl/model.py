@@ -171,7 +171,7 @@ class Model:
     def with_force_velocity_scale(self, kappa: float) -> "Model":
         """The model with its force–velocity curve pulled toward 1: ``1 + kappa (fv(v) - 1)``.
 
-        ``kappa = 1`` is the model itself (its points bit for bit), ``0`` removes the velocity
+        ``kappa = 1`` is the model itself (returned unchanged, any curve set), ``0`` removes the velocity
         dependence of the active force (every point exactly 1). The curve's points are scaled, which is exact because the interpolating spline
         through them is linear in the values; the result is an ordinary point curve, so the model
         is written (nmsctl or CEINMS format) and read back unchanged.
@@ -195,6 +195,8 @@ class Model:
         kappa = float(kappa)
         if not 0.0 <= kappa <= 1.0:
             raise ValueError(f"force-velocity scale {kappa!r} must be in [0, 1]")
+        if kappa == 1.0:  # the model itself, whatever its curves
+            return self
         if "forceVelocity" in self.curves:
             x, y = self.curves["forceVelocity"]
         elif self.curve_set == "ceinms":

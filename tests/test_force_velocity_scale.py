@@ -167,3 +167,25 @@ def test_model_with_a_bad_earlier_scale_in_its_provenance_is_exit_2_naming_it(ti
     assert "cal.xml:5" in r.output and f"provenance item forceVelocityScale is '{earlier}'" in r.output
     assert "model.xml" in r.output and "use a model with point curves" not in r.output
     assert not (tiny / "cal").exists()
+
+
+def test_kappa_one_is_the_model_for_any_curve_set(tiny):
+    model = read_model(tiny / "model.xml")
+    analytic = replace(model, curve_set="thelen2003")
+    assert analytic.with_force_velocity_scale(1.0) is analytic and model.with_force_velocity_scale(1) is model
+
+
+def test_scaling_a_scaled_model_again_is_a_warning(tiny):
+    """Calibrating the calibrated model with the element again multiplies the scales: said."""
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    assert CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")]).exit_code == 0
+    again = CAL.format(kappa="0.5").replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+    (tiny / "again.xml").write_text(again.replace("<resultsDirectory>cal</resultsDirectory>",
+                                                  "<resultsDirectory>cal2</resultsDirectory>"))
+    r = CliRunner().invoke(cli, ["calibrate", str(tiny / "again.xml")])
+    assert r.exit_code == 0, r.output
+    assert "again.xml:5: forceVelocityScale: the model's curve is scaled already (forceVelocityScale 0.5" in r.output
+    assert json.loads((tiny / "cal2" / "calibration.json").read_text())["warnings"]
+    assert read_model(tiny / "cal2" / "calibrated_model.xml").provenance["forceVelocityScale"] == "0.25"
+    # a first scaling says nothing
+    assert "scaled already" not in CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")]).output

@@ -108,7 +108,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         el = once(root, tag, path, issues)
         return default if el is None else text(el)
 
-    fv_scale = 1.0
+    fv_scale, warnings = 1.0, []
     fv_el = once(root, "forceVelocityScale", path, issues)
     if fv_el is not None:
         fv_scale = parse_number(text(fv_el), "forceVelocityScale", path=path, line=fv_el.sourceline,
@@ -116,6 +116,12 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if fv_scale is not None:
             fv_scale = check_range(fv_scale, "forceVelocityScale", 0.0, 1.0, path=path, line=fv_el.sourceline,
                                    element="forceVelocityScale", issues=issues)
+        earlier = model.provenance.get("forceVelocityScale") if model is not None else None
+        if fv_scale is not None and fv_scale != 1.0 and earlier not in (None, "1"):
+            warnings.append(f"{path.name}:{fv_el.sourceline}: forceVelocityScale: the model's curve is scaled "
+                            f"already (forceVelocityScale {earlier} in {model.path.name if model.path else 'the model'}"
+                            f"'s provenance); {fv_scale:g} scales it again, to the product of the two; use the "
+                            "uncalibrated model or remove <forceVelocityScale> if that is not meant")
         if fv_scale is not None and model is not None:
             try:
                 model = model.with_force_velocity_scale(fv_scale)
@@ -165,7 +171,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if not 0 < tolerance < 1e-2:  # as in a run setup: the equilibrium solver needs 0 < tol
             issues.append(Issue(path, tol_el.sourceline, "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
-    steps, warnings = [], []
+    steps = []
     for el in children(root, "step"):
         step = _read_step(el, path, issues, model, activation, warnings)
         if step is not None:

@@ -240,3 +240,11 @@ def test_model_values_outside_an_absolute_range_are_a_warning(tmp_path):
     (tmp_path / "cal.xml").write_text(cal.replace('lo="1.5"', 'lo="0.5"'))
     r = CliRunner().invoke(cli, ["calibrate", str(tmp_path / "cal.xml")])
     assert r.exit_code == 0 and "lie outside" not in r.output, r.output
+
+
+def test_trial_picks_are_the_bootstraps_draws():
+    from nmsctl.calibration.uncertainty import trial_picks
+
+    rng = np.random.default_rng(7)
+    expected = [rng.integers(0, 4, 4) for _ in range(5)]
+    assert all(np.array_equal(a, b) for a, b in zip(trial_picks(4, 5, 7), expected))

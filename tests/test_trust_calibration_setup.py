@@ -139,9 +139,9 @@ def test_step_dof_without_recorded_moments_is_exit_2(tmp_path):
     assert not (tmp_path / "cal").exists()
 
 
-def test_dof_whose_moments_only_one_trial_has_is_exit_2_with_leave_one_out(tmp_path):
-    """Two trials, the second without ankle moments, and leave-one-trial-out: the fold without the
-    first would fit no ankle (its parameters reported at the start), so it is refused up front."""
+def _two_walk_trials_second_without_ankle(tmp_path, extra: str) -> str:
+    """The example's calibration on walk36 6-10 s and a second trial (10-14 s) whose moment file
+    has no ankle column; ``extra`` goes before </nmsctlCalibration>. Returns the setup text."""
     import re
 
     src = (REPO / "setups" / "calibrate_example_walk36.xml").read_text()
@@ -150,8 +150,7 @@ def test_dof_whose_moments_only_one_trial_has_is_exit_2_with_leave_one_out(tmp_p
     trial = re.search(r'  <trial name="walk36">.*?</trial>\n', src, re.S).group(0)
     second = (trial.replace('name="walk36"', 'name="walk36b"').replace(f"{REPO}/example_data/walk36/id.sto", "id.sto")
               .replace('<timeRange start="6" end="10"/>', '<timeRange start="10" end="14"/>'))
-    src = src.replace(trial, trial + second).replace("</nmsctlCalibration>",
-                                                     '  <validation leaveOneTrialOut="true"/>\n</nmsctlCalibration>')
+    src = src.replace(trial, trial + second).replace("</nmsctlCalibration>", f"  {extra}\n</nmsctlCalibration>")
     lines = (REPO / "example_data" / "walk36" / "id.sto").read_text().splitlines()
     end = next(k for k, line in enumerate(lines) if line.strip().lower() == "endheader")
     labels = lines[end + 1].split("\t")
@@ -159,6 +158,24 @@ def test_dof_whose_moments_only_one_trial_has_is_exit_2_with_leave_one_out(tmp_p
     body = ["\t".join(c for k, c in enumerate(line.split("\t")) if k != drop) for line in lines[end + 1:]]
     (tmp_path / "id.sto").write_text("\n".join(lines[:end + 1] + body).replace(f"nColumns={len(labels)}",
                                                                                 f"nColumns={len(labels) - 1}") + "\n")
+    return src
+
+
+def test_trial_bootstrap_whose_draws_miss_a_dofs_moments_is_exit_2(tmp_path):
+    """A replicate drawing only walk36b (no ankle moments) would fit no ankle and put the start
+    values into the band: refused before any work, counting the replicates and naming the first."""
+    src = _two_walk_trials_second_without_ankle(tmp_path, '<uncertainty bootstrap="20" seed="3"/>')
+    (tmp_path / "cal.xml").write_text(src)
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    error_text(code, out, "cal.xml:", "bootstrap replicates (seed 3; the first", "draws walk36b, walk36b",
+               "DOF 'ankle_angle_r' of step", 'over="cycles"')
+    assert not (tmp_path / "cal").exists()
+
+
+def test_dof_whose_moments_only_one_trial_has_is_exit_2_with_leave_one_out(tmp_path):
+    """Two trials, the second without ankle moments, and leave-one-trial-out: the fold without the
+    first would fit no ankle (its parameters reported at the start), so it is refused up front."""
+    src = _two_walk_trials_second_without_ankle(tmp_path, '<validation leaveOneTrialOut="true"/>')
     (tmp_path / "cal.xml").write_text(src)
     code, out = invoke("calibrate", tmp_path / "cal.xml")
     error_text(code, out, "cal.xml:", "DOF 'ankle_angle_r' has recorded moments only in trial 'walk36'",

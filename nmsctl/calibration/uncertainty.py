@@ -151,6 +151,42 @@ def resampling(setup, cache=None) -> tuple[str, list[dict] | None, str]:
     return "trials", None, f"default with one calibration trial and no 2 complete cycles ({plan[0]['how']})"
 
 
+def trial_picks(n_trials: int, n_replicates: int, seed: int) -> list[np.ndarray]:
+    """The trial indices each replicate of a trial bootstrap draws (with replacement); the same
+    ``seed`` gives the same draws (:func:`bootstrap` uses them)."""
+    rng = np.random.default_rng(seed)
+    return [rng.integers(0, n_trials, n_trials) for _ in range(n_replicates)]
+
+
+def check_resamples(setup, cache) -> None:
+    """Refuse, before any work, a trial bootstrap with a replicate that draws no trial with
+    recorded moments for one of a step's DOFs: that replicate would fit nothing there and put the
+    start values into the band as if calibrated. Trials must be loaded in ``cache`` (every
+    problem is raised at once as a :class:`~nmsctl.errors.SetupError`)."""
+    from nmsctl.calibration.calibrate import _has_moments
+    from nmsctl.errors import SetupError
+
+    unc = setup.uncertainty or {}
+    if not unc or resampling(setup, cache)[0] != "trials" or len(setup.trials) < 2:
+        return
+    picks = trial_picks(len(setup.trials), int(unc["bootstrap"]), int(unc.get("seed", 0)))
+    issues = []
+    for step in setup.steps:
+        sub = setup.model.subset(step.dofs)
+        loaded = [cache[(t.name, tuple(step.dofs), tuple(sub.mtu_names))] for t in setup.trials]
+        for d in step.dofs:
+            bad = [i for i, pick in enumerate(picks) if not any(_has_moments(loaded[j], d) for j in set(pick))]
+            if bad:
+                drawn = ", ".join(setup.trials[j].name for j in picks[bad[0]])
+                issues.append(Issue(setup.path, unc.get("line"), "uncertainty",
+                                    f"{len(bad)} of {len(picks)} bootstrap replicates (seed {unc.get('seed', 0)}; "
+                                    f"the first, #{bad[0] + 1}, draws {drawn}) have no trial with recorded moments for "
+                                    f"DOF '{d}' of step '{step.name}', so they could not fit it; give every trial "
+                                    f"'{d}' moments, use over=\"cycles\", or change seed="))
+    if issues:
+        raise SetupError(issues)
+
+
 def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, progress=None, cache=None,
               over: str | None = None) -> dict:
     """Calibrate ``n_replicates`` times on resamples of the trials or cycles; return the replicates.
@@ -187,6 +223,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         setup = replace(setup, uncertainty=dict(setup.uncertainty or {}, over=over))
     over, plan, why = resampling(setup, cache)
     rng = np.random.default_rng(seed)
+    picks = trial_picks(len(setup.trials), n_replicates, seed) if over != "cycles" else None
     attrs = _calibrated_attributes(setup)
     names = [t.name for t in setup.trials]
     reps = []
@@ -199,7 +236,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
             trials, rec["trials"] = list(setup.trials), list(names)
             rec["multiplicities"] = {p["trial"]: [int(v) for v in m] for p, m in zip(plan, mult)}
         else:
-            pick = rng.integers(0, len(setup.trials), len(setup.trials))
+            pick = picks[i]
             trials, rec["trials"] = [setup.trials[j] for j in pick], [names[j] for j in pick]
         opts = dict(setup.optimizer_options, seed=int(setup.optimizer_options.get("seed", 0)) + seed + i + 1)
         sub = replace(setup, trials=trials, optimizer_options=opts, validation_trials=[], leave_one_trial_out=False)

@@ -61,10 +61,11 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
     cache = {}
     if s.uncertainty:
         from nmsctl.calibration.calibrate import preload_trials
-        from nmsctl.calibration.uncertainty import resampling
+        from nmsctl.calibration.uncertainty import check_resamples, resampling
 
         preload_trials(s, s.model, cache)  # every trial's problems at once, before the cycle check
         resampling(s, cache)  # a cycle bootstrap the trials cannot support is refused before any work
+        check_resamples(s, cache)  # and a trial bootstrap whose draws miss a DOF's moments
     with bar:
         result = run_calibration(s, progress=progress, cache=cache)
         if s.validation_trials or s.leave_one_trial_out:

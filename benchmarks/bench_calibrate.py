@@ -46,13 +46,26 @@ def _timed_calibration(setup):
                     "objective": result.objective, "load_1min": [load0, os.getloadavg()[0]]}
 
 
-def ceinms_problem() -> dict:
-    """CEINMS 0.9's calibration, by nmsctl, scored on the held-out trials next to 0.9's result."""
+def _held_out_vs_ceinms09(setup, model, trials, dofs):
+    """Held-out R² of ``model`` and of CEINMS 0.9's calibration on ``trials``: ``{trial: {dof:
+    {"nmsctl", "ceinms09"}}}`` and the means over the trials ``{dof: {"nmsctl", "ceinms09"}}``."""
     from nmsctl.calibration.calibrate import score
-    from nmsctl.setup.calibrate_xml import read_calibration_setup
 
     sys.path.insert(0, str(REPO / "benchmarks"))
     from loto_table import ceinms_output_scores
+
+    ours = score(setup, model, trials, dofs)
+    theirs = {t.name: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t.name, dofs) for t in trials}
+    table = {t: {d: {"nmsctl": round(ours[t][d]["r2"], 3), "ceinms09": round(theirs[t][d]["r2"], 3)} for d in dofs}
+             for t in ours}
+    mean = {d: {k: round(float(np.mean([table[t][d][k] for t in table])), 3) for k in ("nmsctl", "ceinms09")}
+            for d in dofs}
+    return table, mean
+
+
+def ceinms_problem() -> dict:
+    """CEINMS 0.9's calibration, by nmsctl, scored on the held-out trials next to 0.9's result."""
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
 
     setup = read_calibration_setup(CEINMS_PROBLEM, results_dir="/tmp/nmsctl-bench-calibrate")
     setup = replace(setup, uncertainty={})
@@ -62,13 +75,7 @@ def ceinms_problem() -> dict:
     p.jacobian(p.space.start())
     result, fig = _timed_calibration(setup)
     dofs = ["R_hip_aa", "R_hip_fe", "R_knee_fe", "R_ankle_fe"]
-    ours = score(setup, result.model, setup.validation_trials, dofs)
-    theirs = {t.name: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t.name, dofs)
-              for t in setup.validation_trials}
-    held = {t: {d: {"nmsctl": round(ours[t][d]["r2"], 3), "ceinms09": round(theirs[t][d]["r2"], 3)} for d in dofs}
-            for t in ours}
-    mean = {d: {k: round(float(np.mean([held[t][d][k] for t in held])), 3) for k in ("nmsctl", "ceinms09")}
-            for d in dofs}
+    held, mean = _held_out_vs_ceinms09(setup, result.model, setup.validation_trials, dofs)
     print(f"CEINMS 0.9's problem (CrossOvers1, 4 DOFs, {result.steps[0].parameters.__len__()} parameters): "
           f"nmsctl {fig['wall_s']:.1f} s wall / {fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations "
           f"(budget {fig['budget']}); CEINMS 0.9: {CEINMS09['wall_s']:.0f} s, {CEINMS09['evaluations']} evaluations; "
@@ -84,11 +91,8 @@ def ceinms_problem() -> dict:
 def defaults_on_crossovers1(tendon: str | None = None, prior: float | None = None) -> dict:
     """The default setup's choices calibrated on CrossOvers1 only (CEINMS 0.9's calibration trial):
     wall time, and knee and ankle R² on the four other trials next to CEINMS 0.9's calibration."""
-    from nmsctl.calibration.calibrate import build_problem, score
+    from nmsctl.calibration.calibrate import build_problem
     from nmsctl.setup.calibrate_xml import read_calibration_setup
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from loto_table import ceinms_output_scores
 
     setup = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_loto.xml",
                                    results_dir="/tmp/nmsctl-bench-calibrate")
@@ -103,12 +107,7 @@ def defaults_on_crossovers1(tendon: str | None = None, prior: float | None = Non
     p.jacobian(p.space.start())
     result, fig = _timed_calibration(setup)
     dofs = ["R_knee_fe", "R_ankle_fe"]
-    ours = score(setup, result.model, held, dofs)
-    theirs = {t.name: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t.name, dofs) for t in held}
-    table = {t: {d: {"nmsctl": round(ours[t][d]["r2"], 3), "ceinms09": round(theirs[t][d]["r2"], 3)} for d in dofs}
-             for t in ours}
-    mean = {d: {k: round(float(np.mean([table[t][d][k] for t in table])), 3) for k in ("nmsctl", "ceinms09")}
-            for d in dofs}
+    table, mean = _held_out_vs_ceinms09(setup, result.model, held, dofs)
     print(f"default choices ({setup.tendon} tendon, prior {setup.steps[0].prior_weight:g}, knee + ankle) "
           f"on CrossOvers1 only: {fig['wall_s']:.1f} s wall / "
           f"{fig['cpu_s']:.1f} s CPU, {fig['evaluations']} evaluations (budget {fig['budget']}); load "

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from badinput import edit, error_text, invoke, setup_in
+from badinput import error_text, invoke, setup_in
 from conftest import REPO
 
 CAL = """<?xml version="1.0"?>

@@ -899,15 +899,21 @@ def test_non_finite_option_values_are_usage_errors(runner, tmp_path, emg_example
     assert not (tmp_path / "w").exists()
 
 
-def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
-    """A run of the calibrated model and its calibration in one batch: the run used to be judged
-    up to date against the old calibrated model (skipped, stale) or to run beside the calibration."""
+def _calibrated_pair(runner, setup):
+    """A calibration of ``setup``'s model, calibrated, and a run setup of its calibrated model."""
     folder = setup.parent
     cal = write_calibration(setup)
     run_cal = folder / "run_cal.xml"
     run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
                        .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
     assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    return folder, cal, run_cal
+
+
+def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
+    """A run of the calibrated model and its calibration in one batch: the run used to be judged
+    up to date against the old calibrated model (skipped, stale) or to run beside the calibration."""
+    folder, cal, run_cal = _calibrated_pair(runner, setup)
     assert runner.invoke(cli, ["run", str(run_cal)]).exit_code == 0
     edit(cal, 'hi="2"', 'hi="1.5"')  # the calibration changes: its model will, so must the run's results
     r = subprocess.run(nmsctl_cmd("batch", run_cal, cal, "-j", "2", "--summary", str(folder / "s.json")),
@@ -924,12 +930,7 @@ def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
 
 def test_slurm_refuses_a_setup_that_reads_another_tasks_results(runner, setup, tmp_path):
     """Array tasks run at once: the run of a calibrated model would read the old calibration."""
-    folder = setup.parent
-    cal = write_calibration(setup)
-    run_cal = folder / "run_cal.xml"
-    run_cal.write_text(setup.read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
-                       .replace("<resultsDirectory>out", "<resultsDirectory>out_cal"))
-    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    folder, cal, run_cal = _calibrated_pair(runner, setup)
     before = snapshot(folder)
     r = runner.invoke(cli, ["slurm", str(cal), str(run_cal), "-o", str(tmp_path / "jobs"), "--force"])
     error_line(r, 2, f"{run_cal}: reads {folder / 'cal'} (the results of {cal})", "make two arrays")

@@ -40,7 +40,6 @@ finds it there and adds ``<quantity>_lower`` / ``<quantity>_upper`` arrays to th
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
@@ -167,7 +166,7 @@ def check_resamples(setup, cache) -> None:
     from nmsctl.errors import SetupError
 
     unc = setup.uncertainty or {}
-    if not unc or resampling(setup, cache)[0] != "trials" or len(setup.trials) < 2:
+    if not unc or len(setup.trials) < 2 or resampling(setup, cache)[0] != "trials":
         return
     picks = trial_picks(len(setup.trials), int(unc["bootstrap"]), int(unc.get("seed", 0)))
     issues = []

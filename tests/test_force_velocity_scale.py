@@ -84,6 +84,10 @@ def test_calibrate_applies_it_and_writes_the_scaled_curve(tiny):
     ("nan", "give a finite number"),
     ("0,5", "use a point as the decimal separator"),
     ("half", "is not a number"),
+    ("inf", "give a finite number"),
+    ("1e400", "give a finite number"),
+    ("", "is not a number"),
+    ("50", "forceVelocityScale = 50 is outside [0, 1]"),  # a percentage for a fraction
 ])
 def test_bad_scale_is_exit_2_with_the_line(tiny, kappa, message):
     (tiny / "cal.xml").write_text(CAL.format(kappa=kappa))

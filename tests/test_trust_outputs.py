@@ -454,6 +454,31 @@ def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     assert no_leftovers(parent)
 
 
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT")])
+def test_signal_during_calibrate_keeps_previous_calibration(setup, sig, code, word):
+    """The calibrated model and calibration.json of an earlier calibration survive a signal during
+    the next one (a long annealing polish keeps it busy), with no staging left behind."""
+    cal = write_calibration(setup)
+    r = subprocess.run(nmsctl_cmd("-q", "calibrate", cal), env=subprocess_env(), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    folder = setup.parent
+    before = snapshot(folder / "cal")
+    cal.write_text(cal.read_text().replace('maxEvaluations="40" polishEvaluations="0"',
+                                           'maxEvaluations="40" polishEvaluations="200000"'))
+    proc = start_and_freeze_mid_work(nmsctl_cmd("calibrate", cal), folder, stderr=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+    proc.send_signal(sig)
+    os.kill(proc.pid, signal.SIGCONT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert err.strip().splitlines()[-1].startswith(f"nmsctl: {'interrupted' if word == 'SIGINT' else 'terminated'} "
+                                                   f"({word}); no partial results were written")
+    assert "Traceback" not in err
+    assert snapshot(folder / "cal") == before
+    assert no_leftovers(folder)
+
+
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_signal_lost_where_it_arrived_still_stops_the_commit(tmp_path):
     """Python runs signal handlers between any two bytecodes; raised inside a weakref callback the

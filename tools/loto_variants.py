@@ -19,7 +19,8 @@ piecewise ones closest to their exponential curves, :func:`nmsctl.activation.pie
 and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape factor 0 for every
 MTU and not calibrated, a = u), ``add`` (extra parameters, each ``[name, sharing, mode, lo, hi]``,
 e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``; sharing "groups" uses the
-strength groups), ``bounds`` (``{name: [lo, hi]}``: absolute range of a calibrated parameter), ``fv_scale`` (kappa
+strength groups), ``bounds`` (``{name: [lo, hi]}``: absolute range of a calibrated parameter), ``relative_bounds``
+(the same as factors of the model's value), ``fv_scale`` (kappa
 of the force-velocity curve of the setup's model file, fv -> 1 + kappa (fv - 1), replacing the
 base setup's ``<forceVelocityScale>``, not multiplied onto it), ``damping0`` (true: damping 0
 for every MTU). One JSON line per variant: mean held-out knee/ankle R² over the
@@ -33,6 +34,7 @@ walking-like trials and over all five, and per trial and DOF.
     python tools/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
     python tools/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
     python tools/loto_variants.py --round9        # issue 9, the prior weight again, with the round-8 model
+    python tools/loto_variants.py --round10       # issue 9, the tendon slack length's range
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -179,6 +181,19 @@ ROUND9 = [
     {"base": "loto", "prior": 30},
     {"base": "loto", "prior": 100},
 ]
+#: issue 9, tenth round (declared before running, after a diagnostic of the default calibrated on
+#: CrossOvers1 only — CEINMS 0.9's problem size, where the walks' held-out ankle falls to -0.79 and
+#: -0.95: putting back only the uncalibrated tendon slack lengths lifts it to 0.75 / 0.66 and the
+#: walks' knee to 0.60 / 0.60; soleus alone -0.79 -> -0.05 for a 1.4 % change. The per-MTU tendon
+#: slack length within +-15 % buys fit that does not transfer. Same criterion against the round-8
+#: default): tendon slack length within +-5 % and +-2 % of the subject's, and not calibrated.
+#: These five trials chose nine rounds already (selection optimism, said in the README).
+ROUND10 = [
+    {"base": "loto"},  # the round-8 default itself, same run and code
+    {"base": "loto", "relative_bounds": {"tendonSlackLength": [0.95, 1.05]}},
+    {"base": "loto", "relative_bounds": {"tendonSlackLength": [0.98, 1.02]}},
+    {"base": "loto", "drop": ["tendonSlackLength"]},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -242,6 +257,8 @@ def variant_setup(bases: dict, cfg: dict):
                                                        groups=strength_groups if sharing == "groups" else [])]
     for name, (lo, hi) in cfg.get("bounds", {}).items():
         st.parameters = [replace(p, lo=lo, hi=hi, mode="absolute") if p.name == name else p for p in st.parameters]
+    for name, (lo, hi) in cfg.get("relative_bounds", {}).items():
+        st.parameters = [replace(p, lo=lo, hi=hi, mode="relative") if p.name == name else p for p in st.parameters]
     if cfg.get("emd"):
         st.parameters = st.parameters + [ParameterSpec("emDelay", "single", 0.0, 0.08)]
     if "share" in cfg:
@@ -262,7 +279,7 @@ def main() -> None:
         print(__doc__)
         return
     bases = read_bases()
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8, "--round9": ROUND9}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8, "--round9": ROUND9, "--round10": ROUND10}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:

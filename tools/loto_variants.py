@@ -20,7 +20,8 @@ and the shapeFactor range becomes [0.001, 0.119]), ``linear`` (true: shape facto
 MTU and not calibrated, a = u), ``add`` (extra parameters, each ``[name, sharing, mode, lo, hi]``,
 e.g. ``["optimalFibreLength", "single", "relative", 0.85, 1.15]``; sharing "groups" uses the
 strength groups), ``bounds`` (``{name: [lo, hi]}``: absolute range of a calibrated parameter), ``relative_bounds``
-(the same as factors of the model's value), ``fv_scale`` (kappa
+(the same as factors of the model's value), ``only`` (``{name: [MTU, ...]}``: the parameter
+calibrated per listed MTU only), ``fv_scale`` (kappa
 of the force-velocity curve of the setup's model file, fv -> 1 + kappa (fv - 1), replacing the
 base setup's ``<forceVelocityScale>``, not multiplied onto it), ``damping0`` (true: damping 0
 for every MTU). One JSON line per variant: mean held-out knee/ankle R² over the
@@ -35,6 +36,7 @@ walking-like trials and over all five, and per trial and DOF.
     python tools/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
     python tools/loto_variants.py --round9        # issue 9, the prior weight again, with the round-8 model
     python tools/loto_variants.py --round10       # issue 9, the tendon slack length's range
+    python tools/loto_variants.py --round11       # issue 9, tendon slack lengths of the ankle's MTUs only
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -194,6 +196,16 @@ ROUND10 = [
     {"base": "loto", "relative_bounds": {"tendonSlackLength": [0.98, 1.02]}},
     {"base": "loto", "drop": ["tendonSlackLength"]},
 ]
+#: issue 9, eleventh round (declared before running, after round 10: narrowing or fixing the tendon
+#: slack lengths lifted the held-out knee (walking 0.554 -> 0.597-0.608, all five 0.641 ->
+#: 0.658-0.671) and cost the ankle (walking 0.761 -> 0.479-0.600); same criterion against the
+#: round-8 default): the tendon slack length calibrated (+-15 %, per MTU) only for the MTUs that
+#: cross the ankle (the knee-only MTUs keep the subject's), and only for the ankle-only MTUs.
+ANKLE_MTUS = ["gaslat_r", "gasmed_r", "perbrev_r", "perlong_r", "perter_r", "sol_r", "tibant_r"]
+ROUND11 = [
+    {"base": "loto", "only": {"tendonSlackLength": ANKLE_MTUS}},
+    {"base": "loto", "only": {"tendonSlackLength": [m for m in ANKLE_MTUS if not m.startswith("gas")]}},
+]
 WALKING = ["FastWalking", "FastWalking1", "CrossOvers1"]
 PIECEWISE_RANGE = (0.001, 0.119)
 
@@ -257,6 +269,10 @@ def variant_setup(bases: dict, cfg: dict):
                                                        groups=strength_groups if sharing == "groups" else [])]
     for name, (lo, hi) in cfg.get("bounds", {}).items():
         st.parameters = [replace(p, lo=lo, hi=hi, mode="absolute") if p.name == name else p for p in st.parameters]
+    for name, mtus in cfg.get("only", {}).items():
+        # one value per listed MTU (singleton groups); the other MTUs keep the model's value
+        st.parameters = [replace(p, sharing="groups", groups=[[m] for m in mtus]) if p.name == name else p
+                         for p in st.parameters]
     for name, (lo, hi) in cfg.get("relative_bounds", {}).items():
         st.parameters = [replace(p, lo=lo, hi=hi, mode="relative") if p.name == name else p for p in st.parameters]
     if cfg.get("emd"):
@@ -279,7 +295,7 @@ def main() -> None:
         print(__doc__)
         return
     bases = read_bases()
-    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8, "--round9": ROUND9, "--round10": ROUND10}
+    rounds = {"--round2": ROUND2, "--round3": ROUND3, "--round4": ROUND4, "--round5": ROUND5, "--round6": ROUND6, "--round7": ROUND7, "--round8": ROUND8, "--round9": ROUND9, "--round10": ROUND10, "--round11": ROUND11}
     variants = rounds[args[0]] if args and args[0] in rounds else json.loads(args[0]) if args else VARIANTS
     cache: dict = {}
     for cfg in variants:

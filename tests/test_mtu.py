@@ -9,7 +9,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
-                               fmm_eval_deriv, fmm_locate, table_eval_both)
+                               fmm_eval_deriv, fmm_locate, table_eval_both, table_locate)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
     fibre_velocity_from_history,
@@ -230,7 +230,39 @@ def test_curve_tables_give_the_same_piece_and_bits(set_name, rng):
         np.testing.assert_array_equal(res[:, 2], res[:, 3], err_msg=name)
         assert not np.any(res[:, 4]) and not np.any(res[:, 5]), name
         n_cells = int(curve.table[3])
-        assert (n_cells > 0) == (x.size > GRID_MIN_KNOTS), name
+        assert (n_cells != 0) == (x.size > GRID_MIN_KNOTS), name
+        if set_name != "ceinms":
+            # the analytic sets' Hermite tables have piecewise-uniform knots: computed pieces
+            assert -8 <= n_cells < 0, name
+
+
+@pytest.mark.parametrize("spacing", ["uniform", "two_runs", "irregular"])
+def test_dense_point_curves_locate_exactly(spacing, rng):
+    """Dense point curves: equally spaced runs get computed pieces, irregular knots the grid; both
+    find the bisection's piece (and so the same bits) everywhere."""
+    if spacing == "uniform":
+        x = np.linspace(-0.5, 2.0, 301)
+    elif spacing == "two_runs":
+        x = np.concatenate([np.linspace(0.0, 1.0, 101), np.linspace(1.0, 1.5, 401)[1:]])
+    else:
+        x = np.sort(rng.uniform(0.0, 2.0, 300))
+    curve = Curve.from_points(x, np.sin(3 * x) + x)
+    n_cells = int(curve.table[3])
+    assert (n_cells < 0) if spacing != "irregular" else (n_cells > 0)
+
+    @numba.njit
+    def pieces(tab, xk, u, hints):
+        out = np.empty((u.size, 2), dtype=np.int64)
+        for k in range(u.size):
+            out[k, 0] = table_locate(tab, u[k], hints[k])
+            out[k, 1] = fmm_locate(xk, u[k], -1)
+        return out
+
+    xk = curve.x
+    u = np.concatenate([rng.uniform(xk[0] - 1, xk[-1] + 1, 20000), xk, np.nextafter(xk, -np.inf),
+                        np.nextafter(xk, np.inf), [np.nan, np.inf, -np.inf]])
+    got = pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
+    np.testing.assert_array_equal(got[:, 0], got[:, 1])
 
 
 def test_ceinms_default_curves_at_knots():

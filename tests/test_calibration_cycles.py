@@ -176,6 +176,9 @@ def test_calibrate_cli_cycle_bootstrap_and_run_bands(gait):
     assert "bootstrap over gait cycles" in r.output and "4 cycles resampled" in r.output
     side = json.loads((gait / "cal" / "calibrated_model.xml.bootstrap.json").read_text())
     assert side["over"] == "cycles" and len(side["replicates"]) == 3
+    # out of bag: the frames of the cycles a replicate drew zero times
+    assert "frames of the cycles it drew zero times and on those it fitted" in side["prediction"]["source"]
+    assert side["prediction"]["dofs"]["knee"]["frames_out_of_bag"] > 0
     assert json.loads((gait / "cal" / "calibration.json").read_text())["bootstrap"]["cycles"]["walk"]["boundaries_s"]
     run = (gait / "run.xml").read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
     (gait / "run2.xml").write_text(run.replace('<timeRange start="0.1" end="0.9"/>', ""))
@@ -183,7 +186,9 @@ def test_calibrate_cli_cycle_bootstrap_and_run_bands(gait):
     assert r.exit_code == 0, r.output
     with h5py.File(gait / "out" / "results.h5") as h5:
         lo, hi = h5["t1"]["joint_moments_lower"][()], h5["t1"]["joint_moments_upper"][()]
+        plo, phi = h5["t1"]["joint_moments_prediction_lower"][()], h5["t1"]["joint_moments_prediction_upper"][()]
     assert np.all(lo <= hi + 1e-9) and np.any(hi - lo > 1e-6)
+    assert np.all(plo <= phi) and np.mean(phi - plo) > np.mean(hi - lo)
 
 
 def test_cycle_bootstrap_refuses_a_trial_with_fewer_than_two_cycles(gait):

@@ -145,6 +145,16 @@ def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
                for p in ident["parameters"])
     assert len(report["bootstrap"]["replicates"]) == 3
     assert (tmp_path / "cal" / "calibrated_model.xml.bootstrap.json").is_file()
+    # the prediction band's residuals: out of bag, i.e. from the trials each replicate did not draw
+    pred = report["bootstrap"]["prediction"]
+    assert "each replicate on the trials it did not draw and on those it fitted" in pred["source"]
+    drawn = [set(r["trials"]) for r in report["bootstrap"]["replicates"]]
+    assert any(len(d) < 2 for d in drawn), drawn  # (seed 2 leaves a trial out somewhere)
+    knee = pred["dofs"]["knee"]
+    assert knee["frames_out_of_bag"] > 0 and knee["frames_in_sample"] > 0 and len(knee["quantiles"]) == 200 and knee["quantiles"] == sorted(knee["quantiles"])
+    assert 0.0 <= v["prediction_band_coverage"]["held"]["knee"] <= 1.0
+    assert v["prediction_band_coverage"]["held"]["knee"] >= v["band_coverage"]["held"]["knee"]
+    assert "prediction band: knee" in r.output
 
     run = (tmp_path / "run.xml").read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
     (tmp_path / "run2.xml").write_text(run)
@@ -158,6 +168,12 @@ def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
             assert lo.shape == g[q].shape and np.all(lo <= hi + 1e-9)
         assert np.any(g["joint_moments_upper"][()] - g["joint_moments_lower"][()] > 1e-6)
         assert g["joint_moments_lower"].attrs["unit"] == "N*m"
+        plo, phi = g["joint_moments_prediction_lower"][()], g["joint_moments_prediction_upper"][()]
+        assert plo.shape == g["joint_moments"].shape and np.all(plo <= phi)
+        # wider than the parameter band (it adds the residuals' spread) on average
+        assert np.mean(phi - plo) > np.mean(g["joint_moments_upper"][()] - g["joint_moments_lower"][()])
+    assert "prediction band" in r.output
+    assert (tmp_path / "out" / "t1" / "joint_moments_prediction_upper.sto").is_file()
     assert (tmp_path / "out" / "t1" / "joint_moments_lower.sto").is_file()
     assert (tmp_path / "out" / "t1" / "muscle_forces_upper.sto").is_file()
 
@@ -248,3 +264,41 @@ def test_trial_picks_are_the_bootstraps_draws():
     rng = np.random.default_rng(7)
     expected = [rng.integers(0, 4, 4) for _ in range(5)]
     assert all(np.array_equal(a, b) for a, b in zip(trial_picks(4, 5, 7), expected))
+
+
+def test_prediction_band_is_the_quantile_range_of_prediction_plus_scaled_residual(rng):
+    from nmsctl.calibration.uncertainty import (RESIDUAL_LEVELS, moment_scale, prediction_band,
+                                                residual_quantiles)
+
+    preds = rng.normal(0.0, 1.0, (7, 50)) + np.linspace(0, 10, 50)
+    resid = rng.normal(0.0, 0.3, 5000)  # relative to the predicted range
+    q = np.asarray(residual_quantiles(np.concatenate([resid, [np.nan, np.inf]])))  # non-finite ignored
+    assert q.size == RESIDUAL_LEVELS.size and np.all(np.diff(q) >= 0)
+    lo, hi = prediction_band(preds, q, 0.9, chunk=16)  # blocks give the same as one pass
+    scale = np.ptp(preds, axis=1)
+    assert moment_scale(np.append(preds[0], np.nan)) == scale[0]
+    brute = preds[:, None, :] + scale[:, None, None] * q[None, :, None]
+    np.testing.assert_allclose(lo, np.quantile(brute.reshape(-1, 50), 0.05, axis=0))
+    np.testing.assert_allclose(hi, np.quantile(brute.reshape(-1, 50), 0.95, axis=0))
+    # rows of range 1 with offsets N(0, 1): about the 90 % range of N(., 1 + 0.09)
+    flat = np.linspace(0.0, 1.0, 40)[None, :] + rng.normal(0.0, 1.0, (400, 1))
+    lo, hi = prediction_band(flat, q, 0.9)
+    assert np.mean(hi - lo) == pytest.approx(2 * 1.645 * np.sqrt(1.09), rel=0.1)
+    assert residual_quantiles([np.nan]) == []
+    lo, hi = prediction_band(preds, [], 0.9)
+    assert np.all(np.isnan(lo)) and np.all(np.isnan(hi))
+
+
+def test_weighted_residual_quantiles_blend_two_pools(rng):
+    """Efron's .632 blend: weights make a pool count for its share whatever its size."""
+    from nmsctl.calibration.uncertainty import RESIDUAL_LEVELS, residual_quantiles
+
+    small = rng.normal(0.0, 1.0, 300)
+    big = rng.normal(10.0, 1.0, 30000)
+    w = np.concatenate([np.full(small.size, 0.5 / small.size), np.full(big.size, 0.5 / big.size)])
+    q = np.asarray(residual_quantiles(np.concatenate([small, big]), w))
+    assert q.size == RESIDUAL_LEVELS.size and np.all(np.diff(q) >= 0)
+    # half the weight below ~5 although 99 % of the samples are near 10
+    assert np.mean(q < 5.0) == pytest.approx(0.5, abs=0.01)
+    equal = residual_quantiles(big, np.ones(big.size))
+    np.testing.assert_allclose(equal, np.quantile(big, RESIDUAL_LEVELS), atol=0.01)

@@ -985,6 +985,29 @@ def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, 
     assert not (folder / "o2").exists()
 
 
+def test_bootstrap_prediction_residuals_are_checked(runner, setup):
+    """One calibration trial, multi-start: the prediction band's residuals are in-sample (said);
+    a hand-edited residual list (unsorted, or not numbers) is exit 2 naming the file."""
+    folder = setup.parent
+    cal = write_calibration(setup)
+    edit(cal, "<trial name=", '<uncertainty bootstrap="2"/><trial name=')
+    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
+    model = folder / "cal" / "calibrated_model.xml"
+    sidecar = folder / "cal" / "calibrated_model.xml.bootstrap.json"
+    side = json.loads(sidecar.read_text())
+    assert side["prediction"]["source"].startswith("in-sample residuals of the replicates (one calibration trial")
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0 and "prediction band of the joint moments" in r.output, r.output
+    for bad in (lambda q: q[::-1], lambda q: ["x"] + q[1:], lambda q: [float("nan")] + q[1:]):
+        edited = json.loads(sidecar.read_text())
+        dof = next(iter(edited["prediction"]["dofs"]))
+        edited["prediction"]["dofs"][dof]["quantiles"] = bad(side["prediction"]["dofs"][dof]["quantiles"])
+        sidecar.write_text(json.dumps(edited))
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+        error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (prediction residuals of {dof}")
+        assert not (folder / "o2").exists()
+
+
 def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setup, tmp_path):
     """README's flow with --model forgotten: the page showed the calibration beside results of the
     uncalibrated model without a word."""

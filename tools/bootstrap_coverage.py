@@ -18,7 +18,8 @@ N_REPLICATES defaults to 10. Cases:
     bootstrap and a cycle bootstrap resample the same data.
 
 Reports per DOF on the held-out trial: the fraction of frames whose recorded moment lies inside
-the band (level 0.95), the band's mean width, and the RMSE of the main calibration (for scale),
+the band (level 0.95) and inside the prediction band (the band plus the replicates' pooled
+out-of-bag residuals), their mean widths, and the RMSE of the main calibration (for scale),
 with the resampling recorded (trials drawn, cycle multiplicities). Prints one JSON line last.
 """
 from __future__ import annotations
@@ -88,6 +89,8 @@ def run_case(case: str, n: int, over: str) -> dict:
     recm = inputs.recorded_moments[:, cols]
     lo, hi = b["joint_moments_lower"][:, cols], b["joint_moments_upper"][:, cols]
     cov = coverage(lo, hi, recm)
+    plo, phi = b["joint_moments_prediction_lower"][:, cols], b["joint_moments_prediction_upper"][:, cols]
+    pcov = coverage(plo, phi, recm)
     inside_main = coverage(np.minimum(lo, pred[:, cols]), np.maximum(hi, pred[:, cols]), recm)
     objs = [r["objective"] for r in ensemble["replicates"]]
     rec.update({"method": ensemble["method"], "level": ensemble["level"],
@@ -98,6 +101,10 @@ def run_case(case: str, n: int, over: str) -> dict:
                 "cycles": {t: len(c["boundaries_s"]) for t, c in ensemble.get("cycles", {}).items()},
                 "per_dof": {d: {"coverage": cov[k], "coverage_with_main_prediction": inside_main[k],
                                 "mean_band_width_Nm": float(np.nanmean(hi[:, k] - lo[:, k])),
+                                "prediction_band_coverage": pcov[k],
+                                "mean_prediction_band_width_Nm": float(np.nanmean(phi[:, k] - plo[:, k])),
+                                "pooled_residuals": {key: ensemble["prediction"]["dofs"][d][key]
+                                                     for key in ("frames_out_of_bag", "frames_in_sample", "relative_rms_out_of_bag", "relative_rms_in_sample")},
                                 "rmse_main_Nm": float(np.sqrt(np.nanmean((pred[:, cols[k]] - recm[:, k]) ** 2)))}
                             for k, d in enumerate(dofs)}})
     return rec
@@ -116,7 +123,10 @@ def main() -> None:
         for d, m in out["per_dof"].items():
             print(f"{a.case} over={a.over} {out['held_out']} {d:<14s} in band {100 * m['coverage']:5.1f} % of frames; "
                   f"mean width {m['mean_band_width_Nm']:6.1f} N·m; RMSE of the calibrated model "
-                  f"{m['rmse_main_Nm']:6.1f} N·m")
+                  f"{m['rmse_main_Nm']:6.1f} N·m | prediction band: {100 * m['prediction_band_coverage']:5.1f} %, "
+                  f"mean width {m['mean_prediction_band_width_Nm']:6.1f} N·m (pooled residuals: "
+                  f"RMS {m['pooled_residuals']['relative_rms_out_of_bag'] or float('nan'):.3f} out of bag, "
+                  f"{m['pooled_residuals']['relative_rms_in_sample'] or float('nan'):.3f} in sample, of the predicted range)")
     print(json.dumps(out))
 
 

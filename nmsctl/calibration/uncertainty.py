@@ -32,10 +32,26 @@ moment: the model's own error (EMG, moment arms, model form) is not in it, so it
 recorded moment on held-out frames is expected to be below its nominal level; that coverage is
 reported.
 
+The **prediction band** of the joint moments adds that error. Each replicate predicts the data it
+did not see — the trials it did not draw, or the frames of the cycles it drew zero times — and
+the data it fitted. The residuals (recorded − predicted moment), each divided by the range of
+the predicted moment over its trial (:func:`moment_scale`: a running trial's error is several
+times a walk's), are pooled over the replicates per DOF, out of bag and in sample, and blended
+with Efron's .632 weights (:data:`OOB_WEIGHT`: a replicate saw about 63 % of the distinct units,
+so its out-of-bag error overstates the error of the calibration on all of them, its in-sample
+error understates it). With one trial and no cycles to resample nothing is left out, and only
+the in-sample residuals are used, which is said. The band at a frame is the pointwise quantile range,
+at the same level, of ``p_b(t) + s_b e`` over the replicates' predictions ``p_b`` (``s_b`` the
+range of ``p_b`` over the trial) and the pooled relative residuals ``e`` (stored as
+:data:`RESIDUAL_LEVELS` quantiles). It assumes that relative error's distribution is the same at
+every frame and in every trial (no autocorrelation, no phase dependence); its held-out coverage is
+reported next to the parameter band's.
+
 The replicates are stored beside the calibrated model as ``<model file>.bootstrap.json``
 (:func:`sidecar_path`) with what was resampled (``over``; for cycles the cycle boundaries of
 every trial and each replicate's multiplicities); ``nmsctl run --model <calibrated model>``
-finds it there and adds ``<quantity>_lower`` / ``<quantity>_upper`` arrays to the results.
+finds it there and adds ``<quantity>_lower`` / ``<quantity>_upper`` arrays to the results, and
+``joint_moments_prediction_lower`` / ``_upper``.
 """
 from __future__ import annotations
 
@@ -49,6 +65,106 @@ from nmsctl.model import Model
 
 #: quantities that get a band: result array key -> True when per MTU (else per DOF)
 BANDED = {"joint_moments": False, "force": True, "joint_stiffness": False}
+#: levels at which the pooled residuals are stored: midpoints of 200 equal bins, so the stored
+#: values are an equal-weight sample of the residual distribution
+RESIDUAL_LEVELS = (np.arange(200) + 0.5) / 200
+
+
+#: Efron's .632 weight: a bootstrap fit's out-of-bag error overstates the error of the fit on all
+#: the data (each replicate saw about 63.2 % of the distinct units), its in-sample error understates
+#: it; the out-of-bag pool gets this share of the weight, the in-sample pool the rest
+OOB_WEIGHT = 0.632
+
+
+def residual_quantiles(residuals, weights=None) -> list[float]:
+    """A residual pool summarised at :data:`RESIDUAL_LEVELS` (NaNs ignored; empty: []).
+
+    ``weights`` (same shape, >= 0): weighted quantiles — the value below which that share of the
+    total weight lies, with each sample's weight centred on its position (the midpoint rule, so
+    equal weights give numpy's default quantiles up to interpolation at the ends).
+    """
+    r = np.asarray(residuals, dtype=float).ravel()
+    w = np.ones_like(r) if weights is None else np.asarray(weights, dtype=float).ravel()
+    ok = np.isfinite(r) & np.isfinite(w) & (w > 0)
+    r, w = r[ok], w[ok]
+    if r.size == 0:
+        return []
+    if weights is None:
+        return [float(v) for v in np.quantile(r, RESIDUAL_LEVELS)]
+    order = np.argsort(r, kind="stable")
+    r, w = r[order], w[order]
+    centre = (np.cumsum(w) - 0.5 * w) / w.sum()
+    return [float(v) for v in np.interp(RESIDUAL_LEVELS, centre, r)]
+
+
+def moment_scale(predicted) -> float:
+    """The scale a residual is expressed in: the range of the predicted moment over the trial
+    (known without the recording, so usable at prediction time)."""
+    p = np.asarray(predicted, dtype=float)
+    p = p[np.isfinite(p)]
+    return float(np.ptp(p)) if p.size else float("nan")
+
+
+def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
+    """Pointwise quantile range of ``p_b(t) + s_b e`` over replicates ``b`` and residuals ``e``.
+
+    ``s_b`` is :func:`moment_scale` of replicate ``b``'s prediction on the trial: the residuals are
+    stored relative to the range of the predicted moment of the trial they came from, since the
+    error grows with the size of the moment (running and cutting trials have 3-5x the walks').
+
+    Parameters
+    ----------
+    predictions : array_like, shape (n_replicates, n_frames)
+        One DOF's predicted moment of every replicate on the whole trial.
+    residual_q : array_like, shape (k,)
+        Equal-weight sample of the relative residual distribution (:func:`residual_quantiles`).
+    level : float
+        Nominal level (0.95: the 2.5 % and 97.5 % quantiles).
+    chunk : int
+        Frames per block (bounds the memory to n_replicates * k * chunk values).
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (n_frames,)
+        NaN everywhere when ``residual_q`` is empty.
+    """
+    p = np.atleast_2d(np.asarray(predictions, dtype=float))
+    e = np.asarray(residual_q, dtype=float)
+    n = p.shape[1]
+    lower, upper = np.full(n, np.nan), np.full(n, np.nan)
+    if e.size == 0:
+        return lower, upper
+    q = [(1 - level) / 2, 1 - (1 - level) / 2]
+    scale = np.array([moment_scale(row) for row in p])
+    for a in range(0, n, chunk):
+        sums = (p[:, None, a:a + chunk] + scale[:, None, None] * e[None, :, None]).reshape(-1, min(chunk, n - a))
+        lower[a:a + chunk], upper[a:a + chunk] = np.quantile(sums, q, axis=0)
+    return lower, upper
+
+
+def _residual_pool(setup, model, trials, dofs, cache, frame_masks=None) -> dict[str, np.ndarray]:
+    """Recorded − predicted moments of ``model`` per DOF on ``trials`` (optionally on the frames
+    of ``frame_masks``, one boolean array per trial), divided by :func:`moment_scale` of the
+    prediction on the whole trial; frames without a recorded value dropped."""
+    from nmsctl.calibration.calibrate import trial_inputs
+    from nmsctl.pipeline import simulate
+
+    pool: dict[str, list] = {d: [] for d in dofs}
+    sub = model.subset(dofs)
+    for k, trial in enumerate(trials):
+        inputs = trial_inputs(setup, trial, model, dofs, cache)
+        if inputs.recorded_moments is None:
+            continue
+        out = simulate(inputs, sub, tendon=setup.tendon, activation_model=setup.activation,
+                       tolerance=setup.tolerance)
+        keep = np.ones(inputs.time.size, dtype=bool) if frame_masks is None else frame_masks[k]
+        for d in dofs:
+            if d in inputs.dof_names:
+                c = inputs.dof_names.index(d)
+                r = (inputs.recorded_moments[keep, c] - out["joint_moments"][keep, c]) / moment_scale(
+                    out["joint_moments"][:, c])
+                pool[d].append(r[np.isfinite(r)])
+    return {d: np.concatenate(v) if v else np.empty(0) for d, v in pool.items()}
 
 
 def _calibrated_attributes(setup) -> list[str]:
@@ -216,7 +332,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         boundaries in s, how they were found, frames inside and outside cycles) and per
         replicate ``multiplicities`` ``{trial: [count per cycle]}``.
     """
-    from nmsctl.calibration.calibrate import calibrate
+    from nmsctl.calibration.calibrate import calibrate, calibrated_dofs
 
     if over is not None:
         setup = replace(setup, uncertainty=dict(setup.uncertainty or {}, over=over))
@@ -225,6 +341,10 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
     picks = trial_picks(len(setup.trials), n_replicates, seed) if over != "cycles" else None
     attrs = _calibrated_attributes(setup)
     names = [t.name for t in setup.trials]
+    dofs = calibrated_dofs(setup)
+    pools: dict[str, list] = {d: [] for d in dofs}  # out of bag
+    fitted: dict[str, list] = {d: [] for d in dofs}  # in sample
+    in_sample = over != "cycles" and len(names) == 1  # multi-start: nothing is left out
     reps = []
     for i in range(n_replicates):
         rec = {}
@@ -234,9 +354,17 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
             weights = [cycle_frame_weights(p["frame_cycle"], m) for p, m in zip(plan, mult)]
             trials, rec["trials"] = list(setup.trials), list(names)
             rec["multiplicities"] = {p["trial"]: [int(v) for v in m] for p, m in zip(plan, mult)}
+            # out of bag: the frames of the cycles drawn zero times
+            oob_trials = fit_trials = list(setup.trials)
+            oob_masks = [(p["frame_cycle"] >= 0) & (np.asarray(m)[np.maximum(p["frame_cycle"], 0)] == 0)
+                         for p, m in zip(plan, mult)]
+            fit_masks = [~mask for mask in oob_masks]
         else:
             pick = picks[i]
             trials, rec["trials"] = [setup.trials[j] for j in pick], [names[j] for j in pick]
+            oob_trials = [] if in_sample else [t for j, t in enumerate(setup.trials) if j not in set(pick)]
+            fit_trials = [setup.trials[j] for j in sorted(set(pick))]
+            oob_masks = fit_masks = None
         opts = dict(setup.optimizer_options, seed=int(setup.optimizer_options.get("seed", 0)) + seed + i + 1)
         sub = replace(setup, trials=trials, optimizer_options=opts, validation_trials=[], leave_one_trial_out=False)
         res = calibrate(sub, progress=(lambda s, n, b, i=i: progress(f"bootstrap {i + 1}/{n_replicates}: {s}", n, b))
@@ -244,6 +372,10 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
                         require_moments=False)
         reps.append(dict(rec, objective=res.objective, evaluations=sum(st.n_evaluations for st in res.steps),
                          parameters={m.name: {a: float(getattr(m, a)) for a in attrs} for m in res.model.mtus}))
+        for target, tr, masks in ((pools, oob_trials, oob_masks), (fitted, fit_trials, fit_masks)):
+            if tr:
+                for d, r in _residual_pool(setup, res.model, tr, dofs, cache, masks).items():
+                    target[d].append(r)
     if over == "cycles":
         method = "bootstrap over gait cycles (stratified by calibration trial)"
     else:
@@ -254,6 +386,29 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
                                       "frames_in_cycles": int((p["frame_cycle"] >= 0).sum()),
                                       "frames_outside_cycles_weight_1": int((p["frame_cycle"] < 0).sum())}
                          for p in plan}
+    oob = {d: np.concatenate(v) if v else np.empty(0) for d, v in pools.items()}
+    ins = {d: np.concatenate(v) if v else np.empty(0) for d, v in fitted.items()}
+    per_dof = {}
+    for d in dofs:
+        a, b = oob[d], ins[d]
+        if a.size and b.size:  # Efron's .632 blend of the two pools
+            r = np.concatenate([a, b])
+            w = np.concatenate([np.full(a.size, OOB_WEIGHT / a.size), np.full(b.size, (1 - OOB_WEIGHT) / b.size)])
+        else:
+            r, w = (a, None) if a.size else (b, None)
+        rms = lambda x: float(np.sqrt(np.mean(x ** 2))) if x.size else None  # noqa: E731
+        per_dof[d] = {"frames_out_of_bag": int(a.size), "frames_in_sample": int(b.size),
+                      "relative_rms_out_of_bag": rms(a), "relative_rms_in_sample": rms(b),
+                      "quantiles": residual_quantiles(r, w)}
+    out["prediction"] = {
+        "source": ("in-sample residuals of the replicates (one calibration trial, multi-start: nothing was "
+                   "left out, so the band is narrower than an unseen trial's error)" if in_sample else
+                   f"{OOB_WEIGHT:g} out-of-bag + {1 - OOB_WEIGHT:.3g} in-sample residuals (Efron's .632 blend): each "
+                   "replicate on the " + ("frames of the cycles it drew zero times" if over == "cycles" else
+                                          "trials it did not draw") + " and on those it fitted"),
+        "scale": "residuals relative to the range of the predicted moment over their trial",
+        "dofs": per_dof,
+    }
     out["replicates"] = reps
     return out
 
@@ -289,6 +444,15 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
     for k, v in stacks.items():
         lo, hi = np.quantile(np.stack(v), q, axis=0)
         res[f"{k}_lower"], res[f"{k}_upper"] = lo, hi
+    per_dof = (ensemble.get("prediction") or {}).get("dofs")
+    if per_dof is not None:
+        moments = np.stack(stacks["joint_moments"])  # (replicates, frames, DOFs)
+        lo = np.full(moments.shape[1:], np.nan)
+        hi = np.full(moments.shape[1:], np.nan)
+        for c, d in enumerate(inputs.dof_names):
+            if d in per_dof:
+                lo[:, c], hi[:, c] = prediction_band(moments[:, :, c], per_dof[d]["quantiles"], level)
+        res["joint_moments_prediction_lower"], res["joint_moments_prediction_upper"] = lo, hi
     return res
 
 
@@ -335,4 +499,10 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
             for d, c in zip(res.dof_names, cov):
                 if d in res.metrics:
                     res.metrics[d]["band_coverage"] = c
+            if "joint_moments_prediction_lower" in res.arrays:
+                cov = coverage(res.arrays["joint_moments_prediction_lower"], res.arrays["joint_moments_prediction_upper"],
+                               inputs.recorded_moments)
+                for c_, (d, c) in enumerate(zip(res.dof_names, cov)):
+                    if d in res.metrics and np.isfinite(res.arrays["joint_moments_prediction_lower"][:, c_]).any():
+                        res.metrics[d]["prediction_band_coverage"] = c
     return ensemble

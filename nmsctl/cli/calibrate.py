@@ -5,6 +5,7 @@ import json
 import time
 
 import click
+import numpy as np
 
 from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
 
@@ -93,10 +94,13 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
             info(ctx, f"  {trial}: {len(c['boundaries_s'])} cycles resampled, {c['frames_outside_cycles_weight_1']} "
                       "frames outside complete cycles kept with weight 1")
         if s.validation_trials:
-            report["validation"]["band_coverage"] = _coverage(s, result.model, ensemble, cache)
-            for trial, dofs in report["validation"]["band_coverage"].items():
+            cov, pred_cov = _coverage(s, result.model, ensemble, cache)
+            report["validation"]["band_coverage"] = cov
+            report["validation"]["prediction_band_coverage"] = pred_cov
+            for trial, dofs in cov.items():
                 info(ctx, "  band coverage on " + trial + ": " +
-                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()))
+                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()) + "; prediction band: " +
+                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in pred_cov[trial].items()))
         write_sidecar(ensemble, model_file)
         report["bootstrap"] = ensemble
     # the trials' input warnings (clipped excitation samples, angles outside the splines, frames the
@@ -114,13 +118,14 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
     info(ctx, f"wrote {s.calibrated_model} and {s.results_dir / 'calibration.json'} in {elapsed:.1f} s")
 
 
-def _coverage(s, model, ensemble, cache) -> dict:
-    """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF."""
+def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
+    """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF, and
+    in the prediction band (DOFs without pooled residuals left out)."""
     from nmsctl.calibration.calibrate import trial_inputs, calibrated_dofs
     from nmsctl.calibration.uncertainty import bands, coverage
 
     dofs = calibrated_dofs(s)
-    out = {}
+    out, pred = {}, {}
     for trial in s.validation_trials:
         inputs = trial_inputs(s, trial, model, dofs, cache)
         b = bands(inputs, model.subset(dofs), ensemble, tendon=s.tendon, activation_model=s.activation,
@@ -129,4 +134,7 @@ def _coverage(s, model, ensemble, cache) -> dict:
         cov = coverage(b["joint_moments_lower"][:, cols], b["joint_moments_upper"][:, cols],
                        inputs.recorded_moments[:, cols])
         out[trial.name] = dict(zip(dofs, cov))
-    return out
+        lo, hi = b["joint_moments_prediction_lower"][:, cols], b["joint_moments_prediction_upper"][:, cols]
+        cov = coverage(lo, hi, inputs.recorded_moments[:, cols])
+        pred[trial.name] = {d: c for k, (d, c) in enumerate(zip(dofs, cov)) if np.isfinite(lo[:, k]).any()}
+    return out, pred

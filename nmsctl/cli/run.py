@@ -71,6 +71,9 @@ def run(ctx, setup, output, template, model_path, check):
         if ensemble is not None:
             info(ctx, f"bands: {100 * ensemble['level']:g} % over {len(ensemble['replicates'])} calibration "
                       f"replicates ({ensemble['method']}): <quantity>_lower/_upper in results.h5 and .sto")
+            if ensemble.get("prediction"):
+                info(ctx, "prediction band of the joint moments (+ pooled residuals: "
+                          f"{ensemble['prediction']['source']}): joint_moments_prediction_lower/_upper")
         prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation,
                                                   "compatibility": s.compatibility or "none",
                                                   "mode": s.mode.kind if s.mode is not None else "openLoop"})
@@ -81,5 +84,7 @@ def run(ctx, setup, output, template, model_path, check):
             info(ctx, f"warning: {w}")
         for dof, m in res.metrics.items():
             info(ctx, f"{res.name}  {dof:<16s} R2 {m['r2']:7.3f}  RMSE {m['rmse']:8.3f} N*m  NRMSE {m['nrmse']:6.3f}"
-                 + (f"  in band {100 * m['band_coverage']:.0f} %" if "band_coverage" in m else ""))
+                 + (f"  in band {100 * m['band_coverage']:.0f} %" if "band_coverage" in m else "")
+                 + (f", prediction band {100 * m['prediction_band_coverage']:.0f} %"
+                    if "prediction_band_coverage" in m else ""))
     info(ctx, f"wrote {s.results_dir} ({len(results)} trials) in {time.perf_counter() - t0:.2f} s")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from pathlib import Path
 
 from nmsctl.errors import DataFileError, Issue
@@ -50,6 +51,11 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
+        for dof, p in (data.get("prediction") or {}).get("dofs", {}).items():
+            q = p["quantiles"]
+            if not (isinstance(q, list) and all(isinstance(v, (int, float)) and math.isfinite(v) for v in q)
+                    and q == sorted(q)):
+                raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
     except (ValueError, KeyError, TypeError) as e:
         raise DataFileError([Issue(path, None, "bootstrap", f"not a readable bootstrap file ({e}); delete it or "
                                    "re-run nmsctl calibrate with <uncertainty bootstrap=...>")]) from None

@@ -125,8 +125,12 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
     band = None
     if "joint_moments_lower" in trial and "joint_moments_upper" in trial:
         band = (trial["joint_moments_lower"], trial["joint_moments_upper"])
+    pband = None
+    if "joint_moments_prediction_lower" in trial and "joint_moments_prediction_upper" in trial:
+        pband = (trial["joint_moments_prediction_lower"], trial["joint_moments_prediction_upper"])
     wins = _windows(t, window_s)
-    uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w, band=band)) for w in wins]
+    uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w, band=band, prediction_band=pband))
+            for w in wins]
     signs = "; ".join(f"{dof_label(d)}: {sign_note(d)}" for d in dofs)
     inner = table + ('<p class="note">NRMSE = RMSE / range of the inverse-dynamics moment. Signs: a positive moment '
                      f"acts about the coordinate's positive direction (OpenSim) — {esc(signs)}.</p>")
@@ -134,6 +138,11 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
         inner += ('<p class="note">Shaded: the calibration bootstrap band (pointwise quantiles over the '
                   "bootstrap calibrations). It is the spread caused by which data the calibration got and which "
                   "optimum it found, not a prediction interval for the recorded moment.</p>")
+    if pband is not None:
+        inner += ('<p class="note">Dashed: the prediction band — the bootstrap predictions plus the pooled '
+                  "residuals of each bootstrap calibration on the data it did not see (the trials or cycles it "
+                  "did not draw): an estimate of where an unseen trial's recorded moment lies, assuming the same "
+                  "error distribution at every frame.</p>")
     inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")
     if use_c:
         pc = normalise_cycles(t, pred, cycles)
@@ -326,6 +335,13 @@ def validation_tables(val: dict) -> str:
                        f'<td>{fmt(100 * c, 1)} %</td></tr>' for tr, dofs in cov.items() for dof, c in dofs.items())
         out += ('<h3>bootstrap band coverage on held-out frames</h3><table><tr><th class="l">trial</th>'
                 f'<th class="l">DOF</th><th>recorded moment inside the band</th></tr>{rows}</table>')
+    pcov = val.get("prediction_band_coverage")
+    if pcov:
+        rows = "".join(f'<tr><td class="l">{esc(tr)}</td><td class="l">{esc(dof_label(dof))}</td>'
+                       f'<td>{fmt(100 * c, 1)} %</td></tr>' for tr, dofs in pcov.items() for dof, c in dofs.items())
+        out += ('<h3>prediction band coverage on held-out frames</h3><table data-kind="prediction_band_coverage">'
+                '<tr><th class="l">trial</th><th class="l">DOF</th><th>recorded moment inside the prediction band'
+                f'</th></tr>{rows}</table>')
     return out
 
 

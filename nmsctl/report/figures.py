@@ -61,11 +61,11 @@ def _band(ax, x, stack, color, label=None, lw=1.4):
     ax.plot(x, m, color=color, lw=lw, label=label)
 
 
-def moments_time(time, pred, rec, dofs, metrics, window, band=None):
+def moments_time(time, pred, rec, dofs, metrics, window, band=None, prediction_band=None):
     """Predicted vs inverse-dynamics moments over ``window`` (t0, t1), one row per DOF.
 
     ``band`` = (lower, upper), arrays shaped like ``pred``: the calibration bootstrap band,
-    shaded around the prediction."""
+    shaded around the prediction; ``prediction_band`` likewise, drawn as dashed edges."""
     plt = pyplot()
     n = len(dofs)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n + 0.4), squeeze=False, sharex=True)
@@ -75,6 +75,10 @@ def moments_time(time, pred, rec, dofs, metrics, window, band=None):
         if band is not None:
             ax.fill_between(time[sel], band[0][sel, k], band[1][sel, k], color=C_MODEL, alpha=0.2, lw=0,
                             label="bootstrap band")
+        if prediction_band is not None and np.isfinite(prediction_band[0][sel, k]).any():
+            for j, edge in enumerate(prediction_band):
+                ax.plot(time[sel], edge[sel, k], color=C_MODEL, lw=0.8, ls="--",
+                        label="prediction band" if j == 0 else None)
         if rec is not None:
             ax.plot(time[sel], rec[sel, k], color=C_ID, lw=1.5, label="inverse dynamics")
         ax.plot(time[sel], pred[sel, k], color=C_MODEL, lw=1.2, label="nmsctl")
@@ -93,6 +97,8 @@ def _metric_text(m):
     text = f" — R² {m['r2']:.2f}, RMSE {m['rmse']:.1f} N·m, NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.2f}"
     if m.get("band_coverage") is not None:
         text += f", {100 * m['band_coverage']:.0f} % of frames in the band"
+    if m.get("prediction_band_coverage") is not None:
+        text += f", {100 * m['prediction_band_coverage']:.0f} % in the prediction band"
     return text
 
 

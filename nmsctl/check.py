@@ -225,6 +225,43 @@ def check_calibration_range(name: str, lo: float, hi: float, admissible, *, base
     return lo, hi
 
 
+def check_compounded_range(name: str, reach: dict, admissible, earlier_steps, *, path=None, line=None,
+                           element="relative", issues=None):
+    """Check the values a parameter can reach over several calibration steps.
+
+    Each step starts from the previous step's result, so a relative range multiplies the earlier
+    steps' ranges (and applies to an earlier absolute range's values).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's XML name.
+    reach : dict
+        ``{mtu: (lowest, highest)}`` value this step's relative range can give, the earlier steps
+        included.
+    admissible : tuple
+        ``(low, high, low_open, high_open)`` (:data:`nmsctl.specs.ADMISSIBLE`).
+    earlier_steps : list of str
+        The steps whose ranges this one compounds.
+
+    Returns
+    -------
+    bool
+        True when every reachable value is admissible; else False (problem appended to
+        ``issues``, or raised).
+    """
+    out = [(m, a, b) for m, (a, b) in reach.items() if not (_within(a, *admissible) and _within(b, *admissible))]
+    if not out:
+        return True
+    shown = ", ".join(f"{m} [{a:.4g}, {b:.4g}]" for m, a, b in out[:3]) + (f", ... ({len(out) - 3} more)"
+                                                                          if len(out) > 3 else "")
+    steps = ", ".join(repr(s) for s in earlier_steps)
+    _fail(Issue(path, line, element, f"{name}: this step's factors apply to the values calibrated in step {steps}, "
+                f"so the ranges multiply and the values can reach {shown}, outside the admissible "
+                f"{_interval(*admissible)}; narrow the ranges or give this step an <absolute> range"), issues)
+    return False
+
+
 def inside(path, folder) -> bool:
     """True when ``path`` resolves to ``folder`` or to something below it (symlinks followed)."""
     p, f = Path(path).resolve(), Path(folder).resolve()

@@ -206,3 +206,41 @@ def test_calibration_prints_the_trials_input_warnings(tmp_path):
     line = "t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"
     assert warning_lines(out) == [f"warning: {line}"]
     assert json.loads((tmp_path / "cal" / "calibration.json").read_text())["warnings"] == [line]
+
+
+def _two_steps(first: str, second: str) -> str:
+    """CAL with a second step on the same DOF (``second`` its parameter) after ``first``."""
+    step2 = ('  <step name="s2">\n    <dofs>knee</dofs>\n    ' + second + "\n  </step>\n  <trial name=\"t1\">")
+    return CAL.replace(PARAMETER, first).replace('  <trial name="t1">', step2, 1)
+
+
+def test_relative_ranges_compounding_over_steps_beyond_the_model_range_is_exit_2(tmp_path):
+    """Each step starts from the previous one's result, so relative factors multiply: c1 x [0.5, 1.6]
+    twice reaches -1.28 (the model refuses c1 <= -1) although each step alone stays inside."""
+    setup_in(tmp_path)
+    c1 = _param("c1", "relative", 0.5, 1.6, "single")
+    text = _two_steps(c1, c1)
+    (tmp_path / "cal.xml").write_text(text)
+    rows = text.splitlines()
+    line = len(rows) - rows[::-1].index("    " + c1)  # the second step's parameter
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"),
+               f"cal.xml:{line}: <relative>: c1: this step's factors apply to the values calibrated in step 's1', "
+               "so the ranges multiply and the values can reach", "flexor [-1.28, -0.125]",
+               "outside the admissible (-1, 0); narrow the ranges or give this step an <absolute> range")
+    assert not (tmp_path / "cal").exists()
+    # an absolute first step, then a relative one on its values: the same check
+    text = _two_steps(_param("c1", "absolute", -0.9, -0.2, "single"), _param("c1", "relative", 0.5, 1.2, "single"))
+    (tmp_path / "cal.xml").write_text(text)
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"), "c1: this step's factors apply to the values calibrated "
+               "in step 's1'", "[-1.08, -0.1]")
+
+
+def test_relative_ranges_compounding_inside_the_model_range_is_a_warning(tmp_path):
+    setup_in(tmp_path)
+    s = _param("strengthCoefficient", "relative", 0.8, 1.25)
+    (tmp_path / "cal.xml").write_text(_two_steps(s, s))
+    code, out = invoke("calibrate", tmp_path / "cal.xml")
+    assert code == 0, out
+    assert ("parameter strengthCoefficient: step 's2''s relative range applies to the values calibrated in step "
+            "'s1', so the ranges multiply" in out), out
+    assert "0.64-1.562 of the model's value" in out, out

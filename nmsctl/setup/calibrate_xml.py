@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nmsctl.check import check_calibration_range, check_name, check_range
+from nmsctl.check import check_calibration_range, check_compounded_range, check_name, check_range
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
@@ -178,6 +178,7 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             steps.append(step)
     if not children(root, "step"):
         issues.append(Issue(path, root.sourceline, "nmsctlCalibration", "no <step> given; add at least one"))
+    _check_compounding(steps, model, activation, path, issues, warnings)
     all_dofs = sorted({d for s in steps for d in s.dofs}) or None
     trials, files = read_trials(root, path, issues, model, all_dofs)
     inputs += files
@@ -270,6 +271,50 @@ def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:
         issues.append(Issue(path, el.sourceline, "calibratedModel", f"'{name}' must end with .xml (it is a model file)"))
         return default
     return name
+
+
+def _check_compounding(steps, model, activation, path, issues, warnings) -> None:
+    """A parameter calibrated in several steps: each step starts from the previous one's result,
+    so a relative range multiplies the earlier ranges. Every value the steps can reach together
+    must be admissible (else exit 2 at the later step's parameter); when ranges compound and stay
+    admissible, a warning says how far they reach."""
+    if model is None:
+        return
+    reach: dict = {}  # (attribute, mtu) -> (lowest, highest, steps that set it)
+    for st in steps:
+        known = [d for d in st.dofs if d in model.dof_names]
+        step_mtus = model.subset(known).mtu_names if known else []
+        for spec in st.parameters:
+            attr = spec.attribute
+            mtus = step_mtus if spec.sharing != "groups" else [m for g in spec.groups for m in g if m in step_mtus]
+            compounded, earlier = {}, []
+            for m in mtus:
+                v = float(model.parameter_array(attr, [m])[0])
+                lo0, hi0, via = reach.get((attr, m), (v, v, []))
+                if spec.mode == "absolute":
+                    new = (spec.lo, spec.hi)
+                else:
+                    ends = (lo0 * spec.lo, lo0 * spec.hi, hi0 * spec.lo, hi0 * spec.hi)
+                    new = (min(ends), max(ends))
+                    if via:
+                        compounded[m] = new
+                        earlier = list(dict.fromkeys(earlier + via))
+                reach[(attr, m)] = (*new, via + [st.name])
+            if not compounded:
+                continue
+            admissible = ADMISSIBLE[attr]
+            if attr == "shape_factor":
+                admissible = (*SHAPE_FACTOR_RANGES[activation], True, False)
+            if check_compounded_range(spec.name, compounded, admissible, earlier, path=path, line=spec.line,
+                                      issues=issues) and warnings is not None:
+                m0 = next(iter(compounded))
+                base = float(model.parameter_array(attr, [m0])[0])
+                a, b = compounded[m0]
+                span = f"{min(a, b) / base:.4g}-{max(a, b) / base:.4g} of the model's value" if base else \
+                    f"[{a:.4g}, {b:.4g}]"
+                warnings.append(f"{path.name}:{spec.line}: parameter {spec.name}: step '{st.name}''s relative range "
+                                f"applies to the values calibrated in step {', '.join(repr(x) for x in earlier)}, so "
+                                f"the ranges multiply ({m0}: {span}); give an <absolute> range if that is not meant")
 
 
 def _starts_outside(spec: ParameterSpec, model: Model, step_mtus, path: Path) -> str | None:

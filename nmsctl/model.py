@@ -172,9 +172,12 @@ class Model:
         """The model with its force–velocity curve pulled toward 1: ``1 + kappa (fv(v) - 1)``.
 
         ``kappa = 1`` is the model itself (returned unchanged, any curve set), ``0`` removes the velocity
-        dependence of the active force (every point exactly 1). The curve's points are scaled, which is exact because the interpolating spline
+        dependence of the active force (every point exactly 1). A point curve's points are scaled, which is exact because the interpolating spline
         through them is linear in the values; the result is an ordinary point curve, so the model
-        is written (nmsctl or CEINMS format) and read back unchanged.
+        is written (nmsctl or CEINMS format) and read back unchanged. The analytic sets of OpenSim's
+        muscle classes (``deGrooteFregly2016``, ``thelen2003``) get the product of the scales as
+        their ``forceVelocityScale`` curve parameter (``<curveParameters>`` in the model file): the
+        published formula is scaled and tabulated like the original.
 
         Parameters
         ----------
@@ -188,25 +191,28 @@ class Model:
         Raises
         ------
         ValueError
-            ``kappa`` outside [0, 1], a force–velocity curve that is not given by points (the
-            analytic curve sets of OpenSim's muscle classes), or a ``forceVelocityScale``
-            provenance item (the scale the model's curve already has) that is not in [0, 1].
+            ``kappa`` outside [0, 1], or a ``forceVelocityScale`` provenance item (the scale the
+            model's point curve already has) that is not in [0, 1].
         """
         kappa = float(kappa)
         if not 0.0 <= kappa <= 1.0:
             raise ValueError(f"force-velocity scale {kappa!r} must be in [0, 1]")
         if kappa == 1.0:  # the model itself, whatever its curves
             return self
+        analytic = "forceVelocity" not in self.curves and self.curve_set != "ceinms"
         if "forceVelocity" in self.curves:
             x, y = self.curves["forceVelocity"]
         elif self.curve_set == "ceinms":
             from nmsctl.mtu.curves import CurveSet  # CEINMS' default points
 
             x, y = CurveSet.ceinms_default().force_velocity.x, CurveSet.ceinms_default().force_velocity.y
-        else:
-            raise ValueError(f"the model's force-velocity curve is the analytic '{self.curve_set}' one, not points; "
-                             "a force-velocity scale needs a point curve (CEINMS curves, or "
-                             "<curve name=\"forceVelocity\"> in the model)")
+        if analytic:
+            # the analytic sets (OpenSim's muscle classes) take the scale as a curve parameter:
+            # the published formula scaled, tabulated like the original
+            earlier_kappa = float(self.curve_parameters.get("forceVelocityScale", 1.0))
+            params = {**self.curve_parameters, "forceVelocityScale": kappa * earlier_kappa}
+            return replace(self, curve_parameters=params,
+                           provenance={**self.provenance, "forceVelocityScale": f"{kappa * earlier_kappa:g}"})
         # kappa y + (1 - kappa) is 1 + kappa (y - 1), and exactly y at kappa 1 and 1 at kappa 0
         y = kappa * np.asarray(y, dtype=float) + (1.0 - kappa)
         earlier = self.provenance.get("forceVelocityScale", "1")

@@ -108,10 +108,13 @@ def test_degroote_curves_match_opensim_samples():
 @pytest.mark.requires_data
 def test_curve_parameter_defaults_are_opensims():
     ref = json.loads(shared_path("opensim-reference", "curve_params.json").read_text())
+    ours = {"forceVelocityScale"}  # nmsctl's own parameter of every analytic set, not OpenSim's
     for key, value in CURVE_SET_PARAMETERS["thelen2003"].items():
-        assert ref["Thelen2003Muscle"][key] == pytest.approx(value), key
+        if key not in ours:
+            assert ref["Thelen2003Muscle"][key] == pytest.approx(value), key
     for key, value in CURVE_SET_PARAMETERS["deGrooteFregly2016"].items():
-        assert ref["DeGrooteFregly2016Muscle"][key] == pytest.approx(value), key
+        if key not in ours:
+            assert ref["DeGrooteFregly2016Muscle"][key] == pytest.approx(value), key
 
 
 def test_named_sets_validate_names_and_parameters():

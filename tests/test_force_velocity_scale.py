@@ -56,13 +56,38 @@ def test_scaled_curve_is_one_plus_kappa_times_the_deviation(tiny, rng, kappa):
     assert np.allclose(curve_set(twice).force_velocity(v), 1.0 + 0.5 * kappa * (fv(v) - 1.0), atol=1e-12)
 
 
-def test_refused_outside_unit_interval_and_for_analytic_curves(tiny):
+def test_refused_outside_unit_interval(tiny):
     model = read_model(tiny / "model.xml")
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="must be in"):
             model.with_force_velocity_scale(bad)
-    with pytest.raises(ValueError, match="analytic 'thelen2003'"):
-        replace(model, curve_set="thelen2003").with_force_velocity_scale(0.5)
+        with pytest.raises(ValueError, match="must be in"):
+            replace(model, curve_set="thelen2003").with_force_velocity_scale(bad)
+
+
+@pytest.mark.parametrize("name", ["thelen2003", "deGrooteFregly2016"])
+def test_analytic_sets_take_the_scale_as_a_curve_parameter(tiny, rng, name):
+    """OpenSim's curve sets: the published force-velocity formula scaled and tabulated like the
+    original (its table is kappa * table + 1 - kappa), the other curves the same bits."""
+    from nmsctl.mtu.curves import analytic_curves
+
+    model = replace(read_model(tiny / "model.xml"), curve_set=name)
+    scaled = model.with_force_velocity_scale(0.5)
+    assert scaled.curve_parameters == {"forceVelocityScale": 0.5} and scaled.curves == {}
+    assert scaled.provenance["forceVelocityScale"] == "0.5"
+    v = rng.uniform(-1.2, 1.2, 2000)
+    full, half = curve_set(model), curve_set(scaled)
+    assert np.allclose(half.force_velocity(v), 1.0 + 0.5 * (full.force_velocity(v) - 1.0), rtol=0, atol=1e-13)
+    assert np.allclose(half.force_velocity.derivative(v), 0.5 * full.force_velocity.derivative(v), rtol=0, atol=1e-12)
+    exact = analytic_curves(name, forceVelocityScale=0.5)
+    assert np.allclose(exact.value("force_velocity", v), 1.0 + 0.5 * (analytic_curves(name).value("force_velocity", v) - 1.0))
+    for c in ("active_force_length", "passive_force_length", "tendon_force_strain"):
+        assert np.array_equal(getattr(half, c).table, getattr(full, c).table), c
+    # kappa 1 is the published set itself; twice multiplies
+    assert np.array_equal(curve_set(replace(model, curve_parameters={"forceVelocityScale": 1.0})).force_velocity.table,
+                          full.force_velocity.table)
+    twice = scaled.with_force_velocity_scale(0.5)
+    assert twice.curve_parameters["forceVelocityScale"] == 0.25 and twice.provenance["forceVelocityScale"] == "0.25"
 
 
 def test_calibrate_applies_it_and_writes_the_scaled_curve(tiny):
@@ -97,13 +122,31 @@ def test_bad_scale_is_exit_2_with_the_line(tiny, kappa, message):
     assert not (tiny / "cal").exists()
 
 
-def test_analytic_curve_set_is_exit_2(tiny):
+def test_analytic_curve_set_calibrates_and_runs_with_the_scale(tiny):
     m = (tiny / "model.xml").read_text().replace("<defaults>", "<defaults>\n    <curveSet>thelen2003</curveSet>")
     (tiny / "model.xml").write_text(m)
     (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
     r = CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")])
+    assert r.exit_code == 0, r.output
+    written = read_model(tiny / "cal" / "calibrated_model.xml")
+    assert written.curve_set == "thelen2003" and written.curve_parameters == {"forceVelocityScale": 0.5}
+    assert "<forceVelocityScale>0.5</forceVelocityScale>" in (tiny / "cal" / "calibrated_model.xml").read_text()
+    run = (tiny / "run.xml").read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
+    (tiny / "run2.xml").write_text(run)
+    r = CliRunner().invoke(cli, ["run", str(tiny / "run2.xml")])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("value, message", [("1.5", "forceVelocityScale = 1.5 must be in [0, 1]"),
+                                            ("-1", "forceVelocityScale = -1 must be in [0, 1]")])
+def test_model_file_scale_outside_unit_interval_is_exit_2(tiny, value, message):
+    m = (tiny / "model.xml").read_text().replace(
+        "<defaults>", "<defaults>\n    <curveSet>thelen2003</curveSet>\n    <curveParameters><forceVelocityScale>"
+        f"{value}</forceVelocityScale></curveParameters>")
+    (tiny / "model.xml").write_text(m)
+    r = CliRunner().invoke(cli, ["run", str(tiny / "run.xml")])
     assert r.exit_code == 2, r.output
-    assert "cal.xml:5" in r.output and "analytic 'thelen2003'" in r.output and "Traceback" not in r.output
+    assert "model.xml:" in r.output and message in r.output and "Traceback" not in r.output
 
 
 @pytest.mark.parametrize("fmt", ["nmsctl", "ceinms"])

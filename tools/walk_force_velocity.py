@@ -2,11 +2,12 @@
 
     python tools/walk_force_velocity.py          # about 1 min on 2 shared cores; needs ../shared/data
 
-setups/calibrate_gait_ceinms_rt_walk36_walk45.xml's model uses the analytic Thelen 2003 curves,
-which ``<forceVelocityScale>`` refuses (it scales point curves exactly). Here the model's
-force-velocity curve is sampled on a dense grid over the clipped velocity range [-1, 1] (the
-kernels clip the normalised velocity there), given to the model as a point curve and scaled,
-fv -> 1 + kappa (fv - 1); the sampled curve's largest deviation from the analytic one is printed.
+setups/calibrate_gait_ceinms_rt_walk36_walk45.xml's model uses the analytic Thelen 2003 curves.
+Their force-velocity formula is scaled exactly, fv -> 1 + kappa (fv - 1) (the ``forceVelocityScale``
+curve parameter, as ``<forceVelocityScale>`` in a calibration setup does). For comparison with
+the first check (made before the analytic sets took the scale) the tool also runs the sampled
+variant: the curve sampled on a dense grid over [-1.1, 1.1], given as points and scaled; the
+sampled curve's largest deviation from the analytic one is printed.
 Each variant is calibrated on one walk and scores the other (the setup's leave-one-trial-out):
 the setup as shipped, kappa 0.5, and kappa 0.5 with one calibrated maximum contraction velocity
 (5-20 l0/s) and one damping (0-0.1) for all MTUs (as the CEINMS test-data default). One JSON
@@ -54,8 +55,9 @@ def main(argv) -> None:
     points = replace(setup.model, curves={**setup.model.curves, "forceVelocity": (x, y)})
     velocity = [ParameterSpec("maxContractionVelocity", "global", 5.0, 20.0, mode="absolute"),
                 ParameterSpec("damping", "global", 0.0, 0.1, mode="absolute")]
-    variants = {"as shipped": (setup.model, []), "kappa 0.5": (points.with_force_velocity_scale(0.5), []),
-                "kappa 0.5 + velocity and damping": (points.with_force_velocity_scale(0.5), velocity)}
+    variants = {"as shipped": (setup.model, []), "kappa 0.5": (setup.model.with_force_velocity_scale(0.5), []),
+                "kappa 0.5 + velocity and damping": (setup.model.with_force_velocity_scale(0.5), velocity),
+                "kappa 0.5, sampled points (first check)": (points.with_force_velocity_scale(0.5), [])}
     cache: dict = {}
     for label, (model, extra) in variants.items():
         s = copy.deepcopy(setup)

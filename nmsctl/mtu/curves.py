@@ -892,17 +892,36 @@ class _AnalyticCurves:
 
     NAME = ""
     DEFAULTS: dict = {}
+    #: nmsctl's own parameters of every analytic set (not OpenSim properties):
+    #: ``forceVelocityScale`` kappa in [0, 1] makes the force-velocity curve 1 + kappa (fv - 1)
+    #: (the calibration setups' ``<forceVelocityScale>``; 1 is the published curve, bit for bit)
+    COMMON = {"forceVelocityScale": 1.0}
 
     def __init__(self, **params):
-        unknown = sorted(set(params) - set(self.DEFAULTS))
+        known = {**self.DEFAULTS, **self.COMMON}
+        unknown = sorted(set(params) - set(known))
         if unknown:
             raise ValueError(f"curve set '{self.NAME}': unknown parameter(s) {', '.join(unknown)}; "
-                             f"expected {', '.join(self.DEFAULTS)}")
-        self.params = {k: float(params.get(k, v)) for k, v in self.DEFAULTS.items()}
+                             f"expected {', '.join(known)}")
+        self.params = {k: float(params.get(k, v)) for k, v in known.items()}
         for k, v in self.params.items():
             if not math.isfinite(v):
                 raise ValueError(f"curve set '{self.NAME}': {k} = {v!r} must be finite")
+        if not 0.0 <= self.params["forceVelocityScale"] <= 1.0:
+            raise ValueError(f"curve set '{self.NAME}': forceVelocityScale = {self.params['forceVelocityScale']:g} "
+                             "must be in [0, 1]")
         self._check()
+
+    def _scaled_segments(self, curve: str):
+        """``_segments`` with the force-velocity curve's deviation from 1 scaled by kappa (the
+        published formulas unchanged at kappa = 1)."""
+        f, df, breaks, step = self._segments(curve)
+        kappa = self.params["forceVelocityScale"]
+        if curve != "force_velocity" or kappa == 1.0:
+            return f, df, breaks, step
+        f = [(lambda u, g=g: kappa * g(u) + (1.0 - kappa)) for g in f]
+        df = [(lambda u, g=g: kappa * g(u)) for g in df]
+        return f, df, breaks, step
 
     def _check(self):  # pragma: no cover - overridden
         pass
@@ -911,7 +930,7 @@ class _AnalyticCurves:
         raise NotImplementedError
 
     def _piece(self, curve: str, u):
-        f, df, breaks, _ = self._segments(curve)
+        f, df, breaks, _ = self._scaled_segments(curve)
         u = np.asarray(u, dtype=np.float64)
         k = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(f) - 1)
         return f, df, breaks, k, u
@@ -946,7 +965,7 @@ class _AnalyticCurves:
 
     def curve(self, curve: str) -> Curve:
         """The Hermite table of ``curve`` used by the compiled kernels."""
-        f, df, breaks, step = self._segments(curve)
+        f, df, breaks, step = self._scaled_segments(curve)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return Curve.from_function(f, df, breaks, step, name=curve)
 
@@ -1170,8 +1189,8 @@ CURVE_SETS = ("ceinms", "deGrooteFregly2016", "thelen2003")
 #: Parameters of each curve set and their defaults (OpenSim 4.6 class defaults).
 CURVE_SET_PARAMETERS = {
     "ceinms": {},
-    "deGrooteFregly2016": dict(DeGrooteFregly2016Curves.DEFAULTS),
-    "thelen2003": dict(Thelen2003Curves.DEFAULTS),
+    "deGrooteFregly2016": {**DeGrooteFregly2016Curves.DEFAULTS, **_AnalyticCurves.COMMON},
+    "thelen2003": {**Thelen2003Curves.DEFAULTS, **_AnalyticCurves.COMMON},
 }
 _ANALYTIC = {"deGrooteFregly2016": DeGrooteFregly2016Curves, "thelen2003": Thelen2003Curves}
 

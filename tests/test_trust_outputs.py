@@ -964,9 +964,8 @@ def test_slurm_refuses_a_setup_that_reads_another_tasks_results(runner, setup, t
     assert r.exit_code == 0, r.output
 
 
-def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, setup):
-    """The replicates beside a calibrated model give the run's bands: a stale file used to pass
-    --check and stop the run only after all the work; it is now an input (hashed, checked first)."""
+def _calibrated_with_bootstrap(runner, setup):
+    """The setup's folder calibrated with two bootstrap replicates: (folder, model, sidecar)."""
     folder = setup.parent
     cal = write_calibration(setup)
     edit(cal, "<trial name=", '<uncertainty bootstrap="2"/><trial name=')
@@ -974,6 +973,13 @@ def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, 
     model = folder / "cal" / "calibrated_model.xml"
     sidecar = folder / "cal" / "calibrated_model.xml.bootstrap.json"
     assert sidecar.is_file()
+    return folder, model, sidecar
+
+
+def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, setup):
+    """The replicates beside a calibrated model give the run's bands: a stale file used to pass
+    --check and stop the run only after all the work; it is now an input (hashed, checked first)."""
+    folder, model, sidecar = _calibrated_with_bootstrap(runner, setup)
     r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
     assert r.exit_code == 0, r.output
     prov = json.loads((folder / "o1" / "metrics.json").read_text())["provenance"]
@@ -988,12 +994,7 @@ def test_bootstrap_file_of_the_model_is_an_input_checked_before_the_run(runner, 
 def test_bootstrap_prediction_residuals_are_checked(runner, setup):
     """One calibration trial, multi-start: the prediction band's residuals are in-sample (said);
     a hand-edited residual list (unsorted, or not numbers) is exit 2 naming the file."""
-    folder = setup.parent
-    cal = write_calibration(setup)
-    edit(cal, "<trial name=", '<uncertainty bootstrap="2"/><trial name=')
-    assert runner.invoke(cli, ["calibrate", str(cal)]).exit_code == 0
-    model = folder / "cal" / "calibrated_model.xml"
-    sidecar = folder / "cal" / "calibrated_model.xml.bootstrap.json"
+    folder, model, sidecar = _calibrated_with_bootstrap(runner, setup)
     side = json.loads(sidecar.read_text())
     assert side["prediction"]["source"].startswith("in-sample residuals of the replicates (one calibration trial")
     r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])

@@ -63,12 +63,17 @@ def main(argv) -> None:
         s = copy.deepcopy(setup)
         s.model = model
         s.steps[0].parameters = s.steps[0].parameters + extra
-        t = time.perf_counter()
-        loto = validate(s, CalibrationResult(model=s.model), cache=cache)["leave_one_trial_out"]
-        print(json.dumps({"variant": label, "seconds": round(time.perf_counter() - t, 1),
-                          "load_1min": round(os.getloadavg()[0], 2),
-                          "held_out_r2": {tr: {d: round(m["r2"], 3) for d, m in dd.items()} for tr, dd in loto.items()}}),
-              flush=True)
+        print_held_out(label, s, cache)
+
+
+def print_held_out(label, setup, cache) -> None:
+    """One JSON line: the setup's leave-one-trial-out held-out R² per trial and DOF, with the time."""
+    t = time.perf_counter()
+    loto = validate(setup, CalibrationResult(model=setup.model), cache=cache)["leave_one_trial_out"]
+    print(json.dumps({"variant": label, "seconds": round(time.perf_counter() - t, 1),
+                      "load_1min": round(os.getloadavg()[0], 2),
+                      "held_out_r2": {tr: {d: round(m["r2"], 3) for d, m in dd.items()} for tr, dd in loto.items()}}),
+          flush=True)
 
 
 if __name__ == "__main__":

@@ -10,18 +10,16 @@ calibrated. One JSON line per variant (held-out knee and ankle R²).
 from __future__ import annotations
 
 import copy
-import json
-import os
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
 
-from nmsctl.calibration.calibrate import CalibrationResult, validate  # noqa: E402
 from nmsctl.setup.calibrate_xml import read_calibration_setup  # noqa: E402
+from walk_force_velocity import print_held_out  # noqa: E402
 
 
 def main() -> None:
@@ -35,12 +33,7 @@ def main() -> None:
             st.parameters = [replace(p, lo=0.95, hi=1.05) if p.name == "tendonSlackLength" else p for p in st.parameters]
         elif label == "not calibrated":
             st.parameters = [p for p in st.parameters if p.name != "tendonSlackLength"]
-        t = time.perf_counter()
-        loto = validate(s, CalibrationResult(model=s.model), cache=cache)["leave_one_trial_out"]
-        print(json.dumps({"variant": label, "seconds": round(time.perf_counter() - t, 1),
-                          "load_1min": round(os.getloadavg()[0], 2),
-                          "held_out_r2": {tr: {d: round(m["r2"], 3) for d, m in dd.items()} for tr, dd in loto.items()}}),
-              flush=True)
+        print_held_out(label, s, cache)
 
 
 if __name__ == "__main__":

@@ -133,6 +133,39 @@ def test_trial_section_shades_the_bootstrap_band(rng):
     assert "bootstrap band" not in trial_sections(run, "T", trial)[0][2]
 
 
+def test_trial_section_draws_the_prediction_band(rng):
+    """The prediction band (bootstrap + pooled residuals): dashed edges, said under the figure, its
+    coverage in the title; a DOF without residuals (NaN band) draws nothing for it."""
+    from pathlib import Path
+
+    from nmsctl.report import figures as F
+    from nmsctl.report.build import trial_sections
+    from nmsctl.report.data import RunData
+
+    t = np.arange(0, 4, 0.01)
+    pred = np.stack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t)], axis=1) * 20
+    plo, phi = pred - 9.0, pred + 9.0
+    plo[:, 1] = phi[:, 1] = np.nan
+    trial = {"time": t, "dofs": ["knee_angle_r", "ankle_angle_r"], "mtus": ["m1"], "joint_moments": pred,
+             "recorded_moments": pred + rng.normal(0, 2, pred.shape),
+             "joint_moments_lower": pred - 3.0, "joint_moments_upper": pred + 3.0,
+             "joint_moments_prediction_lower": plo, "joint_moments_prediction_upper": phi}
+    m = {"r2": 0.9, "rmse": 2.0, "nrmse": 0.05, "pearson_r": 0.95, "n_frames": t.size, "band_coverage": 0.5,
+         "prediction_band_coverage": 0.93}
+    run = RunData(name="r", path=Path("."), trials={"T": trial}, provenance={},
+                  metrics={"trials": {"T": {"dofs": {"knee_angle_r": m, "ankle_angle_r": m}}}})
+    assert "Dashed: the prediction band" in trial_sections(run, "T", trial)[0][2]
+    fig = F.moments_time(t, pred, trial["recorded_moments"], trial["dofs"], run.metrics["trials"]["T"]["dofs"],
+                         (0.0, 4.0), band=(pred - 3.0, pred + 3.0), prediction_band=(plo, phi))
+    knee, ankle = fig.axes
+    assert "93 % in the prediction band" in knee.get_title(loc="left")
+    dashed = [ln for ln in knee.lines if ln.get_linestyle() == "--"]
+    assert len(dashed) == 2 and np.allclose(dashed[1].get_ydata(), phi[:, 0])
+    assert not [ln for ln in ankle.lines if ln.get_linestyle() == "--"]
+    del trial["joint_moments_prediction_upper"]
+    assert "Dashed: the prediction band" not in trial_sections(run, "T", trial)[0][2]
+
+
 def test_given_cycle_starts_outside_the_trial_are_said_to_be_ignored():
     from nmsctl.report.cycles import find_cycles
 

@@ -1008,6 +1008,39 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
         assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"dofs": null}', '{"dofs": [1, 2]}',
+                                        '{"dofs": {"knee": {"quantiles": [false, true]}}}',
+                                        '{"dofs": {"knee": {"quantiles": 0.5}}}'])
+def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup, prediction):
+    """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
+    not an object, booleans for residuals): exit 2 naming the file, never a traceback."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {}}, '
+                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}", "prediction": {prediction}}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
+def test_hand_written_sidecar_without_prediction_still_gives_the_parameter_band(runner, setup):
+    """Backward compatible: a sidecar written before the prediction band (no "prediction") gives
+    the parameter band and no prediction arrays."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    (folder / "model.xml.bootstrap.json").write_text(
+        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
+        f'"model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    assert "prediction band" not in r.output
+    assert not list((folder / "o1").rglob("joint_moments_prediction_*"))
+    assert list((folder / "o1").rglob("joint_moments_lower.sto"))
+
+
 def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setup, tmp_path):
     """README's flow with --model forgotten: the page showed the calibration beside results of the
     uncalibrated model without a word."""

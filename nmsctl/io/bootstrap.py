@@ -35,6 +35,11 @@ def write_sidecar(ensemble: dict, model_path) -> Path:
     return path
 
 
+def _is_number(v) -> bool:
+    """A JSON number (``true``/``false`` are not, although Python's bool is an int)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def read_sidecar(model_path) -> dict | None:
     """The bootstrap replicates stored beside ``model_path``, or None when there are none.
 
@@ -51,10 +56,13 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
-        for dof, p in (data.get("prediction") or {}).get("dofs", {}).items():
+        pred = data.get("prediction")
+        pred = {} if pred is None else pred  # absent in files written before the prediction band
+        if not isinstance(pred, dict) or not isinstance(pred.get("dofs", {}), dict):
+            raise ValueError('"prediction" is not an object with "dofs" an object')
+        for dof, p in pred.get("dofs", {}).items():
             q = p["quantiles"]
-            if not (isinstance(q, list) and all(isinstance(v, (int, float)) and math.isfinite(v) for v in q)
-                    and q == sorted(q)):
+            if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
                 raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
     except (ValueError, KeyError, TypeError) as e:
         raise DataFileError([Issue(path, None, "bootstrap", f"not a readable bootstrap file ({e}); delete it or "

@@ -1025,6 +1025,21 @@ def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup
     assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("level", ['"x"', "1.5", "0", "null"])
+def test_malformed_band_level_is_exit_2_naming_the_file(runner, setup, level):
+    """The sidecar's level must be a number strictly between 0 and 1 (it gives the quantiles of
+    both bands): anything else is exit 2 naming the file, not a traceback after the run."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text(f'{{"level": {level}, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, '
+                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
 def test_hand_written_sidecar_without_prediction_still_gives_the_parameter_band(runner, setup):
     """Backward compatible: a sidecar written before the prediction band (no "prediction") gives
     the parameter band and no prediction arrays."""

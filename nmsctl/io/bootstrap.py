@@ -56,6 +56,9 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
+        level = data.get("level", 0.95)
+        if not (_is_number(level) and 0 < level < 1):
+            raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")
         pred = data.get("prediction")
         pred = {} if pred is None else pred  # absent in files written before the prediction band
         if not isinstance(pred, dict) or not isinstance(pred.get("dofs", {}), dict):

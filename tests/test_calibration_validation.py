@@ -302,3 +302,24 @@ def test_weighted_residual_quantiles_blend_two_pools(rng):
     assert np.mean(q < 5.0) == pytest.approx(0.5, abs=0.01)
     equal = residual_quantiles(big, np.ones(big.size))
     np.testing.assert_allclose(equal, np.quantile(big, RESIDUAL_LEVELS), atol=0.01)
+
+
+def test_prediction_band_memory_is_bounded_whatever_the_replicate_count(rng):
+    """The blocks bound the memory by values, not frames: 100 replicates x 200 residuals x 2,048
+    frames was 330 MB per block (and as much again inside np.quantile); the result is the same."""
+    import tracemalloc
+
+    from nmsctl.calibration.uncertainty import prediction_band
+
+    preds = rng.normal(0.0, 1.0, (100, 3000)) + np.sin(np.linspace(0, 20, 3000))
+    q = np.sort(rng.normal(0.0, 0.2, 200))
+    tracemalloc.start()
+    try:
+        lo, hi = prediction_band(preds, q, 0.95)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 80e6, peak
+    ref_lo, ref_hi = prediction_band(preds, q, 0.95, chunk=2048)  # the former fixed blocks
+    np.testing.assert_array_equal(lo, ref_lo)
+    np.testing.assert_array_equal(hi, ref_hi)

@@ -105,7 +105,12 @@ def moment_scale(predicted) -> float:
     return float(np.ptp(p)) if p.size else float("nan")
 
 
-def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
+#: values in one block of :func:`prediction_band` (2**21: 16 MB, whatever the number of
+#: replicates and residuals)
+BAND_BLOCK_VALUES = 2 ** 21
+
+
+def prediction_band(predictions, residual_q, level: float, chunk: int | None = None):
     """Pointwise quantile range of ``p_b(t) + s_b e`` over replicates ``b`` and residuals ``e``.
 
     ``s_b`` is :func:`moment_scale` of replicate ``b``'s prediction on the trial: the residuals are
@@ -120,8 +125,9 @@ def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
         Equal-weight sample of the relative residual distribution (:func:`residual_quantiles`).
     level : float
         Nominal level (0.95: the 2.5 % and 97.5 % quantiles).
-    chunk : int
-        Frames per block (bounds the memory to n_replicates * k * chunk values).
+    chunk : int, optional
+        Frames per block (the memory is about 3 * n_replicates * k * chunk values); default: as
+        many as keep a block within :data:`BAND_BLOCK_VALUES` values (at least one frame).
 
     Returns
     -------
@@ -136,6 +142,8 @@ def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
         return lower, upper
     q = [(1 - level) / 2, 1 - (1 - level) / 2]
     scale = np.array([moment_scale(row) for row in p])
+    if chunk is None:
+        chunk = max(1, BAND_BLOCK_VALUES // (p.shape[0] * e.size))
     for a in range(0, n, chunk):
         sums = (p[:, None, a:a + chunk] + scale[:, None, None] * e[None, :, None]).reshape(-1, min(chunk, n - a))
         lower[a:a + chunk], upper[a:a + chunk] = np.quantile(sums, q, axis=0)

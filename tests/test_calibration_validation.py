@@ -323,3 +323,22 @@ def test_prediction_band_memory_is_bounded_whatever_the_replicate_count(rng):
     ref_lo, ref_hi = prediction_band(preds, q, 0.95, chunk=2048)  # the former fixed blocks
     np.testing.assert_array_equal(lo, ref_lo)
     np.testing.assert_array_equal(hi, ref_hi)
+
+
+def test_prediction_source_says_in_sample_when_no_replicate_left_anything_out(tmp_path):
+    """Seed 6 draws both trials in both replicates: nothing is out of bag, so the residuals are
+    the in-sample ones only; the sidecar said ".632 out-of-bag + .368 in-sample" all the same."""
+    from nmsctl.calibration.uncertainty import bootstrap, trial_picks
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    assert all(set(p.tolist()) == {0, 1} for p in trial_picks(2, 2, 6))
+    write_minimal(tmp_path)
+    cal = CAL.replace('<uncertainty bootstrap="3" seed="2"/>', "")
+    cal = cal[:cal.index("  <validation")] + cal[cal.index("</validation>\n") + len("</validation>\n"):]
+    (tmp_path / "cal.xml").write_text(cal)
+    out = bootstrap(read_calibration_setup(tmp_path / "cal.xml"), 2, seed=6, cache={})
+    knee = out["prediction"]["dofs"]["knee"]
+    assert knee["frames_out_of_bag"] == 0 and knee["frames_in_sample"] > 0
+    assert knee["out_of_bag_weight"] == 0.0
+    assert "out-of-bag" not in out["prediction"]["source"], out["prediction"]["source"]
+    assert out["prediction"]["source"].startswith("in-sample residuals of the replicates")

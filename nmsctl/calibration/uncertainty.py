@@ -407,10 +407,18 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         rms = lambda x: float(np.sqrt(np.mean(x ** 2))) if x.size else None  # noqa: E731
         per_dof[d] = {"frames_out_of_bag": int(a.size), "frames_in_sample": int(b.size),
                       "relative_rms_out_of_bag": rms(a), "relative_rms_in_sample": rms(b),
+                      # the share of the out-of-bag pool in the quantiles (None: no residuals)
+                      "out_of_bag_weight": (OOB_WEIGHT if a.size and b.size else 1.0 if a.size else
+                                            0.0 if b.size else None),
                       "quantiles": residual_quantiles(r, w)}
+    # the replicates may have left nothing out (every one drew every trial / cycle): say so
+    nothing_left_out = not in_sample and not any(v["frames_out_of_bag"] for v in per_dof.values())
     out["prediction"] = {
         "source": ("in-sample residuals of the replicates (one calibration trial, multi-start: nothing was "
                    "left out, so the band is narrower than an unseen trial's error)" if in_sample else
+                   "in-sample residuals of the replicates (every replicate drew every " +
+                   ("cycle" if over == "cycles" else "trial") + ": nothing was left out, so the band is "
+                   "narrower than an unseen trial's error)" if nothing_left_out else
                    f"{OOB_WEIGHT:g} out-of-bag + {1 - OOB_WEIGHT:.3g} in-sample residuals (Efron's .632 blend): each "
                    "replicate on the " + ("frames of the cycles it drew zero times" if over == "cycles" else
                                           "trials it did not draw") + " and on those it fitted"),

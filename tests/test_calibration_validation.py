@@ -342,3 +342,23 @@ def test_prediction_source_says_in_sample_when_no_replicate_left_anything_out(tm
     assert knee["out_of_bag_weight"] == 0.0
     assert "out-of-bag" not in out["prediction"]["source"], out["prediction"]["source"]
     assert out["prediction"]["source"].startswith("in-sample residuals of the replicates")
+
+
+def test_relative_residuals_of_a_constant_prediction_are_none_and_silent(rng):
+    """A zero predicted range (a DOF the replicate predicts as constant on a trial) used to divide
+    by 0: +-inf / NaN residuals, dropped, but with numpy's divide warnings on stderr."""
+    import warnings
+
+    from nmsctl.calibration.uncertainty import relative_residuals
+
+    rec = rng.normal(0.0, 1.0, 50)
+    rec[3] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert relative_residuals(rec, np.zeros(50)).size == 0
+        assert relative_residuals(rec, np.full(50, np.nan)).size == 0
+        pred = np.linspace(-1.0, 3.0, 50)
+        keep = np.arange(50) % 2 == 1
+        r = relative_residuals(rec, pred, keep)
+    expected = ((rec - pred) / 4.0)[keep]
+    np.testing.assert_array_equal(r, expected[np.isfinite(expected)])

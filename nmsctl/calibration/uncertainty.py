@@ -110,6 +110,22 @@ def moment_scale(predicted) -> float:
 BAND_BLOCK_VALUES = 2 ** 21
 
 
+def relative_residuals(recorded, predicted, keep=None) -> np.ndarray:
+    """Recorded − predicted moment on the frames ``keep``, divided by :func:`moment_scale` of the
+    prediction over the whole trial; frames without a recorded value dropped, and all frames when
+    the predicted range is zero or not finite (a constant prediction has no scale to express its
+    error in).
+    """
+    rec = np.asarray(recorded, dtype=float)
+    pred = np.asarray(predicted, dtype=float)
+    scale = moment_scale(pred)
+    if not (np.isfinite(scale) and scale > 0):
+        return np.empty(0)
+    sel = slice(None) if keep is None else np.asarray(keep, dtype=bool)
+    r = (rec[sel] - pred[sel]) / scale
+    return r[np.isfinite(r)]
+
+
 def prediction_band(predictions, residual_q, level: float, chunk: int | None = None):
     """Pointwise quantile range of ``p_b(t) + s_b e`` over replicates ``b`` and residuals ``e``.
 
@@ -169,9 +185,7 @@ def _residual_pool(setup, model, trials, dofs, cache, frame_masks=None) -> dict[
         for d in dofs:
             if d in inputs.dof_names:
                 c = inputs.dof_names.index(d)
-                r = (inputs.recorded_moments[keep, c] - out["joint_moments"][keep, c]) / moment_scale(
-                    out["joint_moments"][:, c])
-                pool[d].append(r[np.isfinite(r)])
+                pool[d].append(relative_residuals(inputs.recorded_moments[:, c], out["joint_moments"][:, c], keep))
     return {d: np.concatenate(v) if v else np.empty(0) for d, v in pool.items()}
 
 

@@ -601,3 +601,31 @@ def test_parameters_do_not_freeze_caller_arrays():
     assert p.pennation_at_optimal.shape == (2,)
     with pytest.raises(ValueError):
         p.optimal_fibre_length[0] = 1.0
+
+
+@pytest.mark.parametrize("x", [np.linspace(0.0, 1e-308, 100), np.linspace(1e-309, 2e-308, 100),
+                               np.sort(np.random.default_rng(3).uniform(0.0, 1e-307, 90)),
+                               np.concatenate([np.linspace(-1.0, 0.0, 80), [2.0 ** -1074 * 8, 1.0]])],
+                         ids=["uniform", "uniform_offset", "irregular", "one_subnormal_step"])
+def test_dense_curves_with_subnormal_spacing_locate_exactly(x, rng):
+    """Knots closer than 1/DBL_MAX: 1/spacing of the computed pieces overflowed to inf, and
+    (u - x0) * inf is NaN at a knot (hundreds of pieces wrong), and the grid's cells per unit
+    overflow too (one such step: OverflowError building the curve); such tables are bisected."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the spline's own coefficients overflow
+        curve = Curve.from_points(x, np.linspace(0.0, 1.0, x.size))
+
+    @numba.njit
+    def pieces(tab, xk, u, hints):
+        out = np.empty((u.size, 2), dtype=np.int64)
+        for k in range(u.size):
+            out[k, 0] = table_locate(tab, u[k], hints[k])
+            out[k, 1] = fmm_locate(xk, u[k], -1)
+        return out
+
+    xk = curve.x
+    u = np.concatenate([rng.uniform(xk[0], xk[-1], 2000), xk, np.nextafter(xk, -np.inf), np.nextafter(xk, np.inf)])
+    got = pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
+    np.testing.assert_array_equal(got[:, 0], got[:, 1])

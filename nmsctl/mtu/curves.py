@@ -278,7 +278,7 @@ MAX_UNIFORM_RUNS = 8
 
 def _uniform_runs(x):
     """Runs of equally spaced knots in ``x[1:n-1]`` as (first knot, 1/spacing, first piece), or
-    None when there are more than :data:`MAX_UNIFORM_RUNS` of them."""
+    None when there are more than :data:`MAX_UNIFORM_RUNS` of them or a 1/spacing overflows."""
     n = x.size
     k = np.arange(1, n - 1)  # pieces 1 .. n-2 span [x[k], x[k+1])
     h = x[k + 1] - x[k]
@@ -287,7 +287,19 @@ def _uniform_runs(x):
     first = k[new]
     if first.size > MAX_UNIFORM_RUNS:
         return None
-    return [(x[i], 1.0 / (x[i + 1] - x[i]), float(i)) for i in first]
+    with np.errstate(divide="ignore", over="ignore"):
+        inverse = 1.0 / (x[first + 1] - x[first])
+    if not np.all(np.isfinite(inverse)):
+        # subnormal spacing: 1/spacing overflows and (u - x0) * inf is NaN at a knot
+        return None
+    return [(x[i], float(v), float(i)) for i, v in zip(first, inverse)]
+
+
+def _grid_fits(x) -> bool:
+    """Whether the lookup grid's cells per unit are finite (not with subnormal knot spacing)."""
+    with np.errstate(divide="ignore", over="ignore"):
+        span = x[-1] - x[1]
+        return bool(np.isfinite(span / np.diff(x[1:]).min()) and np.isfinite(16 * x.size / span))
 
 
 def curve_table(x, y, b, c, d):
@@ -332,7 +344,7 @@ def curve_table(x, y, b, c, d):
         # its run, no grid to read (one dependent memory access less per lookup)
         lo, per_unit, n_cells = 0.0, 0.0, -len(runs)
         start = np.array([v for run in runs for v in run], dtype=np.float64)
-    elif n > GRID_MIN_KNOTS:
+    elif n > GRID_MIN_KNOTS and _grid_fits(x):
         lo, hi = x[1], x[n - 1]
         span = hi - lo
         # about four cells per knot where the knots are densest (at most 16 per knot overall): the

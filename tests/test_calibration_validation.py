@@ -362,3 +362,34 @@ def test_relative_residuals_of_a_constant_prediction_are_none_and_silent(rng):
         r = relative_residuals(rec, pred, keep)
     expected = ((rec - pred) / 4.0)[keep]
     np.testing.assert_array_equal(r, expected[np.isfinite(expected)])
+
+
+def test_coverage_of_a_dof_without_recorded_frames_is_not_0(monkeypatch, rng):
+    """A held-out trial without recorded moments for one DOF (its column absent from the file):
+    the coverage was 0/1 = 0 % "of frames in the band" for that DOF; it is NaN in coverage() and
+    left out of calibration.json's band_coverage / prediction_band_coverage (as the R² is)."""
+    from types import SimpleNamespace
+
+    import nmsctl.calibration.calibrate as cal
+    import nmsctl.calibration.uncertainty as unc
+    from nmsctl.calibration.uncertainty import coverage
+    from nmsctl.cli.calibrate import _coverage
+
+    rec = rng.normal(0.0, 1.0, (30, 2))
+    rec[:, 1] = np.nan
+    lo, hi = rec - 1.0, rec + 1.0
+    cov = coverage(lo, hi, rec)
+    assert cov[0] == 1.0 and np.isnan(cov[1])
+
+    inputs = SimpleNamespace(dof_names=["knee", "hip"], recorded_moments=rec)
+    band = {"joint_moments_lower": np.nan_to_num(lo), "joint_moments_upper": np.nan_to_num(hi),
+            "joint_moments_prediction_lower": np.nan_to_num(lo), "joint_moments_prediction_upper": np.nan_to_num(hi)}
+    monkeypatch.setattr(cal, "calibrated_dofs", lambda s: ["knee", "hip"])
+    monkeypatch.setattr(cal, "trial_inputs", lambda *a, **k: inputs)
+    monkeypatch.setattr(unc, "bands", lambda *a, **k: band)
+    s = SimpleNamespace(validation_trials=[SimpleNamespace(name="held")], tendon="stiff", activation="exponential",
+                        tolerance=1e-6)
+    model = SimpleNamespace(subset=lambda dofs: None)
+    out, pred = _coverage(s, model, {}, {})
+    assert out == {"held": {"knee": 1.0}} and pred == {"held": {"knee": 1.0}}
+    json.dumps(out, allow_nan=False)

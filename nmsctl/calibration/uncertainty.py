@@ -487,11 +487,13 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
 
 
 def coverage(lower, upper, recorded) -> list[float]:
-    """Per DOF, the fraction of frames (with a recorded value) where lower <= recorded <= upper."""
+    """Per DOF, the fraction of frames (with a recorded value) where lower <= recorded <= upper
+    (NaN for a DOF without any recorded value)."""
     rec = np.asarray(recorded, float)
     ok = ~np.isnan(rec)
     inside = (rec >= lower) & (rec <= upper) & ok
-    return [float(inside[:, k].sum() / max(ok[:, k].sum(), 1)) for k in range(rec.shape[1])]
+    return [float(inside[:, k].sum() / ok[:, k].sum()) if ok[:, k].any() else float("nan")
+            for k in range(rec.shape[1])]
 
 
 def add_bands(setup, results, model: Model | None = None) -> dict | None:
@@ -527,12 +529,13 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
         if inputs.recorded_moments is not None:
             cov = coverage(res.arrays["joint_moments_lower"], res.arrays["joint_moments_upper"], inputs.recorded_moments)
             for d, c in zip(res.dof_names, cov):
-                if d in res.metrics:
+                if d in res.metrics and np.isfinite(c):
                     res.metrics[d]["band_coverage"] = c
             if "joint_moments_prediction_lower" in res.arrays:
                 cov = coverage(res.arrays["joint_moments_prediction_lower"], res.arrays["joint_moments_prediction_upper"],
                                inputs.recorded_moments)
                 for c_, (d, c) in enumerate(zip(res.dof_names, cov)):
-                    if d in res.metrics and np.isfinite(res.arrays["joint_moments_prediction_lower"][:, c_]).any():
+                    if (d in res.metrics and np.isfinite(c)
+                            and np.isfinite(res.arrays["joint_moments_prediction_lower"][:, c_]).any()):
                         res.metrics[d]["prediction_band_coverage"] = c
     return ensemble

@@ -120,7 +120,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
 
 def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
     """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF, and
-    in the prediction band (DOFs without pooled residuals left out)."""
+    in the prediction band (DOFs without pooled residuals, or without a recorded moment in the
+    trial, left out)."""
     from nmsctl.calibration.calibrate import trial_inputs, calibrated_dofs
     from nmsctl.calibration.uncertainty import bands, coverage
 
@@ -133,8 +134,10 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
         cols = [inputs.dof_names.index(d) for d in dofs]
         cov = coverage(b["joint_moments_lower"][:, cols], b["joint_moments_upper"][:, cols],
                        inputs.recorded_moments[:, cols])
-        out[trial.name] = dict(zip(dofs, cov))
+        # DOFs without a recorded moment in the trial are left out (NaN coverage), as in score()
+        out[trial.name] = {d: c for d, c in zip(dofs, cov) if np.isfinite(c)}
         lo, hi = b["joint_moments_prediction_lower"][:, cols], b["joint_moments_prediction_upper"][:, cols]
         cov = coverage(lo, hi, inputs.recorded_moments[:, cols])
-        pred[trial.name] = {d: c for k, (d, c) in enumerate(zip(dofs, cov)) if np.isfinite(lo[:, k]).any()}
+        pred[trial.name] = {d: c for k, (d, c) in enumerate(zip(dofs, cov))
+                            if np.isfinite(c) and np.isfinite(lo[:, k]).any()}
     return out, pred

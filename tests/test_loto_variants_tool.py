@@ -58,3 +58,26 @@ def test_rounds_mean_what_they_meant_when_they_ran(tool, bases):
     # round 9 is against the shipped (round-8) default
     s = tool.variant_setup(bases, tool.ROUND9[0])
     assert _fv_deviation_ratio(s.model, subject).tolist() == [0.5]
+
+
+@pytest.mark.requires_data
+def test_rounds_10_11_build_what_they_declare_and_typos_are_refused(tool, bases):
+    """"relative_bounds" and "only" (rounds 10-11): a misspelled parameter or MTU used to be
+    ignored silently (the variant ran as the default, or without that MTU, and was scored as the
+    variant); it is refused before any calibration."""
+    from nmsctl.calibration.parameters import ParameterSpace
+
+    tsl = lambda s: next(p for p in s.steps[0].parameters if p.name == "tendonSlackLength")  # noqa: E731
+    p = tsl(tool.variant_setup(bases, tool.ROUND10[1]))
+    assert (p.lo, p.hi, p.mode, p.sharing) == (0.95, 1.05, "relative", "single")
+    assert "tendonSlackLength" not in [q.name for q in tool.variant_setup(bases, tool.ROUND10[3]).steps[0].parameters]
+    s = tool.variant_setup(bases, tool.ROUND11[0])
+    space = ParameterSpace(s.model.subset(s.steps[0].dofs), s.steps[0].parameters)
+    assert [lab for lab in space.labels if lab.startswith("tendonSlackLength")] == [
+        f"tendonSlackLength[{m}]" for m in tool.ANKLE_MTUS]
+    for cfg, needle in (({"base": "loto", "relative_bounds": {"tendonSlackLenght": [0.95, 1.05]}}, "tendonSlackLenght"),
+                        ({"base": "loto", "bounds": {"emDelay": [0.0, 0.1]}}, "emDelay"),
+                        ({"base": "loto", "only": {"tendonSlackLength": ["sol_r", "soleus_r"]}}, "soleus_r"),
+                        ({"base": "loto", "only": {"optimalFibreLength": ["sol_r"]}}, "optimalFibreLength")):
+        with pytest.raises(ValueError, match=needle):
+            tool.variant_setup(bases, cfg)

@@ -267,6 +267,19 @@ def variant_setup(bases: dict, cfg: dict):
         # "groups": the step's strength groups
         st.parameters = st.parameters + [ParameterSpec(name, sharing, lo, hi, mode=mode,
                                                        groups=strength_groups if sharing == "groups" else [])]
+    # a misspelled parameter or MTU would leave the variant equal to the default (or without that
+    # MTU) and be scored as the variant: refused before any calibration
+    known = {p.name for p in st.parameters}
+    step_mtus = set(s.model.subset(st.dofs).mtu_names)
+    for key in ("bounds", "relative_bounds", "only"):
+        for name in cfg.get(key, {}):
+            if name not in known:
+                raise ValueError(f"{key}: '{name}' is not a calibrated parameter of the variant "
+                                 f"({', '.join(sorted(known))})")
+    for name, mtus in cfg.get("only", {}).items():
+        unknown = [m for m in mtus if m not in step_mtus]
+        if unknown:
+            raise ValueError(f"only: {name}: {', '.join(unknown)} not among the step's MTUs")
     for name, (lo, hi) in cfg.get("bounds", {}).items():
         st.parameters = [replace(p, lo=lo, hi=hi, mode="absolute") if p.name == name else p for p in st.parameters]
     for name, mtus in cfg.get("only", {}).items():

@@ -1008,12 +1008,15 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
         assert not (folder / "o2").exists()
 
 
-@pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"dofs": null}', '{"dofs": [1, 2]}',
-                                        '{"dofs": {"knee": {"quantiles": [false, true]}}}',
-                                        '{"dofs": {"knee": {"quantiles": 0.5}}}'])
+@pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',
+                                        '{"dofs": {"knee": {"quantiles": [0.1, 0.2]}}}',
+                                        '{"source": 3, "dofs": {}}'])
 def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup, prediction):
     """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
-    not an object, booleans for residuals): exit 2 naming the file, never a traceback."""
+    not an object, booleans for residuals, no "source" text): exit 2 naming the file, never a
+    traceback."""
     folder = setup.parent
     model = folder / "model.xml"
     sidecar = folder / "model.xml.bootstrap.json"
@@ -1025,15 +1028,18 @@ def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup
     assert not (folder / "o2").exists()
 
 
-@pytest.mark.parametrize("level", ['"x"', "1.5", "0", "null"])
-def test_malformed_band_level_is_exit_2_naming_the_file(runner, setup, level):
+@pytest.mark.parametrize("head", ['"level": "x", "method": "m"', '"level": 1.5, "method": "m"', '"level": 0, "method": "m"',
+                                  '"level": null, "method": "m"', '"method": "m"', '"level": 0.9',
+                                  '"level": 0.9, "method": 7'])
+def test_malformed_band_level_is_exit_2_naming_the_file(runner, setup, head):
     """The sidecar's level must be a number strictly between 0 and 1 (it gives the quantiles of
-    both bands): anything else is exit 2 naming the file, not a traceback after the run."""
+    both bands) and its method a text (the run prints both): anything else is exit 2 naming the
+    file, not an internal error after the run's work."""
     folder = setup.parent
     model = folder / "model.xml"
     sidecar = folder / "model.xml.bootstrap.json"
     sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    sidecar.write_text(f'{{"level": {level}, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, '
+    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {{}}}}, '
                        f'{{"parameters": {{}}}}], "model_sha256": "{sha}"}}')
     r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")

@@ -56,13 +56,16 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
-        level = data.get("level", 0.95)
+        level = data["level"]
         if not (_is_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")
+        if not isinstance(data["method"], str):
+            raise ValueError("method is not a text")
         pred = data.get("prediction")
         pred = {} if pred is None else pred  # absent in files written before the prediction band
-        if not isinstance(pred, dict) or not isinstance(pred.get("dofs", {}), dict):
-            raise ValueError('"prediction" is not an object with "dofs" an object')
+        if not isinstance(pred, dict) or pred and not (isinstance(pred.get("dofs"), dict)
+                                                       and isinstance(pred.get("source"), str)):
+            raise ValueError('"prediction" is not an object with a "source" text and "dofs" an object')
         for dof, p in pred.get("dofs", {}).items():
             q = p["quantiles"]
             if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):

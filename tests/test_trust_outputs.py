@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -1145,3 +1146,51 @@ def test_slurm_results_inside_the_job_folder_are_refused(runner, setup, tmp_path
     r = runner.invoke(cli, ["slurm", str(setup), "-o", str(jobs), "--results-root", str(jobs / "res")])
     error_line(r, 2, f"results directory {jobs / 'res' / 'run'} lies inside the job folder {jobs}")
     assert not jobs.exists()
+
+
+@pytest.mark.parametrize("dofs", ['{}', '{"knee": {"quantiles": []}}'])
+def test_run_dof_without_pooled_residuals_has_no_prediction_band_and_the_run_completes(runner, setup, dofs):
+    """A run DOF the calibration did not calibrate (or without pooled residuals) has a NaN
+    prediction band; the .sto writer refuses NaN, so the run stopped with an internal error
+    after all its work. With no DOF banded there is now no prediction band at all."""
+    import h5py
+
+    folder = setup.parent
+    model = folder / "model.xml"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    (folder / "model.xml.bootstrap.json").write_text(
+        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
+        f'"model_sha256": "{sha}", "prediction": {{"source": "s", "dofs": {dofs}}}}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    assert list((folder / "o1").rglob("joint_moments_lower.sto"))
+    assert not list((folder / "o1").rglob("joint_moments_prediction_*.sto"))
+    with h5py.File(folder / "o1" / "results.h5") as h5:
+        for g in h5.values():
+            assert "joint_moments_prediction_lower" not in g
+    metrics = json.loads((folder / "o1" / "metrics.json").read_text())
+    assert all("prediction_band_coverage" not in m for t in metrics["trials"].values() for m in t["dofs"].values())
+
+
+def test_prediction_band_sto_keeps_nan_columns_of_dofs_without_a_band(setup, tmp_path):
+    """Several DOFs, some without pooled residuals (not calibrated): their prediction band
+    columns are NaN, written as ``nan`` (what OpenSim reads), as the tendon stiffness's inf."""
+    import h5py
+
+    from nmsctl.io.results import write_run_results
+    from nmsctl.pipeline import run_setup
+    from nmsctl.setup.run_xml import read_run_setup
+
+    results = run_setup(read_run_setup(setup))
+    for res in results:
+        jm = res.arrays["joint_moments"]
+        res.arrays["joint_moments_prediction_lower"] = np.full_like(jm, np.nan)
+        res.arrays["joint_moments_prediction_upper"] = np.full_like(jm, np.nan)
+    out = tmp_path / "stage"
+    out.mkdir()
+    write_run_results(results, out, {}, tendon="stiff", activation="exponential")
+    name = results[0].name
+    lines = (out / name / "joint_moments_prediction_upper.sto").read_text().splitlines()
+    assert lines[-1].split("\t")[1:] == ["nan"] * len(results[0].dof_names)
+    with h5py.File(out / "results.h5") as h5:
+        assert np.all(np.isnan(h5[name]["joint_moments_prediction_lower"][()]))

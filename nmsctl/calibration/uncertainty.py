@@ -459,7 +459,10 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
     Returns
     -------
     dict of ndarray
-        ``<q>_lower``, ``<q>_upper`` for every ``q`` of :data:`BANDED`, shaped like ``q``.
+        ``<q>_lower``, ``<q>_upper`` for every ``q`` of :data:`BANDED`, shaped like ``q``; with
+        pooled residuals in ``ensemble`` also ``joint_moments_prediction_lower/_upper`` (NaN for a
+        DOF without residuals, e.g. one the calibration did not calibrate; absent when no DOF has
+        them).
     """
     from nmsctl.pipeline import simulate
 
@@ -482,7 +485,10 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
         for c, d in enumerate(inputs.dof_names):
             if d in per_dof:
                 lo[:, c], hi[:, c] = prediction_band(moments[:, :, c], per_dof[d]["quantiles"], level)
-        res["joint_moments_prediction_lower"], res["joint_moments_prediction_upper"] = lo, hi
+        # no DOF with pooled residuals (none calibrated in this run, or no residuals): no band at
+        # all; else DOFs without one are NaN columns
+        if np.isfinite(lo).any():
+            res["joint_moments_prediction_lower"], res["joint_moments_prediction_upper"] = lo, hi
     return res
 
 

@@ -152,7 +152,9 @@ def write_run_results(results, out_dir, provenance: dict, *, tendon: str, activa
                 written.append(tdir / f"{stem}.sto")
                 write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
                           name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc},
-                      allow_nonfinite=key == "tendon_stiffness")  # inf where the stiff fallback was used
+                          # inf where the stiff fallback was used; NaN for a DOF without a prediction band
+                          allow_nonfinite=key in ("tendon_stiffness", "joint_moments_prediction_lower",
+                                                  "joint_moments_prediction_upper"))
             for k, dof in enumerate(res.dof_names):
                 written.append(tdir / f"moment_arms_{dof}.sto")
                 write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],

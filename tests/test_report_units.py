@@ -170,3 +170,35 @@ def test_calibration_section_states_the_force_velocity_scale():
     assert "forceVelocityScale" not in calibration_section(dict(base, force_velocity_scale=1.0))[2]
     html = calibration_section(dict(base, force_velocity_scale=0.5))[2]
     assert "1 + 0.500 (fv − 1)" in html and "&lt;forceVelocityScale&gt;" in html
+
+
+def test_trial_section_prediction_band_note_only_when_drawn(rng):
+    """The prediction band's note said "the data it did not see" (the residuals are a .632 blend
+    of out-of-bag and in-sample ones, or in-sample only) and was printed when the band was NaN
+    for every DOF (nothing dashed): it now names both pools and needs a drawn band."""
+    from pathlib import Path
+
+    from nmsctl.report import figures as F
+    from nmsctl.report.build import trial_sections
+    from nmsctl.report.data import RunData
+
+    t = np.arange(0, 8, 0.01)
+    knee = np.radians(_knee_like(t, 1.1, 0.2, rng))
+    pred = np.stack([np.sin(2 * np.pi * t / 1.1), np.cos(2 * np.pi * t / 1.1)], axis=1) * 20
+    nan = np.full_like(pred, np.nan)
+    trial = {"time": t, "dofs": ["knee_angle_r", "ankle_angle_r"], "mtus": ["m1"], "joint_moments": pred,
+             "recorded_moments": pred + rng.normal(0, 2, pred.shape), "joint_angles": np.stack([knee, knee], 1),
+             "joint_moments_prediction_lower": nan, "joint_moments_prediction_upper": nan}
+    m = {"r2": 0.9, "rmse": 2.0, "nrmse": 0.05, "pearson_r": 0.95, "n_frames": t.size}
+    run = RunData(name="r", path=Path("."), trials={"T": trial}, provenance={},
+                  metrics={"trials": {"T": {"dofs": {"knee_angle_r": m, "ankle_angle_r": m}}}})
+    assert "prediction band" not in trial_sections(run, "T", trial)[0][2]
+    lo, hi = nan.copy(), nan.copy()
+    lo[:, 0], hi[:, 0] = pred[:, 0] - 5.0, pred[:, 0] + 5.0
+    trial["joint_moments_prediction_lower"], trial["joint_moments_prediction_upper"] = lo, hi
+    html = trial_sections(run, "T", trial)[0][2]
+    assert "prediction band" in html and "did not see" not in html and "fitted" in html
+    fig = F.moments_time(t, pred, trial["recorded_moments"], trial["dofs"], run.metrics["trials"]["T"]["dofs"],
+                         (0.0, 4.0), prediction_band=(lo, hi))
+    dashed = [[ln for ln in ax.get_lines() if ln.get_linestyle() == "--"] for ax in fig.axes]
+    assert len(dashed[0]) == 2 and dashed[1] == []

@@ -57,9 +57,9 @@ DOF_OUTPUTS = {
     "joint_moments_lower": ("joint_moments_lower", "N*m", "joint moments, lower end of the calibration bootstrap band"),
     "joint_moments_upper": ("joint_moments_upper", "N*m", "joint moments, upper end of the calibration bootstrap band"),
     "joint_moments_prediction_lower": ("joint_moments_prediction_lower", "N*m", "joint moments, lower end of the "
-                                       "prediction band (bootstrap band + pooled out-of-bag residuals)"),
+                                       "prediction band (bootstrap predictions + pooled out-of-bag and in-sample residuals)"),
     "joint_moments_prediction_upper": ("joint_moments_prediction_upper", "N*m", "joint moments, upper end of the "
-                                       "prediction band (bootstrap band + pooled out-of-bag residuals)"),
+                                       "prediction band (bootstrap predictions + pooled out-of-bag and in-sample residuals)"),
     "joint_stiffness_lower": ("joint_stiffness_lower", "N*m/rad", "joint stiffness, lower end of the bootstrap band"),
     "joint_stiffness_upper": ("joint_stiffness_upper", "N*m/rad", "joint stiffness, upper end of the bootstrap band"),
     # closed-loop modes (nmsctl.closedloop)

@@ -126,7 +126,8 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
     if "joint_moments_lower" in trial and "joint_moments_upper" in trial:
         band = (trial["joint_moments_lower"], trial["joint_moments_upper"])
     pband = None
-    if "joint_moments_prediction_lower" in trial and "joint_moments_prediction_upper" in trial:
+    if ("joint_moments_prediction_lower" in trial and "joint_moments_prediction_upper" in trial
+            and np.isfinite(trial["joint_moments_prediction_lower"]).any()):  # NaN for every DOF: none drawn
         pband = (trial["joint_moments_prediction_lower"], trial["joint_moments_prediction_upper"])
     wins = _windows(t, window_s)
     uris = [F.to_data_uri(F.moments_time(t, pred, rec, dofs, mdofs, w, band=band, prediction_band=pband))
@@ -140,9 +141,11 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
                   "optimum it found, not a prediction interval for the recorded moment.</p>")
     if pband is not None:
         inner += ('<p class="note">Dashed: the prediction band — the bootstrap predictions plus the pooled '
-                  "residuals of each bootstrap calibration on the data it did not see (the trials or cycles it "
-                  "did not draw): an estimate of where an unseen trial's recorded moment lies, assuming the same "
-                  "error distribution at every frame.</p>")
+                  "residuals of each bootstrap calibration on the trials or cycles it did not draw and on those it "
+                  "fitted (Efron's .632 blend; the fitted ones only when nothing was left out), relative to the "
+                  "predicted moment's range over the trial: an estimate of where an unseen trial's recorded moment "
+                  "lies, assuming the same relative error distribution at every frame (DOFs without residuals have "
+                  "none).</p>")
     inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")
     if use_c:
         pc = normalise_cycles(t, pred, cycles)

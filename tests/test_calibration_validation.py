@@ -393,3 +393,7 @@ def test_coverage_of_a_dof_without_recorded_frames_is_not_0(monkeypatch, rng):
     out, pred = _coverage(s, model, {}, {})
     assert out == {"held": {"knee": 1.0}} and pred == {"held": {"knee": 1.0}}
     json.dumps(out, allow_nan=False)
+    # no DOF with pooled residuals: bands() gives no prediction band, and there is no coverage
+    for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
+        del band[k]
+    assert _coverage(s, model, {}, {}) == ({"held": {"knee": 1.0}}, {"held": {}})

@@ -100,7 +100,7 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
             for trial, dofs in cov.items():
                 info(ctx, "  band coverage on " + trial + ": " +
                      ", ".join(f"{d} {100 * c:.0f} %" for d, c in dofs.items()) + "; prediction band: " +
-                     ", ".join(f"{d} {100 * c:.0f} %" for d, c in pred_cov[trial].items()))
+                     (", ".join(f"{d} {100 * c:.0f} %" for d, c in pred_cov[trial].items()) or "none (no residuals)"))
         write_sidecar(ensemble, model_file)
         report["bootstrap"] = ensemble
     # the trials' input warnings (clipped excitation samples, angles outside the splines, frames the
@@ -136,6 +136,9 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
                        inputs.recorded_moments[:, cols])
         # DOFs without a recorded moment in the trial are left out (NaN coverage), as in score()
         out[trial.name] = {d: c for d, c in zip(dofs, cov) if np.isfinite(c)}
+        if "joint_moments_prediction_lower" not in b:  # no DOF with pooled residuals
+            pred[trial.name] = {}
+            continue
         lo, hi = b["joint_moments_prediction_lower"][:, cols], b["joint_moments_prediction_upper"][:, cols]
         cov = coverage(lo, hi, inputs.recorded_moments[:, cols])
         pred[trial.name] = {d: c for k, (d, c) in enumerate(zip(dofs, cov))

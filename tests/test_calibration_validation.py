@@ -302,3 +302,98 @@ def test_weighted_residual_quantiles_blend_two_pools(rng):
     assert np.mean(q < 5.0) == pytest.approx(0.5, abs=0.01)
     equal = residual_quantiles(big, np.ones(big.size))
     np.testing.assert_allclose(equal, np.quantile(big, RESIDUAL_LEVELS), atol=0.01)
+
+
+def test_prediction_band_memory_is_bounded_whatever_the_replicate_count(rng):
+    """The blocks bound the memory by values, not frames: 100 replicates x 200 residuals x 2,048
+    frames was 330 MB per block (and as much again inside np.quantile); the result is the same."""
+    import tracemalloc
+
+    from nmsctl.calibration.uncertainty import prediction_band
+
+    preds = rng.normal(0.0, 1.0, (100, 3000)) + np.sin(np.linspace(0, 20, 3000))
+    q = np.sort(rng.normal(0.0, 0.2, 200))
+    tracemalloc.start()
+    try:
+        lo, hi = prediction_band(preds, q, 0.95)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 80e6, peak
+    ref_lo, ref_hi = prediction_band(preds, q, 0.95, chunk=2048)  # the former fixed blocks
+    np.testing.assert_array_equal(lo, ref_lo)
+    np.testing.assert_array_equal(hi, ref_hi)
+
+
+def test_prediction_source_says_in_sample_when_no_replicate_left_anything_out(tmp_path):
+    """Seed 6 draws both trials in both replicates: nothing is out of bag, so the residuals are
+    the in-sample ones only; the sidecar said ".632 out-of-bag + .368 in-sample" all the same."""
+    from nmsctl.calibration.uncertainty import bootstrap, trial_picks
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    assert all(set(p.tolist()) == {0, 1} for p in trial_picks(2, 2, 6))
+    write_minimal(tmp_path)
+    cal = CAL.replace('<uncertainty bootstrap="3" seed="2"/>', "")
+    cal = cal[:cal.index("  <validation")] + cal[cal.index("</validation>\n") + len("</validation>\n"):]
+    (tmp_path / "cal.xml").write_text(cal)
+    out = bootstrap(read_calibration_setup(tmp_path / "cal.xml"), 2, seed=6, cache={})
+    knee = out["prediction"]["dofs"]["knee"]
+    assert knee["frames_out_of_bag"] == 0 and knee["frames_in_sample"] > 0
+    assert knee["out_of_bag_weight"] == 0.0
+    assert "out-of-bag" not in out["prediction"]["source"], out["prediction"]["source"]
+    assert out["prediction"]["source"].startswith("in-sample residuals of the replicates")
+
+
+def test_relative_residuals_of_a_constant_prediction_are_none_and_silent(rng):
+    """A zero predicted range (a DOF the replicate predicts as constant on a trial) used to divide
+    by 0: +-inf / NaN residuals, dropped, but with numpy's divide warnings on stderr."""
+    import warnings
+
+    from nmsctl.calibration.uncertainty import relative_residuals
+
+    rec = rng.normal(0.0, 1.0, 50)
+    rec[3] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert relative_residuals(rec, np.zeros(50)).size == 0
+        assert relative_residuals(rec, np.full(50, np.nan)).size == 0
+        pred = np.linspace(-1.0, 3.0, 50)
+        keep = np.arange(50) % 2 == 1
+        r = relative_residuals(rec, pred, keep)
+    expected = ((rec - pred) / 4.0)[keep]
+    np.testing.assert_array_equal(r, expected[np.isfinite(expected)])
+
+
+def test_coverage_of_a_dof_without_recorded_frames_is_not_0(monkeypatch, rng):
+    """A held-out trial without recorded moments for one DOF (its column absent from the file):
+    the coverage was 0/1 = 0 % "of frames in the band" for that DOF; it is NaN in coverage() and
+    left out of calibration.json's band_coverage / prediction_band_coverage (as the R² is)."""
+    from types import SimpleNamespace
+
+    import nmsctl.calibration.calibrate as cal
+    import nmsctl.calibration.uncertainty as unc
+    from nmsctl.calibration.uncertainty import coverage
+    from nmsctl.cli.calibrate import _coverage
+
+    rec = rng.normal(0.0, 1.0, (30, 2))
+    rec[:, 1] = np.nan
+    lo, hi = rec - 1.0, rec + 1.0
+    cov = coverage(lo, hi, rec)
+    assert cov[0] == 1.0 and np.isnan(cov[1])
+
+    inputs = SimpleNamespace(dof_names=["knee", "hip"], recorded_moments=rec)
+    band = {"joint_moments_lower": np.nan_to_num(lo), "joint_moments_upper": np.nan_to_num(hi),
+            "joint_moments_prediction_lower": np.nan_to_num(lo), "joint_moments_prediction_upper": np.nan_to_num(hi)}
+    monkeypatch.setattr(cal, "calibrated_dofs", lambda s: ["knee", "hip"])
+    monkeypatch.setattr(cal, "trial_inputs", lambda *a, **k: inputs)
+    monkeypatch.setattr(unc, "bands", lambda *a, **k: band)
+    s = SimpleNamespace(validation_trials=[SimpleNamespace(name="held")], tendon="stiff", activation="exponential",
+                        tolerance=1e-6)
+    model = SimpleNamespace(subset=lambda dofs: None)
+    out, pred = _coverage(s, model, {}, {})
+    assert out == {"held": {"knee": 1.0}} and pred == {"held": {"knee": 1.0}}
+    json.dumps(out, allow_nan=False)
+    # no DOF with pooled residuals: bands() gives no prediction band, and there is no coverage
+    for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
+        del band[k]
+    assert _coverage(s, model, {}, {}) == ({"held": {"knee": 1.0}}, {"held": {}})

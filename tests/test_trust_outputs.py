@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -1009,6 +1010,60 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
         assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',
+                                        '{"dofs": {"knee": {"quantiles": [0.1, 0.2]}}}',
+                                        '{"source": 3, "dofs": {}}'])
+def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup, prediction):
+    """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
+    not an object, booleans for residuals, no "source" text): exit 2 naming the file, never a
+    traceback."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {}}, '
+                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}", "prediction": {prediction}}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
+@pytest.mark.parametrize("head", ['"level": "x", "method": "m"', '"level": 1.5, "method": "m"', '"level": 0, "method": "m"',
+                                  '"level": null, "method": "m"', '"method": "m"', '"level": 0.9',
+                                  '"level": 0.9, "method": 7'])
+def test_malformed_band_level_is_exit_2_naming_the_file(runner, setup, head):
+    """The sidecar's level must be a number strictly between 0 and 1 (it gives the quantiles of
+    both bands) and its method a text (the run prints both): anything else is exit 2 naming the
+    file, not an internal error after the run's work."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {{}}}}, '
+                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
+def test_hand_written_sidecar_without_prediction_still_gives_the_parameter_band(runner, setup):
+    """Backward compatible: a sidecar written before the prediction band (no "prediction") gives
+    the parameter band and no prediction arrays."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    (folder / "model.xml.bootstrap.json").write_text(
+        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
+        f'"model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    assert "prediction band" not in r.output
+    assert not list((folder / "o1").rglob("joint_moments_prediction_*"))
+    assert list((folder / "o1").rglob("joint_moments_lower.sto"))
+
+
 def test_report_warns_when_the_run_did_not_use_the_calibrated_model(runner, setup, tmp_path):
     """README's flow with --model forgotten: the page showed the calibration beside results of the
     uncalibrated model without a word."""
@@ -1092,3 +1147,51 @@ def test_slurm_results_inside_the_job_folder_are_refused(runner, setup, tmp_path
     r = runner.invoke(cli, ["slurm", str(setup), "-o", str(jobs), "--results-root", str(jobs / "res")])
     error_line(r, 2, f"results directory {jobs / 'res' / 'run'} lies inside the job folder {jobs}")
     assert not jobs.exists()
+
+
+@pytest.mark.parametrize("dofs", ['{}', '{"knee": {"quantiles": []}}'])
+def test_run_dof_without_pooled_residuals_has_no_prediction_band_and_the_run_completes(runner, setup, dofs):
+    """A run DOF the calibration did not calibrate (or without pooled residuals) has a NaN
+    prediction band; the .sto writer refuses NaN, so the run stopped with an internal error
+    after all its work. With no DOF banded there is now no prediction band at all."""
+    import h5py
+
+    folder = setup.parent
+    model = folder / "model.xml"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    (folder / "model.xml.bootstrap.json").write_text(
+        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
+        f'"model_sha256": "{sha}", "prediction": {{"source": "s", "dofs": {dofs}}}}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    assert r.exit_code == 0, r.output
+    assert list((folder / "o1").rglob("joint_moments_lower.sto"))
+    assert not list((folder / "o1").rglob("joint_moments_prediction_*.sto"))
+    with h5py.File(folder / "o1" / "results.h5") as h5:
+        for g in h5.values():
+            assert "joint_moments_prediction_lower" not in g
+    metrics = json.loads((folder / "o1" / "metrics.json").read_text())
+    assert all("prediction_band_coverage" not in m for t in metrics["trials"].values() for m in t["dofs"].values())
+
+
+def test_prediction_band_sto_keeps_nan_columns_of_dofs_without_a_band(setup, tmp_path):
+    """Several DOFs, some without pooled residuals (not calibrated): their prediction band
+    columns are NaN, written as ``nan`` (what OpenSim reads), as the tendon stiffness's inf."""
+    import h5py
+
+    from nmsctl.io.results import write_run_results
+    from nmsctl.pipeline import run_setup
+    from nmsctl.setup.run_xml import read_run_setup
+
+    results = run_setup(read_run_setup(setup))
+    for res in results:
+        jm = res.arrays["joint_moments"]
+        res.arrays["joint_moments_prediction_lower"] = np.full_like(jm, np.nan)
+        res.arrays["joint_moments_prediction_upper"] = np.full_like(jm, np.nan)
+    out = tmp_path / "stage"
+    out.mkdir()
+    write_run_results(results, out, {}, tendon="stiff", activation="exponential")
+    name = results[0].name
+    lines = (out / name / "joint_moments_prediction_upper.sto").read_text().splitlines()
+    assert lines[-1].split("\t")[1:] == ["nan"] * len(results[0].dof_names)
+    with h5py.File(out / "results.h5") as h5:
+        assert np.all(np.isnan(h5[name]["joint_moments_prediction_lower"][()]))

@@ -105,7 +105,28 @@ def moment_scale(predicted) -> float:
     return float(np.ptp(p)) if p.size else float("nan")
 
 
-def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
+#: values in one block of :func:`prediction_band` (2**21: 16 MB, whatever the number of
+#: replicates and residuals)
+BAND_BLOCK_VALUES = 2 ** 21
+
+
+def relative_residuals(recorded, predicted, keep=None) -> np.ndarray:
+    """Recorded − predicted moment on the frames ``keep``, divided by :func:`moment_scale` of the
+    prediction over the whole trial; frames without a recorded value dropped, and all frames when
+    the predicted range is zero or not finite (a constant prediction has no scale to express its
+    error in).
+    """
+    rec = np.asarray(recorded, dtype=float)
+    pred = np.asarray(predicted, dtype=float)
+    scale = moment_scale(pred)
+    if not (np.isfinite(scale) and scale > 0):
+        return np.empty(0)
+    sel = slice(None) if keep is None else np.asarray(keep, dtype=bool)
+    r = (rec[sel] - pred[sel]) / scale
+    return r[np.isfinite(r)]
+
+
+def prediction_band(predictions, residual_q, level: float, chunk: int | None = None):
     """Pointwise quantile range of ``p_b(t) + s_b e`` over replicates ``b`` and residuals ``e``.
 
     ``s_b`` is :func:`moment_scale` of replicate ``b``'s prediction on the trial: the residuals are
@@ -120,8 +141,9 @@ def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
         Equal-weight sample of the relative residual distribution (:func:`residual_quantiles`).
     level : float
         Nominal level (0.95: the 2.5 % and 97.5 % quantiles).
-    chunk : int
-        Frames per block (bounds the memory to n_replicates * k * chunk values).
+    chunk : int, optional
+        Frames per block (the memory is about 3 * n_replicates * k * chunk values); default: as
+        many as keep a block within :data:`BAND_BLOCK_VALUES` values (at least one frame).
 
     Returns
     -------
@@ -136,6 +158,8 @@ def prediction_band(predictions, residual_q, level: float, chunk: int = 2048):
         return lower, upper
     q = [(1 - level) / 2, 1 - (1 - level) / 2]
     scale = np.array([moment_scale(row) for row in p])
+    if chunk is None:
+        chunk = max(1, BAND_BLOCK_VALUES // (p.shape[0] * e.size))
     for a in range(0, n, chunk):
         sums = (p[:, None, a:a + chunk] + scale[:, None, None] * e[None, :, None]).reshape(-1, min(chunk, n - a))
         lower[a:a + chunk], upper[a:a + chunk] = np.quantile(sums, q, axis=0)
@@ -161,9 +185,7 @@ def _residual_pool(setup, model, trials, dofs, cache, frame_masks=None) -> dict[
         for d in dofs:
             if d in inputs.dof_names:
                 c = inputs.dof_names.index(d)
-                r = (inputs.recorded_moments[keep, c] - out["joint_moments"][keep, c]) / moment_scale(
-                    out["joint_moments"][:, c])
-                pool[d].append(r[np.isfinite(r)])
+                pool[d].append(relative_residuals(inputs.recorded_moments[:, c], out["joint_moments"][:, c], keep))
     return {d: np.concatenate(v) if v else np.empty(0) for d, v in pool.items()}
 
 
@@ -399,10 +421,18 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         rms = lambda x: float(np.sqrt(np.mean(x ** 2))) if x.size else None  # noqa: E731
         per_dof[d] = {"frames_out_of_bag": int(a.size), "frames_in_sample": int(b.size),
                       "relative_rms_out_of_bag": rms(a), "relative_rms_in_sample": rms(b),
+                      # the share of the out-of-bag pool in the quantiles (None: no residuals)
+                      "out_of_bag_weight": (OOB_WEIGHT if a.size and b.size else 1.0 if a.size else
+                                            0.0 if b.size else None),
                       "quantiles": residual_quantiles(r, w)}
+    # the replicates may have left nothing out (every one drew every trial / cycle): say so
+    nothing_left_out = not in_sample and not any(v["frames_out_of_bag"] for v in per_dof.values())
     out["prediction"] = {
         "source": ("in-sample residuals of the replicates (one calibration trial, multi-start: nothing was "
                    "left out, so the band is narrower than an unseen trial's error)" if in_sample else
+                   "in-sample residuals of the replicates (every replicate drew every " +
+                   ("cycle" if over == "cycles" else "trial") + ": nothing was left out, so the band is "
+                   "narrower than an unseen trial's error)" if nothing_left_out else
                    f"{OOB_WEIGHT:g} out-of-bag + {1 - OOB_WEIGHT:.3g} in-sample residuals (Efron's .632 blend): each "
                    "replicate on the " + ("frames of the cycles it drew zero times" if over == "cycles" else
                                           "trials it did not draw") + " and on those it fitted"),
@@ -429,7 +459,10 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
     Returns
     -------
     dict of ndarray
-        ``<q>_lower``, ``<q>_upper`` for every ``q`` of :data:`BANDED`, shaped like ``q``.
+        ``<q>_lower``, ``<q>_upper`` for every ``q`` of :data:`BANDED`, shaped like ``q``; with
+        pooled residuals in ``ensemble`` also ``joint_moments_prediction_lower/_upper`` (NaN for a
+        DOF without residuals, e.g. one the calibration did not calibrate; absent when no DOF has
+        them).
     """
     from nmsctl.pipeline import simulate
 
@@ -452,16 +485,21 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
         for c, d in enumerate(inputs.dof_names):
             if d in per_dof:
                 lo[:, c], hi[:, c] = prediction_band(moments[:, :, c], per_dof[d]["quantiles"], level)
-        res["joint_moments_prediction_lower"], res["joint_moments_prediction_upper"] = lo, hi
+        # no DOF with pooled residuals (none calibrated in this run, or no residuals): no band at
+        # all; else DOFs without one are NaN columns
+        if np.isfinite(lo).any():
+            res["joint_moments_prediction_lower"], res["joint_moments_prediction_upper"] = lo, hi
     return res
 
 
 def coverage(lower, upper, recorded) -> list[float]:
-    """Per DOF, the fraction of frames (with a recorded value) where lower <= recorded <= upper."""
+    """Per DOF, the fraction of frames (with a recorded value) where lower <= recorded <= upper
+    (NaN for a DOF without any recorded value)."""
     rec = np.asarray(recorded, float)
     ok = ~np.isnan(rec)
     inside = (rec >= lower) & (rec <= upper) & ok
-    return [float(inside[:, k].sum() / max(ok[:, k].sum(), 1)) for k in range(rec.shape[1])]
+    return [float(inside[:, k].sum() / ok[:, k].sum()) if ok[:, k].any() else float("nan")
+            for k in range(rec.shape[1])]
 
 
 def add_bands(setup, results, model: Model | None = None) -> dict | None:
@@ -497,12 +535,13 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
         if inputs.recorded_moments is not None:
             cov = coverage(res.arrays["joint_moments_lower"], res.arrays["joint_moments_upper"], inputs.recorded_moments)
             for d, c in zip(res.dof_names, cov):
-                if d in res.metrics:
+                if d in res.metrics and np.isfinite(c):
                     res.metrics[d]["band_coverage"] = c
             if "joint_moments_prediction_lower" in res.arrays:
                 cov = coverage(res.arrays["joint_moments_prediction_lower"], res.arrays["joint_moments_prediction_upper"],
                                inputs.recorded_moments)
                 for c_, (d, c) in enumerate(zip(res.dof_names, cov)):
-                    if d in res.metrics and np.isfinite(res.arrays["joint_moments_prediction_lower"][:, c_]).any():
+                    if (d in res.metrics and np.isfinite(c)
+                            and np.isfinite(res.arrays["joint_moments_prediction_lower"][:, c_]).any()):
                         res.metrics[d]["prediction_band_coverage"] = c
     return ensemble

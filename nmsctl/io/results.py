@@ -57,9 +57,9 @@ DOF_OUTPUTS = {
     "joint_moments_lower": ("joint_moments_lower", "N*m", "joint moments, lower end of the calibration bootstrap band"),
     "joint_moments_upper": ("joint_moments_upper", "N*m", "joint moments, upper end of the calibration bootstrap band"),
     "joint_moments_prediction_lower": ("joint_moments_prediction_lower", "N*m", "joint moments, lower end of the "
-                                       "prediction band (bootstrap band + pooled out-of-bag residuals)"),
+                                       "prediction band (bootstrap predictions + pooled out-of-bag and in-sample residuals)"),
     "joint_moments_prediction_upper": ("joint_moments_prediction_upper", "N*m", "joint moments, upper end of the "
-                                       "prediction band (bootstrap band + pooled out-of-bag residuals)"),
+                                       "prediction band (bootstrap predictions + pooled out-of-bag and in-sample residuals)"),
     "joint_stiffness_lower": ("joint_stiffness_lower", "N*m/rad", "joint stiffness, lower end of the bootstrap band"),
     "joint_stiffness_upper": ("joint_stiffness_upper", "N*m/rad", "joint stiffness, upper end of the bootstrap band"),
     # closed-loop modes (nmsctl.closedloop)
@@ -152,7 +152,9 @@ def write_run_results(results, out_dir, provenance: dict, *, tendon: str, activa
                 written.append(tdir / f"{stem}.sto")
                 write_sto(tdir / f"{stem}.sto", res.time, np.asarray(res.arrays[key], dtype=float), labels,
                           name=stem, in_degrees=False, provenance={**prov_lines, "unit": unit, "quantity": desc},
-                      allow_nonfinite=key == "tendon_stiffness")  # inf where the stiff fallback was used
+                          # inf where the stiff fallback was used; NaN for a DOF without a prediction band
+                          allow_nonfinite=key in ("tendon_stiffness", "joint_moments_prediction_lower",
+                                                  "joint_moments_prediction_upper"))
             for k, dof in enumerate(res.dof_names):
                 written.append(tdir / f"moment_arms_{dof}.sto")
                 write_sto(tdir / f"moment_arms_{dof}.sto", res.time, res.arrays["moment_arms"][:, :, k],

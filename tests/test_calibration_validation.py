@@ -267,25 +267,34 @@ def test_trial_picks_are_the_bootstraps_draws():
 
 
 def test_prediction_band_is_the_quantile_range_of_prediction_plus_scaled_residual(rng):
-    from nmsctl.calibration.uncertainty import (RESIDUAL_LEVELS, moment_scale, prediction_band,
-                                                residual_quantiles)
+    from nmsctl.calibration.uncertainty import (RESIDUAL_LEVELS, prediction_band, residual_quantiles,
+                                                residual_scale, scale_floor)
 
-    preds = rng.normal(0.0, 1.0, (7, 50)) + np.linspace(0, 10, 50)
-    resid = rng.normal(0.0, 0.3, 5000)  # relative to the predicted range
+    preds = rng.normal(0.0, 1.0, (7, 50)) + np.linspace(-10, 10, 50)
+    resid = rng.normal(0.0, 0.3, 5000)  # relative to |prediction| + floor
     q = np.asarray(residual_quantiles(np.concatenate([resid, [np.nan, np.inf]])))  # non-finite ignored
     assert q.size == RESIDUAL_LEVELS.size and np.all(np.diff(q) >= 0)
-    lo, hi = prediction_band(preds, q, 0.9, chunk=16)  # blocks give the same as one pass
-    scale = np.ptp(preds, axis=1)
-    assert moment_scale(np.append(preds[0], np.nan)) == scale[0]
-    brute = preds[:, None, :] + scale[:, None, None] * q[None, :, None]
+    floor = scale_floor(np.array([3.0, -4.0, np.nan]))
+    assert floor == pytest.approx(np.sqrt(12.5))
+    lo, hi = prediction_band(preds, q, 0.9, floor, chunk=16)  # blocks give the same as one pass
+    scale = np.abs(preds) + floor
+    np.testing.assert_array_equal(residual_scale(preds, floor), scale)
+    brute = preds[:, None, :] + scale[:, None, :] * q[None, :, None]
     np.testing.assert_allclose(lo, np.quantile(brute.reshape(-1, 50), 0.05, axis=0))
     np.testing.assert_allclose(hi, np.quantile(brute.reshape(-1, 50), 0.95, axis=0))
-    # rows of range 1 with offsets N(0, 1): about the 90 % range of N(., 1 + 0.09)
-    flat = np.linspace(0.0, 1.0, 40)[None, :] + rng.normal(0.0, 1.0, (400, 1))
-    lo, hi = prediction_band(flat, q, 0.9)
-    assert np.mean(hi - lo) == pytest.approx(2 * 1.645 * np.sqrt(1.09), rel=0.1)
+    # frame by frame: the band of a window is the whole trial's band on those frames
+    lo_w, hi_w = prediction_band(preds[:, 20:30], q, 0.9, floor)
+    np.testing.assert_array_equal(lo_w, lo[20:30])
+    np.testing.assert_array_equal(hi_w, hi[20:30])
+    # replicates predicting about 0 (spread 0.01), floor 2: about the 90 % range of N(0, 0.6^2)
+    near0 = np.zeros((400, 40)) + rng.normal(0.0, 0.01, (400, 1))
+    lo, hi = prediction_band(near0, q, 0.9, 2.0)
+    assert np.mean(hi - lo) == pytest.approx(2 * 1.645 * 0.6, rel=0.1)
+    # and a frame predicting 10 N·m: the scale is 12, the band 6 times as wide
+    lo, hi = prediction_band(near0 + 10.0, q, 0.9, 2.0)
+    assert np.mean(hi - lo) == pytest.approx(6 * 2 * 1.645 * 0.6, rel=0.1)
     assert residual_quantiles([np.nan]) == []
-    lo, hi = prediction_band(preds, [], 0.9)
+    lo, hi = prediction_band(preds, [], 0.9, floor)
     assert np.all(np.isnan(lo)) and np.all(np.isnan(hi))
 
 
@@ -315,12 +324,12 @@ def test_prediction_band_memory_is_bounded_whatever_the_replicate_count(rng):
     q = np.sort(rng.normal(0.0, 0.2, 200))
     tracemalloc.start()
     try:
-        lo, hi = prediction_band(preds, q, 0.95)
+        lo, hi = prediction_band(preds, q, 0.95, 1.0)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert peak < 80e6, peak
-    ref_lo, ref_hi = prediction_band(preds, q, 0.95, chunk=2048)  # the former fixed blocks
+    ref_lo, ref_hi = prediction_band(preds, q, 0.95, 1.0, chunk=2048)  # the former fixed blocks
     np.testing.assert_array_equal(lo, ref_lo)
     np.testing.assert_array_equal(hi, ref_hi)
 
@@ -344,9 +353,9 @@ def test_prediction_source_says_in_sample_when_no_replicate_left_anything_out(tm
     assert out["prediction"]["source"].startswith("in-sample residuals of the replicates")
 
 
-def test_relative_residuals_of_a_constant_prediction_are_none_and_silent(rng):
-    """A zero predicted range (a DOF the replicate predicts as constant on a trial) used to divide
-    by 0: +-inf / NaN residuals, dropped, but with numpy's divide warnings on stderr."""
+def test_relative_residuals_without_a_scale_are_none_and_silent(rng):
+    """A DOF without a positive finite floor (no recorded moment in the calibration trials) has no
+    scale to express its error in: no residuals, and no numpy warnings on stderr."""
     import warnings
 
     from nmsctl.calibration.uncertainty import relative_residuals
@@ -355,12 +364,13 @@ def test_relative_residuals_of_a_constant_prediction_are_none_and_silent(rng):
     rec[3] = np.nan
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert relative_residuals(rec, np.zeros(50)).size == 0
-        assert relative_residuals(rec, np.full(50, np.nan)).size == 0
+        for floor in (0.0, np.nan, -1.0, np.inf):
+            assert relative_residuals(rec, np.zeros(50), floor).size == 0
         pred = np.linspace(-1.0, 3.0, 50)
         keep = np.arange(50) % 2 == 1
-        r = relative_residuals(rec, pred, keep)
-    expected = ((rec - pred) / 4.0)[keep]
+        r = relative_residuals(rec, pred, 2.0, keep)
+        assert relative_residuals(rec, np.full(50, np.nan), 2.0).size == 0
+    expected = ((rec - pred) / (np.abs(pred) + 2.0))[keep]
     np.testing.assert_array_equal(r, expected[np.isfinite(expected)])
 
 

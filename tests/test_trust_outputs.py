@@ -1014,7 +1014,10 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',
                                         '{"dofs": {"knee": {"quantiles": [0.1, 0.2]}}}',
-                                        '{"source": 3, "dofs": {}}'])
+                                        '{"source": 3, "dofs": {}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1, 0.2]}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": 0}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": "1"}}}'])
 def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup, prediction):
     """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
     not an object, booleans for residuals, no "source" text): exit 2 naming the file, never a

@@ -126,7 +126,7 @@ def main() -> None:
                   f"{m['rmse_main_Nm']:6.1f} N·m | prediction band: {100 * m['prediction_band_coverage']:5.1f} %, "
                   f"mean width {m['mean_prediction_band_width_Nm']:6.1f} N·m (pooled residuals: "
                   f"RMS {m['pooled_residuals']['relative_rms_out_of_bag'] or float('nan'):.3f} out of bag, "
-                  f"{m['pooled_residuals']['relative_rms_in_sample'] or float('nan'):.3f} in sample, of the predicted range)")
+                  f"{m['pooled_residuals']['relative_rms_in_sample'] or float('nan'):.3f} in sample, of |predicted| + floor)")
     print(json.dumps(out))
 
 

@@ -34,17 +34,19 @@ reported.
 
 The **prediction band** of the joint moments adds that error. Each replicate predicts the data it
 did not see — the trials it did not draw, or the frames of the cycles it drew zero times — and
-the data it fitted. The residuals (recorded − predicted moment), each divided by the range of
-the predicted moment over its trial (:func:`moment_scale`: a running trial's error is several
-times a walk's), are pooled over the replicates per DOF, out of bag and in sample, and blended
-with Efron's .632 weights (:data:`OOB_WEIGHT`: a replicate saw about 63 % of the distinct units,
-so its out-of-bag error overstates the error of the calibration on all of them, its in-sample
-error understates it). With one trial and no cycles to resample nothing is left out, and only
-the in-sample residuals are used, which is said. The band at a frame is the pointwise quantile range,
-at the same level, of ``p_b(t) + s_b e`` over the replicates' predictions ``p_b`` (``s_b`` the
-range of ``p_b`` over the trial) and the pooled relative residuals ``e`` (stored as
-:data:`RESIDUAL_LEVELS` quantiles). It assumes that relative error's distribution is the same at
-every frame and in every trial (no autocorrelation, no phase dependence); its held-out coverage is
+the data it fitted. The residuals (recorded − predicted moment) are each divided by
+:func:`residual_scale`, ``|p(t)| + floor`` frame by frame (the error grows with the moment: a
+running trial's is several times a walk's; ``floor``, :func:`scale_floor`, is the RMS of the
+DOF's recorded moment over the calibration trials, stored with the residuals), pooled over the
+replicates per DOF, out of bag and in sample, and blended with Efron's .632 weights
+(:data:`OOB_WEIGHT`: a replicate saw about 63 % of the distinct units, so its out-of-bag error
+overstates the error of the calibration on all of them, its in-sample error understates it).
+With one trial and no cycles to resample nothing is left out, and only the in-sample residuals
+are used, which is said. The band at a frame is the quantile range, at the same level, of
+``p_b(t) + (|p_b(t)| + floor) e`` over the replicates' predictions ``p_b`` and the pooled relative
+residuals ``e`` (stored as :data:`RESIDUAL_LEVELS` quantiles): it depends on that frame only, not
+on which other frames are run. It assumes the relative error's distribution is the same at every
+frame and in every trial (no autocorrelation, no phase dependence); its held-out coverage is
 reported next to the parameter band's.
 
 The replicates are stored beside the calibrated model as ``<model file>.bootstrap.json``
@@ -97,12 +99,24 @@ def residual_quantiles(residuals, weights=None) -> list[float]:
     return [float(v) for v in np.interp(RESIDUAL_LEVELS, centre, r)]
 
 
-def moment_scale(predicted) -> float:
-    """The scale a residual is expressed in: the range of the predicted moment over the trial
-    (known without the recording, so usable at prediction time)."""
-    p = np.asarray(predicted, dtype=float)
-    p = p[np.isfinite(p)]
-    return float(np.ptp(p)) if p.size else float("nan")
+def residual_scale(predicted, floor: float) -> np.ndarray:
+    """The pointwise scale a residual is expressed in: ``|predicted| + floor``.
+
+    The error grows with the size of the moment (a running trial's error is several times a
+    walk's), and the prediction is known without the recording, so the same scale serves at
+    prediction time; ``floor`` (a per-DOF constant of the calibration, :func:`scale_floor`) keeps
+    frames near zero moment from dividing by zero. Pointwise, so a frame's band does not depend
+    on which other frames are run.
+    """
+    return np.abs(np.asarray(predicted, dtype=float)) + floor
+
+
+def scale_floor(recorded) -> float:
+    """The per-DOF floor of :func:`residual_scale`: the RMS of the recorded moment over the
+    calibration trials' frames (NaN without any)."""
+    r = np.asarray(recorded, dtype=float).ravel()
+    r = r[np.isfinite(r)]
+    return float(np.sqrt(np.mean(r ** 2))) if r.size else float("nan")
 
 
 #: values in one block of :func:`prediction_band` (2**21: 16 MB, whatever the number of
@@ -110,28 +124,26 @@ def moment_scale(predicted) -> float:
 BAND_BLOCK_VALUES = 2 ** 21
 
 
-def relative_residuals(recorded, predicted, keep=None) -> np.ndarray:
-    """Recorded − predicted moment on the frames ``keep``, divided by :func:`moment_scale` of the
-    prediction over the whole trial; frames without a recorded value dropped, and all frames when
-    the predicted range is zero or not finite (a constant prediction has no scale to express its
-    error in).
+def relative_residuals(recorded, predicted, floor: float, keep=None) -> np.ndarray:
+    """Recorded − predicted moment on the frames ``keep``, divided by :func:`residual_scale`;
+    frames without a recorded value dropped, and all frames when ``floor`` is not a positive
+    finite number (a DOF without a scale to express its error in).
     """
+    if not (np.isfinite(floor) and floor > 0):
+        return np.empty(0)
     rec = np.asarray(recorded, dtype=float)
     pred = np.asarray(predicted, dtype=float)
-    scale = moment_scale(pred)
-    if not (np.isfinite(scale) and scale > 0):
-        return np.empty(0)
     sel = slice(None) if keep is None else np.asarray(keep, dtype=bool)
-    r = (rec[sel] - pred[sel]) / scale
+    with np.errstate(invalid="ignore"):
+        r = (rec[sel] - pred[sel]) / residual_scale(pred[sel], floor)
     return r[np.isfinite(r)]
 
 
-def prediction_band(predictions, residual_q, level: float, chunk: int | None = None):
-    """Pointwise quantile range of ``p_b(t) + s_b e`` over replicates ``b`` and residuals ``e``.
+def prediction_band(predictions, residual_q, level: float, floor: float, chunk: int | None = None):
+    """Pointwise quantile range of ``p_b(t) + s_b(t) e`` over replicates ``b`` and residuals ``e``.
 
-    ``s_b`` is :func:`moment_scale` of replicate ``b``'s prediction on the trial: the residuals are
-    stored relative to the range of the predicted moment of the trial they came from, since the
-    error grows with the size of the moment (running and cutting trials have 3-5x the walks').
+    ``s_b(t)`` is :func:`residual_scale` of replicate ``b``'s prediction at frame ``t``
+    (``|p_b(t)| + floor``), the scale the residuals were pooled in.
 
     Parameters
     ----------
@@ -141,6 +153,8 @@ def prediction_band(predictions, residual_q, level: float, chunk: int | None = N
         Equal-weight sample of the relative residual distribution (:func:`residual_quantiles`).
     level : float
         Nominal level (0.95: the 2.5 % and 97.5 % quantiles).
+    floor : float
+        The DOF's :func:`scale_floor` stored with the residuals.
     chunk : int, optional
         Frames per block (the memory is about 3 * n_replicates * k * chunk values); default: as
         many as keep a block within :data:`BAND_BLOCK_VALUES` values (at least one frame).
@@ -157,19 +171,19 @@ def prediction_band(predictions, residual_q, level: float, chunk: int | None = N
     if e.size == 0:
         return lower, upper
     q = [(1 - level) / 2, 1 - (1 - level) / 2]
-    scale = np.array([moment_scale(row) for row in p])
+    scale = residual_scale(p, floor)
     if chunk is None:
         chunk = max(1, BAND_BLOCK_VALUES // (p.shape[0] * e.size))
     for a in range(0, n, chunk):
-        sums = (p[:, None, a:a + chunk] + scale[:, None, None] * e[None, :, None]).reshape(-1, min(chunk, n - a))
+        sums = (p[:, None, a:a + chunk] + scale[:, None, a:a + chunk] * e[None, :, None]).reshape(-1, min(chunk, n - a))
         lower[a:a + chunk], upper[a:a + chunk] = np.quantile(sums, q, axis=0)
     return lower, upper
 
 
-def _residual_pool(setup, model, trials, dofs, cache, frame_masks=None) -> dict[str, np.ndarray]:
+def _residual_pool(setup, model, trials, dofs, cache, floors, frame_masks=None) -> dict[str, np.ndarray]:
     """Recorded − predicted moments of ``model`` per DOF on ``trials`` (optionally on the frames
-    of ``frame_masks``, one boolean array per trial), divided by :func:`moment_scale` of the
-    prediction on the whole trial; frames without a recorded value dropped."""
+    of ``frame_masks``, one boolean array per trial), divided by :func:`residual_scale` with the
+    DOF's floor; frames without a recorded value dropped."""
     from nmsctl.calibration.calibrate import trial_inputs
     from nmsctl.pipeline import simulate
 
@@ -185,8 +199,24 @@ def _residual_pool(setup, model, trials, dofs, cache, frame_masks=None) -> dict[
         for d in dofs:
             if d in inputs.dof_names:
                 c = inputs.dof_names.index(d)
-                pool[d].append(relative_residuals(inputs.recorded_moments[:, c], out["joint_moments"][:, c], keep))
+                pool[d].append(relative_residuals(inputs.recorded_moments[:, c], out["joint_moments"][:, c], floors[d],
+                                                  keep))
     return {d: np.concatenate(v) if v else np.empty(0) for d, v in pool.items()}
+
+
+def _scale_floors(setup, dofs, cache) -> dict[str, float]:
+    """:func:`scale_floor` of every DOF over the calibration trials' recorded moments."""
+    from nmsctl.calibration.calibrate import trial_inputs
+
+    rec: dict[str, list] = {d: [] for d in dofs}
+    for trial in setup.trials:
+        inputs = trial_inputs(setup, trial, setup.model, dofs, cache)
+        if inputs.recorded_moments is None:
+            continue
+        for d in dofs:
+            if d in inputs.dof_names:
+                rec[d].append(inputs.recorded_moments[:, inputs.dof_names.index(d)])
+    return {d: scale_floor(np.concatenate(v)) if v else float("nan") for d, v in rec.items()}
 
 
 def _calibrated_attributes(setup) -> list[str]:
@@ -364,6 +394,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
     attrs = _calibrated_attributes(setup)
     names = [t.name for t in setup.trials]
     dofs = calibrated_dofs(setup)
+    floors = _scale_floors(setup, dofs, cache)
     pools: dict[str, list] = {d: [] for d in dofs}  # out of bag
     fitted: dict[str, list] = {d: [] for d in dofs}  # in sample
     in_sample = over != "cycles" and len(names) == 1  # multi-start: nothing is left out
@@ -396,7 +427,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
                          parameters={m.name: {a: float(getattr(m, a)) for a in attrs} for m in res.model.mtus}))
         for target, tr, masks in ((pools, oob_trials, oob_masks), (fitted, fit_trials, fit_masks)):
             if tr:
-                for d, r in _residual_pool(setup, res.model, tr, dofs, cache, masks).items():
+                for d, r in _residual_pool(setup, res.model, tr, dofs, cache, floors, masks).items():
                     target[d].append(r)
     if over == "cycles":
         method = "bootstrap over gait cycles (stratified by calibration trial)"
@@ -424,6 +455,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
                       # the share of the out-of-bag pool in the quantiles (None: no residuals)
                       "out_of_bag_weight": (OOB_WEIGHT if a.size and b.size else 1.0 if a.size else
                                             0.0 if b.size else None),
+                      "scale_floor": floors[d] if np.isfinite(floors[d]) else None,
                       "quantiles": residual_quantiles(r, w)}
     # the replicates may have left nothing out (every one drew every trial / cycle): say so
     nothing_left_out = not in_sample and not any(v["frames_out_of_bag"] for v in per_dof.values())
@@ -436,7 +468,8 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
                    f"{OOB_WEIGHT:g} out-of-bag + {1 - OOB_WEIGHT:.3g} in-sample residuals (Efron's .632 blend): each "
                    "replicate on the " + ("frames of the cycles it drew zero times" if over == "cycles" else
                                           "trials it did not draw") + " and on those it fitted"),
-        "scale": "residuals relative to the range of the predicted moment over their trial",
+        "scale": "residuals divided by |predicted moment| + scale_floor (the RMS of the DOF's recorded moment "
+                 "over the calibration trials), frame by frame",
         "dofs": per_dof,
     }
     out["replicates"] = reps
@@ -484,7 +517,8 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
         hi = np.full(moments.shape[1:], np.nan)
         for c, d in enumerate(inputs.dof_names):
             if d in per_dof:
-                lo[:, c], hi[:, c] = prediction_band(moments[:, :, c], per_dof[d]["quantiles"], level)
+                lo[:, c], hi[:, c] = prediction_band(moments[:, :, c], per_dof[d]["quantiles"], level,
+                                                     per_dof[d].get("scale_floor") or float("nan"))
         # no DOF with pooled residuals (none calibrated in this run, or no residuals): no band at
         # all; else DOFs without one are NaN columns
         if np.isfinite(lo).any():

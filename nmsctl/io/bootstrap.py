@@ -70,6 +70,9 @@ def read_sidecar(model_path) -> dict | None:
             q = p["quantiles"]
             if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
                 raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
+            floor = p.get("scale_floor")
+            if q and not (_is_number(floor) and math.isfinite(floor) and floor > 0):
+                raise ValueError(f"prediction residuals of {dof} have no scale_floor > 0 (got {floor!r})")
     except (ValueError, KeyError, TypeError) as e:
         raise DataFileError([Issue(path, None, "bootstrap", f"not a readable bootstrap file ({e}); delete it or "
                                    "re-run nmsctl calibrate with <uncertainty bootstrap=...>")]) from None

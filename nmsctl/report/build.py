@@ -143,7 +143,7 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
         inner += ('<p class="note">Dashed: the prediction band — the bootstrap predictions plus the pooled '
                   "residuals of each bootstrap calibration on the trials or cycles it did not draw and on those it "
                   "fitted (Efron's .632 blend; the fitted ones only when nothing was left out), relative to the "
-                  "predicted moment's range over the trial: an estimate of where an unseen trial's recorded moment "
+                  "predicted moment's size at each frame (|moment| + a floor): an estimate of where an unseen trial's recorded moment "
                   "lies, assuming the same relative error distribution at every frame (DOFs without residuals have "
                   "none).</p>")
     inner += window_figures(uris, wins, f"{a}-moments-time", "joint moments: nmsctl (red) vs inverse dynamics (black), time view")

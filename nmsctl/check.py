@@ -171,6 +171,12 @@ def _within(v, lo, hi, lo_open, hi_open) -> bool:
     return (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
 
 
+def is_admissible(value, admissible) -> bool:
+    """Whether ``value`` lies in ``admissible`` = ``(low, high, low_open, high_open)``
+    (:data:`nmsctl.specs.ADMISSIBLE`); NaN never does."""
+    return _within(value, *admissible)
+
+
 def check_calibration_range(name: str, lo: float, hi: float, admissible, *, base=None, mtu_names=None,
                             path=None, line=None, element=None, issues=None):
     """Check that every value a calibrated parameter can take is one the model accepts.

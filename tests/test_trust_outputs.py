@@ -1010,6 +1010,26 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
         assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("parameters, needle", [
+    ('{"extensor": {"bogus": 1}}', "'bogus' of extensor is not a calibratable MTU parameter"),
+    ('{"extensor": {"c1": 5}}', "c1 of extensor = 5 is outside its admissible range"),
+    ('{"extensor": {"c1": "x"}}', "c1 of extensor = 'x' is outside its admissible range"),
+    ('{"extensor": 3}', "parameters of extensor are not an object"),
+])
+def test_replicate_parameters_the_model_cannot_take_are_exit_2(runner, setup, parameters, needle):
+    """A hand-edited replicate with an unknown or inadmissible parameter was an internal error when
+    the run applied it; now exit 2 naming the file before any work."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {}}, '
+                       f'{{"parameters": {parameters}}}], "model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
+    assert not (folder / "o2").exists()
+
+
 @pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',

@@ -11,7 +11,9 @@ import json
 import math
 from pathlib import Path
 
+from nmsctl.check import is_admissible
 from nmsctl.errors import DataFileError, Issue
+from nmsctl.specs import ADMISSIBLE
 
 __all__ = ["sidecar_path", "read_sidecar", "write_sidecar"]
 
@@ -56,6 +58,15 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
+        for k, r in enumerate(reps):
+            for mtu, values in r["parameters"].items():
+                if not isinstance(values, dict):
+                    raise ValueError(f"replicate {k + 1}: parameters of {mtu} are not an object")
+                for attr, v in values.items():
+                    if attr not in ADMISSIBLE:
+                        raise ValueError(f"replicate {k + 1}: '{attr}' of {mtu} is not a calibratable MTU parameter")
+                    if not (_is_number(v) and is_admissible(v, ADMISSIBLE[attr])):
+                        raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range")
         level = data["level"]
         if not (_is_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")

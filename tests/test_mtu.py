@@ -236,6 +236,16 @@ def test_curve_tables_give_the_same_piece_and_bits(set_name, rng):
             assert -8 <= n_cells < 0, name
 
 
+@numba.njit
+def _table_and_bisection_pieces(tab, xk, u, hints):
+    """Per u: the piece table_locate finds (with the given hint) and the bisection's."""
+    out = np.empty((u.size, 2), dtype=np.int64)
+    for k in range(u.size):
+        out[k, 0] = table_locate(tab, u[k], hints[k])
+        out[k, 1] = fmm_locate(xk, u[k], -1)
+    return out
+
+
 @pytest.mark.parametrize("spacing", ["uniform", "two_runs", "irregular"])
 def test_dense_point_curves_locate_exactly(spacing, rng):
     """Dense point curves: equally spaced runs get computed pieces, irregular knots the grid; both
@@ -250,18 +260,10 @@ def test_dense_point_curves_locate_exactly(spacing, rng):
     n_cells = int(curve.table[3])
     assert (n_cells < 0) if spacing != "irregular" else (n_cells > 0)
 
-    @numba.njit
-    def pieces(tab, xk, u, hints):
-        out = np.empty((u.size, 2), dtype=np.int64)
-        for k in range(u.size):
-            out[k, 0] = table_locate(tab, u[k], hints[k])
-            out[k, 1] = fmm_locate(xk, u[k], -1)
-        return out
-
     xk = curve.x
     u = np.concatenate([rng.uniform(xk[0] - 1, xk[-1] + 1, 20000), xk, np.nextafter(xk, -np.inf),
                         np.nextafter(xk, np.inf), [np.nan, np.inf, -np.inf]])
-    got = pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
+    got = _table_and_bisection_pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
     np.testing.assert_array_equal(got[:, 0], got[:, 1])
 
 
@@ -617,15 +619,7 @@ def test_dense_curves_with_subnormal_spacing_locate_exactly(x, rng):
         warnings.simplefilter("ignore", RuntimeWarning)  # the spline's own coefficients overflow
         curve = Curve.from_points(x, np.linspace(0.0, 1.0, x.size))
 
-    @numba.njit
-    def pieces(tab, xk, u, hints):
-        out = np.empty((u.size, 2), dtype=np.int64)
-        for k in range(u.size):
-            out[k, 0] = table_locate(tab, u[k], hints[k])
-            out[k, 1] = fmm_locate(xk, u[k], -1)
-        return out
-
     xk = curve.x
     u = np.concatenate([rng.uniform(xk[0], xk[-1], 2000), xk, np.nextafter(xk, -np.inf), np.nextafter(xk, np.inf)])
-    got = pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
+    got = _table_and_bisection_pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
     np.testing.assert_array_equal(got[:, 0], got[:, 1])

@@ -1010,6 +1010,20 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
         assert not (folder / "o2").exists()
 
 
+def _run_with_hand_written_sidecar(runner, setup, parameters="{}", extra="", out="o2",
+                                   head='"level": 0.9, "method": "hand-written"'):
+    """``nmsctl run --model model.xml -o <out>`` beside a hand-written bootstrap file (``head``
+    members, two replicates, the second with ``parameters``, then ``extra`` members):
+    (result, sidecar path)."""
+    folder = setup.parent
+    model = folder / "model.xml"
+    sidecar = folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {{}}}}, '
+                       f'{{"parameters": {parameters}}}], "model_sha256": "{sha}"{extra}}}')
+    return runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / out)]), sidecar
+
+
 @pytest.mark.parametrize("parameters, needle", [
     ('{"extensor": {"bogus": 1}}', "'bogus' of extensor is not a calibratable MTU parameter"),
     ('{"extensor": {"c1": 5}}', "c1 of extensor = 5 is outside its admissible range"),
@@ -1019,15 +1033,9 @@ def test_bootstrap_prediction_residuals_are_checked(runner, setup):
 def test_replicate_parameters_the_model_cannot_take_are_exit_2(runner, setup, parameters, needle):
     """A hand-edited replicate with an unknown or inadmissible parameter was an internal error when
     the run applied it; now exit 2 naming the file before any work."""
-    folder = setup.parent
-    model = folder / "model.xml"
-    sidecar = folder / "model.xml.bootstrap.json"
-    sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {}}, '
-                       f'{{"parameters": {parameters}}}], "model_sha256": "{sha}"}}')
-    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    r, sidecar = _run_with_hand_written_sidecar(runner, setup, parameters=parameters)
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
-    assert not (folder / "o2").exists()
+    assert not (setup.parent / "o2").exists()
 
 
 @pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
@@ -1042,15 +1050,9 @@ def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup
     """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
     not an object, booleans for residuals, no "source" text): exit 2 naming the file, never a
     traceback."""
-    folder = setup.parent
-    model = folder / "model.xml"
-    sidecar = folder / "model.xml.bootstrap.json"
-    sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {}}, '
-                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}", "prediction": {prediction}}}')
-    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    r, sidecar = _run_with_hand_written_sidecar(runner, setup, extra=f', "prediction": {prediction}')
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
-    assert not (folder / "o2").exists()
+    assert not (setup.parent / "o2").exists()
 
 
 @pytest.mark.parametrize("head", ['"level": "x", "method": "m"', '"level": 1.5, "method": "m"', '"level": 0, "method": "m"',
@@ -1061,12 +1063,7 @@ def test_malformed_band_level_is_exit_2_naming_the_file(runner, setup, head):
     both bands) and its method a text (the run prints both): anything else is exit 2 naming the
     file, not an internal error after the run's work."""
     folder = setup.parent
-    model = folder / "model.xml"
-    sidecar = folder / "model.xml.bootstrap.json"
-    sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {{}}}}, '
-                       f'{{"parameters": {{}}}}], "model_sha256": "{sha}"}}')
-    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    r, sidecar = _run_with_hand_written_sidecar(runner, setup, head=head)
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
     assert not (folder / "o2").exists()
 
@@ -1075,12 +1072,7 @@ def test_hand_written_sidecar_without_prediction_still_gives_the_parameter_band(
     """Backward compatible: a sidecar written before the prediction band (no "prediction") gives
     the parameter band and no prediction arrays."""
     folder = setup.parent
-    model = folder / "model.xml"
-    sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    (folder / "model.xml.bootstrap.json").write_text(
-        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
-        f'"model_sha256": "{sha}"}}')
-    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    r, _ = _run_with_hand_written_sidecar(runner, setup, out="o1")
     assert r.exit_code == 0, r.output
     assert "prediction band" not in r.output
     assert not list((folder / "o1").rglob("joint_moments_prediction_*"))
@@ -1180,12 +1172,8 @@ def test_run_dof_without_pooled_residuals_has_no_prediction_band_and_the_run_com
     import h5py
 
     folder = setup.parent
-    model = folder / "model.xml"
-    sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    (folder / "model.xml.bootstrap.json").write_text(
-        f'{{"level": 0.9, "method": "hand-written", "replicates": [{{"parameters": {{}}}}, {{"parameters": {{}}}}], '
-        f'"model_sha256": "{sha}", "prediction": {{"source": "s", "dofs": {dofs}}}}}')
-    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o1")])
+    r, _ = _run_with_hand_written_sidecar(runner, setup, out="o1",
+                                          extra=f', "prediction": {{"source": "s", "dofs": {dofs}}}')
     assert r.exit_code == 0, r.output
     assert list((folder / "o1").rglob("joint_moments_lower.sto"))
     assert not list((folder / "o1").rglob("joint_moments_prediction_*.sto"))

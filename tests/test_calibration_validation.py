@@ -407,3 +407,17 @@ def test_coverage_of_a_dof_without_recorded_frames_is_not_0(monkeypatch, rng):
     for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
         del band[k]
     assert _coverage(s, model, {}, {}) == ({"held": {"knee": 1.0}}, {"held": {}})
+
+
+def test_residual_pools_are_thinned_evenly_and_deterministically(rng):
+    """Long trials: a replicate keeps at most RESIDUALS_PER_REPLICATE residuals per pool and DOF,
+    evenly spaced, so the pools' memory is bounded and the quantiles barely move."""
+    from nmsctl.calibration.uncertainty import RESIDUALS_PER_REPLICATE, residual_quantiles, thin_residuals
+
+    small = rng.normal(0.0, 1.0, 500)
+    np.testing.assert_array_equal(thin_residuals(small), small)
+    long = np.sin(np.linspace(0, 200, 240_000)) + rng.normal(0.0, 0.1, 240_000)
+    thin = thin_residuals(long)
+    assert thin.size == RESIDUALS_PER_REPLICATE and thin[0] == long[0] and thin[-1] == long[-1]
+    np.testing.assert_array_equal(thin, thin_residuals(long))
+    np.testing.assert_allclose(residual_quantiles(thin), residual_quantiles(long), atol=0.02)

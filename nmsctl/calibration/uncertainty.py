@@ -119,6 +119,20 @@ def scale_floor(recorded) -> float:
     return float(np.sqrt(np.mean(r ** 2))) if r.size else float("nan")
 
 
+#: residuals kept per replicate, pool and DOF (:func:`thin_residuals`): bounds the memory of the
+#: pools for long trials at the excitation rate (120,000 frames a minute at 2 kHz)
+RESIDUALS_PER_REPLICATE = 20_000
+
+
+def thin_residuals(r, keep: int = RESIDUALS_PER_REPLICATE) -> np.ndarray:
+    """At most ``keep`` of the residuals ``r``, evenly spaced (deterministic): consecutive frames'
+    residuals are strongly correlated, so an even thinning loses little of their distribution."""
+    r = np.asarray(r, dtype=float)
+    if r.size <= keep:
+        return r
+    return r[np.linspace(0, r.size - 1, keep).round().astype(np.int64)]
+
+
 #: values in one block of :func:`prediction_band` (2**21: 16 MB, whatever the number of
 #: replicates and residuals)
 BAND_BLOCK_VALUES = 2 ** 21
@@ -428,7 +442,7 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         for target, tr, masks in ((pools, oob_trials, oob_masks), (fitted, fit_trials, fit_masks)):
             if tr:
                 for d, r in _residual_pool(setup, res.model, tr, dofs, cache, floors, masks).items():
-                    target[d].append(r)
+                    target[d].append(thin_residuals(r))
     if over == "cycles":
         method = "bootstrap over gait cycles (stratified by calibration trial)"
     else:

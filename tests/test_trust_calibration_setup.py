@@ -244,3 +244,28 @@ def test_relative_ranges_compounding_inside_the_model_range_is_a_warning(tmp_pat
     assert ("parameter strengthCoefficient: step 's2''s relative range applies to the values calibrated in step "
             "'s1', so the ranges multiply" in out), out
     assert "0.64-1.562 of the model's value" in out, out
+
+
+def _three_steps(first: str, second: str, third: str) -> str:
+    """CAL with three steps on the same DOF (``first``, ``second``, ``third`` their parameters)."""
+    steps = "".join(f'  <step name="s{k}">\n    <dofs>knee</dofs>\n    {p}\n  </step>\n'
+                    for k, p in ((2, second), (3, third)))
+    return CAL.replace(PARAMETER, first).replace('  <trial name="t1">', steps + '  <trial name="t1">', 1)
+
+
+def test_an_absolute_step_resets_the_compounding_of_relative_ranges(tmp_path):
+    """relative, absolute, relative: the third step's factors apply to the absolute step's values
+    only; the warning (and the exit-2 message) named the first step as well."""
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    setup_in(tmp_path)
+    s = _param("strengthCoefficient", "relative", 0.8, 1.25)
+    (tmp_path / "cal.xml").write_text(_three_steps(s, _param("strengthCoefficient", "absolute", 0.5, 2), s))
+    out = "\n".join(read_calibration_setup(tmp_path / "cal.xml").warnings)
+    assert ("parameter strengthCoefficient: step 's3''s relative range applies to the values calibrated in step "
+            "'s2', so the ranges multiply (flexor: 0.4-2.5 of the model's value)" in out), out
+    c1 = _param("c1", "relative", 0.5, 1.6, "single")
+    (tmp_path / "cal.xml").write_text(_three_steps(c1, _param("c1", "absolute", -0.9, -0.2, "single"), c1))
+    error_text(*invoke("calibrate", tmp_path / "cal.xml"),
+               "c1: this step's factors apply to the values calibrated in step 's2', so the ranges multiply")
+

@@ -299,7 +299,8 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
                     if via:
                         compounded[m] = new
                         earlier = list(dict.fromkeys(earlier + via))
-                reach[(attr, m)] = (*new, via + [st.name])
+                # an absolute range sets the values afresh: later factors apply to this step's only
+                reach[(attr, m)] = (*new, via + [st.name] if spec.mode == "relative" else [st.name])
             if not compounded:
                 continue
             admissible = ADMISSIBLE[attr]

@@ -269,3 +269,14 @@ def test_an_absolute_step_resets_the_compounding_of_relative_ranges(tmp_path):
     error_text(*invoke("calibrate", tmp_path / "cal.xml"),
                "c1: this step's factors apply to the values calibrated in step 's2', so the ranges multiply")
 
+
+def test_compounding_warning_span_of_a_negative_parameter_is_ordered(tmp_path):
+    """c1 < 0: the compound values' ends divided by the model's value swap; the span printed was
+    '1.562-0.64 of the model's value'."""
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    setup_in(tmp_path)
+    c1 = _param("c1", "relative", 0.8, 1.25, "single")
+    (tmp_path / "cal.xml").write_text(_two_steps(c1, c1))
+    out = "\n".join(read_calibration_setup(tmp_path / "cal.xml").warnings)
+    assert "0.64-1.562 of the model's value" in out, out

@@ -311,7 +311,8 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
                 m0 = next(iter(compounded))
                 base = float(model.parameter_array(attr, [m0])[0])
                 a, b = compounded[m0]
-                span = f"{min(a, b) / base:.4g}-{max(a, b) / base:.4g} of the model's value" if base else \
+                f_lo, f_hi = sorted((a / base, b / base)) if base else (a, b)  # base < 0 (c1, c2, A) swaps
+                span = f"{f_lo:.4g}-{f_hi:.4g} of the model's value" if base else \
                     f"[{a:.4g}, {b:.4g}]"
                 warnings.append(f"{path.name}:{spec.line}: parameter {spec.name}: step '{st.name}''s relative range "
                                 f"applies to the values calibrated in step {', '.join(repr(x) for x in earlier)}, so "

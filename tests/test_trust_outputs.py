@@ -1038,6 +1038,24 @@ def test_replicate_parameters_the_model_cannot_take_are_exit_2(runner, setup, pa
     assert not (setup.parent / "o2").exists()
 
 
+def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runner, setup):
+    """A shape factor admissible for some activation model (0.1: piecewise) but not for the run's
+    (exponential, -3 < A <= 0) passed the bootstrap file's check and was an internal error when
+    the run applied it; now exit 2 naming the file before any work."""
+    r, sidecar = _run_with_hand_written_sidecar(runner, setup, parameters='{"extensor": {"shape_factor": 0.1}}')
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: shape_factor of extensor "
+               "= 0.1 is outside its admissible range (-3, 0] for exponential activation")
+    assert not (setup.parent / "o2").exists()
+    # the same value with the piecewise activation is applied
+    setup.write_text(setup.read_text().replace("<activation>exponential</activation>",
+                                               "<activation>piecewise</activation>"))
+    model = setup.parent / "model.xml"
+    model.write_text(model.read_text().replace("<shapeFactor>-1.0</shapeFactor>", "<shapeFactor>0.05</shapeFactor>")
+                     .replace("<shapeFactor>-0.5</shapeFactor>", "<shapeFactor>0.08</shapeFactor>"))
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters='{"extensor": {"shape_factor": 0.1}}', out="o3")
+    assert r.exit_code == 0, r.output
+
+
 @pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',

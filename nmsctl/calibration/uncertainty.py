@@ -571,7 +571,7 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
 
     if setup.model.path is None:
         return None
-    ensemble = read_sidecar(setup.model.path)
+    ensemble = read_sidecar(setup.model.path, setup.activation)
     if ensemble is None:
         return None
     model = model or (setup.model.subset(setup.dofs) if setup.dofs else setup.model)

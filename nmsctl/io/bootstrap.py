@@ -13,7 +13,7 @@ from pathlib import Path
 
 from nmsctl.check import is_admissible
 from nmsctl.errors import DataFileError, Issue
-from nmsctl.specs import ADMISSIBLE
+from nmsctl.specs import ADMISSIBLE, SHAPE_FACTOR_RANGES
 
 __all__ = ["sidecar_path", "read_sidecar", "write_sidecar"]
 
@@ -42,8 +42,27 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def read_sidecar(model_path) -> dict | None:
+def _admissible(attr: str, activation: str | None):
+    """``(low, high, low_open, high_open)`` of a replicate's ``attr``: the shape factor's is the
+    run's activation model's when known (the union over the models otherwise)."""
+    if attr == "shape_factor" and activation in SHAPE_FACTOR_RANGES:
+        return (*SHAPE_FACTOR_RANGES[activation], True, False)
+    return ADMISSIBLE[attr]
+
+
+def _interval_text(lo, hi, lo_open, hi_open) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+def read_sidecar(model_path, activation: str | None = None) -> dict | None:
     """The bootstrap replicates stored beside ``model_path``, or None when there are none.
+
+    Parameters
+    ----------
+    model_path : path
+    activation : {"exponential", "piecewise"}, optional
+        The activation model of the run that applies the replicates: their shape factors must
+        lie in its range (without it, in the union of the models' ranges).
 
     Raises
     ------
@@ -65,8 +84,11 @@ def read_sidecar(model_path) -> dict | None:
                 for attr, v in values.items():
                     if attr not in ADMISSIBLE:
                         raise ValueError(f"replicate {k + 1}: '{attr}' of {mtu} is not a calibratable MTU parameter")
-                    if not (_is_number(v) and is_admissible(v, ADMISSIBLE[attr])):
-                        raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range")
+                    adm = _admissible(attr, activation)
+                    if not (_is_number(v) and is_admissible(v, adm)):
+                        raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range "
+                                         f"{_interval_text(*adm)}" + (f" for {activation} activation"
+                                                                      if attr == "shape_factor" and activation else ""))
         level = data["level"]
         if not (_is_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")

@@ -48,16 +48,6 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     lines = {}
     model, model_file = load_model_element(root, path, issues, override=model_path)
     inputs = [model_file] if model is not None else []
-    if model is not None and model_file is not None:
-        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
-        # in the provenance, and a stale or unreadable file is found now, not after the run
-        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
-
-        try:
-            if read_sidecar(model_file) is not None:
-                inputs.append(sidecar_path(model_file))
-        except InputError as e:
-            issues.extend(e.issues)
     if children(root, "model"):
         lines["model"] = children(root, "model")[0].sourceline
 
@@ -70,6 +60,17 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
 
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
+    if model is not None and model_file is not None:
+        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
+        # in the provenance, and a stale or unreadable file (or one with shape factors this run's
+        # activation model cannot take) is found now, not after the run
+        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
+
+        try:
+            if read_sidecar(model_file, activation if activation in SHAPE_FACTOR_RANGES else None) is not None:
+                inputs.append(sidecar_path(model_file))
+        except InputError as e:
+            issues.extend(e.issues)
     tolerance = parse_number(value("tolerance", "1e-6"), "tolerance", path=path, line=lines.get("tolerance"),
                              element="tolerance", issues=issues)
     tolerance = 1e-6 if tolerance is None else tolerance

@@ -1073,6 +1073,18 @@ def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup
     assert not (setup.parent / "o2").exists()
 
 
+def test_sidecar_of_the_previous_format_says_so(runner, setup):
+    """A bootstrap file written before the residuals' scale was |predicted| + floor (quantiles,
+    no scale_floor) cannot give a prediction band on the new scale: exit 2 saying the file is of
+    the earlier format and how to get a new one (it said only "no scale_floor > 0 (got None)")."""
+    r, sidecar = _run_with_hand_written_sidecar(
+        runner, setup, extra=', "prediction": {"source": "s", "dofs": {"knee": {"quantiles": [-0.1, 0.2]}}}')
+    error_line(r, 2, f"{sidecar}: <bootstrap>:", "written by an earlier nmsctl",
+               "residuals of knee are stored relative to the predicted moment's range over the trial, no scale_floor",
+               "re-run nmsctl calibrate")
+    assert not (setup.parent / "o2").exists()
+
+
 @pytest.mark.parametrize("head", ['"level": "x", "method": "m"', '"level": 1.5, "method": "m"', '"level": 0, "method": "m"',
                                   '"level": null, "method": "m"', '"method": "m"', '"level": 0.9',
                                   '"level": 0.9, "method": 7'])

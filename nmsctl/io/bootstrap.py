@@ -104,6 +104,10 @@ def read_sidecar(model_path, activation: str | None = None) -> dict | None:
             if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
                 raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
             floor = p.get("scale_floor")
+            if q and "scale_floor" not in p:
+                raise ValueError(f"written by an earlier nmsctl: the prediction residuals of {dof} are stored "
+                                 "relative to the predicted moment's range over the trial, no scale_floor, and "
+                                 "cannot give a band on the current scale (|predicted moment| + floor)")
             if q and not (_is_number(floor) and math.isfinite(floor) and floor > 0):
                 raise ValueError(f"prediction residuals of {dof} have no scale_floor > 0 (got {floor!r})")
     except (ValueError, KeyError, TypeError) as e:

@@ -1236,3 +1236,33 @@ def test_prediction_band_sto_keeps_nan_columns_of_dofs_without_a_band(setup, tmp
     assert lines[-1].split("\t")[1:] == ["nan"] * len(results[0].dof_names)
     with h5py.File(out / "results.h5") as h5:
         assert np.all(np.isnan(h5[name]["joint_moments_prediction_lower"][()]))
+
+
+def test_prediction_band_of_a_window_run_is_the_whole_trials_on_those_frames(runner, setup):
+    """End to end through ``nmsctl run``: the prediction band at a frame does not depend on which
+    other frames are run (the residual scale is |predicted| + floor, frame by frame). The model's
+    own state starts afresh at the window's first frame, so the first frames differ by that
+    transient only (well below 1e-6 N·m after 10 frames)."""
+    import h5py
+
+    folder = setup.parent
+    pred = ', "prediction": {"source": "s", "dofs": {"knee": {"quantiles": [-0.2, 0.0, 0.3], "scale_floor": 5.0}}}'
+    params = '{"extensor": {"strength_coefficient": 1.3}}'
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters=params, extra=pred, out="whole")
+    assert r.exit_code == 0, r.output
+    setup.write_text(setup.read_text().replace('<timeRange start="0.1"', '<timeRange start="0.5"'))
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters=params, extra=pred, out="window")
+    assert r.exit_code == 0, r.output
+
+    def arrays(out):
+        with h5py.File(next((folder / out).rglob("results.h5"))) as h:
+            return {k: h["t1"][k][()] for k in ("time", "joint_moments", "joint_moments_prediction_lower",
+                                                  "joint_moments_prediction_upper")}
+
+    whole, win = arrays("whole"), arrays("window")
+    idx = np.searchsorted(whole["time"], win["time"] - 1e-9)
+    np.testing.assert_allclose(whole["time"][idx], win["time"])
+    assert win["time"].size > 20
+    for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
+        assert np.all(np.isfinite(win[k]))
+        np.testing.assert_allclose(win[k][10:], whole[k][idx][10:], rtol=0, atol=1e-6)

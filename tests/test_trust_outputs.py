@@ -1054,6 +1054,13 @@ def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runn
                      .replace("<shapeFactor>-0.5</shapeFactor>", "<shapeFactor>0.08</shapeFactor>"))
     r, _ = _run_with_hand_written_sidecar(runner, setup, parameters='{"extensor": {"shape_factor": 0.1}}', out="o3")
     assert r.exit_code == 0, r.output
+    # an MTU the run does not apply the replicates to is held to the union of the ranges only
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.bootstrap import read_sidecar
+
+    assert read_sidecar(model, "exponential", mtus=["flexor"])["replicates"][1]["parameters"]["extensor"]
+    with pytest.raises(DataFileError, match="for exponential activation"):
+        read_sidecar(model, "exponential", mtus=["flexor", "extensor"])
 
 
 @pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',

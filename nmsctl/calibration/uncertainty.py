@@ -571,10 +571,10 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
 
     if setup.model.path is None:
         return None
-    ensemble = read_sidecar(setup.model.path, setup.activation)
+    model = model or (setup.model.subset(setup.dofs) if setup.dofs else setup.model)
+    ensemble = read_sidecar(setup.model.path, setup.activation, mtus=model.mtu_names)
     if ensemble is None:
         return None
-    model = model or (setup.model.subset(setup.dofs) if setup.dofs else setup.model)
     by_name = {t.name: t for t in setup.trials}
     for res in results:
         inputs = load_trial(setup, by_name[res.name], model)

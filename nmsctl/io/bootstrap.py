@@ -54,7 +54,7 @@ def _interval_text(lo, hi, lo_open, hi_open) -> str:
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
-def read_sidecar(model_path, activation: str | None = None) -> dict | None:
+def read_sidecar(model_path, activation: str | None = None, mtus=None) -> dict | None:
     """The bootstrap replicates stored beside ``model_path``, or None when there are none.
 
     Parameters
@@ -63,6 +63,9 @@ def read_sidecar(model_path, activation: str | None = None) -> dict | None:
     activation : {"exponential", "piecewise"}, optional
         The activation model of the run that applies the replicates: their shape factors must
         lie in its range (without it, in the union of the models' ranges).
+    mtus : iterable of str, optional
+        The MTUs the run applies the replicates to: the activation's range is checked on those
+        (default: all); the others' shape factors only against the union.
 
     Raises
     ------
@@ -77,6 +80,7 @@ def read_sidecar(model_path, activation: str | None = None) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
+        run_mtus = None if mtus is None else set(mtus)
         for k, r in enumerate(reps):
             for mtu, values in r["parameters"].items():
                 if not isinstance(values, dict):
@@ -84,11 +88,11 @@ def read_sidecar(model_path, activation: str | None = None) -> dict | None:
                 for attr, v in values.items():
                     if attr not in ADMISSIBLE:
                         raise ValueError(f"replicate {k + 1}: '{attr}' of {mtu} is not a calibratable MTU parameter")
-                    adm = _admissible(attr, activation)
+                    adm = _admissible(attr, activation if run_mtus is None or mtu in run_mtus else None)
                     if not (_is_number(v) and is_admissible(v, adm)):
                         raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range "
                                          f"{_interval_text(*adm)}" + (f" for {activation} activation"
-                                                                      if attr == "shape_factor" and activation else ""))
+                                                                      if adm != ADMISSIBLE[attr] else ""))
         level = data["level"]
         if not (_is_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")

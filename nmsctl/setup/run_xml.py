@@ -60,17 +60,6 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
 
     tendon = value("tendon", "stiff")
     activation = value("activation", model.activation if model else "exponential")
-    if model is not None and model_file is not None:
-        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
-        # in the provenance, and a stale or unreadable file (or one with shape factors this run's
-        # activation model cannot take) is found now, not after the run
-        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
-
-        try:
-            if read_sidecar(model_file, activation if activation in SHAPE_FACTOR_RANGES else None) is not None:
-                inputs.append(sidecar_path(model_file))
-        except InputError as e:
-            issues.extend(e.issues)
     tolerance = parse_number(value("tolerance", "1e-6"), "tolerance", path=path, line=lines.get("tolerance"),
                              element="tolerance", issues=issues)
     tolerance = 1e-6 if tolerance is None else tolerance
@@ -109,6 +98,18 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
                                     f"shapeFactor = {m.shape_factor:g} is outside the range for {activation} activation "
                                     f"({lo:g}, {hi:g}{']' if activation == 'piecewise' else ')'}); set <activation> in "
                                     f"{path.name} line {lines.get('activation', root.sourceline)} or fix the value"))
+        if model_file is not None:
+            # a calibrated model's bootstrap replicates (its prediction bands) are an input too:
+            # hashed in the provenance, and a stale or unreadable file (or one with shape factors
+            # this run's activation model cannot take for the MTUs it runs) is found now, not
+            # after the run
+            from nmsctl.io.bootstrap import read_sidecar, sidecar_path
+
+            try:
+                if read_sidecar(model_file, activation, mtus=[m.name for m in used]) is not None:
+                    inputs.append(sidecar_path(model_file))
+            except InputError as e:
+                issues.extend(e.issues)
 
     trials, files = read_trials(root, path, issues, model, dofs)
     inputs += files

@@ -236,3 +236,20 @@ def test_scaling_a_scaled_model_again_is_a_warning(tiny):
     assert read_model(tiny / "cal2" / "calibrated_model.xml").provenance["forceVelocityScale"] == "0.25"
     # a first scaling says nothing
     assert "scaled already" not in CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")]).output
+
+
+def test_scaling_an_analytic_model_with_a_scale_in_its_curve_parameters_is_a_warning(tiny):
+    """An analytic set's earlier scale lives in <curveParameters> (a hand-written model or one
+    written without provenance has no provenance item): the scales multiply, which must be said
+    as for a point curve."""
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    m = (tiny / "model.xml").read_text().replace(
+        "<defaults>", "<defaults>\n    <curveSet>thelen2003</curveSet>\n    <curveParameters><forceVelocityScale>"
+        "0.5</forceVelocityScale></curveParameters>")
+    (tiny / "model.xml").write_text(m)
+    (tiny / "cal.xml").write_text(CAL.format(kappa="0.5"))
+    s = read_calibration_setup(tiny / "cal.xml")
+    assert s.model.curve_parameters["forceVelocityScale"] == 0.25
+    assert any("cal.xml:5: forceVelocityScale: the model's curve is scaled already (forceVelocityScale 0.5" in w
+               for w in s.warnings), s.warnings

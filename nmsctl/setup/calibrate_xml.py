@@ -117,10 +117,15 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
             fv_scale = check_range(fv_scale, "forceVelocityScale", 0.0, 1.0, path=path, line=fv_el.sourceline,
                                    element="forceVelocityScale", issues=issues)
         earlier = model.provenance.get("forceVelocityScale") if model is not None else None
+        where = "provenance"
+        if (model is not None and "forceVelocity" not in model.curves and model.curve_set != "ceinms"
+                and float(model.curve_parameters.get("forceVelocityScale", 1.0)) != 1.0):
+            # an analytic set's scale is its curve parameter (the provenance item may be absent)
+            earlier, where = f"{float(model.curve_parameters['forceVelocityScale']):g}", "<curveParameters>"
         if fv_scale is not None and fv_scale != 1.0 and earlier not in (None, "1"):
             warnings.append(f"{path.name}:{fv_el.sourceline}: forceVelocityScale: the model's curve is scaled "
                             f"already (forceVelocityScale {earlier} in {model.path.name if model.path else 'the model'}"
-                            f"'s provenance); {fv_scale:g} scales it again, to the product of the two; use the "
+                            f"'s {where}); {fv_scale:g} scales it again, to the product of the two; use the "
                             "uncalibrated model or remove <forceVelocityScale> if that is not meant")
         if fv_scale is not None and model is not None:
             try:

@@ -246,3 +246,14 @@ def test_shared_specs_are_the_numerics_own():
     assert DEFAULTS is specs.DECOMPOSER_DEFAULTS and Decomposer().get_params() == specs.DECOMPOSER_DEFAULTS
     assert parameters.ParameterSpec is specs.ParameterSpec and parameters.CALIBRATABLE is specs.CALIBRATABLE
     assert parameters.ADMISSIBLE is specs.ADMISSIBLE
+
+
+def test_shape_factor_range_message_shows_the_closed_upper_end(setup_dir):
+    """Exponential activation takes A = 0 (-3 < A <= 0): the message printed the range as (-3, 0)."""
+    model = setup_dir / "model.xml"
+    text = model.read_text()
+    assert "<shapeFactor>-1.0</shapeFactor>" in text
+    model.write_text(text.replace("<shapeFactor>-1.0</shapeFactor>", "<shapeFactor>0.05</shapeFactor>", 1))
+    with pytest.raises(SetupError) as e:
+        read_run_setup(setup_dir / "run.xml")
+    assert "shapeFactor = 0.05 is outside the range for exponential activation (-3, 0]" in str(e.value)

@@ -96,7 +96,7 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
                     or (activation == "piecewise" and m.shape_factor == hi)):
                 issues.append(Issue(model.path, m.line, f"mtu '{m.name}'",
                                     f"shapeFactor = {m.shape_factor:g} is outside the range for {activation} activation "
-                                    f"({lo:g}, {hi:g}{']' if activation == 'piecewise' else ')'}); set <activation> in "
+                                    f"({lo:g}, {hi:g}]; set <activation> in "
                                     f"{path.name} line {lines.get('activation', root.sourceline)} or fix the value"))
         if model_file is not None:
             # a calibrated model's bootstrap replicates (its prediction bands) are an input too:

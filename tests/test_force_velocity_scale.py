@@ -232,7 +232,9 @@ def test_scaling_a_scaled_model_again_is_a_warning(tiny):
     r = CliRunner().invoke(cli, ["calibrate", str(tiny / "again.xml")])
     assert r.exit_code == 0, r.output
     assert "again.xml:5: forceVelocityScale: the model's curve is scaled already (forceVelocityScale 0.5" in r.output
-    assert json.loads((tiny / "cal2" / "calibration.json").read_text())["warnings"]
+    report = json.loads((tiny / "cal2" / "calibration.json").read_text())
+    assert report["warnings"] and report["force_velocity_scale"] == 0.5
+    assert report["model_force_velocity_scale"] == 0.25  # what the calibrated model's curve carries
     assert read_model(tiny / "cal2" / "calibrated_model.xml").provenance["forceVelocityScale"] == "0.25"
     # a first scaling says nothing
     assert "scaled already" not in CliRunner().invoke(cli, ["calibrate", str(tiny / "cal.xml")]).output

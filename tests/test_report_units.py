@@ -203,6 +203,10 @@ def test_calibration_section_states_the_force_velocity_scale():
     assert "forceVelocityScale" not in calibration_section(dict(base, force_velocity_scale=1.0))[2]
     html = calibration_section(dict(base, force_velocity_scale=0.5))[2]
     assert "1 + 0.500 (fv − 1)" in html and "&lt;forceVelocityScale&gt;" in html
+    # a model scaled already (0.5) scaled again by the setup's 0.5 carries 1 + 0.25 (fv - 1): the
+    # note said the model carries the setup's 0.5
+    html = calibration_section(dict(base, force_velocity_scale=0.5, model_force_velocity_scale=0.25))[2]
+    assert "1 + 0.250 (fv − 1)" in html and "0.500 in the setup" in html, html
 
 
 def test_trial_section_prediction_band_note_only_when_drawn(rng):

@@ -80,6 +80,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
     model_file = stage / s.calibrated_model.relative_to(s.results_dir)  # moves to s.calibrated_model
     report = {"provenance": prov, "optimizer": s.optimizer, "options": s.optimizer_options,
               "force_velocity_scale": s.force_velocity_scale,
+              # the scale the calibrated model's curve carries: the setup's times an earlier one
+              "model_force_velocity_scale": _model_fv_scale(s.model, s.force_velocity_scale),
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
               "steps": [vars(st) for st in result.steps], "validation": result.validation}
     write_model_like_source(result.model, model_file, model_prov)
@@ -144,3 +146,13 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
         pred[trial.name] = {d: c for k, (d, c) in enumerate(zip(dofs, cov))
                             if np.isfinite(c) and np.isfinite(lo[:, k]).any()}
     return out, pred
+
+
+def _model_fv_scale(model, default: float) -> float:
+    """The force-velocity scale ``model``'s curve carries (its ``forceVelocityScale`` provenance
+    item, which :meth:`~nmsctl.model.Model.with_force_velocity_scale` sets to the product of the
+    scales; ``default`` without one)."""
+    try:
+        return float(model.provenance.get("forceVelocityScale", default))
+    except (TypeError, ValueError):
+        return float(default)

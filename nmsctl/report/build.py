@@ -238,9 +238,12 @@ def calibration_section(cal) -> tuple[str, str, str]:
     inner = f'<div class="warn">{esc(cal["_warning"])}</div>' if cal.get("_warning") else ""
     inner += f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
     kappa = cal.get("force_velocity_scale", 1.0)
+    total = cal.get("model_force_velocity_scale", kappa)  # with a model scaled already: the product
     if kappa is not None and kappa != 1.0:
-        inner += (f'<p class="note">force–velocity curve pulled toward 1 before calibrating: 1 + {fmt(kappa, 3)} '
-                  "(fv − 1) (<code>&lt;forceVelocityScale&gt;</code>); the calibrated model carries that curve</p>")
+        inner += (f'<p class="note">force–velocity curve pulled toward 1 before calibrating: 1 + {fmt(total, 3)} '
+                  "(fv − 1) (<code>&lt;forceVelocityScale&gt;</code>" +
+                  (f" {fmt(kappa, 3)} in the setup, on a model scaled already" if total != kappa else "") +
+                  "); the calibrated model carries that curve</p>")
     for st in cal.get("steps", []):
         inner += (f"<h3>step {esc(str(st.get('name')))}: objective {fmt(st.get('objective_start'), 4)} → "
                   f"{fmt(st.get('objective'), 4)} in {st.get('n_evaluations')} evaluations</h3>")

@@ -1038,6 +1038,31 @@ def test_replicate_parameters_the_model_cannot_take_are_exit_2(runner, setup, pa
     assert not (setup.parent / "o2").exists()
 
 
+def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runner, setup):
+    """A shape factor admissible for some activation model (0.1: piecewise) but not for the run's
+    (exponential, -3 < A <= 0) passed the bootstrap file's check and was an internal error when
+    the run applied it; now exit 2 naming the file before any work."""
+    r, sidecar = _run_with_hand_written_sidecar(runner, setup, parameters='{"extensor": {"shape_factor": 0.1}}')
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: shape_factor of extensor "
+               "= 0.1 is outside its admissible range (-3, 0] for exponential activation")
+    assert not (setup.parent / "o2").exists()
+    # the same value with the piecewise activation is applied
+    setup.write_text(setup.read_text().replace("<activation>exponential</activation>",
+                                               "<activation>piecewise</activation>"))
+    model = setup.parent / "model.xml"
+    model.write_text(model.read_text().replace("<shapeFactor>-1.0</shapeFactor>", "<shapeFactor>0.05</shapeFactor>")
+                     .replace("<shapeFactor>-0.5</shapeFactor>", "<shapeFactor>0.08</shapeFactor>"))
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters='{"extensor": {"shape_factor": 0.1}}', out="o3")
+    assert r.exit_code == 0, r.output
+    # an MTU the run does not apply the replicates to is held to the union of the ranges only
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.bootstrap import read_sidecar
+
+    assert read_sidecar(model, "exponential", mtus=["flexor"])["replicates"][1]["parameters"]["extensor"]
+    with pytest.raises(DataFileError, match="for exponential activation"):
+        read_sidecar(model, "exponential", mtus=["flexor", "extensor"])
+
+
 @pytest.mark.parametrize("prediction", ['"x"', '[1]', '{"source": "s", "dofs": null}', '{"source": "s", "dofs": [1, 2]}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [false, true]}}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": 0.5}}}',
@@ -1052,6 +1077,18 @@ def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup
     traceback."""
     r, sidecar = _run_with_hand_written_sidecar(runner, setup, extra=f', "prediction": {prediction}')
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (setup.parent / "o2").exists()
+
+
+def test_sidecar_of_the_previous_format_says_so(runner, setup):
+    """A bootstrap file written before the residuals' scale was |predicted| + floor (quantiles,
+    no scale_floor) cannot give a prediction band on the new scale: exit 2 saying the file is of
+    the earlier format and how to get a new one (it said only "no scale_floor > 0 (got None)")."""
+    r, sidecar = _run_with_hand_written_sidecar(
+        runner, setup, extra=', "prediction": {"source": "s", "dofs": {"knee": {"quantiles": [-0.1, 0.2]}}}')
+    error_line(r, 2, f"{sidecar}: <bootstrap>:", "written by an earlier nmsctl",
+               "residuals of knee are stored relative to the predicted moment's range over the trial, no scale_floor",
+               "re-run nmsctl calibrate")
     assert not (setup.parent / "o2").exists()
 
 
@@ -1206,3 +1243,33 @@ def test_prediction_band_sto_keeps_nan_columns_of_dofs_without_a_band(setup, tmp
     assert lines[-1].split("\t")[1:] == ["nan"] * len(results[0].dof_names)
     with h5py.File(out / "results.h5") as h5:
         assert np.all(np.isnan(h5[name]["joint_moments_prediction_lower"][()]))
+
+
+def test_prediction_band_of_a_window_run_is_the_whole_trials_on_those_frames(runner, setup):
+    """End to end through ``nmsctl run``: the prediction band at a frame does not depend on which
+    other frames are run (the residual scale is |predicted| + floor, frame by frame). The model's
+    own state starts afresh at the window's first frame, so the first frames differ by that
+    transient only (well below 1e-6 N·m after 10 frames)."""
+    import h5py
+
+    folder = setup.parent
+    pred = ', "prediction": {"source": "s", "dofs": {"knee": {"quantiles": [-0.2, 0.0, 0.3], "scale_floor": 5.0}}}'
+    params = '{"extensor": {"strength_coefficient": 1.3}}'
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters=params, extra=pred, out="whole")
+    assert r.exit_code == 0, r.output
+    setup.write_text(setup.read_text().replace('<timeRange start="0.1"', '<timeRange start="0.5"'))
+    r, _ = _run_with_hand_written_sidecar(runner, setup, parameters=params, extra=pred, out="window")
+    assert r.exit_code == 0, r.output
+
+    def arrays(out):
+        with h5py.File(next((folder / out).rglob("results.h5"))) as h:
+            return {k: h["t1"][k][()] for k in ("time", "joint_moments", "joint_moments_prediction_lower",
+                                                  "joint_moments_prediction_upper")}
+
+    whole, win = arrays("whole"), arrays("window")
+    idx = np.searchsorted(whole["time"], win["time"] - 1e-9)
+    np.testing.assert_allclose(whole["time"][idx], win["time"])
+    assert win["time"].size > 20
+    for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
+        assert np.all(np.isfinite(win[k]))
+        np.testing.assert_allclose(win[k][10:], whole[k][idx][10:], rtol=0, atol=1e-6)

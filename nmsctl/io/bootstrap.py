@@ -13,7 +13,7 @@ from pathlib import Path
 
 from nmsctl.check import is_admissible
 from nmsctl.errors import DataFileError, Issue
-from nmsctl.specs import ADMISSIBLE
+from nmsctl.specs import ADMISSIBLE, SHAPE_FACTOR_RANGES
 
 __all__ = ["sidecar_path", "read_sidecar", "write_sidecar"]
 
@@ -42,8 +42,30 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def read_sidecar(model_path) -> dict | None:
+def _admissible(attr: str, activation: str | None):
+    """``(low, high, low_open, high_open)`` of a replicate's ``attr``: the shape factor's is the
+    run's activation model's when known (the union over the models otherwise)."""
+    if attr == "shape_factor" and activation in SHAPE_FACTOR_RANGES:
+        return (*SHAPE_FACTOR_RANGES[activation], True, False)
+    return ADMISSIBLE[attr]
+
+
+def _interval_text(lo, hi, lo_open, hi_open) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+def read_sidecar(model_path, activation: str | None = None, mtus=None) -> dict | None:
     """The bootstrap replicates stored beside ``model_path``, or None when there are none.
+
+    Parameters
+    ----------
+    model_path : path
+    activation : {"exponential", "piecewise"}, optional
+        The activation model of the run that applies the replicates: their shape factors must
+        lie in its range (without it, in the union of the models' ranges).
+    mtus : iterable of str, optional
+        The MTUs the run applies the replicates to: the activation's range is checked on those
+        (default: all); the others' shape factors only against the union.
 
     Raises
     ------
@@ -58,6 +80,7 @@ def read_sidecar(model_path) -> dict | None:
         reps = data["replicates"]
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
+        run_mtus = None if mtus is None else set(mtus)
         for k, r in enumerate(reps):
             for mtu, values in r["parameters"].items():
                 if not isinstance(values, dict):
@@ -65,8 +88,11 @@ def read_sidecar(model_path) -> dict | None:
                 for attr, v in values.items():
                     if attr not in ADMISSIBLE:
                         raise ValueError(f"replicate {k + 1}: '{attr}' of {mtu} is not a calibratable MTU parameter")
-                    if not (_is_number(v) and is_admissible(v, ADMISSIBLE[attr])):
-                        raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range")
+                    adm = _admissible(attr, activation if run_mtus is None or mtu in run_mtus else None)
+                    if not (_is_number(v) and is_admissible(v, adm)):
+                        raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range "
+                                         f"{_interval_text(*adm)}" + (f" for {activation} activation"
+                                                                      if adm != ADMISSIBLE[attr] else ""))
         level = data["level"]
         if not (_is_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")
@@ -82,6 +108,10 @@ def read_sidecar(model_path) -> dict | None:
             if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
                 raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
             floor = p.get("scale_floor")
+            if q and "scale_floor" not in p:
+                raise ValueError(f"written by an earlier nmsctl: the prediction residuals of {dof} are stored "
+                                 "relative to the predicted moment's range over the trial, no scale_floor, and "
+                                 "cannot give a band on the current scale (|predicted moment| + floor)")
             if q and not (_is_number(floor) and math.isfinite(floor) and floor > 0):
                 raise ValueError(f"prediction residuals of {dof} have no scale_floor > 0 (got {floor!r})")
     except (ValueError, KeyError, TypeError) as e:

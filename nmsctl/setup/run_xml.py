@@ -48,16 +48,6 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     lines = {}
     model, model_file = load_model_element(root, path, issues, override=model_path)
     inputs = [model_file] if model is not None else []
-    if model is not None and model_file is not None:
-        # a calibrated model's bootstrap replicates (its prediction bands) are an input too: hashed
-        # in the provenance, and a stale or unreadable file is found now, not after the run
-        from nmsctl.io.bootstrap import read_sidecar, sidecar_path
-
-        try:
-            if read_sidecar(model_file) is not None:
-                inputs.append(sidecar_path(model_file))
-        except InputError as e:
-            issues.extend(e.issues)
     if children(root, "model"):
         lines["model"] = children(root, "model")[0].sourceline
 
@@ -106,8 +96,20 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
                     or (activation == "piecewise" and m.shape_factor == hi)):
                 issues.append(Issue(model.path, m.line, f"mtu '{m.name}'",
                                     f"shapeFactor = {m.shape_factor:g} is outside the range for {activation} activation "
-                                    f"({lo:g}, {hi:g}{']' if activation == 'piecewise' else ')'}); set <activation> in "
+                                    f"({lo:g}, {hi:g}]; set <activation> in "
                                     f"{path.name} line {lines.get('activation', root.sourceline)} or fix the value"))
+        if model_file is not None:
+            # a calibrated model's bootstrap replicates (its prediction bands) are an input too:
+            # hashed in the provenance, and a stale or unreadable file (or one with shape factors
+            # this run's activation model cannot take for the MTUs it runs) is found now, not
+            # after the run
+            from nmsctl.io.bootstrap import read_sidecar, sidecar_path
+
+            try:
+                if read_sidecar(model_file, activation, mtus=[m.name for m in used]) is not None:
+                    inputs.append(sidecar_path(model_file))
+            except InputError as e:
+                issues.extend(e.issues)
 
     trials, files = read_trials(root, path, issues, model, dofs)
     inputs += files

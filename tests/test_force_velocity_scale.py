@@ -255,3 +255,16 @@ def test_scaling_an_analytic_model_with_a_scale_in_its_curve_parameters_is_a_war
     assert s.model.curve_parameters["forceVelocityScale"] == 0.25
     assert any("cal.xml:5: forceVelocityScale: the model's curve is scaled already (forceVelocityScale 0.5" in w
                for w in s.warnings), s.warnings
+
+
+def test_ceinms_writer_refuses_an_analytic_curve_set(tiny):
+    """A CEINMS subject file cannot name an analytic set or its parameters: writing one would lose
+    the curves silently (cannot arise from the readers today; guarded for conversions)."""
+    from nmsctl.setup.model_xml import model_to_ceinms_xml
+
+    model = replace(read_model(tiny / "model.xml"), curve_set="thelen2003")
+    with pytest.raises(ValueError, match="can only hold CEINMS' curves"):
+        model_to_ceinms_xml(model)
+    with pytest.raises(ValueError, match="forceVelocityScale"):
+        model_to_ceinms_xml(model.with_force_velocity_scale(0.5))
+    model_to_ceinms_xml(read_model(tiny / "model.xml"))  # CEINMS' curves: fine

@@ -513,7 +513,17 @@ def model_to_ceinms_xml(model: Model, provenance: dict | None = None) -> bytes:
     Per-MTU ``percentageChange`` (which CEINMS only has as a default) is written inside each
     ``<mtu>`` when the MTUs differ; nmsctl reads it back, CEINMS would ignore it. The provenance
     is written as ``<!-- key: value -->`` comments, which nmsctl reads back too.
+
+    Raises
+    ------
+    ValueError
+        For a model with another curve set than CEINMS' (or curve parameters): a CEINMS subject
+        file has no way to say so, and the curves would be lost without a word.
     """
+    if model.curve_set != "ceinms" or model.curve_parameters:
+        raise ValueError(f"model '{model.name}' uses the curve set '{model.curve_set}'"
+                         + (f" with parameters {model.curve_parameters}" if model.curve_parameters else "")
+                         + "; a CEINMS subject file can only hold CEINMS' curves: write it in nmsctl's format")
     root = etree.Element("subject")
     prov = {**model.provenance, **(provenance or {})}
     root.append(etree.Comment(f" written by nmsctl {__version__} "))

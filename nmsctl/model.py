@@ -212,7 +212,7 @@ class Model:
             earlier_kappa = float(self.curve_parameters.get("forceVelocityScale", 1.0))
             params = {**self.curve_parameters, "forceVelocityScale": kappa * earlier_kappa}
             return replace(self, curve_parameters=params,
-                           provenance={**self.provenance, "forceVelocityScale": f"{kappa * earlier_kappa:g}"})
+                           provenance={**self.provenance, "forceVelocityScale": _exact_text(kappa * earlier_kappa)})
         # kappa y + (1 - kappa) is 1 + kappa (y - 1), and exactly y at kappa 1 and 1 at kappa 0
         y = kappa * np.asarray(y, dtype=float) + (1.0 - kappa)
         earlier = self.provenance.get("forceVelocityScale", "1")
@@ -225,13 +225,19 @@ class Model:
                              f"(the scale its curve already has); correct or delete that item in "
                              f"{self.path or 'the model file'}")
         return replace(self, curves={**self.curves, "forceVelocity": (np.array(x, dtype=float), y)},
-                       provenance={**self.provenance, "forceVelocityScale": f"{kappa * earlier_kappa:g}"})
+                       provenance={**self.provenance, "forceVelocityScale": _exact_text(kappa * earlier_kappa)})
 
     def subset(self, dof_names) -> "Model":
         """The model restricted to ``dof_names`` and the MTUs spanning them (model order kept)."""
         dofs = [self.dof(n) for n in dof_names]
         keep = {m for d in dofs for m in d.mtus}
         return replace(self, mtus=[m for m in self.mtus if m.name in keep], dofs=dofs)
+
+
+def _exact_text(value: float) -> str:
+    """The shortest decimal text that reads back as exactly ``value`` ("0.25", not "0.250000"; a
+    product of repeated scales keeps every digit)."""
+    return np.format_float_positional(float(value), trim="-")
 
 
 @dataclass

@@ -268,3 +268,14 @@ def test_ceinms_writer_refuses_an_analytic_curve_set(tiny):
     with pytest.raises(ValueError, match="forceVelocityScale"):
         model_to_ceinms_xml(model.with_force_velocity_scale(0.5))
     model_to_ceinms_xml(read_model(tiny / "model.xml"))  # CEINMS' curves: fine
+
+
+def test_repeated_scales_are_recorded_to_the_last_digit(tiny):
+    """The provenance's product of scales reads back exactly (it was rounded to 6 digits)."""
+    model = read_model(tiny / "model.xml")
+    for m in (model, replace(model, curve_set="thelen2003")):
+        k = 1.0
+        for _ in range(3):
+            m = m.with_force_velocity_scale(1 / 3)
+            k *= 1 / 3
+        assert float(m.provenance["forceVelocityScale"]) == k

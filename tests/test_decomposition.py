@@ -342,3 +342,24 @@ def test_auto_threads(monkeypatch):
     monkeypatch.setattr(_threads.os, "getloadavg", lambda: (9.0, 0.0, 0.0))
     assert _threads.resolve_threads("auto") == 1
     assert _threads.resolve_threads(None) is None and _threads.resolve_threads(2) == 2
+
+
+@pytest.mark.parametrize("scale", [1e306, 1e-150])
+def test_orthonormal_extend_of_a_huge_or_tiny_finite_vector_is_silent(scale):
+    """A diverging separation vector can still be finite (norm ~1e306): its Gram-Schmidt
+    projections overflowed (inf, then 0 * inf = NaN: the sporadic 'invalid value encountered in
+    matmul' of the test runs); it is scaled first, and gives the direction of the unit vector."""
+    import warnings
+
+    from nmsctl.decomposition.ica import orthonormal_extend
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(200, 5))
+    A[0, :] = 0.0  # an exact zero row: 0 * inf = NaN once a projection overflows
+    B = np.linalg.qr(A)[0]
+    v = rng.normal(size=200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = orthonormal_extend(B, v * scale)
+    np.testing.assert_allclose(got, orthonormal_extend(B, v / np.linalg.norm(v)), atol=1e-12)
+    assert got.shape == (200, 6) and np.allclose(got.T @ got, np.eye(6), atol=1e-12)

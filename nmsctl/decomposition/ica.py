@@ -70,9 +70,16 @@ def orthonormal_extend(B, V, min_norm: float = 1e-3):
     cur = B
     for j in range(V.shape[1]):
         v = V[:, j]
+        peak = float(np.max(np.abs(v))) if v.size else 0.0
+        if peak == 0 or not np.isfinite(peak):  # a diverged (inf/NaN) vector adds nothing (it was
+            continue                              # skipped below too, after an invalid-value warning)
+        if not 1e-100 < peak < 1e100:
+            # a diverging but still finite vector (entries up to ~1e308): its norm and projections
+            # overflow (inf, then 0 * inf = NaN in the matmul); scaled by its largest entry they
+            # do not, and the direction kept is the same (vectors of ordinary size are left bit for
+            # bit as they are)
+            v = v / peak
         n0 = float(np.linalg.norm(v))
-        if n0 == 0 or not np.isfinite(n0):  # a diverged (inf/NaN) vector adds nothing (it was
-            continue                          # skipped below too, after an invalid-value warning)
         # Two passes of Gram-Schmidt keep the basis orthonormal to float precision.
         for _ in range(2):
             if cur.shape[1]:

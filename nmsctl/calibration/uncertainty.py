@@ -429,8 +429,9 @@ def bootstrap(setup, n_replicates: int, *, seed: int = 0, level: float = 0.95, p
         else:
             pick = picks[i]
             trials, rec["trials"] = [setup.trials[j] for j in pick], [names[j] for j in pick]
-            oob_trials = [] if in_sample else [t for j, t in enumerate(setup.trials) if j not in set(pick)]
-            fit_trials = [setup.trials[j] for j in sorted(set(pick))]
+            drawn = {int(j) for j in pick}
+            oob_trials = [] if in_sample else [t for j, t in enumerate(setup.trials) if j not in drawn]
+            fit_trials = [setup.trials[j] for j in sorted(drawn)]
             oob_masks = fit_masks = None
         opts = dict(setup.optimizer_options, seed=int(setup.optimizer_options.get("seed", 0)) + seed + i + 1)
         sub = replace(setup, trials=trials, optimizer_options=opts, validation_trials=[], leave_one_trial_out=False)

@@ -437,17 +437,22 @@ def _previous_results(setup: Path) -> dict:
     return snapshot(setup.parent / "out")
 
 
+def _signalled_mid_work(cmd, cwd, sig, code) -> str:
+    """Run ``cmd``, freeze it mid-work, send ``sig``, let it go on; assert exit ``code``, return stderr."""
+    proc = start_and_freeze_mid_work(cmd, cwd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc.send_signal(sig)
+    os.kill(proc.pid, signal.SIGCONT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    return err
+
+
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT"),
                                              (signal.SIGHUP, 129, "SIGHUP")])
 def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     before = _previous_results(slow_setup)
     parent = slow_setup.parent
-    proc = start_and_freeze_mid_work(nmsctl_cmd("run", slow_setup), parent, stderr=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True)
-    proc.send_signal(sig)
-    os.kill(proc.pid, signal.SIGCONT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == code, err
+    err = _signalled_mid_work(nmsctl_cmd("run", slow_setup), parent, sig, code)
     last = err.strip().splitlines()[-1]
     assert last == f"nmsctl: {'interrupted' if word == 'SIGINT' else 'terminated'} ({word}); no partial results were written"
     assert "Traceback" not in err
@@ -467,12 +472,7 @@ def test_signal_during_calibrate_keeps_previous_calibration(setup, sig, code, wo
     before = snapshot(folder / "cal")
     cal.write_text(cal.read_text().replace('maxEvaluations="40" polishEvaluations="0"',
                                            'maxEvaluations="40" polishEvaluations="200000"'))
-    proc = start_and_freeze_mid_work(nmsctl_cmd("calibrate", cal), folder, stderr=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True)
-    proc.send_signal(sig)
-    os.kill(proc.pid, signal.SIGCONT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == code, err
+    err = _signalled_mid_work(nmsctl_cmd("calibrate", cal), folder, sig, code)
     assert err.strip().splitlines()[-1].startswith(f"nmsctl: {'interrupted' if word == 'SIGINT' else 'terminated'} "
                                                    f"({word}); no partial results were written")
     assert "Traceback" not in err
@@ -1070,7 +1070,11 @@ def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runn
                                         '{"source": 3, "dofs": {}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [0.1, 0.2]}}}',
                                         '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": 0}}}',
-                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": "1"}}}'])
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": "1"}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": NaN}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1], "scale_floor": 1e400}}}',
+                                        '{"source": "s", "dofs": {"knee": {"quantiles": [0.1, Infinity], '
+                                        '"scale_floor": 1}}}'])
 def test_malformed_prediction_residuals_are_exit_2_naming_the_file(runner, setup, prediction):
     """A hand-written or truncated sidecar with a malformed "prediction" (not an object, "dofs"
     not an object, booleans for residuals, no "source" text): exit 2 naming the file, never a

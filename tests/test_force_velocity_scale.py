@@ -138,7 +138,13 @@ def test_analytic_curve_set_calibrates_and_runs_with_the_scale(tiny):
 
 
 @pytest.mark.parametrize("value, message", [("1.5", "forceVelocityScale = 1.5 must be in [0, 1]"),
-                                            ("-1", "forceVelocityScale = -1 must be in [0, 1]")])
+                                            ("-1", "forceVelocityScale = -1 must be in [0, 1]"),
+                                            ("50", "forceVelocityScale = 50 must be in [0, 1]"),  # a percentage
+                                            ("nan", "content 'nan' is not a number"),
+                                            ("inf", "content 'inf' is not a number"),
+                                            ("", "content '' is not a number"),
+                                            ("0,5", "content '0,5' is not a number"),
+                                            ("1e400", "value is '1e400'; give a finite number")])
 def test_model_file_scale_outside_unit_interval_is_exit_2(tiny, value, message):
     m = (tiny / "model.xml").read_text().replace(
         "<defaults>", "<defaults>\n    <curveSet>thelen2003</curveSet>\n    <curveParameters><forceVelocityScale>"

@@ -10,6 +10,7 @@ commit, before anything is swapped in) raises it again at a point where it canno
 from __future__ import annotations
 
 import signal
+import sys
 
 __all__ = ["Terminated", "handle", "install", "raise_if_signalled", "received", "reset"]
 
@@ -39,8 +40,24 @@ def handle(signum, frame=None):
     raise _exception(signum)
 
 
+_previous_hook = [sys.unraisablehook]
+
+
+def _quiet_after_signal(unraisable) -> None:
+    """``sys.unraisablehook``: once a termination signal was received, exceptions that cannot be
+    raised (a signal landing in a destructor or a compiler callback, llvmlite objects torn down
+    mid-compilation at exit) are not printed: the command's last line stays the one that says
+    what happened. Before any signal, the previous hook reports them as usual."""
+    if _received:
+        return
+    _previous_hook[0](unraisable)
+
+
 def install() -> None:
     """Handle SIGTERM and SIGHUP, and SIGINT unless it was inherited ignored (a background job)."""
+    if sys.unraisablehook is not _quiet_after_signal:
+        _previous_hook[0] = sys.unraisablehook
+        sys.unraisablehook = _quiet_after_signal
     for name in ("SIGTERM", "SIGHUP"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), handle)

@@ -460,6 +460,26 @@ def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     assert no_leftovers(parent)
 
 
+@pytest.mark.parametrize("delay", [1.5, 3.0])
+def test_signal_during_kernel_compilation_ends_with_one_line(setup, tmp_path, delay):
+    """A cold kernel cache (first run after installing): SIGTERM while numba compiles used to end
+    stderr with a traceback of the signal raised inside a compiler callback, or with llvmlite's
+    'Exception ignored ... PassBuilder' from objects torn down at exit (a clean-clone CI run saw
+    it); the one line saying what happened is now the last and only word."""
+    proc = subprocess.Popen(nmsctl_cmd("run", setup, "-o", tmp_path / "out"), cwd=setup.parent,
+                            env=subprocess_env(NUMBA_CACHE_DIR=str(tmp_path / "cold-cache")),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal (a fast machine)")
+    assert proc.returncode == 143, err
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("nmsctl: compiling")]
+    assert lines == ["nmsctl: terminated (SIGTERM); no partial results were written"], err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT")])
 def test_signal_during_calibrate_keeps_previous_calibration(setup, sig, code, word):
     """The calibrated model and calibration.json of an earlier calibration survive a signal during
@@ -1277,3 +1297,29 @@ def test_prediction_band_of_a_window_run_is_the_whole_trials_on_those_frames(run
     for k in ("joint_moments_prediction_lower", "joint_moments_prediction_upper"):
         assert np.all(np.isfinite(win[k]))
         np.testing.assert_allclose(win[k][10:], whole[k][idx][10:], rtol=0, atol=1e-6)
+
+
+def test_unraisable_exceptions_are_quiet_only_after_a_signal(monkeypatch):
+    """The hook behind the one-line signal exit: before any signal an unraisable exception is
+    reported by the previous hook; once SIGTERM was received it is not printed."""
+    import sys
+
+    from nmsctl import interrupts
+
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: seen.append(u))
+    interrupts.reset()
+    interrupts.install()
+    try:
+        assert sys.unraisablehook is interrupts._quiet_after_signal
+        sys.unraisablehook("first")
+        assert seen == ["first"]
+        with pytest.raises(interrupts.Terminated):
+            interrupts.handle(signal.SIGTERM)
+        sys.unraisablehook("after the signal")
+        assert seen == ["first"]
+    finally:
+        interrupts.reset()
+        for name in ("SIGTERM", "SIGHUP"):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)

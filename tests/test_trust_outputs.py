@@ -28,6 +28,7 @@ from click.testing import CliRunner
 from badinput import edit
 from minimal import write_minimal
 from nmsctl.cli.main import cli
+from nmsctl.setup.model_xml import read_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -1039,7 +1040,15 @@ def _run_with_hand_written_sidecar(runner, setup, parameters="{}", extra="", out
     model = folder / "model.xml"
     sidecar = folder / "model.xml.bootstrap.json"
     sha = hashlib.sha256(model.read_bytes()).hexdigest()
-    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {{}}}}, '
+    # every replicate names every MTU of the model (as nmsctl writes them); kept as text so that
+    # the cases' non-JSON values reach the file as written
+    names = [m.name for m in read_model(model).mtus]
+    given = json.loads(parameters) if parameters.strip().startswith("{") else {}
+    rest = ", ".join(f'"{n}": {{}}' for n in names if n not in given)
+    if rest:
+        parameters = "{" + rest + ("" if parameters.strip() == "{}" else ", " + parameters.strip()[1:-1]) + "}"
+    first = "{" + ", ".join(f'"{n}": {{}}' for n in names) + "}"
+    sidecar.write_text(f'{{{head}, "replicates": [{{"parameters": {first}}}, '
                        f'{{"parameters": {parameters}}}], "model_sha256": "{sha}"{extra}}}')
     return runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / out)]), sidecar
 
@@ -1056,6 +1065,22 @@ def test_replicate_parameters_the_model_cannot_take_are_exit_2(runner, setup, pa
     r, sidecar = _run_with_hand_written_sidecar(runner, setup, parameters=parameters)
     error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
     assert not (setup.parent / "o2").exists()
+
+
+def test_replicate_mtus_must_be_the_models(runner, setup):
+    """A replicate naming an MTU the model does not have was ignored, and one without values for
+    an MTU of the model silently kept the model's value there (a narrower band); both are exit 2
+    naming the file and the MTU, before any work."""
+    folder = setup.parent
+    model, sidecar = folder / "model.xml", folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    for parameters, needle in [('{"flexor": {}, "extensor": {}, "soleus": {"c1": -0.5}}', "MTU 'soleus' not in the model"),
+                               ('{"flexor": {"c1": -0.5}}', "no values for MTU 'extensor' of the model")]:
+        sidecar.write_text('{"level": 0.9, "method": "hand-written", "replicates": [{"parameters": {"flexor": {}, '
+                           f'"extensor": {{}}}}}}, {{"parameters": {parameters}}}], "model_sha256": "{sha}"}}')
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+        error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
+        assert not (folder / "o2").exists()
 
 
 def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runner, setup):

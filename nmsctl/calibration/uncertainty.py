@@ -573,7 +573,8 @@ def add_bands(setup, results, model: Model | None = None) -> dict | None:
     if setup.model.path is None:
         return None
     model = model or (setup.model.subset(setup.dofs) if setup.dofs else setup.model)
-    ensemble = read_sidecar(setup.model.path, setup.activation, mtus=model.mtu_names)
+    ensemble = read_sidecar(setup.model.path, setup.activation, mtus=model.mtu_names,
+                           model_mtus=setup.model.mtu_names)
     if ensemble is None:
         return None
     by_name = {t.name: t for t in setup.trials}

@@ -54,7 +54,7 @@ def _interval_text(lo, hi, lo_open, hi_open) -> str:
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
-def read_sidecar(model_path, activation: str | None = None, mtus=None) -> dict | None:
+def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtus=None) -> dict | None:
     """The bootstrap replicates stored beside ``model_path``, or None when there are none.
 
     Parameters
@@ -66,6 +66,10 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None) -> dict |
     mtus : iterable of str, optional
         The MTUs the run applies the replicates to: the activation's range is checked on those
         (default: all); the others' shape factors only against the union.
+    model_mtus : iterable of str, optional
+        Every MTU of the model file: each replicate must give values for exactly these (nmsctl
+        writes all of them; an MTU missing would silently keep the model's value in that
+        replicate and narrow the band, a name the model lacks would be ignored).
 
     Raises
     ------
@@ -82,6 +86,16 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None) -> dict |
             raise ValueError("no replicates")
         run_mtus = None if mtus is None else set(mtus)
         for k, r in enumerate(reps):
+            if model_mtus is not None:
+                names = list(model_mtus)
+                extra = [m for m in r["parameters"] if m not in set(names)]
+                missing = [m for m in names if m not in r["parameters"]]
+                if extra or missing:
+                    raise ValueError(f"replicate {k + 1}: " + "; ".join(
+                        ([f"MTU {', '.join(repr(m) for m in extra[:3])}{' ...' if len(extra) > 3 else ''} not in the "
+                          "model"] if extra else []) +
+                        ([f"no values for MTU {', '.join(repr(m) for m in missing[:3])}"
+                          f"{' ...' if len(missing) > 3 else ''} of the model"] if missing else [])))
             for mtu, values in r["parameters"].items():
                 if not isinstance(values, dict):
                     raise ValueError(f"replicate {k + 1}: parameters of {mtu} are not an object")

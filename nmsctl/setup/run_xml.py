@@ -106,7 +106,8 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
             from nmsctl.io.bootstrap import read_sidecar, sidecar_path
 
             try:
-                if read_sidecar(model_file, activation, mtus=[m.name for m in used]) is not None:
+                if read_sidecar(model_file, activation, mtus=[m.name for m in used],
+                                model_mtus=model.mtu_names) is not None:
                     inputs.append(sidecar_path(model_file))
             except InputError as e:
                 issues.extend(e.issues)

@@ -135,6 +135,16 @@ def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
     assert set(v["leave_one_trial_out"]) == {"a", "b"} and set(v["validation_trials"]) == {"held"}
     assert [f["trials"] for f in v["folds"]] == [["b"], ["a"]]
     assert all(f["evaluations"] <= 120 for f in v["folds"])
+    # each fold's calibrated values, and how much they move between folds
+    labels = [p["parameter"] for p in report["steps"][0]["parameters"]]
+    assert all(list(f["parameters"]) == labels for f in v["folds"])
+    stab = v["parameter_stability"]
+    assert [p["parameter"] for p in stab["parameters"]] == labels and stab["n_folds"] == 2
+    for p in stab["parameters"]:
+        vals = [f["parameters"][p["parameter"]] for f in v["folds"]]
+        assert p["fold_min"] == min(vals) and p["fold_max"] == max(vals)
+        assert p["jackknife_std_error"] == pytest.approx(abs(vals[0] - vals[1]) / 2)  # two folds
+    assert "parameter stability over the 2 leave-one-trial-out folds" in r.output
     for per in (v["leave_one_trial_out"], v["validation_trials"]):
         for dofs in per.values():
             assert set(dofs) == {"knee"} and np.isfinite(dofs["knee"]["rmse"])
@@ -183,6 +193,30 @@ def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
     m.write_bytes(m.read_bytes() + b"\n")
     r = CliRunner().invoke(cli, ["run", str(tmp_path / "run2.xml")])
     assert r.exit_code == 2 and "another version" in r.output, r.output
+
+
+def test_fold_stability_is_the_jackknife_over_the_folds():
+    """The jackknife standard error over leave-one-trial-out fold values, the last step's bounds,
+    and the flag: a 95 % interval wider than half the bounds is 'not determined across trials'."""
+    from types import SimpleNamespace
+
+    from nmsctl.calibration.calibrate import JACKKNIFE_INTERVAL_LIMIT, fold_stability
+
+    row = lambda name, v, lo, hi: {"parameter": name, "value": v, "lower": lo, "upper": hi}  # noqa: E731
+    res = SimpleNamespace(steps=[SimpleNamespace(parameters=[row("a", 1.0, 0.0, 10.0), row("b", 0.5, 0.0, 1.0)]),
+                                 SimpleNamespace(parameters=[row("b", 0.6, 0.4, 0.8)])])
+    folds = [{"a": 1.0, "b": 0.5}, {"a": 1.2, "b": 0.7}, {"a": 0.8, "b": 0.45}, {"a": 1.1, "b": 0.62}]
+    out = fold_stability(res, folds)
+    by = {p["parameter"]: p for p in out["parameters"]}
+    for name in "ab":
+        v = np.array([f[name] for f in folds])
+        se = np.sqrt(3 / 4 * np.sum((v - v.mean()) ** 2))
+        assert by[name]["jackknife_std_error"] == pytest.approx(se)
+        lo, hi = by[name]["lower"], by[name]["upper"]
+        assert by[name]["stable"] == (2 * 1.96 * se <= JACKKNIFE_INTERVAL_LIMIT * (hi - lo))
+        assert by[name]["fold_range_share"] == pytest.approx((v.max() - v.min()) / (hi - lo))
+    assert (by["b"]["value"], by["b"]["lower"], by["b"]["upper"]) == (0.6, 0.4, 0.8)  # the last step's
+    assert by["a"]["stable"] and not by["b"]["stable"] and out["unstable"] == ["b"] and out["n_folds"] == 4
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -199,7 +199,8 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
     dict
         ``validation_trials``: ``{trial: {dof: metrics}}`` of ``result.model``;
         ``leave_one_trial_out``: ``{trial: {dof: metrics}}`` with each trial scored by the model
-        calibrated without it, plus ``folds`` (trials, evaluations, seconds, objective per fold);
+        calibrated without it, plus ``folds`` (trials, evaluations, seconds, objective and
+        calibrated values per fold) and ``parameter_stability`` (:func:`fold_stability`);
         ``validation_trials_mean`` / ``leave_one_trial_out_mean``: per DOF mean R², RMSE.
     """
     cache = {} if cache is None else cache
@@ -218,11 +219,65 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
             per[held.name] = score(setup, fold.model, [held], cache=cache)[held.name]
             folds.append({"held_out": held.name, "trials": [t.name for t in rest],
                           "objective": fold.objective, "evaluations": sum(st.n_evaluations for st in fold.steps),
-                          "seconds": sum(st.seconds for st in fold.steps)})
+                          "seconds": sum(st.seconds for st in fold.steps), "parameters": _final_values(fold)})
         out["leave_one_trial_out"] = per
         out["leave_one_trial_out_mean"] = mean_scores(per)
         out["folds"] = folds
+        if len(folds) >= 2:
+            out["parameter_stability"] = fold_stability(result, [f["parameters"] for f in folds])
     return out
+
+
+#: share of its bounds that a parameter's 95 % jackknife interval (± 1.96 standard errors over the
+#: leave-one-trial-out folds) may span before it is reported as not determined across trials
+JACKKNIFE_INTERVAL_LIMIT = 0.5
+
+
+def _final_values(result: CalibrationResult) -> dict[str, float]:
+    """Each calibrated parameter's final value (a later step's value of the same parameter wins)."""
+    return {row["parameter"]: float(row["value"]) for st in result.steps for row in st.parameters}
+
+
+def fold_stability(result: CalibrationResult, fold_values: list[dict]) -> dict:
+    """How much each calibrated parameter moves when one calibration trial is left out.
+
+    The leave-one-trial-out folds are a jackknife over trials: the local (Jacobian) report of
+    :func:`identifiability` says what one fit's data determine, this says whether another subset
+    of the trials gives the same value (a per-MTU tendon slack length fitted on one task can be
+    well determined locally and still not transfer). Per parameter: the full calibration's value
+    and bounds (of the last step that calibrates it), the folds' minimum and maximum, their range
+    as a share of the bounds, the jackknife standard error sqrt((n-1)/n · Σ(θ_i − θ̄)²) in the
+    parameter's units, and ``stable``: the ± 1.96 standard-error interval spans at most
+    :data:`JACKKNIFE_INTERVAL_LIMIT` of the bounds. (Folds share all but one trial, so their
+    range understates how much one trial's value varies; the jackknife scales it back.)
+
+    Returns
+    -------
+    dict
+        ``parameters`` (list, in the full calibration's order), ``unstable`` (labels),
+        ``n_folds``, ``interval_limit``.
+    """
+    rows = {}
+    for st in result.steps:
+        for row in st.parameters:
+            rows[row["parameter"]] = row  # the last step's bounds
+    n = len(fold_values)
+    params, unstable = [], []
+    for label, row in rows.items():
+        v = np.array([f[label] for f in fold_values if label in f], dtype=float)
+        if v.size < 2:
+            continue
+        span = float(row["upper"]) - float(row["lower"])
+        share = float((v.max() - v.min()) / span) if span > 0 else 0.0
+        se = float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+        ok = bool(2 * 1.96 * se <= JACKKNIFE_INTERVAL_LIMIT * span)
+        if not ok:
+            unstable.append(label)
+        params.append({"parameter": label, "value": float(row["value"]), "lower": float(row["lower"]),
+                       "upper": float(row["upper"]), "fold_min": float(v.min()), "fold_max": float(v.max()),
+                       "fold_range_share": share,
+                       "jackknife_std_error": se, "stable": ok})
+    return {"parameters": params, "unstable": unstable, "n_folds": n, "interval_limit": JACKKNIFE_INTERVAL_LIMIT}
 
 
 def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True,
@@ -398,6 +453,18 @@ def summary_lines(result: CalibrationResult) -> list[str]:
             for dof, m in v[key + "_mean"].items():
                 lines.append(f"  {'mean':<14s} {dof:<16s} R2 {m['r2']:6.3f}   RMSE {m['rmse']:7.2f} N*m "
                              f"({m['n_trials']} trials)")
+    stab = v.get("parameter_stability")
+    if stab:
+        lines.append(f"parameter stability over the {stab['n_folds']} leave-one-trial-out folds: "
+                     f"{len(stab['unstable'])} of {len(stab['parameters'])} parameters not determined across "
+                     f"trials (their 95 % jackknife interval spans more than {stab['interval_limit']:g} of the bounds)")
+        worst = sorted((p for p in stab["parameters"] if not p["stable"]),
+                       key=lambda p: -p["jackknife_std_error"] / (p["upper"] - p["lower"]))
+        for p in worst[:8]:
+            lines.append(f"    {p['parameter']:<28s} {p['value']:9.4g} +- {1.96 * p['jackknife_std_error']:.3g} "
+                         f"in [{p['lower']:g}, {p['upper']:g}]; folds {p['fold_min']:.4g} .. {p['fold_max']:.4g}")
+        if len(worst) > 8:
+            lines.append(f"    ... {len(worst) - 8} more in calibration.json")
     return lines
 
 

@@ -536,3 +536,84 @@ def suggestion(name: str, candidates) -> str:
     """``"; did you mean 'x'?"`` or an empty string."""
     best = closest(name, candidates)
     return f"; did you mean '{best}'?" if best and best != name else ""
+
+
+# --------------------------------------------------------------------------------------------
+# The shape of a JSON document another nmsctl command wrote (calibration.json read by the
+# report): every member that will be read must have the type it is read as, so that a
+# hand-edited or foreign file is exit 2 naming the member, not an internal error.
+
+__all__ += ["check_json_shape"]
+
+_JSON_TYPES = {
+    "num": ((int, float), "a number or null"),
+    "real": ((int, float), "a number"),
+    "int": ((int,), "an integer or null"),
+    "str": ((str,), "a text"),
+    "bool": ((bool,), "true or false"),
+}
+
+
+def check_json_shape(value, spec, *, path=None, where: str = "", issues=None) -> list[Issue]:
+    """Check ``value`` (parsed JSON) against ``spec``; members absent from ``value`` pass.
+
+    ``spec`` is ``"num"`` (a number, or null), ``"real"`` (a number), ``"int"`` (an integer, or null), ``"str"``,
+    ``"bool"``, ``"any"``, a dict ``{member: spec}`` (an object; a member named with a trailing
+    ``!`` must be present, members not named are not read and not checked), ``["list", spec]`` (an array of ``spec``) or ``["map", spec]`` (an
+    object whose every member is ``spec``). Each problem is one :class:`Issue` with the
+    member's path (``steps[0].parameters[2].value``) as its element.
+    """
+    issues = [] if issues is None else issues
+
+    def bad(what):
+        issues.append(Issue(path, None, where or "(top level)", f"is {_json_kind(value)}, expected {what}; re-run "
+                            "the command that wrote the file, or restore its original content"))
+
+    if spec == "any":
+        return issues
+    if isinstance(spec, str):
+        types, what = _JSON_TYPES[spec]
+        if value is None and spec in ("num", "int"):
+            return issues
+        if spec in ("num", "real", "int") and isinstance(value, bool) or not isinstance(value, types):
+            bad(what)
+        return issues
+    if isinstance(spec, dict):
+        if not isinstance(value, dict):
+            bad("an object")
+            return issues
+        for key, sub in spec.items():
+            name = key.rstrip("!")
+            at = f"{where}.{name}" if where else name
+            if name in value:
+                check_json_shape(value[name], sub, path=path, where=at, issues=issues)
+            elif key.endswith("!"):
+                issues.append(Issue(path, None, at, "is missing; re-run the command that wrote the file, or restore "
+                                    "its original content"))
+        return issues
+    kind, sub = spec
+    if kind == "list":
+        if not isinstance(value, list):
+            bad("an array")
+            return issues
+        for i, v in enumerate(value):
+            check_json_shape(v, sub, path=path, where=f"{where}[{i}]", issues=issues)
+    else:  # map
+        if not isinstance(value, dict):
+            bad("an object")
+            return issues
+        for k, v in value.items():
+            check_json_shape(v, sub, path=path, where=f"{where}.{k}" if where else k, issues=issues)
+    return issues
+
+
+def _json_kind(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the text {value[:40]!r}"
+    return "an array" if isinstance(value, list) else "an object"

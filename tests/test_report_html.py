@@ -178,3 +178,39 @@ def test_cycle_starts_from_the_setup(reports, tmp_path):
     assert r.exit_code == 2
     assert "'11,6' is not a number; use a point as the decimal separator ('11.6')" in r.output
     assert "must increase" in r.output and "bad.xml:" in r.output
+
+
+@pytest.mark.parametrize("cal, element, expected", [
+    ('{"steps": 5}', "steps", "is the number 5, expected an array"),
+    ('[1, 2]', "(top level)", "is an array, expected an object"),
+    ('{"steps": [{"parameters": [{"value": 1}]}]}', "steps[0].parameters[0].parameter", "is missing"),
+    ('{"steps": [{"parameters": [{"parameter": "c1", "value": "0.3"}]}]}', "steps[0].parameters[0].value",
+     "is the text '0.3', expected a number or null"),
+    ('{"steps": [{"history": [{"objective": true}]}]}', "steps[0].history[0].objective", "is true/false, expected a number"),
+    ('{"validation": {"leave_one_trial_out": {"a": 3}}}', "validation.leave_one_trial_out.a", "is the number 3, expected an object"),
+    ('{"validation": {"band_coverage": {"a": {"knee": null}}}}', "validation.band_coverage.a.knee",
+     "is null, expected a number"),
+    ('{"validation": {"parameter_stability": {"unstable": ["a"], "parameters": [{"parameter": "a"}]}}}',
+     "validation.parameter_stability.parameters[0].stable", "is missing"),
+    ('{"bootstrap": {"level": "95 %", "replicates": []}}', "bootstrap.level", "is the text '95 %', expected a number"),
+])
+def test_malformed_calibration_json_is_exit_2_naming_the_member(reports, tmp_path, cal, element, expected):
+    """A hand-edited or foreign calibration.json was an internal error (KeyError, TypeError) in the
+    report; now exit 2 naming the file and the member, before any page is written."""
+    (tmp_path / "calibration.json").write_text(cal)
+    r = CliRunner().invoke(cli, ["report", str(reports / "walk_synthetic"), "--calibration", str(tmp_path),
+                                 "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 2, r.output
+    line = [ln for ln in r.output.splitlines() if ln.startswith("nmsctl: error:")]
+    assert len(line) == 1 and f"{tmp_path / 'calibration.json'}: <{element}>: {expected}" in line[0], r.output
+    assert not (tmp_path / "rep").exists()
+
+
+def test_every_problem_of_a_calibration_json_at_once(reports, tmp_path):
+    (tmp_path / "calibration.json").write_text('{"seconds": "1 s", "steps": [{"n_evaluations": 1.5}], '
+                                               '"validation": []}')
+    r = CliRunner().invoke(cli, ["report", str(reports / "walk_synthetic"), "--calibration", str(tmp_path),
+                                 "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 2
+    for element in ("seconds", "steps[0].n_evaluations", "validation"):
+        assert f"<{element}>" in r.output, r.output

@@ -337,13 +337,16 @@ def validation_tables(val: dict) -> str:
                 f'<th class="l">DOF</th><th>R²</th><th>RMSE (N·m)</th></tr>{rows}</table>')
     stab = val.get("parameter_stability")
     if stab and stab.get("unstable"):
-        rows = "".join(f'<tr><td class="l">{esc(p["parameter"])}</td><td>{fmt(p["value"], 4)}</td>'
-                       f'<td>± {fmt(1.96 * p["jackknife_std_error"], 3)}</td><td>{fmt(p["fold_min"], 4)} … '
-                       f'{fmt(p["fold_max"], 4)}</td><td>[{fmt(p["lower"], 4)}, {fmt(p["upper"], 4)}]</td></tr>'
-                       for p in stab["parameters"] if not p["stable"])
-        out += (f'<h3>not determined across trials: {len(stab["unstable"])} of {len(stab["parameters"])} parameters'
-                f'</h3><p class="note">95 % jackknife interval over the {stab["n_folds"]} leave-one-trial-out folds '
-                f'wider than {fmt(100 * stab["interval_limit"], 0)} % of the bounds</p><table data-kind="parameter_stability">'
+        rows = "".join(f'<tr><td class="l">{esc(p["parameter"])}</td><td>{fmt(p.get("value"), 4)}</td>'
+                       f'<td>± {fmt(1.96 * p.get("jackknife_std_error", math.nan), 3)}</td><td>{fmt(p.get("fold_min"), 4)} … '
+                       f'{fmt(p.get("fold_max"), 4)}</td><td>[{fmt(p.get("lower"), 4)}, {fmt(p.get("upper"), 4)}]</td></tr>'
+                       for p in stab.get("parameters", []) if not p["stable"])
+        n_par = len(stab.get("parameters", []))
+        limit = stab.get("interval_limit")
+        out += (f'<h3>not determined across trials: {len(stab["unstable"])} of {n_par} parameters'
+                f'</h3><p class="note">95 % jackknife interval over the {stab.get("n_folds")} leave-one-trial-out folds '
+                f'wider than {fmt(None if limit is None else 100 * limit, 0)} % of the bounds</p>'
+                '<table data-kind="parameter_stability">'
                 '<tr><th class="l">parameter</th><th>value</th><th>95 % jackknife</th><th>folds</th><th>bounds</th></tr>'
                 f'{rows}</table>')
     cov = val.get("band_coverage")

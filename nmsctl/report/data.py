@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from nmsctl.check import check_json_shape
 from nmsctl.errors import DataFileError
 
 __all__ = ["RunData", "read_run", "read_calibration", "calibration_mismatch", "read_decomposition",
@@ -87,8 +88,42 @@ def read_calibration(path) -> dict:
         raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
                                "`nmsctl calibrate` first or name its calibration.json")
     out = _json(p)
+    issues = check_json_shape(out, CALIBRATION_JSON, path=p.resolve())
+    if issues:
+        raise DataFileError(issues)
     out["_path"] = str(p.resolve())
     return out
+
+
+_SCORES = ["map", ["map", {"r2": "num", "rmse": "num"}]]  # trial -> DOF -> metrics
+#: What the report reads of a ``calibration.json`` and as what (:func:`nmsctl.check.check_json_shape`).
+CALIBRATION_JSON = {
+    "optimizer": "any", "seconds": "num", "force_velocity_scale": "num", "model_force_velocity_scale": "num",
+    "calibrated_model": "str",
+    "steps": ["list", {
+        "name": "any", "objective_start": "num", "objective": "num", "n_evaluations": "int",
+        "history": ["list", {"stage": "any", "start": "any", "evaluations": "num", "objective": "num"}],
+        "parameters": ["list", {"parameter!": "str", "start": "num", "value": "num", "lower": "num", "upper": "num",
+                                "at_bound": "bool"}],
+        "metrics_before": _SCORES, "metrics_after": _SCORES,
+        "identifiability": {"rank": "int", "n_parameters": "int", "condition_number": "num",
+                            "sensitivity_limit": "num", "correlation_limit": "num",
+                            "parameters": ["list", {"parameter!": "str", "sensitivity": "num", "correlation": "num",
+                                                    "most_correlated_with": "any", "identifiable": "bool"}]}}],
+    "validation": {
+        "validation_trials": _SCORES, "leave_one_trial_out": _SCORES,
+        "validation_trials_mean": ["map", {"r2": "num", "rmse": "num", "n_trials": "int"}],
+        "leave_one_trial_out_mean": ["map", {"r2": "num", "rmse": "num", "n_trials": "int"}],
+        "band_coverage": ["map", ["map", "real"]], "prediction_band_coverage": ["map", ["map", "real"]],
+        "parameter_stability": {"n_folds": "int", "interval_limit": "real", "unstable": ["list", "str"],
+                                "parameters": ["list", {"parameter!": "str", "value": "num", "lower": "num",
+                                                        "upper": "num", "fold_min": "num", "fold_max": "num",
+                                                        "jackknife_std_error": "real", "stable!": "bool"}]}},
+    "bootstrap": {"over": "any", "method": "any", "level": "real",
+                  "cycles": ["map", {"boundaries_s": ["list", "any"], "how": "any", "frames_in_cycles": "any",
+                                     "frames_outside_cycles_weight_1": "any"}],
+                  "replicates": ["list", {"trials": ["list", "str"]}]},
+}
 
 
 def calibration_mismatch(run: RunData, cal: dict) -> str | None:

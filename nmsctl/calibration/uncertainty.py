@@ -42,7 +42,11 @@ replicates per DOF, out of bag and in sample, and blended with Efron's .632 weig
 (:data:`OOB_WEIGHT`: a replicate saw about 63 % of the distinct units, so its out-of-bag error
 overstates the error of the calibration on all of them, its in-sample error understates it).
 With one trial and no cycles to resample nothing is left out, and only the in-sample residuals
-are used, which is said. The band at a frame is the quantile range, at the same level, of
+are used, which is said. A trial or cycle a replicate drew k times contributes its in-sample
+residuals once, as every unit left out contributes its out-of-bag residuals once: the .632 blend
+estimates the error on the original sample, in which each unit appears once (the apparent error
+of Efron's estimator is over the original points, not over the resample's copies); k times would
+weight a replicate's in-sample pool toward the units it fitted hardest. The band at a frame is the quantile range, at the same level, of
 ``p_b(t) + (|p_b(t)| + floor) e`` over the replicates' predictions ``p_b`` and the pooled relative
 residuals ``e`` (stored as :data:`RESIDUAL_LEVELS` quantiles): it depends on that frame only, not
 on which other frames are run. It assumes the relative error's distribution is the same at every

@@ -34,10 +34,11 @@ EXIT_SOME_FAILED = 4
 @click.pass_context
 @error_boundary
 def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
-    """Run every run SETUP (nmsctlRun XML), --jobs at a time; continue past failures.
+    """Run every SETUP (run or calibration XML), --jobs at a time; continue past failures.
 
+    A run of a calibrated model waits for the calibration setup in the same batch that makes it.
     A setup is skipped when its results directory holds results of exactly this setup and
-    these input files (SHA-256 in metrics.json's provenance), unless --force. Prints one line
+    these input files (SHA-256 in metrics.json's / calibration.json's provenance), unless --force. Prints one line
     per setup (on standard error) and writes a summary JSON (succeeded / failed with the
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.

@@ -40,8 +40,10 @@ def _read_events(path):
               help="Where the report goes (default: <results directory>/report, of the first setup).")
 @click.option("--results", "results_override", type=click.Path(file_okay=False), default=None,
               help="Results directory of a single setup, when it was run with -o.")
-@click.option("--calibration", type=click.Path(), default=None,
-              help="calibration.json (or its directory) to show: objective history, parameters and bounds.")
+@click.option("--calibration", type=click.Path(), multiple=True,
+              help="calibration.json (or its directory) to show: objective history, parameters and bounds, on the "
+                   "page of the run made with its calibrated model; repeat for a cohort (calibrations.csv: held-out "
+                   "and fit R² per calibration and DOF).")
 @click.option("--decomposition", type=click.Path(), default=None,
               help="decomposition.h5 (or its directory) to show: raster, rates, SIL, MUAPs, CST vs force.")
 @click.option("--events", type=click.Path(dir_okay=False, exists=True), default=None,
@@ -57,7 +59,9 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     Writes into -o DIR: <run>.html per setup (self-contained: figures inline, opens offline),
     metrics.csv (one row per run, trial and DOF: R2, RMSE, NRMSE, Pearson r), and for several
     setups cohort.html and cohort_metrics.csv (mean and sd per DOF in separate columns).
-    SETUPS may also be results directories (with results.h5 and metrics.json).
+    SETUPS may also be results directories (with results.h5 and metrics.json). Calibration
+    setups and calibration results directories among SETUPS count as --calibration (so a
+    cohort's `results/*/` works): calibrations.csv, one row per calibration and DOF.
     """
     from nmsctl.cli.progress import Progress
     from nmsctl.report import make_report
@@ -65,20 +69,34 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
 
     from nmsctl.report.data import cycle_starts_from_setup
 
-    dirs, setup_events = [], []
+    from nmsctl.errors import InputError, Issue
+    from nmsctl.setup.xml import parse_xml
+
+    dirs, setup_events, calibrations = [], [], list(calibration)
     for s in setups:
         p = Path(s)
         if p.is_dir():
+            if (p / "calibration.json").is_file() and not (p / "metrics.json").is_file():
+                calibrations.append(p)  # a calibration's results among the runs' (a cohort's glob)
+                continue
             dirs.append(p)
             setup_events.append(None)
+            continue
+        if parse_xml(p).getroot().tag == "nmsctlCalibration":
+            from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+            calibrations.append(read_calibration_setup(p).results_dir / "calibration.json")
             continue
         setup = read_run_setup(s, results_dir=results_override if len(setups) == 1 else None)
         dirs.append(setup.results_dir)
         setup_events.append(cycle_starts_from_setup(s) or None)
+    if not dirs:
+        raise InputError([Issue(None, None, "report", "no run among SETUPS (only calibrations); name the run setups "
+                                "or results directories to report, with the calibrations beside them")])
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:
-        written = make_report(dirs, out, calibration=calibration, decomposition=decomposition, events=ev,
+        written = make_report(dirs, out, calibration=calibrations, decomposition=decomposition, events=ev,
                               setup_events=setup_events, window_s=window_s, progress=lambda what: bar.advance(what),
                               warn=lambda w: info(ctx, f"warning: {w}"))
     for w in written:

@@ -12,8 +12,10 @@ from pathlib import Path
 
 from nmsctl.check import check_name
 from nmsctl.errors import InputError, Issue
-from nmsctl.report.build import CSV_FIELDS, cohort_page, cohort_stats, metric_rows, run_page, write_csv
-from nmsctl.report.data import RunData, calibration_mismatch, read_calibration, read_decomposition, read_run
+from nmsctl.report.build import (CALIBRATION_CSV_FIELDS, CSV_FIELDS, calibration_rows, cohort_page, cohort_stats,
+                                 metric_rows, run_page, write_csv)
+from nmsctl.report.data import (RunData, calibration_mismatch, calibration_run, read_calibration, read_decomposition,
+                                read_run)
 
 __all__ = ["make_report", "read_run", "metric_rows", "cohort_stats", "RunData"]
 
@@ -33,8 +35,15 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
         with several runs also ``cohort.html`` and ``cohort_metrics.csv`` (mean and sd per DOF).
     names : list of str, optional
         Run names (default: the results directories' names); they become file names.
-    calibration, decomposition : path-like, optional
-        A calibration.json / decomposition.h5 (or their directories) shown on the (first) run page.
+    calibration : path-like or list of path-like, optional
+        calibration.json files (or their directories). Each is shown on the page of the run computed
+        with its calibrated model (found by the SHA-256 in the run's provenance); one calibration
+        that matches no run is shown on the first page with a warning, several such are only in
+        the tables. Every calibration gives rows of ``calibrations.csv`` (one per calibrated DOF:
+        held out, fit, counts; :func:`~nmsctl.report.build.calibration_rows`) and, for a cohort, a
+        section of ``cohort.html``.
+    decomposition : path-like, optional
+        A decomposition.h5 (or its directory) shown on the first run page.
     events : array_like, optional
         Cycle start times (s) for every trial, instead of cycles detected from the joint angles.
     setup_events : list of dict, optional
@@ -67,11 +76,15 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     for d, n in zip(results_dirs, names):
         if not all((Path(d) / f).is_file() for f in ("results.h5", "metrics.json")):
             read_run(d, n)  # raises the message that says which command makes them, before anything is created
-    cal = read_calibration(calibration) if calibration else None
+    if calibration is None:
+        calibration = []
+    elif isinstance(calibration, (str, os.PathLike)):
+        calibration = [calibration]
+    cals = [read_calibration(c) for c in calibration]
+    _name_calibrations(cals)
     dec = read_decomposition(decomposition) if decomposition else None
     inputs = [Path(d).resolve() / f for d in results_dirs for f in ("results.h5", "metrics.json")]
-    if cal:
-        inputs.append(Path(cal["_path"]))
+    inputs += [Path(c["_path"]) for c in cals]
     if dec:
         inputs.append(Path(dec["path"]))
     written = []
@@ -86,26 +99,63 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
         for i, run in enumerate(runs):
             run.events = ({t: list(events) for t in run.trials} if events is not None
                           else (setup_events[i] if setup_events else None))
-        if cal:
-            cal["_warning"] = calibration_mismatch(runs[0], cal)
-            if cal["_warning"] and warn:
-                warn(cal["_warning"])
+        on_page = _place_calibrations(runs, cals, warn)
         rows = [row for r in runs for row in metric_rows(r)]
         links = {}
         for i, run in enumerate(runs):
-            html = run_page(run, events=run.events, window_s=window_s, calibration=cal if i == 0 else None,
+            html = run_page(run, events=run.events, window_s=window_s, calibration=on_page.get(i),
                             decomposition=dec if i == 0 else None, progress=progress)
             (stage / f"{run.name}.html").write_text(html, encoding="utf-8")
             links[run.name] = f"{run.name}.html"
             written.append(f"{run.name}.html")
         write_csv(stage / "metrics.csv", rows, CSV_FIELDS)
         written.append("metrics.csv")
+        cal_rows = [row for c in cals for row in calibration_rows(c, c["_name"])]
+        if cals:
+            write_csv(stage / "calibrations.csv", cal_rows, CALIBRATION_CSV_FIELDS)
+            written.append("calibrations.csv")
         if len(runs) > 1:
             stats = cohort_stats(rows)
             write_csv(stage / "cohort_metrics.csv", stats, COHORT_FIELDS)
             if progress:
                 progress("cohort")
-            (stage / "cohort.html").write_text(cohort_page(runs, rows, stats, links), encoding="utf-8")
+            (stage / "cohort.html").write_text(cohort_page(runs, rows, stats, links, cal_rows), encoding="utf-8")
             written += ["cohort_metrics.csv", "cohort.html"]
     out = Path(out_dir).resolve()
     return [out / w for w in written]
+
+
+def _name_calibrations(cals) -> None:
+    """``_name`` of each calibration: its directory's name, or its path when two share one; a
+    calibration.json named twice is an error."""
+    paths = [c["_path"] for c in cals]
+    twice = sorted({p for p in paths if paths.count(p) > 1})
+    if twice:
+        raise InputError([Issue(p, None, "--calibration", "named twice; name each calibration once") for p in twice])
+    names = [Path(p).parent.name for p in paths]
+    for c, n in zip(cals, names):
+        c["_name"] = n if names.count(n) == 1 else c["_path"]
+
+
+def _place_calibrations(runs, cals, warn) -> dict:
+    """{run index: calibration} for the run pages: each calibration on the page of the run made
+    with its calibrated model; a single unmatched one on the first page, with the mismatch warning."""
+    on_page = {}
+    for c in cals:
+        i = calibration_run(runs, c)
+        if i is not None and i not in on_page:
+            c["_warning"] = None
+            on_page[i] = c
+            continue
+        if i is not None:
+            w = (f"{c['_path']} and {on_page[i]['_path']} are both calibrations of the model of run {runs[i].name}; "
+                 "the first is shown on its page, both are in calibrations.csv")
+        elif len(cals) == 1:
+            c["_warning"] = w = calibration_mismatch(runs[0], c)
+            on_page[0] = c
+        else:
+            w = (f"{c['_path']}: no run was computed with its calibrated model (no input of a run has its SHA-256); "
+                 "it is in calibrations.csv and the cohort page only")
+        if w and warn:
+            warn(w)
+    return on_page

@@ -48,6 +48,84 @@ def cohort_stats(rows) -> list[dict]:
     return out
 
 
+CALIBRATION_CSV_FIELDS = ["calibration", "dof", "heldout_r2", "heldout_rmse_nm", "heldout_n_trials", "heldout_kind",
+                          "fit_r2", "fit_rmse_nm", "fit_n_trials", "objective", "evaluations", "seconds",
+                          "n_parameters", "at_bound", "not_identifiable", "unstable_across_trials"]
+
+
+def calibration_rows(cal: dict, name: str) -> list[dict]:
+    """One row per calibrated DOF of a ``calibration.json``: held-out R²/RMSE (leave-one-trial-out
+    means, else the validation trials' means; NaN without validation), the fit on the calibration
+    trials (the last step fitting the DOF, mean over its trials), and per calibration the final
+    objective, evaluations, seconds and the counts of parameters at a bound, not identifiable
+    (Jacobian, any step) and not determined across trials (jackknife over the folds)."""
+    steps = cal.get("steps") or []
+    val = cal.get("validation") or {}
+    held, kind = {}, ""
+    for key in ("leave_one_trial_out_mean", "validation_trials_mean"):
+        if val.get(key):
+            held, kind = val[key], key.replace("_mean", "")
+            break
+    last_step = {}  # DOF -> the last step that fitted it
+    for st in steps:
+        for dofs in (st.get("metrics_after") or {}).values():
+            for dof in dofs:
+                last_step[dof] = st
+    labels = {}
+    for st in steps:
+        for p in st.get("parameters") or []:
+            labels[p["parameter"]] = p
+    unident = {q["parameter"] for st in steps for q in (st.get("identifiability") or {}).get("parameters") or []
+               if q.get("identifiable") is False}
+    stab = val.get("parameter_stability") or {}
+    common = {"calibration": name, "objective": _f(steps[-1].get("objective")) if steps else float("nan"),
+              "evaluations": int(sum(st.get("n_evaluations") or 0 for st in steps)),
+              "seconds": _f(cal.get("seconds")), "n_parameters": len(labels),
+              "at_bound": sum(bool(p.get("at_bound")) for p in labels.values()), "not_identifiable": len(unident),
+              "unstable_across_trials": len(stab.get("unstable") or []) if stab else float("nan")}
+    rows = []
+    for dof in dict.fromkeys(list(last_step) + list(held)):
+        per = [m[dof] for m in ((last_step.get(dof) or {}).get("metrics_after") or {}).values() if dof in m]
+        h = held.get(dof) or {}
+        rows.append(dict(common, dof=dof, heldout_r2=_f(h.get("r2")), heldout_rmse_nm=_f(h.get("rmse")),
+                         heldout_n_trials=int(h.get("n_trials") or 0), heldout_kind=kind if h else "",
+                         fit_r2=_mean([m.get("r2") for m in per]), fit_rmse_nm=_mean([m.get("rmse") for m in per]),
+                         fit_n_trials=len(per)))
+    return rows
+
+
+def _mean(values) -> float:
+    v = np.array([_f(x) for x in values], float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def calibrations_section(rows) -> tuple[str, str, str]:
+    """The cohort page's calibrations: per calibration and DOF held out and fit, and per DOF the
+    mean ± sd of the held-out R² over the calibrations."""
+    tr = "".join(
+        f'<tr><td class="l">{esc(r["calibration"])}</td><td class="l">{esc(dof_label(r["dof"]))}</td>'
+        + num_cell(r["heldout_r2"], f'cal/{r["calibration"]}/{r["dof"]}/heldout_r2')
+        + num_cell(r["heldout_rmse_nm"], f'cal/{r["calibration"]}/{r["dof"]}/heldout_rmse', 2)
+        + f'<td class="l">{esc(r["heldout_kind"].replace("_", " "))}</td>'
+        + num_cell(r["fit_r2"], f'cal/{r["calibration"]}/{r["dof"]}/fit_r2')
+        + f'<td>{r["at_bound"]} / {r["n_parameters"]}</td><td>{r["not_identifiable"]}</td>'
+        f'<td>{fmt(r["unstable_across_trials"])}</td><td>{fmt(r["seconds"], 1)}</td></tr>' for r in rows)
+    table = ('<table class="calibrations"><tr><th class="l">calibration</th><th class="l">DOF</th><th>held-out R²</th>'
+             '<th>held-out RMSE (N·m)</th><th class="l">held out by</th><th>fit R²</th><th>at a bound</th>'
+             f'<th>not identifiable</th><th>not determined across trials</th><th>s</th></tr>{tr}</table>')
+    summ = []
+    for dof in dict.fromkeys(r["dof"] for r in rows):
+        v = np.array([r["heldout_r2"] for r in rows if r["dof"] == dof], float)
+        v = v[np.isfinite(v)]
+        summ.append(f'<tr><td class="l">{esc(dof_label(dof))}</td><td>{v.size}</td>'
+                    f'<td>{fmt(float(v.mean()) if v.size else None)} ± {fmt(float(v.std(ddof=1)) if v.size > 1 else None)}</td></tr>')
+    head = ('<p class="note">one row per calibration and DOF (calibrations.csv); held out: the leave-one-trial-out '
+            'mean, else the validation trials\' mean</p><table><tr><th class="l">DOF</th><th>calibrations with a '
+            f'held-out score</th><th>held-out R² mean ± sd</th></tr>{"".join(summ)}</table>')
+    return ("calibrations", "calibrations", head + table)
+
+
 def write_csv(path: Path, rows, fields) -> None:
     """Plain numeric CSV (``repr`` precision, empty cell for NaN) that pandas reads without options."""
     with open(path, "w", newline="") as fh:
@@ -439,7 +517,7 @@ def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=
     return page(f"nmsctl report: {run.name}", sub, secs)
 
 
-def cohort_page(runs, rows, stats, links) -> str:
+def cohort_page(runs, rows, stats, links, calibration_rows=None) -> str:
     dofs = list(dict.fromkeys(r["dof"] for r in rows))
     tr = []
     for r in rows:
@@ -473,6 +551,8 @@ def cohort_page(runs, rows, stats, links) -> str:
     if per_run:
         inner += figure(F.to_data_uri(F.cohort_cycles(pct, per_run, dofs)), "cohort-cycles", "cycle-mean moments of every run and trial")
     runs_list = "".join(f'<li><a href="{esc(links[r.name])}">{esc(r.name)}</a> — <code>{esc(str(r.path))}</code></li>' for r in runs)
-    secs = [("summary", "cohort summary", inner), ("table", "every run, trial and DOF", table),
-            ("runs", "runs", f"<ul>{runs_list}</ul>")]
+    secs = [("summary", "cohort summary", inner), ("table", "every run, trial and DOF", table)]
+    if calibration_rows:
+        secs.append(calibrations_section(calibration_rows))
+    secs.append(("runs", "runs", f"<ul>{runs_list}</ul>"))
     return page(f"nmsctl cohort report ({len(runs)} runs)", f"{len(rows)} scored DOF-trials", secs)

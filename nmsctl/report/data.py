@@ -152,6 +152,26 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
             f"run the setup with --model {model} first")
 
 
+def calibration_run(runs, cal: dict) -> int | None:
+    """Index of the first run computed with the calibrated model of ``cal`` (its SHA-256 among the
+    run's input hashes), or None (no match, or nothing to compare)."""
+    named = cal.get("calibrated_model")
+    if not named:
+        return None
+    model = Path(named)
+    if not model.is_file():
+        model = Path(cal["_path"]).parent / model.name
+    if not model.is_file():
+        return None
+    from nmsctl.provenance import file_sha256
+
+    sha = file_sha256(model)
+    for i, run in enumerate(runs):
+        if sha in {v for k, v in run.provenance.items() if k.startswith("input:")}:
+            return i
+    return None
+
+
 def read_decomposition(path) -> dict:
     """Grids of ``decomposition.h5`` (a file, or the decomposition's results directory)."""
     p = Path(path)

@@ -3,6 +3,7 @@ calibrations.csv / the cohort page's table (held-out and fit R² per calibration
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -12,6 +13,7 @@ from click.testing import CliRunner
 from minimal import write_minimal
 from nmsctl.cli.main import cli
 from test_calibration_validation import CAL
+from tests.browser import load
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +65,10 @@ def test_each_calibration_on_its_runs_page_and_in_calibrations_csv(cohort, tmp_p
         assert row.unstable_across_trials == len(cal["validation"]["parameter_stability"]["unstable"])
     html = (out / "cohort.html").read_text()
     assert '<table class="calibrations">' in html and html.count('data-key="cal/') >= 6
+    dom, problems = load(out / "cohort.html", tmp_path / "browser")  # no console error, no broken image
+    assert problems == [] and 'data-ready="1"' in dom and 'data-broken-images="0"' in dom, problems
+    cells = re.findall(r'data-key="cal/([^/"]+)/knee/heldout_r2" data-value="([^"]+)"', dom)
+    assert sorted(cells) == sorted((row.calibration, repr(row.heldout_r2)) for row in df.itertuples())
 
 
 def test_a_calibration_of_no_run_is_said_and_kept_in_the_table(cohort, tmp_path):

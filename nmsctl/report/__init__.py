@@ -142,7 +142,7 @@ def _place_calibrations(runs, cals, warn) -> dict:
     with its calibrated model; a single unmatched one on the first page, with the mismatch warning."""
     on_page = {}
     for c in cals:
-        i = calibration_run(runs, c)
+        i, why = calibration_run(runs, c)
         if i is not None and i not in on_page:
             c["_warning"] = None
             on_page[i] = c
@@ -154,8 +154,7 @@ def _place_calibrations(runs, cals, warn) -> dict:
             c["_warning"] = w = calibration_mismatch(runs[0], c)
             on_page[0] = c
         else:
-            w = (f"{c['_path']}: no run was computed with its calibrated model (no input of a run has its SHA-256); "
-                 "it is in calibrations.csv and the cohort page only")
+            w = f"{c['_path']}: {why}; it is in calibrations.csv and the cohort page only"
         if w and warn:
             warn(w)
     return on_page

@@ -152,24 +152,24 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
             f"run the setup with --model {model} first")
 
 
-def calibration_run(runs, cal: dict) -> int | None:
-    """Index of the first run computed with the calibrated model of ``cal`` (its SHA-256 among the
-    run's input hashes), or None (no match, or nothing to compare)."""
+def calibration_run(runs, cal: dict) -> tuple[int | None, str]:
+    """(index of the first run computed with the calibrated model of ``cal`` — its SHA-256 among
+    the run's input hashes — or None, and why not when None)."""
     named = cal.get("calibrated_model")
     if not named:
-        return None
+        return None, "it names no calibrated model (an older calibration.json), so it cannot be matched to a run"
     model = Path(named)
     if not model.is_file():
         model = Path(cal["_path"]).parent / model.name
     if not model.is_file():
-        return None
+        return None, f"its calibrated model {named} is not found, so it cannot be matched to a run"
     from nmsctl.provenance import file_sha256
 
     sha = file_sha256(model)
     for i, run in enumerate(runs):
         if sha in {v for k, v in run.provenance.items() if k.startswith("input:")}:
-            return i
-    return None
+            return i, ""
+    return None, "no run was computed with its calibrated model (no input of a run has its SHA-256)"
 
 
 def read_decomposition(path) -> dict:

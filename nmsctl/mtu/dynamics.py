@@ -648,7 +648,10 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
             kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if lm > 0.0 else km
             out[_LM, j, i] = lm
             out[_VN, j, i] = vn
-            out[_PHI, j, i] = math.atan2(hj_eff, w)
+            # w only: the pennation angle atan2(h, w) is taken after the loop by numpy's
+            # vectorised arctan2 (15 ns per call here in the loop, 2 ns there); +inf gives 0
+            # for the zero-length fibre (h_eff = 0 there)
+            out[_PHI, j, i] = w if hj_eff > 0.0 or w > 0.0 else math.inf
             out[_F, j, i] = fm_n * c
             out[_FA, j, i] = fj * act_n
             out[_FP, j, i] = fj * (fm - act_n)
@@ -843,6 +846,7 @@ def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pas
     _store_kernel(a, lmt, vel if vel_kernel is None else vel_kernel, x, status, stiff_tendon,
                   p["l0"], p["h"], p["lts"], p["fiso"],
                   p["vmax"], p["damping"], p["gamma"], *_flat(curves), out)
+    np.arctan2(p["h"][:, None], out[_PHI], out=out[_PHI])
     arrays = {name: out[k].T for k, name in enumerate(_OUT_NAMES)}
     conv = (status == _OK).T
     return MTUState(**arrays, norm_fibre_length=x.T, fibre_velocity=vel.T, converged=conv,

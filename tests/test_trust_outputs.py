@@ -1083,6 +1083,19 @@ def test_replicate_mtus_must_be_the_models(runner, setup):
         assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("content", [b"[" * 100000 + b"]" * 100000, b'{"replicates": ' + b"[" * 5000 + b"]" * 5000 + b"}",
+                                     b'{"level": 0.9, "method": "\xff\xfe"}'])
+def test_deeply_nested_or_non_utf8_bootstrap_file_is_exit_2(runner, setup, content):
+    """A bootstrap file nested deeper than the JSON reader recurses (RecursionError) was an internal
+    error; it is exit 2 naming the file, as a non-UTF-8 one is."""
+    folder = setup.parent
+    model, sidecar = folder / "model.xml", folder / "model.xml.bootstrap.json"
+    sidecar.write_bytes(content)
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
 def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runner, setup):
     """A shape factor admissible for some activation model (0.1: piecewise) but not for the run's
     (exponential, -3 < A <= 0) passed the bootstrap file's check and was an internal error when

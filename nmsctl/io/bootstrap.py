@@ -128,6 +128,9 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
                                  "cannot give a band on the current scale (|predicted moment| + floor)")
             if q and not (_is_number(floor) and math.isfinite(floor) and floor > 0):
                 raise ValueError(f"prediction residuals of {dof} have no scale_floor > 0 (got {floor!r})")
+    except RecursionError:  # nested deeper than the JSON reader recurses: not a file nmsctl wrote
+        raise DataFileError([Issue(path, None, "bootstrap", "not a readable bootstrap file (nested too deeply to be "
+                                   "read); delete it or re-run nmsctl calibrate with <uncertainty bootstrap=...>")]) from None
     except (ValueError, KeyError, TypeError) as e:
         raise DataFileError([Issue(path, None, "bootstrap", f"not a readable bootstrap file ({e}); delete it or "
                                    "re-run nmsctl calibrate with <uncertainty bootstrap=...>")]) from None

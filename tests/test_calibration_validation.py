@@ -455,3 +455,48 @@ def test_residual_pools_are_thinned_evenly_and_deterministically(rng):
     assert thin.size == RESIDUALS_PER_REPLICATE and thin[0] == long[0] and thin[-1] == long[-1]
     np.testing.assert_array_equal(thin, thin_residuals(long))
     np.testing.assert_allclose(residual_quantiles(thin), residual_quantiles(long), atol=0.02)
+
+
+def test_fold_values_of_a_relative_step_after_an_earlier_step_are_in_the_full_fits_units(tmp_path):
+    """A relative step's factor multiplies the model its step started from, which an earlier step
+    calibrated differently in every fold: fold factors of 1.0 and 1.0 were reported as perfectly
+    stable although the folds' tendon slack lengths differ by 20 %. Each fold's value is now the
+    factor that takes the full calibration's start of that step to the fold's value."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from nmsctl.calibration.calibrate import fold_stability, fold_values
+    from nmsctl.setup.model_xml import read_model
+
+    write_minimal(tmp_path)
+    base = read_model(tmp_path / "model.xml")
+
+    def model(lts):  # the flexor's tendon slack length
+        return replace(base, mtus=[replace(m, tendon_slack_length=lts) if m.name == "flexor" else m for m in base.mtus])
+
+    def row(name, v, lo, hi, mode, mtus=("flexor",), label=None):
+        return {"parameter": label or f"{name}[flexor]", "name": name, "mode": mode, "value": v, "lower": lo,
+                "upper": hi, "mtus": list(mtus)}
+
+    def result(f1, f2, c1=-0.5):  # step 1: relative 0.8-1.2 (and c1), step 2: relative 0.9-1.1 again
+        return SimpleNamespace(model=model(0.2 * f1 * f2), steps=[
+            SimpleNamespace(parameters=[row("tendonSlackLength", f1, 0.8, 1.2, "relative"),
+                                        row("c1", c1, -0.9, -0.1, "absolute")]),
+            SimpleNamespace(parameters=[row("tendonSlackLength", f2, 0.9, 1.1, "relative")])])
+
+    full = result(1.1, 1.0)
+    folds = [result(0.9, 1.0, -0.4), result(1.1, 1.0, -0.6), result(1.0, 1.05, -0.5)]
+    values = [fold_values(full, f) for f in folds]
+    # the full fit's start of step 2 is 0.22 m: the folds' 0.18, 0.22 and 0.21 m are these factors of it
+    assert [v["tendonSlackLength[flexor]"] for v in values] == pytest.approx([0.18 / 0.22, 1.0, 0.21 / 0.22])
+    assert [v["c1[flexor]"] for v in values] == [-0.4, -0.6, -0.5]  # absolute: as calibrated
+    stab = {p["parameter"]: p for p in fold_stability(full, values)["parameters"]}
+    v = np.array([0.18, 0.22, 0.21]) / 0.22
+    assert stab["tendonSlackLength[flexor]"]["jackknife_std_error"] == pytest.approx(
+        np.sqrt(2 / 3 * np.sum((v - v.mean()) ** 2)))
+    assert not stab["tendonSlackLength[flexor]"]["stable"]  # ± 0.2 in [0.9, 1.1]
+    # a single relative step (nothing calibrated the attribute before): the fold's own factor
+    one = SimpleNamespace(model=model(0.2 * 1.1), steps=full.steps[:1])
+    fold = SimpleNamespace(model=model(0.2 * 0.95), steps=[SimpleNamespace(parameters=[
+        row("tendonSlackLength", 0.95, 0.8, 1.2, "relative")])])
+    assert fold_values(one, fold) == {"tendonSlackLength[flexor]": 0.95}

@@ -11,7 +11,7 @@ from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
 from nmsctl.errors import Issue, SetupError
-from nmsctl.model import Model
+from nmsctl.model import MTU_PARAMETERS, Model
 from nmsctl.pipeline import curve_set, load_trial, load_trials, simulate
 from nmsctl.setup.calibrate_xml import CalibrationSetup
 
@@ -200,7 +200,8 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
         ``validation_trials``: ``{trial: {dof: metrics}}`` of ``result.model``;
         ``leave_one_trial_out``: ``{trial: {dof: metrics}}`` with each trial scored by the model
         calibrated without it, plus ``folds`` (trials, evaluations, seconds, objective and
-        calibrated values per fold) and ``parameter_stability`` (:func:`fold_stability`);
+        calibrated values per fold, in the full calibration's units: :func:`fold_values`) and
+        ``parameter_stability`` (:func:`fold_stability`);
         ``validation_trials_mean`` / ``leave_one_trial_out_mean``: per DOF mean R², RMSE.
     """
     cache = {} if cache is None else cache
@@ -219,7 +220,7 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
             per[held.name] = score(setup, fold.model, [held], cache=cache)[held.name]
             folds.append({"held_out": held.name, "trials": [t.name for t in rest],
                           "objective": fold.objective, "evaluations": sum(st.n_evaluations for st in fold.steps),
-                          "seconds": sum(st.seconds for st in fold.steps), "parameters": _final_values(fold)})
+                          "seconds": sum(st.seconds for st in fold.steps), "parameters": fold_values(result, fold)})
         out["leave_one_trial_out"] = per
         out["leave_one_trial_out_mean"] = mean_scores(per)
         out["folds"] = folds
@@ -238,7 +239,57 @@ def _final_values(result: CalibrationResult) -> dict[str, float]:
     return {row["parameter"]: float(row["value"]) for st in result.steps for row in st.parameters}
 
 
-def fold_stability(result: CalibrationResult, fold_values: list[dict]) -> dict:
+def fold_values(result: CalibrationResult, fold: CalibrationResult) -> dict[str, float]:
+    """A leave-one-trial-out fold's calibrated values in the full calibration's units.
+
+    An absolute parameter's value is the fold's. A relative one is a factor of the model its step
+    started from; when an earlier step calibrated the same attribute of its MTUs, that start
+    differs between the fold and the full calibration (and between folds), so the fold's own
+    factor is not comparable: its value is then the full calibration's factor times the mean
+    ratio fold / full of the MTUs' final values (the factor that takes the full calibration's
+    start of that step to the fold's values). A relative parameter whose attribute a later step
+    recalibrates as well cannot be recovered from the final models and is left out.
+
+    Parameters
+    ----------
+    result, fold : CalibrationResult
+        The calibration on every trial and one fold's (same setup, so the same parameters).
+
+    Returns
+    -------
+    dict
+        ``{label: value}`` for the last step that calibrates each label.
+    """
+    last = {}
+    for i, st in enumerate(result.steps):
+        for row in st.parameters:
+            last[row["parameter"]] = (i, row)
+    raw = _final_values(fold)
+    full_mtus = {m.name: m for m in result.model.mtus}
+    fold_mtus = {m.name: m for m in fold.model.mtus}
+
+    def touches(steps, attr, mtus):
+        return any(MTU_PARAMETERS.get(r.get("name")) == attr and mtus & set(r.get("mtus", []))
+                   for st in steps for r in st.parameters)
+
+    out = {}
+    for label, (i, row) in last.items():
+        if label not in raw:
+            continue
+        attr = MTU_PARAMETERS.get(row.get("name"))
+        mtus = set(row.get("mtus", []))
+        if row.get("mode") != "relative" or attr is None or not touches(result.steps[:i], attr, mtus):
+            out[label] = raw[label]  # the same start in every fold
+            continue
+        if touches(result.steps[i + 1:], attr, mtus):
+            continue
+        ratios = [getattr(fold_mtus[m], attr) / getattr(full_mtus[m], attr) for m in row["mtus"]
+                  if m in fold_mtus and m in full_mtus and getattr(full_mtus[m], attr) != 0]
+        out[label] = float(row["value"]) * float(np.mean(ratios)) if ratios else raw[label]
+    return out
+
+
+def fold_stability(result: CalibrationResult, per_fold: list[dict]) -> dict:
     """How much each calibrated parameter moves when one calibration trial is left out.
 
     The leave-one-trial-out folds are a jackknife over trials: the local (Jacobian) report of
@@ -251,6 +302,13 @@ def fold_stability(result: CalibrationResult, fold_values: list[dict]) -> dict:
     :data:`JACKKNIFE_INTERVAL_LIMIT` of the bounds. (Folds share all but one trial, so their
     range understates how much one trial's value varies; the jackknife scales it back.)
 
+    Parameters
+    ----------
+    result : CalibrationResult
+        The calibration on every trial.
+    per_fold : list of dict
+        Each fold's values in the full calibration's units (:func:`fold_values`).
+
     Returns
     -------
     dict
@@ -261,10 +319,10 @@ def fold_stability(result: CalibrationResult, fold_values: list[dict]) -> dict:
     for st in result.steps:
         for row in st.parameters:
             rows[row["parameter"]] = row  # the last step's bounds
-    n = len(fold_values)
+    n = len(per_fold)
     params, unstable = [], []
     for label, row in rows.items():
-        v = np.array([f[label] for f in fold_values if label in f], dtype=float)
+        v = np.array([f[label] for f in per_fold if label in f], dtype=float)
         if v.size < 2:
             continue
         span = float(row["upper"]) - float(row["lower"])

@@ -30,11 +30,25 @@ class RunData:
 
 
 def _json(path: Path) -> dict:
+    """A JSON file another nmsctl command wrote; anything else is a DataFileError naming it."""
     try:
-        with open(path) as fh:
-            return json.load(fh)
+        with open(path, encoding="utf-8") as fh:
+            out = json.load(fh)
+        # a "\ud800" escape is valid JSON but no character: the page could not be written
+        json.dumps(out, ensure_ascii=False).encode("utf-8")
     except json.JSONDecodeError as e:
         raise DataFileError.at(path, e.lineno, None, f"not valid JSON ({e.msg}); re-run the command that wrote it") from None
+    except UnicodeDecodeError as e:
+        raise DataFileError.at(path, None, None, f"not UTF-8 text (byte {e.start}); re-run the command that wrote "
+                               "it") from None
+    except UnicodeEncodeError as e:
+        raise DataFileError.at(path, None, None, f"holds an escape {e.object[e.start]!r} that is not a character (a "
+                               "lone surrogate); re-run the command that wrote it, or restore its original "
+                               "content") from None
+    except RecursionError:
+        raise DataFileError.at(path, None, None, "nested too deeply to be read (not a file nmsctl writes); re-run "
+                               "the command that wrote it") from None
+    return out
 
 
 def read_run(results_dir, name: str | None = None) -> RunData:

@@ -1,0 +1,102 @@
+"""nmsctl report on hand-edited, foreign or damaged JSON inputs (calibration.json, metrics.json):
+exit 2 naming the file (and the member), never an internal error, and no page written."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+from click.testing import CliRunner
+
+from minimal import write_minimal
+from nmsctl.cli.main import cli
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """The minimal model's run (one trial 't1', DOF 'knee')."""
+    folder = tmp_path_factory.mktemp("case")
+    setup = write_minimal(folder)
+    r = CliRunner().invoke(cli, ["-q", "run", str(setup), "-o", str(folder / "out")])
+    assert r.exit_code == 0, r.output
+    return folder / "out"
+
+
+def _report(run_dir, tmp_path, *extra):
+    return CliRunner().invoke(cli, ["report", str(run_dir), *extra, "-o", str(tmp_path / "rep")])
+
+
+def _error(r, tmp_path, *needles):
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output and "internal error" not in r.output, r.output
+    line = [ln for ln in r.output.splitlines() if ln.startswith("nmsctl: error:")]
+    assert line, r.output
+    for n in needles:
+        assert n in r.output, r.output
+    assert not (tmp_path / "rep").exists()
+
+
+BIG = "1" + "0" * 400  # a JSON integer no float holds
+
+
+@pytest.mark.parametrize("content, needles", [
+    (b'{"optimizer": "\xff\xfe"}', ["not UTF-8 text"]),
+    (b"[" * 100000 + b"]" * 100000, ["nested too deeply"]),
+    (b'{"steps": ' + b"[" * 5000 + b"]" * 5000 + b"}", ["nested too deeply"]),
+    (b'{"steps": [{"name": "s\\ud800", "parameters": [{"parameter": "c1"}]}]}', ["not a character"]),
+    (('{"steps": [{"history": [{"evaluations": %s, "objective": 1}]}]}' % BIG).encode(),
+     ["<steps[0].history[0].evaluations>: is the number 1000", "too large"]),
+    (('{"validation": {"parameter_stability": {"unstable": ["a"], "parameters": [{"parameter": "a", "stable": false, '
+      '"jackknife_std_error": %s}]}}}' % BIG).encode(), ["jackknife_std_error>", "too large"]),
+    (b'{"bootstrap": {"over": "cycles", "cycles": {"t1": {"frames_in_cycles": "<b>x</b>"}}}}',
+     ["<bootstrap.cycles.t1.frames_in_cycles>: is the text '<b>x</b>', expected an integer"]),
+])
+def test_damaged_calibration_json_is_exit_2_naming_the_file(run_dir, tmp_path, content, needles):
+    """Non-UTF-8 bytes, nesting deeper than the JSON reader recurses, a lone-surrogate escape
+    (valid JSON, but no character: the page could not be written) and integers beyond a float
+    were internal errors (UnicodeDecodeError, RecursionError, UnicodeEncodeError, OverflowError)."""
+    cal = tmp_path / "calibration.json"
+    cal.write_bytes(content)
+    r = _report(run_dir, tmp_path, "--calibration", str(cal))
+    _error(r, tmp_path, str(cal), *needles)
+
+
+def test_calibrated_model_name_too_long_for_the_file_system_is_a_warning(run_dir, tmp_path):
+    """calibration.json's calibrated_model too long a name (ENAMETOOLONG) was an internal OSError;
+    it is the model-not-found warning."""
+    cal = tmp_path / "calibration.json"
+    cal.write_text(json.dumps({"calibrated_model": "m" * 5000 + ".xml", "steps": []}))
+    r = _report(run_dir, tmp_path, "--calibration", str(cal))
+    assert r.exit_code == 0, r.output
+    assert "is not found, so whether the results" in r.output
+
+
+@pytest.mark.parametrize("edit, needles", [
+    (lambda m: [1, 2], ["(top level)>: is an array, expected an object"]),
+    (lambda m: m["trials"]["t1"]["dofs"]["knee"].update(n_frames=None), ["<trials.t1.dofs.knee.n_frames>: is null"]),
+    (lambda m: m["trials"]["t1"]["dofs"]["knee"].update(r2=None), ["<trials.t1.dofs.knee.r2>: is null"]),
+    (lambda m: m["trials"]["t1"]["dofs"]["knee"].pop("rmse"), ["<trials.t1.dofs.knee.rmse>: is missing"]),
+    (lambda m: m["trials"]["t1"].update(warnings=[{"a": 1}]), ["<trials.t1.warnings[0]>: is an object"]),
+    (lambda m: m["trials"].update(t1=[]), ["<trials.t1>: is an array, expected an object"]),
+    (lambda m: m.update(provenance=[["a", "b", "c"]]), ["<provenance>: is an array"]),
+    (lambda m: m["provenance"].update({"input:/x": ["a"]}), ["<provenance.input:/x>: is an array, expected a text"]),
+])
+def test_malformed_metrics_json_is_exit_2_naming_the_member(run_dir, tmp_path, edit, needles):
+    """metrics.json was read without any check: a hand-edited one was an internal error
+    (AttributeError, TypeError: int(None), a null R² formatted, an unhashable warning)."""
+    copy = tmp_path / "out"
+    shutil.copytree(run_dir, copy)
+    m = json.loads((copy / "metrics.json").read_text())
+    new = edit(m)
+    (copy / "metrics.json").write_text(json.dumps(m if new is None else new))
+    r = _report(copy, tmp_path)
+    _error(r, tmp_path, str(copy / "metrics.json"), *needles)
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe{}", b"[" * 100000 + b"]" * 100000])
+def test_damaged_metrics_json_is_exit_2(run_dir, tmp_path, content):
+    copy = tmp_path / "out"
+    shutil.copytree(run_dir, copy)
+    (copy / "metrics.json").write_bytes(content)
+    r = _report(copy, tmp_path)
+    _error(r, tmp_path, str(copy / "metrics.json"))

@@ -549,6 +549,7 @@ _JSON_TYPES = {
     "num": ((int, float), "a number or null"),
     "real": ((int, float), "a number"),
     "int": ((int,), "an integer or null"),
+    "count": ((int,), "an integer"),
     "str": ((str,), "a text"),
     "bool": ((bool,), "true or false"),
 }
@@ -557,7 +558,8 @@ _JSON_TYPES = {
 def check_json_shape(value, spec, *, path=None, where: str = "", issues=None) -> list[Issue]:
     """Check ``value`` (parsed JSON) against ``spec``; members absent from ``value`` pass.
 
-    ``spec`` is ``"num"`` (a number, or null), ``"real"`` (a number), ``"int"`` (an integer, or null), ``"str"``,
+    ``spec`` is ``"num"`` (a number, or null), ``"real"`` (a number; an integer beyond a float's range is not),
+    ``"int"`` (an integer, or null), ``"count"`` (an integer), ``"str"``,
     ``"bool"``, ``"any"``, a dict ``{member: spec}`` (an object; a member named with a trailing
     ``!`` must be present, members not named are not read and not checked), ``["list", spec]`` (an array of ``spec``) or ``["map", spec]`` (an
     object whose every member is ``spec``). Each problem is one :class:`Issue` with the
@@ -575,8 +577,10 @@ def check_json_shape(value, spec, *, path=None, where: str = "", issues=None) ->
         types, what = _JSON_TYPES[spec]
         if value is None and spec in ("num", "int"):
             return issues
-        if spec in ("num", "real", "int") and isinstance(value, bool) or not isinstance(value, types):
+        if spec in ("num", "real", "int", "count") and isinstance(value, bool) or not isinstance(value, types):
             bad(what)
+        elif spec in ("num", "real") and isinstance(value, int) and not _fits_float(value):
+            bad(what + " (this integer is too large for one)")
         return issues
     if isinstance(spec, dict):
         if not isinstance(value, dict):
@@ -607,13 +611,22 @@ def check_json_shape(value, spec, *, path=None, where: str = "", issues=None) ->
     return issues
 
 
+def _fits_float(value: int) -> bool:
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
+
+
 def _json_kind(value) -> str:
     if value is None:
         return "null"
     if isinstance(value, bool):
         return "true/false"
     if isinstance(value, (int, float)):
-        return f"the number {value!r}"
+        text = repr(value)
+        return f"the number {text if len(text) <= 40 else text[:20] + '...'}"
     if isinstance(value, str):
         return f"the text {value[:40]!r}"
     return "an array" if isinstance(value, list) else "an object"

@@ -48,6 +48,7 @@ BIG = "1" + "0" * 400  # a JSON integer no float holds
      ["<steps[0].history[0].evaluations>: is the number 1000", "too large"]),
     (('{"validation": {"parameter_stability": {"unstable": ["a"], "parameters": [{"parameter": "a", "stable": false, '
       '"jackknife_std_error": %s}]}}}' % BIG).encode(), ["jackknife_std_error>", "too large"]),
+    (('{"seconds": 1%s}' % ("0" * 5000)).encode(), ["not readable JSON", "digits"]),
     (b'{"bootstrap": {"over": "cycles", "cycles": {"t1": {"frames_in_cycles": "<b>x</b>"}}}}',
      ["<bootstrap.cycles.t1.frames_in_cycles>: is the text '<b>x</b>', expected an integer"]),
 ])

@@ -45,6 +45,9 @@ def _json(path: Path) -> dict:
         raise DataFileError.at(path, None, None, f"holds an escape {e.object[e.start]!r} that is not a character (a "
                                "lone surrogate); re-run the command that wrote it, or restore its original "
                                "content") from None
+    except ValueError as e:  # an integer of more digits than Python converts (4300)
+        raise DataFileError.at(path, None, None, f"not readable JSON ({e}); re-run the command that wrote "
+                               "it") from None
     except RecursionError:
         raise DataFileError.at(path, None, None, "nested too deeply to be read (not a file nmsctl writes); re-run "
                                "the command that wrote it") from None
@@ -134,8 +137,8 @@ CALIBRATION_JSON = {
                                                         "upper": "num", "fold_min": "num", "fold_max": "num",
                                                         "jackknife_std_error": "real", "stable!": "bool"}]}},
     "bootstrap": {"over": "any", "method": "any", "level": "real",
-                  "cycles": ["map", {"boundaries_s": ["list", "any"], "how": "any", "frames_in_cycles": "any",
-                                     "frames_outside_cycles_weight_1": "any"}],
+                  "cycles": ["map", {"boundaries_s": ["list", "any"], "how": "any", "frames_in_cycles": "int",
+                                     "frames_outside_cycles_weight_1": "int"}],
                   "replicates": ["list", {"trials": ["list", "str"]}]},
 }
 

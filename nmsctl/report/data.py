@@ -150,14 +150,21 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
     calibration.json says it is, or beside calibration.json) must be one of them, or the page would
     show a calibration next to results of another model (e.g. the run was made without --model).
     """
-    hashes = {v for k, v in run.provenance.items() if k.startswith("input:")}
+    hashes = {v for k, v in run.provenance.items() if k.startswith("input:") and isinstance(v, str)}
     named = cal.get("calibrated_model")
     if not hashes or not named:
         return None  # older results or calibration files: nothing to compare
+
+    def is_file(p):  # a hand-edited name may be one the file system refuses (too long)
+        try:
+            return p.is_file()
+        except (OSError, ValueError):
+            return False
+
     model = Path(named)
-    if not model.is_file():
+    if not is_file(model):
         model = Path(cal["_path"]).parent / model.name
-    if not model.is_file():
+    if not is_file(model):
         return (f"the calibrated model {named} of {cal['_path']} is not found, so whether the results in "
                 f"{run.path} were computed with it cannot be checked")
     from nmsctl.provenance import file_sha256

@@ -89,7 +89,7 @@ def test_malformed_metrics_json_is_exit_2_naming_the_member(run_dir, tmp_path, e
     shutil.copytree(run_dir, copy)
     m = json.loads((copy / "metrics.json").read_text())
     new = edit(m)
-    (copy / "metrics.json").write_text(json.dumps(m if new is None else new))
+    (copy / "metrics.json").write_text(json.dumps(new if isinstance(new, list) else m))  # edited in place
     r = _report(copy, tmp_path)
     _error(r, tmp_path, str(copy / "metrics.json"), *needles)
 

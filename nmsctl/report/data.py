@@ -92,8 +92,23 @@ def read_run(results_dir, name: str | None = None) -> RunData:
         raise DataFileError.at(mp, None, None, f"not found (looked for {mp}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
     metrics = _json(mp)
+    issues = check_json_shape(metrics, METRICS_JSON, path=mp)
+    if issues:
+        raise DataFileError(issues)
     return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
                    provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])
+
+
+#: What the report reads of a run's ``metrics.json`` and as what (:func:`nmsctl.check.check_json_shape`):
+#: every DOF's metrics are written with all four numbers (NaN where undefined), the figures' titles
+#: and metrics.csv read each of them.
+METRICS_JSON = {
+    "provenance": ["map", "str"], "tendon": "any", "activation": "any",
+    "trials": ["map", {
+        "dofs": ["map", {"r2!": "real", "rmse!": "real", "nrmse!": "real", "pearson_r!": "real", "n_frames": "count",
+                         "band_coverage": "num", "prediction_band_coverage": "num"}],
+        "n_failed_equilibria": "int", "warnings": ["list", "str"]}],
+}
 
 
 def read_calibration(path) -> dict:

@@ -179,7 +179,12 @@ def test_calibrate_cli_cycle_bootstrap_and_run_bands(gait):
     # out of bag: the frames of the cycles a replicate drew zero times
     assert "frames of the cycles it drew zero times and on those it fitted" in side["prediction"]["source"]
     assert side["prediction"]["dofs"]["knee"]["frames_out_of_bag"] > 0
-    assert json.loads((gait / "cal" / "calibration.json").read_text())["bootstrap"]["cycles"]["walk"]["boundaries_s"]
+    cal = json.loads((gait / "cal" / "calibration.json").read_text())
+    assert cal["bootstrap"]["cycles"]["walk"]["boundaries_s"]
+    from nmsctl.check import check_json_shape
+    from nmsctl.report.data import CALIBRATION_JSON
+
+    assert check_json_shape(cal, CALIBRATION_JSON) == []  # what the report reads has the shape it reads
     run = (gait / "run.xml").read_text().replace("<model>model.xml</model>", "<model>cal/calibrated_model.xml</model>")
     (gait / "run2.xml").write_text(run.replace('<timeRange start="0.1" end="0.9"/>', ""))
     r = CliRunner().invoke(cli, ["run", str(gait / "run2.xml")])

@@ -145,6 +145,10 @@ def test_calibrate_cli_cross_validates_and_run_writes_bands(tmp_path):
         assert p["fold_min"] == min(vals) and p["fold_max"] == max(vals)
         assert p["jackknife_std_error"] == pytest.approx(abs(vals[0] - vals[1]) / 2)  # two folds
     assert "parameter stability over the 2 leave-one-trial-out folds" in r.output
+    from nmsctl.check import check_json_shape
+    from nmsctl.report.data import CALIBRATION_JSON
+
+    assert check_json_shape(report, CALIBRATION_JSON) == []  # what the report reads has the shape it reads
     for per in (v["leave_one_trial_out"], v["validation_trials"]):
         for dofs in per.values():
             assert set(dofs) == {"knee"} and np.isfinite(dofs["knee"]["rmse"])

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import shutil
 
+import h5py
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -101,3 +103,34 @@ def test_damaged_metrics_json_is_exit_2(run_dir, tmp_path, content):
     (copy / "metrics.json").write_bytes(content)
     r = _report(copy, tmp_path)
     _error(r, tmp_path, str(copy / "metrics.json"))
+
+
+def _replace(g, key, data):
+    del g[key]
+    g[key] = data
+
+
+@pytest.mark.parametrize("edit, needles", [
+    (lambda g: _replace(g, "joint_moments", g["joint_moments"][()][:, 0]), ["'/t1/joint_moments'", "shape (81,)"]),
+    (lambda g: _replace(g, "joint_moments", np.array(["x"] * 3, dtype=h5py.string_dtype())), ["'/t1/joint_moments'"]),
+    (lambda g: _replace(g, "time", g["time"][()][:10]), ["'/t1/joint_moments'", "(10, 1)"]),
+    (lambda g: _replace(g, "time", np.full(g["time"].shape, np.nan)), ["'/t1/time'", "finite and increasing"]),
+    (lambda g: _replace(g, "time", 1.0), ["'/t1/time'"]),
+    (lambda g: (_replace(g, "time", np.zeros(0)), _replace(g, "joint_moments", np.zeros((0, 1)))), ["'/t1/time'"]),
+    (lambda g: g.attrs.__setitem__("dof_names", np.array(["knee", "b"], dtype=h5py.string_dtype())),
+     ["'/t1/joint_moments'", "(81, 2)"]),
+    (lambda g: _replace(g, "force", g["force"][()][:, :1]), ["'/t1/force'", "(81, 2)"]),
+    (lambda g: _replace(g, "recorded_moments", g["recorded_moments"][()][:5]), ["'/t1/recorded_moments'"]),
+    (lambda g: _replace(g, "activation", g["activation"][()][:, :, None]), ["'/t1/activation'"]),
+    (lambda g: _replace(g, "moment_arms", g["moment_arms"][()][:, :, 0]), ["'/t1/moment_arms'", "(81, 2, 1)"]),
+])
+def test_results_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(run_dir, tmp_path, edit, needles):
+    """results.h5 was checked for its groups and names only: a dataset of the wrong shape or type
+    (a DOF's moments 1-D, fewer times than frames, a name list longer than the columns, NaN times)
+    was an internal IndexError/ValueError in the figures."""
+    copy = tmp_path / "out"
+    shutil.copytree(run_dir, copy)
+    with h5py.File(copy / "results.h5", "a") as h5:
+        edit(h5["t1"])
+    r = _report(copy, tmp_path)
+    _error(r, tmp_path, str(copy / "results.h5"), *needles)

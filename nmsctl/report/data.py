@@ -69,7 +69,7 @@ def read_run(results_dir, name: str | None = None) -> RunData:
         raise DataFileError.at(missing[0], None, None,
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
-    trials = {}
+    trials, shape_issues = {}, []
     try:
         with h5py.File(h5p, "r") as h5:
             for tname, g in h5.items():
@@ -83,11 +83,14 @@ def read_run(results_dir, name: str | None = None) -> RunData:
                 if "joint_moments" not in t:
                     raise DataFileError.at(h5p, None, f"'/{tname}/joint_moments'", "missing: this results file "
                                            "is incomplete or not written by `nmsctl run`; run it again")
+                shape_issues += _trial_shape_issues(h5p, tname, t)
                 trials[tname] = t
     except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:  # truncated, corrupt or not ours
         raise DataFileError.at(h5p, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
                                f"{str(exc).splitlines()[0][:120] if str(exc) else 'unreadable'}); run `nmsctl run` "
                                "again to rewrite it") from None
+    if shape_issues:
+        raise DataFileError(shape_issues)
     if not mp.is_file():
         raise DataFileError.at(mp, None, None, f"not found (looked for {mp}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
@@ -109,6 +112,45 @@ METRICS_JSON = {
                          "band_coverage": "num", "prediction_band_coverage": "num"}],
         "n_failed_equilibria": "int", "warnings": ["list", "str"]}],
 }
+
+
+def _trial_shape_issues(h5p: Path, tname: str, t: dict) -> list:
+    """The datasets of one trial the report reads, against the shapes ``nmsctl run`` writes: a
+    numeric, finite, increasing ``time`` of n >= 1 frames, per-DOF arrays (n, DOFs), per-MTU
+    arrays (n, MTUs), moment arms (n, MTUs, DOFs), the closed-loop role (MTUs,)."""
+    from nmsctl.errors import Issue
+    from nmsctl.io.results import DOF_OUTPUTS, MTU_OUTPUTS
+
+    def issue(key, what):
+        return Issue(h5p, None, f"'/{tname}/{key}'", f"{what}: this results file is damaged or not written by "
+                     "`nmsctl run`; run it again")
+
+    def numeric(a):
+        return isinstance(a, np.ndarray) and a.dtype.kind in "biuf"
+
+    time = t["time"]
+    if not (numeric(time) and time.ndim == 1 and time.size >= 1 and np.all(np.isfinite(time))
+            and np.all(np.diff(time) > 0)):
+        return [issue("time", f"{_describe(time)}, expected the frame times (finite and increasing, at least one)")]
+    n, nd, nm = time.size, len(t["dofs"]), len(t["mtus"])
+    expected = {k: (n, nd) for k in DOF_OUTPUTS} | {k: (n, nm) for k in MTU_OUTPUTS}
+    expected |= {"moment_arms": (n, nm, nd), "closed_loop_role": (nm,)}
+    out = []
+    for key, shape in expected.items():
+        a = t.get(key)
+        if a is not None and not (numeric(a) and a.shape == shape):
+            axes = ([] if key == "closed_loop_role" else [f"{n} frames"]) + \
+                ([f"{nm} MTUs"] if key not in DOF_OUTPUTS else []) + \
+                ([f"{nd} DOFs"] if key in DOF_OUTPUTS or key == "moment_arms" else [])
+            out.append(issue(key, f"{_describe(a)}, expected numbers of shape {shape} ({', '.join(axes)})"))
+    return out
+
+
+def _describe(a) -> str:
+    if not isinstance(a, np.ndarray):
+        return f"is {type(a).__name__}"
+    kind = "numbers" if a.dtype.kind in "biuf" else "not numbers"
+    return f"has shape {a.shape} ({kind})"
 
 
 def read_calibration(path) -> dict:

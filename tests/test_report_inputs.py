@@ -134,3 +134,48 @@ def test_results_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(run_dir,
         edit(h5["t1"])
     r = _report(copy, tmp_path)
     _error(r, tmp_path, str(copy / "results.h5"), *needles)
+
+
+def _decomposition(path, edit=None):
+    """A small decomposition.h5 as nmsctl decompose writes it (one grid, two units)."""
+    with h5py.File(path, "w") as h5:
+        g = h5.create_group("g1")
+        data = {"discharge_unit": np.array([0, 0, 1, 1]), "discharge_sample": np.array([100, 300, 150, 400]),
+                "sil": np.array([0.9, 0.95]), "pnr": np.array([30.0, 32.0]), "mean_rate_hz": np.array([8.0, 9.0]),
+                "n_discharges": np.array([2, 2]), "muap_templates": np.ones((2, 4, 10)), "channels_used": np.arange(4)}
+        attrs = {"fs": 2048.0, "n_samples": 2048, "start_sample": 0, "muscle": "flexor",
+                 "grid_layout": np.arange(4).reshape(2, 2)}
+        if edit:
+            edit(data, attrs)
+        for k, v in data.items():
+            g[k] = v
+        for k, v in attrs.items():
+            g.attrs[k] = v
+    return path
+
+
+def test_a_small_decomposition_is_reported(run_dir, tmp_path):
+    dec = _decomposition(tmp_path / "decomposition.h5")
+    r = _report(run_dir, tmp_path, "--decomposition", str(dec))
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("edit, element", [
+    (lambda d, a: a.update(fs=0.0), "fs"),
+    (lambda d, a: a.update(fs=float("nan")), "fs"),
+    (lambda d, a: a.update(n_samples=-5), "n_samples"),
+    (lambda d, a: a.update(start_sample=-3), "start_sample"),
+    (lambda d, a: d.update(discharge_sample=np.array([100.5, 300, 150, 400])), "discharge_sample"),
+    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1])), "discharge_unit"),
+    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 7])), "discharge_unit"),
+    (lambda d, a: d.update(sil=np.ones((2, 2))), "sil"),
+    (lambda d, a: d.update(pnr=np.array([30.0])), "pnr"),
+    (lambda d, a: d.update(muap_templates=np.ones(3)), "muap_templates"),
+])
+def test_decomposition_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(run_dir, tmp_path, edit, element):
+    """decomposition.h5 was checked for its groups only: a zero or NaN sampling rate, a negative
+    length, fractional discharge samples, units beyond the SIL list or a 1-D template array were
+    internal errors (ZeroDivisionError, ValueError, IndexError) in the figures."""
+    dec = _decomposition(tmp_path / "decomposition.h5", edit)
+    r = _report(run_dir, tmp_path, "--decomposition", str(dec))
+    _error(r, tmp_path, str(dec), f"'/g1/{element}'")

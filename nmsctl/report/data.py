@@ -241,7 +241,7 @@ def read_decomposition(path) -> dict:
     if not p.is_file():
         raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
                                "`nmsctl decompose` first or name its decomposition.h5")
-    grids = {}
+    grids, issues = {}, []
     try:
         with h5py.File(p, "r") as h5:
             for gname, g in h5.items():
@@ -256,12 +256,58 @@ def read_decomposition(path) -> dict:
                 grid["start_sample"] = int(g.attrs.get("start_sample", 0))
                 grid["muscle"] = str(g.attrs.get("muscle", gname))
                 grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
+                issues += _grid_issues(p.resolve(), gname, grid)
                 grids[gname] = grid
     except (OSError, KeyError, TypeError, ValueError) as exc:  # not HDF5, truncated, or not a decomposition
         raise DataFileError.at(p.resolve(), None, None, f"cannot be read as an nmsctl decomposition "
                                f"({type(exc).__name__}); name the decomposition.h5 that `nmsctl decompose` "
                                "wrote") from None
+    if issues:
+        raise DataFileError(issues)
     return {"path": str(p.resolve()), "grids": grids}
+
+
+def _grid_issues(path: Path, gname: str, grid: dict) -> list:
+    """One grid of decomposition.h5 against what ``nmsctl decompose`` writes and the report reads:
+    a finite sampling rate > 0, n_samples >= 1 and start_sample >= 0, integer discharge units and
+    samples of one length (units within the SIL list), the per-unit lists 1-D of one length per
+    unit, templates (units x channels x samples)."""
+    from nmsctl.errors import Issue
+
+    out = []
+
+    def bad(key, what):
+        out.append(Issue(path, None, f"'/{gname}/{key}'", f"{what}: this decomposition file is damaged or not written "
+                         "by `nmsctl decompose`; run it again"))
+
+    if not (np.isfinite(grid["fs"]) and grid["fs"] > 0):
+        bad("fs", f"sampling rate {grid['fs']!r} is not a finite number > 0")
+    if grid["n_samples"] < 1:
+        bad("n_samples", f"{grid['n_samples']} samples (at least 1)")
+    if grid["start_sample"] < 0:
+        bad("start_sample", f"{grid['start_sample']} is negative")
+    sil = np.asarray(grid.get("sil", np.zeros(0)))
+    if sil.ndim != 1 or sil.dtype.kind not in "biuf":
+        bad("sil", f"has shape {sil.shape}, expected one number per unit")
+        return out
+    nu = sil.size
+    for key in ("discharge_unit", "discharge_sample"):
+        a = np.asarray(grid.get(key, np.zeros(0, int)))
+        if a.ndim != 1 or a.dtype.kind not in "iu":
+            bad(key, f"has shape {a.shape} ({a.dtype}), expected integers, one per discharge")
+    unit, sample = np.asarray(grid.get("discharge_unit", [])), np.asarray(grid.get("discharge_sample", []))
+    if not out and unit.shape != sample.shape:
+        bad("discharge_unit", f"{unit.size} units for {sample.size} discharge samples")
+    elif not out and unit.size and (unit.min() < 0 or unit.max() >= nu):
+        bad("discharge_unit", f"units {int(unit.min())}..{int(unit.max())}, but the SIL list has {nu} units")
+    for key in ("pnr", "mean_rate_hz", "n_discharges"):
+        a = grid.get(key)
+        if a is not None and not (np.ndim(a) == 1 and np.size(a) == nu and np.asarray(a).dtype.kind in "biuf"):
+            bad(key, f"has shape {np.shape(a)}, expected one number per unit ({nu})")
+    tpl = grid.get("muap_templates")
+    if tpl is not None and len(np.shape(tpl)) and np.shape(tpl)[0] and not (np.ndim(tpl) == 3 and np.shape(tpl)[0] == nu):
+        bad("muap_templates", f"has shape {np.shape(tpl)}, expected (units ({nu}), channels, samples)")
+    return out
 
 
 def cycle_starts_from_setup(setup_path) -> dict:

@@ -1361,3 +1361,21 @@ def test_unraisable_exceptions_are_quiet_only_after_a_signal(monkeypatch):
         for name in ("SIGTERM", "SIGHUP"):
             signal.signal(getattr(signal, name), signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def test_an_mtu_in_no_dof_without_a_spline_is_exit_2_before_the_run(runner, setup):
+    """A model MTU that spans no DOF and has no B-spline passed the model reader; a run without
+    <dofs> simulates every MTU, took its length as 0 and was an internal error. Exit 2 naming the
+    model and the MTU; with <dofs> (MTUs spanning none of them are left out) it runs."""
+    model = setup.parent / "model.xml"
+    text = model.read_text()
+    extensor = text.split('<mtu name="extensor">')[1].split("</mtu>")[0]
+    model.write_text(text.replace("</mtuSet>", f'<mtu name="spare">{extensor}</mtu>\n  </mtuSet>'))
+    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
+    error_line(r, 2, f"{model}:", "<mtu 'spare'>: has no B-spline in <kinematics>")
+    assert not (setup.parent / "o").exists()
+    edit(setup, "<resultsDirectory>", "<dofs>knee</dofs><resultsDirectory>")
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
+    assert r.exit_code == 0, r.output

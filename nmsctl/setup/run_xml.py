@@ -299,6 +299,16 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                 for d in wanted:
                     if d not in covered and d in model.dof_names:
                         issues.append(Issue(path, ja.sourceline, "jointAngles", f"DOF '{d}' is not in the model's B-spline kinematics (they cover {', '.join(sorted(covered))})"))
+                # the run simulates every MTU of the model without <dofs>, also one spanning no DOF:
+                # without a spline its length was 0 and the run an internal error
+                splined = {m for g in model.spline_groups for m in g.mtus}
+                run_mtus = model.subset([d for d in dofs if d in model.dof_names]).mtus if dofs else model.mtus
+                for m in run_mtus:
+                    if m.name not in splined:
+                        issues.append(Issue(model.path, m.line, f"mtu '{m.name}'", "has no B-spline in <kinematics>, "
+                                            "so its length cannot be computed from the joint angles (it spans no DOF, "
+                                            "and a run without <dofs> simulates every MTU); add its spline, remove "
+                                            f"the MTU, or list the DOFs to run in <dofs> of {path.name}"))
     elif lm is not None:
         lines["mtuLengths"] = lm.sourceline
         mtu_lengths = _file(lm, "file", path, issues, "MTU-length")

@@ -1379,3 +1379,25 @@ def test_an_mtu_in_no_dof_without_a_spline_is_exit_2_before_the_run(runner, setu
     edit(setup, "<resultsDirectory>", "<dofs>knee</dofs><resultsDirectory>")
     r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
     assert r.exit_code == 0, r.output
+
+
+def test_replicate_values_must_be_the_files_calibrated_attributes(runner, setup):
+    """A replicate giving no value for one of the calibrated attributes (the file's "attributes")
+    of an MTU silently kept the model's value there, as a missing MTU did: a narrower band. With
+    "attributes" in the file, every MTU of every replicate must give exactly those."""
+    folder = setup.parent
+    model, sidecar = folder / "model.xml", folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    full = '{"flexor": {"c1": -0.5}, "extensor": {"c1": -0.6}}'
+    for second, needle in [('{"flexor": {"c1": -0.5}, "extensor": {}}', "no value of c1 for MTU 'extensor'"),
+                           ('{"flexor": {"c1": -0.5, "c2": -0.3}, "extensor": {"c1": -0.6}}',
+                            "c2 of MTU 'flexor' is not one of the file's calibrated attributes (c1)")]:
+        sidecar.write_text(f'{{"level": 0.9, "method": "hand-written", "attributes": ["c1"], "replicates": '
+                           f'[{{"parameters": {full}}}, {{"parameters": {second}}}], "model_sha256": "{sha}"}}')
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+        error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
+        assert not (folder / "o2").exists()
+    sidecar.write_text(f'{{"level": 0.9, "method": "hand-written", "attributes": ["c1"], "replicates": '
+                       f'[{{"parameters": {full}}}, {{"parameters": {full}}}], "model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    assert r.exit_code == 0, r.output

@@ -69,7 +69,9 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
     model_mtus : iterable of str, optional
         Every MTU of the model file: each replicate must give values for exactly these (nmsctl
         writes all of them; an MTU missing would silently keep the model's value in that
-        replicate and narrow the band, a name the model lacks would be ignored).
+        replicate and narrow the band, a name the model lacks would be ignored). With the file's
+        ``attributes`` (the calibrated attributes), every MTU of every replicate must give exactly
+        those, for the same reason.
 
     Raises
     ------
@@ -85,7 +87,22 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
         if not reps or not all(isinstance(r["parameters"], dict) for r in reps):
             raise ValueError("no replicates")
         run_mtus = None if mtus is None else set(mtus)
+        attrs = data.get("attributes")  # the calibrated attributes (files nmsctl writes have them)
+        if attrs is not None and not (isinstance(attrs, list) and all(isinstance(a, str) for a in attrs)):
+            raise ValueError("attributes is not a list of texts")
         for k, r in enumerate(reps):
+            if attrs is not None:
+                for mtu, values in r["parameters"].items():
+                    if not isinstance(values, dict):
+                        raise ValueError(f"replicate {k + 1}: parameters of {mtu} are not an object")
+                    lacking = [a for a in attrs if a not in values]
+                    other = [a for a in values if a not in attrs]
+                    if lacking:
+                        raise ValueError(f"replicate {k + 1}: no value of {', '.join(lacking)} for MTU '{mtu}' (the "
+                                         "file's calibrated attributes)")
+                    if other:
+                        raise ValueError(f"replicate {k + 1}: {', '.join(other)} of MTU '{mtu}' is not one of the "
+                                         f"file's calibrated attributes ({', '.join(attrs) or 'none'})")
             if model_mtus is not None:
                 names = list(model_mtus)
                 extra = [m for m in r["parameters"] if m not in set(names)]

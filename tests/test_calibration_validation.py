@@ -504,3 +504,37 @@ def test_fold_values_of_a_relative_step_after_an_earlier_step_are_in_the_full_fi
     fold = SimpleNamespace(model=model(0.2 * 0.95), steps=[SimpleNamespace(parameters=[
         row("tendonSlackLength", 0.95, 0.8, 1.2, "relative")])])
     assert fold_values(one, fold) == {"tendonSlackLength[flexor]": 0.95}
+
+
+def test_one_label_over_different_mtus_in_two_steps_is_two_parameters(tmp_path):
+    """A global (or grouped) parameter has the same label in every step, whatever MTUs the step's
+    DOFs span: a knee step's global c1 and an ankle step's were one parameter in the stability
+    report, the knee's values silently replaced by the ankle's. Each is now its own parameter,
+    named with its step; the same MTUs in two steps stay one parameter (the later step's)."""
+    from types import SimpleNamespace
+
+    from nmsctl.calibration.calibrate import fold_stability, fold_values
+    from nmsctl.setup.model_xml import read_model
+
+    write_minimal(tmp_path)
+    model = read_model(tmp_path / "model.xml")
+
+    def row(label, v, mtus):
+        return {"parameter": label, "name": label, "mode": "absolute", "value": v, "lower": -1.0, "upper": 0.0,
+                "mtus": mtus}
+
+    def result(k, a, s):
+        return SimpleNamespace(model=model, steps=[
+            SimpleNamespace(name="knee", parameters=[row("c1", k, ["flexor"]), row("c2", s, ["flexor", "extensor"])]),
+            SimpleNamespace(name="ankle", parameters=[row("c1", a, ["extensor"]), row("c2", s + 0.1, ["flexor", "extensor"])])])
+
+    full = result(-0.5, -0.3, -0.4)
+    folds = [result(-0.5, -0.3, -0.4), result(-0.9, -0.31, -0.5), result(-0.1, -0.29, -0.45)]
+    values = [fold_values(full, f) for f in folds]
+    assert values[1] == {"c1 (step knee)": -0.9, "c1 (step ankle)": -0.31, "c2": pytest.approx(-0.4)}
+    stab = fold_stability(full, values)
+    by = {p["parameter"]: p for p in stab["parameters"]}
+    assert list(by) == ["c1 (step knee)", "c2", "c1 (step ankle)"]
+    assert (by["c1 (step knee)"]["fold_min"], by["c1 (step knee)"]["fold_max"]) == (-0.9, -0.1)
+    assert "c1 (step knee)" in stab["unstable"] and "c1 (step ankle)" not in stab["unstable"]
+    assert by["c2"]["value"] == pytest.approx(-0.3)  # the later step's

@@ -234,9 +234,28 @@ def validate(setup: CalibrationSetup, result: CalibrationResult, progress=None, 
 JACKKNIFE_INTERVAL_LIMIT = 0.5
 
 
+def _parameter_rows(result: CalibrationResult) -> dict[str, tuple[int, dict]]:
+    """``{name: (step index, row)}`` of every calibrated parameter, the last step's row of each.
+
+    A label names one parameter when every step that has it calibrates the same MTUs; a global or
+    grouped parameter has the same label in steps over different DOFs (so different MTUs), and
+    each of those is its own parameter, named ``"<label> (step <step name>)"``.
+    """
+    sets = {}
+    for st in result.steps:
+        for row in st.parameters:
+            sets.setdefault(row["parameter"], set()).add(frozenset(row.get("mtus", [])))
+    out = {}
+    for i, st in enumerate(result.steps):
+        for row in st.parameters:
+            label = row["parameter"]
+            out[label if len(sets[label]) == 1 else f"{label} (step {st.name})"] = (i, row)
+    return out
+
+
 def _final_values(result: CalibrationResult) -> dict[str, float]:
     """Each calibrated parameter's final value (a later step's value of the same parameter wins)."""
-    return {row["parameter"]: float(row["value"]) for st in result.steps for row in st.parameters}
+    return {key: float(row["value"]) for key, (_, row) in _parameter_rows(result).items()}
 
 
 def fold_values(result: CalibrationResult, fold: CalibrationResult) -> dict[str, float]:
@@ -258,12 +277,10 @@ def fold_values(result: CalibrationResult, fold: CalibrationResult) -> dict[str,
     Returns
     -------
     dict
-        ``{label: value}`` for the last step that calibrates each label.
+        ``{name: value}`` for the last step that calibrates each parameter (names as in
+        :func:`_parameter_rows`).
     """
-    last = {}
-    for i, st in enumerate(result.steps):
-        for row in st.parameters:
-            last[row["parameter"]] = (i, row)
+    last = _parameter_rows(result)
     raw = _final_values(fold)
     full_mtus = {m.name: m for m in result.model.mtus}
     fold_mtus = {m.name: m for m in fold.model.mtus}
@@ -315,10 +332,7 @@ def fold_stability(result: CalibrationResult, per_fold: list[dict]) -> dict:
         ``parameters`` (list, in the full calibration's order), ``unstable`` (labels),
         ``n_folds``, ``interval_limit``.
     """
-    rows = {}
-    for st in result.steps:
-        for row in st.parameters:
-            rows[row["parameter"]] = row  # the last step's bounds
+    rows = {key: row for key, (_, row) in _parameter_rows(result).items()}  # the last step's bounds
     n = len(per_fold)
     params, unstable = [], []
     for label, row in rows.items():

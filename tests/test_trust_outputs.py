@@ -1401,3 +1401,32 @@ def test_replicate_values_must_be_the_files_calibrated_attributes(runner, setup)
                        f'[{{"parameters": {full}}}, {{"parameters": {full}}}], "model_sha256": "{sha}"}}')
     r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
     assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated (SIGTERM)"),
+                                             (signal.SIGINT, 130, "interrupted (SIGINT)")])
+def test_a_signal_turned_into_another_exception_is_still_the_signal(sig, code, word):
+    """A signal landing while a pybind11 extension (scipy, matplotlib) initialises has its exception
+    replaced by 'ImportError: initialization failed' (seen under load in the cold-cache SIGTERM
+    test): that was reported as an internal error, exit 1. Once a signal was received, an
+    exception is the signal's: its one line and exit code."""
+    import click
+
+    from nmsctl import interrupts
+    from nmsctl.cli.common import error_boundary
+
+    @click.command()
+    @error_boundary
+    def work():
+        try:
+            interrupts.handle(sig)
+        except BaseException:
+            raise ImportError("initialization failed") from None
+
+    interrupts.reset()
+    try:
+        r = CliRunner().invoke(work, [])
+    finally:
+        interrupts.reset()
+    assert r.exit_code == code, r.output
+    assert r.output.strip().splitlines() == [f"nmsctl: {word}; no partial results were written"], r.output

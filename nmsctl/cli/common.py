@@ -37,6 +37,14 @@ def install_signal_handlers() -> None:
 def error_boundary(func):
     """Map our own exceptions to a clear message and exit code 2, without a traceback."""
 
+    def signalled(signum):
+        if signum == signal.SIGINT:
+            click.echo("nmsctl: interrupted (SIGINT); no partial results were written", err=True)
+        else:
+            click.echo(f"nmsctl: terminated ({signal.Signals(signum).name}); no partial results were written",
+                       err=True)
+        sys.exit(128 + signum)
+
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
@@ -56,6 +64,8 @@ def error_boundary(func):
         except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
         except OSError as exc:
+            if interrupts.received() is not None:
+                signalled(interrupts.received())
             from nmsctl.io.commit import describe_os_error
 
             reason = describe_os_error(exc)
@@ -70,6 +80,10 @@ def error_boundary(func):
                        + "; files written before are untouched", err=True)
             sys.exit(3)
         except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv
+            if interrupts.received() is not None:
+                # the signal's exception turned into another on its way out (pybind11 module
+                # initialisation makes it 'ImportError: initialization failed'): it is the signal
+                signalled(interrupts.received())
             if logging.getLogger("nmsctl").level <= logging.DEBUG:
                 raise
             click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "

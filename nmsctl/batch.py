@@ -112,10 +112,11 @@ def up_to_date(job: Job) -> bool:
     if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
         return False
     try:
-        prov = json.loads(mj.read_text()).get("provenance", {})
-    except (OSError, json.JSONDecodeError):
-        return False
-    if prov.get("setup_sha256") != file_sha256(job.setup):
+        prov = json.loads(mj.read_text(encoding="utf-8")).get("provenance", {})
+        if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
+            return False
+    # not ours, hand-edited or damaged (not UTF-8, not an object, nested too deeply): run it again
+    except (OSError, ValueError, AttributeError, TypeError, RecursionError):
         return False
     recorded = {Path(k[len("input:"):]): v for k, v in prov.items() if k.startswith("input:")}
     current = {p for p in job.inputs if p.is_file()}

@@ -179,3 +179,19 @@ def test_decomposition_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(ru
     dec = _decomposition(tmp_path / "decomposition.h5", edit)
     r = _report(run_dir, tmp_path, "--decomposition", str(dec))
     _error(r, tmp_path, str(dec), f"'/g1/{element}'")
+
+
+@pytest.mark.parametrize("content", [b"[1, 2]", b'{"provenance": [1]}', b"\xff\xfe{}", b"[" * 100000 + b"]" * 100000,
+                                     b'{"provenance": {"setup_sha256": ["x"]}}'])
+def test_batch_takes_a_damaged_metrics_json_as_not_up_to_date(tmp_path, content):
+    """nmsctl batch's up-to-date check read metrics.json's provenance with only JSON syntax errors
+    caught: an array, a non-object provenance, non-UTF-8 bytes or deep nesting stopped the whole
+    batch with an internal error. Such a results directory is not up to date: the setup runs again."""
+    from nmsctl.batch import Job, up_to_date
+
+    setup = write_minimal(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.h5").write_bytes(b"")
+    (out / "metrics.json").write_bytes(content)
+    assert up_to_date(Job(setup=setup, results_dir=out)) is False

@@ -1083,6 +1083,19 @@ def test_replicate_mtus_must_be_the_models(runner, setup):
         assert not (folder / "o2").exists()
 
 
+@pytest.mark.parametrize("content", [b"[" * 100000 + b"]" * 100000, b'{"replicates": ' + b"[" * 5000 + b"]" * 5000 + b"}",
+                                     b'{"level": 0.9, "method": "\xff\xfe"}'])
+def test_deeply_nested_or_non_utf8_bootstrap_file_is_exit_2(runner, setup, content):
+    """A bootstrap file nested deeper than the JSON reader recurses (RecursionError) was an internal
+    error; it is exit 2 naming the file, as a non-UTF-8 one is."""
+    folder = setup.parent
+    model, sidecar = folder / "model.xml", folder / "model.xml.bootstrap.json"
+    sidecar.write_bytes(content)
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file")
+    assert not (folder / "o2").exists()
+
+
 def test_replicate_shape_factor_outside_the_runs_activation_range_is_exit_2(runner, setup):
     """A shape factor admissible for some activation model (0.1: piecewise) but not for the run's
     (exponential, -3 < A <= 0) passed the bootstrap file's check and was an internal error when
@@ -1348,3 +1361,72 @@ def test_unraisable_exceptions_are_quiet_only_after_a_signal(monkeypatch):
         for name in ("SIGTERM", "SIGHUP"):
             signal.signal(getattr(signal, name), signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def test_an_mtu_in_no_dof_without_a_spline_is_exit_2_before_the_run(runner, setup):
+    """A model MTU that spans no DOF and has no B-spline passed the model reader; a run without
+    <dofs> simulates every MTU, took its length as 0 and was an internal error. Exit 2 naming the
+    model and the MTU; with <dofs> (MTUs spanning none of them are left out) it runs."""
+    model = setup.parent / "model.xml"
+    text = model.read_text()
+    extensor = text.split('<mtu name="extensor">')[1].split("</mtu>")[0]
+    model.write_text(text.replace("</mtuSet>", f'<mtu name="spare">{extensor}</mtu>\n  </mtuSet>'))
+    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
+    error_line(r, 2, f"{model}:", "<mtu 'spare'>: has no B-spline in <kinematics>")
+    assert not (setup.parent / "o").exists()
+    edit(setup, "<resultsDirectory>", "<dofs>knee</dofs><resultsDirectory>")
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
+    assert r.exit_code == 0, r.output
+
+
+def test_replicate_values_must_be_the_files_calibrated_attributes(runner, setup):
+    """A replicate giving no value for one of the calibrated attributes (the file's "attributes")
+    of an MTU silently kept the model's value there, as a missing MTU did: a narrower band. With
+    "attributes" in the file, every MTU of every replicate must give exactly those."""
+    folder = setup.parent
+    model, sidecar = folder / "model.xml", folder / "model.xml.bootstrap.json"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    full = '{"flexor": {"c1": -0.5}, "extensor": {"c1": -0.6}}'
+    for second, needle in [('{"flexor": {"c1": -0.5}, "extensor": {}}', "no value of c1 for MTU 'extensor'"),
+                           ('{"flexor": {"c1": -0.5, "c2": -0.3}, "extensor": {"c1": -0.6}}',
+                            "c2 of MTU 'flexor' is not one of the file's calibrated attributes (c1)")]:
+        sidecar.write_text(f'{{"level": 0.9, "method": "hand-written", "attributes": ["c1"], "replicates": '
+                           f'[{{"parameters": {full}}}, {{"parameters": {second}}}], "model_sha256": "{sha}"}}')
+        r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+        error_line(r, 2, f"{sidecar}: <bootstrap>: not a readable bootstrap file (replicate 2: {needle}")
+        assert not (folder / "o2").exists()
+    sidecar.write_text(f'{{"level": 0.9, "method": "hand-written", "attributes": ["c1"], "replicates": '
+                       f'[{{"parameters": {full}}}, {{"parameters": {full}}}], "model_sha256": "{sha}"}}')
+    r = runner.invoke(cli, ["run", str(setup), "--model", str(model), "-o", str(folder / "o2")])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated (SIGTERM)"),
+                                             (signal.SIGINT, 130, "interrupted (SIGINT)")])
+def test_a_signal_turned_into_another_exception_is_still_the_signal(sig, code, word):
+    """A signal landing while a pybind11 extension (scipy, matplotlib) initialises has its exception
+    replaced by 'ImportError: initialization failed' (seen under load in the cold-cache SIGTERM
+    test): that was reported as an internal error, exit 1. Once a signal was received, an
+    exception is the signal's: its one line and exit code."""
+    import click
+
+    from nmsctl import interrupts
+    from nmsctl.cli.common import error_boundary
+
+    @click.command()
+    @error_boundary
+    def work():
+        try:
+            interrupts.handle(sig)
+        except BaseException:
+            raise ImportError("initialization failed") from None
+
+    interrupts.reset()
+    try:
+        r = CliRunner().invoke(work, [])
+    finally:
+        interrupts.reset()
+    assert r.exit_code == code, r.output
+    assert r.output.strip().splitlines() == [f"nmsctl: {word}; no partial results were written"], r.output

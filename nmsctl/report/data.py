@@ -30,11 +30,28 @@ class RunData:
 
 
 def _json(path: Path) -> dict:
+    """A JSON file another nmsctl command wrote; anything else is a DataFileError naming it."""
     try:
-        with open(path) as fh:
-            return json.load(fh)
+        with open(path, encoding="utf-8") as fh:
+            out = json.load(fh)
+        # a "\ud800" escape is valid JSON but no character: the page could not be written
+        json.dumps(out, ensure_ascii=False).encode("utf-8")
     except json.JSONDecodeError as e:
         raise DataFileError.at(path, e.lineno, None, f"not valid JSON ({e.msg}); re-run the command that wrote it") from None
+    except UnicodeDecodeError as e:
+        raise DataFileError.at(path, None, None, f"not UTF-8 text (byte {e.start}); re-run the command that wrote "
+                               "it") from None
+    except UnicodeEncodeError as e:
+        raise DataFileError.at(path, None, None, f"holds an escape {e.object[e.start]!r} that is not a character (a "
+                               "lone surrogate); re-run the command that wrote it, or restore its original "
+                               "content") from None
+    except ValueError as e:  # an integer of more digits than Python converts (4300)
+        raise DataFileError.at(path, None, None, f"not readable JSON ({e}); re-run the command that wrote "
+                               "it") from None
+    except RecursionError:
+        raise DataFileError.at(path, None, None, "nested too deeply to be read (not a file nmsctl writes); re-run "
+                               "the command that wrote it") from None
+    return out
 
 
 def read_run(results_dir, name: str | None = None) -> RunData:
@@ -52,7 +69,7 @@ def read_run(results_dir, name: str | None = None) -> RunData:
         raise DataFileError.at(missing[0], None, None,
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
-    trials = {}
+    trials, shape_issues = {}, []
     try:
         with h5py.File(h5p, "r") as h5:
             for tname, g in h5.items():
@@ -66,17 +83,74 @@ def read_run(results_dir, name: str | None = None) -> RunData:
                 if "joint_moments" not in t:
                     raise DataFileError.at(h5p, None, f"'/{tname}/joint_moments'", "missing: this results file "
                                            "is incomplete or not written by `nmsctl run`; run it again")
+                shape_issues += _trial_shape_issues(h5p, tname, t)
                 trials[tname] = t
     except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:  # truncated, corrupt or not ours
         raise DataFileError.at(h5p, None, None, f"cannot be read as nmsctl results ({type(exc).__name__}: "
                                f"{str(exc).splitlines()[0][:120] if str(exc) else 'unreadable'}); run `nmsctl run` "
                                "again to rewrite it") from None
+    if shape_issues:
+        raise DataFileError(shape_issues)
     if not mp.is_file():
         raise DataFileError.at(mp, None, None, f"not found (looked for {mp}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
     metrics = _json(mp)
+    issues = check_json_shape(metrics, METRICS_JSON, path=mp)
+    if issues:
+        raise DataFileError(issues)
     return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
                    provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])
+
+
+#: What the report reads of a run's ``metrics.json`` and as what (:func:`nmsctl.check.check_json_shape`):
+#: every DOF's metrics are written with all four numbers (NaN where undefined), the figures' titles
+#: and metrics.csv read each of them.
+METRICS_JSON = {
+    "provenance": ["map", "str"], "tendon": "any", "activation": "any",
+    "trials": ["map", {
+        "dofs": ["map", {"r2!": "real", "rmse!": "real", "nrmse!": "real", "pearson_r!": "real", "n_frames": "count",
+                         "band_coverage": "num", "prediction_band_coverage": "num"}],
+        "n_failed_equilibria": "int", "warnings": ["list", "str"]}],
+}
+
+
+def _trial_shape_issues(h5p: Path, tname: str, t: dict) -> list:
+    """The datasets of one trial the report reads, against the shapes ``nmsctl run`` writes: a
+    numeric, finite, increasing ``time`` of n >= 1 frames, per-DOF arrays (n, DOFs), per-MTU
+    arrays (n, MTUs), moment arms (n, MTUs, DOFs), the closed-loop role (MTUs,)."""
+    from nmsctl.errors import Issue
+    from nmsctl.io.results import DOF_OUTPUTS, MTU_OUTPUTS
+
+    def issue(key, what):
+        return Issue(h5p, None, f"'/{tname}/{key}'", f"{what}: this results file is damaged or not written by "
+                     "`nmsctl run`; run it again")
+
+    def numeric(a):
+        return isinstance(a, np.ndarray) and a.dtype.kind in "biuf"
+
+    time = t["time"]
+    if not (numeric(time) and time.ndim == 1 and time.size >= 1 and np.all(np.isfinite(time))
+            and np.all(np.diff(time) > 0)):
+        return [issue("time", f"{_describe(time)}, expected the frame times (finite and increasing, at least one)")]
+    n, nd, nm = time.size, len(t["dofs"]), len(t["mtus"])
+    expected = {k: (n, nd) for k in DOF_OUTPUTS} | {k: (n, nm) for k in MTU_OUTPUTS}
+    expected |= {"moment_arms": (n, nm, nd), "closed_loop_role": (nm,)}
+    out = []
+    for key, shape in expected.items():
+        a = t.get(key)
+        if a is not None and not (numeric(a) and a.shape == shape):
+            axes = ([] if key == "closed_loop_role" else [f"{n} frames"]) + \
+                ([f"{nm} MTUs"] if key not in DOF_OUTPUTS else []) + \
+                ([f"{nd} DOFs"] if key in DOF_OUTPUTS or key == "moment_arms" else [])
+            out.append(issue(key, f"{_describe(a)}, expected numbers of shape {shape} ({', '.join(axes)})"))
+    return out
+
+
+def _describe(a) -> str:
+    if not isinstance(a, np.ndarray):
+        return f"is {type(a).__name__}"
+    kind = "numbers" if a.dtype.kind in "biuf" else "not numbers"
+    return f"has shape {a.shape} ({kind})"
 
 
 def read_calibration(path) -> dict:
@@ -120,8 +194,8 @@ CALIBRATION_JSON = {
                                                         "upper": "num", "fold_min": "num", "fold_max": "num",
                                                         "jackknife_std_error": "real", "stable!": "bool"}]}},
     "bootstrap": {"over": "any", "method": "any", "level": "real",
-                  "cycles": ["map", {"boundaries_s": ["list", "any"], "how": "any", "frames_in_cycles": "any",
-                                     "frames_outside_cycles_weight_1": "any"}],
+                  "cycles": ["map", {"boundaries_s": ["list", "any"], "how": "any", "frames_in_cycles": "int",
+                                     "frames_outside_cycles_weight_1": "int"}],
                   "replicates": ["list", {"trials": ["list", "str"]}]},
 }
 
@@ -133,14 +207,21 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
     calibration.json says it is, or beside calibration.json) must be one of them, or the page would
     show a calibration next to results of another model (e.g. the run was made without --model).
     """
-    hashes = {v for k, v in run.provenance.items() if k.startswith("input:")}
+    hashes = {v for k, v in run.provenance.items() if k.startswith("input:") and isinstance(v, str)}
     named = cal.get("calibrated_model")
     if not hashes or not named:
         return None  # older results or calibration files: nothing to compare
+
+    def is_file(p):  # a hand-edited name may be one the file system refuses (too long)
+        try:
+            return p.is_file()
+        except (OSError, ValueError):
+            return False
+
     model = Path(named)
-    if not model.is_file():
+    if not is_file(model):
         model = Path(cal["_path"]).parent / model.name
-    if not model.is_file():
+    if not is_file(model):
         return (f"the calibrated model {named} of {cal['_path']} is not found, so whether the results in "
                 f"{run.path} were computed with it cannot be checked")
     from nmsctl.provenance import file_sha256
@@ -180,7 +261,7 @@ def read_decomposition(path) -> dict:
     if not p.is_file():
         raise DataFileError.at(p.resolve(), None, None, f"not found (looked for {p.resolve()}); run "
                                "`nmsctl decompose` first or name its decomposition.h5")
-    grids = {}
+    grids, issues = {}, []
     try:
         with h5py.File(p, "r") as h5:
             for gname, g in h5.items():
@@ -195,12 +276,58 @@ def read_decomposition(path) -> dict:
                 grid["start_sample"] = int(g.attrs.get("start_sample", 0))
                 grid["muscle"] = str(g.attrs.get("muscle", gname))
                 grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
+                issues += _grid_issues(p.resolve(), gname, grid)
                 grids[gname] = grid
     except (OSError, KeyError, TypeError, ValueError) as exc:  # not HDF5, truncated, or not a decomposition
         raise DataFileError.at(p.resolve(), None, None, f"cannot be read as an nmsctl decomposition "
                                f"({type(exc).__name__}); name the decomposition.h5 that `nmsctl decompose` "
                                "wrote") from None
+    if issues:
+        raise DataFileError(issues)
     return {"path": str(p.resolve()), "grids": grids}
+
+
+def _grid_issues(path: Path, gname: str, grid: dict) -> list:
+    """One grid of decomposition.h5 against what ``nmsctl decompose`` writes and the report reads:
+    a finite sampling rate > 0, n_samples >= 1 and start_sample >= 0, integer discharge units and
+    samples of one length (units within the SIL list), the per-unit lists 1-D of one length per
+    unit, templates (units x channels x samples)."""
+    from nmsctl.errors import Issue
+
+    out = []
+
+    def bad(key, what):
+        out.append(Issue(path, None, f"'/{gname}/{key}'", f"{what}: this decomposition file is damaged or not written "
+                         "by `nmsctl decompose`; run it again"))
+
+    if not (np.isfinite(grid["fs"]) and grid["fs"] > 0):
+        bad("fs", f"sampling rate {grid['fs']!r} is not a finite number > 0")
+    if grid["n_samples"] < 1:
+        bad("n_samples", f"{grid['n_samples']} samples (at least 1)")
+    if grid["start_sample"] < 0:
+        bad("start_sample", f"{grid['start_sample']} is negative")
+    sil = np.asarray(grid.get("sil", np.zeros(0)))
+    if sil.ndim != 1 or sil.dtype.kind not in "biuf":
+        bad("sil", f"has shape {sil.shape}, expected one number per unit")
+        return out
+    nu = sil.size
+    for key in ("discharge_unit", "discharge_sample"):
+        a = np.asarray(grid.get(key, np.zeros(0, int)))
+        if a.ndim != 1 or a.dtype.kind not in "iu":
+            bad(key, f"has shape {a.shape} ({a.dtype}), expected integers, one per discharge")
+    unit, sample = np.asarray(grid.get("discharge_unit", [])), np.asarray(grid.get("discharge_sample", []))
+    if not out and unit.shape != sample.shape:
+        bad("discharge_unit", f"{unit.size} units for {sample.size} discharge samples")
+    elif not out and unit.size and (unit.min() < 0 or unit.max() >= nu):
+        bad("discharge_unit", f"units {int(unit.min())}..{int(unit.max())}, but the SIL list has {nu} units")
+    for key in ("pnr", "mean_rate_hz", "n_discharges"):
+        a = grid.get(key)
+        if a is not None and not (np.ndim(a) == 1 and np.size(a) == nu and np.asarray(a).dtype.kind in "biuf"):
+            bad(key, f"has shape {np.shape(a)}, expected one number per unit ({nu})")
+    tpl = grid.get("muap_templates")
+    if tpl is not None and len(np.shape(tpl)) and np.shape(tpl)[0] and not (np.ndim(tpl) == 3 and np.shape(tpl)[0] == nu):
+        bad("muap_templates", f"has shape {np.shape(tpl)}, expected (units ({nu}), channels, samples)")
+    return out
 
 
 def cycle_starts_from_setup(setup_path) -> dict:

@@ -200,17 +200,16 @@ CALIBRATION_JSON = {
 }
 
 
-def calibration_mismatch(run: RunData, cal: dict) -> str | None:
-    """A warning when ``run`` was not computed with the calibrated model of ``cal``, else None.
+def _input_hashes(run: RunData) -> set[str]:
+    return {v for k, v in run.provenance.items() if k.startswith("input:") and isinstance(v, str)}
 
-    The run's provenance holds the SHA-256 of every input file; the calibrated model (where
-    calibration.json says it is, or beside calibration.json) must be one of them, or the page would
-    show a calibration next to results of another model (e.g. the run was made without --model).
-    """
-    hashes = {v for k, v in run.provenance.items() if k.startswith("input:") and isinstance(v, str)}
+
+def calibrated_model_file(cal: dict) -> Path | None:
+    """The calibrated model of ``cal``: where calibration.json says it is, else beside
+    calibration.json; None when not found (or named so that the file system refuses the name)."""
     named = cal.get("calibrated_model")
-    if not hashes or not named:
-        return None  # older results or calibration files: nothing to compare
+    if not named:
+        return None
 
     def is_file(p):  # a hand-edited name may be one the file system refuses (too long)
         try:
@@ -218,10 +217,25 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
         except (OSError, ValueError):
             return False
 
-    model = Path(named)
-    if not is_file(model):
-        model = Path(cal["_path"]).parent / model.name
-    if not is_file(model):
+    for model in (Path(named), Path(cal["_path"]).parent / Path(named).name):
+        if is_file(model):
+            return model
+    return None
+
+
+def calibration_mismatch(run: RunData, cal: dict) -> str | None:
+    """A warning when ``run`` was not computed with the calibrated model of ``cal``, else None.
+
+    The run's provenance holds the SHA-256 of every input file; the calibrated model
+    (:func:`calibrated_model_file`) must be one of them, or the page would show a calibration
+    next to results of another model (e.g. the run was made without --model).
+    """
+    hashes = _input_hashes(run)
+    named = cal.get("calibrated_model")
+    if not hashes or not named:
+        return None  # older results or calibration files: nothing to compare
+    model = calibrated_model_file(cal)
+    if model is None:
         return (f"the calibrated model {named} of {cal['_path']} is not found, so whether the results in "
                 f"{run.path} were computed with it cannot be checked")
     from nmsctl.provenance import file_sha256
@@ -239,16 +253,14 @@ def calibration_run(runs, cal: dict) -> tuple[int | None, str]:
     named = cal.get("calibrated_model")
     if not named:
         return None, "it names no calibrated model (an older calibration.json), so it cannot be matched to a run"
-    model = Path(named)
-    if not model.is_file():
-        model = Path(cal["_path"]).parent / model.name
-    if not model.is_file():
+    model = calibrated_model_file(cal)
+    if model is None:
         return None, f"its calibrated model {named} is not found, so it cannot be matched to a run"
     from nmsctl.provenance import file_sha256
 
     sha = file_sha256(model)
     for i, run in enumerate(runs):
-        if sha in {v for k, v in run.provenance.items() if k.startswith("input:")}:
+        if sha in _input_hashes(run):
             return i, ""
     return None, "no run was computed with its calibrated model (no input of a run has its SHA-256)"
 

@@ -2,7 +2,10 @@
 
 Entity resolution, DTD loading and network access are off, DOCTYPEs are refused, bytes invalid in
 the declared encoding are reported with their line; every problem is a
-:class:`~nmsctl.errors.SetupError` with file:line.
+:class:`~nmsctl.errors.SetupError` with file:line. Comments and processing instructions inside a
+value (``<maxIsometricForce>10<!-- -->00</maxIsometricForce>``) are dropped and the text around
+them joined, so readers that take an element's ``.text`` see the whole value; comments between
+elements are kept (nmsctl reads its provenance back from them).
 """
 from __future__ import annotations
 
@@ -45,7 +48,24 @@ def parse_xml(path: Path) -> etree._ElementTree:
     if tree.docinfo.internalDTD is not None:
         raise SetupError.at(path, 1, "!DOCTYPE", "DOCTYPE and entity declarations are not allowed in "
                             "nmsctl files (they are never resolved); remove the <!DOCTYPE ...> block")
+    _join_split_text(tree)
     return tree
+
+
+def _join_split_text(tree: etree._ElementTree) -> None:
+    """Drop comments and processing instructions inside elements that hold text only, joining the
+    text on both sides (lxml keeps only the part before the first one in ``.text``)."""
+    for node in list(tree.iter(etree.Comment, etree.PI)):
+        parent = node.getparent()
+        if parent is None or any(isinstance(child.tag, str) for child in parent):
+            continue  # outside the root element, or between elements: not part of a value
+        previous = node.getprevious()
+        tail = node.tail or ""
+        if previous is None:
+            parent.text = (parent.text or "") + tail
+        else:
+            previous.tail = (previous.tail or "") + tail
+        parent.remove(node)
 
 
 _DECLARED_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")

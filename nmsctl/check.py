@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 from pathlib import Path
 
@@ -20,7 +21,8 @@ from nmsctl.errors import InputError, Issue
 
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
-    "check_finite_array", "parse_number", "inside", "check_calibration_range",
+    "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
+    "short_text",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -34,6 +36,53 @@ RESERVED_NAMES = frozenset({
     "decomposition.h5", "report.html", "summary.json", ".nmsctl-results",
     "con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)), *(f"lpt{i}" for i in range(1, 10)),
 })
+
+
+#: Limits of the file system when it cannot be asked (POSIX NAME_MAX and PATH_MAX on Linux).
+_NAME_MAX, _PATH_MAX = 255, 4096
+
+
+def short_text(text: str, limit: int = 20) -> str:
+    """``text`` itself, or its first ``limit`` characters and '...' when longer (for messages)."""
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def path_length_problem(path) -> str | None:
+    """Why the file system cannot hold ``path`` because of its length, or None.
+
+    A component longer than the file system's NAME_MAX bytes (or the whole path longer than
+    PATH_MAX) makes every ``stat``/``open`` fail with "File name too long"; checked before such a
+    path is looked at, so that it is reported as an input problem.
+
+    Parameters
+    ----------
+    path : str or Path
+        The path, absolute or relative.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"its part 'bbbbbbbbbbbbbbbbbbbb...' is 300 bytes long, more than the 255 the file
+        system allows; shorten it"``.
+    """
+    raw = os.fsencode(str(path))
+    name_max, path_max = _NAME_MAX, _PATH_MAX
+    try:  # the limits of the file system the path would be on (nearest existing folder)
+        probe = Path(os.path.abspath(str(path)))
+        while not os.path.isdir(probe) and probe != probe.parent:
+            probe = probe.parent
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+        path_max = os.pathconf(probe, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        pass
+    for part in raw.split(b"/"):
+        if len(part) > name_max:
+            shown = short_text(os.fsdecode(part))
+            return (f"its part '{shown}' is {len(part)} bytes long, more than the {name_max} the file system "
+                    "allows; shorten it")
+    if len(raw) >= path_max:
+        return f"the path is {len(raw)} bytes long, more than the {path_max - 1} the file system allows; shorten it"
+    return None
 
 
 def _fail(issue: Issue, issues):

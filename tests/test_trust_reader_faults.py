@@ -5,6 +5,8 @@ every input problem must be exit 2 with file:line and element, and nothing may b
 """
 from __future__ import annotations
 
+import pytest
+
 from badinput import edit, error_text, invoke, setup_in
 from nmsctl.setup.model_xml import read_model
 
@@ -29,3 +31,29 @@ def test_comment_inside_a_setup_value_does_not_cut_it(tmp_path):
     assert code == 0, out
     assert (tmp_path / "out" / "results.h5").is_file()
     assert not (tmp_path / "o").exists()
+
+
+LONG = "b" * 300  # longer than the 255 bytes a file name may have on common file systems
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ("<model>model.xml<", f"<model>{LONG}.xml<", "run.xml:3: <model>: model file 'bbbbbbbbbbbbbbbbbbbb..."),
+    ('file="emg.sto"', f'file="{LONG}.sto"', "run.xml:8: <excitations>: excitation file 'bbbbbbbbbbbbbbbbbbbb..."),
+    ('file="id.sto"', f'file="{LONG}/x.sto"', "run.xml:12: <jointMoments>: joint-moment file 'bbbbbbbbbbbbbbbbbbbb..."),
+    ("<resultsDirectory>out<", f"<resultsDirectory>{LONG}<", "<resultsDirectory> "),
+], ids=["model", "excitations", "moments-folder", "results-directory"])
+def test_too_long_file_name_in_a_setup_is_exit_2(tmp_path, old, new, needle):
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, old, new)
+    out = error_text(*invoke("run", run_xml, "--check"), needle, "is 304 bytes long" if "304" in new else "bytes long",
+                     "shorten it")
+    assert LONG not in out  # the name is shortened in the message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["emg.sto", "id.sto", "ik.mot", "model.xml", "run.xml"]
+
+
+def test_too_long_path_on_the_command_line_is_exit_2(tmp_path):
+    run_xml = setup_in(tmp_path)
+    error_text(*invoke("run", tmp_path / f"{LONG}.xml"), "bytes long", "shorten it")
+    error_text(*invoke("run", run_xml, "-o", tmp_path / LONG), "bytes long", "shorten it")
+    assert not any(p.name.startswith("bbb") for p in tmp_path.iterdir())
+

@@ -1,6 +1,7 @@
 """Shared click options and the error boundary of every subcommand."""
 from __future__ import annotations
 
+import errno
 import functools
 import logging
 import signal
@@ -9,6 +10,7 @@ import sys
 import click
 
 from nmsctl import interrupts
+from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import NmsctlError
 from nmsctl.interrupts import Terminated
 
@@ -57,6 +59,12 @@ def error_boundary(func):
             raise
         except OSError as exc:
             from nmsctl.io.commit import describe_os_error
+
+            if exc.errno == errno.ENAMETOOLONG:  # a path given on the command line (setups check theirs)
+                reason = path_length_problem(exc.filename) if exc.filename else None
+                click.echo(f"nmsctl: error: {short_text(str(exc.filename), 60)}: "
+                           f"{reason or 'file name too long; shorten it'}", err=True)
+                sys.exit(2)
 
             reason = describe_os_error(exc)
             if reason is None:

@@ -31,6 +31,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from nmsctl import interrupts
+from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import InputError, Issue, NmsctlError
 
 __all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error"]
@@ -210,6 +211,9 @@ def prepare_results_dir(results_dir, *, where: str = "results directory", inside
     # realpath: a symlink anywhere in the path (or the directory itself being one) must not let
     # the containment and input checks compare different spellings of the same place
     given = os.path.abspath(os.path.expanduser(str(results_dir)))
+    reason = path_length_problem(given)
+    if reason:
+        raise InputError.at(None, None, None, f"{where} {short_text(given, 60)}: {reason}")
     rd = Path(os.path.realpath(given))
     shown = given if given == str(rd) else f"{given} (= {rd})"
     if rd == Path(rd.anchor) or str(rd) in ("/dev", "/proc", "/sys") or rd.is_relative_to("/dev") \

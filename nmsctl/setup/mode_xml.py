@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_range, parse_number
+from nmsctl.check import check_range, parse_number, path_length_problem, short_text
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ModeSpec
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text
@@ -114,6 +114,10 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
     spec = ModeSpec(line=el.sourceline)
     if el.get("file") is not None:
         exe = resolve(path, el.get("file"))
+        reason = path_length_problem(exe)
+        if reason:
+            issues.append(Issue(path, el.sourceline, "mode", f"CEINMS execution file '{short_text(el.get('file'))}': {reason}"))
+            return None
         if not exe.is_file():
             issues.append(Issue(path, el.sourceline, "mode", f"CEINMS execution file '{el.get('file')}' not found "
                                 f"(looked for {exe})"))

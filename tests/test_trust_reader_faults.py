@@ -57,3 +57,23 @@ def test_too_long_path_on_the_command_line_is_exit_2(tmp_path):
     error_text(*invoke("run", run_xml, "-o", tmp_path / LONG), "bytes long", "shorten it")
     assert not any(p.name.startswith("bbb") for p in tmp_path.iterdir())
 
+
+@pytest.mark.parametrize("content, needle", [
+    (b"0.5\n1.5 # caf\xe9\n", "ev.txt:2: <--events>: byte b'\\xe9' at offset 13 is not valid UTF-8"),
+    ("0.5\n1.5\n".encode("utf-16"), "ev.txt:1: <--events>: byte b'\\xff' at offset 0 is not valid UTF-8"),
+], ids=["latin1-comment", "utf16"])
+def test_report_events_file_that_is_not_utf8_is_exit_2(tmp_path, content, needle):
+    """An events file with a Latin-1 comment or saved as UTF-16 was an internal UnicodeDecodeError."""
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "ev.txt").write_bytes(content)
+    error_text(*invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep"), needle, "save it as")
+    assert not (tmp_path / "rep").exists()
+
+
+def test_report_events_file_with_a_byte_order_mark_reads(tmp_path):
+    """A UTF-8 byte-order mark (Windows editors) is not part of the first time."""
+    from nmsctl.cli.report import _read_events
+
+    (tmp_path / "ev.txt").write_bytes(b"\xef\xbb\xbf0.5\r\n1.5\r\n")
+    assert _read_events(tmp_path / "ev.txt") == [0.5, 1.5]
+

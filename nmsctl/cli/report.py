@@ -17,7 +17,15 @@ def _read_events(path):
 
     p = Path(path)
     out, issues = [], []
-    for i, line in enumerate(p.read_text().splitlines(), 1):
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the first time
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(Issue(p.resolve(), line, "--events", f"byte {raw[exc.start:exc.start + 1]!r} at offset "
+                               f"{exc.start} is not valid UTF-8; save it as UTF-8 (or plain ASCII) text, one "
+                               "cycle start time (s) per line")) from None
+    for i, line in enumerate(text.splitlines(), 1):
         s = line.split("#", 1)[0].strip()
         if s:
             v = parse_number(s, "event time (s)", path=p.resolve(), line=i, element="--events", issues=issues)

@@ -77,3 +77,84 @@ def test_report_events_file_with_a_byte_order_mark_reads(tmp_path):
     (tmp_path / "ev.txt").write_bytes(b"\xef\xbb\xbf0.5\r\n1.5\r\n")
     assert _read_events(tmp_path / "ev.txt") == [0.5, 1.5]
 
+
+def _hdemg(path, n_ch=4, **attrs):
+    import h5py
+    import numpy as np
+
+    from nmsctl.io.emg import write_emg_hdf5
+
+    write_emg_hdf5(path, np.random.default_rng(0).normal(size=(4096, n_ch)), 2048.0)
+    with h5py.File(path, "a") as f:
+        for k, v in attrs.items():
+            f["emg"].attrs[k] = v
+    return path
+
+
+def _h5_cases():
+    import h5py
+    import numpy as np
+
+    s = h5py.string_dtype()
+    return [
+        ("layout-empty", {"grid_layout": np.zeros((0, 0), dtype=np.int64)}, "attribute grid_layout",
+         "grid_layout is empty"),
+        ("layout-text", {"grid_layout": np.array([["a", "b"], ["c", "d"]], dtype=s)}, "attribute grid_layout",
+         "grid_layout must hold whole channel indices"),
+        ("layout-fractional", {"grid_layout": np.array([[0.5, 1], [2, 3]])}, "attribute grid_layout",
+         "grid_layout must hold whole channel indices"),
+        ("ied-text", {"grid_layout": np.array([[0, 1], [2, 3]]), "ied_mm": "8 mm"}, "attribute ied_mm",
+         "ied_mm '8 mm' is not a number"),
+        ("ied-empty", {"grid_layout": np.array([[0, 1], [2, 3]]), "ied_mm": np.zeros(0)}, "attribute ied_mm",
+         "ied_mm must be one number, got 0 values"),
+        ("fs-complex", {"fs": 2048 + 1j}, "attribute fs", "sampling rate (2048+1j) is not a real number"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(6), ids=["layout-empty", "layout-text", "layout-fractional", "ied-text",
+                                                 "ied-empty", "fs-complex"])
+def test_hdemg_attribute_of_wrong_type_or_shape_is_a_data_file_error(tmp_path, case):
+    """An empty or text grid_layout and a text or empty ied_mm were internal ValueError/IndexError;
+    a fractional grid_layout was truncated and a complex fs lost its imaginary part silently."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    _, attrs, element, needle = _h5_cases()[case]
+    path = _hdemg(tmp_path / "rec.h5", **attrs)
+    with pytest.raises(DataFileError) as e:
+        read_emg(path)
+    msg = str(e.value)
+    assert msg.startswith(f"{path}: '/emg' {element}: "), msg
+    assert needle in msg, msg
+
+
+@pytest.mark.parametrize("how", ["dangling-soft-link", "missing-external-file", "complex", "text-aux"])
+def test_hdemg_dataset_that_cannot_be_used_is_a_data_file_error(tmp_path, how):
+    """/emg as a dangling link was an internal KeyError, complex /emg was accepted, a text aux
+    dataset was an internal ValueError (other unusable aux datasets are skipped)."""
+    import h5py
+    import numpy as np
+
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    path = _hdemg(tmp_path / "rec.h5")
+    with h5py.File(path, "a") as f:
+        if how == "text-aux":
+            f.create_dataset("aux/label", data=np.array(["a"] * 4096, dtype=h5py.string_dtype()))
+        else:
+            data = f["emg"][()]
+            del f["emg"]
+            if how == "complex":
+                f.create_dataset("emg", data=data.astype(complex)).attrs["fs"] = 2048.0
+            else:
+                f["emg"] = h5py.SoftLink("/nothing") if how == "dangling-soft-link" else \
+                    h5py.ExternalLink(str(tmp_path / "gone.h5"), "/emg")
+    if how == "text-aux":
+        assert "label" not in read_emg(path).aux
+        return
+    with pytest.raises(DataFileError) as e:
+        read_emg(path)
+    msg = str(e.value)
+    assert msg.startswith(f"{path}: '/emg': "), msg
+    assert ("complex" in msg) if how == "complex" else ("a link that cannot be opened" in msg), msg

@@ -224,6 +224,9 @@ def _err(path, element, message):
 
 def _check_fs(path, value, where: str, given=None) -> float:
     """A sampling rate from a file, validated (and compared with the one given)."""
+    if np.iscomplexobj(value):
+        raise _err(path, where, f"sampling rate {complex(np.asarray(value).ravel()[0])!r} is not a real number; store fs "
+                   "in Hz as a real number")
     try:
         arr = np.asarray(value, dtype=np.float64).ravel()
     except (TypeError, ValueError):
@@ -503,18 +506,29 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
         hint = "the file is truncated (an interrupted copy or write?)" if "truncat" in msg.lower() else "not a readable HDF5 file"
         raise _err(path, None, f"{hint} ({msg.split('(')[0].strip()}); write or copy it again") from None
     with f:
-        if "emg" not in f or not isinstance(f["emg"], h5py.Dataset):
+        try:
+            emg_obj = f["emg"] if "emg" in f else None
+        except KeyError as exc:  # a soft or external link to nothing
+            link = f.get("emg", getlink=True)
+            target = getattr(link, "path", "?")
+            if isinstance(link, h5py.ExternalLink):
+                target = f"{link.filename}:{link.path}"
+            raise _err(path, "'/emg'", f"/emg is a link that cannot be opened (to {target}: "
+                       f"{str(exc).strip(chr(39) + chr(34))}); store the data itself in the file") from None
+        if emg_obj is None or not isinstance(emg_obj, h5py.Dataset):
             names = sorted(f.keys())
             from nmsctl.check import suggestion
 
             guess = suggestion("emg", names)
             raise _err(path, "'/emg'", f"no dataset /emg (samples x channels){guess} (the file has: "
                        f"{', '.join(names) or 'nothing'})")
-        ds = f["emg"]
+        ds = emg_obj
         if ds.ndim != 2:
             raise _err(path, "'/emg'", f"/emg must be 2-D (samples x channels), got shape {ds.shape}")
         if not np.issubdtype(ds.dtype, np.number):
             raise _err(path, "'/emg'", f"/emg must be numeric, got {ds.dtype}")
+        if np.issubdtype(ds.dtype, np.complexfloating):
+            raise _err(path, "'/emg'", f"/emg is complex ({ds.dtype}); EMG is real: store the real signal")
         if ds.shape[0] < ds.shape[1]:
             raise _err(path, "'/emg'", f"/emg has shape {ds.shape}: fewer samples than channels; "
                        "it must be samples x channels (transpose it)")
@@ -539,7 +553,18 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
         grid = None
         code = _attr_str(a["grid_code"]).strip() if "grid_code" in a else None
         if "grid_layout" in a:
-            lay = np.asarray(a["grid_layout"], dtype=np.int64)
+            try:
+                raw = np.asarray(a["grid_layout"], dtype=np.float64)
+            except (TypeError, ValueError):
+                raw = None
+            if raw is None or not np.all(np.isfinite(raw)) or not np.all(raw == np.round(raw)):
+                raise _err(path, "'/emg' attribute grid_layout", "grid_layout must hold whole channel indices "
+                           f"0..{n_ch - 1} (or -1), got {np.asarray(a['grid_layout']).dtype} values; store it as "
+                           "an integer rows x columns array")
+            if raw.size == 0:
+                raise _err(path, "'/emg' attribute grid_layout", f"grid_layout is empty (shape {raw.shape}); store "
+                           "a rows x columns array of channel indices, or remove the attribute")
+            lay = raw.astype(np.int64)
             if lay.ndim != 2 or lay.max() >= n_ch or lay.min() < -1:
                 raise _err(path, "'/emg' attribute grid_layout", f"grid_layout must be a rows x columns array of "
                            f"channel indices 0..{n_ch - 1} (or -1), got shape {lay.shape}, values {lay.min()}..{lay.max()}")
@@ -552,7 +577,14 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
                            + "; every channel must appear exactly once (-1 marks positions without an electrode)")
             ied = None
             if "ied_mm" in a:
-                ied = float(np.asarray(a["ied_mm"], dtype=float).ravel()[0])
+                try:
+                    ieds = np.asarray(a["ied_mm"], dtype=np.float64).ravel()
+                except (TypeError, ValueError):
+                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm {_attr_str(a['ied_mm'])!r} is not a "
+                               "number; store the inter-electrode distance in mm as a number") from None
+                if ieds.size != 1:
+                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm must be one number, got {ieds.size} values")
+                ied = float(ieds[0])
                 if not (np.isfinite(ied) and ied > 0):
                     raise _err(path, "'/emg' attribute ied_mm", f"ied_mm = {ied!r} must be a positive distance in mm")
             grid = GridLayout(lay, ied, code)
@@ -571,7 +603,8 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
         aux = {}
         if "aux" in f and isinstance(f["aux"], h5py.Group):
             for k, v in f["aux"].items():
-                if isinstance(v, h5py.Dataset) and v.ndim == 1 and v.shape[0] == emg.shape[0]:
+                if isinstance(v, h5py.Dataset) and v.ndim == 1 and v.shape[0] == emg.shape[0] \
+                        and np.issubdtype(v.dtype, np.number) and not np.issubdtype(v.dtype, np.complexfloating):
                     aux[k] = v[()].astype(np.float64)
     return EmgRecording(emg=emg, fs=fs, channel_names=names, path=path, format="hdf5", muscle=muscle,
                         grid=grid, aux=aux)

@@ -158,3 +158,102 @@ def test_hdemg_dataset_that_cannot_be_used_is_a_data_file_error(tmp_path, how):
     msg = str(e.value)
     assert msg.startswith(f"{path}: '/emg': "), msg
     assert ("complex" in msg) if how == "complex" else ("a link that cannot be opened" in msg), msg
+
+
+def _decomposition_file(path, **edits):
+    """A small decomposition.h5 in `nmsctl decompose`'s layout (grids a and b, 4 units each), with
+    ``edits`` applied to grid a: attribute names set attributes, dataset names replace datasets
+    (None deletes)."""
+    import h5py
+    import numpy as np
+
+    fs, n = 2048.0, 20480
+    rng = np.random.default_rng(0)
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name in "ab":
+            units = [np.sort(rng.choice(n, 80, replace=False)) for _ in range(4)]
+            g = f.create_group(name)
+            g.attrs.update({"muscle": f"muscle_{name}", "fs": fs, "n_samples": n, "start_sample": 0,
+                            "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+            g["discharge_sample"] = np.concatenate(units)
+            g["n_discharges"] = np.array([len(u) for u in units])
+        g = f["a"]
+        for key, value in edits.items():
+            if key in g:
+                del g[key]
+                if value is not None:
+                    g[key] = value
+            elif value is None:
+                del g.attrs[key]
+            else:
+                g.attrs[key] = value
+    return path
+
+
+def _decomposition_cases():
+    import numpy as np
+
+    return {
+        "fs-text": ({"fs": "fast"}, "'/a' attribute fs: fs 'fast' is not a number"),
+        "fs-nan": ({"fs": np.nan}, "'/a' attribute fs: fs = nan must be a positive number of Hz"),
+        "fs-zero": ({"fs": 0.0}, "'/a' attribute fs: fs = 0 must be a positive number of Hz"),
+        "fs-two-values": ({"fs": np.array([1.0, 2.0])}, "'/a' attribute fs: fs must be one number, got 2 values"),
+        "fs-missing": ({"fs": None}, "'/a' attribute fs: missing"),
+        "n-samples-text": ({"n_samples": "x"}, "'/a' attribute n_samples: n_samples 'x' is not a number"),
+        "n-samples-negative": ({"n_samples": -5}, "'/a' attribute n_samples: n_samples = -5 must be a whole number >= 1"),
+        "n-samples-fractional": ({"n_samples": 10.5}, "n_samples = 10.5 must be a whole number >= 1"),
+        "start-sample-negative": ({"start_sample": -100}, "start_sample = -100 must be a whole number >= 0"),
+        "parameters-not-json": ({"parameters": "{not json"}, "'/a' attribute parameters: not a JSON object"),
+        "parameters-list": ({"parameters": "[1, 2]"}, "'/a' attribute parameters: not a JSON object"),
+        "ied-text": ({"ied_mm": "x"}, "'/a' attribute ied_mm: ied_mm 'x' is not a number"),
+        "unit-negative": ({"discharge_unit": np.full(320, -1)}, "'/a/discharge_unit': unit index -1"),
+        "unit-fractional": ({"discharge_unit": np.linspace(0, 3, 320)}, "'/a/discharge_unit': must hold whole numbers"),
+        "unit-huge": ({"discharge_unit": np.full(320, 10 ** 12), "n_discharges": None},
+                      "'/a/discharge_unit': unit index 1000000000000 but only 320 discharges"),
+        "unit-short": ({"discharge_unit": np.zeros(10, int)},
+                       "'/a/discharge_unit': 10 values but /a/discharge_sample has 320"),
+        "sample-text": ({"discharge_sample": np.array(["a"] * 320, dtype=object).astype("S1")},
+                        "'/a/discharge_sample': must hold whole numbers"),
+        "sample-nan": ({"discharge_sample": np.full(320, np.nan)}, "'/a/discharge_sample': must hold whole numbers"),
+        "sample-2d": ({"discharge_sample": np.zeros((320, 2), int)}, "'/a/discharge_sample': must be 1-D"),
+        "sample-beyond-record": ({"discharge_sample": np.arange(320) * 10 ** 6},
+                                 "'/a/discharge_sample': 319 discharges outside the record (samples 0..20479, "),
+        "sample-negative": ({"discharge_sample": -np.arange(320)}, "319 discharges outside the record"),
+        "counts-disagree": ({"n_discharges": np.array([1, 2])},
+                            "'/a/n_discharges': unit index 3 in /a/discharge_unit but n_discharges has 2 units"),
+        "counts-scalar": ({"n_discharges": 5}, "'/a/n_discharges': must be 1-D"),
+    }
+
+
+@pytest.mark.parametrize("case", list(range(23)), ids=lambda i: list(_decomposition_cases())[i])
+def test_decomposition_file_with_bad_values_is_exit_2(tmp_path, case):
+    """decomposition.h5 values of the wrong type, shape or range were internal errors
+    (ValueError, TypeError, IndexError, JSONDecodeError) or silently used (discharges outside the
+    record, negative or fractional unit indices, a unit index of 10^12 allocating 10^12 units)."""
+    edits, needle = list(_decomposition_cases().values())[case]
+    (tmp_path / "dec").mkdir()
+    _decomposition_file(tmp_path / "dec" / "decomposition.h5", **edits)
+    out = error_text(*invoke("analyze", "synergies", tmp_path / "dec", "-o", tmp_path / "syn"),
+                     str(tmp_path / "dec" / "decomposition.h5"), needle)
+    assert not (tmp_path / "syn").exists(), out
+
+
+def test_decomposition_file_reports_every_problem_at_once(tmp_path):
+    import numpy as np
+
+    (tmp_path / "dec").mkdir()
+    _decomposition_file(tmp_path / "dec" / "decomposition.h5", fs="fast", start_sample=-1,
+                        discharge_unit=np.full(320, -1))
+    out = error_text(*invoke("analyze", "synergies", tmp_path / "dec", "-o", tmp_path / "syn"), "3 problems found:",
+                     "attribute fs", "attribute start_sample", "/a/discharge_unit")
+    assert not (tmp_path / "syn").exists(), out
+
+
+def test_decomposition_file_as_written_reads(tmp_path):
+    from nmsctl.io.analysis_io import read_decomposition_dir
+
+    sets = read_decomposition_dir(_decomposition_file(tmp_path / "decomposition.h5"))
+    assert [s.name for s in sets] == ["a", "b"] and all(len(s.discharges) == 4 for s in sets)
+    assert all(len(d) == 80 for s in sets for d in s.discharges)

@@ -54,8 +54,146 @@ class UnitSet:
         return [d - self.start_sample for d in self.discharges]
 
 
+def _one_number(g, key, f5, issues, *, whole=False, low=None, required=True, default=None, unit=""):
+    """Attribute ``key`` of group ``g`` as one finite number (whole and >= ``low`` when asked, > 0
+    when ``low`` is None and not ``whole``); None after a recorded problem."""
+    element = f"'/{g.name.strip('/')}' attribute {key}"
+    if key not in g.attrs:
+        if required:
+            issues.append(Issue(f5, None, element, "missing; re-run `nmsctl decompose` to write a complete file"))
+        return default
+    raw = g.attrs[key]
+    if isinstance(raw, (bytes, str)) or np.iscomplexobj(raw):
+        raw_s = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else raw
+        issues.append(Issue(f5, None, element, f"{key} {raw_s!r} is not a number; store it as a number"))
+        return None
+    try:
+        arr = np.asarray(raw, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        issues.append(Issue(f5, None, element, f"{key} {raw!r} is not a number; store it as a number"))
+        return None
+    if arr.size != 1:
+        issues.append(Issue(f5, None, element, f"{key} must be one number, got {arr.size} values"))
+        return None
+    v = float(arr[0])
+    if whole:
+        if not (np.isfinite(v) and v == round(v) and v >= low):
+            issues.append(Issue(f5, None, element, f"{key} = {v:g} must be a whole number >= {low}"))
+            return None
+        return int(v)
+    if not (np.isfinite(v) and v > 0):
+        issues.append(Issue(f5, None, element, f"{key} = {v:g} must be a positive number{unit}"))
+        return None
+    return v
+
+
+def _whole_vector(g, key, f5, issues):
+    """Dataset ``key`` of ``g`` as a 1-D int64 array of whole numbers; None after a recorded problem."""
+    element = f"'/{g.name.strip('/')}/{key}'"
+    ds = g[key]
+    if not isinstance(ds, _h5_dataset_type()):
+        issues.append(Issue(f5, None, element, "must be a dataset; re-run `nmsctl decompose`"))
+        return None
+    if ds.ndim != 1:
+        issues.append(Issue(f5, None, element, f"must be 1-D, got shape {ds.shape}; re-run `nmsctl decompose`"))
+        return None
+    a = ds[()]
+    if not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)) or \
+            (np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a) & (a == np.round(a)))):
+        issues.append(Issue(f5, None, element, f"must hold whole numbers, got {a.dtype} values; re-run `nmsctl "
+                            "decompose`"))
+        return None
+    return a.astype(np.int64)
+
+
+def _h5_dataset_type():
+    import h5py
+
+    return h5py.Dataset
+
+
+def _read_unit_set(name, g, f5, issues) -> UnitSet | None:
+    """One grid of a decomposition.h5, every value checked (problems appended to ``issues``)."""
+    n_before = len(issues)
+    fs = _one_number(g, "fs", f5, issues, unit=" of Hz")
+    n_samples = _one_number(g, "n_samples", f5, issues, whole=True, low=1)
+    start = _one_number(g, "start_sample", f5, issues, whole=True, low=0, required=False, default=0)
+    ied = _one_number(g, "ied_mm", f5, issues, required=False, unit=" of mm")
+    params = {}
+    if "parameters" in g.attrs:
+        raw = g.attrs["parameters"]
+        try:
+            params = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+        except (ValueError, UnicodeDecodeError):
+            params = None
+        if not isinstance(params, dict):
+            issues.append(Issue(f5, None, f"'/{name}' attribute parameters", "not a JSON object "
+                                "(the decomposition parameters); re-run `nmsctl decompose` or remove it"))
+    u = _whole_vector(g, "discharge_unit", f5, issues)
+    s = _whole_vector(g, "discharge_sample", f5, issues) if "discharge_sample" in g else None
+    if "discharge_sample" not in g:
+        issues.append(Issue(f5, None, f"'/{name}/discharge_sample'", "missing; re-run `nmsctl decompose`"))
+    counts = _whole_vector(g, "n_discharges", f5, issues) if "n_discharges" in g else None
+    n_u = None
+    if u is not None and s is not None:
+        if u.size != s.size:
+            issues.append(Issue(f5, None, f"'/{name}/discharge_unit'", f"{u.size} values but /{name}/discharge_sample "
+                                f"has {s.size}; there is one unit index per discharge"))
+        elif u.size and u.min() < 0:
+            issues.append(Issue(f5, None, f"'/{name}/discharge_unit'", f"unit index {int(u.min())}: units are "
+                                "numbered from 0"))
+        elif counts is not None:
+            if u.size and u.max() >= counts.size:
+                issues.append(Issue(f5, None, f"'/{name}/n_discharges'", f"unit index {int(u.max())} in "
+                                    f"/{name}/discharge_unit but n_discharges has {counts.size} units"))
+            elif not np.array_equal(np.bincount(u, minlength=counts.size), counts):
+                issues.append(Issue(f5, None, f"'/{name}/n_discharges'", "the counts per unit disagree with "
+                                    f"/{name}/discharge_unit; re-run `nmsctl decompose`"))
+            else:
+                n_u = int(counts.size)
+        elif u.size and u.max() >= u.size:
+            issues.append(Issue(f5, None, f"'/{name}/discharge_unit'", f"unit index {int(u.max())} but only {u.size} "
+                                "discharges; units are numbered 0, 1, ... (each with a discharge)"))
+        else:
+            n_u = int(u.max()) + 1 if u.size else 0
+        if n_samples is not None and start is not None and s.size:
+            outside = (s < start) | (s >= start + n_samples)
+            if outside.any():
+                issues.append(Issue(f5, None, f"'/{name}/discharge_sample'", f"{int(outside.sum())} discharges outside "
+                                    f"the record (samples {start}..{start + n_samples - 1}, from start_sample and "
+                                    f"n_samples; first: {int(s[outside][0])}); re-run `nmsctl decompose`"))
+    sources = None
+    if "sources" in g:
+        ds = g["sources"]
+        if n_u is not None and n_samples is not None and (not isinstance(ds, _h5_dataset_type()) or ds.ndim != 2 or
+                                                          ds.shape != (n_u, n_samples)):
+            issues.append(Issue(f5, None, f"'/{name}/sources'", f"shape {getattr(ds, 'shape', None)}, expected "
+                                f"({n_u}, {n_samples}) (units x samples)"))
+        elif len(issues) == n_before:
+            sources = ds[()]
+    if len(issues) != n_before:
+        return None
+    muscle = g.attrs.get("muscle", name)
+    muscle = muscle.decode("utf-8", "replace") if isinstance(muscle, bytes) else str(muscle)
+    source_file = g.attrs.get("source_file", "")
+    return UnitSet(name=name, muscle=muscle, fs=fs, n_samples=n_samples, start_sample=start,
+                   discharges=[np.sort(s[u == k]) for k in range(n_u)], sources=sources,
+                   grid_layout=g.attrs["grid_layout"] if "grid_layout" in g.attrs else None, ied_mm=ied,
+                   source_file=source_file.decode("utf-8", "replace") if isinstance(source_file, bytes)
+                   else str(source_file),
+                   extra={"parameters": params})
+
+
 def read_decomposition_dir(path) -> list[UnitSet]:
-    """The grids of ``path/decomposition.h5`` (or of that file given directly)."""
+    """The grids of ``path/decomposition.h5`` (or of that file given directly).
+
+    Raises
+    ------
+    DataFileError
+        If the file is missing, not HDF5, holds no grid, or any value of a grid has the wrong
+        type, shape or range (every problem of every grid at once, each naming the attribute or
+        dataset).
+    """
     import h5py
 
     p = Path(path)
@@ -63,27 +201,20 @@ def read_decomposition_dir(path) -> list[UnitSet]:
     if not f5.is_file():
         raise DataFileError([Issue(f5, None, None, "no decomposition.h5 here; give the results directory "
                                                    "of `nmsctl decompose`")])
-    out = []
+    out, issues = [], []
     try:
         with h5py.File(f5, "r") as f:
             for name, g in f.items():
                 if not isinstance(g, h5py.Group) or "discharge_unit" not in g:
                     continue
-                u = g["discharge_unit"][()]
-                s = g["discharge_sample"][()]
-                n_u = len(g["n_discharges"]) if "n_discharges" in g else (int(u.max()) + 1 if len(u) else 0)
-                out.append(UnitSet(
-                    name=name, muscle=str(g.attrs.get("muscle", name)), fs=float(g.attrs["fs"]),
-                    n_samples=int(g.attrs["n_samples"]), start_sample=int(g.attrs.get("start_sample", 0)),
-                    discharges=[np.sort(s[u == k]).astype(np.int64) for k in range(n_u)],
-                    sources=g["sources"][()] if "sources" in g else None,
-                    grid_layout=g.attrs["grid_layout"] if "grid_layout" in g.attrs else None,
-                    ied_mm=float(g.attrs["ied_mm"]) if "ied_mm" in g.attrs else None,
-                    source_file=str(g.attrs.get("source_file", "")),
-                    extra={"parameters": json.loads(g.attrs.get("parameters", "{}"))}))
+                unit_set = _read_unit_set(name, g, f5, issues)
+                if unit_set is not None:
+                    out.append(unit_set)
     except (OSError, KeyError) as exc:
         raise DataFileError([Issue(f5, None, None, f"cannot read the decomposition ({exc}); "
                                                    "re-run `nmsctl decompose`")]) from None
+    if issues:
+        raise DataFileError(issues)
     if not out:
         raise DataFileError([Issue(f5, None, None, "holds no decomposed grid; re-run `nmsctl decompose`")])
     return out

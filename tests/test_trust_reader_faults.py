@@ -257,3 +257,21 @@ def test_decomposition_file_as_written_reads(tmp_path):
     sets = read_decomposition_dir(_decomposition_file(tmp_path / "decomposition.h5"))
     assert [s.name for s in sets] == ["a", "b"] and all(len(s.discharges) == 4 for s in sets)
     assert all(len(d) == 80 for s in sets for d in s.discharges)
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ("<mtus>flexor extensor</mtus>", "<mtus>flexor extensor flexor</mtus>",
+     "model.xml:30: <dof name='knee'>: MTU 'flexor' listed twice; list each MTU once"),
+    ("<damping>0.1</damping>", "<damping>0.1</damping><damping>0.5</damping>",
+     "model.xml:5: <damping>: given twice in <defaults> (first at line 5); keep one"),
+    ("<damping>0.1</damping>", '<damping>0.1</damping><curve name="tendonForceStrain"><x>0 0.1 0.2</x><y>0 0.5 1</y>'
+     '</curve><curve name="tendonForceStrain"><x>0 0.1 0.2</x><y>0 0.6 1</y></curve>',
+     "model.xml:5: <curve name='tendonForceStrain'>: given twice in <defaults> (first at line 5); keep one"),
+], ids=["mtu-twice-in-a-dof", "default-twice", "curve-twice"])
+def test_model_element_given_twice_is_exit_2(tmp_path, old, new, needle):
+    """An MTU listed twice in a DOF's <mtus> (its moment counted twice), a default or a curve given
+    twice in <defaults> (one silently won) were accepted."""
+    run_xml = setup_in(tmp_path)
+    edit(tmp_path / "model.xml", old, new)
+    error_text(*invoke("run", run_xml, "--check"), needle)
+    assert not (tmp_path / "out").exists()

@@ -151,6 +151,8 @@ def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[
         if d.name in names:
             issues.append(Issue(path, d.line, "dof", f"DOF '{d.name}' defined twice"))
         names.add(d.name)
+        for m in sorted({m for m in d.mtus if d.mtus.count(m) > 1}, key=d.mtus.index):
+            issues.append(Issue(path, d.line, f"dof name='{d.name}'", f"MTU '{m}' listed twice; list each MTU once"))
         for m in d.mtus:
             if m not in known:
                 issues.append(Issue(path, d.line, f"dof name='{d.name}'",
@@ -171,10 +173,18 @@ def _read_nmsctl(tree, path: Path) -> Model:
     curve_params: dict = {}
     d_el = once(root, "defaults", path, issues)
     default_lines = {}
+    seen_defaults: dict = {}
     if d_el is not None:
         for c in d_el:
             if not isinstance(c.tag, str):
                 continue
+            key = (c.tag, c.get("name")) if c.tag == "curve" else (c.tag, None)
+            if key in seen_defaults:
+                shown = f"curve name='{c.get('name')}'" if c.tag == "curve" else c.tag
+                issues.append(Issue(path, c.sourceline, shown, f"given twice in <defaults> (first at line "
+                                    f"{seen_defaults[key]}); keep one"))
+                continue
+            seen_defaults[key] = c.sourceline
             if c.tag == "curve":
                 parsed = _read_curve(c, path, issues)
                 if parsed is not None:

@@ -275,3 +275,24 @@ def test_model_element_given_twice_is_exit_2(tmp_path, old, new, needle):
     edit(tmp_path / "model.xml", old, new)
     error_text(*invoke("run", run_xml, "--check"), needle)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("labels, needle", [
+    ("time,ch1,ch1", "rec.csv:1: column 3 'ch1': duplicate column label (same as column 2); rename one of them"),
+    ("time,time,ch2", "rec.csv:1: column 2 'time': a second time column (the first is column 1); keep one time column"),
+    ("time,,ch2", "rec.csv:1: column 2: empty column label; name the column or remove the extra separator"),
+], ids=["duplicate-channel", "two-time-columns", "empty-label"])
+def test_csv_emg_header_with_duplicate_or_empty_labels_is_an_error(tmp_path, labels, needle):
+    """A CSV EMG header with a channel named twice, a second time column (read as an EMG channel)
+    or an empty label was accepted."""
+    import numpy as np
+
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    t = np.arange(0, 2, 1 / 2048)
+    path = tmp_path / "rec.csv"
+    path.write_text(labels + "\n" + "\n".join(f"{x!r},{np.sin(x)!r},{np.cos(x)!r}" for x in t) + "\n")
+    with pytest.raises(DataFileError) as e:
+        read_emg(path)
+    assert needle in str(e.value), str(e.value)

@@ -700,6 +700,26 @@ def _read_csv(path, given_fs) -> EmgRecording:
                                    "row a name (e.g. time, ch1, ch2)")])
     header = tokens if has_header else [f"ch{i + 1}" for i in range(len(tokens))]
     n_cols = len(header)
+    if has_header:
+        label_issues, seen, time_col = [], {}, None
+        for j, label in enumerate(header):
+            if not label:
+                if j == n_cols - 1 and j > 0:
+                    continue  # a trailing separator: the rows then end in one too (checked below)
+                label_issues.append(Issue(path, first + 1, f"column {j + 1}", "empty column label; name the "
+                                          "column or remove the extra separator"))
+            elif label.lower() in _TIME_NAMES:
+                if time_col is not None:
+                    label_issues.append(Issue(path, first + 1, f"column {j + 1} '{label}'", "a second time column "
+                                              f"(the first is column {time_col + 1}); keep one time column"))
+                time_col = j if time_col is None else time_col
+            elif label in seen:
+                label_issues.append(Issue(path, first + 1, f"column {j + 1} '{label}'", "duplicate column label "
+                                          f"(same as column {seen[label] + 1}); rename one of them"))
+            else:
+                seen[label] = j
+        if label_issues:
+            raise DataFileError(label_issues)
     start = first + 1 if has_header else first
     body = [(i, ln) for i, ln in enumerate(lines[start:], start=start + 1) if ln.strip()]
     if not body:

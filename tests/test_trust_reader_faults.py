@@ -296,3 +296,28 @@ def test_csv_emg_header_with_duplicate_or_empty_labels_is_an_error(tmp_path, lab
     with pytest.raises(DataFileError) as e:
         read_emg(path)
     assert needle in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    ("<channels>1-99999999999999999999</channels>",
+     "d.xml:3: <channels>: '1-99999999999999999999': channel numbers go up to 4096"),
+    ("<channels>1-2000000000</channels>", "d.xml:3: <channels>: '1-2000000000': channel numbers go up to 4096"),
+    ("<channels>1 2 2 3</channels>", "d.xml:3: <channels>: channel 2 listed twice; list each channel once"),
+    ("<badChannels>5 1-8</badChannels>", "d.xml:3: <badChannels>: channel 5 listed twice"),
+    ('<layout rows="100000" columns="100000" ied="8"/>',
+     "d.xml:3: <layout>: rows x columns = 10000000000 electrodes; a grid has at most 4096"),
+], ids=["channel-number-overflow", "channel-range-of-2e9", "channel-twice", "bad-channel-twice", "huge-layout"])
+def test_decomposition_channel_lists_and_layouts_are_bounded(tmp_path, extra, needle):
+    """A channel range to 1e20 was an internal OverflowError, one to 2e9 built a list of 2e9
+    channels (memory, minutes), a 1e5 x 1e5 layout a MemoryError; a channel listed twice was used
+    twice (the same signal twice in the decomposition)."""
+    from nmsctl.errors import SetupError
+    from nmsctl.setup.decompose_xml import read_decompose_setup
+
+    (tmp_path / "rec.h5").write_bytes(b"")
+    p = tmp_path / "d.xml"
+    p.write_text('<?xml version="1.0"?>\n<nmsctlDecompose version="1">\n  <grid name="ta"><file format="hdf5">'
+                 f"rec.h5</file>{extra}</grid>\n</nmsctlDecompose>\n")
+    with pytest.raises(SetupError) as e:
+        read_decompose_setup(p)
+    assert needle in str(e.value), str(e.value)

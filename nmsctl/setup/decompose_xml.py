@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import check_name, path_length_problem, short_text
+from nmsctl.check import MAX_EMG_CHANNELS, check_name, path_length_problem, short_text
 from nmsctl.errors import Issue, SetupError
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
@@ -135,7 +135,18 @@ def parse_channel_list(value: str, *, path=None, line=None, element="channels", 
         if a < 1 or b < a:
             issues.append(Issue(path, line, element, f"'{tok}': channels count from 1 and ranges go upwards (e.g. 1-32)"))
             continue
+        if b > MAX_EMG_CHANNELS:
+            issues.append(Issue(path, line, element, f"'{short_text(tok, 40)}': channel numbers go up to "
+                                f"{MAX_EMG_CHANNELS}; give the channels of the recording"))
+            continue
         out.extend(range(a - 1, b))
+    seen, twice = set(), []
+    for c in out:
+        if c in seen and c not in twice:
+            twice.append(c)
+        seen.add(c)
+    for c in twice:
+        issues.append(Issue(path, line, element, f"channel {c + 1} listed twice; list each channel once"))
     if own and issues:
         raise SetupError(issues)
     return out
@@ -286,6 +297,11 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
                 layout[k] = l_el.get(k)
         if ("rows" in layout) != ("columns" in layout):
             issues.append(Issue(path, l_el.sourceline, "layout", "give both rows and columns (or a grid code)"))
+        elif "rows" in layout and all(layout[k].strip().isdigit() for k in ("rows", "columns")):
+            size = int(layout["rows"]) * int(layout["columns"])
+            if size > MAX_EMG_CHANNELS:
+                issues.append(Issue(path, l_el.sourceline, "layout", f"rows x columns = {size} electrodes; a grid "
+                                    f"has at most {MAX_EMG_CHANNELS}: give the grid's rows and columns"))
         ied = (parse_number(layout["ied"], "ied", path=path, line=l_el.sourceline, element="layout", issues=issues)
                if "ied" in layout else None)
         if ied is not None and not ied > 0:

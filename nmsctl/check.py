@@ -22,7 +22,7 @@ from nmsctl.errors import InputError, Issue
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "MAX_EMG_CHANNELS",
+    "short_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -41,6 +41,9 @@ RESERVED_NAMES = frozenset({
 #: Most channels an HD-EMG grid or recording may have (channel numbers and layouts are checked
 #: against it before any list or array of that size is built).
 MAX_EMG_CHANNELS = 4096
+#: Most B-spline nodes along one coordinate of an imported model (5 degree spacing over a full
+#: turn is 73).
+MAX_SPLINE_NODES = 1000
 #: Limits of the file system when it cannot be asked (POSIX NAME_MAX and PATH_MAX on Linux).
 _NAME_MAX, _PATH_MAX = 255, 4096
 

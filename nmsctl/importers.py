@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nmsctl.check import MAX_SPLINE_NODES
 from nmsctl.errors import Issue, NmsctlError, SetupError
 from nmsctl.io.osim import OsimModel, read_osim
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, fit_bspline
@@ -132,6 +133,10 @@ def _parse_ranges(ranges, osim: OsimModel, dofs) -> dict[str, tuple[float, float
             raise NmsctlError(f"range given for '{name}', which is not one of the DOFs {', '.join(dofs)}")
         if not hi > lo:
             raise NmsctlError(f"range of '{name}': min {lo:g} must be below max {hi:g}")
+        for end, v in (("min", lo), ("max", hi)):
+            if abs(v) > 2 * math.pi:
+                raise NmsctlError(f"range of '{name}': {end} {math.degrees(v):.2g} degrees is beyond 360 degrees; "
+                                  "give the grid range of the coordinate in degrees")
         out[name] = (float(lo), float(hi))
     return out
 
@@ -294,6 +299,12 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
     if defaults_used:
         warnings.append("missing in the .osim file, OpenSim class defaults used: " + ", ".join(defaults_used))
     limits = _parse_ranges(ranges, osim, varied)
+    for d, (lo, hi) in limits.items():
+        if (hi - lo) / node_spacing + 1 > MAX_SPLINE_NODES:
+            raise NmsctlError(f"node spacing {math.degrees(node_spacing):g} degrees gives "
+                              f"{int((hi - lo) / node_spacing) + 1} B-spline nodes over the range of '{d}' "
+                              f"({math.degrees(lo):g}..{math.degrees(hi):g} degrees); at most {MAX_SPLINE_NODES}: "
+                              "give a larger --node-spacing")
     seconds = {"read": time.perf_counter() - t_start}
     fits: dict[str, MuscleFit] = {m: MuscleFit(name=m, dofs=tuple(spans[m]), held_at_default=held[m]) for m in chosen}
     groups: list[SplineGroup] = []

@@ -321,3 +321,23 @@ def test_decomposition_channel_lists_and_layouts_are_bounded(tmp_path, extra, ne
     with pytest.raises(SetupError) as e:
         read_decompose_setup(p)
     assert needle in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"node_spacing": 1e-11}, "gives 200000000001 B-spline nodes over the range of 'knee_q' (-114.592..0 degrees); at most 1000"),
+    ({"ranges": {"knee_q": (0.0, 1e300)}}, "range of 'knee_q': max 5.7e+301 degrees is beyond 360 degrees"),
+    ({"ranges": {"knee_q": (-1e10, 0.0)}}, "range of 'knee_q': min -5.7e+11 degrees is beyond 360 degrees"),
+], ids=["node-spacing-6e-10-deg", "range-to-1e300", "range-from-minus-1e10"])
+def test_import_osim_grids_are_bounded(tmp_path, kwargs, needle):
+    """--node-spacing 1e-9 was a MemoryError (2.6e11 nodes), --range ...=0:1e300 an internal
+    'Maximum allowed size exceeded'."""
+    from test_import_osim import _MINI_OSIM, FakePaths
+
+    from nmsctl.errors import NmsctlError
+    from nmsctl.importers import import_osim
+
+    p = tmp_path / "mini.osim"
+    p.write_text(_MINI_OSIM.format(force="500"))
+    with pytest.raises(NmsctlError) as e:
+        import_osim(p, ["knee_q"], paths=FakePaths(["knee_q", "hip_q"]), **kwargs)
+    assert needle in str(e.value), str(e.value)

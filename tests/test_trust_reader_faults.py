@@ -341,3 +341,14 @@ def test_import_osim_grids_are_bounded(tmp_path, kwargs, needle):
     with pytest.raises(NmsctlError) as e:
         import_osim(p, ["knee_q"], paths=FakePaths(["knee_q", "hip_q"]), **kwargs)
     assert needle in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("seed", ["-1", "99999999999999999999999"])
+def test_seed_outside_what_the_results_can_store_is_a_usage_error(tmp_path, seed):
+    """--seed 1e23 simulated the whole recording, then failed writing it (internal TypeError: an
+    HDF5 attribute cannot hold it); --seed -1 failed in numpy with a message naming no option."""
+    code, out = invoke("simulate", "hdemg", "--duration", 5, "--ramp", 0.5, "--units", 3, "--seed", seed,
+                       "-o", tmp_path / "x.h5")
+    assert code == 2, out
+    assert "Invalid value for '--seed'" in out and "Traceback" not in out, out
+    assert list(tmp_path.iterdir()) == []

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import FiniteFloat, error_boundary, info
+from nmsctl.cli.common import SEED, FiniteFloat, error_boundary, info
 
 
 def _range(text, what):
@@ -153,7 +153,7 @@ def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, 
 @click.option("--window", type=FiniteFloat(min=0.05, max=60.0), default=1.0, show_default=True, help="Welch segment (s).")
 @click.option("--iterations", type=click.IntRange(min=1, max=100000), default=100, show_default=True, help="Random splits averaged.")
 @click.option("--group-size", type=click.IntRange(min=1), default=None, help="Units per group (default: as many as possible).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--alpha", type=FiniteFloat(min=0, max=1, min_open=True, max_open=True), default=0.95, show_default=True, help="Confidence of the confidence level.")
 @click.pass_context
 @error_boundary
@@ -220,7 +220,7 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
 @click.option("--vaf", "vaf_threshold", type=FiniteFloat(min=0, max=1, min_open=True), default=0.9, show_default=True, help="VAF threshold.")
 @click.option("--muscle-vaf", type=FiniteFloat(min=0, max=1), default=0.75, show_default=True, help="Per-muscle VAF threshold.")
 @click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.pass_context
 @error_boundary
 def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed):

@@ -132,6 +132,11 @@ def announce_compilation(ctx: click.Context) -> None:
         click.echo("nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)", err=True)
 
 
+#: Type of every --seed option: numpy takes any non-negative integer, but the seed is stored with
+#: the results (HDF5 attributes, JSON), which hold at most a signed 64-bit integer.
+SEED = click.IntRange(0, 2**63 - 1)
+
+
 class FiniteFloat(click.FloatRange):
     """A float option that must be finite (click's FloatRange lets NaN through every bound).
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import FiniteFloat, error_boundary, info
+from nmsctl.cli.common import SEED, FiniteFloat, error_boundary, info
 from nmsctl.errors import InputError, Issue, NmsctlError
 
 
@@ -117,7 +117,7 @@ def _written_by_nmsctl(path: Path) -> bool:
               help="OpenSim length samples per node interval along each coordinate.")
 @click.option("--validation-poses", type=click.IntRange(0, 100000), default=200, show_default=True,
               help="Random poses per spline group at which the fit is checked against OpenSim.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the validation poses.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the validation poses.")
 @click.option("--curve-set", type=click.Choice(["auto", "ceinms", "deGrooteFregly2016", "thelen2003"]),
               default="auto", show_default=True, help="Muscle curves; auto: from the muscles' OpenSim class.")
 @click.option("--c1", type=FiniteFloat(), default=None, help="Activation c1 of every MTU (default -0.9).")

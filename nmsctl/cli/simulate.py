@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from nmsctl.cli.common import FiniteFloat, error_boundary, info
+from nmsctl.cli.common import SEED, FiniteFloat, error_boundary, info
 
 
 @click.group()
@@ -32,7 +32,7 @@ def simulate():
 @click.option("--isi-cov", type=FiniteFloat(min=0.0, max=1.0), default=0.2, show_default=True,
               help="Coefficient of variation of the inter-discharge intervals.")
 @click.option("--muscle", default="simulated", show_default=True, help="Muscle name stored in the file.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed (same seed, same data).")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Random seed (same seed, same data).")
 @click.pass_context
 @error_boundary
 def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, powerline, bad_channel, isi_cov, muscle, seed):
@@ -100,7 +100,7 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
 @click.option("--units", "n_units", type=click.IntRange(min=5, max=500), default=40, show_default=True,
               help="Motor units per muscle.")
 @click.option("--snr", type=FiniteFloat(), default=20.0, show_default=True, help="Signal-to-noise ratio in dB.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.pass_context
 @error_boundary
 def ankle(ctx, output, duration, n_units, snr, seed):

@@ -352,3 +352,43 @@ def test_seed_outside_what_the_results_can_store_is_a_usage_error(tmp_path, seed
     assert code == 2, out
     assert "Invalid value for '--seed'" in out and "Traceback" not in out, out
     assert list(tmp_path.iterdir()) == []
+
+
+MAPPING = """<?xml version="1.0" encoding="UTF-8"?>
+<emgGenerator>
+  <mapping>
+    <emg id="extensor" operation="weightedSum">
+      <input weight="{w1}">ext</input>
+    </emg>
+    <emg id="flexor" operation="weightedSum">{tokens}</emg>
+    {extra}
+  </mapping>
+</emgGenerator>
+"""
+
+
+def _mapping_setup(tmp_path, w1="1", tokens="flexor*0.5", extra=""):
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "map.xml").write_text(MAPPING.format(w1=w1, tokens=tokens, extra=extra))
+    edit(run_xml, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>', '<mapping file="map.xml"/>')
+    return run_xml
+
+
+def test_excitation_mapping_file_reads(tmp_path):
+    code, out = invoke("run", _mapping_setup(tmp_path), "--check")
+    assert code == 0, out
+
+
+def test_excitation_mapping_file_problems_are_exit_2_all_at_once(tmp_path):
+    """A weight 'abc' or a token 'ch*x' in a CEINMS excitation generator was an internal
+    ValueError; NaN or negative weights, an <emg> without id and an MTU mapped twice were used."""
+    run_xml = _mapping_setup(tmp_path, w1="abc", tokens="flexor*x flexor*NaN flexor*-2",
+                             extra='<emg operation="assign">ext</emg><emg id="extensor" operation="assign">ext</emg>')
+    out = error_text(*invoke("run", run_xml, "--check"), "6 problems found:",
+                     "map.xml:5: <input>: weight 'abc' is not a number",
+                     "map.xml:7: <emg>: in 'flexor*x', the weight 'x' is not a number",
+                     "map.xml:7: <emg>: in 'flexor*NaN', the weight is 'NaN'; give a finite number",
+                     "map.xml:7: <emg>: in 'flexor*-2', the weight = -2 is outside [0, inf)",
+                     "map.xml:8: <emg>: attribute 'id' is required (the MTU); add id=\"...\"",
+                     "map.xml:8: <emg id='extensor'>: MTU 'extensor' is mapped twice (also line 4); keep one")
+    assert not (tmp_path / "out").exists(), out

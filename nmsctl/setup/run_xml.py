@@ -359,9 +359,18 @@ def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
     if root.tag not in ("emgGenerator", "excitationGenerator"):
         raise SetupError.at(path, root.sourceline, root.tag, "not a CEINMS excitation generator (root <emgGenerator>)")
     mapping = {}
+    mapped_at = {}
     m_el = once(root, "mapping", path, issues)
     for e in children(m_el, "emg") + children(m_el, "excitation") if m_el is not None else []:
         mtu = e.get("id")
+        if mtu is None:
+            issues.append(Issue(path, e.sourceline, e.tag, "attribute 'id' is required (the MTU); add id=\"...\""))
+            continue
+        if mtu in mapped_at:
+            issues.append(Issue(path, e.sourceline, f"{e.tag} id='{mtu}'", f"MTU '{mtu}' is mapped twice (also line "
+                                f"{mapped_at[mtu]}); keep one"))
+            continue
+        mapped_at[mtu] = e.sourceline
         op = e.get("operation", "assign")
         inputs = [c for c in e if isinstance(c.tag, str)]
         tokens = text(e).split()
@@ -380,10 +389,18 @@ def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
         elif op in ("weightedSum", "sum"):
             pairs = []
             for c in inputs:
-                pairs.append((text(c), float(c.get("weight", "1"))))
+                w = _number(c, "weight", 1.0, path, issues, 0.0, None, low_open=False)
+                pairs.append((text(c), 1.0 if w is None else w))
             for t in tokens:
-                ch, _, w = t.partition("*")
-                pairs.append((ch, float(w) if w else 1.0))
+                ch, _, w_text = t.partition("*")
+                w = 1.0
+                if w_text:
+                    w = parse_number(w_text, f"in {t!r}, the weight", path=path, line=e.sourceline,
+                                     element=e.tag, issues=issues)
+                    if w is not None:
+                        w = check_range(w, f"in {t!r}, the weight", 0.0, None, path=path, line=e.sourceline, element=e.tag,
+                                        issues=issues)
+                pairs.append((ch, 1.0 if w is None else w))
             mapping[mtu] = pairs
         else:
             issues.append(Issue(path, e.sourceline, "emg", f"unknown operation '{op}'{suggestion(op, ['assign', 'mean', 'nil', 'weightedSum'])}"))

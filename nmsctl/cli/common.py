@@ -10,7 +10,6 @@ import sys
 import click
 
 from nmsctl import interrupts
-from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import NmsctlError
 from nmsctl.interrupts import Terminated
 
@@ -61,6 +60,8 @@ def error_boundary(func):
             from nmsctl.io.commit import describe_os_error
 
             if exc.errno == errno.ENAMETOOLONG:  # a path given on the command line (setups check theirs)
+                from nmsctl.check import path_length_problem, short_text
+
                 reason = path_length_problem(exc.filename) if exc.filename else None
                 click.echo(f"nmsctl: error: {short_text(str(exc.filename), 60)}: "
                            f"{reason or 'file name too long; shorten it'}", err=True)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import pytest
 
+from click.testing import CliRunner
+
 from badinput import edit, error_text, invoke, setup_in
 from nmsctl.setup.model_xml import read_model
 
@@ -392,3 +394,32 @@ def test_excitation_mapping_file_problems_are_exit_2_all_at_once(tmp_path):
                      "map.xml:8: <emg>: attribute 'id' is required (the MTU); add id=\"...\"",
                      "map.xml:8: <emg id='extensor'>: MTU 'extensor' is mapped twice (also line 4); keep one")
     assert not (tmp_path / "out").exists(), out
+
+
+@pytest.mark.parametrize("exc", [RuntimeError("no compiled object yet for <Library '_evaluate_range'>"),
+                                 OSError("bad file descriptor")], ids=["runtime-error", "os-error"])
+def test_error_caused_by_a_termination_signal_is_reported_as_the_signal(exc):
+    """SIGTERM landing inside numba's compiler left it half-done: the command then failed with
+    'internal error: RuntimeError: no compiled object yet ...' and exit 1 (seen under load in
+    test_signal_during_kernel_compilation_ends_with_one_line); once a signal was received, an
+    error is its consequence: the one line about the signal, exit 128 + signal."""
+    import signal
+
+    import click
+
+    from nmsctl import interrupts
+    from nmsctl.cli.common import error_boundary
+
+    @click.command()
+    @error_boundary
+    def cmd():
+        interrupts.reset()
+        interrupts._received.append(int(signal.SIGTERM))
+        raise exc
+
+    try:
+        r = CliRunner().invoke(cmd, [])
+    finally:
+        interrupts.reset()
+    assert r.exit_code == 143, r.output
+    assert r.output.strip() == "nmsctl: terminated (SIGTERM); no partial results were written", r.output

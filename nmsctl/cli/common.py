@@ -56,34 +56,16 @@ def error_boundary(func):
             sys.exit(128 + exc.signum)
         except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
-        except OSError as exc:
-            from nmsctl.io.commit import describe_os_error
-
-            if exc.errno == errno.ENAMETOOLONG:  # a path given on the command line (setups check theirs)
-                from nmsctl.check import path_length_problem, short_text
-
-                reason = path_length_problem(exc.filename) if exc.filename else None
-                click.echo(f"nmsctl: error: {short_text(str(exc.filename), 60)}: "
-                           f"{reason or 'file name too long; shorten it'}", err=True)
-                sys.exit(2)
-
-            reason = describe_os_error(exc)
-            if reason is None:
-                if logging.getLogger("nmsctl").level <= logging.DEBUG:
-                    raise
-                click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
-                           "run with -vv for the traceback)", err=True)
-                sys.exit(1)
-            target = getattr(exc, "filename", None)
-            click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
-                       + "; files written before are untouched", err=True)
-            sys.exit(3)
-        except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv
-            if logging.getLogger("nmsctl").level <= logging.DEBUG:
-                raise
-            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
-                       "run with -vv for the traceback)", err=True)
-            sys.exit(1)
+        except Exception as exc:
+            if interrupts.received() is not None:
+                # the signal landed where it could not be raised (inside numba's compiler, a
+                # callback): what failed after it is its consequence, not a bug to report
+                signum = interrupts.received()
+                word = "interrupted" if signum == signal.SIGINT else "terminated"
+                click.echo(f"nmsctl: {word} ({signal.Signals(signum).name}); no partial results were written",
+                           err=True)
+                sys.exit(128 + signum)
+            _report_exception(exc)
         signum = interrupts.received()
         if signum is not None:
             # lost where it arrived and received after the commit: the results are complete
@@ -93,6 +75,39 @@ def error_boundary(func):
         return out
 
     return wrapper
+
+
+def _report_exception(exc: Exception) -> None:
+    """Print an exception that escaped a command and exit: 3 for a full disk and the like, else 1
+    (an internal error; re-raised for the traceback with -vv)."""
+    if isinstance(exc, OSError):
+        from nmsctl.io.commit import describe_os_error
+
+        if exc.errno == errno.ENAMETOOLONG:  # a path given on the command line (setups check theirs)
+            from nmsctl.check import path_length_problem, short_text
+
+            reason = path_length_problem(exc.filename) if exc.filename else None
+            click.echo(f"nmsctl: error: {short_text(str(exc.filename), 60)}: "
+                       f"{reason or 'file name too long; shorten it'}", err=True)
+            sys.exit(2)
+
+        reason = describe_os_error(exc)
+        if reason is None:
+            if logging.getLogger("nmsctl").level <= logging.DEBUG:
+                raise
+            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+                       "run with -vv for the traceback)", err=True)
+            sys.exit(1)
+        target = getattr(exc, "filename", None)
+        click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
+                   + "; files written before are untouched", err=True)
+        sys.exit(3)
+    # a bug of ours, not the user's: say so, traceback on -vv
+    if logging.getLogger("nmsctl").level <= logging.DEBUG:
+        raise
+    click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+               "run with -vv for the traceback)", err=True)
+    sys.exit(1)
 
 
 def info(ctx: click.Context, message: str) -> None:

@@ -1,6 +1,7 @@
 """Shared click options and the error boundary of every subcommand."""
 from __future__ import annotations
 
+import errno
 import functools
 import logging
 import signal
@@ -53,42 +54,19 @@ def error_boundary(func):
             click.echo(f"nmsctl: error: {exc}", err=True)
             sys.exit(exc.exit_code)
         except KeyboardInterrupt:
-            click.echo("nmsctl: interrupted (SIGINT); no partial results were written",
-                       err=True)
-            sys.exit(130)
+            signalled(signal.SIGINT)
         except Terminated as exc:
-            name = signal.Signals(exc.signum).name
-            click.echo(f"nmsctl: terminated ({name}); no partial results were written",
-                       err=True)
-            sys.exit(128 + exc.signum)
+            signalled(exc.signum)
         except (click.exceptions.Exit, click.ClickException, SystemExit):
             raise
-        except OSError as exc:
+        except Exception as exc:
             if interrupts.received() is not None:
+                # the signal landed where it could not be raised (inside numba's compiler, a
+                # callback) or its exception turned into another on its way out (pybind11 module
+                # initialisation makes it 'ImportError: initialization failed'): what failed after
+                # it is its consequence, not a bug to report
                 signalled(interrupts.received())
-            from nmsctl.io.commit import describe_os_error
-
-            reason = describe_os_error(exc)
-            if reason is None:
-                if logging.getLogger("nmsctl").level <= logging.DEBUG:
-                    raise
-                click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
-                           "run with -vv for the traceback)", err=True)
-                sys.exit(1)
-            target = getattr(exc, "filename", None)
-            click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
-                       + "; files written before are untouched", err=True)
-            sys.exit(3)
-        except Exception as exc:  # a bug of ours, not the user's: say so, traceback on -vv
-            if interrupts.received() is not None:
-                # the signal's exception turned into another on its way out (pybind11 module
-                # initialisation makes it 'ImportError: initialization failed'): it is the signal
-                signalled(interrupts.received())
-            if logging.getLogger("nmsctl").level <= logging.DEBUG:
-                raise
-            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
-                       "run with -vv for the traceback)", err=True)
-            sys.exit(1)
+            _report_exception(exc)
         signum = interrupts.received()
         if signum is not None:
             # lost where it arrived and received after the commit: the results are complete
@@ -98,6 +76,39 @@ def error_boundary(func):
         return out
 
     return wrapper
+
+
+def _report_exception(exc: Exception) -> None:
+    """Print an exception that escaped a command and exit: 3 for a full disk and the like, else 1
+    (an internal error; re-raised for the traceback with -vv)."""
+    if isinstance(exc, OSError):
+        from nmsctl.io.commit import describe_os_error
+
+        if exc.errno == errno.ENAMETOOLONG:  # a path given on the command line (setups check theirs)
+            from nmsctl.check import path_length_problem, short_text
+
+            reason = path_length_problem(exc.filename) if exc.filename else None
+            click.echo(f"nmsctl: error: {short_text(str(exc.filename), 60)}: "
+                       f"{reason or 'file name too long; shorten it'}", err=True)
+            sys.exit(2)
+
+        reason = describe_os_error(exc)
+        if reason is None:
+            if logging.getLogger("nmsctl").level <= logging.DEBUG:
+                raise
+            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+                       "run with -vv for the traceback)", err=True)
+            sys.exit(1)
+        target = getattr(exc, "filename", None)
+        click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
+                   + "; files written before are untouched", err=True)
+        sys.exit(3)
+    # a bug of ours, not the user's: say so, traceback on -vv
+    if logging.getLogger("nmsctl").level <= logging.DEBUG:
+        raise
+    click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
+               "run with -vv for the traceback)", err=True)
+    sys.exit(1)
 
 
 def info(ctx: click.Context, message: str) -> None:
@@ -136,6 +147,11 @@ def announce_compilation(ctx: click.Context) -> None:
     verbosity = ctx.find_root().obj.get("verbosity", 0)
     if (verbosity >= 1 or (verbosity >= 0 and sys.stderr.isatty())) and not kernels_cached():
         click.echo("nmsctl: compiling numerical kernels for this installation (first run only, about 30 s)", err=True)
+
+
+#: Type of every --seed option: numpy takes any non-negative integer, but the seed is stored with
+#: the results (HDF5 attributes, JSON), which hold at most a signed 64-bit integer.
+SEED = click.IntRange(0, 2**63 - 1)
 
 
 class FiniteFloat(click.FloatRange):

@@ -221,6 +221,10 @@ def test_fold_stability_is_the_jackknife_over_the_folds():
         assert by[name]["fold_range_share"] == pytest.approx((v.max() - v.min()) / (hi - lo))
     assert (by["b"]["value"], by["b"]["lower"], by["b"]["upper"]) == (0.6, 0.4, 0.8)  # the last step's
     assert by["a"]["stable"] and not by["b"]["stable"] and out["unstable"] == ["b"] and out["n_folds"] == 4
+    assert out["left_out"] == []
+    # a parameter with fewer than two comparable fold values is listed as left out, not dropped silently
+    out = fold_stability(res, [{"a": 1.0, "b": 0.5}, {"a": 1.2}, {"a": 0.9}])
+    assert [p["parameter"] for p in out["parameters"]] == ["a"] and out["left_out"] == ["b"]
 
 
 @pytest.mark.parametrize("edit, message", [

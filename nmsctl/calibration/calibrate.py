@@ -330,14 +330,16 @@ def fold_stability(result: CalibrationResult, per_fold: list[dict]) -> dict:
     -------
     dict
         ``parameters`` (list, in the full calibration's order), ``unstable`` (labels),
-        ``n_folds``, ``interval_limit``.
+        ``left_out`` (labels with fewer than two comparable fold values, see
+        :func:`fold_values`), ``n_folds``, ``interval_limit``.
     """
     rows = {key: row for key, (_, row) in _parameter_rows(result).items()}  # the last step's bounds
     n = len(per_fold)
-    params, unstable = [], []
+    params, unstable, left_out = [], [], []
     for label, row in rows.items():
         v = np.array([f[label] for f in per_fold if label in f], dtype=float)
         if v.size < 2:
+            left_out.append(label)
             continue
         span = float(row["upper"]) - float(row["lower"])
         share = float((v.max() - v.min()) / span) if span > 0 else 0.0
@@ -349,7 +351,8 @@ def fold_stability(result: CalibrationResult, per_fold: list[dict]) -> dict:
                        "upper": float(row["upper"]), "fold_min": float(v.min()), "fold_max": float(v.max()),
                        "fold_range_share": share,
                        "jackknife_std_error": se, "stable": ok})
-    return {"parameters": params, "unstable": unstable, "n_folds": n, "interval_limit": JACKKNIFE_INTERVAL_LIMIT}
+    return {"parameters": params, "unstable": unstable, "left_out": left_out, "n_folds": n,
+            "interval_limit": JACKKNIFE_INTERVAL_LIMIT}
 
 
 def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=True,
@@ -529,7 +532,10 @@ def summary_lines(result: CalibrationResult) -> list[str]:
     if stab:
         lines.append(f"parameter stability over the {stab['n_folds']} leave-one-trial-out folds: "
                      f"{len(stab['unstable'])} of {len(stab['parameters'])} parameters not determined across "
-                     f"trials (their 95 % jackknife interval spans more than {stab['interval_limit']:g} of the bounds)")
+                     f"trials (their 95 % jackknife interval spans more than {stab['interval_limit']:g} of the bounds)"
+                     + (f"; {len(stab['left_out'])} left out, their fold values not comparable (relative in a "
+                        f"step whose attribute other steps calibrate too): {_some(stab['left_out'], 4)}"
+                        if stab.get("left_out") else ""))
         worst = sorted((p for p in stab["parameters"] if not p["stable"]),
                        key=lambda p: -p["jackknife_std_error"] / (p["upper"] - p["lower"]))
         for p in worst[:8]:

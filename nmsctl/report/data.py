@@ -190,6 +190,7 @@ CALIBRATION_JSON = {
         "leave_one_trial_out_mean": ["map", {"r2": "num", "rmse": "num", "n_trials": "int"}],
         "band_coverage": ["map", ["map", "real"]], "prediction_band_coverage": ["map", ["map", "real"]],
         "parameter_stability": {"n_folds": "int", "interval_limit": "real", "unstable": ["list", "str"],
+                                "left_out": ["list", "str"],
                                 "parameters": ["list", {"parameter!": "str", "value": "num", "lower": "num",
                                                         "upper": "num", "fold_min": "num", "fold_max": "num",
                                                         "jackknife_std_error": "real", "stable!": "bool"}]}},

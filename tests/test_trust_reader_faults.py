@@ -423,3 +423,30 @@ def test_error_caused_by_a_termination_signal_is_reported_as_the_signal(exc):
         interrupts.reset()
     assert r.exit_code == 143, r.output
     assert r.output.strip() == "nmsctl: terminated (SIGTERM); no partial results were written", r.output
+
+
+@pytest.mark.parametrize("file, root, version, needle", [
+    ("run.xml", "nmsctlRun", "2", "run.xml:2: <nmsctlRun version>: format version 2 is newer than this nmsctl reads (1)"),
+    ("run.xml", "nmsctlRun", "x", "run.xml:2: <nmsctlRun version>: 'x' is not a format version"),
+    ("model.xml", "nmsctlModel", "99", "model.xml:2: <nmsctlModel version>: format version 99 is newer"),
+    ("model.xml", "nmsctlModel", "-1", "<nmsctlModel version>: '-1' is not a format version"),
+    ("model.xml", "nmsctlModel", "nan", "<nmsctlModel version>: 'nan' is not a format version"),
+])
+def test_a_setup_or_model_of_another_format_version_is_exit_2(tmp_path, file, root, version, needle):
+    """The root's version was never read: a file written for a newer nmsctl (whose elements may
+    mean something else) or a typo were read as version 1 without a word."""
+    run_xml = setup_in(tmp_path)
+    text = (tmp_path / file).read_text()
+    old = next(line for line in text.splitlines() if line.startswith(f"<{root}"))
+    assert 'version="1"' in old
+    edit(tmp_path / file, old, old.replace('version="1"', f'version="{version}"'))
+    error_text(*invoke("run", run_xml, "--check"), needle)
+
+
+@pytest.mark.parametrize("version", ['version="1.0"', 'version=" 1 "', ""])
+def test_format_version_1_or_none_reads(tmp_path, version):
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, 'version="1"', version)
+    edit(tmp_path / "model.xml", 'version="1"', version)
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out

@@ -6,6 +6,8 @@ the line, the element, and, for a misspelling, the closest valid name.
 """
 from __future__ import annotations
 
+import math
+
 import os
 import re
 from functools import lru_cache
@@ -115,11 +117,36 @@ def _rewrite(message: str, attributes, parent_allowed=None) -> tuple[str | None,
     return None, message
 
 
-def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Issue]:
-    """Validate ``tree`` against a packaged schema; return every problem as an :class:`Issue`."""
-    schema, attributes, allowed = _schema(schema_name)
-    if schema.validate(tree):
+#: The file format version every nmsctl XML file (setups, models) is written in and read as.
+FORMAT_VERSION = 1
+
+
+def check_format_version(root, path: Path) -> list[Issue]:
+    """The root's ``version`` attribute: absent or :data:`FORMAT_VERSION`; a later version is a
+    file for a newer nmsctl (its elements may mean something this one does not know), anything
+    else a typo."""
+    v = root.get("version")
+    try:
+        number = float(v) if v is not None else FORMAT_VERSION
+    except ValueError:
+        number = math.nan
+    if number == FORMAT_VERSION:  # "1", " 1", "1.0"
         return []
+    where = f"{root.tag} version"
+    if math.isfinite(number) and number > FORMAT_VERSION:
+        return [Issue(path, root.sourceline, where, f"format version {v.strip()} is newer than this nmsctl reads "
+                      f"({FORMAT_VERSION}); upgrade nmsctl, or write the file for version {FORMAT_VERSION}")]
+    return [Issue(path, root.sourceline, where, f"'{v}' is not a format version; use version=\"{FORMAT_VERSION}\" "
+                  "(or leave it out)")]
+
+
+def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Issue]:
+    """Validate ``tree`` against a packaged schema; return every problem as an :class:`Issue`
+    (the root's format version too, :func:`check_format_version`)."""
+    schema, attributes, allowed = _schema(schema_name)
+    version = check_format_version(tree.getroot(), path)
+    if schema.validate(tree):
+        return version
     by_line = {}
     for el in tree.iter():
         if isinstance(el.tag, str):
@@ -137,7 +164,7 @@ def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Iss
                 and issues[-1].element == element):
             continue  # libxml2 reports the bad item, then the whole list: keep the item
         issues.append(Issue(path, err.line or None, element, message))
-    return issues
+    return version + issues
 
 
 def children(element, tag: str):

@@ -363,3 +363,16 @@ def test_orthonormal_extend_of_a_huge_or_tiny_finite_vector_is_silent(scale):
         got = orthonormal_extend(B, v * scale)
     np.testing.assert_allclose(got, orthonormal_extend(B, v / np.linalg.norm(v)), atol=1e-12)
     assert got.shape == (200, 6) and np.allclose(got.T @ got, np.eye(6), atol=1e-12)
+
+
+def test_a_band_above_nyquist_is_said(small_sim, caplog):
+    """bandHigh above the recording's Nyquist frequency is clipped by the filter: a warning says
+    the band applied is not the one asked for (at Nyquist or below: silent)."""
+    emg = small_sim.emg[: 2 * 2048]
+    with caplog.at_level(logging.WARNING, logger="nmsctl"):
+        Decomposer(max_sources=2, band_high=5000.0, **ONE).fit(emg, small_sim.fs)
+    assert any("band_high 5000 Hz is above the Nyquist frequency 1024 Hz" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="nmsctl"):
+        Decomposer(max_sources=2, band_high=1024.0, **ONE).fit(emg, small_sim.fs)
+    assert not any("Nyquist" in r.getMessage() for r in caplog.records)

@@ -433,6 +433,11 @@ class Decomposer:
             line = float(self.powerline)
         elif self.powerline == "auto":
             line = detect_powerline(x, fs)
+        if self.band_high > fs / 2:
+            # the filter clips the band just below Nyquist: say so, the band asked for is not the band applied
+            log.warning("%s: band_high %g Hz is above the Nyquist frequency %g Hz of this recording: the band "
+                        "ends just below %g Hz (set bandHigh <= %g to silence this)", source or "EMG",
+                        self.band_high, fs / 2, fs / 2, fs / 2)
         x = bandpass(x, fs, self.band_low, self.band_high)
         if line:
             x = notch(x, fs, line, max_freq=self.band_high)

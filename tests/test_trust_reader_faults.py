@@ -450,3 +450,19 @@ def test_format_version_1_or_none_reads(tmp_path, version):
     edit(tmp_path / "model.xml", 'version="1"', version)
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
+
+
+def test_report_events_outside_the_trial_are_said(tmp_path):
+    """--events in milliseconds (or of another recording) fell outside every trial: the page said
+    'ignored', the terminal nothing; now a warning with the counts and the times' span."""
+    run_xml = setup_in(tmp_path)
+    code, out = invoke("run", run_xml)
+    assert code == 0, out
+    (tmp_path / "ev.txt").write_text("100\n400\n700\n")
+    code, out = invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep")
+    assert code == 0, out
+    assert "warning: --events: 0 of the 3 cycle start times fall inside trial t1 of run out" in out
+    assert "the times run 100-700" in out and "in seconds" in out
+    (tmp_path / "ev.txt").write_text("0.1\n0.4\n0.7\n")
+    code, out = invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep2")
+    assert code == 0 and "--events:" not in out, out

@@ -99,6 +99,8 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
         for i, run in enumerate(runs):
             run.events = ({t: list(events) for t in run.trials} if events is not None
                           else (setup_events[i] if setup_events else None))
+        if events is not None and warn:
+            _warn_events_outside(runs, events, warn)
         on_page = _place_calibrations(runs, cals, warn)
         rows = [row for r in runs for row in metric_rows(r)]
         links = {}
@@ -158,3 +160,22 @@ def _place_calibrations(runs, cals, warn) -> dict:
         if w and warn:
             warn(w)
     return on_page
+
+
+def _warn_events_outside(runs, events, warn) -> None:
+    """--events times are for every trial: a trial that holds fewer than two of them gets no
+    cycles from them, which the page says; say it on the terminal too, with the counts (times
+    in milliseconds, or from another recording, are the usual cause)."""
+    import numpy as np
+
+    ev = np.asarray(events, float)
+    for run in runs:
+        for tname, trial in run.trials.items():
+            t = np.asarray(trial["time"], float)
+            if not t.size:
+                continue
+            inside = int(np.count_nonzero((ev >= t[0]) & (ev <= t[-1])))
+            if inside < 2:
+                warn(f"--events: {inside} of the {ev.size} cycle start times fall inside trial {tname} of run "
+                     f"{run.name} ({t[0]:g}-{t[-1]:g} s; the times run {ev.min():g}-{ev.max():g}), so it gets no "
+                     "cycles from them; give the times in seconds of that trial's clock")

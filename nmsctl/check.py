@@ -53,6 +53,27 @@ def short_text(text: str, limit: int = 20) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+def input_file_problem(what: str, name: str, path) -> str | None:
+    """Why the input file ``name`` (resolved: ``path``) cannot be read, as a message, or None.
+
+    Too long a name (:func:`path_length_problem`; the name shortened), a folder, something that
+    is not a regular file (a device, a pipe), or nothing there: e.g. ``"model file 'm.xml' is a
+    folder, not a file (looked at /x/m.xml); name the file inside it"``. ``what`` names the
+    file's role (``"model file"``).
+    """
+    reason = path_length_problem(path)
+    if reason:
+        return f"{what} '{short_text(name)}': {reason}"
+    p = Path(path)
+    if p.is_file():
+        return None
+    if p.is_dir():
+        return f"{what} '{name}' is a folder, not a file (looked at {p}); name the file inside it"
+    if p.exists():
+        return f"{what} '{name}' is not a regular file (a device or a pipe: {p}); name a file"
+    return f"{what} '{name}' not found (looked for {p})"
+
+
 def path_length_problem(path) -> str | None:
     """Why the file system cannot hold ``path`` because of its length, or None.
 

@@ -466,3 +466,16 @@ def test_report_events_outside_the_trial_are_said(tmp_path):
     (tmp_path / "ev.txt").write_text("0.1\n0.4\n0.7\n")
     code, out = invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep2")
     assert code == 0 and "--events:" not in out, out
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ("<model>model.xml<", "<model>models<", "run.xml:3: <model>: model file 'models' is a folder, not a file"),
+    ('file="emg.sto"', 'file="models"', "run.xml:8: <excitations>: excitation file 'models' is a folder, not a file"),
+    ('file="id.sto"', 'file="/dev/null"', "<jointMoments>: joint-moment file '/dev/null' is not a regular file"),
+], ids=["model-folder", "excitations-folder", "moments-device"])
+def test_a_folder_or_device_named_as_a_file_is_said_so(tmp_path, old, new, needle):
+    """A folder or /dev/null named as an input file was reported 'not found', which it is not."""
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "models").mkdir()
+    edit(run_xml, old, new)
+    error_text(*invoke("run", run_xml, "--check"), needle)

@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import MAX_EMG_CHANNELS, check_name, path_length_problem, short_text
+from nmsctl.check import MAX_EMG_CHANNELS, check_name, input_file_problem, short_text
 from nmsctl.errors import Issue, SetupError
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
@@ -274,11 +274,9 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
             issues.append(Issue(path, f_el.sourceline, "file", "empty file name; give the EMG file's path"))
         else:
             file = resolve(path, text(f_el))
-            reason = path_length_problem(file)
-            if reason:
-                issues.append(Issue(path, f_el.sourceline, "file", f"EMG file '{short_text(text(f_el))}': {reason}"))
-            elif not file.is_file():
-                issues.append(Issue(path, f_el.sourceline, "file", f"EMG file '{text(f_el)}' not found (looked for {file})"))
+            problem = input_file_problem("EMG file", text(f_el), file)
+            if problem:
+                issues.append(Issue(path, f_el.sourceline, "file", problem))
             elif f_el.get("format") is None and file.suffix.lower() not in (".mat", ".h5", ".hdf5", ".hdf", ".csv", ".txt"):
                 issues.append(Issue(path, f_el.sourceline, "file", f"cannot tell the format of '{file.name}' from its "
                                     "extension; add format=\"otb-mat\", \"hdf5\" or \"csv\""))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_name, path_length_problem, short_text
+from nmsctl.check import check_name, input_file_problem, path_length_problem
 from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
@@ -138,13 +138,11 @@ def load_model_element(root, path: Path, issues: list[Issue], *, override=None):
             raise SetupError.at(model_path, None, None, "model file not found (given with --model)")
     elif model_el is not None:
         model_path = resolve(path, text(model_el))
-        reason = path_length_problem(model_path)
-        if reason:
-            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{short_text(text(model_el))}': {reason}"))
-            return None, None
-        if not model_path.is_file():
-            issues.append(Issue(path, model_el.sourceline, "model", f"model file '{text(model_el)}' not found (looked for "
-                                f"{model_path}); if it is made by `nmsctl calibrate`, run that first (or give --model)"))
+        problem = input_file_problem("model file", text(model_el), model_path)
+        if problem:
+            hint = ("; if it is made by `nmsctl calibrate`, run that first (or give --model)"
+                    if not path_length_problem(model_path) and not model_path.exists() else "")
+            issues.append(Issue(path, model_el.sourceline, "model", problem + hint))
             return None, None
     else:
         return None, None
@@ -183,11 +181,9 @@ def _trial_files(trial: Trial) -> list[Path]:
 
 def _file(el, attr, path, issues, what):
     p = resolve(path, el.get(attr))
-    reason = path_length_problem(p)
-    if reason:
-        issues.append(Issue(path, el.sourceline, el.tag, f"{what} file '{short_text(el.get(attr))}': {reason}"))
-    elif not p.is_file():
-        issues.append(Issue(path, el.sourceline, el.tag, f"{what} file '{el.get(attr)}' not found (looked for {p})"))
+    problem = input_file_problem(f"{what} file", el.get(attr), p)
+    if problem:
+        issues.append(Issue(path, el.sourceline, el.tag, problem))
     return p
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from nmsctl.check import closest, path_length_problem, short_text, suggestion  # noqa: F401 (re-exported)
+from nmsctl.check import closest, input_file_problem, path_length_problem, short_text, suggestion  # noqa: F401 (re-exported)
 from nmsctl.errors import Issue
 from nmsctl.safexml import _PARSER_OPTIONS, parse_xml  # noqa: F401 (re-exported)
 
@@ -210,10 +210,7 @@ def missing_files(root, path: Path) -> list[Issue]:
         if el.tag == "model" and text(el):
             named.append(("model", text(el)))
         for what, value in named:
-            target = resolve(path, value)
-            reason = path_length_problem(target)
-            if reason:
-                issues.append(Issue(path, el.sourceline, el.tag, f"{what} '{short_text(value)}': {reason}"))
-            elif not target.is_file():
-                issues.append(Issue(path, el.sourceline, el.tag, f"{what} '{value}' not found (looked for {target})"))
+            problem = input_file_problem(what, value, resolve(path, value))
+            if problem:
+                issues.append(Issue(path, el.sourceline, el.tag, problem))
     return issues

@@ -479,3 +479,23 @@ def test_a_folder_or_device_named_as_a_file_is_said_so(tmp_path, old, new, needl
     (tmp_path / "models").mkdir()
     edit(run_xml, old, new)
     error_text(*invoke("run", run_xml, "--check"), needle)
+
+
+@pytest.mark.parametrize("encode", [lambda t: t.encode("utf-16"), lambda t: t.encode("utf-16-be").join([b"\xfe\xff", b""]),
+                                    lambda t: t.replace("\n", "\r").encode()],
+                         ids=["utf16-le", "utf16-be", "cr-line-ends"])
+def test_sto_saved_as_utf16_or_with_cr_line_ends_reads(tmp_path, encode):
+    """A .sto saved as UTF-16 or with classic-Mac CR line ends was 'unrecognised table'; the same
+    table now, line numbers as in the file."""
+    from nmsctl.io.sto import read_table
+
+    text = "emg\nversion=1\nnRows=3\nnColumns=2\ninDegrees=no\nendheader\ntime\ta\n0\t1\n0.1\t2\n0.2\t3\n"
+    (tmp_path / "plain.sto").write_text(text)
+    (tmp_path / "x.sto").write_bytes(encode(text))
+    a, b = read_table(tmp_path / "plain.sto"), read_table(tmp_path / "x.sto")
+    assert a.labels == b.labels and (a.data == b.data).all() and (a.time == b.time).all()
+    (tmp_path / "bad.sto").write_bytes(encode(text.replace("0.1\t2", "0.1\tzz")))
+    from nmsctl.errors import DataFileError
+
+    with pytest.raises(DataFileError, match=r"bad.sto:9"):
+        read_table(tmp_path / "bad.sto")

@@ -344,12 +344,22 @@ def _read_text(path: Path) -> str:
     except PermissionError:
         raise DataFileError.at(path, None, None, "cannot be read (permission denied); "
                                "check its permissions") from None
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        # Headers written on Windows are sometimes Latin-1 (e.g. a degree sign); numbers are
-        # ASCII either way.
-        return raw.decode("latin-1")
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # saved as UTF-16 (a Windows editor): read it as such
+        try:
+            text = raw.decode("utf-16")
+        except UnicodeDecodeError as e:
+            raise DataFileError.at(path, None, None, f"starts as UTF-16 text but is not ({e.reason}); save it as "
+                                   "UTF-8") from None
+    else:
+        try:
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError:
+            # Headers written on Windows are sometimes Latin-1 (e.g. a degree sign); numbers are
+            # ASCII either way.
+            text = raw.decode("latin-1")
+    if "\r" in text and "\n" not in text:  # classic Mac line ends: one line per CR
+        text = text.replace("\r", "\n")
+    return text
 
 
 def _lines(text: str, pos: int = 0, lineno: int = 1):

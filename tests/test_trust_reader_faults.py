@@ -499,3 +499,9 @@ def test_sto_saved_as_utf16_or_with_cr_line_ends_reads(tmp_path, encode):
 
     with pytest.raises(DataFileError, match=r"bad.sto:9"):
         read_table(tmp_path / "bad.sto")
+
+
+def test_help_of_an_unbounded_float_option_has_no_none():
+    """--node-spacing's help read '[default: 5.0; x<=None]'."""
+    code, out = invoke("import-osim", "--help")
+    assert code == 0 and "None" not in out and "[default: 5.0; finite]" in out, out

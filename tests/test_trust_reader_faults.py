@@ -505,3 +505,12 @@ def test_help_of_an_unbounded_float_option_has_no_none():
     """--node-spacing's help read '[default: 5.0; x<=None]'."""
     code, out = invoke("import-osim", "--help")
     assert code == 0 and "None" not in out and "[default: 5.0; finite]" in out, out
+
+
+def test_a_channel_listed_twice_for_one_mtu_is_exit_2(tmp_path):
+    """<mtu name="extensor"><channel>ext</channel><channel>ext</channel></mtu> counted the channel
+    twice without a word."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<channel weight="1">ext</channel>', '<channel weight="1">ext</channel><channel>ext</channel>')
+    error_text(*invoke("run", run_xml, "--check"), "<channel>: channel 'ext' is listed twice for MTU 'extensor'",
+               "list it once")

@@ -244,9 +244,14 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                                     f"twice (also line {mapped_at[m.get('name')]}); give one <mtu> with a <channel> "
                                     "for each channel it takes"))
             mapped_at.setdefault(m.get("name"), m.sourceline)
-            chans = []
+            chans, chan_at = [], {}
             for c in children(m, "channel"):
                 w = _number(c, "weight", 1.0, path, issues, 0.0, None, low_open=False)
+                if text(c) in chan_at:  # it would count twice, silently
+                    issues.append(Issue(path, c.sourceline, "channel", f"channel '{text(c)}' is listed twice for MTU "
+                                        f"'{m.get('name')}' (also line {chan_at[text(c)]}); list it once (with "
+                                        "weight=\"...\" for more weight)"))
+                chan_at.setdefault(text(c), c.sourceline)
                 chans.append((text(c), 1.0 if w is None else w))
             if model is not None and m.get("name") not in model.mtu_names:
                 issues.append(Issue(path, m.sourceline, "mtu", f"MTU '{m.get('name')}' is not in the model{suggestion(m.get('name'), model.mtu_names)}"))

@@ -155,3 +155,17 @@ def test_shipped_setups_are_valid():
     for p in sorted((REPO / "setups").glob("decompose_*.xml")):
         s = read_decompose_setup(p)
         assert s.grids and all(g.file.is_file() for g in s.grids), p
+
+
+@pytest.mark.parametrize("file, fmt, bad", [("data/rec.h5", "", True), ("data/rec.h5", ' format="hdf5"', True),
+                                            ("data/rec.mat", "", False), ("data/rec.h5", ' format="otb-mat"', False)])
+def test_select_is_for_multi_grid_otb_files_only(tmp_path, file, fmt, bad):
+    """select= was silently ignored for an HDF5 or CSV file (one grid)."""
+    (tmp_path / "data").mkdir()
+    (tmp_path / file).write_bytes(b"")
+    p = write(tmp_path, f'<grid name="vl"><file{fmt} select="2">{file}</file></grid>')
+    if bad:
+        with pytest.raises(SetupError, match=r'd.xml:3: <file>: select="2" picks a grid of a multi-grid OTBiolab\+'):
+            read_decompose_setup(p)
+    else:
+        assert read_decompose_setup(p).grids[0].select == "2"

@@ -286,6 +286,13 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
             if fs is not None and not fs > 0:
                 issues.append(Issue(path, f_el.sourceline, "file", f"fs=\"{f_el.get('fs')}\" must be a positive sampling rate in Hz"))
         select = f_el.get("select")
+        suffix = Path(text(f_el)).suffix.lower()
+        kind = fmt or ("otb-mat" if suffix == ".mat" else "hdf5" if suffix in (".h5", ".hdf5", ".hdf") else
+                       "csv" if suffix in (".csv", ".txt") else None)
+        if select is not None and kind in ("hdf5", "csv"):  # only OTBiolab+ files hold several grids
+            issues.append(Issue(path, f_el.sourceline, "file", f"select=\"{select}\" picks a grid of a multi-grid "
+                                f"OTBiolab+ .mat file, but this file is {kind} (one grid): it would be ignored; "
+                                "remove it"))
     layout = {}
     l_el = once(el, "layout", path, issues)
     if l_el is not None:

@@ -514,3 +514,10 @@ def test_a_channel_listed_twice_for_one_mtu_is_exit_2(tmp_path):
     edit(run_xml, '<channel weight="1">ext</channel>', '<channel weight="1">ext</channel><channel>ext</channel>')
     error_text(*invoke("run", run_xml, "--check"), "<channel>: channel 'ext' is listed twice for MTU 'extensor'",
                "list it once")
+
+
+def test_simulate_muscle_name_is_checked_before_it_is_stored(tmp_path):
+    """--muscle ../x was stored in the file (later used to name folders and files)."""
+    error_text(*invoke("simulate", "hdemg", "--muscle", "../x", "--duration", "2", "-o", tmp_path / "s.h5"),
+               "<--muscle>: muscle name '../x' contains a path separator")
+    assert list(tmp_path.iterdir()) == []

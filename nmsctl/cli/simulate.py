@@ -43,6 +43,10 @@ def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, power
     from nmsctl.setup.xml import suggestion
     from nmsctl.simulate.hdemg import simulate_hdemg, write_simulation
 
+    from nmsctl.check import check_name
+
+    # the muscle name is stored in the file and later names folders and files (decompose, analyze)
+    check_name(muscle, "muscle name", element="--muscle")
     grid = GridLayout.from_code(grid_code)
     if grid is None:
         raise InputError([Issue(None, None, "--grid", f"unknown grid code '{grid_code}'{suggestion(grid_code.upper(), list(KNOWN_GRIDS))} "

@@ -1381,6 +1381,24 @@ def test_an_mtu_in_no_dof_without_a_spline_is_exit_2_before_the_run(runner, setu
     assert r.exit_code == 0, r.output
 
 
+def test_an_mtu_in_no_dof_is_checked_like_the_others_when_the_run_simulates_it(runner, setup):
+    """A run without <dofs> simulates every MTU, also one spanning no DOF, but the setup checks
+    (shape factor vs the activation model) looked only at MTUs in a DOF: an internal ValueError
+    after loading; now exit 2 naming the model line and the MTU."""
+    model = setup.parent / "model.xml"
+    text = model.read_text()
+    extensor = text.split('<mtu name="extensor">')[1].split("</mtu>")[0]
+    spline = text.split('<mtu name="extensor">')[2].split("</mtu>")[0]
+    text = text.replace("</mtuSet>", '<mtu name="spare">' + extensor.replace("<shapeFactor>-0.5<", "<shapeFactor>0.05<")
+                        + "</mtu>\n  </mtuSet>")
+    model.write_text(text.replace("</bsplines>", f'  <mtu name="spare">{spline}</mtu>\n    </bsplines>'))
+    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
+    error_line(r, 2, f"{model}:", "<mtu 'spare'>: shapeFactor = 0.05 is outside the range for exponential activation")
+    assert not (setup.parent / "o").exists()
+
+
 def test_replicate_values_must_be_the_files_calibrated_attributes(runner, setup):
     """A replicate giving no value for one of the calibrated attributes (the file's "attributes")
     of an MTU silently kept the model's value there, as a missing MTU did: a narrower band. With

@@ -90,7 +90,9 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
             if d.name in (dofs or model.dof_names):
                 check_name(d.name, "DOF name", path=model.path, line=d.line, element=f"dof name='{d.name}'", issues=issues)
         lo, hi = SHAPE_FACTOR_RANGES[activation]
-        used = model.subset([d for d in (dofs or model.dof_names) if d in model.dof_names]).mtus
+        # the MTUs the run simulates: those of its <dofs>, else every MTU of the model (also one
+        # that spans no DOF), so the checks below cover exactly what runs
+        used = model.subset([d for d in dofs if d in model.dof_names]).mtus if dofs else model.mtus
         for m in used:
             if not (lo < m.shape_factor < hi or (activation == "exponential" and m.shape_factor == 0.0)
                     or (activation == "piecewise" and m.shape_factor == hi)):

@@ -521,3 +521,21 @@ def test_simulate_muscle_name_is_checked_before_it_is_stored(tmp_path):
     error_text(*invoke("simulate", "hdemg", "--muscle", "../x", "--duration", "2", "-o", tmp_path / "s.h5"),
                "<--muscle>: muscle name '../x' contains a path separator")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_memory_exhausted_is_one_line_and_exit_3():
+    """A MemoryError (a recording or grid too large for this machine) was an 'internal error'."""
+    import click
+
+    from nmsctl.cli.common import error_boundary
+
+    @click.command()
+    @error_boundary
+    def big():
+        raise MemoryError()
+
+    r = CliRunner().invoke(big, [])
+    assert r.exit_code == 3, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("nmsctl: error: not enough memory for this work")
+    assert "no partial results were written" in lines[0] and "internal error" not in r.output

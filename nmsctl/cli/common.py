@@ -79,8 +79,14 @@ def error_boundary(func):
 
 
 def _report_exception(exc: Exception) -> None:
-    """Print an exception that escaped a command and exit: 3 for a full disk and the like, else 1
-    (an internal error; re-raised for the traceback with -vv)."""
+    """Print an exception that escaped a command and exit: 3 for a full disk, an exhausted memory
+    and the like, else 1 (an internal error; re-raised for the traceback with -vv)."""
+    if isinstance(exc, MemoryError):
+        # a resource limit, like a full disk: nothing was committed (results appear whole or not)
+        click.echo("nmsctl: error: not enough memory for this work (a recording, trial or grid this large needs "
+                   "more; use a machine with more memory, a shorter time range or fewer channels); no partial "
+                   "results were written", err=True)
+        sys.exit(3)
     if isinstance(exc, OSError):
         from nmsctl.io.commit import describe_os_error
 

@@ -539,3 +539,18 @@ def test_memory_exhausted_is_one_line_and_exit_3():
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("nmsctl: error: not enough memory for this work")
     assert "no partial results were written" in lines[0] and "internal error" not in r.output
+
+
+@pytest.mark.parametrize("content, needle", [
+    (b"time,a,b\n0,1,2\n", "x.csv:2: column 'time': only one row of samples"),
+    (b"time,a,b\n0,1,2\n0.001,2,3 # caf\xe9\n", "x.csv:3: byte b'\\xe9' at offset 30 is not valid UTF-8"),
+], ids=["one-row", "latin1"])
+def test_csv_emg_messages_say_what_is_wrong(tmp_path, content, needle):
+    """A one-row CSV said 'time must increase'; a non-UTF-8 one 'not a text file' with no line."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    (tmp_path / "x.csv").write_bytes(content)
+    with pytest.raises(DataFileError) as e:
+        read_emg(tmp_path / "x.csv")
+    assert needle in str(e.value), str(e.value)

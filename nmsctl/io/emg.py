@@ -572,7 +572,7 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
             if placed.size != np.unique(placed).size or placed.size != n_ch:
                 dup = placed.size != np.unique(placed).size
                 raise _err(path, "'/emg' attribute grid_layout",
-                           (f"grid_layout lists a channel twice" if dup else
+                           ("grid_layout lists a channel twice" if dup else
                             f"grid_layout places {placed.size} electrodes but /emg has {n_ch} channels")
                            + "; every channel must appear exactly once (-1 marks positions without an electrode)")
             ied = None
@@ -674,10 +674,14 @@ def _is_number(tok: str) -> bool:
 
 
 def _read_csv(path, given_fs) -> EmgRecording:
+    raw = path.read_bytes()
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise _err(path, None, "not a text file; CSV EMG must be plain text (one column per channel)") from None
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        raise DataFileError([Issue(path, line, None, f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
+                                   "valid UTF-8: CSV EMG must be plain text (one column per channel); save it as "
+                                   "UTF-8")]) from None
     lines = text.splitlines()
     first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
     if first is None:
@@ -756,9 +760,12 @@ def _read_csv(path, given_fs) -> EmgRecording:
     if tcol is not None:
         t = rows[:, tcol]
         dt = np.diff(t)
-        if len(dt) == 0 or not np.all(np.isfinite(dt)) or np.any(dt <= 0):
-            bad = int(np.flatnonzero(~(dt > 0))[0]) + 1 if len(dt) else 0
-            raise DataFileError([Issue(path, body[bad][0] if len(dt) else None, f"column '{header[tcol]}'",
+        if len(dt) == 0:
+            raise DataFileError([Issue(path, body[0][0], f"column '{header[tcol]}'", "only one row of samples; a "
+                                       "recording needs many (at least 1 s of EMG)")])
+        if not np.all(np.isfinite(dt)) or np.any(dt <= 0):
+            bad = int(np.flatnonzero(~(dt > 0))[0]) + 1
+            raise DataFileError([Issue(path, body[bad][0], f"column '{header[tcol]}'",
                                        "time must increase from row to row")])
         fs_t = 1.0 / float(np.median(dt))
         if np.max(np.abs(dt - np.median(dt))) > 0.01 * np.median(dt):

@@ -109,3 +109,16 @@ def test_calibrations_among_the_setups_count_as_calibration(cohort, tmp_path):
     r = CliRunner().invoke(cli, ["report", str(cohort / "cal_x"), str(cohort / "cal_y.xml"), "-o", str(tmp_path / "n")])
     assert r.exit_code == 2 and "no run among SETUPS" in r.output, r.output
     assert not (tmp_path / "n").exists()
+
+
+def test_results_override_applies_to_the_one_run_setup(cohort, tmp_path):
+    """--results was silently ignored as soon as SETUPS held more than one item (e.g. a run setup
+    and its calibration); it now applies to the one run setup, and is refused for several runs."""
+    r = CliRunner().invoke(cli, ["report", str(cohort / "run.xml"), str(cohort / "cal_x"), "--results",
+                                 str(cohort / "run_cal_x"), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    assert f"{cohort / 'cal_x' / 'calibration.json'}" in (tmp_path / "rep" / "run_cal_x.html").read_text()
+    r = CliRunner().invoke(cli, ["report", str(cohort / "run_cal_x"), str(cohort / "run_cal_y"), "--results",
+                                 str(cohort / "run_cal_x"), "-o", str(tmp_path / "rep2")])
+    assert r.exit_code == 2 and "<--results>: names the results directory of a single run setup" in r.output, r.output
+    assert not (tmp_path / "rep2").exists()

@@ -80,7 +80,7 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     from nmsctl.errors import InputError, Issue
     from nmsctl.setup.xml import parse_xml
 
-    dirs, setup_events, calibrations = [], [], list(calibration)
+    dirs, setup_events, calibrations, run_setups = [], [], list(calibration), []
     for s in setups:
         p = Path(s)
         if p.is_dir():
@@ -95,12 +95,18 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
 
             calibrations.append(read_calibration_setup(p).results_dir / "calibration.json")
             continue
-        setup = read_run_setup(s, results_dir=results_override if len(setups) == 1 else None)
-        dirs.append(setup.results_dir)
+        run_setups.append(len(dirs))
+        dirs.append(s)
         setup_events.append(cycle_starts_from_setup(s) or None)
     if not dirs:
         raise InputError([Issue(None, None, "report", "no run among SETUPS (only calibrations); name the run setups "
                                 "or results directories to report, with the calibrations beside them")])
+    if results_override is not None and (len(dirs) != 1 or not run_setups):
+        raise InputError([Issue(None, None, "--results", f"names the results directory of a single run setup, but "
+                                f"SETUPS hold {len(dirs)} runs ({len(run_setups)} of them setups); give the results "
+                                "directories themselves as SETUPS instead")])
+    for k in run_setups:
+        dirs[k] = read_run_setup(dirs[k], results_dir=results_override).results_dir
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:

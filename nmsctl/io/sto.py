@@ -357,9 +357,13 @@ def _read_text(path: Path) -> str:
             # Headers written on Windows are sometimes Latin-1 (e.g. a degree sign); numbers are
             # ASCII either way.
             text = raw.decode("latin-1")
-    if "\r" in text and "\n" not in text:  # classic Mac line ends: one line per CR
-        text = text.replace("\r", "\n")
+    if "\r" in text and _LONE_CR.search(text):  # classic Mac line ends, also mixed with LF/CRLF ones
+        text = _LINE_END.sub("\n", text)  # one line per CR, LF or CRLF, as an editor shows them
     return text
+
+
+_LONE_CR = re.compile(r"\r(?!\n)")
+_LINE_END = re.compile(r"\r\n?")
 
 
 def _lines(text: str, pos: int = 0, lineno: int = 1):

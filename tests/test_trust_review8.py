@@ -1,0 +1,28 @@
+"""Faults found reviewing the latest reader and setup changes: each test names what went wrong."""
+from __future__ import annotations
+
+import pytest
+
+from badinput import edit, error_text, invoke, setup_in
+
+STO = "emg\nversion=1\nnRows=3\nnColumns=2\ninDegrees=no\nendheader\ntime\ta\n0\t1\n0.1\t2\n0.2\t3\n"
+
+
+@pytest.mark.parametrize("mix", ["cr-header", "cr-one-data-line", "cr-data"])
+def test_sto_with_mixed_cr_and_lf_line_ends_reads(tmp_path, mix):
+    """A .sto whose lines end partly in CR, partly in LF (edited with two editors) was 'unrecognised
+    table' or 'expected 2 values, found 4': only all-CR files were read."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.sto import read_table
+
+    lines = STO.split("\n")
+    joined = {"cr-header": "\r".join(lines[:6]) + "\r" + "\n".join(lines[6:]),
+              "cr-one-data-line": "\n".join(lines[:8]) + "\r" + "\n".join(lines[8:]),
+              "cr-data": "\r\n".join(lines[:7]) + "\r\n" + "\r".join(lines[7:])}[mix]
+    (tmp_path / "plain.sto").write_text(STO)
+    (tmp_path / "x.sto").write_bytes(joined.encode())
+    a, b = read_table(tmp_path / "plain.sto"), read_table(tmp_path / "x.sto")
+    assert a.labels == b.labels and (a.data == b.data).all() and (a.time == b.time).all()
+    (tmp_path / "bad.sto").write_bytes(joined.replace("0.1\t2", "0.1\tzz").encode())
+    with pytest.raises(DataFileError, match=r"bad.sto:9"):
+        read_table(tmp_path / "bad.sto")

@@ -26,3 +26,15 @@ def test_sto_with_mixed_cr_and_lf_line_ends_reads(tmp_path, mix):
     (tmp_path / "bad.sto").write_bytes(joined.replace("0.1\t2", "0.1\tzz").encode())
     with pytest.raises(DataFileError, match=r"bad.sto:9"):
         read_table(tmp_path / "bad.sto")
+
+
+@pytest.mark.parametrize("ends", ["\r", "\r\n"], ids=["cr", "crlf"])
+def test_csv_emg_non_utf8_byte_names_its_line_with_cr_line_ends(tmp_path, ends):
+    """The line of a non-UTF-8 byte was counted by LF only: a CR-only CSV said line 1 for line 3."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    (tmp_path / "x.csv").write_bytes(ends.join(["time,a,b", "0,1,2", "0.001,2,3 # caf\xe9", ""]).encode("latin-1"))
+    with pytest.raises(DataFileError) as e:
+        read_emg(tmp_path / "x.csv")
+    assert "x.csv:3: byte b'\\xe9'" in str(e.value), str(e.value)

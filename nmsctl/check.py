@@ -10,6 +10,7 @@ failure (so a parser can report all problems at once); without a list they raise
 from __future__ import annotations
 
 import difflib
+import errno
 import math
 import os
 import re
@@ -57,7 +58,8 @@ def input_file_problem(what: str, name: str, path) -> str | None:
     """Why the input file ``name`` (resolved: ``path``) cannot be read, as a message, or None.
 
     Too long a name (:func:`path_length_problem`; the name shortened), a folder, something that
-    is not a regular file (a device, a pipe), or nothing there: e.g. ``"model file 'm.xml' is a
+    is not a regular file (a device, a pipe), a broken symbolic link (its target gone, or a
+    loop), or nothing there: e.g. ``"model file 'm.xml' is a
     folder, not a file (looked at /x/m.xml); name the file inside it"``. ``what`` names the
     file's role (``"model file"``).
     """
@@ -71,6 +73,19 @@ def input_file_problem(what: str, name: str, path) -> str | None:
         return f"{what} '{name}' is a folder, not a file (looked at {p}); name the file inside it"
     if p.exists():
         return f"{what} '{name}' is not a regular file (a device or a pipe: {p}); name a file"
+    if p.is_symlink():  # there, but what it points to is not
+        try:
+            p.resolve(strict=True)
+            loop = False
+        except RuntimeError:  # Python < 3.13
+            loop = True
+        except OSError as e:
+            loop = e.errno == errno.ELOOP
+        if loop:
+            return (f"{what} '{name}' is a symbolic link that leads back to itself ({p}); point it at "
+                    "the file, or name the file")
+        return (f"{what} '{name}' is a symbolic link to {os.readlink(p)}, which does not exist ({p}); "
+                "point it at the file, or name the file")
     return f"{what} '{name}' not found (looked for {p})"
 
 

@@ -38,3 +38,20 @@ def test_csv_emg_non_utf8_byte_names_its_line_with_cr_line_ends(tmp_path, ends):
     with pytest.raises(DataFileError) as e:
         read_emg(tmp_path / "x.csv")
     assert "x.csv:3: byte b'\\xe9'" in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("kind", ["dangling", "loop"])
+def test_a_broken_symbolic_link_named_as_a_file_is_said_so(tmp_path, kind):
+    """A symbolic link whose target is gone (or a loop of links) was reported 'not found', while
+    `ls` shows the name there."""
+    run_xml = setup_in(tmp_path)
+    if kind == "dangling":
+        (tmp_path / "gone.sto").symlink_to(tmp_path / "moved" / "emg.sto")
+        needle = f"is a symbolic link to {tmp_path / 'moved' / 'emg.sto'}, which does not exist"
+    else:
+        (tmp_path / "gone.sto").symlink_to(tmp_path / "other.sto")
+        (tmp_path / "other.sto").symlink_to(tmp_path / "gone.sto")
+        needle = "is a symbolic link that leads back to itself"
+    edit(run_xml, 'file="emg.sto"', 'file="gone.sto"')
+    out = error_text(*invoke("run", run_xml, "--check"), "<excitations>: excitation file 'gone.sto' " + needle)
+    assert "not found" not in out, out

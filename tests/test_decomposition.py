@@ -365,14 +365,17 @@ def test_orthonormal_extend_of_a_huge_or_tiny_finite_vector_is_silent(scale):
     assert got.shape == (200, 6) and np.allclose(got.T @ got, np.eye(6), atol=1e-12)
 
 
-def test_a_band_above_nyquist_is_said(small_sim, caplog):
-    """bandHigh above the recording's Nyquist frequency is clipped by the filter: a warning says
-    the band applied is not the one asked for (at Nyquist or below: silent)."""
+@pytest.mark.parametrize("band_high, clipped", [(5000.0, True), (1024.0, True), (1000.0, True), (972.8, False)])
+def test_a_band_above_nyquist_is_said(small_sim, caplog, band_high, clipped):
+    """bandHigh above what the filter applies (it clips at 0.95 of the Nyquist frequency, 972.8 Hz
+    at 2048 Hz) is said: the band applied is not the one asked for. bandHigh 1000 or 1024 (at
+    Nyquist) was clipped without a word, the warning's own advice 'bandHigh <= 1024' too."""
     emg = small_sim.emg[: 2 * 2048]
     with caplog.at_level(logging.WARNING, logger="nmsctl"):
-        Decomposer(max_sources=2, band_high=5000.0, **ONE).fit(emg, small_sim.fs)
-    assert any("band_high 5000 Hz is above the Nyquist frequency 1024 Hz" in r.getMessage() for r in caplog.records)
-    caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="nmsctl"):
-        Decomposer(max_sources=2, band_high=1024.0, **ONE).fit(emg, small_sim.fs)
-    assert not any("Nyquist" in r.getMessage() for r in caplog.records)
+        Decomposer(max_sources=2, band_high=band_high, **ONE).fit(emg, small_sim.fs)
+    said = [r.getMessage() for r in caplog.records if "Nyquist" in r.getMessage()]
+    if clipped:
+        assert len(said) == 1 and f"band_high {band_high:g} Hz is above" in said[0], said
+        assert "the band ends at 972.8 Hz" in said[0] and "bandHigh <= 972.8" in said[0], said
+    else:
+        assert not said, said

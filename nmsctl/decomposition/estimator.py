@@ -37,8 +37,9 @@ from nmsctl.decomposition._threads import blas_threads, resolve_threads
 from nmsctl.decomposition.agreement import tolerance_samples
 from nmsctl.decomposition.duplicates import is_duplicate, remove_duplicates
 from nmsctl.decomposition.ica import CONTRASTS, fixed_point, orthonormal_extend
-from nmsctl.decomposition.preprocessing import (bandpass, choose_extension_factor,
-                                                detect_bad_channels, detect_powerline, notch)
+from nmsctl.decomposition.preprocessing import (MAX_EDGE_SHARE, applied_band_high, bandpass,
+                                                choose_extension_factor, detect_bad_channels, detect_powerline,
+                                                notch)
 from nmsctl.decomposition.refine import reestimate, refine, spike_triggered_vector
 from nmsctl.decomposition.spikes import classify_spikes, isi_cov, pulse_to_noise_ratio
 from nmsctl.decomposition.whitening import extended_covariance, whiten, whitening_matrix
@@ -433,11 +434,13 @@ class Decomposer:
             line = float(self.powerline)
         elif self.powerline == "auto":
             line = detect_powerline(x, fs)
-        if self.band_high > fs / 2:
-            # the filter clips the band just below Nyquist: say so, the band asked for is not the band applied
-            log.warning("%s: band_high %g Hz is above the Nyquist frequency %g Hz of this recording: the band "
-                        "ends just below %g Hz (set bandHigh <= %g to silence this)", source or "EMG",
-                        self.band_high, fs / 2, fs / 2, fs / 2)
+        high = applied_band_high(self.band_high, fs)
+        if self.band_high > high:
+            # the filter clips the band below Nyquist: say so, the band asked for is not the band applied
+            log.warning("%s: band_high %g Hz is above %g Hz, %g of the Nyquist frequency %g Hz of this "
+                        "recording, the highest edge the filter applies: the band ends at %g Hz (set "
+                        "bandHigh <= %g to silence this)", source or "EMG", self.band_high, high,
+                        MAX_EDGE_SHARE, fs / 2, high, high)
         x = bandpass(x, fs, self.band_low, self.band_high)
         if line:
             x = notch(x, fs, line, max_freq=self.band_high)

@@ -12,6 +12,17 @@ from scipy import signal
 __all__ = ["bandpass", "detect_powerline", "notch", "detect_bad_channels", "choose_extension_factor"]
 
 
+#: The highest band edge the filters apply, as a share of the Nyquist frequency (a Butterworth
+#: edge at Nyquist itself is not realisable).
+MAX_EDGE_SHARE = 0.95
+
+
+def applied_band_high(high: float, fs: float) -> float:
+    """The upper band edge :func:`bandpass` applies for ``high`` at ``fs`` Hz: ``high`` itself, or
+    :data:`MAX_EDGE_SHARE` of the Nyquist frequency when above that."""
+    return min(high, MAX_EDGE_SHARE * fs / 2.0)
+
+
 def bandpass(x, fs: float, low: float = 20.0, high: float = 500.0, order: int = 2) -> np.ndarray:
     """Zero-phase Butterworth band-pass along the last axis.
 
@@ -22,7 +33,8 @@ def bandpass(x, fs: float, low: float = 20.0, high: float = 500.0, order: int = 
     fs : float
         Sampling rate in Hz.
     low, high : float
-        Pass band in Hz; ``high`` is clipped just below Nyquist. ``low <= 0`` gives a low-pass.
+        Pass band in Hz; ``high`` is clipped to :func:`applied_band_high` (0.95 of Nyquist).
+        ``low <= 0`` gives a low-pass.
     order : int
         Order of each edge (the band-pass has ``2 * order`` poles, run forwards and backwards).
 
@@ -31,8 +43,7 @@ def bandpass(x, fs: float, low: float = 20.0, high: float = 500.0, order: int = 
     ndarray, float64, same shape as ``x``
     """
     x = np.asarray(x, dtype=np.float64)
-    nyq = fs / 2.0
-    high = min(high, 0.95 * nyq)
+    high = applied_band_high(high, fs)
     if low > 0:
         sos = signal.butter(order, [low, high], btype="bandpass", fs=fs, output="sos")
     else:

@@ -55,3 +55,17 @@ def test_a_broken_symbolic_link_named_as_a_file_is_said_so(tmp_path, kind):
     edit(run_xml, 'file="emg.sto"', 'file="gone.sto"')
     out = error_text(*invoke("run", run_xml, "--check"), "<excitations>: excitation file 'gone.sto' " + needle)
     assert "not found" not in out, out
+
+
+@pytest.mark.parametrize("band_low", [980.0, 1023.0])
+def test_band_low_above_the_filters_highest_edge_is_an_input_error(band_low):
+    """bandLow between 0.95 of Nyquist (the highest edge the filter applies) and Nyquist passed the
+    check, then scipy raised 'Wn[0] must be less than Wn[1]' (an internal error)."""
+    import numpy as np
+
+    from nmsctl.decomposition import Decomposer
+    from nmsctl.errors import InputError
+
+    emg = np.random.default_rng(0).standard_normal((4096, 8))
+    with pytest.raises(InputError, match=r"band_low .* Hz is not below 972.8 Hz, the highest band edge"):
+        Decomposer(max_sources=2, band_low=band_low, band_high=2000.0).fit(emg, 2048.0)

@@ -262,8 +262,10 @@ class Decomposer:
 
         if not (0 <= self.band_low < self.band_high):
             bad("band", f"band {self.band_low:g}-{self.band_high:g} Hz: need 0 <= low < high")
-        elif self.band_low >= fs / 2:
-            bad("band", f"band_low {self.band_low:g} Hz is above the Nyquist frequency {fs / 2:g} Hz")
+        elif self.band_low >= applied_band_high(self.band_high, fs):
+            bad("band", f"band_low {self.band_low:g} Hz is not below {applied_band_high(self.band_high, fs):g} Hz, "
+                f"the highest band edge the filter applies at {fs:g} Hz ({MAX_EDGE_SHARE:g} of the Nyquist "
+                f"frequency {fs / 2:g} Hz, or band_high); lower bandLow")
         if self.contrast not in CONTRASTS:
             bad("contrast", f"unknown contrast '{self.contrast}' (choose one of {', '.join(CONTRASTS)})")
         if self.deflation not in ("peel", "delays", "vector"):

@@ -69,3 +69,14 @@ def test_band_low_above_the_filters_highest_edge_is_an_input_error(band_low):
     emg = np.random.default_rng(0).standard_normal((4096, 8))
     with pytest.raises(InputError, match=r"band_low .* Hz is not below 972.8 Hz, the highest band edge"):
         Decomposer(max_sources=2, band_low=band_low, band_high=2000.0).fit(emg, 2048.0)
+
+
+def test_report_reads_a_run_setup_before_its_cycle_starts(tmp_path):
+    """report read <cycleStarts> of a run setup before the run-setup reader had validated it: a setup
+    for a newer nmsctl (or with a misspelled element) was refused for its cycle start times, the
+    reason itself unsaid."""
+    run_xml = setup_in(tmp_path)
+    edit(run_xml, '<timeRange start="0.1" end="0.9"/>', '<timeRange start="0.1" end="0.9"/><cycleStarts>0.2, 0.5</cycleStarts>')
+    edit(run_xml, '<nmsctlRun version="1">', '<nmsctlRun version="2">')
+    out = error_text(*invoke("report", run_xml, "-o", tmp_path / "rep"), "format version 2 is newer than this nmsctl")
+    assert "cycle start time" not in out, out

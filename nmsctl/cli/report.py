@@ -97,7 +97,7 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
             continue
         run_setups.append(len(dirs))
         dirs.append(s)
-        setup_events.append(cycle_starts_from_setup(s) or None)
+        setup_events.append(None)  # its <cycleStarts>, once the run-setup reader has validated it
     if not dirs:
         raise InputError([Issue(None, None, "report", "no run among SETUPS (only calibrations); name the run setups "
                                 "or results directories to report, with the calibrations beside them")])
@@ -106,7 +106,9 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
                                 f"SETUPS hold {len(dirs)} runs ({len(run_setups)} of them setups); give the results "
                                 "directories themselves as SETUPS instead")])
     for k in run_setups:
-        dirs[k] = read_run_setup(dirs[k], results_dir=results_override).results_dir
+        s = dirs[k]
+        dirs[k] = read_run_setup(s, results_dir=results_override).results_dir
+        setup_events[k] = cycle_starts_from_setup(s) or None
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:

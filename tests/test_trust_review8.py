@@ -80,3 +80,15 @@ def test_report_reads_a_run_setup_before_its_cycle_starts(tmp_path):
     edit(run_xml, '<nmsctlRun version="1">', '<nmsctlRun version="2">')
     out = error_text(*invoke("report", run_xml, "-o", tmp_path / "rep"), "format version 2 is newer than this nmsctl")
     assert "cycle start time" not in out, out
+
+
+def test_a_device_given_with_model_is_said_so(tmp_path):
+    """--model /dev/null was 'model file not found', the one input file not told apart from a
+    device or a broken link since input files are."""
+    run_xml = setup_in(tmp_path)
+    out = error_text(*invoke("run", run_xml, "--check", "--model", "/dev/null"),
+                     "<--model>: model file '/dev/null' is not a regular file (a device or a pipe")
+    assert "not found" not in out, out
+    (tmp_path / "gone.xml").symlink_to(tmp_path / "moved.xml")
+    error_text(*invoke("run", run_xml, "--check", "--model", tmp_path / "gone.xml"),
+               "<--model>: model file", "is a symbolic link to", "which does not exist")

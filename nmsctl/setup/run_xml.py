@@ -136,8 +136,9 @@ def load_model_element(root, path: Path, issues: list[Issue], *, override=None):
     model_el = once(root, "model", path, issues, required=override is None)
     if override is not None:
         model_path = Path(override)
-        if not model_path.is_file():
-            raise SetupError.at(model_path, None, None, "model file not found (given with --model)")
+        problem = input_file_problem("model file", str(override), model_path)
+        if problem:
+            raise SetupError([Issue(None, None, "--model", problem)])
     elif model_el is not None:
         model_path = resolve(path, text(model_el))
         problem = input_file_problem("model file", text(model_el), model_path)

@@ -169,3 +169,14 @@ def test_select_is_for_multi_grid_otb_files_only(tmp_path, file, fmt, bad):
             read_decompose_setup(p)
     else:
         assert read_decompose_setup(p).grids[0].select == "2"
+
+
+@pytest.mark.parametrize("name", ["rec.otb+", "REC.OTB+"])
+def test_an_otb_plus_file_needs_no_format(tmp_path, name):
+    """read_emg tells an OTBiolab+ .otb+ file from its name, but the setup reader refused it: 'cannot
+    tell the format of 'rec.otb+' from its extension; add format="otb-mat", "hdf5" or "csv"'."""
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / name).write_bytes(b"")
+    p = write(tmp_path, f'<grid name="vl"><file select="2">data/{name}</file></grid>')
+    s = read_decompose_setup(p)
+    assert s.grids[0].select == "2" and s.grids[0].file.name == name

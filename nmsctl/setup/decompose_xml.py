@@ -277,9 +277,10 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
             problem = input_file_problem("EMG file", text(f_el), file)
             if problem:
                 issues.append(Issue(path, f_el.sourceline, "file", problem))
-            elif f_el.get("format") is None and file.suffix.lower() not in (".mat", ".h5", ".hdf5", ".hdf", ".csv", ".txt"):
+            elif f_el.get("format") is None and file.suffix.lower() not in (".mat", ".h5", ".hdf5", ".hdf", ".csv", ".txt",
+                                                                            ".otb+"):
                 issues.append(Issue(path, f_el.sourceline, "file", f"cannot tell the format of '{file.name}' from its "
-                                    "extension; add format=\"otb-mat\", \"hdf5\" or \"csv\""))
+                                    "extension; add format=\"otb-mat\", \"otb+\", \"hdf5\" or \"csv\""))
         fmt = f_el.get("format")
         if f_el.get("fs") is not None:
             fs = parse_number(f_el.get("fs"), "fs", path=path, line=f_el.sourceline, element="file", issues=issues)
@@ -287,8 +288,8 @@ def _read_grid(el, path, issues, global_params) -> GridSpec | None:
                 issues.append(Issue(path, f_el.sourceline, "file", f"fs=\"{f_el.get('fs')}\" must be a positive sampling rate in Hz"))
         select = f_el.get("select")
         suffix = Path(text(f_el)).suffix.lower()
-        kind = fmt or ("otb-mat" if suffix == ".mat" else "hdf5" if suffix in (".h5", ".hdf5", ".hdf") else
-                       "csv" if suffix in (".csv", ".txt") else None)
+        kind = fmt or ("otb-mat" if suffix == ".mat" else "otb+" if suffix == ".otb+" else
+                       "hdf5" if suffix in (".h5", ".hdf5", ".hdf") else "csv" if suffix in (".csv", ".txt") else None)
         if select is not None and kind in ("hdf5", "csv"):  # only OTBiolab+ files hold several grids
             issues.append(Issue(path, f_el.sourceline, "file", f"select=\"{select}\" picks a grid of a multi-grid "
                                 f"OTBiolab+ .mat file, but this file is {kind} (one grid): it would be ignored; "

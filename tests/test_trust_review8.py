@@ -92,3 +92,15 @@ def test_a_device_given_with_model_is_said_so(tmp_path):
     (tmp_path / "gone.xml").symlink_to(tmp_path / "moved.xml")
     error_text(*invoke("run", run_xml, "--check", "--model", tmp_path / "gone.xml"),
                "<--model>: model file", "is a symbolic link to", "which does not exist")
+
+
+@pytest.mark.parametrize("encoding", ["utf-16-le", "utf-16-be"])
+def test_sto_in_utf16_without_a_byte_order_mark_is_said_so(tmp_path, encoding):
+    """UTF-16 without a byte-order mark (some exporters) was read as Latin-1, every other character a
+    NUL: 'unrecognised table', which sends the user to the header."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.sto import read_table
+
+    (tmp_path / "x.sto").write_bytes(STO.encode(encoding))
+    with pytest.raises(DataFileError, match=r"x.sto:1: .*NUL bytes.*UTF-16 without a byte-order mark.*save it as UTF-8"):
+        read_table(tmp_path / "x.sto")

@@ -104,3 +104,15 @@ def test_sto_in_utf16_without_a_byte_order_mark_is_said_so(tmp_path, encoding):
     (tmp_path / "x.sto").write_bytes(STO.encode(encoding))
     with pytest.raises(DataFileError, match=r"x.sto:1: .*NUL bytes.*UTF-16 without a byte-order mark.*save it as UTF-8"):
         read_table(tmp_path / "x.sto")
+
+
+@pytest.mark.parametrize("content, line", [(b"a,b\n1,2\n", 2), (b"1,2\n", 1)], ids=["header", "no-header"])
+def test_csv_emg_of_one_row_without_time_column_says_one_row(tmp_path, content, line):
+    """With fs given (no time column) a one-row CSV said 'no EMG samples found (shape (1, 2))', while
+    the same file with a time column says 'only one row of samples' at its line."""
+    from nmsctl.errors import DataFileError
+    from nmsctl.io.emg import read_emg
+
+    (tmp_path / "x.csv").write_bytes(content)
+    with pytest.raises(DataFileError, match=rf"x.csv:{line}: only one row of samples"):
+        read_emg(tmp_path / "x.csv", fs=2048)

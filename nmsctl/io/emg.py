@@ -757,13 +757,13 @@ def _read_csv(path, given_fs) -> EmgRecording:
         rows[:, c] = vals
     lower = [h.lower() for h in header]
     tcol = next((i for i, h in enumerate(lower) if h in _TIME_NAMES), None)
+    if len(body) == 1:  # with a time column or without
+        raise DataFileError([Issue(path, body[0][0], f"column '{header[tcol]}'" if tcol is not None else None,
+                                   "only one row of samples; a recording needs many (at least 1 s of EMG)")])
     fs = given_fs
     if tcol is not None:
         t = rows[:, tcol]
         dt = np.diff(t)
-        if len(dt) == 0:
-            raise DataFileError([Issue(path, body[0][0], f"column '{header[tcol]}'", "only one row of samples; a "
-                                       "recording needs many (at least 1 s of EMG)")])
         if not np.all(np.isfinite(dt)) or np.any(dt <= 0):
             bad = int(np.flatnonzero(~(dt > 0))[0]) + 1
             raise DataFileError([Issue(path, body[bad][0], f"column '{header[tcol]}'",

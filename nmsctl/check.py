@@ -23,7 +23,7 @@ from nmsctl.errors import InputError, Issue
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "short_text", "line_at", "input_file_problem", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -52,6 +52,13 @@ _NAME_MAX, _PATH_MAX = 255, 4096
 def short_text(text: str, limit: int = 20) -> str:
     """``text`` itself, or its first ``limit`` characters and '...' when longer (for messages)."""
     return text if len(text) <= limit else text[:limit] + "..."
+
+
+def line_at(raw: bytes, offset: int) -> int:
+    """The 1-based line of byte ``offset`` in ``raw``, lines ending in LF, CRLF or a lone CR (as
+    ``str.splitlines`` and editors count them), for messages about undecodable bytes."""
+    before = raw[:offset]
+    return before.count(b"\n") + before.count(b"\r") - before.count(b"\r\n") + 1
 
 
 def input_file_problem(what: str, name: str, path) -> str | None:

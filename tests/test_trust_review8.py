@@ -116,3 +116,12 @@ def test_csv_emg_of_one_row_without_time_column_says_one_row(tmp_path, content, 
     (tmp_path / "x.csv").write_bytes(content)
     with pytest.raises(DataFileError, match=rf"x.csv:{line}: only one row of samples"):
         read_emg(tmp_path / "x.csv", fs=2048)
+
+
+def test_report_events_non_utf8_byte_names_its_line_with_cr_line_ends(tmp_path):
+    """--events counted lines by LF only for a non-UTF-8 byte (the times themselves by every line
+    end): a CR-only file said line 1 for line 3."""
+    run_xml = setup_in(tmp_path)
+    (tmp_path / "ev.txt").write_bytes(b"0.1\r0.4\r0.7 # caf\xe9\r")
+    error_text(*invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep"),
+               "ev.txt:3: <--events>: byte b'\\xe9'")

@@ -21,7 +21,9 @@ def _read_events(path):
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the first time
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        from nmsctl.check import line_at
+
+        line = line_at(raw, exc.start)  # as splitlines() counts them below
         raise InputError(Issue(p.resolve(), line, "--events", f"byte {raw[exc.start:exc.start + 1]!r} at offset "
                                f"{exc.start} is not valid UTF-8; save it as UTF-8 (or plain ASCII) text, one "
                                "cycle start time (s) per line")) from None

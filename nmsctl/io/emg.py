@@ -678,8 +678,9 @@ def _read_csv(path, given_fs) -> EmgRecording:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        before = raw[:e.start]  # lines as splitlines() counts them below: LF, CRLF or a lone CR
-        line = before.count(b"\n") + before.count(b"\r") - before.count(b"\r\n") + 1
+        from nmsctl.check import line_at
+
+        line = line_at(raw, e.start)  # as splitlines() counts them below: LF, CRLF or a lone CR
         raise DataFileError([Issue(path, line, None, f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
                                    "valid UTF-8: CSV EMG must be plain text (one column per channel); save it as "
                                    "UTF-8")]) from None

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from nmsctl.check import line_at
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_write
 
@@ -351,7 +352,7 @@ def _read_text(path: Path) -> str:
             raise DataFileError.at(path, None, None, f"starts as UTF-16 text but is not ({e.reason}); save it as "
                                    "UTF-8") from None
     elif b"\x00" in raw[:4096]:  # not in any text but UTF-16/32: without a byte-order mark it is not told apart
-        raise DataFileError.at(path, raw[:raw.index(b"\x00")].count(b"\n") + 1, None,
+        raise DataFileError.at(path, line_at(raw, raw.index(b"\x00")), None,
                                "holds NUL bytes: UTF-16 without a byte-order mark, or not a text file; save it as "
                                "UTF-8 (or UTF-16 with a byte-order mark)")
     else:

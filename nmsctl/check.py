@@ -10,6 +10,7 @@ failure (so a parser can report all problems at once); without a list they raise
 from __future__ import annotations
 
 import difflib
+import errno
 import math
 import os
 import re
@@ -22,7 +23,7 @@ from nmsctl.errors import InputError, Issue
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "short_text", "line_at", "input_file_problem", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -53,11 +54,19 @@ def short_text(text: str, limit: int = 20) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+def line_at(raw: bytes, offset: int) -> int:
+    """The 1-based line of byte ``offset`` in ``raw``, lines ending in LF, CRLF or a lone CR (as
+    ``str.splitlines`` and editors count them), for messages about undecodable bytes."""
+    before = raw[:offset]
+    return before.count(b"\n") + before.count(b"\r") - before.count(b"\r\n") + 1
+
+
 def input_file_problem(what: str, name: str, path) -> str | None:
     """Why the input file ``name`` (resolved: ``path``) cannot be read, as a message, or None.
 
     Too long a name (:func:`path_length_problem`; the name shortened), a folder, something that
-    is not a regular file (a device, a pipe), or nothing there: e.g. ``"model file 'm.xml' is a
+    is not a regular file (a device, a pipe), a broken symbolic link (its target gone, or a
+    loop), or nothing there: e.g. ``"model file 'm.xml' is a
     folder, not a file (looked at /x/m.xml); name the file inside it"``. ``what`` names the
     file's role (``"model file"``).
     """
@@ -71,6 +80,19 @@ def input_file_problem(what: str, name: str, path) -> str | None:
         return f"{what} '{name}' is a folder, not a file (looked at {p}); name the file inside it"
     if p.exists():
         return f"{what} '{name}' is not a regular file (a device or a pipe: {p}); name a file"
+    if p.is_symlink():  # there, but what it points to is not
+        try:
+            p.resolve(strict=True)
+            loop = False
+        except RuntimeError:  # Python < 3.13
+            loop = True
+        except OSError as e:
+            loop = e.errno == errno.ELOOP
+        if loop:
+            return (f"{what} '{name}' is a symbolic link that leads back to itself ({p}); point it at "
+                    "the file, or name the file")
+        return (f"{what} '{name}' is a symbolic link to {os.readlink(p)}, which does not exist ({p}); "
+                "point it at the file, or name the file")
     return f"{what} '{name}' not found (looked for {p})"
 
 

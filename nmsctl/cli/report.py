@@ -21,7 +21,9 @@ def _read_events(path):
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the first time
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        from nmsctl.check import line_at
+
+        line = line_at(raw, exc.start)  # as splitlines() counts them below
         raise InputError(Issue(p.resolve(), line, "--events", f"byte {raw[exc.start:exc.start + 1]!r} at offset "
                                f"{exc.start} is not valid UTF-8; save it as UTF-8 (or plain ASCII) text, one "
                                "cycle start time (s) per line")) from None
@@ -97,7 +99,7 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
             continue
         run_setups.append(len(dirs))
         dirs.append(s)
-        setup_events.append(cycle_starts_from_setup(s) or None)
+        setup_events.append(None)  # its <cycleStarts>, once the run-setup reader has validated it
     if not dirs:
         raise InputError([Issue(None, None, "report", "no run among SETUPS (only calibrations); name the run setups "
                                 "or results directories to report, with the calibrations beside them")])
@@ -106,7 +108,9 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
                                 f"SETUPS hold {len(dirs)} runs ({len(run_setups)} of them setups); give the results "
                                 "directories themselves as SETUPS instead")])
     for k in run_setups:
-        dirs[k] = read_run_setup(dirs[k], results_dir=results_override).results_dir
+        s = dirs[k]
+        dirs[k] = read_run_setup(s, results_dir=results_override).results_dir
+        setup_events[k] = cycle_starts_from_setup(s) or None
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:

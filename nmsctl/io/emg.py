@@ -678,7 +678,9 @@ def _read_csv(path, given_fs) -> EmgRecording:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        line = raw[:e.start].count(b"\n") + 1
+        from nmsctl.check import line_at
+
+        line = line_at(raw, e.start)  # as splitlines() counts them below: LF, CRLF or a lone CR
         raise DataFileError([Issue(path, line, None, f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
                                    "valid UTF-8: CSV EMG must be plain text (one column per channel); save it as "
                                    "UTF-8")]) from None
@@ -756,13 +758,13 @@ def _read_csv(path, given_fs) -> EmgRecording:
         rows[:, c] = vals
     lower = [h.lower() for h in header]
     tcol = next((i for i, h in enumerate(lower) if h in _TIME_NAMES), None)
+    if len(body) == 1:  # with a time column or without
+        raise DataFileError([Issue(path, body[0][0], f"column '{header[tcol]}'" if tcol is not None else None,
+                                   "only one row of samples; a recording needs many (at least 1 s of EMG)")])
     fs = given_fs
     if tcol is not None:
         t = rows[:, tcol]
         dt = np.diff(t)
-        if len(dt) == 0:
-            raise DataFileError([Issue(path, body[0][0], f"column '{header[tcol]}'", "only one row of samples; a "
-                                       "recording needs many (at least 1 s of EMG)")])
         if not np.all(np.isfinite(dt)) or np.any(dt <= 0):
             bad = int(np.flatnonzero(~(dt > 0))[0]) + 1
             raise DataFileError([Issue(path, body[bad][0], f"column '{header[tcol]}'",

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from nmsctl.check import line_at
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_write
 
@@ -350,6 +351,10 @@ def _read_text(path: Path) -> str:
         except UnicodeDecodeError as e:
             raise DataFileError.at(path, None, None, f"starts as UTF-16 text but is not ({e.reason}); save it as "
                                    "UTF-8") from None
+    elif b"\x00" in raw[:4096]:  # not in any text but UTF-16/32: without a byte-order mark it is not told apart
+        raise DataFileError.at(path, line_at(raw, raw.index(b"\x00")), None,
+                               "holds NUL bytes: UTF-16 without a byte-order mark, or not a text file; save it as "
+                               "UTF-8 (or UTF-16 with a byte-order mark)")
     else:
         try:
             text = raw.decode("utf-8-sig")
@@ -357,9 +362,13 @@ def _read_text(path: Path) -> str:
             # Headers written on Windows are sometimes Latin-1 (e.g. a degree sign); numbers are
             # ASCII either way.
             text = raw.decode("latin-1")
-    if "\r" in text and "\n" not in text:  # classic Mac line ends: one line per CR
-        text = text.replace("\r", "\n")
+    if "\r" in text and _LONE_CR.search(text):  # classic Mac line ends, also mixed with LF/CRLF ones
+        text = _LINE_END.sub("\n", text)  # one line per CR, LF or CRLF, as an editor shows them
     return text
+
+
+_LONE_CR = re.compile(r"\r(?!\n)")
+_LINE_END = re.compile(r"\r\n?")
 
 
 def _lines(text: str, pos: int = 0, lineno: int = 1):

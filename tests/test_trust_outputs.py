@@ -1363,16 +1363,28 @@ def test_unraisable_exceptions_are_quiet_only_after_a_signal(monkeypatch):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+def _add_spare_mtu(setup, *, with_spline: bool, shape_factor: str = "-0.5"):
+    """A copy of the extensor named 'spare' in the model, in no DOF (with or without its own
+    B-spline), driven by the extensor's channel in the run setup."""
+    model = setup.parent / "model.xml"
+    text = model.read_text()
+    parts = text.split('<mtu name="extensor">')
+    extensor, spline = parts[1].split("</mtu>")[0], parts[2].split("</mtu>")[0]
+    text = text.replace("</mtuSet>", '<mtu name="spare">' + extensor.replace(
+        "<shapeFactor>-0.5<", f"<shapeFactor>{shape_factor}<") + "</mtu>\n  </mtuSet>")
+    if with_spline:
+        text = text.replace("</bsplines>", f'  <mtu name="spare">{spline}</mtu>\n    </bsplines>')
+    model.write_text(text)
+    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
+         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    return model
+
+
 def test_an_mtu_in_no_dof_without_a_spline_is_exit_2_before_the_run(runner, setup):
     """A model MTU that spans no DOF and has no B-spline passed the model reader; a run without
     <dofs> simulates every MTU, took its length as 0 and was an internal error. Exit 2 naming the
     model and the MTU; with <dofs> (MTUs spanning none of them are left out) it runs."""
-    model = setup.parent / "model.xml"
-    text = model.read_text()
-    extensor = text.split('<mtu name="extensor">')[1].split("</mtu>")[0]
-    model.write_text(text.replace("</mtuSet>", f'<mtu name="spare">{extensor}</mtu>\n  </mtuSet>'))
-    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
-         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    model = _add_spare_mtu(setup, with_spline=False)
     r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
     error_line(r, 2, f"{model}:", "<mtu 'spare'>: has no B-spline in <kinematics>")
     assert not (setup.parent / "o").exists()
@@ -1385,15 +1397,7 @@ def test_an_mtu_in_no_dof_is_checked_like_the_others_when_the_run_simulates_it(r
     """A run without <dofs> simulates every MTU, also one spanning no DOF, but the setup checks
     (shape factor vs the activation model) looked only at MTUs in a DOF: an internal ValueError
     after loading; now exit 2 naming the model line and the MTU."""
-    model = setup.parent / "model.xml"
-    text = model.read_text()
-    extensor = text.split('<mtu name="extensor">')[1].split("</mtu>")[0]
-    spline = text.split('<mtu name="extensor">')[2].split("</mtu>")[0]
-    text = text.replace("</mtuSet>", '<mtu name="spare">' + extensor.replace("<shapeFactor>-0.5<", "<shapeFactor>0.05<")
-                        + "</mtu>\n  </mtuSet>")
-    model.write_text(text.replace("</bsplines>", f'  <mtu name="spare">{spline}</mtu>\n    </bsplines>'))
-    edit(setup, '<mtu name="extensor"><channel weight="1">ext</channel></mtu>',
-         '<mtu name="extensor"><channel weight="1">ext</channel></mtu><mtu name="spare"><channel>ext</channel></mtu>')
+    model = _add_spare_mtu(setup, with_spline=True, shape_factor="0.05")
     r = runner.invoke(cli, ["run", str(setup), "-o", str(setup.parent / "o")])
     error_line(r, 2, f"{model}:", "<mtu 'spare'>: shapeFactor = 0.05 is outside the range for exponential activation")
     assert not (setup.parent / "o").exists()

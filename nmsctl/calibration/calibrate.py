@@ -533,8 +533,8 @@ def summary_lines(result: CalibrationResult) -> list[str]:
         lines.append(f"parameter stability over the {stab['n_folds']} leave-one-trial-out folds: "
                      f"{len(stab['unstable'])} of {len(stab['parameters'])} parameters not determined across "
                      f"trials (their 95 % jackknife interval spans more than {stab['interval_limit']:g} of the bounds)"
-                     + (f"; {len(stab['left_out'])} left out, their fold values not comparable (relative in a "
-                        f"step whose attribute other steps calibrate too): {_some(stab['left_out'], 4)}"
+                     + (f"; {len(stab['left_out'])} left out, with fewer than two comparable fold values (e.g. "
+                        f"relative in a step whose attribute other steps calibrate too): {_some(stab['left_out'], 4)}"
                         if stab.get("left_out") else ""))
         worst = sorted((p for p in stab["parameters"] if not p["stable"]),
                        key=lambda p: -p["jackknife_std_error"] / (p["upper"] - p["lower"]))

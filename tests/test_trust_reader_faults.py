@@ -5,6 +5,7 @@ every input problem must be exit 2 with file:line and element, and nothing may b
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from click.testing import CliRunner
@@ -554,3 +555,26 @@ def test_csv_emg_messages_say_what_is_wrong(tmp_path, content, needle):
     with pytest.raises(DataFileError) as e:
         read_emg(tmp_path / "x.csv")
     assert needle in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("codec", ["utf-32", "utf-32-be-bom", "utf-16"])
+def test_sto_and_csv_emg_with_a_utf16_or_utf32_byte_order_mark_read(tmp_path, codec):
+    """A UTF-32 .sto was misread as UTF-16 ('unrecognised table') and a UTF-16 CSV EMG refused,
+    while a UTF-16 .sto was read: every text reader now takes a UTF-16/32 byte-order mark."""
+    from nmsctl.io.emg import read_emg
+    from nmsctl.io.sto import read_table
+
+    def enc(text):
+        return b"\x00\x00\xfe\xff" + text.encode("utf-32-be") if codec == "utf-32-be-bom" else text.encode(codec)
+
+    sto = "emg\nversion=1\nnRows=3\nnColumns=2\ninDegrees=no\nendheader\ntime\ta\n0\t1\n0.1\t2\n0.2\t3\n"
+    (tmp_path / "plain.sto").write_text(sto)
+    (tmp_path / "x.sto").write_bytes(enc(sto))
+    a, b = read_table(tmp_path / "plain.sto"), read_table(tmp_path / "x.sto")
+    assert a.labels == b.labels and (a.data == b.data).all()
+    t = np.arange(2048) / 2048.0
+    csv = "time,c1,c2\n" + "".join(f"{float(x)!r},{float(np.sin(40 * x))!r},{float(np.cos(40 * x))!r}\n" for x in t)
+    (tmp_path / "plain.csv").write_text(csv)
+    (tmp_path / "x.csv").write_bytes(enc(csv))
+    a, b = read_emg(tmp_path / "plain.csv"), read_emg(tmp_path / "x.csv")
+    assert a.fs == b.fs and np.array_equal(a.emg, b.emg)

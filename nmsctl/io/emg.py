@@ -34,6 +34,7 @@ import numpy as np
 
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_path, h5_file
+from nmsctl.io.text import bom_codec
 
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",
            "KNOWN_GRIDS", "FORMATS"]
@@ -676,7 +677,8 @@ def _is_number(tok: str) -> bool:
 def _read_csv(path, given_fs) -> EmgRecording:
     raw = path.read_bytes()
     try:
-        text = raw.decode("utf-8-sig")
+        # UTF-16/32 with a byte-order mark (a Windows export) is read as such, as .sto files are
+        text = raw.decode(bom_codec(raw) or "utf-8-sig")
     except UnicodeDecodeError as e:
         from nmsctl.check import line_at
 

@@ -30,6 +30,7 @@ import pandas as pd
 from nmsctl.check import line_at
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_write
+from nmsctl.io.text import bom_codec
 
 __all__ = ["Table", "read_table", "write_sto", "DataFileWarning"]
 
@@ -345,12 +346,13 @@ def _read_text(path: Path) -> str:
     except PermissionError:
         raise DataFileError.at(path, None, None, "cannot be read (permission denied); "
                                "check its permissions") from None
-    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # saved as UTF-16 (a Windows editor): read it as such
+    codec = bom_codec(raw)
+    if codec:  # saved as UTF-16 or UTF-32 (a Windows editor): read it as such
         try:
-            text = raw.decode("utf-16")
+            text = raw.decode(codec)
         except UnicodeDecodeError as e:
-            raise DataFileError.at(path, None, None, f"starts as UTF-16 text but is not ({e.reason}); save it as "
-                                   "UTF-8") from None
+            raise DataFileError.at(path, None, None, f"starts as {codec.upper()} text but is not ({e.reason}); save "
+                                   "it as UTF-8") from None
     elif b"\x00" in raw[:4096]:  # not in any text but UTF-16/32: without a byte-order mark it is not told apart
         raise DataFileError.at(path, line_at(raw, raw.index(b"\x00")), None,
                                "holds NUL bytes: UTF-16 without a byte-order mark, or not a text file; save it as "

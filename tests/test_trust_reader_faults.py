@@ -63,8 +63,8 @@ def test_too_long_path_on_the_command_line_is_exit_2(tmp_path):
 
 @pytest.mark.parametrize("content, needle", [
     (b"0.5\n1.5 # caf\xe9\n", "ev.txt:2: <--events>: byte b'\\xe9' at offset 13 is not valid UTF-8"),
-    ("0.5\n1.5\n".encode("utf-16"), "ev.txt:1: <--events>: byte b'\\xff' at offset 0 is not valid UTF-8"),
-], ids=["latin1-comment", "utf16"])
+    ("0.5\n1.5\n".encode("utf-16-le"), "ev.txt:1: <--events>: holds NUL bytes: UTF-16 without a byte-order mark"),
+], ids=["latin1-comment", "utf16-without-byte-order-mark"])
 def test_report_events_file_that_is_not_utf8_is_exit_2(tmp_path, content, needle):
     """An events file with a Latin-1 comment or saved as UTF-16 was an internal UnicodeDecodeError."""
     run_xml = setup_in(tmp_path)
@@ -79,6 +79,10 @@ def test_report_events_file_with_a_byte_order_mark_reads(tmp_path):
 
     (tmp_path / "ev.txt").write_bytes(b"\xef\xbb\xbf0.5\r\n1.5\r\n")
     assert _read_events(tmp_path / "ev.txt") == [0.5, 1.5]
+    # UTF-16 and UTF-32 with their byte-order mark are read, as .sto and CSV files are
+    for codec in ("utf-16", "utf-32"):
+        (tmp_path / "ev.txt").write_bytes("0.5\n1.5\n".encode(codec))
+        assert _read_events(tmp_path / "ev.txt") == [0.5, 1.5]
 
 
 def _hdemg(path, n_ch=4, **attrs):

@@ -19,7 +19,17 @@ def _read_events(path):
     out, issues = [], []
     raw = p.read_bytes()
     try:
-        text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the first time
+        from nmsctl.io.text import bom_codec
+
+        # a byte-order mark (Windows editors) is not part of the first time; UTF-16/32 with one is read
+        codec = bom_codec(raw)
+        if codec is None and b"\x00" in raw:
+            from nmsctl.check import line_at
+
+            raise InputError(Issue(p.resolve(), line_at(raw, raw.index(b"\x00")), "--events", "holds NUL bytes: "
+                                   "UTF-16 without a byte-order mark, or not a text file; save it as UTF-8 text, one "
+                                   "cycle start time (s) per line"))
+        text = raw.decode(codec or "utf-8-sig")
     except UnicodeDecodeError as exc:
         from nmsctl.check import line_at
 

@@ -160,25 +160,29 @@ def test_a_small_decomposition_is_reported(run_dir, tmp_path):
     assert r.exit_code == 0, r.output
 
 
-@pytest.mark.parametrize("edit, element", [
-    (lambda d, a: a.update(fs=0.0), "fs"),
-    (lambda d, a: a.update(fs=float("nan")), "fs"),
-    (lambda d, a: a.update(n_samples=-5), "n_samples"),
-    (lambda d, a: a.update(start_sample=-3), "start_sample"),
-    (lambda d, a: d.update(discharge_sample=np.array([100.5, 300, 150, 400])), "discharge_sample"),
-    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1])), "discharge_unit"),
-    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 7])), "discharge_unit"),
-    (lambda d, a: d.update(sil=np.ones((2, 2))), "sil"),
-    (lambda d, a: d.update(pnr=np.array([30.0])), "pnr"),
-    (lambda d, a: d.update(muap_templates=np.ones(3)), "muap_templates"),
+@pytest.mark.parametrize("edit, needle", [
+    # checked as analyze checks the file (nmsctl.io.analysis_io.read_unit_set)
+    (lambda d, a: a.update(fs=0.0), "'/g1' attribute fs"),
+    (lambda d, a: a.update(fs=float("nan")), "'/g1' attribute fs"),
+    (lambda d, a: a.update(n_samples=-5), "'/g1' attribute n_samples"),
+    (lambda d, a: a.update(start_sample=-3), "'/g1' attribute start_sample"),
+    (lambda d, a: d.update(discharge_sample=np.array([100.5, 300, 150, 400])), "'/g1/discharge_sample'"),
+    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1])), "'/g1/discharge_unit'"),
+    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 7])), "'/g1/n_discharges'"),
+    # what the page reads besides
+    (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 2]), n_discharges=np.array([2, 1, 1])),
+     "'/g1/discharge_unit'"),
+    (lambda d, a: d.update(sil=np.ones((2, 2))), "'/g1/sil'"),
+    (lambda d, a: d.update(pnr=np.array([30.0])), "'/g1/pnr'"),
+    (lambda d, a: d.update(muap_templates=np.ones(3)), "'/g1/muap_templates'"),
 ])
-def test_decomposition_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(run_dir, tmp_path, edit, element):
+def test_decomposition_h5_of_inconsistent_shapes_is_exit_2_naming_the_dataset(run_dir, tmp_path, edit, needle):
     """decomposition.h5 was checked for its groups only: a zero or NaN sampling rate, a negative
     length, fractional discharge samples, units beyond the SIL list or a 1-D template array were
     internal errors (ZeroDivisionError, ValueError, IndexError) in the figures."""
     dec = _decomposition(tmp_path / "decomposition.h5", edit)
     r = _report(run_dir, tmp_path, "--decomposition", str(dec))
-    _error(r, tmp_path, str(dec), f"'/g1/{element}'")
+    _error(r, tmp_path, str(dec), needle)
 
 
 @pytest.mark.parametrize("content", [b"[1, 2]", b'{"provenance": [1]}', b"\xff\xfe{}", b"[" * 100000 + b"]" * 100000,

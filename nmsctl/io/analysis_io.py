@@ -112,8 +112,11 @@ def _h5_dataset_type():
     return h5py.Dataset
 
 
-def _read_unit_set(name, g, f5, issues) -> UnitSet | None:
-    """One grid of a decomposition.h5, every value checked (problems appended to ``issues``)."""
+def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet | None:
+    """One grid (HDF5 group ``g``) of the decomposition.h5 ``f5``, every value checked against
+    what ``nmsctl decompose`` writes (problems appended to ``issues``; None after one). The report
+    reads its grids through this too; ``load_sources=False`` checks the sources' shape without
+    reading them."""
     n_before = len(issues)
     fs = _one_number(g, "fs", f5, issues, unit=" of Hz")
     n_samples = _one_number(g, "n_samples", f5, issues, whole=True, low=1)
@@ -169,7 +172,7 @@ def _read_unit_set(name, g, f5, issues) -> UnitSet | None:
                                                           ds.shape != (n_u, n_samples)):
             issues.append(Issue(f5, None, f"'/{name}/sources'", f"shape {getattr(ds, 'shape', None)}, expected "
                                 f"({n_u}, {n_samples}) (units x samples)"))
-        elif len(issues) == n_before:
+        elif len(issues) == n_before and load_sources:
             sources = ds[()]
     if len(issues) != n_before:
         return None
@@ -207,7 +210,7 @@ def read_decomposition_dir(path) -> list[UnitSet]:
             for name, g in f.items():
                 if not isinstance(g, h5py.Group) or "discharge_unit" not in g:
                     continue
-                unit_set = _read_unit_set(name, g, f5, issues)
+                unit_set = read_unit_set(name, g, f5, issues)
                 if unit_set is not None:
                     out.append(unit_set)
     except (OSError, KeyError) as exc:

@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 
 from nmsctl.check import check_json_shape
+from nmsctl.io.analysis_io import read_unit_set
 from nmsctl.errors import DataFileError
 
 __all__ = ["RunData", "read_run", "read_calibration", "calibration_mismatch", "read_decomposition",
@@ -280,14 +281,19 @@ def read_decomposition(path) -> dict:
             for gname, g in h5.items():
                 if not isinstance(g, h5py.Group) or "discharge_sample" not in g:
                     continue
+                # what analyze checks (rate, length, discharges), the same way; then what the page
+                # reads besides (SIL and the per-unit lists, templates)
+                units = read_unit_set(gname, g, p.resolve(), issues, load_sources=False)
+                if units is None:
+                    continue
                 grid = {k: g[k][()] for k in ("discharge_unit", "discharge_sample", "sil", "pnr", "mean_rate_hz",
                                               "n_discharges") if k in g}
                 grid["muap_templates"] = g["muap_templates"][()] if "muap_templates" in g else None
                 grid["channels_used"] = g["channels_used"][()] if "channels_used" in g else None
-                grid["fs"] = float(g.attrs["fs"])
-                grid["n_samples"] = int(g.attrs["n_samples"])
-                grid["start_sample"] = int(g.attrs.get("start_sample", 0))
-                grid["muscle"] = str(g.attrs.get("muscle", gname))
+                for k in ("discharge_unit", "discharge_sample"):  # whole numbers (checked), as indices
+                    grid[k] = grid[k].astype(np.int64)
+                grid["fs"], grid["n_samples"], grid["start_sample"] = units.fs, units.n_samples, units.start_sample
+                grid["muscle"] = units.muscle
                 grid["grid_layout"] = np.asarray(g.attrs["grid_layout"]) if "grid_layout" in g.attrs else None
                 issues += _grid_issues(p.resolve(), gname, grid)
                 grids[gname] = grid
@@ -301,10 +307,9 @@ def read_decomposition(path) -> dict:
 
 
 def _grid_issues(path: Path, gname: str, grid: dict) -> list:
-    """One grid of decomposition.h5 against what ``nmsctl decompose`` writes and the report reads:
-    a finite sampling rate > 0, n_samples >= 1 and start_sample >= 0, integer discharge units and
-    samples of one length (units within the SIL list), the per-unit lists 1-D of one length per
-    unit, templates (units x channels x samples)."""
+    """What the report reads of one grid besides what :func:`~nmsctl.io.analysis_io.read_unit_set`
+    checks (rate, length, integer discharges of one length): the SIL list with the discharge units
+    within it, the per-unit lists 1-D of one length per unit, templates (units x channels x samples)."""
     from nmsctl.errors import Issue
 
     out = []
@@ -313,25 +318,13 @@ def _grid_issues(path: Path, gname: str, grid: dict) -> list:
         out.append(Issue(path, None, f"'/{gname}/{key}'", f"{what}: this decomposition file is damaged or not written "
                          "by `nmsctl decompose`; run it again"))
 
-    if not (np.isfinite(grid["fs"]) and grid["fs"] > 0):
-        bad("fs", f"sampling rate {grid['fs']!r} is not a finite number > 0")
-    if grid["n_samples"] < 1:
-        bad("n_samples", f"{grid['n_samples']} samples (at least 1)")
-    if grid["start_sample"] < 0:
-        bad("start_sample", f"{grid['start_sample']} is negative")
     sil = np.asarray(grid.get("sil", np.zeros(0)))
     if sil.ndim != 1 or sil.dtype.kind not in "biuf":
         bad("sil", f"has shape {sil.shape}, expected one number per unit")
         return out
     nu = sil.size
-    for key in ("discharge_unit", "discharge_sample"):
-        a = np.asarray(grid.get(key, np.zeros(0, int)))
-        if a.ndim != 1 or a.dtype.kind not in "iu":
-            bad(key, f"has shape {a.shape} ({a.dtype}), expected integers, one per discharge")
-    unit, sample = np.asarray(grid.get("discharge_unit", [])), np.asarray(grid.get("discharge_sample", []))
-    if not out and unit.shape != sample.shape:
-        bad("discharge_unit", f"{unit.size} units for {sample.size} discharge samples")
-    elif not out and unit.size and (unit.min() < 0 or unit.max() >= nu):
+    unit = grid["discharge_unit"]
+    if unit.size and unit.max() >= nu:
         bad("discharge_unit", f"units {int(unit.min())}..{int(unit.max())}, but the SIL list has {nu} units")
     for key in ("pnr", "mean_rate_hz", "n_discharges"):
         a = grid.get(key)

@@ -436,6 +436,9 @@ def test_error_caused_by_a_termination_signal_is_reported_as_the_signal(exc):
     ("model.xml", "nmsctlModel", "99", "model.xml:2: <nmsctlModel version>: format version 99 is newer"),
     ("model.xml", "nmsctlModel", "-1", "<nmsctlModel version>: '-1' is not a format version"),
     ("model.xml", "nmsctlModel", "nan", "<nmsctlModel version>: 'nan' is not a format version"),
+    ("run.xml", "nmsctlRun", "inf", "<nmsctlRun version>: 'inf' is not a format version"),
+    ("run.xml", "nmsctlRun", "1e400", "<nmsctlRun version>: '1e400' is not a format version"),
+    ("run.xml", "nmsctlRun", "", "<nmsctlRun version>: '' is not a format version"),
 ])
 def test_a_setup_or_model_of_another_format_version_is_exit_2(tmp_path, file, root, version, needle):
     """The root's version was never read: a file written for a newer nmsctl (whose elements may

@@ -11,32 +11,16 @@ from nmsctl.cli.common import FiniteFloat, error_boundary, info
 def _read_events(path):
     """Cycle start times, one number per line (blank lines and # comments ignored)."""
     from nmsctl.check import parse_number
-    from nmsctl.errors import InputError
-
-    from nmsctl.errors import Issue
+    from nmsctl.errors import InputError, Issue
+    from nmsctl.io.text import TextProblem, decode_text
 
     p = Path(path)
     out, issues = [], []
-    raw = p.read_bytes()
     try:
-        from nmsctl.io.text import bom_codec
-
-        # a byte-order mark (Windows editors) is not part of the first time; UTF-16/32 with one is read
-        codec = bom_codec(raw)
-        if codec is None and b"\x00" in raw:
-            from nmsctl.check import line_at
-
-            raise InputError(Issue(p.resolve(), line_at(raw, raw.index(b"\x00")), "--events", "holds NUL bytes: "
-                                   "UTF-16 without a byte-order mark, or not a text file; save it as UTF-8 text, one "
-                                   "cycle start time (s) per line"))
-        text = raw.decode(codec or "utf-8-sig")
-    except UnicodeDecodeError as exc:
-        from nmsctl.check import line_at
-
-        line = line_at(raw, exc.start)  # as splitlines() counts them below
-        raise InputError(Issue(p.resolve(), line, "--events", f"byte {raw[exc.start:exc.start + 1]!r} at offset "
-                               f"{exc.start} is not valid UTF-8; save it as UTF-8 (or plain ASCII) text, one "
-                               "cycle start time (s) per line")) from None
+        text = decode_text(p.read_bytes())
+    except TextProblem as exc:
+        raise InputError(Issue(p.resolve(), exc.line, "--events", f"{exc.reason}; save it as UTF-8 (or plain ASCII) "
+                               "text, one cycle start time (s) per line")) from None
     for i, line in enumerate(text.splitlines(), 1):
         s = line.split("#", 1)[0].strip()
         if s:

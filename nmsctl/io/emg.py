@@ -34,7 +34,7 @@ import numpy as np
 
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_path, h5_file
-from nmsctl.io.text import bom_codec
+from nmsctl.io.text import TextProblem, decode_text
 
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",
            "KNOWN_GRIDS", "FORMATS"]
@@ -675,17 +675,11 @@ def _is_number(tok: str) -> bool:
 
 
 def _read_csv(path, given_fs) -> EmgRecording:
-    raw = path.read_bytes()
     try:
-        # UTF-16/32 with a byte-order mark (a Windows export) is read as such, as .sto files are
-        text = raw.decode(bom_codec(raw) or "utf-8-sig")
-    except UnicodeDecodeError as e:
-        from nmsctl.check import line_at
-
-        line = line_at(raw, e.start)  # as splitlines() counts them below: LF, CRLF or a lone CR
-        raise DataFileError([Issue(path, line, None, f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
-                                   "valid UTF-8: CSV EMG must be plain text (one column per channel); save it as "
-                                   "UTF-8")]) from None
+        text = decode_text(path.read_bytes())
+    except TextProblem as p:
+        raise DataFileError([Issue(path, p.line, None, f"{p.reason}: CSV EMG must be plain text (one column per "
+                                   "channel); save it as UTF-8")]) from None
     lines = text.splitlines()
     first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
     if first is None:

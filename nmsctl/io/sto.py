@@ -27,10 +27,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from nmsctl.check import line_at
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_write
-from nmsctl.io.text import bom_codec
+from nmsctl.io.text import TextProblem, decode_text
 
 __all__ = ["Table", "read_table", "write_sto", "DataFileWarning"]
 
@@ -346,24 +345,11 @@ def _read_text(path: Path) -> str:
     except PermissionError:
         raise DataFileError.at(path, None, None, "cannot be read (permission denied); "
                                "check its permissions") from None
-    codec = bom_codec(raw)
-    if codec:  # saved as UTF-16 or UTF-32 (a Windows editor): read it as such
-        try:
-            text = raw.decode(codec)
-        except UnicodeDecodeError as e:
-            raise DataFileError.at(path, None, None, f"starts as {codec.upper()} text but is not ({e.reason}); save "
-                                   "it as UTF-8") from None
-    elif b"\x00" in raw[:4096]:  # not in any text but UTF-16/32: without a byte-order mark it is not told apart
-        raise DataFileError.at(path, line_at(raw, raw.index(b"\x00")), None,
-                               "holds NUL bytes: UTF-16 without a byte-order mark, or not a text file; save it as "
-                               "UTF-8 (or UTF-16 with a byte-order mark)")
-    else:
-        try:
-            text = raw.decode("utf-8-sig")
-        except UnicodeDecodeError:
-            # Headers written on Windows are sometimes Latin-1 (e.g. a degree sign); numbers are
-            # ASCII either way.
-            text = raw.decode("latin-1")
+    try:
+        text = decode_text(raw, latin1_fallback=True)
+    except TextProblem as p:
+        raise DataFileError.at(path, p.line, None, f"{p.reason}; save it as UTF-8 (or UTF-16 with a byte-order "
+                               "mark)") from None
     if "\r" in text and _LONE_CR.search(text):  # classic Mac line ends, also mixed with LF/CRLF ones
         text = _LINE_END.sub("\n", text)  # one line per CR, LF or CRLF, as an editor shows them
     return text

@@ -1,7 +1,11 @@
-"""Text files saved by other tools: which Unicode encoding their byte-order mark declares."""
+"""Text files saved by other tools: their encoding (a byte-order mark, UTF-8, Latin-1) and why
+bytes are not readable text. Every text reader (.sto/.mot, CSV EMG, --events) decodes through
+:func:`decode_text` and words its own fix."""
 from __future__ import annotations
 
-__all__ = ["bom_codec"]
+from nmsctl.check import line_at
+
+__all__ = ["bom_codec", "decode_text", "TextProblem"]
 
 # longest first: the UTF-32 LE mark begins with the UTF-16 LE one
 _BOMS = ((b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
@@ -16,3 +20,40 @@ def bom_codec(raw: bytes) -> str | None:
         if raw.startswith(mark):
             return codec
     return None
+
+
+class TextProblem(ValueError):
+    """Bytes that are not readable text: ``line`` (1-based, or None) and ``reason`` (the start of
+    a message; the reader adds how to fix it)."""
+
+    def __init__(self, line: int | None, reason: str):
+        super().__init__(reason)
+        self.line, self.reason = line, reason
+
+
+def decode_text(raw: bytes, *, latin1_fallback: bool = False) -> str:
+    """``raw`` as text: UTF-16/32 when a byte-order mark says so, else UTF-8 (its mark skipped),
+    else Latin-1 when ``latin1_fallback`` (headers written on Windows; numbers are ASCII either way).
+
+    Raises
+    ------
+    TextProblem
+        A byte-order mark the bytes do not follow, NUL bytes (UTF-16 without a mark, or a binary
+        file: in no 8-bit text), or bytes that are not UTF-8 (without the fallback).
+    """
+    codec = bom_codec(raw)
+    if codec:
+        try:
+            return raw.decode(codec)
+        except UnicodeDecodeError as e:
+            raise TextProblem(None, f"starts as {codec.upper()} text but is not ({e.reason})") from None
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise TextProblem(line_at(raw, nul), "holds NUL bytes: UTF-16 without a byte-order mark, or not a text file")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        if latin1_fallback:
+            return raw.decode("latin-1")
+        raise TextProblem(line_at(raw, e.start), f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
+                          "valid UTF-8") from None

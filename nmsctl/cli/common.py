@@ -99,17 +99,12 @@ def _report_exception(exc: Exception) -> None:
             sys.exit(2)
 
         reason = describe_os_error(exc)
-        if reason is None:
-            if logging.getLogger("nmsctl").level <= logging.DEBUG:
-                raise
-            click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "
-                       "run with -vv for the traceback)", err=True)
-            sys.exit(1)
-        target = getattr(exc, "filename", None)
-        click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
-                   + "; files written before are untouched", err=True)
-        sys.exit(3)
-    # a bug of ours, not the user's: say so, traceback on -vv
+        if reason is not None:
+            target = getattr(exc, "filename", None)
+            click.echo(f"nmsctl: error: {reason}" + (f" while writing {target}" if target else "")
+                       + "; files written before are untouched", err=True)
+            sys.exit(3)
+    # a bug of ours (an OSError too, when not a full disk or the like): say so, traceback on -vv
     if logging.getLogger("nmsctl").level <= logging.DEBUG:
         raise
     click.echo(f"nmsctl: internal error: {type(exc).__name__}: {exc} (please report it; "

@@ -23,7 +23,7 @@ from nmsctl.errors import InputError, Issue
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "line_at", "input_file_problem", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "short_text", "line_at", "input_file_problem", "interval_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -253,7 +253,8 @@ def check_finite_array(values, what: str, *, path=None, line=None, element=None,
     return a
 
 
-def _interval(lo, hi, lo_open, hi_open) -> str:
+def interval_text(lo, hi, lo_open, hi_open) -> str:
+    """``[lo, hi]``, ``(lo, hi]``, ... for messages."""
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
@@ -301,7 +302,7 @@ def check_calibration_range(name: str, lo: float, hi: float, admissible, *, base
         model with such a value could not be read back.
     """
     a_lo, a_hi, lo_open, hi_open = admissible
-    adm = _interval(a_lo, a_hi, lo_open, hi_open)
+    adm = interval_text(a_lo, a_hi, lo_open, hi_open)
     if base is None:
         if _within(lo, *admissible) and _within(hi, *admissible):
             return lo, hi
@@ -321,7 +322,7 @@ def check_calibration_range(name: str, lo: float, hi: float, admissible, *, base
                     f_lo, fl_open = (e_lo, o_lo) if e_lo > f_lo else (f_lo, fl_open or (e_lo == f_lo and o_lo))
                     f_hi, fh_open = (e_hi, o_hi) if e_hi < f_hi else (f_hi, fh_open or (e_hi == f_hi and o_hi))
                 # shown with 4 significant digits rounded inward, so that the printed ends are safe
-                fix = (f"give factors inside {_interval(_round_in(f_lo, up=True), _round_in(f_hi, up=False), fl_open, fh_open)}"
+                fix = (f"give factors inside {interval_text(_round_in(f_lo, up=True), _round_in(f_hi, up=False), fl_open, fh_open)}"
                        " for this step's MTUs" if f_lo < f_hi else "use an <absolute> range")
                 return _fail(Issue(path, line, element,
                                    f"relative range [{lo:g}, {hi:g}] for {name} gives {name} = {f * b:g} for MTU "
@@ -362,7 +363,7 @@ def check_compounded_range(name: str, reach: dict, admissible, earlier_steps, *,
     steps = ", ".join(repr(s) for s in earlier_steps)
     _fail(Issue(path, line, element, f"{name}: this step's factors apply to the values calibrated in step {steps}, "
                 f"so the ranges multiply and the values can reach {shown}, outside the admissible "
-                f"{_interval(*admissible)}; narrow the ranges or give this step an <absolute> range"), issues)
+                f"{interval_text(*admissible)}; narrow the ranges or give this step an <absolute> range"), issues)
     return False
 
 

@@ -11,7 +11,7 @@ import json
 import math
 from pathlib import Path
 
-from nmsctl.check import is_admissible
+from nmsctl.check import interval_text, is_admissible
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.specs import ADMISSIBLE, SHAPE_FACTOR_RANGES
 
@@ -48,10 +48,6 @@ def _admissible(attr: str, activation: str | None):
     if attr == "shape_factor" and activation in SHAPE_FACTOR_RANGES:
         return (*SHAPE_FACTOR_RANGES[activation], True, False)
     return ADMISSIBLE[attr]
-
-
-def _interval_text(lo, hi, lo_open, hi_open) -> str:
-    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
 def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtus=None) -> dict | None:
@@ -122,7 +118,7 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
                     adm = _admissible(attr, activation if run_mtus is None or mtu in run_mtus else None)
                     if not (_is_number(v) and is_admissible(v, adm)):
                         raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range "
-                                         f"{_interval_text(*adm)}" + (f" for {activation} activation"
+                                         f"{interval_text(*adm)}" + (f" for {activation} activation"
                                                                       if adm != ADMISSIBLE[attr] else ""))
         level = data["level"]
         if not (_is_number(level) and 0 < level < 1):

@@ -9,6 +9,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
+                               vector_table, vector_table_eval,
                                fmm_eval_deriv, fmm_locate, table_eval_both, table_locate)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
@@ -265,6 +266,98 @@ def test_dense_point_curves_locate_exactly(spacing, rng):
                         np.nextafter(xk, np.inf), [np.nan, np.inf, -np.inf]])
     got = _table_and_bisection_pieces(curve.table, xk, u, rng.integers(-3, xk.size + 3, u.size))
     np.testing.assert_array_equal(got[:, 0], got[:, 1])
+
+
+@numba.njit
+def _table_and_vector_table(tab, vt, u):
+    """Per u: value and derivative from the flat table and from the vector table."""
+    out = np.empty((u.size, 4))
+    for k in range(u.size):
+        v0, d0, _ = table_eval_both(tab, u[k], 0)
+        v1, d1 = vector_table_eval(vt, u[k])
+        out[k, 0] = v0
+        out[k, 1] = v1
+        out[k, 2] = d0
+        out[k, 3] = d1
+    return out
+
+
+def _every_kind_of_point(x, rng):
+    mid = 0.5 * (x[1:] + x[:-1])
+    return np.concatenate([rng.uniform(x[0] - 1, x[-1] + 1, 20000), x, np.nextafter(x, -np.inf),
+                           np.nextafter(x, np.inf), mid, [np.nan, np.inf, -np.inf, 1e300, -1e300]])
+
+
+@pytest.mark.parametrize("set_name", ["ceinms", "deGrooteFregly2016", "thelen2003"])
+def test_vector_tables_give_the_same_bits(set_name, rng):
+    """The branch-free vector tables evaluate every shipped curve to the same bits as the flat
+    tables (same piece at knots, one ulp either side, between knots, outside, at NaN and inf)."""
+    for name, curve in CurveSet.named(set_name).items():
+        vt = curve.vector_table
+        assert vt is not None, name
+        got = _table_and_vector_table(curve.table, vt, _every_kind_of_point(curve.x, rng))
+        np.testing.assert_array_equal(got[:, 0], got[:, 1], err_msg=name)
+        np.testing.assert_array_equal(got[:, 2], got[:, 3], err_msg=name)
+
+
+@pytest.mark.parametrize("spacing", ["two_points", "three_points", "irregular", "clustered"])
+def test_vector_tables_of_point_curves(spacing, rng):
+    """Short, irregular and clustered knot lists (a grid cell then spans up to two knots)."""
+    x = {"two_points": np.array([0.0, 1.0]), "three_points": np.array([0.0, 0.3, 1.0]),
+         "irregular": np.sort(rng.uniform(0.0, 2.0, 300)),
+         "clustered": np.array([0.0, 0.5, 0.5001, 0.50015, 0.6, 3.0, 3.00001, 9.0])}[spacing]
+    curve = Curve.from_points(x, np.cos(2 * x) + x) if x.size > 2 else Curve(x, np.array([0.0, 2.0]))
+    vt = curve.vector_table
+    assert vt is not None
+    got = _table_and_vector_table(curve.table, vt, _every_kind_of_point(curve.x, rng))
+    np.testing.assert_array_equal(got[:, 0], got[:, 1])
+    np.testing.assert_array_equal(got[:, 2], got[:, 3])
+
+
+def test_too_uneven_knots_have_no_vector_table():
+    """Knots whose spacing varies more than the grid can resolve get no vector table, and a set
+    with such a curve has none (its forward model runs the scalar kernels)."""
+    x = np.array([0.0, 0.5, 0.5 + 1e-9, 0.5 + 2e-9, 0.5 + 3e-9, 1.0, 2.0])
+    assert vector_table(x, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7)) is None
+    base = CurveSet.ceinms_default()
+    fl = base.passive_force_length
+    xs = np.sort(np.concatenate([fl.x, fl.x[3] + (fl.x[4] - fl.x[3]) * np.array([1e-9, 2e-9, 3e-9])]))
+    assert base.with_overrides(passive_force_length=(xs, fl(xs))).vector_tables() is None
+    assert base.vector_tables() is not None
+
+
+def _fields(state):
+    return {f: np.asarray(getattr(state, f)) for f in state.__dataclass_fields__}
+
+
+@pytest.mark.parametrize("set_name", ["ceinms", "deGrooteFregly2016", "thelen2003"])
+def test_vector_and_scalar_kernels_give_the_same_bits(set_name, monkeypatch, rng):
+    """The forward model's vector kernels and the scalar ones (used for sets without vector
+    tables) give bit-identical states: elastic and stiff tendon, hard inputs (no bracket,
+    slack tendon, activation jumps) and a zero-length fibre."""
+    params = MTUParameters.from_arrays(
+        optimal_fibre_length=[0.1, 0.08, 0.05, 0.2], pennation_at_optimal=[0.1, 0.3, 0.0, 0.45],
+        tendon_slack_length=[0.3, 0.25, 0.4, 0.05], max_isometric_force=[1000.0, 2500.0, 800.0, 300.0],
+        damping=0.1, percentage_change=0.15)
+    t = np.arange(700) / 100.0
+    act = np.clip(0.3 + 0.3 * np.sin(np.outer(t, [3.0, 5.0, 7.0, 2.0])), 0, 1)
+    act[rng.random(act.shape) < 0.02] = 1.0
+    lmt = (np.array([0.4, 0.33, 0.45, 0.25]) * rng.uniform(0.8, 1.25, 4)
+           + 0.03 * np.sin(np.outer(t, [2.0, 4.0, 1.0, 9.0])))
+    lmt[:50, 2] = params.tendon_slack_length[2]  # l_mt = l_ts with no pennation: zero-length fibre
+    curves = CurveSet.named(set_name)
+    runs = [lambda: solve_elastic(t, act, lmt, params, curves),
+            lambda: solve_elastic(t, act, lmt, params, curves, max_passes=4, tol=1e-9),
+            lambda: solve_stiff(t, act, lmt, params, curves),
+            lambda: solve_stiff(t, act, lmt, params, curves, velocity_spline="fmm", velocity_normalisation="l0")]
+    vector = [_fields(run()) for run in runs]
+    monkeypatch.setattr(CurveSet, "vector_tables", lambda self: None)
+    scalar = [_fields(run()) for run in runs]
+    hard = vector[0]
+    assert not hard["converged"].all()  # the inputs reach the fallback paths
+    for v, s_ in zip(vector, scalar):
+        for f in v:
+            np.testing.assert_array_equal(v[f], s_[f], err_msg=f)
 
 
 def test_ceinms_default_curves_at_knots():

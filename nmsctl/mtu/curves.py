@@ -53,6 +53,8 @@ __all__ = [
     "curve_table",
     "table_locate",
     "table_eval_both",
+    "vector_table",
+    "vector_table_eval",
     "CURVE_NAMES",
     "CURVE_SETS",
     "CURVE_SET_PARAMETERS",
@@ -460,6 +462,106 @@ def table_eval_both(tab, u, hint):
     return (yi + t * (bi + t * (ci + t * di)), bi + t * (2.0 * ci + 3.0 * t * di), i)
 
 
+#: A :func:`vector_table` has at most this many grid cells (knots so unevenly spaced that it
+#: would need more leave the curve set to the scalar kernels).
+VECTOR_TABLE_MAX_CELLS = 1 << 16
+#: Header of a vector table: n, x[1], cells per unit, number of cells, x[n-1].
+_VT_HEADER = 5
+
+
+def _vector_grid(x, n_cells):
+    """Start pieces of a grid of ``n_cells`` over ``[x[1], x[n-1]]``, or None when some cell
+    (widened by a quarter cell below and above, far more than rounding moves ``u``) holds more
+    than two knots."""
+    n = x.size
+    span = x[n - 1] - x[1]
+    per_unit = n_cells / span
+    cell = np.arange(n_cells, dtype=np.float64)
+    start = np.clip(np.searchsorted(x, x[1] + (cell - 0.25) / per_unit, side="right") - 1, 1, n - 2)
+    top = np.clip(np.searchsorted(x, x[1] + (cell + 1.25) / per_unit, side="right") - 1, 1, n - 2)
+    if (top - start).max() > 2:
+        return None
+    return per_unit, start
+
+
+def vector_table(x, y, b, c, d):
+    """A piecewise cubic laid out for loops that the compiler vectorises (no data-dependent branch).
+
+    Like :func:`curve_table`, but with a lookup grid fine enough that a grid cell spans at most
+    two knots: :func:`vector_table_eval` finds the piece with one grid read and two comparisons,
+    the same piece as :func:`fmm_locate` for every ``u`` (NaN included), so the values are the
+    same bits as :func:`table_eval_both`'s. The grid is the coarsest power-of-two one that does it.
+
+    Layout: ``[n, x[1], cells_per_unit, n_cells, x[n-1]]``, the ``n`` knots and two ``+inf``,
+    ``y, b, c, d`` interleaved per piece (``4 n`` values), then each cell's start piece.
+
+    Parameters
+    ----------
+    x, y, b, c, d : ndarray, shape (n,)
+        Knots (strictly increasing, ``n >= 2``), values and coefficients (as :meth:`Curve.packed`).
+
+    Returns
+    -------
+    ndarray of float64 (read-only), or None
+        None when the grid would need more than :data:`VECTOR_TABLE_MAX_CELLS` cells.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.size
+    coef = np.stack([np.asarray(a, dtype=np.float64) for a in (y, b, c, d)], axis=1).ravel()
+    if n <= 2:
+        # fmm_locate: piece 0 left of x[1], else piece n - 1 = 1 (the comparisons give it)
+        n_cells, per_unit, start = 1, 0.0, np.zeros(1)
+    else:
+        grid = None
+        n_cells = 1
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            while grid is None and n_cells <= VECTOR_TABLE_MAX_CELLS:
+                n_cells *= 2
+                if np.isfinite(n_cells / (x[n - 1] - x[1])):
+                    grid = _vector_grid(x, n_cells)
+        if grid is None:
+            return None
+        per_unit, start = grid
+    head = np.array([n, x[min(1, n - 1)], per_unit, n_cells, x[n - 1]], dtype=np.float64)
+    pad = np.full(2, np.inf)
+    return _readonly(np.concatenate((head, x, pad, coef, np.asarray(start, dtype=np.float64))))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def vector_table_eval(vt, u):
+    """Value and first derivative at ``u`` of a :func:`vector_table` (branch-free, no hint).
+
+    Parameters
+    ----------
+    vt : ndarray
+        A :func:`vector_table`.
+    u : float
+        Evaluation point.
+
+    Returns
+    -------
+    value, derivative : float
+        The same bits as :func:`table_eval_both` on the same curve.
+    """
+    n = int(vt[0])
+    k0 = _VT_HEADER
+    cell = (u - vt[1]) * vt[2]
+    cell = cell if cell > 0.0 else 0.0  # also NaN: the end tests below decide then
+    top = vt[3] - 1.0
+    cell = cell if cell < top else top
+    i = int(vt[k0 + 5 * n + 2 + int(cell)])
+    i += np.int64(u >= vt[k0 + i + 1]) + np.int64(u >= vt[k0 + i + 2])
+    i = 0 if u < vt[1] else i
+    i = i if u < vt[4] else n - 1  # at/after the last knot, or NaN (as fmm_locate)
+    t = u - vt[k0 + i]
+    q = k0 + n + 2 + 4 * i
+    yi = vt[q]
+    bi = vt[q + 1]
+    ci = vt[q + 2]
+    di = vt[q + 3]
+    return yi + t * (bi + t * (ci + t * di)), bi + t * (2.0 * ci + 3.0 * t * di)
+
+
 def _readonly(a):
     a = np.ascontiguousarray(a, dtype=np.float64)
     a.setflags(write=False)
@@ -491,7 +593,7 @@ class Curve:
         or ``x`` is not strictly increasing (the message names the curve and the offending index).
     """
 
-    __slots__ = ("x", "y", "b", "c", "d", "name", "kind", "_table")
+    __slots__ = ("x", "y", "b", "c", "d", "name", "kind", "_table", "_vector_table")
 
     def __init__(self, x, y, name: str = ""):
         label = f"curve '{name}'" if name else "curve"
@@ -712,6 +814,15 @@ class Curve:
             self._table = curve_table(self.x, self.y, self.b, self.c, self.d)
             return self._table
 
+    @property
+    def vector_table(self):
+        """The :func:`vector_table` of this curve, or None (built once, on first use)."""
+        try:
+            return self._vector_table
+        except AttributeError:
+            self._vector_table = vector_table(self.x, self.y, self.b, self.c, self.d)
+            return self._vector_table
+
     def scaled(self, y_factor: float, name: str | None = None) -> "Curve":
         """A copy with the ordinates multiplied by ``y_factor`` (the spline scales linearly)."""
         if self.kind == "fmm":
@@ -885,6 +996,12 @@ class CurveSet:
     def tables(self):
         """One :func:`curve_table` per curve, in :data:`CURVE_NAMES` order (for the MTU kernels)."""
         return tuple(getattr(self, key).table for key in CURVE_NAMES)
+
+    def vector_tables(self):
+        """One :func:`vector_table` per curve in :data:`CURVE_NAMES` order, or None when a curve
+        has none (the kernels then use the scalar path for the whole set)."""
+        out = tuple(getattr(self, key).vector_table for key in CURVE_NAMES)
+        return None if any(t is None for t in out) else out
 
     def items(self):
         """``(name, Curve)`` pairs in :data:`CURVE_NAMES` order."""

@@ -37,7 +37,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from nmsctl.mtu.curves import CurveSet, fmm_coefficients, table_eval_both
+from nmsctl.mtu.curves import CurveSet, fmm_coefficients, table_eval_both, vector_table_eval
 from nmsctl.mtu.stiffness import (
     projected_fibre_stiffness_scalar,
     series_stiffness_scalar,
@@ -323,20 +323,41 @@ def _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_l
     fa' cos(phi) (for the predictor) and the curve piece hints.
     k_act = l0/l0(a): the active curve is read at lm/l0(a) = x*k_act.
     """
-    s = h * inv_lm
-    c = w * inv_lm
     fa, dfa, ia = table_eval_both(tab_fa, x * k_act, ia)
     fp, dfp, ip = table_eval_both(tab_fp, x, ip)
+    eps = (lmt - w - lts) * inv_lts
+    ft, dft, it = table_eval_both(tab_ft, eps, it)
+    return _mtu_combine(lm, w, inv_lm, inv_w, a, fv, vn, l0, k_act, h, inv_lts, damping,
+                        fa, dfa, fp, dfp, eps, ft, dft) + (ia, ip, it)
+
+
+@numba.njit(inline="always", **_JIT)
+def _mtu_terms_vec(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
+                   vt_fa, vt_fp, vt_ft):
+    """:func:`_mtu_terms` on :func:`~nmsctl.mtu.curves.vector_table` curves (no piece hints, no
+    branch: for loops the compiler vectorises). The same bits."""
+    fa, dfa = vector_table_eval(vt_fa, x * k_act)
+    fp, dfp = vector_table_eval(vt_fp, x)
+    eps = (lmt - w - lts) * inv_lts
+    ft, dft = vector_table_eval(vt_ft, eps)
+    return _mtu_combine(lm, w, inv_lm, inv_w, a, fv, vn, l0, k_act, h, inv_lts, damping,
+                        fa, dfa, fp, dfp, eps, ft, dft)
+
+
+@numba.njit(inline="always", **_JIT)
+def _mtu_combine(lm, w, inv_lm, inv_w, a, fv, vn, l0, k_act, h, inv_lts, damping,
+                 fa, dfa, fp, dfp, eps, ft, dft):
+    """The residual and output terms of :func:`_mtu_terms` from the curve values."""
+    s = h * inv_lm
+    c = w * inv_lm
     act = a * fa * fv
     fm = act + fp + damping * vn
     dfm = a * fv * dfa * k_act + dfp
-    eps = (lmt - w - lts) * inv_lts
-    ft, dft, it = table_eval_both(tab_ft, eps, it)
     r = fm * c - ft
     # With dw/dlm = 1/cos(phi) and d(cos phi)/dlm = sin^2(phi)/w:
     # dr/dx = dF_m/dx cos(phi) + (F_m sin^2(phi) + ft'(eps) lm / l_ts) l0 / w.
     dr = dfm * c + (fm * s * s + dft * inv_lts * lm) * (l0 * inv_w)
-    return r, dr, s, c, act, fm, dfm, eps, dft, fa * c, dfa * c, ia, ip, it
+    return r, dr, s, c, act, fm, dfm, eps, dft, fa * c, dfa * c, ft
 
 
 @numba.njit(**_JIT)
@@ -447,9 +468,9 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                                          tab_fa, tab_fp, tab_ft)
                         r = res[0]
                         dr = res[1]
-                        ia = res[11]
-                        ip = res[12]
-                        it = res[13]
+                        ia = res[12]
+                        ip = res[13]
+                        it = res[14]
                         if not (dr > 0.0 and math.isfinite(dr)):
                             break
                         tan[jj, 1] = dr
@@ -481,12 +502,12 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                                       ints[jj, _H_AHI], ints[jj, _H_PHI], ints[jj, _H_THI],
                                       tab_fa, tab_fp,
                                       tab_ft)
-                    ints[jj, _H_ALO] = e_lo[11]
-                    ints[jj, _H_PLO] = e_lo[12]
-                    ints[jj, _H_TLO] = e_lo[13]
-                    ints[jj, _H_AHI] = e_hi[11]
-                    ints[jj, _H_PHI] = e_hi[12]
-                    ints[jj, _H_THI] = e_hi[13]
+                    ints[jj, _H_ALO] = e_lo[12]
+                    ints[jj, _H_PLO] = e_lo[13]
+                    ints[jj, _H_TLO] = e_lo[14]
+                    ints[jj, _H_AHI] = e_hi[12]
+                    ints[jj, _H_PHI] = e_hi[13]
+                    ints[jj, _H_THI] = e_hi[14]
                     f_lo = e_lo[0]
                     f_hi = e_hi[0]
                     if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
@@ -535,9 +556,9 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                                              tab_fa, tab_fp, tab_ft)
                             r = res[0]
                             dr = res[1]
-                            ia = res[11]
-                            ip = res[12]
-                            it = res[13]
+                            ia = res[12]
+                            ip = res[13]
+                            it = res[14]
                             # Sensitivities at the latest iterate, for the next frame's predictor:
                             # dr/dx, dr/d(a fv), dr/dk_act (k_act = l0/l0(a)), dr/dvn (damping),
                             # -dr/dl_mt.
@@ -637,7 +658,7 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
                 hj_eff = 0.0
             else:
                 hj_eff = hj
-            (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ia, ip, it) = _mtu_terms(
+            (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, _, ia, ip, it) = _mtu_terms(
                 x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, hj_eff, ltsj, inv_lts,
                 damping[j], ia, ip, it, tab_fa, tab_fp, tab_ft)
             if not lm > 0.0:
@@ -671,6 +692,75 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
                 out[_KT, j, i] = kt
                 out[_K, j, i] = series_stiffness_scalar(kmm, kt)
                 out[_RES, j, i] = fj * r
+
+
+@numba.njit(parallel=True, **_JIT)
+def _store_kernel_vec(act_t, lmt_t, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vmax, damping,
+                      gamma, vt_fa, vt_fp, vt_fv, vt_ft, out):
+    """:func:`_store_kernel` on vector tables with MTU-major inputs ``act_t, lmt_t`` (m, n).
+
+    The frames of an MTU are independent here, so the frame loop is written without a
+    data-dependent branch (both cases of each choice computed, then selected) and the compiler
+    runs it on vector registers. Same operations in the same order on every frame: the same bits.
+    """
+    m, n = act_t.shape
+    for j in prange(m):
+        l0j = l0[j]
+        hj = h[j]
+        h2 = hj * hj
+        ltsj = lts[j]
+        inv_lts = 1.0 / ltsj
+        fj = fiso[j]
+        gj = gamma[j]
+        vmaxj = vmax[j]
+        dj = damping[j]
+        for i in range(n):
+            a = act_t[j, i]
+            lmt_i = lmt_t[j, i]
+            l0a = l0j * (gj * (1.0 - a) + 1.0)
+            vn = vel[j, i] / (l0a * vmaxj)
+            vn = 1.0 if vn > 1.0 else vn
+            vn = -1.0 if vn < -1.0 else vn
+            fv, _ = vector_table_eval(vt_fv, vn)
+            rigid = stiff_tendon | (status[j, i] == _NO_BRACKET)  # no short-circuit branch
+            x = xs[j, i]
+            # Stiff geometry: lm from w = |l_mt - l_ts| (two divisions); elastic: w from
+            # lm = x l0 (one division for both reciprocals), as _geometry.
+            w_rigid = abs(lmt_i - ltsj)
+            lm_el = x * l0j
+            root = math.sqrt(h2 + w_rigid * w_rigid if rigid else lm_el * lm_el - h2)
+            lm = root if rigid else lm_el
+            w = w_rigid if rigid else root
+            q1 = 1.0 / (lm if rigid else lm * w)
+            q2 = 1.0 / (w if rigid else 1.0)
+            inv_lm = q1 if rigid else w * q1
+            inv_w = q2 if rigid else lm * q1
+            positive = lm > 0.0  # else a zero-length fibre: stiff tendon, no pennation
+            inv_lm = inv_lm if positive else 0.0
+            w = w if positive else 0.0
+            hj_eff = hj if positive else 0.0
+            (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ft) = _mtu_terms_vec(
+                x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, hj_eff, ltsj, inv_lts,
+                dj, vt_fa, vt_fp, vt_ft)
+            c = c if positive else 1.0
+            r = r if positive else fm - ft
+            fm_n = fj * fm
+            km = fj * dfm / l0j
+            kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if positive else km
+            kt = tendon_stiffness_scalar(fj, dft, ltsj)
+            out[_LM, j, i] = lm
+            out[_VN, j, i] = vn
+            out[_PHI, j, i] = w if hj_eff > 0.0 or w > 0.0 else math.inf  # see _store_kernel
+            out[_F, j, i] = fm_n * c
+            out[_FA, j, i] = fj * act_n
+            out[_FP, j, i] = fj * (fm - act_n)
+            out[_KM, j, i] = km
+            out[_KMM, j, i] = kmm
+            out[_LT, j, i] = ltsj if rigid else lmt_i - w
+            out[_EPS, j, i] = 0.0 if rigid else eps
+            out[_KT, j, i] = math.inf if rigid else kt
+            out[_K, j, i] = kmm if rigid else series_stiffness_scalar(kmm, kt)
+            out[_RES, j, i] = (0.0 if stiff_tendon else fj * r) if rigid else fj * r
 
 
 @numba.njit(cache=True)
@@ -843,9 +933,16 @@ def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pas
     it by ``l0(a) vmax``; ``vel`` is the fibre velocity reported."""
     m, n = x.shape
     out = np.empty((_N_OUT, m, n))
-    _store_kernel(a, lmt, vel if vel_kernel is None else vel_kernel, x, status, stiff_tendon,
-                  p["l0"], p["h"], p["lts"], p["fiso"],
-                  p["vmax"], p["damping"], p["gamma"], *_flat(curves), out)
+    vel_k = vel if vel_kernel is None else vel_kernel
+    common = (x, status, stiff_tendon, p["l0"], p["h"], p["lts"], p["fiso"], p["vmax"], p["damping"],
+              p["gamma"])
+    vector_tables = curves.vector_tables()
+    if vector_tables is not None:
+        # MTU-major inputs: the frame loop then reads them contiguously (vector loads)
+        _store_kernel_vec(np.ascontiguousarray(a.T), np.ascontiguousarray(lmt.T), vel_k, *common,
+                          *vector_tables, out)
+    else:
+        _store_kernel(a, lmt, vel_k, *common, *_flat(curves), out)
     np.arctan2(p["h"][:, None], out[_PHI], out=out[_PHI])
     arrays = {name: out[k].T for k, name in enumerate(_OUT_NAMES)}
     conv = (status == _OK).T

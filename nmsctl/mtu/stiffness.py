@@ -173,16 +173,16 @@ def tendon_stiffness_scalar(f_iso, dft_deps, tendon_slack_length):
 
 @numba.njit(cache=True, inline="always")
 def series_stiffness_scalar(k_muscle, k_tendon):
-    """Scalar compiled :func:`series_stiffness` (same special cases)."""
-    if math.isinf(k_muscle) and math.isinf(k_tendon):
-        return math.inf
-    if math.isinf(k_tendon):
-        return k_muscle
-    if math.isinf(k_muscle):
-        return k_tendon
-    if k_muscle == 0.0 or k_tendon == 0.0:
-        return 0.0
+    """Scalar compiled :func:`series_stiffness` (same special cases).
+
+    Written as selects in reverse order of precedence, not early returns, so that loops over it
+    compile to vector code."""
     total = k_muscle + k_tendon
-    if total == 0.0:
-        return math.inf
-    return k_muscle * k_tendon / total
+    k = k_muscle * k_tendon / total
+    k = math.inf if total == 0.0 else k
+    k = 0.0 if (k_muscle == 0.0) | (k_tendon == 0.0) else k
+    inf_m = math.isinf(k_muscle)
+    inf_t = math.isinf(k_tendon)
+    k = k_tendon if inf_m else k
+    k = k_muscle if inf_t else k
+    return math.inf if inf_m & inf_t else k

@@ -620,6 +620,234 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                 ints[jj, _N_OK] = ints[jj, _N_OK] + 1 if state == _OK else 0
 
 
+@numba.njit(**_JIT)
+def _bracketed_vec(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts, dj, lo, hi,
+                   tol, max_iter, tan, jj, vt_fa, vt_fp, vt_ft):
+    """The safeguarded Newton-bisection of :func:`_equilibrium_kernel` for one lane of
+    :func:`_equilibrium_kernel_vec` (vector tables, no piece hints). ``tan[:, jj]`` (rows 1-5)
+    receives the predictor sensitivities; returns ``(x, status, evaluations or -1)`` (-1: no
+    evaluation inside the bracket, the caller keeps its count)."""
+    lm_e, w_e, ilm_e, _ = _geometry(lo, l0j, h2)
+    e_lo = _mtu_terms_vec(lo, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
+                          inv_lts, dj, vt_fa, vt_fp, vt_ft)
+    lm_e, w_e, ilm_e, _ = _geometry(hi, l0j, h2)
+    e_hi = _mtu_terms_vec(hi, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
+                          inv_lts, dj, vt_fa, vt_fp, vt_ft)
+    f_lo = e_lo[0]
+    f_hi = e_hi[0]
+    if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
+        dl = lmt_i - ltsj
+        return math.sqrt(h2 + dl * dl) / l0j, _NO_BRACKET, -1
+    if f_lo == 0.0 or f_hi == 0.0:
+        return (lo if f_lo == 0.0 else hi), _OK, -1
+    if f_lo < 0.0:
+        x_neg = lo
+        x_pos = hi
+    else:
+        x_neg = hi
+        x_pos = lo
+    x = x_start
+    if not (x > lo and x < hi):
+        x = 0.5 * (lo + hi)
+    step_old = hi - lo
+    n_slow = 0
+    n_eval = 0
+    for n_it in range(max_iter):
+        n_eval = n_it + 1
+        lm, w, ilm, iw = _geometry(x, l0j, h2)
+        res = _mtu_terms_vec(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts,
+                             dj, vt_fa, vt_fp, vt_ft)
+        r = res[0]
+        dr = res[1]
+        tan[1, jj] = dr
+        tan[2, jj] = res[9]
+        tan[3, jj] = a * fv * res[10] * x
+        tan[4, jj] = dj * res[3]
+        tan[5, jj] = res[8] * inv_lts
+        if r == 0.0:
+            return x, _OK, n_eval
+        if r < 0.0:
+            x_neg = x
+        else:
+            x_pos = x
+        newton = dr != 0.0 and math.isfinite(dr)
+        step = -r / dr if newton else 0.0
+        if newton and abs(step) < tol and abs(r) < tol:
+            x_new = x + step
+            if x_new > min(x_neg, x_pos) and x_new < max(x_neg, x_pos):
+                x = x_new
+            return x, _OK, n_eval
+        x_new = x + step
+        a_end = min(x_neg, x_pos)
+        b_end = max(x_neg, x_pos)
+        if newton and abs(2.0 * step) > abs(step_old):
+            n_slow += 1
+        else:
+            n_slow = 0
+        if (not newton) or x_new <= a_end or x_new >= b_end or n_slow >= 2:
+            n_slow = 0
+            if b_end - a_end <= 4e-16 * b_end:
+                return x, _MAX_ITER, n_eval
+            x_new = 0.5 * (x_neg + x_pos)
+            step = x_new - x
+        step_old = step
+        x = x_new
+    return x, _MAX_ITER, n_eval
+
+
+@numba.njit(parallel=True, **_JIT)
+def _equilibrium_kernel_vec(act, lmt, vel_t, guess_t, l0, h, lts, vmax, damping, gamma, tol,
+                            max_iter, n_groups, vt_fa, vt_fp, vt_fv, vt_ft,
+                            x_out_t, status_t, max_change, iterations_t):
+    """:func:`_equilibrium_kernel` with the MTUs of a group as vector lanes (frame-major arrays).
+
+    Every frame runs in stages, each a loop over the group's MTUs without data-dependent branches
+    (the compiler vectorises them): inputs, force-velocity and the continuation predictor; up to
+    FAST_NEWTON_ITER masked Newton steps (a lane stops when it converges or leaves the fast path);
+    the bracketed solve, one lane at a time, for the lanes that did not converge; the stores. Each
+    lane does exactly the operations of the scalar kernel: the same bits. ``vel_t, guess_t,
+    x_out_t, status_t, iterations_t`` are (n, m).
+    """
+    n, m = act.shape
+    # Lane state, one column per MTU; allocated here, outside the parallel loop, so that the
+    # compiler knows the arrays do not overlap (else it does not vectorise). Groups own
+    # disjoint columns.
+    lo = np.empty(m)
+    hi = np.empty(m)
+    x_prev = np.empty(m)
+    tan = np.zeros((6, m))
+    prev = np.zeros((4, m))
+    n_ok = np.zeros(m, dtype=np.int64)
+    cur = np.empty((6, m))  # a, fv, vn, k_act, l_mt, a fv of this frame
+    xs = np.empty(m)
+    # lane masks as int8: loads from numba's boolean arrays stop the vectoriser
+    active = np.zeros(m, dtype=np.int8)
+    done = np.zeros(m, dtype=np.int8)
+    n_eval = np.zeros(m, dtype=np.int64)
+    state = np.zeros(m, dtype=np.int64)
+    for j in range(m):
+        lo[j] = max(BRACKET_LOW, _THICKNESS_MARGIN * h[j] / l0[j])
+        hi[j] = BRACKET_HIGH
+        x_prev[j] = guess_t[0, j]
+        max_change[j] = 0.0
+    for g in prange(n_groups):
+        # unsigned lane bounds: numba then indexes without the negative-index select, which
+        # would stop the vectoriser (only used as indices)
+        j0 = np.uint64(g * m // n_groups)
+        j1 = np.uint64((g + 1) * m // n_groups)
+        for i in range(n):
+            for j in range(j0, j1):
+                l0j = l0[j]
+                a = act[i, j]
+                lmt_i = lmt[i, j]
+                l0a = l0j * (gamma[j] * (1.0 - a) + 1.0)
+                vn = vel_t[i, j] / (l0a * vmax[j])
+                vn = 1.0 if vn > 1.0 else vn
+                vn = -1.0 if vn < -1.0 else vn
+                fv, _ = vector_table_eval(vt_fv, vn)
+                k_act = l0j / l0a
+                t1 = tan[1, j]
+                predict = (n_ok[j] >= 1) & (t1 > 0.0) & math.isfinite(t1)
+                xs[j] = x_prev[j] - (tan[2, j] * (a * fv - prev[0, j])
+                                       + tan[3, j] * (k_act - prev[1, j])
+                                       + tan[4, j] * (vn - prev[2, j])
+                                       - tan[5, j] * (lmt_i - prev[3, j])) / t1
+                cur[0, j] = a
+                cur[1, j] = fv
+                cur[2, j] = vn
+                cur[3, j] = k_act
+                cur[4, j] = lmt_i
+                cur[5, j] = a * fv
+                active[j] = predict
+                done[j] = 0
+                n_eval[j] = 0
+            for n_it in range(FAST_NEWTON_ITER):
+                for j in range(j0, j1):
+                    l0j = l0[j]
+                    hj = h[j]
+                    h2 = hj * hj
+                    ltsj = lts[j]
+                    inv_lts = 1.0 / ltsj
+                    dj = damping[j]
+                    a = cur[0, j]
+                    fv = cur[1, j]
+                    x = xs[j]
+                    on = (active[j] != 0) & (x > lo[j]) & (x < hi[j])
+                    lm, w, ilm, iw = _geometry(x, l0j, h2)
+                    res = _mtu_terms_vec(x, lm, w, ilm, iw, a, fv, cur[2, j], cur[4, j], l0j,
+                                         cur[3, j], hj, ltsj, inv_lts, dj, vt_fa, vt_fp, vt_ft)
+                    r = res[0]
+                    dr = res[1]
+                    # Selects between values computed on every lane (a choice between a
+                    # computation and a load is compiled as a branch, which stops vectorising).
+                    count = n_eval[j]
+                    n_eval[j] = n_it + 1 if on else count
+                    upd = on & (dr > 0.0) & math.isfinite(dr)
+                    t_1, t_2, t_3, t_4, t_5 = tan[1, j], tan[2, j], tan[3, j], tan[4, j], tan[5, j]
+                    d_3 = a * fv * res[10] * x
+                    d_4 = dj * res[3]
+                    d_5 = res[8] * inv_lts
+                    d_2 = res[9]
+                    tan[1, j] = dr if upd else t_1
+                    tan[2, j] = d_2 if upd else t_2
+                    tan[3, j] = d_3 if upd else t_3
+                    tan[4, j] = d_4 if upd else t_4
+                    tan[5, j] = d_5 if upd else t_5
+                    step = -r / dr
+                    conv = upd & (abs(step) < tol) & (abs(r) < tol)
+                    x_new = x + step
+                    keep = conv & (not ((x_new > lo[j]) & (x_new < hi[j])))
+                    moved = x if keep else x_new
+                    xs[j] = moved if upd else x
+                    done[j] = (done[j] != 0) | conv
+                    still = upd & (not conv)
+                    active[j] = still
+                # (a reduction inside the loop above, or a short-circuit one here, stops the
+                # vectoriser)
+                n_active = 0
+                for j in range(j0, j1):
+                    n_active += active[j]
+                if n_active == 0:
+                    break
+            for j in range(j0, j1):
+                if done[j] != 0:
+                    state[j] = _OK
+                    continue
+                l0j = l0[j]
+                hj = h[j]
+                t1 = tan[1, j]
+                if n_ok[j] >= 1 and t1 > 0.0 and math.isfinite(t1):
+                    x0 = x_prev[j] - (tan[2, j] * (cur[5, j] - prev[0, j])
+                                       + tan[3, j] * (cur[3, j] - prev[1, j])
+                                       + tan[4, j] * (cur[2, j] - prev[2, j])
+                                       - tan[5, j] * (cur[4, j] - prev[3, j])) / t1
+                else:
+                    x0 = guess_t[i, j]
+                x, st, ne = _bracketed_vec(x0, cur[0, j], cur[1, j], cur[2, j], cur[4, j], l0j,
+                                           cur[3, j], hj, hj * hj, lts[j], 1.0 / lts[j],
+                                           damping[j], lo[j], hi[j], tol, max_iter, tan, j,
+                                           vt_fa, vt_fp, vt_ft)
+                xs[j] = x
+                state[j] = st
+                if ne >= 0:
+                    n_eval[j] = ne
+            for j in range(j0, j1):
+                x = xs[j]
+                x_out_t[i, j] = x
+                status_t[i, j] = state[j]
+                iterations_t[i, j] = n_eval[j]
+                change = abs(x - guess_t[i, j])
+                largest = max_change[j]
+                max_change[j] = change if change > largest else largest
+                x_prev[j] = x
+                prev[0, j] = cur[5, j]
+                prev[1, j] = cur[3, j]
+                prev[2, j] = cur[2, j]
+                prev[3, j] = cur[4, j]
+                run = n_ok[j] + 1
+                n_ok[j] = run if state[j] == _OK else 0
+
+
 @numba.njit(parallel=True, **_JIT)
 def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vmax, damping, gamma,
                   tab_fa, tab_fp,
@@ -1075,25 +1303,39 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     t, a, lmt = _check_inputs(time, activation, mtu_length, params)
     n, m = a.shape
     p = _param_arrays(params)
-    flat = _flat(curves)
+    vector_tables = curves.vector_tables()
+    # The vector kernel takes frame-major (n, m) per-frame arrays, the scalar one MTU-major (m, n);
+    # the velocity spline runs MTU-major.
+    frame_major = vector_tables is not None
+    shape = (n, m) if frame_major else (m, n)
+
+    def kernel_layout(arr):
+        return np.ascontiguousarray(arr.T) if frame_major else arr
+
     guess = _stiff_x(lmt, p)
     vel = _velocity(t, guess, p["l0"]) if initial_velocity == "stiff" else np.zeros((m, n))
+    vel_k = kernel_layout(vel)
     factors = _spline_factor(t) if n >= 2 else None
     groups = max(1, min(m, numba.get_num_threads()))
     change = np.zeros(m)
     # Two buffers each for lengths, status and velocity: the current pass and the previous one
     # (kept to fall back to when the passes stop contracting).
-    x, x_prev = np.empty((m, n)), guess
-    status, status_prev = np.empty((m, n), dtype=np.int8), np.zeros((m, n), dtype=np.int8)
-    iters, iters_prev = np.empty((m, n), dtype=np.int16), np.zeros((m, n), dtype=np.int16)
+    x, x_prev = np.empty(shape), kernel_layout(guess)
+    status, status_prev = np.empty(shape, dtype=np.int8), np.zeros(shape, dtype=np.int8)
+    iters, iters_prev = np.empty(shape, dtype=np.int16), np.zeros(shape, dtype=np.int16)
     vel_prev = None
     last_change = math.inf
     pass_change = math.nan
     passes = 0
     for passes in range(1, int(max_passes) + 1):
-        _equilibrium_kernel(a, lmt, vel, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
-                            p["damping"], p["gamma"], float(tol), int(max_iter), groups, *flat,
-                            x, status, change, iters)
+        if frame_major:
+            _equilibrium_kernel_vec(a, lmt, vel_k, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
+                                    p["damping"], p["gamma"], float(tol), int(max_iter), groups,
+                                    *vector_tables, x, status, change, iters)
+        else:
+            _equilibrium_kernel(a, lmt, vel, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
+                                p["damping"], p["gamma"], float(tol), int(max_iter), groups,
+                                *_flat(curves), x, status, change, iters)
         if passes > 1:
             pass_change = float(change.max())
             if pass_change < pass_tol:
@@ -1112,10 +1354,13 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
             vel_prev = np.empty_like(vel)
         vel_prev, vel = vel, vel_prev
         if factors is not None:
-            _spline_slopes_kernel(*factors, x, p["l0"], vel)
+            _spline_slopes_kernel(*factors, np.ascontiguousarray(x.T) if frame_major else x, p["l0"], vel)
         else:
             vel[:] = 0.0
+        vel_k = kernel_layout(vel)
         x_prev, x = x, x_prev
         status_prev, status = status, status_prev
         iters_prev, iters = iters, iters_prev
+    if frame_major:
+        x, status, iters = (np.ascontiguousarray(v.T) for v in (x, status, iters))
     return _state(a, lmt, vel, x, status, iters, False, p, curves, passes, pass_change)

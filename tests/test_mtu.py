@@ -335,18 +335,29 @@ def test_vector_and_scalar_kernels_give_the_same_bits(set_name, monkeypatch, rng
     """The forward model's vector kernels and the scalar ones (used for sets without vector
     tables) give bit-identical states: elastic and stiff tendon, hard inputs (no bracket,
     slack tendon, activation jumps) and a zero-length fibre."""
+    # 40 MTUs: each of two threads gets more than LANE_MIN_MTUS, so the vector equilibrium
+    # kernel runs (the first five, alone, take the scalar one)
+    m = 40
+    scale = rng.uniform(0.8, 1.25, m)
     params = MTUParameters.from_arrays(
-        optimal_fibre_length=[0.1, 0.08, 0.05, 0.2], pennation_at_optimal=[0.1, 0.3, 0.0, 0.45],
-        tendon_slack_length=[0.3, 0.25, 0.4, 0.05], max_isometric_force=[1000.0, 2500.0, 800.0, 300.0],
+        optimal_fibre_length=np.resize([0.1, 0.08, 0.05, 0.2], m) * scale,
+        pennation_at_optimal=np.resize([0.1, 0.3, 0.0, 0.45], m),
+        tendon_slack_length=np.resize([0.3, 0.25, 0.4, 0.05], m),
+        max_isometric_force=np.resize([1000.0, 2500.0, 800.0, 300.0], m),
         damping=0.1, percentage_change=0.15)
     t = np.arange(700) / 100.0
-    act = np.clip(0.3 + 0.3 * np.sin(np.outer(t, [3.0, 5.0, 7.0, 2.0])), 0, 1)
+    act = np.clip(0.3 + 0.3 * np.sin(np.outer(t, rng.uniform(1.0, 9.0, m))), 0, 1)
     act[rng.random(act.shape) < 0.02] = 1.0
-    lmt = (np.array([0.4, 0.33, 0.45, 0.25]) * rng.uniform(0.8, 1.25, 4)
-           + 0.03 * np.sin(np.outer(t, [2.0, 4.0, 1.0, 9.0])))
+    lmt = (np.resize([0.4, 0.33, 0.45, 0.25], m) * scale * rng.uniform(0.8, 1.25, m)
+           + 0.03 * np.sin(np.outer(t, rng.uniform(1.0, 9.0, m))))
     lmt[:50, 2] = params.tendon_slack_length[2]  # l_mt = l_ts with no pennation: zero-length fibre
     curves = CurveSet.named(set_name)
+    five = MTUParameters.from_arrays(
+        optimal_fibre_length=params.optimal_fibre_length[:5], pennation_at_optimal=params.pennation_at_optimal[:5],
+        tendon_slack_length=params.tendon_slack_length[:5], max_isometric_force=params.max_isometric_force[:5],
+        damping=0.1, percentage_change=0.15)
     runs = [lambda: solve_elastic(t, act, lmt, params, curves),
+            lambda: solve_elastic(t, act[:, :5], lmt[:, :5], five, curves),
             lambda: solve_elastic(t, act, lmt, params, curves, max_passes=4, tol=1e-9),
             lambda: solve_stiff(t, act, lmt, params, curves),
             lambda: solve_stiff(t, act, lmt, params, curves, velocity_spline="fmm", velocity_normalisation="l0")]

@@ -406,27 +406,17 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
         j0 = g * m // n_groups
         j1 = (g + 1) * m // n_groups
         k = j1 - j0
-        # Per-MTU constants and state; the bracket ends have fixed geometry.
+        # Per-MTU constants and state.
         lo = np.empty(k)
         hi = np.empty(k)
-        end_geo = np.empty((k, 6))  # lm_lo, w_lo, 1/lm_lo, lm_hi, w_hi, 1/lm_hi
         x_prev = np.empty(k)
-        tan = np.zeros((k, 6))  # predictor sensitivities of the last frame (see below)
+        tan = np.zeros((6, k))  # predictor sensitivities of the last frame (see below)
         prev = np.zeros((k, 4))  # inputs of the last frame: a*fv, k_act, v~, l_mt
         ints = np.zeros((k, 11), dtype=np.int64)
         for jj in range(k):
             j = j0 + jj
-            h2 = h[j] * h[j]
             lo[jj] = max(BRACKET_LOW, _THICKNESS_MARGIN * h[j] / l0[j])
             hi[jj] = BRACKET_HIGH
-            lm_e, w_e, ilm_e, _ = _geometry(lo[jj], l0[j], h2)
-            end_geo[jj, 0] = lm_e
-            end_geo[jj, 1] = w_e
-            end_geo[jj, 2] = ilm_e
-            lm_e, w_e, ilm_e, _ = _geometry(hi[jj], l0[j], h2)
-            end_geo[jj, 3] = lm_e
-            end_geo[jj, 4] = w_e
-            end_geo[jj, 5] = ilm_e
             x_prev[jj] = guess[j, 0]
             max_change[j] = 0.0
         for i in range(n):
@@ -450,11 +440,11 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                 # solved previous frame, the bracketed, safeguarded solve below runs.
                 fast = False
                 n_eval = 0
-                if ints[jj, _N_OK] >= 1 and tan[jj, 1] > 0.0 and math.isfinite(tan[jj, 1]):
-                    x = x_prev[jj] - (tan[jj, 2] * (a * fv - prev[jj, 0])
-                                      + tan[jj, 3] * (k_act - prev[jj, 1])
-                                      + tan[jj, 4] * (vn - prev[jj, 2])
-                                      - tan[jj, 5] * (lmt_i - prev[jj, 3])) / tan[jj, 1]
+                if ints[jj, _N_OK] >= 1 and tan[1, jj] > 0.0 and math.isfinite(tan[1, jj]):
+                    x = x_prev[jj] - (tan[2, jj] * (a * fv - prev[jj, 0])
+                                      + tan[3, jj] * (k_act - prev[jj, 1])
+                                      + tan[4, jj] * (vn - prev[jj, 2])
+                                      - tan[5, jj] * (lmt_i - prev[jj, 3])) / tan[1, jj]
                     ia = ints[jj, _H_A]
                     ip = ints[jj, _H_P]
                     it = ints[jj, _H_T]
@@ -473,11 +463,11 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         it = res[14]
                         if not (dr > 0.0 and math.isfinite(dr)):
                             break
-                        tan[jj, 1] = dr
-                        tan[jj, 2] = res[9]
-                        tan[jj, 3] = a * fv * res[10] * x
-                        tan[jj, 4] = dj * res[3]
-                        tan[jj, 5] = res[8] * inv_lts
+                        tan[1, jj] = dr
+                        tan[2, jj] = res[9]
+                        tan[3, jj] = a * fv * res[10] * x
+                        tan[4, jj] = dj * res[3]
+                        tan[5, jj] = res[8] * inv_lts
                         step = -r / dr
                         if abs(step) < tol and abs(r) < tol:
                             x_new = x + step
@@ -492,120 +482,26 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         ints[jj, _H_T] = it
                         state = _OK
                 if not fast:
-                    e_lo = _mtu_terms(lo[jj], end_geo[jj, 0], end_geo[jj, 1], end_geo[jj, 2], 0.0,
-                                      a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
-                                      ints[jj, _H_ALO], ints[jj, _H_PLO], ints[jj, _H_TLO],
-                                      tab_fa, tab_fp,
-                                      tab_ft)
-                    e_hi = _mtu_terms(hi[jj], end_geo[jj, 3], end_geo[jj, 4], end_geo[jj, 5], 0.0,
-                                      a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts, dj,
-                                      ints[jj, _H_AHI], ints[jj, _H_PHI], ints[jj, _H_THI],
-                                      tab_fa, tab_fp,
-                                      tab_ft)
-                    ints[jj, _H_ALO] = e_lo[12]
-                    ints[jj, _H_PLO] = e_lo[13]
-                    ints[jj, _H_TLO] = e_lo[14]
-                    ints[jj, _H_AHI] = e_hi[12]
-                    ints[jj, _H_PHI] = e_hi[13]
-                    ints[jj, _H_THI] = e_hi[14]
-                    f_lo = e_lo[0]
-                    f_hi = e_hi[0]
-                    if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
-                        # No sign change on the bracket (or NaN): CEINMS' stiff-tendon fallback.
-                        dl = lmt_i - ltsj
-                        x = math.sqrt(h2 + dl * dl) / l0j
-                        state = _NO_BRACKET
-                    elif f_lo == 0.0 or f_hi == 0.0:
-                        x = lo[jj] if f_lo == 0.0 else hi[jj]
-                        state = _OK
+                    # Tangent (continuation) predictor from the previous frame's solution,
+                    # dx = -(dR/dinputs . dinputs) / (dR/dx) for the changes of l_mt, a*fv, l0(a)
+                    # and v~. It follows the equilibrium branch through fast input changes (better
+                    # than restarting from the previous pass, measured), and keeps a near-rigid
+                    # tendon off the spurious roots that the FMM ripple of a slack tendon curve
+                    # creates. Without a solved previous frame: the guess.
+                    if ints[jj, _N_OK] >= 1 and tan[1, jj] > 0.0 and math.isfinite(tan[1, jj]):
+                        d_r = (tan[2, jj] * (a * fv - prev[jj, 0])
+                               + tan[3, jj] * (k_act - prev[jj, 1])
+                               + tan[4, jj] * (vn - prev[jj, 2])
+                               - tan[5, jj] * (lmt_i - prev[jj, 3]))
+                        x0 = x_prev[jj] - d_r / tan[1, jj]
                     else:
-                        # x_neg keeps r < 0 and x_pos keeps r > 0 (r may rise or fall with l_m).
-                        if f_lo < 0.0:
-                            x_neg = lo[jj]
-                            x_pos = hi[jj]
-                        else:
-                            x_neg = hi[jj]
-                            x_pos = lo[jj]
-                        # Tangent (continuation) predictor from the previous frame's solution,
-                        # dx = -(dR/dinputs . dinputs) / (dR/dx) for the changes of l_mt, a*fv,
-                        # l0(a) and v~. It follows the equilibrium branch through fast input changes
-                        # (better than restarting from the previous pass, measured), and keeps a
-                        # near-rigid tendon off the spurious roots that the FMM ripple of a slack
-                        # tendon curve creates. Without a solved previous frame: the guess.
-                        if ints[jj, _N_OK] >= 1 and tan[jj, 1] > 0.0 and math.isfinite(tan[jj, 1]):
-                            d_r = (tan[jj, 2] * (a * fv - prev[jj, 0])
-                                   + tan[jj, 3] * (k_act - prev[jj, 1])
-                                   + tan[jj, 4] * (vn - prev[jj, 2])
-                                   - tan[jj, 5] * (lmt_i - prev[jj, 3]))
-                            x = x_prev[jj] - d_r / tan[jj, 1]
-                        else:
-                            x = guess[j, i]
-                        if not (x > lo[jj] and x < hi[jj]):
-                            x = 0.5 * (lo[jj] + hi[jj])
-                        step_old = hi[jj] - lo[jj]
-                        n_slow = 0
-                        state = _MAX_ITER
-                        ia = ints[jj, _H_A]
-                        ip = ints[jj, _H_P]
-                        it = ints[jj, _H_T]
-                        for n_it in range(max_iter):
-                            n_eval = n_it + 1
-                            lm, w, ilm, iw = _geometry(x, l0j, h2)
-                            res = _mtu_terms(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj,
-                                             ltsj, inv_lts, dj, ia, ip, it,
-                                             tab_fa, tab_fp, tab_ft)
-                            r = res[0]
-                            dr = res[1]
-                            ia = res[12]
-                            ip = res[13]
-                            it = res[14]
-                            # Sensitivities at the latest iterate, for the next frame's predictor:
-                            # dr/dx, dr/d(a fv), dr/dk_act (k_act = l0/l0(a)), dr/dvn (damping),
-                            # -dr/dl_mt.
-                            tan[jj, 1] = dr
-                            tan[jj, 2] = res[9]
-                            tan[jj, 3] = a * fv * res[10] * x
-                            tan[jj, 4] = dj * res[3]
-                            tan[jj, 5] = res[8] * inv_lts
-                            if r == 0.0:
-                                state = _OK
-                                break
-                            if r < 0.0:
-                                x_neg = x
-                            else:
-                                x_pos = x
-                            newton = dr != 0.0 and math.isfinite(dr)
-                            step = -r / dr if newton else 0.0
-                            # Converged when the Newton step is below tol and the force balance
-                            # holds to tol (in F_iso); the step is still taken, which makes the
-                            # reported length accurate to ~tol^2 at no extra evaluation (inside the
-                            # bracket by construction of the test).
-                            if newton and abs(step) < tol and abs(r) < tol:
-                                x_new = x + step
-                                if x_new > min(x_neg, x_pos) and x_new < max(x_neg, x_pos):
-                                    x = x_new
-                                state = _OK
-                                break
-                            x_new = x + step
-                            a_end = min(x_neg, x_pos)
-                            b_end = max(x_neg, x_pos)
-                            # Bisect when Newton leaves the bracket, or twice running fails to halve
-                            # the step (one slow step is tolerated to keep a good warm start).
-                            if newton and abs(2.0 * step) > abs(step_old):
-                                n_slow += 1
-                            else:
-                                n_slow = 0
-                            if (not newton) or x_new <= a_end or x_new >= b_end or n_slow >= 2:
-                                n_slow = 0
-                                if b_end - a_end <= 4e-16 * b_end:
-                                    break  # bracket exhausted at double precision
-                                x_new = 0.5 * (x_neg + x_pos)
-                                step = x_new - x
-                            step_old = step
-                            x = x_new
-                        ints[jj, _H_A] = ia
-                        ints[jj, _H_P] = ip
-                        ints[jj, _H_T] = it
+                        x0 = guess[j, i]
+                    x, state, ne = _bracketed(
+                        x0, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts, dj, lo[jj],
+                        hi[jj], tol, max_iter, tab_fa, tab_fp, tab_ft, ints[jj, _H_A:_H_THI + 1],
+                        False, tan, jj)
+                    if ne >= 0:
+                        n_eval = ne
                 x_out[j, i] = x
                 status[j, i] = state
                 iterations[j, i] = n_eval
@@ -620,26 +516,49 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                 ints[jj, _N_OK] = ints[jj, _N_OK] + 1 if state == _OK else 0
 
 
+@numba.njit(inline="always", **_JIT)
+def _terms_either(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
+                  t_fa, t_fp, t_ft, hints, slot, vector):
+    """:func:`_mtu_terms_vec` on vector tables (``vector``) or :func:`_mtu_terms` on flat tables
+    with the piece hints ``hints[slot:slot + 3]`` (updated). The same values either way."""
+    if vector:
+        return _mtu_terms_vec(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts,
+                              damping, t_fa, t_fp, t_ft)
+    res = _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
+                     hints[slot], hints[slot + 1], hints[slot + 2], t_fa, t_fp, t_ft)
+    hints[slot] = res[12]
+    hints[slot + 1] = res[13]
+    hints[slot + 2] = res[14]
+    return res[:12]
+
+
 @numba.njit(**_JIT)
-def _bracketed_vec(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts, dj, lo, hi,
-                   tol, max_iter, tan, jj, vt_fa, vt_fp, vt_ft):
-    """The safeguarded Newton-bisection of :func:`_equilibrium_kernel` for one lane of
-    :func:`_equilibrium_kernel_vec` (vector tables, no piece hints). ``tan[:, jj]`` (rows 1-5)
-    receives the predictor sensitivities; returns ``(x, status, evaluations or -1)`` (-1: no
-    evaluation inside the bracket, the caller keeps its count)."""
+def _bracketed(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts, dj, lo, hi, tol,
+               max_iter, t_fa, t_fp, t_ft, hints, vector, tan, col):
+    """Safeguarded Newton-bisection for one MTU-frame of the equilibrium kernels.
+
+    Starts from ``x_start`` (the continuation prediction or the guess; the bracket's middle if
+    it lies outside), inside the bracket ``[lo, hi]`` whose ends are evaluated first. Curves
+    through :func:`_terms_either` (``hints[0:3]`` for the iterates, ``[3:6]`` and ``[6:9]`` for
+    the two ends). Returns ``(x, status, evaluations)``: ``evaluations`` is -1 when none was made
+    inside the bracket (the caller keeps its count). ``tan[1:6, col]`` receives dr/dx,
+    dr/d(a fv), dr/dk_act, dr/dvn and -dr/dl_mt at the last iterate (the next frame's predictor).
+    """
     lm_e, w_e, ilm_e, _ = _geometry(lo, l0j, h2)
-    e_lo = _mtu_terms_vec(lo, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
-                          inv_lts, dj, vt_fa, vt_fp, vt_ft)
+    e_lo = _terms_either(lo, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
+                         inv_lts, dj, t_fa, t_fp, t_ft, hints, 3, vector)
     lm_e, w_e, ilm_e, _ = _geometry(hi, l0j, h2)
-    e_hi = _mtu_terms_vec(hi, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
-                          inv_lts, dj, vt_fa, vt_fp, vt_ft)
+    e_hi = _terms_either(hi, lm_e, w_e, ilm_e, 0.0, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj,
+                         inv_lts, dj, t_fa, t_fp, t_ft, hints, 6, vector)
     f_lo = e_lo[0]
     f_hi = e_hi[0]
     if not ((f_lo <= 0.0 and f_hi >= 0.0) or (f_lo >= 0.0 and f_hi <= 0.0)):
+        # No sign change on the bracket (or NaN): CEINMS' stiff-tendon fallback.
         dl = lmt_i - ltsj
         return math.sqrt(h2 + dl * dl) / l0j, _NO_BRACKET, -1
     if f_lo == 0.0 or f_hi == 0.0:
         return (lo if f_lo == 0.0 else hi), _OK, -1
+    # x_neg keeps r < 0 and x_pos keeps r > 0 (r may rise or fall with l_m).
     if f_lo < 0.0:
         x_neg = lo
         x_pos = hi
@@ -651,35 +570,38 @@ def _bracketed_vec(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts,
         x = 0.5 * (lo + hi)
     step_old = hi - lo
     n_slow = 0
-    n_eval = 0
     for n_it in range(max_iter):
-        n_eval = n_it + 1
         lm, w, ilm, iw = _geometry(x, l0j, h2)
-        res = _mtu_terms_vec(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts,
-                             dj, vt_fa, vt_fp, vt_ft)
+        res = _terms_either(x, lm, w, ilm, iw, a, fv, vn, lmt_i, l0j, k_act, hj, ltsj, inv_lts,
+                            dj, t_fa, t_fp, t_ft, hints, 0, vector)
         r = res[0]
         dr = res[1]
-        tan[1, jj] = dr
-        tan[2, jj] = res[9]
-        tan[3, jj] = a * fv * res[10] * x
-        tan[4, jj] = dj * res[3]
-        tan[5, jj] = res[8] * inv_lts
+        tan[1, col] = dr
+        tan[2, col] = res[9]
+        tan[3, col] = a * fv * res[10] * x
+        tan[4, col] = dj * res[3]
+        tan[5, col] = res[8] * inv_lts
         if r == 0.0:
-            return x, _OK, n_eval
+            return x, _OK, n_it + 1
         if r < 0.0:
             x_neg = x
         else:
             x_pos = x
         newton = dr != 0.0 and math.isfinite(dr)
         step = -r / dr if newton else 0.0
+        # Converged when the Newton step is below tol and the force balance holds to tol (in
+        # F_iso); the step is still taken, which makes the reported length accurate to ~tol^2
+        # at no extra evaluation (inside the bracket by construction of the test).
         if newton and abs(step) < tol and abs(r) < tol:
             x_new = x + step
             if x_new > min(x_neg, x_pos) and x_new < max(x_neg, x_pos):
                 x = x_new
-            return x, _OK, n_eval
+            return x, _OK, n_it + 1
         x_new = x + step
         a_end = min(x_neg, x_pos)
         b_end = max(x_neg, x_pos)
+        # Bisect when Newton leaves the bracket, or twice running fails to halve the step (one
+        # slow step is tolerated to keep a good warm start).
         if newton and abs(2.0 * step) > abs(step_old):
             n_slow += 1
         else:
@@ -687,165 +609,232 @@ def _bracketed_vec(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts,
         if (not newton) or x_new <= a_end or x_new >= b_end or n_slow >= 2:
             n_slow = 0
             if b_end - a_end <= 4e-16 * b_end:
-                return x, _MAX_ITER, n_eval
+                return x, _MAX_ITER, n_it + 1  # bracket exhausted
             x_new = 0.5 * (x_neg + x_pos)
             step = x_new - x
         step_old = step
         x = x_new
-    return x, _MAX_ITER, n_eval
+    return x, _MAX_ITER, max_iter
+
+
+#: Lanes of a group of :func:`_equilibrium_kernel_vec` are padded to a multiple of this many (whole
+#: vectors: no scalar remainder loop).
+LANE_PAD = 8
+#: The vector equilibrium kernel runs when each thread gets at least this many MTUs: with fewer,
+#: the padding lanes and the masked steps of the slowest lane cost more than vectors gain
+#: (measured here, AVX2 gathers: 10 MTUs 0.85-1.1x, 20 per thread 1.0-1.3x, 40-80 1.3-1.9x of the
+#: scalar kernel's speed on one thread).
+LANE_MIN_MTUS = 16
+#: Extra lanes between two groups' state (8 float64/int64: a cache line, so that two threads
+#: never write the same line).
+_GROUP_GAP = 8
+
+
+def lane_layout(m: int, n_groups: int) -> tuple[int, int]:
+    """Groups and padded lanes per group of :func:`_equilibrium_kernel_vec` for m MTUs."""
+    n_groups = max(1, min(m, n_groups))
+    per_group = (m + n_groups - 1) // n_groups
+    return n_groups, (per_group + LANE_PAD - 1) // LANE_PAD * LANE_PAD
+
+
+def to_lanes(arr, n_groups: int, width: int):
+    """(m, n) MTU-major -> (n_groups, n, width) lane blocks (zeros in the padding)."""
+    m, n = arr.shape
+    out = np.zeros((n_groups, n, width), dtype=arr.dtype)
+    for g in range(n_groups):
+        j0, j1 = g * m // n_groups, (g + 1) * m // n_groups
+        out[g, :, :j1 - j0] = arr[j0:j1].T
+    return out
+
+
+def from_lanes(blocks, m: int):
+    """(n_groups, n, width) lane blocks -> (m, n) MTU-major (C-contiguous)."""
+    n_groups, n, _ = blocks.shape
+    out = np.empty((m, n), dtype=blocks.dtype)
+    for g in range(n_groups):
+        j0, j1 = g * m // n_groups, (g + 1) * m // n_groups
+        out[j0:j1] = blocks[g, :, :j1 - j0].T
+    return out
 
 
 @numba.njit(parallel=True, **_JIT)
-def _equilibrium_kernel_vec(act, lmt, vel_t, guess_t, l0, h, lts, vmax, damping, gamma, tol,
-                            max_iter, n_groups, vt_fa, vt_fp, vt_fv, vt_ft,
-                            x_out_t, status_t, max_change, iterations_t):
+def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gamma, tol,
+                            max_iter, vt_fa, vt_fp, vt_fv, vt_ft,
+                            x_out, status, max_change, iterations):
     """:func:`_equilibrium_kernel` with the MTUs of a group as vector lanes (frame-major arrays).
 
-    Every frame runs in stages, each a loop over the group's MTUs without data-dependent branches
-    (the compiler vectorises them): inputs, force-velocity and the continuation predictor; up to
-    FAST_NEWTON_ITER masked Newton steps (a lane stops when it converges or leaves the fast path);
-    the bracketed solve, one lane at a time, for the lanes that did not converge; the stores. Each
-    lane does exactly the operations of the scalar kernel: the same bits. ``vel_t, guess_t,
-    x_out_t, status_t, iterations_t`` are (n, m).
+    Every frame runs in stages, each a loop over the group's lanes without data-dependent
+    branches (the compiler vectorises them): inputs, force-velocity and the continuation
+    predictor; up to FAST_NEWTON_ITER masked Newton steps (a lane stops when it converges or
+    leaves the fast path); the bracketed solve, one lane at a time, for the lanes that did not
+    converge; the stores. Each lane does exactly the operations of the scalar kernel: the same
+    bits. ``vel`` is (m, n); ``guess, x_out, status, iterations`` are lane blocks
+    (n_groups, n, width) of :func:`to_lanes` (:func:`lane_layout`): each thread writes its own
+    memory (frame-major rows shared by two threads would be written by both, every frame).
     """
     n, m = act.shape
-    # Lane state, one column per MTU; allocated here, outside the parallel loop, so that the
-    # compiler knows the arrays do not overlap (else it does not vectorise). Groups own
-    # disjoint columns.
-    lo = np.empty(m)
-    hi = np.empty(m)
-    x_prev = np.empty(m)
-    tan = np.zeros((6, m))
-    prev = np.zeros((4, m))
-    n_ok = np.zeros(m, dtype=np.int64)
-    cur = np.empty((6, m))  # a, fv, vn, k_act, l_mt, a fv of this frame
-    xs = np.empty(m)
-    # lane masks as int8: loads from numba's boolean arrays stop the vectoriser
-    active = np.zeros(m, dtype=np.int8)
-    done = np.zeros(m, dtype=np.int8)
-    n_eval = np.zeros(m, dtype=np.int64)
-    state = np.zeros(m, dtype=np.int64)
-    for j in range(m):
-        lo[j] = max(BRACKET_LOW, _THICKNESS_MARGIN * h[j] / l0[j])
-        hi[j] = BRACKET_HIGH
-        x_prev[j] = guess_t[0, j]
-        max_change[j] = 0.0
+    n_groups, _, width = guess.shape
+    stride = width + _GROUP_GAP
+    n_lanes = n_groups * stride
+    # Lane state and per-lane constants, allocated here, outside the parallel loop, so that the
+    # compiler knows the arrays do not overlap (else it does not vectorise). Group g owns lanes
+    # [g stride, g stride + width); the padding lanes hold benign constants and never take part.
+    lo = np.full(n_lanes, BRACKET_LOW)
+    hi = np.full(n_lanes, BRACKET_HIGH)
+    lane_l0 = np.ones(n_lanes)
+    lane_h = np.zeros(n_lanes)
+    lane_lts = np.ones(n_lanes)
+    lane_damping = np.zeros(n_lanes)
+    x_prev = np.ones(n_lanes)
+    tan = np.zeros((6, n_lanes))
+    prev = np.zeros((4, n_lanes))
+    n_ok = np.zeros(n_lanes, dtype=np.int64)
+    cur = np.zeros((6, n_lanes))  # a, fv, vn, k_act, l_mt, a fv of this frame
+    cur[1] = 1.0
+    cur[3] = 1.0
+    cur[4] = 2.0
+    xs = np.ones(n_lanes)
+    # lane masks as int64: loads from numba's boolean arrays stop the vectoriser
+    active = np.zeros(n_lanes, dtype=np.int64)
+    done = np.zeros(n_lanes, dtype=np.int64)
+    n_eval = np.zeros(n_lanes, dtype=np.int64)
+    state = np.zeros(n_lanes, dtype=np.int64)
+    change_max = np.zeros(n_lanes)
+    no_hints = np.zeros(9, dtype=np.int64)  # the vector tables need none
+    for g in range(n_groups):
+        j0 = g * m // n_groups
+        for jj in range((g + 1) * m // n_groups - j0):
+            q = g * stride + jj
+            j = j0 + jj
+            lo[q] = max(BRACKET_LOW, _THICKNESS_MARGIN * h[j] / l0[j])
+            lane_l0[q] = l0[j]
+            lane_h[q] = h[j]
+            lane_lts[q] = lts[j]
+            lane_damping[q] = damping[j]
+            x_prev[q] = guess[g, 0, jj]
     for g in prange(n_groups):
-        # unsigned lane bounds: numba then indexes without the negative-index select, which
-        # would stop the vectoriser (only used as indices)
+        # unsigned indices: numba then indexes without the negative-index select, which would
+        # stop the vectoriser (they are only used as indices)
         j0 = np.uint64(g * m // n_groups)
-        j1 = np.uint64((g + 1) * m // n_groups)
+        k = np.uint64((g + 1) * m // n_groups) - j0
+        q0 = np.uint64(g * stride)
+        q1 = q0 + np.uint64(width)
         for i in range(n):
-            for j in range(j0, j1):
-                l0j = l0[j]
+            for jj in range(k):
+                q = q0 + jj
+                j = j0 + jj
+                l0j = lane_l0[q]
                 a = act[i, j]
                 lmt_i = lmt[i, j]
                 l0a = l0j * (gamma[j] * (1.0 - a) + 1.0)
-                vn = vel_t[i, j] / (l0a * vmax[j])
+                vn = vel[j, i] / (l0a * vmax[j])
                 vn = 1.0 if vn > 1.0 else vn
                 vn = -1.0 if vn < -1.0 else vn
                 fv, _ = vector_table_eval(vt_fv, vn)
                 k_act = l0j / l0a
-                t1 = tan[1, j]
-                predict = (n_ok[j] >= 1) & (t1 > 0.0) & math.isfinite(t1)
-                xs[j] = x_prev[j] - (tan[2, j] * (a * fv - prev[0, j])
-                                       + tan[3, j] * (k_act - prev[1, j])
-                                       + tan[4, j] * (vn - prev[2, j])
-                                       - tan[5, j] * (lmt_i - prev[3, j])) / t1
-                cur[0, j] = a
-                cur[1, j] = fv
-                cur[2, j] = vn
-                cur[3, j] = k_act
-                cur[4, j] = lmt_i
-                cur[5, j] = a * fv
-                active[j] = predict
-                done[j] = 0
-                n_eval[j] = 0
+                t1 = tan[1, q]
+                predict = (n_ok[q] >= 1) & (t1 > 0.0) & math.isfinite(t1)
+                xs[q] = x_prev[q] - (tan[2, q] * (a * fv - prev[0, q])
+                                     + tan[3, q] * (k_act - prev[1, q])
+                                     + tan[4, q] * (vn - prev[2, q])
+                                     - tan[5, q] * (lmt_i - prev[3, q])) / t1
+                cur[0, q] = a
+                cur[1, q] = fv
+                cur[2, q] = vn
+                cur[3, q] = k_act
+                cur[4, q] = lmt_i
+                cur[5, q] = a * fv
+                active[q] = predict
+                done[q] = 0
+                n_eval[q] = 0
             for n_it in range(FAST_NEWTON_ITER):
-                for j in range(j0, j1):
-                    l0j = l0[j]
-                    hj = h[j]
+                for q in range(q0, q1):
+                    l0j = lane_l0[q]
+                    hj = lane_h[q]
                     h2 = hj * hj
-                    ltsj = lts[j]
+                    ltsj = lane_lts[q]
                     inv_lts = 1.0 / ltsj
-                    dj = damping[j]
-                    a = cur[0, j]
-                    fv = cur[1, j]
-                    x = xs[j]
-                    on = (active[j] != 0) & (x > lo[j]) & (x < hi[j])
+                    dj = lane_damping[q]
+                    a = cur[0, q]
+                    fv = cur[1, q]
+                    x = xs[q]
+                    on = (active[q] != 0) & (x > lo[q]) & (x < hi[q])
                     lm, w, ilm, iw = _geometry(x, l0j, h2)
-                    res = _mtu_terms_vec(x, lm, w, ilm, iw, a, fv, cur[2, j], cur[4, j], l0j,
-                                         cur[3, j], hj, ltsj, inv_lts, dj, vt_fa, vt_fp, vt_ft)
+                    res = _mtu_terms_vec(x, lm, w, ilm, iw, a, fv, cur[2, q], cur[4, q], l0j,
+                                         cur[3, q], hj, ltsj, inv_lts, dj, vt_fa, vt_fp, vt_ft)
                     r = res[0]
                     dr = res[1]
                     # Selects between values computed on every lane (a choice between a
                     # computation and a load is compiled as a branch, which stops vectorising).
-                    count = n_eval[j]
-                    n_eval[j] = n_it + 1 if on else count
+                    count = n_eval[q]
+                    n_eval[q] = n_it + 1 if on else count
                     upd = on & (dr > 0.0) & math.isfinite(dr)
-                    t_1, t_2, t_3, t_4, t_5 = tan[1, j], tan[2, j], tan[3, j], tan[4, j], tan[5, j]
+                    t_1, t_2, t_3, t_4, t_5 = tan[1, q], tan[2, q], tan[3, q], tan[4, q], tan[5, q]
                     d_3 = a * fv * res[10] * x
                     d_4 = dj * res[3]
                     d_5 = res[8] * inv_lts
                     d_2 = res[9]
-                    tan[1, j] = dr if upd else t_1
-                    tan[2, j] = d_2 if upd else t_2
-                    tan[3, j] = d_3 if upd else t_3
-                    tan[4, j] = d_4 if upd else t_4
-                    tan[5, j] = d_5 if upd else t_5
+                    tan[1, q] = dr if upd else t_1
+                    tan[2, q] = d_2 if upd else t_2
+                    tan[3, q] = d_3 if upd else t_3
+                    tan[4, q] = d_4 if upd else t_4
+                    tan[5, q] = d_5 if upd else t_5
                     step = -r / dr
                     conv = upd & (abs(step) < tol) & (abs(r) < tol)
                     x_new = x + step
-                    keep = conv & (not ((x_new > lo[j]) & (x_new < hi[j])))
+                    keep = conv & (not ((x_new > lo[q]) & (x_new < hi[q])))
                     moved = x if keep else x_new
-                    xs[j] = moved if upd else x
-                    done[j] = (done[j] != 0) | conv
-                    still = upd & (not conv)
-                    active[j] = still
+                    xs[q] = moved if upd else x
+                    done[q] = (done[q] != 0) | conv
+                    active[q] = upd & (not conv)
                 # (a reduction inside the loop above, or a short-circuit one here, stops the
                 # vectoriser)
                 n_active = 0
-                for j in range(j0, j1):
-                    n_active += active[j]
+                for q in range(q0, q1):
+                    n_active += active[q]
                 if n_active == 0:
                     break
-            for j in range(j0, j1):
-                if done[j] != 0:
-                    state[j] = _OK
+            for jj in range(k):
+                q = q0 + jj
+                if done[q] != 0:
+                    state[q] = _OK
                     continue
-                l0j = l0[j]
-                hj = h[j]
-                t1 = tan[1, j]
-                if n_ok[j] >= 1 and t1 > 0.0 and math.isfinite(t1):
-                    x0 = x_prev[j] - (tan[2, j] * (cur[5, j] - prev[0, j])
-                                       + tan[3, j] * (cur[3, j] - prev[1, j])
-                                       + tan[4, j] * (cur[2, j] - prev[2, j])
-                                       - tan[5, j] * (cur[4, j] - prev[3, j])) / t1
+                j = j0 + jj
+                t1 = tan[1, q]
+                if n_ok[q] >= 1 and t1 > 0.0 and math.isfinite(t1):
+                    x0 = x_prev[q] - (tan[2, q] * (cur[5, q] - prev[0, q])
+                                      + tan[3, q] * (cur[3, q] - prev[1, q])
+                                      + tan[4, q] * (cur[2, q] - prev[2, q])
+                                      - tan[5, q] * (cur[4, q] - prev[3, q])) / t1
                 else:
-                    x0 = guess_t[i, j]
-                x, st, ne = _bracketed_vec(x0, cur[0, j], cur[1, j], cur[2, j], cur[4, j], l0j,
-                                           cur[3, j], hj, hj * hj, lts[j], 1.0 / lts[j],
-                                           damping[j], lo[j], hi[j], tol, max_iter, tan, j,
-                                           vt_fa, vt_fp, vt_ft)
-                xs[j] = x
-                state[j] = st
+                    x0 = guess[g, i, jj]
+                hj = lane_h[q]
+                x, st, ne = _bracketed(
+                    x0, cur[0, q], cur[1, q], cur[2, q], cur[4, q], lane_l0[q], cur[3, q], hj,
+                    hj * hj, lane_lts[q], 1.0 / lane_lts[q], lane_damping[q], lo[q], hi[q], tol,
+                    max_iter, vt_fa, vt_fp, vt_ft, no_hints, True, tan, q)
+                xs[q] = x
+                state[q] = st
                 if ne >= 0:
-                    n_eval[j] = ne
-            for j in range(j0, j1):
-                x = xs[j]
-                x_out_t[i, j] = x
-                status_t[i, j] = state[j]
-                iterations_t[i, j] = n_eval[j]
-                change = abs(x - guess_t[i, j])
-                largest = max_change[j]
-                max_change[j] = change if change > largest else largest
-                x_prev[j] = x
-                prev[0, j] = cur[5, j]
-                prev[1, j] = cur[3, j]
-                prev[2, j] = cur[2, j]
-                prev[3, j] = cur[4, j]
-                run = n_ok[j] + 1
-                n_ok[j] = run if state[j] == _OK else 0
+                    n_eval[q] = ne
+            for jj in range(k):
+                q = q0 + jj
+                x = xs[q]
+                x_out[g, i, jj] = x
+                status[g, i, jj] = state[q]
+                iterations[g, i, jj] = n_eval[q]
+                change = abs(x - guess[g, i, jj])
+                largest = change_max[q]
+                change_max[q] = change if change > largest else largest
+                x_prev[q] = x
+                prev[0, q] = cur[5, q]
+                prev[1, q] = cur[3, q]
+                prev[2, q] = cur[2, q]
+                prev[3, q] = cur[4, q]
+                run = n_ok[q] + 1
+                n_ok[q] = run if state[q] == _OK else 0
+        for jj in range(k):
+            max_change[j0 + jj] = change_max[q0 + jj]
 
 
 @numba.njit(parallel=True, **_JIT)
@@ -1304,23 +1293,22 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     n, m = a.shape
     p = _param_arrays(params)
     vector_tables = curves.vector_tables()
-    # The vector kernel takes frame-major (n, m) per-frame arrays, the scalar one MTU-major (m, n);
-    # the velocity spline runs MTU-major.
-    frame_major = vector_tables is not None
-    shape = (n, m) if frame_major else (m, n)
-
-    def kernel_layout(arr):
-        return np.ascontiguousarray(arr.T) if frame_major else arr
-
+    groups = max(1, min(m, numba.get_num_threads()))
+    # The vector kernel keeps lengths, status and counts in per-thread lane blocks
+    # (n_groups, n, width), the scalar one MTU-major (m, n) like the velocity spline.
+    lanes = vector_tables is not None and -(-m // groups) >= LANE_MIN_MTUS
+    if lanes:
+        groups, width = lane_layout(m, groups)
+        shape = (groups, n, width)
+    else:
+        shape = (m, n)
     guess = _stiff_x(lmt, p)
     vel = _velocity(t, guess, p["l0"]) if initial_velocity == "stiff" else np.zeros((m, n))
-    vel_k = kernel_layout(vel)
     factors = _spline_factor(t) if n >= 2 else None
-    groups = max(1, min(m, numba.get_num_threads()))
     change = np.zeros(m)
     # Two buffers each for lengths, status and velocity: the current pass and the previous one
     # (kept to fall back to when the passes stop contracting).
-    x, x_prev = np.empty(shape), kernel_layout(guess)
+    x, x_prev = np.empty(shape), (to_lanes(guess, groups, width) if lanes else guess)
     status, status_prev = np.empty(shape, dtype=np.int8), np.zeros(shape, dtype=np.int8)
     iters, iters_prev = np.empty(shape, dtype=np.int16), np.zeros(shape, dtype=np.int16)
     vel_prev = None
@@ -1328,9 +1316,9 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     pass_change = math.nan
     passes = 0
     for passes in range(1, int(max_passes) + 1):
-        if frame_major:
-            _equilibrium_kernel_vec(a, lmt, vel_k, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
-                                    p["damping"], p["gamma"], float(tol), int(max_iter), groups,
+        if lanes:
+            _equilibrium_kernel_vec(a, lmt, vel, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
+                                    p["damping"], p["gamma"], float(tol), int(max_iter),
                                     *vector_tables, x, status, change, iters)
         else:
             _equilibrium_kernel(a, lmt, vel, x_prev, p["l0"], p["h"], p["lts"], p["vmax"],
@@ -1354,13 +1342,12 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
             vel_prev = np.empty_like(vel)
         vel_prev, vel = vel, vel_prev
         if factors is not None:
-            _spline_slopes_kernel(*factors, np.ascontiguousarray(x.T) if frame_major else x, p["l0"], vel)
+            _spline_slopes_kernel(*factors, from_lanes(x, m) if lanes else x, p["l0"], vel)
         else:
             vel[:] = 0.0
-        vel_k = kernel_layout(vel)
         x_prev, x = x, x_prev
         status_prev, status = status, status_prev
         iters_prev, iters = iters, iters_prev
-    if frame_major:
-        x, status, iters = (np.ascontiguousarray(v.T) for v in (x, status, iters))
+    if lanes:
+        x, status, iters = (from_lanes(v, m) for v in (x, status, iters))
     return _state(a, lmt, vel, x, status, iters, False, p, curves, passes, pass_change)

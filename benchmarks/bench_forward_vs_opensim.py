@@ -14,6 +14,10 @@ activations and MTU lengths. For each curve set:
   ``DeGrooteFregly2016Muscle`` and ``Thelen2003Muscle`` — best and median of 3 runs; only the
   equilibrium calls are timed (:func:`nmsctl.opensim_bridge.timed_equilibrium`).
 
+For information (not the target), the same muscles four times over on a quarter of the frames
+(as many muscle-frames; a whole-limb model's worth of MTUs, where the vector equilibrium kernel
+runs): ``*_40mtu_*`` figures.
+
 The CEINMS case uses CEINMS' activation-dependent optimal fibre length (15 %) and damping 0.1;
 the OpenSim-class cases use 0 for both (as OpenSim's models). It prints ns per muscle-frame, the
 ratios OpenSim / nmsctl (the target of issue 9 is >= 100 for every curve set), the machine load
@@ -54,6 +58,13 @@ def _with(params: MTUParameters, ceinms_like: bool) -> MTUParameters:
         tendon_slack_length=params.tendon_slack_length, max_isometric_force=params.max_isometric_force,
         max_contraction_velocity=params.max_contraction_velocity,
         damping=0.1 if ceinms_like else 0.0, percentage_change=0.15 if ceinms_like else 0.0)
+
+
+def _tiled(params: MTUParameters, k: int) -> MTUParameters:
+    """The MTUs of ``params`` repeated ``k`` times."""
+    keys = ("optimal_fibre_length", "pennation_at_optimal", "tendon_slack_length", "max_isometric_force",
+            "max_contraction_velocity", "damping", "percentage_change")
+    return MTUParameters.from_arrays(**{key: np.tile(np.asarray(getattr(params, key)), k) for key in keys})
 
 
 def _time(func, repeats):
@@ -109,6 +120,16 @@ def main(argv=None) -> dict:
         numba.set_num_threads(1)
         _, cpu1 = _time(lambda: solve_elastic(t, act, lmt, params, curves, max_passes=1), 3)
         fig[f"{label}_nmsctl_1pass_1t_cpu_ns_best"] = round(cpu1.min() / (m * args.frames) * 1e9, 1)
+        # for information: a whole-limb model's worth of MTUs (the same muscles 4 times, a quarter
+        # of the frames: the same muscle-frames), where the vector equilibrium kernel runs
+        wide = _tiled(params, 4)
+        n4 = max(2, args.frames // 4)
+        a4, l4 = np.tile(act[:n4], (1, 4)), np.tile(lmt[:n4], (1, 4))
+        for threads in sorted({1, min(2, threads_max)}):
+            numba.set_num_threads(threads)
+            solve_elastic(t[:n4], a4, l4, wide, curves)
+            wall4, _ = _time(lambda: solve_elastic(t[:n4], a4, l4, wide, curves), 3)
+            fig[f"{label}_nmsctl_{4 * m}mtu_{threads}t_ns_best"] = round(wall4.min() / (4 * m * n4) * 1e9, 1)
         numba.set_num_threads(threads_max)
         runs = [timed_equilibrium(os_class, os_params, act[:k], lmt[:k]) for _ in range(OPENSIM_REPEATS)]
         ns = np.array([r["ns_per_call"] for r in runs])
@@ -120,6 +141,10 @@ def main(argv=None) -> dict:
         fig[f"{label}_opensim_cpu_ns_best"] = round(cpu_os, 1)
         fig[f"{label}_ratio_1t_cpu_best"] = round(cpu_os / fig[f"{label}_nmsctl_1t_cpu_ns_best"], 1)
         fig[f"{label}_ratio_1pass_1t_cpu"] = round(cpu_os / fig[f"{label}_nmsctl_1pass_1t_cpu_ns_best"], 1)
+        for threads in sorted({1, min(2, threads_max)}):
+            # for information (not in min_ratio_best): the 4 m MTU case
+            fig[f"{label}_ratio_{4 * m}mtu_{threads}t_info"] = round(
+                ns.min() / fig[f"{label}_nmsctl_{4 * m}mtu_{threads}t_ns_best"], 1)
         for threads in sorted({1, min(2, threads_max)}):
             # best vs best and median vs median (the machine is shared: both vary)
             fig[f"{label}_ratio_{threads}t_best"] = round(ns.min() / fig[f"{label}_nmsctl_{threads}t_ns_best"], 1)
@@ -133,7 +158,9 @@ def main(argv=None) -> dict:
               f"2t {fig.get(f'{label}_ratio_2t_best', float('nan')):.0f}x | CPU time: nmsctl "
               f"{fig[f'{label}_nmsctl_1t_cpu_ns_best']:.1f} ns, OpenSim {cpu_os:.0f} ns, ratio "
               f"{fig[f'{label}_ratio_1t_cpu_best']:.0f}x (one pass {fig[f'{label}_nmsctl_1pass_1t_cpu_ns_best']:.1f} ns, "
-              f"{fig[f'{label}_ratio_1pass_1t_cpu']:.0f}x)")
+              f"{fig[f'{label}_ratio_1pass_1t_cpu']:.0f}x) | {4 * m} MTUs: "
+              f"{fig[f'{label}_nmsctl_{4 * m}mtu_1t_ns_best']:.1f} ns (1 thread), "
+              f"{fig.get(f'{label}_nmsctl_{4 * m}mtu_2t_ns_best', float('nan')):.1f} ns (2 threads)")
     fig["load_after"] = [round(x, 2) for x in os.getloadavg()]
     ratios = [v for key, v in fig.items() if "_ratio_" in key and key.endswith("t_best")]
     fig["min_ratio_best"] = min(ratios)

@@ -43,6 +43,7 @@ def test_benchmark_reports_every_case(monkeypatch):
                     "ratio_1t_best", "ratio_1t_cpu_best"):
             assert fig[f"{label}_{key}"] > 0, (label, key)
         assert fig[f"{label}_nmsctl_failed"] == 0
+        assert fig[f"{label}_nmsctl_40mtu_1t_ns_best"] > 0 and fig[f"{label}_ratio_40mtu_1t_info"] > 0
         assert fig[f"{label}_ratio_1t_best"] == pytest.approx(
             fig[f"{label}_opensim_ns_best"] / fig[f"{label}_nmsctl_1t_ns_best"], rel=0.01)
     assert fig["min_ratio_best"] == min(v for k, v in fig.items() if "_ratio_" in k and k.endswith("t_best"))

@@ -9,6 +9,7 @@ elements are kept (nmsctl reads its provenance back from them).
 """
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path
 
@@ -35,9 +36,13 @@ def parse_xml(path: Path) -> etree._ElementTree:
         raw = path.read_bytes()
     except OSError as exc:
         raise SetupError.at(path, None, None, f"cannot be read ({exc.strerror or exc}); check its permissions") from None
-    _check_encoding(raw, path)
+    if _check_encoding(raw, path):
+        # XML's end-of-line rule reads CR LF and a lone CR as LF; libxml2 applies it to the values
+        # but counts lines by LF only, so a CR-only file gave line 1 in every message. Normalising
+        # first changes no value and makes the lines count (ASCII-compatible encodings only).
+        raw = raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     try:
-        tree = etree.parse(str(path), parser)
+        tree = etree.parse(io.BytesIO(raw), parser, base_url=str(path))
     except OSError as exc:  # libxml2 reports encoding errors it finds as I/O errors
         raise SetupError.at(path, None, None, f"cannot be read as XML ({exc}); save it as UTF-8") from None
     except etree.XMLSyntaxError as exc:
@@ -71,20 +76,23 @@ def _join_split_text(tree: etree._ElementTree) -> None:
 _DECLARED_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")
 
 
-def _check_encoding(raw: bytes, path: Path) -> None:
+def _check_encoding(raw: bytes, path: Path) -> bool:
     """Bytes that are not valid in the file's declared encoding (UTF-8 when none is declared)
-    are reported with their line, instead of libxml2's bare I/O error."""
+    are reported with their line, instead of libxml2's bare I/O error. Returns whether the
+    encoding is ASCII-compatible (False for UTF-16/32, which libxml2 reads itself)."""
     m = _DECLARED_ENCODING.match(raw[:200])
     encoding = m.group(1).decode("ascii").lower() if m else "utf-8"
-    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or encoding.startswith("utf-16"):
-        return  # libxml2 reads UTF-16 itself
+    if (raw.startswith((b"\xff\xfe", b"\xfe\xff", b"\x00\x00\xfe\xff"))
+            or encoding.startswith(("utf-16", "utf-32", "ucs"))):
+        return False  # libxml2 reads UTF-16 itself
     try:
         raw.decode(encoding)
     except LookupError:
         raise SetupError.at(path, 1, "?xml", f"unknown encoding {encoding!r} in the XML declaration; "
                             "save the file as UTF-8 and declare encoding=\"UTF-8\"") from None
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        line = len(re.findall(rb"\r\n|\r|\n", raw[:exc.start])) + 1  # any line end
         raise SetupError.at(path, line, None, f"byte {raw[exc.start:exc.start + 1]!r} at offset {exc.start} is not "
                             f"valid {encoding.upper()} (the file was probably saved as Latin-1/Windows-1252); "
                             "save it as UTF-8, or declare its real encoding in <?xml ... encoding=\"...\"?>") from None
+    return True

@@ -146,6 +146,30 @@ def test_not_well_formed(setup_dir):
         read_run_setup(run)
 
 
+@pytest.mark.parametrize("ends", ["\r", "\r\n", "mixed"])
+def test_line_numbers_with_any_line_ends(setup_dir, ends):
+    """Setups saved with classic-Mac CR-only (or mixed) line ends: libxml2 counts only LF, so every
+    message said line 1; the XML end-of-line rule makes CR and CR LF line ends, and the lines are
+    counted as such (values unchanged: a CR in text is read as LF by any XML parser anyway)."""
+    run = setup_dir / "run.xml"
+    lines = run.read_text().splitlines()
+    if ends == "mixed":
+        text = "\r\n".join(lines[:2]) + "\r\n" + "\r".join(lines[2:]) + "\r"
+    else:
+        text = ends.join(lines) + ends
+    run.write_bytes(text.replace("<tendon>elastic</tendon>", "<tendon>elastc</tendon>").encode())
+    with pytest.raises(SetupError, match=r"run.xml:4: <tendon>: value 'elastc' is not allowed"):
+        read_run_setup(run)
+    run.write_bytes(text.replace("</tendon>", "</tendonx>").encode())
+    with pytest.raises(SetupError, match=r"run.xml:4: not well-formed XML"):
+        read_run_setup(run)
+    run.write_bytes(text.replace("<tendon>elastic</tendon>", "<tendon>elastic\xe9</tendon>").encode("latin-1"))
+    with pytest.raises(SetupError, match=r"run.xml:4: byte b'\\xe9'"):
+        read_run_setup(run)
+    run.write_bytes(text.encode())
+    assert read_run_setup(run).tendon == "elastic"
+
+
 def test_entities_are_not_resolved(setup_dir, tmp_path):
     secret = tmp_path / "secret.txt"
     secret.write_text("SECRET")

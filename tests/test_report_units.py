@@ -239,3 +239,21 @@ def test_trial_section_prediction_band_note_only_when_drawn(rng):
                          (0.0, 4.0), prediction_band=(lo, hi))
     dashed = [[ln for ln in ax.get_lines() if ln.get_linestyle() == "--"] for ax in fig.axes]
     assert len(dashed[0]) == 2 and dashed[1] == []
+
+
+def test_objective_history_figure_leaves_out_what_a_log_axis_cannot_draw():
+    """Objective histories with zero, negative, non-finite or near-1e308 values (a degenerate
+    calibration) drew with numpy/matplotlib overflow warnings; such points are left out and
+    counted on the figure."""
+    import warnings
+
+    from nmsctl.report import figures as F
+    history = [{"stage": "fit", "start": 0, "evaluations": k, "objective": v}
+               for k, v in enumerate([1e308, 0.0, -1.0, float("nan"), float("inf"), 5.0, 4.0])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = F.objective_history(history)
+        F.to_data_uri(fig)
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    assert texts == ["5 value(s) not drawn (not finite, <= 0 or >= 1e300)"]
+    np.testing.assert_array_equal(fig.axes[0].lines[0].get_ydata(), [5.0, 4.0])

@@ -215,10 +215,18 @@ def objective_history(history):
         key = f"{h.get('stage', 'fit')} {h.get('start', '')}".strip()
         groups.setdefault(key, []).append((h.get("evaluations", np.nan), h.get("objective", np.nan)))
     shades = np.linspace(0.15, 0.65, max(1, len(groups)))
+    n_left_out = 0
     for (key, pts), g in zip(groups.items(), shades):
         pts = np.array(pts, float)
-        ax.plot(pts[:, 0], pts[:, 1], color=str(g), lw=1.2, marker=".", label=key)
+        # a log axis takes positive finite values only, and matplotlib's tick arithmetic overflows
+        # near the largest double: such points are left out and counted on the figure
+        drawable = np.isfinite(pts).all(axis=1) & (pts[:, 1] > 0) & (pts[:, 1] < 1e300)
+        n_left_out += int(np.count_nonzero(~drawable))
+        ax.plot(pts[drawable, 0], pts[drawable, 1], color=str(g), lw=1.2, marker=".", label=key)
     ax.set_yscale("log")
+    if n_left_out:
+        ax.text(0.99, 0.97, f"{n_left_out} value(s) not drawn (not finite, <= 0 or >= 1e300)",
+                transform=ax.transAxes, ha="right", va="top", fontsize=7, color="0.4")
     ax.set_xlabel("evaluations (within each start)")
     ax.set_ylabel("objective")
     if len(groups) > 1:

@@ -837,11 +837,63 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
             max_change[j0 + jj] = change_max[q0 + jj]
 
 
+@numba.njit(inline="always", **_JIT)
+def _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj):
+    """lm, w, 1/lm, 1/w and the effective thickness of a solved frame, without a
+    data-dependent branch (both cases computed, then selected: loops over it vectorise)."""
+    # Stiff geometry: lm from w = |l_mt - l_ts| exactly (two divisions); elastic: w from
+    # lm = x l0 (one division for both reciprocals), as _geometry.
+    w_rigid = abs(lmt_i - ltsj)
+    lm_el = x * l0j
+    root = math.sqrt(h2 + w_rigid * w_rigid if rigid else lm_el * lm_el - h2)
+    lm = root if rigid else lm_el
+    w = w_rigid if rigid else root
+    q1 = 1.0 / (lm if rigid else lm * w)
+    q2 = 1.0 / (w if rigid else 1.0)
+    inv_lm = q1 if rigid else w * q1
+    inv_w = q2 if rigid else lm * q1
+    # lm = 0: a zero-length fibre (stiff tendon, no pennation, l_mt = l_ts): no pennation terms
+    inv_lm = inv_lm if lm > 0.0 else 0.0
+    w = w if lm > 0.0 else 0.0
+    h_eff = hj if lm > 0.0 else 0.0
+    return lm, w, inv_lm, inv_w, h_eff
+
+
+@numba.njit(inline="always", **_JIT)
+def _store_frame(out, j, i, terms, rigid, stiff_tendon, lm, w, h_eff, vn, lmt_i, ltsj, l0j, fj):
+    """Write every reported quantity of frame i of MTU j from the terms of :func:`_mtu_combine`
+    (selects only, as :func:`_store_geometry`)."""
+    (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ft) = terms
+    positive = lm > 0.0
+    c = c if positive else 1.0
+    r = r if positive else fm - ft
+    fm_n = fj * fm
+    km = fj * dfm / l0j
+    kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if positive else km
+    kt = tendon_stiffness_scalar(fj, dft, ltsj)
+    out[_LM, j, i] = lm
+    out[_VN, j, i] = vn
+    # w only: the pennation angle atan2(h, w) is taken after the loop by numpy's vectorised
+    # arctan2 (15 ns per call in the loop, 2 ns there); +inf gives 0 for the zero-length fibre
+    out[_PHI, j, i] = w if h_eff > 0.0 or w > 0.0 else math.inf
+    out[_F, j, i] = fm_n * c
+    out[_FA, j, i] = fj * act_n
+    out[_FP, j, i] = fj * (fm - act_n)
+    out[_KM, j, i] = km
+    out[_KMM, j, i] = kmm
+    # stiff solve: no equilibrium to check; no-bracket fallback: the elastic imbalance left
+    out[_LT, j, i] = ltsj if rigid else lmt_i - w
+    out[_EPS, j, i] = 0.0 if rigid else eps
+    out[_KT, j, i] = math.inf if rigid else kt
+    out[_K, j, i] = kmm if rigid else series_stiffness_scalar(kmm, kt)
+    out[_RES, j, i] = (0.0 if stiff_tendon else fj * r) if rigid else fj * r
+
+
 @numba.njit(parallel=True, **_JIT)
 def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vmax, damping, gamma,
-                  tab_fa, tab_fp,
-                  tab_fv, tab_ft, out):
-    """All reported quantities at the solved fibre lengths, into out[field, MTU, frame]."""
+                  tab_fa, tab_fp, tab_fv, tab_ft, out):
+    """All reported quantities at the solved fibre lengths, into out[field, MTU, frame]
+    (flat tables with piece hints; :func:`_store_kernel_vec` is the vector version)."""
     n, m = act.shape
     for j in prange(m):
         l0j = l0[j]
@@ -857,58 +909,17 @@ def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vma
         for i in range(n):
             a = act[i, j]
             lmt_i = lmt[i, j]
-            l0a, vn, fv, iv = _velocity_terms(vel[j, i], a, l0j, gamma[j], vmax[j], iv,
-                                              tab_fv)
-            rigid = stiff_tendon or status[j, i] == _NO_BRACKET
+            l0a, vn, fv, iv = _velocity_terms(vel[j, i], a, l0j, gamma[j], vmax[j], iv, tab_fv)
+            rigid = stiff_tendon | (status[j, i] == _NO_BRACKET)
             x = xs[j, i]
-            if rigid:
-                # Stiff geometry straight from the MTU length (w exact, no cancellation).
-                w = abs(lmt_i - ltsj)
-                lm = math.sqrt(h2 + w * w)
-                inv_lm = 1.0 / lm
-                inv_w = 1.0 / w
-            else:
-                lm, w, inv_lm, inv_w = _geometry(x, l0j, h2)
-            if not lm > 0.0:  # zero-length fibre: stiff tendon, no pennation, l_mt = l_ts
-                inv_lm = 0.0
-                w = 0.0
-                hj_eff = 0.0
-            else:
-                hj_eff = hj
-            (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, _, ia, ip, it) = _mtu_terms(
-                x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, hj_eff, ltsj, inv_lts,
-                damping[j], ia, ip, it, tab_fa, tab_fp, tab_ft)
-            if not lm > 0.0:
-                c = 1.0
-                r = fm - table_eval_both(tab_ft, eps, it)[0]
-            fm_n = fj * fm
-            km = fj * dfm / l0j
-            kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if lm > 0.0 else km
-            out[_LM, j, i] = lm
-            out[_VN, j, i] = vn
-            # w only: the pennation angle atan2(h, w) is taken after the loop by numpy's
-            # vectorised arctan2 (15 ns per call here in the loop, 2 ns there); +inf gives 0
-            # for the zero-length fibre (h_eff = 0 there)
-            out[_PHI, j, i] = w if hj_eff > 0.0 or w > 0.0 else math.inf
-            out[_F, j, i] = fm_n * c
-            out[_FA, j, i] = fj * act_n
-            out[_FP, j, i] = fj * (fm - act_n)
-            out[_KM, j, i] = km
-            out[_KMM, j, i] = kmm
-            if rigid:
-                out[_LT, j, i] = ltsj
-                out[_EPS, j, i] = 0.0
-                out[_KT, j, i] = math.inf
-                out[_K, j, i] = kmm
-                # Stiff solve: no equilibrium to check; fallback: the elastic imbalance left.
-                out[_RES, j, i] = 0.0 if stiff_tendon else fj * r
-            else:
-                kt = tendon_stiffness_scalar(fj, dft, ltsj)
-                out[_LT, j, i] = lmt_i - w
-                out[_EPS, j, i] = eps
-                out[_KT, j, i] = kt
-                out[_K, j, i] = series_stiffness_scalar(kmm, kt)
-                out[_RES, j, i] = fj * r
+            lm, w, inv_lm, inv_w, h_eff = _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj)
+            res = _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, h_eff, ltsj,
+                             inv_lts, damping[j], ia, ip, it, tab_fa, tab_fp, tab_ft)
+            ia = res[12]
+            ip = res[13]
+            it = res[14]
+            _store_frame(out, j, i, res[:12], rigid, stiff_tendon, lm, w, h_eff, vn, lmt_i, ltsj, l0j,
+                         fj)
 
 
 @numba.njit(parallel=True, **_JIT)
@@ -941,43 +952,13 @@ def _store_kernel_vec(act_t, lmt_t, vel, xs, status, stiff_tendon, l0, h, lts, f
             fv, _ = vector_table_eval(vt_fv, vn)
             rigid = stiff_tendon | (status[j, i] == _NO_BRACKET)  # no short-circuit branch
             x = xs[j, i]
-            # Stiff geometry: lm from w = |l_mt - l_ts| (two divisions); elastic: w from
-            # lm = x l0 (one division for both reciprocals), as _geometry.
-            w_rigid = abs(lmt_i - ltsj)
-            lm_el = x * l0j
-            root = math.sqrt(h2 + w_rigid * w_rigid if rigid else lm_el * lm_el - h2)
-            lm = root if rigid else lm_el
-            w = w_rigid if rigid else root
-            q1 = 1.0 / (lm if rigid else lm * w)
-            q2 = 1.0 / (w if rigid else 1.0)
-            inv_lm = q1 if rigid else w * q1
-            inv_w = q2 if rigid else lm * q1
-            positive = lm > 0.0  # else a zero-length fibre: stiff tendon, no pennation
-            inv_lm = inv_lm if positive else 0.0
-            w = w if positive else 0.0
-            hj_eff = hj if positive else 0.0
-            (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ft) = _mtu_terms_vec(
-                x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, hj_eff, ltsj, inv_lts,
-                dj, vt_fa, vt_fp, vt_ft)
-            c = c if positive else 1.0
-            r = r if positive else fm - ft
-            fm_n = fj * fm
-            km = fj * dfm / l0j
-            kmm = projected_fibre_stiffness_scalar(km, fm_n, lm, s, c) if positive else km
-            kt = tendon_stiffness_scalar(fj, dft, ltsj)
-            out[_LM, j, i] = lm
-            out[_VN, j, i] = vn
-            out[_PHI, j, i] = w if hj_eff > 0.0 or w > 0.0 else math.inf  # see _store_kernel
-            out[_F, j, i] = fm_n * c
-            out[_FA, j, i] = fj * act_n
-            out[_FP, j, i] = fj * (fm - act_n)
-            out[_KM, j, i] = km
-            out[_KMM, j, i] = kmm
-            out[_LT, j, i] = ltsj if rigid else lmt_i - w
-            out[_EPS, j, i] = 0.0 if rigid else eps
-            out[_KT, j, i] = math.inf if rigid else kt
-            out[_K, j, i] = kmm if rigid else series_stiffness_scalar(kmm, kt)
-            out[_RES, j, i] = (0.0 if stiff_tendon else fj * r) if rigid else fj * r
+            lm, w, inv_lm, inv_w, h_eff = _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj)
+            terms = _mtu_terms_vec(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt_i, l0j, l0j / l0a, h_eff,
+                                   ltsj, inv_lts, dj, vt_fa, vt_fp, vt_ft)
+            # unsigned indices: the helper then stores without the negative-index select (which
+            # stops the vectoriser)
+            _store_frame(out, np.uint64(j), np.uint64(i), terms, rigid, stiff_tendon, lm, w, h_eff,
+                         vn, lmt_i, ltsj, l0j, fj)
 
 
 @numba.njit(cache=True)

@@ -9,7 +9,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
-                               vector_table, vector_table_eval,
+                               VECTOR_TABLE_MAX_CELLS, vector_table, vector_table_eval,
                                fmm_eval_deriv, fmm_locate, table_eval_both, table_locate)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
@@ -324,6 +324,19 @@ def test_too_uneven_knots_have_no_vector_table():
     xs = np.sort(np.concatenate([fl.x, fl.x[3] + (fl.x[4] - fl.x[3]) * np.array([1e-9, 2e-9, 3e-9])]))
     assert base.with_overrides(passive_force_length=(xs, fl(xs))).vector_tables() is None
     assert base.vector_tables() is not None
+
+
+@pytest.mark.parametrize("gap, cells", [(1.5e-5, 1 << 16), (7e-6, None)])
+def test_vector_table_cell_limit(gap, cells):
+    """Three knots ``gap`` apart need a grid of 65536 cells (the limit, built) or 131072 (one
+    doubling more: no vector table, as documented)."""
+    x = np.array([-1.0, 0.0, 0.5, 0.5 + gap, 0.5 + 2.0 * gap, 1.0])
+    z = np.zeros(x.size)
+    vt = vector_table(x, z, z, z, z)
+    if cells is None:
+        assert vt is None
+    else:
+        assert vt is not None and int(vt[3]) == cells == VECTOR_TABLE_MAX_CELLS
 
 
 def _fields(state):

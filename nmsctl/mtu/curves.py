@@ -515,7 +515,7 @@ def vector_table(x, y, b, c, d):
         grid = None
         n_cells = 1
         with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-            while grid is None and n_cells <= VECTOR_TABLE_MAX_CELLS:
+            while grid is None and n_cells < VECTOR_TABLE_MAX_CELLS:
                 n_cells *= 2
                 if np.isfinite(n_cells / (x[n - 1] - x[1])):
                     grid = _vector_grid(x, n_cells)

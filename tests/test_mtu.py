@@ -21,6 +21,7 @@ from nmsctl.mtu.stiffness import (
     fibre_stiffness,
     projected_fibre_stiffness,
     series_stiffness,
+    series_stiffness_scalar,
     tendon_stiffness,
 )
 
@@ -632,6 +633,16 @@ def test_series_law_hand_numbers():
     out = series_stiffness(np.array([1.0, 2.0, 4.0]), np.array([1.0, 2.0, 4.0]))
     np.testing.assert_allclose(out, [0.5, 1.0, 2.0])
     np.testing.assert_allclose(1 / series_stiffness(1234.0, 4321.0), 1 / 1234.0 + 1 / 4321.0)
+
+
+def test_series_law_scalar_matches_array_version():
+    """The compiled scalar series law gives the array version's value for every special case,
+    also called on its own (zero or cancelling stiffnesses: 0 or +inf, no division error)."""
+    vals = [0.0, -0.0, 1.0, -1.0, 2.5, np.inf, -np.inf, np.nan, 1e308, -1e308, 5e-324]
+    for km in vals:
+        for kt in vals:
+            got = series_stiffness_scalar(km, kt)
+            np.testing.assert_array_equal(got, series_stiffness(km, kt), err_msg=f"{km}, {kt}")
 
 
 def test_stiffness_helpers():

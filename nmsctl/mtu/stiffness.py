@@ -171,12 +171,13 @@ def tendon_stiffness_scalar(f_iso, dft_deps, tendon_slack_length):
     return f_iso * dft_deps / tendon_slack_length
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def series_stiffness_scalar(k_muscle, k_tendon):
     """Scalar compiled :func:`series_stiffness` (same special cases).
 
     Written as selects in reverse order of precedence, not early returns, so that loops over it
-    compile to vector code."""
+    compile to vector code. The division is computed before the selects (also where the total
+    is zero), hence numpy's error model: IEEE results instead of ZeroDivisionError."""
     total = k_muscle + k_tendon
     k = k_muscle * k_tendon / total
     k = math.inf if total == 0.0 else k

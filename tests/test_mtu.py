@@ -385,6 +385,38 @@ def test_vector_and_scalar_kernels_give_the_same_bits(set_name, monkeypatch, rng
             np.testing.assert_array_equal(v[f], s_[f], err_msg=f)
 
 
+@pytest.mark.parametrize("m, threads, vector", [(15, 1, False), (16, 1, True), (31, 2, False),
+                                                (32, 2, True), (33, 2, True)])
+def test_vector_equilibrium_kernel_needs_lane_min_mtus_per_thread(m, threads, vector, monkeypatch):
+    """The vector equilibrium kernel runs only when every thread's group has at least
+    LANE_MIN_MTUS MTUs (31 MTUs on two threads: groups of 15 and 16, the scalar kernel)."""
+    import nmsctl.mtu.dynamics as dyn
+
+    if numba.config.NUMBA_NUM_THREADS < threads:
+        pytest.skip(f"needs {threads} numba threads")
+    assert dyn.LANE_MIN_MTUS == 16
+    calls = []
+    kernel = dyn._equilibrium_kernel_vec
+
+    def spy(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    monkeypatch.setattr(dyn, "_equilibrium_kernel_vec", spy)
+    params = MTUParameters.from_arrays(optimal_fibre_length=np.full(m, 0.1),
+                                       pennation_at_optimal=np.full(m, 0.1),
+                                       tendon_slack_length=np.full(m, 0.3),
+                                       max_isometric_force=np.full(m, 1000.0))
+    t = np.arange(5) / 100.0
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        solve_elastic(t, np.full((5, m), 0.5), np.full((5, m), 0.4), params)
+    finally:
+        numba.set_num_threads(before)
+    assert bool(calls) == vector
+
+
 def test_ceinms_default_curves_at_knots():
     cs = CurveSet.ceinms_default()
     assert cs.name == "ceinms-default"

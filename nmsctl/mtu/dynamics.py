@@ -1296,7 +1296,8 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     groups = max(1, min(m, numba.get_num_threads()))
     # The vector kernel keeps lengths, status and counts in per-thread lane blocks
     # (n_groups, n, width), the scalar one MTU-major (m, n) like the velocity spline.
-    lanes = vector_tables is not None and -(-m // groups) >= LANE_MIN_MTUS
+    # (the smallest group has m // groups MTUs)
+    lanes = vector_tables is not None and m // groups >= LANE_MIN_MTUS
     if lanes:
         groups, width = lane_layout(m, groups)
         shape = (groups, n, width)

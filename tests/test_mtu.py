@@ -417,6 +417,37 @@ def test_vector_equilibrium_kernel_needs_lane_min_mtus_per_thread(m, threads, ve
     assert bool(calls) == vector
 
 
+def test_vector_kernel_path_memory(monkeypatch):
+    """The lane blocks of the vector equilibrium kernel cost little memory: the peak of a solve is
+    at most the scalar path's plus the store kernel's two MTU-major input copies (and half an
+    array: numpy allocations, in units of one (m, n) float64 array; 32 MTUs need no padding)."""
+    import tracemalloc
+
+    m, n = 32, 4000
+    params = MTUParameters.from_arrays(optimal_fibre_length=np.full(m, 0.1),
+                                       pennation_at_optimal=np.full(m, 0.1),
+                                       tendon_slack_length=np.full(m, 0.3),
+                                       max_isometric_force=np.full(m, 1000.0))
+    t = np.arange(n) / 1000.0
+    phase = np.linspace(0.0, 3.0, m)
+    act = 0.3 + 0.3 * np.sin(5.0 * t[:, None] + phase)
+    lmt = 0.4 + 0.03 * np.sin(7.0 * t[:, None] + phase)
+
+    def peak():
+        solve_elastic(t[:10], act[:10], lmt[:10], params)  # compiled outside the measurement
+        tracemalloc.start()
+        try:
+            solve_elastic(t, act, lmt, params, max_passes=3)
+            return tracemalloc.get_traced_memory()[1] / (m * n * 8)
+        finally:
+            tracemalloc.stop()
+
+    vector = peak()
+    monkeypatch.setattr(CurveSet, "vector_tables", lambda self: None)
+    scalar = peak()
+    assert vector <= scalar + 2.5, (vector, scalar)
+
+
 def test_ceinms_default_curves_at_knots():
     cs = CurveSet.ceinms_default()
     assert cs.name == "ceinms-default"

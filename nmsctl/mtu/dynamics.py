@@ -1310,6 +1310,7 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     # Two buffers each for lengths, status and velocity: the current pass and the previous one
     # (kept to fall back to when the passes stop contracting).
     x, x_prev = np.empty(shape), (to_lanes(guess, groups, width) if lanes else guess)
+    del guess  # (the lane blocks are a copy: not kept alongside)
     status, status_prev = np.empty(shape, dtype=np.int8), np.zeros(shape, dtype=np.int8)
     iters, iters_prev = np.empty(shape, dtype=np.int16), np.zeros(shape, dtype=np.int16)
     vel_prev = None
@@ -1349,6 +1350,8 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
         x_prev, x = x, x_prev
         status_prev, status = status, status_prev
         iters_prev, iters = iters, iters_prev
+    # the other pass's buffers are no longer needed (memory: the outputs are allocated next)
+    x_prev = status_prev = iters_prev = vel_prev = None
     if lanes:
         x, status, iters = (from_lanes(v, m) for v in (x, status, iters))
     return _state(a, lmt, vel, x, status, iters, False, p, curves, passes, pass_change)

@@ -417,6 +417,52 @@ def test_vector_equilibrium_kernel_needs_lane_min_mtus_per_thread(m, threads, ve
     assert bool(calls) == vector
 
 
+def test_vector_and_scalar_kernels_same_bits_short_and_unequal(monkeypatch, rng):
+    """Bit-identical vector and scalar kernels also for one to three frames, unequal groups
+    (33 MTUs on two threads: 16 and 17 lanes) and a user point curve (tiny grid), on one and
+    two threads, with activation jumps to 0 and 1, MTU lengths without a bracket, max_iter=1."""
+    base = CurveSet.ceinms_default()
+    ft = base.tendon_force_strain
+    xs = np.linspace(ft.x[0], ft.x[-1], 5)
+    sets = [base, base.with_overrides(tendon_force_strain=(xs, ft(xs)))]
+    assert all(cs.vector_tables() is not None for cs in sets)
+    m = 33
+    params = MTUParameters.from_arrays(
+        optimal_fibre_length=np.resize([0.1, 0.08, 0.05, 0.2], m),
+        pennation_at_optimal=np.resize([0.1, 0.3, 0.0, 0.45], m),
+        tendon_slack_length=np.resize([0.3, 0.25, 0.4, 0.05], m),
+        max_isometric_force=np.resize([1000.0, 2500.0, 800.0, 300.0], m),
+        damping=0.1, percentage_change=0.15)
+    runs = []
+    for n in (1, 2, 3, 9):
+        t = np.arange(n) / 100.0
+        act = rng.choice([0.0, 1.0, 0.4], size=(n, m))
+        lmt = np.resize([0.4, 0.33, 0.45, 0.25], m) * rng.uniform(0.6, 1.6, (n, m))
+        lmt[:, 5] *= 4.0  # far beyond the bracket
+        for cs in sets:
+            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_passes=3))
+            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_iter=1))
+    before = numba.get_num_threads()
+
+    def run_all():
+        out = []
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            try:
+                out += [_fields(run()) for run in runs]
+            finally:
+                numba.set_num_threads(before)
+        return out
+
+    vector = run_all()
+    monkeypatch.setattr(CurveSet, "vector_tables", lambda self: None)
+    scalar = run_all()
+    assert not all(v["converged"].all() for v in vector)
+    for v, s_ in zip(vector, scalar):
+        for f in v:
+            np.testing.assert_array_equal(v[f], s_[f], err_msg=f)
+
+
 def test_vector_kernel_path_memory(monkeypatch):
     """The lane blocks of the vector equilibrium kernel cost little memory: the peak of a solve is
     at most the scalar path's plus the store kernel's two MTU-major input copies (and half an

@@ -9,7 +9,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
-                               vector_table, vector_table_eval,
+                               VECTOR_TABLE_MAX_CELLS, vector_table, vector_table_eval,
                                fmm_eval_deriv, fmm_locate, table_eval_both, table_locate)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
@@ -21,6 +21,7 @@ from nmsctl.mtu.stiffness import (
     fibre_stiffness,
     projected_fibre_stiffness,
     series_stiffness,
+    series_stiffness_scalar,
     tendon_stiffness,
 )
 
@@ -326,6 +327,19 @@ def test_too_uneven_knots_have_no_vector_table():
     assert base.vector_tables() is not None
 
 
+@pytest.mark.parametrize("gap, cells", [(1.5e-5, 1 << 16), (7e-6, None)])
+def test_vector_table_cell_limit(gap, cells):
+    """Three knots ``gap`` apart need a grid of 65536 cells (the limit, built) or 131072 (one
+    doubling more: no vector table, as documented)."""
+    x = np.array([-1.0, 0.0, 0.5, 0.5 + gap, 0.5 + 2.0 * gap, 1.0])
+    z = np.zeros(x.size)
+    vt = vector_table(x, z, z, z, z)
+    if cells is None:
+        assert vt is None
+    else:
+        assert vt is not None and int(vt[3]) == cells == VECTOR_TABLE_MAX_CELLS
+
+
 def _fields(state):
     return {f: np.asarray(getattr(state, f)) for f in state.__dataclass_fields__}
 
@@ -369,6 +383,115 @@ def test_vector_and_scalar_kernels_give_the_same_bits(set_name, monkeypatch, rng
     for v, s_ in zip(vector, scalar):
         for f in v:
             np.testing.assert_array_equal(v[f], s_[f], err_msg=f)
+
+
+@pytest.mark.parametrize("m, threads, vector", [(15, 1, False), (16, 1, True), (31, 2, False),
+                                                (32, 2, True), (33, 2, True)])
+def test_vector_equilibrium_kernel_needs_lane_min_mtus_per_thread(m, threads, vector, monkeypatch):
+    """The vector equilibrium kernel runs only when every thread's group has at least
+    LANE_MIN_MTUS MTUs (31 MTUs on two threads: groups of 15 and 16, the scalar kernel)."""
+    import nmsctl.mtu.dynamics as dyn
+
+    if numba.config.NUMBA_NUM_THREADS < threads:
+        pytest.skip(f"needs {threads} numba threads")
+    assert dyn.LANE_MIN_MTUS == 16
+    calls = []
+    kernel = dyn._equilibrium_kernel_vec
+
+    def spy(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    monkeypatch.setattr(dyn, "_equilibrium_kernel_vec", spy)
+    params = MTUParameters.from_arrays(optimal_fibre_length=np.full(m, 0.1),
+                                       pennation_at_optimal=np.full(m, 0.1),
+                                       tendon_slack_length=np.full(m, 0.3),
+                                       max_isometric_force=np.full(m, 1000.0))
+    t = np.arange(5) / 100.0
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        solve_elastic(t, np.full((5, m), 0.5), np.full((5, m), 0.4), params)
+    finally:
+        numba.set_num_threads(before)
+    assert bool(calls) == vector
+
+
+def test_vector_and_scalar_kernels_same_bits_short_and_unequal(monkeypatch, rng):
+    """Bit-identical vector and scalar kernels also for one to three frames, unequal groups
+    (33 MTUs on two threads: 16 and 17 lanes) and a user point curve (tiny grid), on one and
+    two threads, with activation jumps to 0 and 1, MTU lengths without a bracket, max_iter=1."""
+    base = CurveSet.ceinms_default()
+    ft = base.tendon_force_strain
+    xs = np.linspace(ft.x[0], ft.x[-1], 5)
+    sets = [base, base.with_overrides(tendon_force_strain=(xs, ft(xs)))]
+    assert all(cs.vector_tables() is not None for cs in sets)
+    m = 33
+    params = MTUParameters.from_arrays(
+        optimal_fibre_length=np.resize([0.1, 0.08, 0.05, 0.2], m),
+        pennation_at_optimal=np.resize([0.1, 0.3, 0.0, 0.45], m),
+        tendon_slack_length=np.resize([0.3, 0.25, 0.4, 0.05], m),
+        max_isometric_force=np.resize([1000.0, 2500.0, 800.0, 300.0], m),
+        damping=0.1, percentage_change=0.15)
+    runs = []
+    for n in (1, 2, 3, 9):
+        t = np.arange(n) / 100.0
+        act = rng.choice([0.0, 1.0, 0.4], size=(n, m))
+        lmt = np.resize([0.4, 0.33, 0.45, 0.25], m) * rng.uniform(0.6, 1.6, (n, m))
+        lmt[:, 5] *= 4.0  # far beyond the bracket
+        for cs in sets:
+            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_passes=3))
+            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_iter=1))
+    before = numba.get_num_threads()
+
+    def run_all():
+        out = []
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            try:
+                out += [_fields(run()) for run in runs]
+            finally:
+                numba.set_num_threads(before)
+        return out
+
+    vector = run_all()
+    monkeypatch.setattr(CurveSet, "vector_tables", lambda self: None)
+    scalar = run_all()
+    assert not all(v["converged"].all() for v in vector)
+    for v, s_ in zip(vector, scalar):
+        for f in v:
+            np.testing.assert_array_equal(v[f], s_[f], err_msg=f)
+
+
+def test_vector_kernel_path_memory(monkeypatch):
+    """The lane blocks of the vector equilibrium kernel cost little memory: the peak of a solve is
+    at most the scalar path's plus the store kernel's two MTU-major input copies (and half an
+    array: numpy allocations, in units of one (m, n) float64 array; 32 MTUs need no padding)."""
+    import tracemalloc
+
+    m, n = 32, 4000
+    params = MTUParameters.from_arrays(optimal_fibre_length=np.full(m, 0.1),
+                                       pennation_at_optimal=np.full(m, 0.1),
+                                       tendon_slack_length=np.full(m, 0.3),
+                                       max_isometric_force=np.full(m, 1000.0))
+    t = np.arange(n) / 1000.0
+    phase = np.linspace(0.0, 3.0, m)
+    act = 0.3 + 0.3 * np.sin(5.0 * t[:, None] + phase)
+    lmt = 0.4 + 0.03 * np.sin(7.0 * t[:, None] + phase)
+
+    def peak():
+        solve_elastic(t[:10], act[:10], lmt[:10], params)  # compiled outside the measurement
+        tracemalloc.start()
+        try:
+            solve_elastic(t, act, lmt, params, max_passes=3)
+            return tracemalloc.get_traced_memory()[1] / (m * n * 8)
+        finally:
+            tracemalloc.stop()
+
+    vector = peak()
+    monkeypatch.setattr(CurveSet, "vector_tables", lambda self: None)
+    scalar = peak()
+    assert vector <= scalar + 2.5, (vector, scalar)
 
 
 def test_ceinms_default_curves_at_knots():
@@ -619,6 +742,16 @@ def test_series_law_hand_numbers():
     out = series_stiffness(np.array([1.0, 2.0, 4.0]), np.array([1.0, 2.0, 4.0]))
     np.testing.assert_allclose(out, [0.5, 1.0, 2.0])
     np.testing.assert_allclose(1 / series_stiffness(1234.0, 4321.0), 1 / 1234.0 + 1 / 4321.0)
+
+
+def test_series_law_scalar_matches_array_version():
+    """The compiled scalar series law gives the array version's value for every special case,
+    also called on its own (zero or cancelling stiffnesses: 0 or +inf, no division error)."""
+    vals = [0.0, -0.0, 1.0, -1.0, 2.5, np.inf, -np.inf, np.nan, 1e308, -1e308, 5e-324]
+    for km in vals:
+        for kt in vals:
+            got = series_stiffness_scalar(km, kt)
+            np.testing.assert_array_equal(got, series_stiffness(km, kt), err_msg=f"{km}, {kt}")
 
 
 def test_stiffness_helpers():

@@ -1277,7 +1277,8 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     groups = max(1, min(m, numba.get_num_threads()))
     # The vector kernel keeps lengths, status and counts in per-thread lane blocks
     # (n_groups, n, width), the scalar one MTU-major (m, n) like the velocity spline.
-    lanes = vector_tables is not None and -(-m // groups) >= LANE_MIN_MTUS
+    # (the smallest group has m // groups MTUs)
+    lanes = vector_tables is not None and m // groups >= LANE_MIN_MTUS
     if lanes:
         groups, width = lane_layout(m, groups)
         shape = (groups, n, width)
@@ -1290,6 +1291,7 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
     # Two buffers each for lengths, status and velocity: the current pass and the previous one
     # (kept to fall back to when the passes stop contracting).
     x, x_prev = np.empty(shape), (to_lanes(guess, groups, width) if lanes else guess)
+    del guess  # (the lane blocks are a copy: not kept alongside)
     status, status_prev = np.empty(shape, dtype=np.int8), np.zeros(shape, dtype=np.int8)
     iters, iters_prev = np.empty(shape, dtype=np.int16), np.zeros(shape, dtype=np.int16)
     vel_prev = None
@@ -1329,6 +1331,8 @@ def solve_elastic(time, activation, mtu_length, params: MTUParameters, curves: C
         x_prev, x = x, x_prev
         status_prev, status = status, status_prev
         iters_prev, iters = iters, iters_prev
+    # the other pass's buffers are no longer needed (memory: the outputs are allocated next)
+    x_prev = status_prev = iters_prev = vel_prev = None
     if lanes:
         x, status, iters = (from_lanes(v, m) for v in (x, status, iters))
     return _state(a, lmt, vel, x, status, iters, False, p, curves, passes, pass_change)

@@ -24,9 +24,16 @@ uses the stiff-tendon fibre-length history. Passes repeat until the fibre length
 than ``pass_tol`` (in ``l_m/l0``), ``max_passes`` is reached, or the change stops decreasing (see
 :func:`solve_elastic`).
 
-Performance notes: the kernels work on MTU-major (m, n) buffers; the (n, m) arrays of
-:class:`MTUState` are transposed views of them. Curve pieces are searched from the previous
-frame's piece (as FMM's ``seval`` does), which makes a curve evaluation a few comparisons.
+Performance notes: the outputs are MTU-major (m, n) buffers; the (n, m) arrays of
+:class:`MTUState` are transposed views of them. Two kernels of each kind give the same bits:
+
+- scalar kernels (``_equilibrium_kernel``, ``_store_kernel``): curve pieces searched from the
+  previous frame's piece (as FMM's ``seval`` does), a few comparisons per curve evaluation;
+- vector kernels (``_equilibrium_kernel_vec``: a thread's MTUs as vector lanes, used when every
+  thread gets at least :data:`LANE_MIN_MTUS`; ``_store_kernel_vec``: an MTU's frames as lanes),
+  on branch-free :func:`~nmsctl.mtu.curves.vector_table` lookups, written without
+  data-dependent branches so that the compiler vectorises them (see the comments there for what
+  stops it). A curve set with a curve that has no vector table uses the scalar kernels.
 """
 from __future__ import annotations
 

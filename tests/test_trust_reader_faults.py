@@ -211,6 +211,8 @@ def _decomposition_cases():
         "n-samples-text": ({"n_samples": "x"}, "'/a' attribute n_samples: n_samples 'x' is not a number"),
         "n-samples-negative": ({"n_samples": -5}, "'/a' attribute n_samples: n_samples = -5 must be a whole number >= 1"),
         "n-samples-fractional": ({"n_samples": 10.5}, "n_samples = 10.5 must be a whole number >= 1"),
+        "n-samples-days": ({"n_samples": 10 ** 12},
+                           "'/a' attribute n_samples: n_samples = 1000000000000 at fs = 2048 Hz is 1.36e+05 h of recording"),
         "start-sample-negative": ({"start_sample": -100}, "start_sample = -100 must be a whole number >= 0"),
         "parameters-not-json": ({"parameters": "{not json"}, "'/a' attribute parameters: not a JSON object"),
         "parameters-list": ({"parameters": "[1, 2]"}, "'/a' attribute parameters: not a JSON object"),
@@ -234,7 +236,7 @@ def _decomposition_cases():
     }
 
 
-@pytest.mark.parametrize("case", list(range(23)), ids=lambda i: list(_decomposition_cases())[i])
+@pytest.mark.parametrize("case", list(range(24)), ids=lambda i: list(_decomposition_cases())[i])
 def test_decomposition_file_with_bad_values_is_exit_2(tmp_path, case):
     """decomposition.h5 values of the wrong type, shape or range were internal errors
     (ValueError, TypeError, IndexError, JSONDecodeError) or silently used (discharges outside the

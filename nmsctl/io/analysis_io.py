@@ -54,6 +54,10 @@ class UnitSet:
         return [d - self.start_sample for d in self.discharges]
 
 
+#: Longest record a decomposition file may describe [s] (n_samples / fs).
+MAX_RECORD_SECONDS = 24 * 3600.0
+
+
 def _one_number(g, key, f5, issues, *, whole=False, low=None, required=True, default=None, unit=""):
     """Attribute ``key`` of group ``g`` as one finite number (whole and >= ``low`` when asked, > 0
     when ``low`` is None and not ``whole``); None after a recorded problem."""
@@ -120,6 +124,14 @@ def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet 
     n_before = len(issues)
     fs = _one_number(g, "fs", f5, issues, unit=" of Hz")
     n_samples = _one_number(g, "n_samples", f5, issues, whole=True, low=1)
+    if fs is not None and n_samples is not None and n_samples / fs > MAX_RECORD_SECONDS:
+        # analyses allocate arrays of n_samples (a damaged or edited value of 10^12 exhausted
+        # memory): HD-EMG records last minutes
+        issues.append(Issue(f5, None, f"'/{name}' attribute n_samples",
+                            f"n_samples = {n_samples} at fs = {fs:g} Hz is {n_samples / fs / 3600:.3g} h of "
+                            f"recording (more than {MAX_RECORD_SECONDS / 3600:g} h is not a decomposition of "
+                            "one record); re-run `nmsctl decompose`"))
+        n_samples = None
     start = _one_number(g, "start_sample", f5, issues, whole=True, low=0, required=False, default=0)
     ied = _one_number(g, "ied_mm", f5, issues, required=False, unit=" of mm")
     params = {}

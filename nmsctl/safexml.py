@@ -83,6 +83,7 @@ def _check_encoding(raw: bytes, path: Path) -> bool:
     m = _DECLARED_ENCODING.match(raw[:200])
     encoding = m.group(1).decode("ascii").lower() if m else "utf-8"
     if (raw.startswith((b"\xff\xfe", b"\xfe\xff", b"\x00\x00\xfe\xff"))
+            or b"\x00" in raw[:4]  # UTF-16/32 without a byte-order mark (XML 1.0 appendix F)
             or encoding.startswith(("utf-16", "utf-32", "ucs"))):
         return False  # libxml2 reads UTF-16 itself
     try:

@@ -281,3 +281,16 @@ def test_shape_factor_range_message_shows_the_closed_upper_end(setup_dir):
     with pytest.raises(SetupError) as e:
         read_run_setup(setup_dir / "run.xml")
     assert "shapeFactor = 0.05 is outside the range for exponential activation (-3, 0]" in str(e.value)
+
+
+@pytest.mark.parametrize("codec", ["utf-16-le", "utf-16-be"])
+def test_utf16_without_byte_order_mark_is_not_rewritten(tmp_path, codec):
+    """UTF-16 without a byte-order mark (libxml2 tells it from the first bytes) is not
+    ASCII-compatible: the CR/LF normalisation of the raw bytes turned every 0x0D byte into 0x0A,
+    so U+010D read as U+010A, U+4E0D as U+4E0A, and each CR LF counted as two lines."""
+    from nmsctl.safexml import parse_xml
+    text = '<?xml version="1.0" encoding="UTF-16"?>\r\n<a>\r\n<b>Kova\u010d \u4e0d</b>\r\n<c>2</c>\r\n</a>\r\n'
+    path = tmp_path / "x.xml"
+    path.write_bytes(text.encode(codec))
+    root = parse_xml(path).getroot()
+    assert [(e.tag, e.text, e.sourceline) for e in root] == [("b", "Kova\u010d \u4e0d", 3), ("c", "2", 4)]

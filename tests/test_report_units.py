@@ -257,3 +257,21 @@ def test_objective_history_figure_leaves_out_what_a_log_axis_cannot_draw():
     texts = [t.get_text() for t in fig.axes[0].texts]
     assert texts == ["5 value(s) not drawn (not finite, <= 0 or >= 1e300)"]
     np.testing.assert_array_equal(fig.axes[0].lines[0].get_ydata(), [5.0, 4.0])
+
+
+@pytest.mark.parametrize("evaluations", [1.7e308, -1.7e308])
+def test_objective_history_figure_leaves_out_evaluation_counts_an_axis_cannot_draw(evaluations):
+    """calibration.json takes any number as an evaluation count; one near the largest double (a
+    damaged file) made matplotlib's tick arithmetic fail (ValueError: arange: cannot compute
+    length), an internal error of `nmsctl report`. Such points are left out and counted."""
+    import warnings
+
+    from nmsctl.report import figures as F
+    history = [{"stage": "fit", "start": 0, "evaluations": k, "objective": v}
+               for k, v in [(1, 3.0), (evaluations, 2.0), (10, 1.0)]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = F.objective_history(history)
+        F.to_data_uri(fig)
+    assert [t.get_text() for t in fig.axes[0].texts] == ["1 value(s) not drawn (not finite, <= 0 or >= 1e300)"]
+    np.testing.assert_array_equal(fig.axes[0].lines[0].get_xdata(), [1, 10])

@@ -219,8 +219,10 @@ def objective_history(history):
     for (key, pts), g in zip(groups.items(), shades):
         pts = np.array(pts, float)
         # a log axis takes positive finite values only, and matplotlib's tick arithmetic overflows
-        # near the largest double: such points are left out and counted on the figure
-        drawable = np.isfinite(pts).all(axis=1) & (pts[:, 1] > 0) & (pts[:, 1] < 1e300)
+        # near the largest double (on the linear evaluations axis too): such points are left out
+        # and counted on the figure
+        drawable = (np.isfinite(pts).all(axis=1) & (pts[:, 1] > 0) & (pts[:, 1] < 1e300)
+                    & (np.abs(pts[:, 0]) < 1e300))
         n_left_out += int(np.count_nonzero(~drawable))
         ax.plot(pts[drawable, 0], pts[drawable, 1], color=str(g), lw=1.2, marker=".", label=key)
     ax.set_yscale("log")

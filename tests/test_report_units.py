@@ -255,7 +255,7 @@ def test_objective_history_figure_leaves_out_what_a_log_axis_cannot_draw():
         fig = F.objective_history(history)
         F.to_data_uri(fig)
     texts = [t.get_text() for t in fig.axes[0].texts]
-    assert texts == ["5 value(s) not drawn (not finite, <= 0 or >= 1e300)"]
+    assert texts == ["5 value(s) not drawn (not finite, <= 0 or >= 1e200)"]
     np.testing.assert_array_equal(fig.axes[0].lines[0].get_ydata(), [5.0, 4.0])
 
 
@@ -273,5 +273,25 @@ def test_objective_history_figure_leaves_out_evaluation_counts_an_axis_cannot_dr
         warnings.simplefilter("error")
         fig = F.objective_history(history)
         F.to_data_uri(fig)
-    assert [t.get_text() for t in fig.axes[0].texts] == ["1 value(s) not drawn (not finite, <= 0 or >= 1e300)"]
+    assert [t.get_text() for t in fig.axes[0].texts] == ["1 value(s) not drawn (not finite, <= 0 or >= 1e200)"]
     np.testing.assert_array_equal(fig.axes[0].lines[0].get_xdata(), [1, 10])
+
+
+def test_objective_history_figure_draws_wide_ranges_without_overflow():
+    """Drawable objectives were those below 1e300, but matplotlib's log tick locator overflows for
+    values above about 1e200 (1e270 next to 1.0 drew with a RuntimeWarning, 1e299 next to a
+    subnormal with the axis fallen back to 1..10, the points out of view). The bound is 1e200:
+    above it left out and counted, below it drawn in view from a subnormal up."""
+    import warnings
+
+    from nmsctl.report import figures as F
+    history = [{"stage": "fit", "start": 0, "evaluations": k, "objective": v}
+               for k, v in enumerate([5e-324, 1.0, 1e270, 9e199])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = F.objective_history(history)
+        F.to_data_uri(fig)
+    assert [t.get_text() for t in fig.axes[0].texts] == ["1 value(s) not drawn (not finite, <= 0 or >= 1e200)"]
+    np.testing.assert_array_equal(fig.axes[0].lines[0].get_ydata(), [5e-324, 1.0, 9e199])
+    lo, hi = fig.axes[0].get_ylim()
+    assert lo <= 5e-324 and 9e199 <= hi < np.inf

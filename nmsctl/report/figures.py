@@ -219,15 +219,15 @@ def objective_history(history):
     for (key, pts), g in zip(groups.items(), shades):
         pts = np.array(pts, float)
         # a log axis takes positive finite values only, and matplotlib's tick arithmetic overflows
-        # near the largest double (on the linear evaluations axis too): such points are left out
-        # and counted on the figure
-        drawable = (np.isfinite(pts).all(axis=1) & (pts[:, 1] > 0) & (pts[:, 1] < 1e300)
-                    & (np.abs(pts[:, 0]) < 1e300))
+        # (its log tick locator above about 1e200 when the values span many decades, the linear
+        # one near the largest double): such points are left out and counted on the figure
+        drawable = (np.isfinite(pts).all(axis=1) & (pts[:, 1] > 0) & (pts[:, 1] < 1e200)
+                    & (np.abs(pts[:, 0]) < 1e200))
         n_left_out += int(np.count_nonzero(~drawable))
         ax.plot(pts[drawable, 0], pts[drawable, 1], color=str(g), lw=1.2, marker=".", label=key)
     ax.set_yscale("log")
     if n_left_out:
-        ax.text(0.99, 0.97, f"{n_left_out} value(s) not drawn (not finite, <= 0 or >= 1e300)",
+        ax.text(0.99, 0.97, f"{n_left_out} value(s) not drawn (not finite, <= 0 or >= 1e200)",
                 transform=ax.transAxes, ha="right", va="top", fontsize=7, color="0.4")
     ax.set_xlabel("evaluations (within each start)")
     ax.set_ylabel("objective")

@@ -373,11 +373,15 @@ def inside(path, folder) -> bool:
     return p == f or f in p.parents
 
 
-__all__ += ["MIN_EMG_RATE_HZ", "MIN_EMG_DURATION_S", "check_emg_record"]
+__all__ += ["MIN_EMG_RATE_HZ", "MAX_EMG_RATE_HZ", "MIN_EMG_DURATION_S", "check_emg_record"]
 
 #: Lowest sampling rate (Hz) and shortest record (s) the HD-EMG decomposition accepts.
 MIN_EMG_RATE_HZ = 500.0
 MIN_EMG_DURATION_S = 1.0
+#: Highest sampling rate (Hz) the HD-EMG decomposition accepts and a decomposition file may give
+#: (HD-EMG amplifiers sample at 2-25 kHz; as the upper rate of :func:`check_sampling`). It bounds
+#: the record length in samples that the 24 h limit of the decomposition readers allows.
+MAX_EMG_RATE_HZ = 2e5
 
 
 def check_emg_record(n_samples: int, n_channels: int, fs: float, *, source=None):
@@ -399,11 +403,15 @@ def check_emg_record(n_samples: int, n_channels: int, fs: float, *, source=None)
     Raises
     ------
     InputError
-        The first problem found: a sampling rate that is not positive or too low for MUAPs, a
+        The first problem found: a sampling rate that is not positive, too low for MUAPs or above
+        :data:`MAX_EMG_RATE_HZ`, a
         record shorter than :data:`MIN_EMG_DURATION_S`, or fewer samples than channels.
     """
     if not math.isfinite(fs) or fs <= 0:
         raise InputError(Issue(source, None, "fs", f"sampling rate {fs:g} Hz must be a positive number"))
+    if fs > MAX_EMG_RATE_HZ:
+        raise InputError(Issue(source, None, "fs", f"sampling rate {fs:g} Hz is above {MAX_EMG_RATE_HZ:g} Hz, more "
+                               "than any HD-EMG amplifier (2048 Hz is usual); check the value and its unit"))
     if fs < MIN_EMG_RATE_HZ:
         raise InputError(Issue(source, None, "fs", f"sampling rate {fs:g} Hz is too low for HD-EMG "
                                "decomposition (MUAPs need >= 1000 Hz; 2048 Hz is usual); check the value"))

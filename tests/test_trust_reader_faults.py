@@ -587,3 +587,20 @@ def test_sto_and_csv_emg_with_a_utf16_or_utf32_byte_order_mark_read(tmp_path, co
     (tmp_path / "x.csv").write_bytes(enc(csv))
     a, b = read_emg(tmp_path / "plain.csv"), read_emg(tmp_path / "x.csv")
     assert a.fs == b.fs and np.array_equal(a.emg, b.emg)
+
+
+def test_decomposition_file_with_a_damaged_rate_cannot_describe_a_huge_record(tmp_path):
+    """The 24 h bound is n_samples / fs: a damaged fs of 1e9 Hz let n_samples = 10^12 through (an
+    array of 10^12 samples in the analyses). A rate above MAX_EMG_RATE_HZ, which `nmsctl decompose`
+    refuses too, is exit 2 naming fs."""
+    from nmsctl.check import MAX_EMG_RATE_HZ, check_emg_record
+    from nmsctl.errors import InputError
+
+    (tmp_path / "dec").mkdir()
+    _decomposition_file(tmp_path / "dec" / "decomposition.h5", fs=1e9, n_samples=10 ** 12)
+    error_text(*invoke("analyze", "synergies", tmp_path / "dec", "-o", tmp_path / "syn"),
+               str(tmp_path / "dec" / "decomposition.h5"), "'/a' attribute fs: fs = 1e+09 Hz is above")
+    assert not (tmp_path / "syn").exists()
+    with pytest.raises(InputError, match="above"):
+        check_emg_record(10 ** 10, 64, 2 * MAX_EMG_RATE_HZ)
+    check_emg_record(10 ** 6, 64, MAX_EMG_RATE_HZ)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
 __all__ = ["UnitSet", "read_decomposition_dir", "write_csv"]
@@ -123,6 +124,10 @@ def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet 
     reading them."""
     n_before = len(issues)
     fs = _one_number(g, "fs", f5, issues, unit=" of Hz")
+    if fs is not None and fs > MAX_EMG_RATE_HZ:  # else a damaged fs defeats the 24 h bound below
+        issues.append(Issue(f5, None, f"'/{name}' attribute fs", f"fs = {fs:g} Hz is above {MAX_EMG_RATE_HZ:g} Hz, "
+                            "which `nmsctl decompose` refuses; this file is damaged: re-run `nmsctl decompose`"))
+        fs = None
     n_samples = _one_number(g, "n_samples", f5, issues, whole=True, low=1)
     if fs is not None and n_samples is not None and n_samples / fs > MAX_RECORD_SECONDS:
         # analyses allocate arrays of n_samples (a damaged or edited value of 10^12 exhausted

@@ -816,6 +816,8 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
                 else:
                     x0 = guess[g, i, jj]
                 hj = lane_h[q]
+                # tan is written inside the call: a conditional store to it here (after the
+                # bracketed solve) stopped the vectoriser of the masked steps above
                 x, st, ne = _bracketed(
                     x0, cur[0, q], cur[1, q], cur[2, q], cur[4, q], lane_l0[q], cur[3, q], hj,
                     hj * hj, lane_lts[q], 1.0 / lane_lts[q], lane_damping[q], lo[q], hi[q], tol,
@@ -847,7 +849,9 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
 @numba.njit(inline="always", **_JIT)
 def _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj):
     """lm, w, 1/lm, 1/w and the effective thickness of a solved frame, without a
-    data-dependent branch (both cases computed, then selected: loops over it vectorise)."""
+    data-dependent branch (both cases computed, then selected: loops over it vectorise). It
+    returns no bool (lm > 0 is recomputed by the caller): a bool in the returned tuple stopped the
+    vectoriser."""
     # Stiff geometry: lm from w = |l_mt - l_ts| exactly (two divisions); elastic: w from
     # lm = x l0 (one division for both reciprocals), as _geometry.
     w_rigid = abs(lmt_i - ltsj)

@@ -306,15 +306,38 @@ _JIT = dict(cache=True, error_model="numpy")
 _OK, _NO_BRACKET, _MAX_ITER = 0, 1, 2
 
 
+@numba.njit(inline="always", **_JIT)
+def _normalised_velocity(v, a, l0, gamma, vmax):
+    """l0(a) and the normalised velocity v / (l0(a) vmax) clipped to [-1, 1] (NaN kept), as
+    selects (loops over it vectorise)."""
+    l0a = l0 * (gamma * (1.0 - a) + 1.0)
+    vn = v / (l0a * vmax)
+    vn = 1.0 if vn > 1.0 else vn
+    vn = -1.0 if vn < -1.0 else vn
+    return l0a, vn
+
+
+@numba.njit(inline="always", **_JIT)
+def _predicted(x_prev, t1, t2, t3, t4, t5, afv, k_act, vn, lmt, afv_prev, k_act_prev, vn_prev,
+               lmt_prev):
+    """Tangent (continuation) prediction of x from the previous frame's solution x_prev:
+    dx = -(dR/dinputs . dinputs) / (dR/dx), with the sensitivities t1..t5 of :func:`_sensitivities`
+    and the changes of a*fv, k_act = l0/l0(a), v~ and l_mt."""
+    return x_prev - (t2 * (afv - afv_prev) + t3 * (k_act - k_act_prev) + t4 * (vn - vn_prev)
+                     - t5 * (lmt - lmt_prev)) / t1
+
+
+@numba.njit(inline="always", **_JIT)
+def _sensitivities(res, a, fv, x, damping, inv_lts):
+    """dR/d(a fv), dR/dk_act, dR/dv~ and -dR/dl_mt at x from the terms ``res`` of
+    :func:`_mtu_combine` (dR/dx is ``res[1]``), for the next frame's prediction."""
+    return res[9], a * fv * res[10] * x, damping * res[3], res[8] * inv_lts
+
+
 @numba.njit(**_JIT)
 def _velocity_terms(v, a, l0, gamma, vmax, iv, tab_fv):
     """l0(a), clipped normalised velocity, force–velocity multiplier and its piece index."""
-    l0a = l0 * (gamma * (1.0 - a) + 1.0)
-    vn = v / (l0a * vmax)
-    if vn > 1.0:
-        vn = 1.0
-    elif vn < -1.0:
-        vn = -1.0
+    l0a, vn = _normalised_velocity(v, a, l0, gamma, vmax)
     fv, _, iv = table_eval_both(tab_fv, vn, iv)
     return l0a, vn, fv, iv
 
@@ -448,10 +471,9 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                 fast = False
                 n_eval = 0
                 if ints[jj, _N_OK] >= 1 and tan[1, jj] > 0.0 and math.isfinite(tan[1, jj]):
-                    x = x_prev[jj] - (tan[2, jj] * (a * fv - prev[jj, 0])
-                                      + tan[3, jj] * (k_act - prev[jj, 1])
-                                      + tan[4, jj] * (vn - prev[jj, 2])
-                                      - tan[5, jj] * (lmt_i - prev[jj, 3])) / tan[1, jj]
+                    x = _predicted(x_prev[jj], tan[1, jj], tan[2, jj], tan[3, jj], tan[4, jj],
+                                   tan[5, jj], a * fv, k_act, vn, lmt_i, prev[jj, 0], prev[jj, 1],
+                                   prev[jj, 2], prev[jj, 3])
                     ia = ints[jj, _H_A]
                     ip = ints[jj, _H_P]
                     it = ints[jj, _H_T]
@@ -471,10 +493,8 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                         if not (dr > 0.0 and math.isfinite(dr)):
                             break
                         tan[1, jj] = dr
-                        tan[2, jj] = res[9]
-                        tan[3, jj] = a * fv * res[10] * x
-                        tan[4, jj] = dj * res[3]
-                        tan[5, jj] = res[8] * inv_lts
+                        tan[2, jj], tan[3, jj], tan[4, jj], tan[5, jj] = _sensitivities(
+                            res, a, fv, x, dj, inv_lts)
                         step = -r / dr
                         if abs(step) < tol and abs(r) < tol:
                             x_new = x + step
@@ -496,11 +516,9 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
                     # tendon off the spurious roots that the FMM ripple of a slack tendon curve
                     # creates. Without a solved previous frame: the guess.
                     if ints[jj, _N_OK] >= 1 and tan[1, jj] > 0.0 and math.isfinite(tan[1, jj]):
-                        d_r = (tan[2, jj] * (a * fv - prev[jj, 0])
-                               + tan[3, jj] * (k_act - prev[jj, 1])
-                               + tan[4, jj] * (vn - prev[jj, 2])
-                               - tan[5, jj] * (lmt_i - prev[jj, 3]))
-                        x0 = x_prev[jj] - d_r / tan[1, jj]
+                        x0 = _predicted(x_prev[jj], tan[1, jj], tan[2, jj], tan[3, jj], tan[4, jj],
+                                        tan[5, jj], a * fv, k_act, vn, lmt_i, prev[jj, 0],
+                                        prev[jj, 1], prev[jj, 2], prev[jj, 3])
                     else:
                         x0 = guess[j, i]
                     x, state, ne = _bracketed(
@@ -584,10 +602,7 @@ def _bracketed(x_start, a, fv, vn, lmt_i, l0j, k_act, hj, h2, ltsj, inv_lts, dj,
         r = res[0]
         dr = res[1]
         tan[1, col] = dr
-        tan[2, col] = res[9]
-        tan[3, col] = a * fv * res[10] * x
-        tan[4, col] = dj * res[3]
-        tan[5, col] = res[8] * inv_lts
+        tan[2, col], tan[3, col], tan[4, col], tan[5, col] = _sensitivities(res, a, fv, x, dj, inv_lts)
         if r == 0.0:
             return x, _OK, n_it + 1
         if r < 0.0:
@@ -733,18 +748,14 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
                 l0j = lane_l0[q]
                 a = act[i, j]
                 lmt_i = lmt[i, j]
-                l0a = l0j * (gamma[j] * (1.0 - a) + 1.0)
-                vn = vel[j, i] / (l0a * vmax[j])
-                vn = 1.0 if vn > 1.0 else vn
-                vn = -1.0 if vn < -1.0 else vn
+                l0a, vn = _normalised_velocity(vel[j, i], a, l0j, gamma[j], vmax[j])
                 fv, _ = vector_table_eval(vt_fv, vn)
                 k_act = l0j / l0a
                 t1 = tan[1, q]
                 predict = (n_ok[q] >= 1) & (t1 > 0.0) & math.isfinite(t1)
-                xs[q] = x_prev[q] - (tan[2, q] * (a * fv - prev[0, q])
-                                     + tan[3, q] * (k_act - prev[1, q])
-                                     + tan[4, q] * (vn - prev[2, q])
-                                     - tan[5, q] * (lmt_i - prev[3, q])) / t1
+                xs[q] = _predicted(x_prev[q], t1, tan[2, q], tan[3, q], tan[4, q], tan[5, q],
+                                   a * fv, k_act, vn, lmt_i, prev[0, q], prev[1, q], prev[2, q],
+                                   prev[3, q])
                 cur[0, q] = a
                 cur[1, q] = fv
                 cur[2, q] = vn
@@ -777,10 +788,7 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
                     n_eval[q] = n_it + 1 if on else count
                     upd = on & (dr > 0.0) & math.isfinite(dr)
                     t_1, t_2, t_3, t_4, t_5 = tan[1, q], tan[2, q], tan[3, q], tan[4, q], tan[5, q]
-                    d_3 = a * fv * res[10] * x
-                    d_4 = dj * res[3]
-                    d_5 = res[8] * inv_lts
-                    d_2 = res[9]
+                    d_2, d_3, d_4, d_5 = _sensitivities(res, a, fv, x, dj, inv_lts)
                     tan[1, q] = dr if upd else t_1
                     tan[2, q] = d_2 if upd else t_2
                     tan[3, q] = d_3 if upd else t_3
@@ -809,10 +817,9 @@ def _equilibrium_kernel_vec(act, lmt, vel, guess, l0, h, lts, vmax, damping, gam
                 j = j0 + jj
                 t1 = tan[1, q]
                 if n_ok[q] >= 1 and t1 > 0.0 and math.isfinite(t1):
-                    x0 = x_prev[q] - (tan[2, q] * (cur[5, q] - prev[0, q])
-                                      + tan[3, q] * (cur[3, q] - prev[1, q])
-                                      + tan[4, q] * (cur[2, q] - prev[2, q])
-                                      - tan[5, q] * (cur[4, q] - prev[3, q])) / t1
+                    x0 = _predicted(x_prev[q], t1, tan[2, q], tan[3, q], tan[4, q], tan[5, q],
+                                    cur[5, q], cur[3, q], cur[2, q], cur[4, q], prev[0, q],
+                                    prev[1, q], prev[2, q], prev[3, q])
                 else:
                     x0 = guess[g, i, jj]
                 hj = lane_h[q]
@@ -956,10 +963,7 @@ def _store_kernel_vec(act_t, lmt_t, vel, xs, status, stiff_tendon, l0, h, lts, f
         for i in range(n):
             a = act_t[j, i]
             lmt_i = lmt_t[j, i]
-            l0a = l0j * (gj * (1.0 - a) + 1.0)
-            vn = vel[j, i] / (l0a * vmaxj)
-            vn = 1.0 if vn > 1.0 else vn
-            vn = -1.0 if vn < -1.0 else vn
+            l0a, vn = _normalised_velocity(vel[j, i], a, l0j, gj, vmaxj)
             fv, _ = vector_table_eval(vt_fv, vn)
             rigid = stiff_tendon | (status[j, i] == _NO_BRACKET)  # no short-circuit branch
             x = xs[j, i]

@@ -125,3 +125,22 @@ def test_report_events_non_utf8_byte_names_its_line_with_cr_line_ends(tmp_path):
     (tmp_path / "ev.txt").write_bytes(b"0.1\r0.4\r0.7 # caf\xe9\r")
     error_text(*invoke("report", run_xml, "--events", tmp_path / "ev.txt", "-o", tmp_path / "rep"),
                "ev.txt:3: <--events>: byte b'\\xe9'")
+
+
+@pytest.mark.parametrize("ends", ["\r", "\r\n"], ids=["cr", "crlf"])
+def test_model_xml_with_cr_line_ends_names_the_line_of_a_bad_value(tmp_path, ends):
+    """The CR-only line-end fix applies to every XML nmsctl reads (one parser): a model file saved
+    with CR or CR LF line ends names the line of a bad value, and the run setup is not touched."""
+    from minimal import write_minimal
+    from nmsctl.errors import SetupError
+    from nmsctl.setup.run_xml import read_run_setup
+
+    write_minimal(tmp_path)
+    model = tmp_path / "model.xml"
+    lines = model.read_text().splitlines()
+    line = next(i for i, text in enumerate(lines, 1) if "<c1>-0.5</c1>" in text)
+    model.write_bytes(ends.join(lines).replace("<c1>-0.5</c1>", "<c1>-0.5x</c1>", 1).encode() + ends.encode())
+    before = (tmp_path / "run.xml").read_bytes(), model.read_bytes()
+    with pytest.raises(SetupError, match=rf"model.xml:{line}: <c1>: content '-0.5x' is not a number"):
+        read_run_setup(tmp_path / "run.xml")
+    assert ((tmp_path / "run.xml").read_bytes(), model.read_bytes()) == before

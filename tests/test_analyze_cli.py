@@ -91,3 +91,49 @@ def test_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     r = _run("analyze", "coherence", tmp_path / "empty", "-o", tmp_path / "y", code=2)
     assert "no decomposition.h5" in r.output
+
+
+def test_two_grids_of_one_muscle_are_pooled_and_a_shared_unit_counted_once(tmp_path, rng):
+    """Grids 'a1' and 'a2' over one muscle share three units (a2 sees them 2 samples later, with a
+    lower SIL): coherence, synergies and twitches work per muscle on the units counted once."""
+    dur = 10.0
+    n = int(dur * FS)
+    beta = band_noise(n, FS, (15, 35), rng, rms=0.15)
+    a1 = lif_pool(6, dur, FS, rng, common=beta)
+    a2 = [np.clip(u + 2, 0, n - 1) for u in a1[:3]] + lif_pool(2, dur, FS, rng, common=beta)
+    b = lif_pool(6, dur, FS, rng)
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, muscle, units, sil in (("a1", "ma", a1, 0.95), ("a2", "ma", a2, 0.9), ("b", "mb", b, 0.95)):
+            g = f.create_group(name)
+            g.attrs.update({"muscle": muscle, "fs": FS, "n_samples": n, "start_sample": 0, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+            g["discharge_sample"] = np.concatenate(units)
+            g["n_discharges"] = np.array([len(u) for u in units])
+            g["sil"] = np.full(len(units), sil)
+    _run("analyze", "coherence", dec, "-o", tmp_path / "coh", "--iterations", 5)
+    spec = pd.read_csv(tmp_path / "coh" / "coherence.csv", comment="#")
+    assert set(spec.pair) == {"ma", "mb", "ma:mb"}
+    _run("analyze", "synergies", dec, "-o", tmp_path / "syn")
+    assert list(pd.read_csv(tmp_path / "syn" / "synergy_weights.csv", comment="#").muscle) == ["ma", "mb"]
+    props = pd.DataFrame([{"muscle": m, "grid": g, "unit": k, "rt_pct_max": 5.0 + 10 * k}
+                          for g, m, units in (("a1", "ma", a1), ("a2", "ma", a2), ("b", "mb", b))
+                          for k in range(len(units))])
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    t = read_table(tmp_path / "tw" / "mu_twitch.sto")
+    assert t.labels == ["ma", "mb"]
+    used = pd.read_csv(tmp_path / "tw" / "twitch_parameters.csv", comment="#")
+    # a1's six units, a2's two of its own (its first three are a1's), b's six
+    assert list(zip(used.grid, used.unit)) == [("a1", k) for k in range(6)] + [("a2", 3), ("a2", 4)] + [
+        ("b", k) for k in range(6)]
+    # without a grid column the unit numbers of one muscle's two grids are ambiguous: exit 2
+    props.drop(columns="grid").to_csv(tmp_path / "props_nogrid.csv", index=False)
+    r = _run("analyze", "twitch", dec, "--properties", tmp_path / "props_nogrid.csv", "-o", tmp_path / "tw2", code=2)
+    assert "no column grid, but muscle 'ma' has several grids" in r.output and not (tmp_path / "tw2").exists()
+    # the unit properties name the grid of each unit
+    _run("analyze", "units", dec, "-o", tmp_path / "u")
+    u = pd.read_csv(tmp_path / "u" / "unit_properties.csv", comment="#")
+    assert list(u.columns[:3]) == ["muscle", "grid", "unit"] and list(u.grid) == ["a1"] * 6 + ["a2"] * 5 + ["b"] * 6

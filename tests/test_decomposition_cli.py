@@ -87,7 +87,7 @@ def test_outputs_and_summary(decomposed):
 def test_discharges_match_the_ground_truth(decomposed):
     out, _ = decomposed
     d = pd.read_csv(out / "discharges.csv", comment="#")
-    assert list(d.columns) == ["muscle", "unit", "sample", "time_s"]
+    assert list(d.columns) == ["muscle", "unit", "sample", "time_s", "grid"]
     np.testing.assert_allclose(d["time_s"], d["sample"] / 2048.0, atol=1e-8)
     truth = pd.read_csv(TRUTH, comment="#")
     true_trains = [g["sample"].to_numpy() for _, g in truth.groupby("unit")]
@@ -103,7 +103,9 @@ def test_discharges_match_the_ground_truth(decomposed):
 def test_units_csv_and_cst(decomposed):
     out, _ = decomposed
     u = pd.read_csv(out / "units.csv", comment="#")
-    assert list(u.columns) == ["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid"]
+    assert list(u.columns) == ["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid",
+                               "duplicate_of"]
+    assert u.duplicate_of.isna().all()  # one grid per muscle: nothing to compare
     assert (u.sil >= 0.9).all() and (u.n_discharges >= 10).all()
     d = pd.read_csv(out / "discharges.csv", comment="#")
     assert u.n_discharges.sum() == len(d)
@@ -282,3 +284,62 @@ def test_no_units_still_writes_valid_outputs(tmp_path, rng):
     assert read_table(tmp_path / "o" / "cst.sto").data.sum() == 0
     with gzip.open(tmp_path / "o" / "noise_openhdemg.json", "rt") as fh:
         assert json.loads(json.load(fh)["NUMBER_OF_MUS"]) == 0
+
+
+def test_two_grids_of_one_muscle_count_a_shared_unit_once(tmp_path):
+    """Two grids over one muscle decode the same motor units: the muscle's CST counts each once,
+    units.csv and decomposition.h5 say which unit repeats which, and a warning counts them."""
+    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+                              f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>',
+                              f'<grid name="c" muscle="other"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>'],
+                   extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
+    r = run(p)
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "out"
+    u = pd.read_csv(out / "units.csv", comment="#", keep_default_na=False)
+    d = pd.read_csv(out / "discharges.csv", comment="#")
+    a, b, c = (u[u.grid == g] for g in "abc")
+    marked = u[u.duplicate_of != ""]
+    # the same EMG: each of b's units is one of a's (b looked for fewer); of each pair the unit of
+    # lower SIL is marked as repeating the other, and the other muscle's grid is not compared
+    assert len(b) >= 3 and len(marked) == len(b) and (c.duplicate_of == "").all()
+    for _, row in marked.iterrows():
+        grid, k = row.duplicate_of.split(":")
+        assert grid == ("b" if row.grid == "a" else "a")
+        kept = u[(u.grid == grid) & (u.unit == int(k))].iloc[0]
+        assert kept.duplicate_of == "" and kept.sil >= row.sil
+        sa = d[(d.grid == row.grid) & (d.unit == row.unit)]["sample"].to_numpy()
+        sb = d[(d.grid == grid) & (d.unit == int(k))]["sample"].to_numpy()
+        assert len(np.intersect1d(sa, sb)) >= 0.9 * min(len(sa), len(sb))
+    t = read_table(out / "cst.sto")
+    assert t.labels == ["ta", "other"]
+    assert t.data[:, 0].sum() == (d.muscle == "ta").sum() - marked.n_discharges.sum()
+    assert t.data[:, 1].sum() == (d.grid == "c").sum()
+    with h5py.File(out / "decomposition.h5") as f:
+        for g in "abc":
+            assert [v.decode() for v in f[g]["duplicate_of"][()]] == list(u[u.grid == g].duplicate_of)
+    assert f"muscle ta: {len(b)} unit(s) found on more than one of its grids (a, b)" in r.output
+
+
+def test_grids_of_one_muscle_at_different_rates_are_refused(tmp_path, rng):
+    """One muscle's grids are summed sample by sample into its CST: different rates are exit 2."""
+    slow = tmp_path / "slow.h5"
+    write_emg_hdf5(slow, rng.standard_normal((4000, 8)), 1000.0)
+    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+                              f'<grid name="b" muscle="ta"><file>{slow}</file></grid>'])
+    # before any decomposition: one line (the check's own channel warnings come first with --check)
+    one_line_error(run(p), "dec.xml:7: <grid>: grid 'b' of muscle 'ta' is sampled at 1000 Hz, grid 'a'", "2048 Hz")
+    r = run(p, "--check")
+    assert r.exit_code == 2 and r.output.strip().splitlines()[-1].startswith("nmsctl: error: ") and "1000 Hz" in r.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_grid_is_checked_before_any_is_decomposed(tmp_path):
+    """A problem of the last grid is found before the first grid is decomposed, with the others."""
+    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+                              f'<grid name="b" muscle="sol"><file>{EXAMPLE}</file><channels>1-70</channels></grid>',
+                              f'<grid name="c" muscle="gm"><file>{EXAMPLE}</file><timeRange start="0" end="99"/></grid>'])
+    r = run(p)
+    out = one_line_error(r, "2 problems found", "channel 65 does not exist", "end=99 s is past the end")
+    assert "left out" not in out and "units" not in out  # nothing was decomposed
+

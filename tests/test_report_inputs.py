@@ -170,8 +170,9 @@ def test_a_small_decomposition_is_reported(run_dir, tmp_path):
     (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1])), "'/g1/discharge_unit'"),
     (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 7])), "'/g1/n_discharges'"),
     # what the page reads besides
+    # three units by the counts, two SILs: the shared reader names the SIL list
     (lambda d, a: d.update(discharge_unit=np.array([0, 0, 1, 2]), n_discharges=np.array([2, 1, 1])),
-     "'/g1/discharge_unit'"),
+     "'/g1/sil': shape (2,), expected (3,)"),
     (lambda d, a: d.update(sil=np.ones((2, 2))), "'/g1/sil'"),
     (lambda d, a: d.update(pnr=np.array([30.0])), "'/g1/pnr'"),
     (lambda d, a: d.update(muap_templates=np.ones(3)), "'/g1/muap_templates'"),

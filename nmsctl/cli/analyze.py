@@ -128,6 +128,7 @@ def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, 
                              fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi)
         templates[s.name] = df.attrs.pop("templates")
         df.insert(0, "unit", np.arange(len(df)))
+        df.insert(0, "grid", s.name)  # (units are numbered per grid)
         df.insert(0, "muscle", s.muscle)
         if pl is not None:
             df["plateau_start_s"], df["plateau_end_s"] = (pl[0] + a) / s.fs, (pl[1] + a) / s.fs
@@ -161,28 +162,35 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
     """Pooled coherence within each muscle and between muscle pairs: coherence.csv, coherence_bands.csv."""
     import itertools
 
-    import numpy as np
     import pandas as pd
 
     from nmsctl.analysis.coherence import pooled_coherence
-    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.errors import DataFileError, Issue
+    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import provenance
 
-    sets = read_decomposition_dir(decomposition)
     d = Path(decomposition)
     inputs = [d / "decomposition.h5" if d.is_dir() else d]
+    # per muscle: its grids' units pooled, a unit two grids found counted once
+    pools = pool_by_muscle(read_decomposition_dir(decomposition), inputs[0])
     prov = provenance(None, inputs, {"command_kind": "analyze coherence", "seed": seed})
-    pairs = [(s, None) for s in sets] + list(itertools.combinations(sets, 2))
+    pairs = [(s, None) for s in pools] + list(itertools.combinations(pools, 2))
     spectra, bands = [], []
     for a, b in pairs:
         label = a.muscle if b is None else f"{a.muscle}:{b.muscle}"
         if b is None and len(a.discharges) < 2 or b is not None and min(len(a.discharges), len(b.discharges)) < 1:
             info(ctx, f"{label}: too few units, skipped")
             continue
-        # between grids: one time base (file samples) over the common span
+        # between muscles: one time base (file samples) over the common span
         start = a.start_sample if b is None else max(a.start_sample, b.start_sample)
-        end = a.start_sample + a.n_samples if b is None else min(a.start_sample + a.n_samples, b.start_sample + b.n_samples)
+        end = a.end_sample if b is None else min(a.end_sample, b.end_sample)
+        if b is not None and a.fs != b.fs:
+            raise DataFileError([Issue(inputs[0], None, None, f"{label}: the muscles' grids have different sampling "
+                                                              "rates; analyse them separately")])
+        if end <= start:
+            info(ctx, f"{label}: no common recorded span, skipped")
+            continue
         ua = [x[(x >= start) & (x < end)] - start for x in a.discharges]
         ub = None if b is None else [x[(x >= start) & (x < end)] - start for x in b.discharges]
         n_units = len(ua) // 2 if ub is None else min(len(ua), len(ub))
@@ -204,8 +212,6 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
         info(ctx, f"{label}: groups of {r.group_size}, {r.n_segments} segments, CL {r.confidence_level:.3f}, "
                   + ", ".join(f"{k} {v['area_above_cl']:.3f}" for k, v in r.bands.items()))
     if not spectra:
-        from nmsctl.errors import DataFileError, Issue
-
         raise DataFileError([Issue(inputs[0], None, None, "no muscle has 2 units (or two muscles 1 each); nothing to do")])
     with results_transaction(output, command="analyze coherence", inputs=inputs) as stage:
         write_csv(stage / "coherence.csv", pd.concat(spectra, ignore_index=True), prov)
@@ -229,18 +235,27 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
     import pandas as pd
 
     from nmsctl.analysis.synergies import Synergies
+    from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import cst_excitation, cumulative_spike_train
-    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
     from nmsctl.provenance import provenance
 
-    sets = read_decomposition_dir(decomposition)
     d = Path(decomposition)
     inputs = [d / "decomposition.h5" if d.is_dir() else d]
+    # one CST per muscle: its grids' units pooled, a unit two grids found counted once
+    sets = pool_by_muscle(read_decomposition_dir(decomposition), inputs[0])
     start = max(s.start_sample for s in sets)
-    end = min(s.start_sample + s.n_samples for s in sets)
+    end = min(s.end_sample for s in sets)
     fs = sets[0].fs
+    problems = [Issue(inputs[0], None, None, f"muscle '{s.muscle}' is sampled at {s.fs:g} Hz, '{sets[0].muscle}' at "
+                      f"{fs:g} Hz; synergies need one time base: decompose them alike") for s in sets if s.fs != fs]
+    if end - start < 2 and not problems:
+        problems.append(Issue(inputs[0], None, None, "the muscles' records share no common span; synergies need "
+                                                     "the muscles recorded together"))
+    if problems:
+        raise DataFileError(problems)
     cols = []
     for s in sets:
         cst = cumulative_spike_train([x[(x >= start) & (x < end)] - start for x in s.discharges], end - start)
@@ -284,7 +299,7 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
 
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import motor_unit_twitch_excitation
-    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
+    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
     from nmsctl.provenance import provenance
@@ -302,30 +317,41 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
         raise DataFileError([Issue(inputs[0], None, None, "grids with different sampling rates; decompose them separately")])
     start = min(s.start_sample for s in sets)
     end = max(s.start_sample + s.n_samples for s in sets)
+    # per muscle: its grids' units pooled, a unit two grids found counted once (its twitch too)
+    pools = pool_by_muscle(sets, inputs[0])
+    by_grid = "grid" in props.columns  # (unit numbers are per grid)
+    if not by_grid:
+        shared = [m for m in dict.fromkeys(s.muscle for s in sets) if sum(s.muscle == m for s in sets) > 1]
+        if shared:
+            raise DataFileError([Issue(Path(properties), 1, None, f"no column grid, but muscle '{shared[0]}' has "
+                                       "several grids (units are numbered per grid); re-run `nmsctl analyze units`")])
     discharges, labels, rts, rows = [], [], [], []
     problems = []
-    for m, s in enumerate(sets):
-        p = props[props.muscle == s.muscle].set_index("unit")
-        for k, x in enumerate(s.discharges):
-            if k not in p.index or not np.isfinite(p.loc[k, "rt_pct_max"]):
-                problems.append(Issue(Path(properties), None, None, f"{s.muscle} unit {k}: no recruitment threshold; "
-                                                                    "run `nmsctl analyze units` with a force channel"))
+    for m, pool in enumerate(pools):
+        for (grid, k), x in zip(pool.origins, pool.discharges):
+            p = props[(props.grid == grid) if by_grid else (props.muscle == pool.muscle)]
+            p = p[p.unit == k]
+            if len(p) != 1 or not np.isfinite(float(p["rt_pct_max"].iloc[0])):
+                why = ("listed more than once" if len(p) > 1 else
+                       "no recruitment threshold; run `nmsctl analyze units` with a force channel")
+                problems.append(Issue(Path(properties), None, None, f"{pool.muscle} (grid {grid}) unit {k}: {why}"))
                 continue
             discharges.append(x - start)
             labels.append(m)
-            rts.append(float(p.loc[k, "rt_pct_max"]))
-            rows.append((s.muscle, k))
+            rts.append(float(p["rt_pct_max"].iloc[0]))
+            rows.append((pool.muscle, grid, k))
     if problems:
         raise DataFileError(problems)
     exc, P, T = motor_unit_twitch_excitation(discharges, fs, end - start, rts, unit_to_muscle=labels,
-                                             n_muscles=len(sets), exponent=exponent, saturation=not no_saturation)
+                                             n_muscles=len(pools), exponent=exponent, saturation=not no_saturation)
     prov = provenance(None, inputs, {"command_kind": "analyze twitch", "exponent": exponent,
                                      "saturation": not no_saturation})
-    table = pd.DataFrame({"muscle": [r[0] for r in rows], "unit": [r[1] for r in rows], "rt_pct_max": rts,
+    table = pd.DataFrame({"muscle": [r[0] for r in rows], "grid": [r[1] for r in rows], "unit": [r[2] for r in rows],
+                          "rt_pct_max": rts,
                           "peak_force_rel": P, "contraction_time_s": T})
     with results_transaction(output, command="analyze twitch", inputs=inputs) as stage:
-        write_sto(stage / "mu_twitch.sto", (start + np.arange(end - start)) / fs, exc, [s.muscle for s in sets],
+        write_sto(stage / "mu_twitch.sto", (start + np.arange(end - start)) / fs, exc, [p.muscle for p in pools],
                   name="mu_twitch", provenance=prov,
                   comments="motor-unit-specific twitch activation per muscle (sum of per-unit twitches / its maximum)")
         write_csv(stage / "twitch_parameters.csv", table, prov)
-    info(ctx, f"{len(discharges)} units, {len(sets)} muscle(s); wrote {output}")
+    info(ctx, f"{len(discharges)} units, {len(pools)} muscle(s); wrote {output}")

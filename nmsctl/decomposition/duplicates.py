@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from nmsctl.decomposition.agreement import rate_of_agreement
 
-__all__ = ["is_duplicate", "remove_duplicates"]
+__all__ = ["is_duplicate", "remove_duplicates", "duplicates_between_grids", "duplicates_by_muscle"]
 
 
 def is_duplicate(a, b, *, tolerance: int, max_lag: int, threshold: float = 0.3) -> bool:
@@ -36,3 +36,91 @@ def remove_duplicates(trains, quality, *, tolerance: int, max_lag: int, threshol
                                 threshold=threshold) for k in kept):
             kept.append(i)
     return sorted(kept)
+
+
+def duplicates_between_grids(trains, quality, *, tolerance: int, max_lag: int, threshold: float = 0.3):
+    """Units that two or more grids of one muscle both found: which unit each one repeats.
+
+    A motor unit under two grids over the same muscle (or two overlapping grids) is decoded from
+    both. Summed into the muscle's cumulative spike train it would count twice, so of every such
+    group the unit of best quality is kept and the others are marked as its duplicates. Units of
+    the same grid are never compared here: each grid's decomposition removed its own duplicates.
+
+    Parameters
+    ----------
+    trains : sequence (grids) of sequence (units) of array_like of int
+        Discharges on one time base (file samples) for every grid of the muscle.
+    quality : sequence (grids) of sequence (units) of float
+        Higher is better (e.g. SIL); non-finite values rank last; ties keep the earlier grid and unit.
+    tolerance, max_lag : int
+        In samples, for :func:`~nmsctl.decomposition.agreement.rate_of_agreement`.
+    threshold : float
+        RoA at or above which two trains are the same unit.
+
+    Returns
+    -------
+    list (grids) of list (units) of tuple or None
+        ``(grid, unit)`` of the kept unit a unit duplicates, None for a kept unit.
+    """
+    def rank(gk):
+        q = float(quality[gk[0]][gk[1]])
+        return (-q if q == q and abs(q) != float("inf") else float("inf"), gk)
+
+    order = sorted(((g, k) for g, units in enumerate(trains) for k in range(len(units))), key=rank)
+    marks = [[None] * len(units) for units in trains]
+    kept: list[tuple[int, int]] = []
+    for g, k in order:
+        for g2, k2 in kept:
+            if g2 != g and is_duplicate(trains[g2][k2], trains[g][k], tolerance=tolerance, max_lag=max_lag,
+                                        threshold=threshold):
+                marks[g][k] = (g2, k2)
+                break
+        else:
+            kept.append((g, k))
+    return marks
+
+
+def duplicates_by_muscle(muscles, fs, trains, quality, parameters=None):
+    """:func:`duplicates_between_grids` for every muscle that two or more grids cover.
+
+    Parameters
+    ----------
+    muscles : sequence of str
+        Muscle of each grid.
+    fs : sequence of float
+        Sampling rate of each grid [Hz].
+    trains, quality : sequence (grids) of sequence (units)
+        As in :func:`duplicates_between_grids` (file samples; e.g. SIL).
+    parameters : sequence of dict or None, optional
+        Each grid's decomposition parameters: the muscle's first grid gives the duplicate test
+        (``duplicate_tolerance_s``, ``duplicate_max_lag_s``, ``duplicate_roa``; the decomposer's
+        defaults where missing).
+
+    Returns
+    -------
+    marks : list (grids) of list (units) of tuple or None
+        ``(grid, unit)`` (indices into the inputs) of the unit that a unit repeats, else None.
+    unchecked : list of str
+        Muscles whose grids have different sampling rates, which are not compared.
+    """
+    from nmsctl.decomposition.agreement import tolerance_samples
+    from nmsctl.specs import DECOMPOSER_DEFAULTS
+
+    marks = [[None] * len(t) for t in trains]
+    unchecked = []
+    for muscle in dict.fromkeys(muscles):
+        idx = [g for g, m in enumerate(muscles) if m == muscle]
+        if len(idx) < 2:
+            continue
+        if len({float(fs[g]) for g in idx}) > 1:
+            unchecked.append(muscle)
+            continue
+        p = {**DECOMPOSER_DEFAULTS, **((parameters or [None] * len(muscles))[idx[0]] or {})}
+        rate = float(fs[idx[0]])
+        local = duplicates_between_grids([trains[g] for g in idx], [quality[g] for g in idx],
+                                         tolerance=max(1, tolerance_samples(float(p["duplicate_tolerance_s"]), rate)),
+                                         max_lag=int(round(float(p["duplicate_max_lag_s"]) * rate)),
+                                         threshold=float(p["duplicate_roa"]))
+        for j, g in enumerate(idx):
+            marks[g] = [None if mk is None else (idx[mk[0]], mk[1]) for mk in local[j]]
+    return marks, unchecked

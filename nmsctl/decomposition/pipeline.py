@@ -10,7 +10,8 @@ from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.decomposition_out import GridDecomposition
 from nmsctl.io.emg import GridLayout, read_emg, select_channels
 
-__all__ = ["load_grid", "check_grid", "decompose_grid", "decompose_setup", "layout_from_spec"]
+__all__ = ["load_grid", "check_grid", "decompose_grid", "decompose_setup", "layout_from_spec",
+           "mark_duplicates_between_grids"]
 
 log = logging.getLogger("nmsctl.decompose")
 
@@ -114,8 +115,24 @@ def decompose_grid(spec, rec, setup_path=None, progress=None) -> GridDecompositi
     )
 
 
+@contextmanager
+def _quiet(enabled: bool):
+    """The decomposition log's warnings held back (restored on exit) when ``enabled``."""
+    level = log.level
+    if enabled:
+        log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def decompose_setup(setup, progress=None, load_only: bool = False):
     """Load (and decompose, unless ``load_only``) every grid of a setup.
+
+    Every grid is read and checked first, so that the problems of all grids are reported at once
+    and before any decomposition (each file is then read a second time, when its turn comes,
+    rather than all of them being held in memory).
 
     Parameters
     ----------
@@ -128,21 +145,71 @@ def decompose_setup(setup, progress=None, load_only: bool = False):
     Returns
     -------
     list of GridDecomposition (or of EmgRecording with ``load_only``)
+
+    Raises
+    ------
+    InputError
+        With every problem of every grid (a :class:`SetupError` or :class:`DataFileError` when
+        they are all of that kind).
     """
+    issues, kinds, recs = [], set(), []
+    rates: dict = {}  # muscle -> (grid name, fs) of its first grid
+    for spec in setup.grids:
+        try:
+            rec = load_grid(spec, setup.path)
+            with _quiet(not load_only):  # (the decomposition says the same again)
+                check_grid(spec, rec, setup.path)
+        except InputError as exc:
+            issues += exc.issues
+            kinds.add(type(exc))
+            continue
+        first = rates.setdefault(spec.muscle, (spec.name, rec.fs))
+        if rec.fs != first[1]:  # its CST sums the grids sample by sample
+            issues.append(Issue(setup.path, spec.line, "grid", f"grid '{spec.name}' of muscle '{spec.muscle}' is sampled "
+                                f"at {rec.fs:g} Hz, grid '{first[0]}' of the same muscle at {first[1]:g} Hz: one "
+                                "muscle's grids are summed into one CST; resample them alike or name different muscles"))
+            kinds.add(SetupError)
+        if load_only:
+            recs.append(rec)
+        del rec
+    if issues:
+        raise (kinds.pop() if len(kinds) == 1 else InputError)(issues)
+    if load_only:
+        return recs
     out = []
     for spec in setup.grids:
         t0 = time.perf_counter()
         rec = load_grid(spec, setup.path)
-        if load_only:  # --check: the channel choices, record and parameters must pass the run's checks
-            check_grid(spec, rec, setup.path)
-            out.append(rec)
-            continue
         cb = None
         if progress is not None:
             def cb(n_tried, n_units, _name=spec.name):
                 progress(_name, f"{n_tried} candidates, {n_units} units")
         res = decompose_grid(spec, rec, setup.path, cb)
+        del rec
         if progress is not None:
             progress(spec.name, f"{len(res.units)} units in {time.perf_counter() - t0:.1f} s")
         out.append(res)
+    mark_duplicates_between_grids(out)
     return out
+
+
+def mark_duplicates_between_grids(grids) -> None:
+    """Set ``duplicate_of`` of decomposed grids: units that another grid of the same muscle also
+    found (:func:`~nmsctl.decomposition.duplicates.duplicates_by_muscle`); a warning counts them."""
+    from nmsctl.decomposition.duplicates import duplicates_by_muscle
+
+    marks, unchecked = duplicates_by_muscle(
+        [g.muscle for g in grids], [g.fs for g in grids],
+        [[u.discharges + g.start_sample for u in g.units] for g in grids], [[u.sil for u in g.units] for g in grids],
+        [g.decomposer.get_params() for g in grids])
+    for g, mk in zip(grids, marks):
+        g.duplicate_of = [None if m is None else (grids[m[0]].name, m[1]) for m in mk]
+    for muscle in dict.fromkeys(g.muscle for g in grids):
+        names = [g.name for g in grids if g.muscle == muscle]
+        n_dup = sum(m is not None for g in grids if g.muscle == muscle for m in g.duplicate_of)
+        if n_dup:
+            log.warning("muscle %s: %d unit(s) found on more than one of its grids (%s) are counted once in its "
+                        "CST (units.csv column duplicate_of)", muscle, n_dup, ", ".join(names))
+    for muscle in unchecked:  # (decompose_setup refuses this before any work)
+        log.warning("muscle %s: its grids have different sampling rates; units found on two of them are not "
+                    "detected", muscle)

@@ -15,7 +15,7 @@ import numpy as np
 from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
-__all__ = ["UnitSet", "read_decomposition_dir", "write_csv"]
+__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "write_csv"]
 
 
 @dataclass(eq=False)
@@ -36,6 +36,8 @@ class UnitSet:
     grid_layout : ndarray or None
     ied_mm : float or None
     source_file : str
+    sil : ndarray or None
+        SIL per unit (None when the file has none).
     """
 
     name: str
@@ -49,6 +51,7 @@ class UnitSet:
     ied_mm: float | None = None
     source_file: str = ""
     extra: dict = field(default_factory=dict)
+    sil: np.ndarray | None = None
 
     def local(self) -> list:
         """Discharges counted from the record's first sample."""
@@ -182,6 +185,15 @@ def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet 
                 issues.append(Issue(f5, None, f"'/{name}/discharge_sample'", f"{int(outside.sum())} discharges outside "
                                     f"the record (samples {start}..{start + n_samples - 1}, from start_sample and "
                                     f"n_samples; first: {int(s[outside][0])}); re-run `nmsctl decompose`"))
+    sil = None
+    if "sil" in g:
+        ds = g["sil"]
+        if not isinstance(ds, _h5_dataset_type()) or ds.ndim != 1 or ds.dtype.kind not in "fiu" or (
+                n_u is not None and ds.shape[0] != n_u):
+            issues.append(Issue(f5, None, f"'/{name}/sil'", f"shape {getattr(ds, 'shape', None)}, expected "
+                                f"({n_u},) numbers (one SIL per unit); re-run `nmsctl decompose`"))
+        else:
+            sil = np.asarray(ds[()], dtype=np.float64)
     sources = None
     if "sources" in g:
         ds = g["sources"]
@@ -201,7 +213,70 @@ def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet 
                    grid_layout=g.attrs["grid_layout"] if "grid_layout" in g.attrs else None, ied_mm=ied,
                    source_file=source_file.decode("utf-8", "replace") if isinstance(source_file, bytes)
                    else str(source_file),
-                   extra={"parameters": params})
+                   extra={"parameters": params}, sil=sil)
+
+
+@dataclass(eq=False)
+class MusclePool:
+    """The units of one muscle over all its grids, each unit that two grids found counted once.
+
+    Attributes
+    ----------
+    muscle : str
+    fs : float
+    start_sample, end_sample : int
+        File samples that every grid of the muscle recorded (end exclusive).
+    discharges : list of ndarray
+        File samples per unit.
+    origins : list of (str, int)
+        Grid name and unit index of each unit.
+    n_duplicates : int
+        Units left out because another grid of the muscle found them too.
+    """
+
+    muscle: str
+    fs: float
+    start_sample: int
+    end_sample: int
+    discharges: list
+    origins: list
+    n_duplicates: int = 0
+
+
+def pool_by_muscle(sets, path=None) -> list[MusclePool]:
+    """:class:`UnitSet` s grouped by muscle (first-seen order), units found on two grids of a
+    muscle counted once (:func:`~nmsctl.decomposition.duplicates.duplicates_by_muscle`, with the
+    first grid's duplicate test, as ``nmsctl decompose`` marks them). ``path`` (the file the
+    sets were read from) is named in errors.
+
+    Raises
+    ------
+    DataFileError
+        If the grids of one muscle have different sampling rates or no common span.
+    """
+    from nmsctl.decomposition.duplicates import duplicates_by_muscle
+
+    marks, unchecked = duplicates_by_muscle(
+        [s.muscle for s in sets], [s.fs for s in sets], [s.discharges for s in sets],
+        [s.sil if s.sil is not None else np.full(len(s.discharges), np.nan) for s in sets],
+        [s.extra.get("parameters") or {} for s in sets])
+    issues = [Issue(path, None, None, f"the grids of muscle '{m}' have different sampling rates; their units cannot be pooled")
+              for m in unchecked]
+    pools = []
+    for muscle in dict.fromkeys(s.muscle for s in sets):
+        idx = [g for g, s in enumerate(sets) if s.muscle == muscle]
+        start = max(sets[g].start_sample for g in idx)
+        end = min(sets[g].start_sample + sets[g].n_samples for g in idx)
+        if end <= start and muscle not in unchecked:
+            issues.append(Issue(path, None, None, f"the grids of muscle '{muscle}' "
+                                f"({', '.join(sets[g].name for g in idx)}) share no recorded span"))
+        keep = [(g, k) for g in idx for k in range(len(sets[g].discharges)) if marks[g][k] is None]
+        pools.append(MusclePool(muscle, sets[idx[0]].fs, start, end, [sets[g].discharges[k] for g, k in keep],
+                                [(sets[g].name, k) for g, k in keep],
+                                sum(m is not None for g in idx for m in marks[g])))
+    if issues:
+        raise DataFileError(issues)
+    return pools
 
 
 def read_decomposition_dir(path) -> list[UnitSet]:

@@ -58,6 +58,9 @@ class GridDecomposition:
         Force or target path (openhdemg's REF_SIGNAL), same length as ``emg``.
     source_file : str
     parameters : dict
+    duplicate_of : list of (str, int) or None
+        Per unit: ``(grid name, unit)`` of the unit of another grid of the same muscle that it
+        repeats (left out of the muscle's CST), else None; empty means none marked.
     """
 
     name: str
@@ -72,6 +75,7 @@ class GridDecomposition:
     reference_signal: np.ndarray | None = None
     source_file: str = ""
     parameters: dict = field(default_factory=dict)
+    duplicate_of: list = field(default_factory=list)
 
     @property
     def units(self):
@@ -93,35 +97,42 @@ def _prov_comment_lines(prov) -> list[str]:
 
 
 def write_discharges_csv(path, grids, provenance=None) -> Path:
-    """``muscle,unit,sample,time_s``, one row per discharge, provenance as ``#`` comment lines
-    at the top (``pandas.read_csv(path, comment='#')`` reads it)."""
+    """``muscle,unit,sample,time_s,grid``, one row per discharge (units are numbered per grid),
+    provenance as ``#`` comment lines at the top (``pandas.read_csv(path, comment='#')`` reads it)."""
     path = Path(path)
     with atomic_write(path, newline="") as fh:
         for line in _prov_comment_lines(provenance):
             fh.write(line + "\n")
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["muscle", "unit", "sample", "time_s"])
+        w.writerow(["muscle", "unit", "sample", "time_s", "grid"])
         for g in grids:
             for k, u in enumerate(g.units):
                 s = u.discharges + g.start_sample
                 for v in s:
-                    w.writerow([g.muscle, k, int(v), repr(round(float(v) / g.fs, 9))])
+                    w.writerow([g.muscle, k, int(v), repr(round(float(v) / g.fs, 9)), g.name])
     return path
 
 
 def write_units_csv(path, grids, provenance=None) -> Path:
-    """``muscle,unit,n_discharges,sil,pnr,mean_rate_hz,cov_isi`` (plus ``grid``), one row per unit."""
+    """``muscle,unit,n_discharges,sil,pnr,mean_rate_hz,cov_isi`` (plus ``grid`` and
+    ``duplicate_of``, ``grid:unit`` of the unit of another grid of the muscle that this one
+    repeats, empty otherwise), one row per unit."""
     path = Path(path)
     with atomic_write(path, newline="") as fh:
         for line in _prov_comment_lines(provenance):
             fh.write(line + "\n")
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid"])
+        w.writerow(["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid", "duplicate_of"])
         for g in grids:
             for k, u in enumerate(g.units):
                 w.writerow([g.muscle, k, len(u.discharges), _fmt(u.sil), _fmt(u.pnr), _fmt(u.mean_rate_hz),
-                            _fmt(u.cov_isi), g.name])
+                            _fmt(u.cov_isi), g.name, _duplicate_label(g, k)])
     return path
+
+
+def _duplicate_label(g: GridDecomposition, k: int) -> str:
+    mark = g.duplicate_of[k] if g.duplicate_of else None
+    return "" if mark is None else f"{mark[0]}:{mark[1]}"
 
 
 def cumulative_spike_train(trains, n_samples: int) -> np.ndarray:
@@ -137,7 +148,8 @@ def cumulative_spike_train(trains, n_samples: int) -> np.ndarray:
 def write_cst_sto(path, grids, provenance=None) -> list[Path]:
     """Cumulative spike train per muscle, sampled at the EMG rate (``time`` from the file start).
 
-    Grids of the same muscle are summed. Grids cropped differently share one time axis (from
+    Grids of the same muscle are summed, a unit that several of them found (``duplicate_of``)
+    counted once. Grids cropped differently share one time axis (from
     the earliest start to the latest end, zero where a grid has no data). When the grids differ
     in sampling rate, one file per muscle is written instead (``cst_<muscle>.sto``).
     """
@@ -155,7 +167,9 @@ def write_cst_sto(path, grids, provenance=None) -> list[Path]:
         end = max(g.start_sample + g.n_samples for g in gs)
         cols = []
         for m in dict.fromkeys(g.muscle for g in gs):
-            trains = [u.discharges + g.start_sample - start for g in gs if g.muscle == m for u in g.units]
+            # a unit that two grids of the muscle both found counts once (see duplicate_of)
+            trains = [u.discharges + g.start_sample - start for g in gs if g.muscle == m
+                      for k, u in enumerate(g.units) if not (g.duplicate_of and g.duplicate_of[k])]
             cols.append(cumulative_spike_train(trains, end - start))
         return start, end, cols
 
@@ -224,6 +238,9 @@ def write_decomposition_h5(path, grids, provenance=None, *, store_sources: bool 
             for name in ("sil", "pnr", "cov_isi", "mean_rate_hz"):
                 grp.create_dataset(name, data=np.array([getattr(u, name) for u in units], dtype=np.float64))
             grp.create_dataset("n_discharges", data=np.array([len(u.discharges) for u in units], dtype=np.int64))
+            ds = grp.create_dataset("duplicate_of", data=_str_array([_duplicate_label(g, k) for k in range(nu)]))
+            ds.attrs["description"] = ("per unit, 'grid:unit' of the unit of another grid of the same muscle that it "
+                                       "repeats (counted once in the muscle's CST), empty otherwise")
             vec = np.array([u.vector for u in units], dtype=np.float32).T if nu else np.zeros((d.n_components_, 0), np.float32)
             ds = grp.create_dataset("separation_vectors", data=vec)
             ds.attrs["description"] = "unit separation vectors in whitened coordinates (components x units)"

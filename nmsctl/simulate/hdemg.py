@@ -368,7 +368,7 @@ def write_simulation(sim: Simulation, path, *, muscle: str = "simulated", proven
     ``path`` gets ``/emg`` (as :func:`nmsctl.io.emg.read_emg` reads it), ``/aux/excitation`` and
     a ``/truth`` group (``discharge_unit``, ``discharge_sample``, ``discharge_time_s``, ``muaps``,
     per-unit properties, ``active_units``). With ``truth_csv`` also ``<stem>_truth.csv`` in the
-    columns of ``discharges.csv`` (``muscle,unit,sample,time_s``; units numbered as in the pool).
+    first columns of ``discharges.csv`` (``muscle,unit,sample,time_s``; units numbered as in the pool).
 
     Returns
     -------

@@ -11,9 +11,10 @@
      Muscles with no channel are left out of the model, so their moments are missing from the
      prediction (nothing synthesises them in open loop):
        knee:  gracilis, sartorius, tensor fasciae latae (small knee moment arms);
-       ankle: edl, ehl (dorsiflexors), fdl, fhl, tibialis posterior, peroneus brevis and longus
-              (plantarflexors, roughly a fifth of the plantarflexors' summed max isometric force);
-       hip:   iliacus and psoas (the main hip flexors), the adductors, gluteus minimus, piriformis,
+       ankle: edl, ehl (dorsiflexors: 42 % of the dorsiflexors' summed max isometric force),
+              fdl, fhl, tibialis posterior, peroneus brevis and longus (plantarflexors: 30 % of
+              the plantarflexors' summed max isometric force);
+       hip:   iliacus and psoas (the main hip flexors, 2448 N together), the adductors, gluteus minimus, piriformis,
               sartorius, tensor fasciae latae: the predicted hip flexion moment lacks most of its
               flexors.
      The processed envelopes are normalised to each channel's maximum in this trial (each max = 1),

@@ -527,7 +527,8 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
     values in (1, error_above] and below ``warn_below`` become a warning with their count (they
     are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
-    (an envelope in volts). Returns (issues, warnings).
+    (an envelope in volts), and so does the case where every one of three or more channels peaks
+    at exactly 1 (each normalised to its own maximum in this recording). Returns (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -557,6 +558,14 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
         if n_below:
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
                             f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
+    peaks = [float(table.data[:, j].max()) for j in columns]
+    if len(peaks) >= 3 and all(abs(v - 1.0) <= 1e-6 for v in peaks):
+        # a task's own maximum is not a maximal contraction: every muscle then reaches full
+        # activation at its peak (an uncalibrated model's forces several times too large)
+        warnings.append(f"{table.path.name if table.path else what}: all {len(peaks)} channels used peak at exactly 1: "
+                        "each envelope looks normalised to its own maximum in this recording, not to a maximal "
+                        "contraction, so every muscle reaches full activation at its peak; calibrate the strength "
+                        "(nmsctl calibrate) or normalise to MVC or to the session's maximum over all trials")
     return issues, warnings
 
 

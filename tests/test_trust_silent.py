@@ -389,3 +389,24 @@ def test_mapping_weights_above_one_count_the_clipped_excitation(tmp_path):
     edit(run_xml, '<channel weight="3">ext</channel>', '<channel weight="1.5">ext</channel>')  # 0.4 x 1.5 < 1
     code, out = invoke("run", run_xml, "--check")
     assert code == 0 and not [w for w in warning_lines(out) if "weights sum" in w], out
+
+
+def test_envelopes_each_normalised_to_their_own_maximum_give_one_warning(tmp_path):
+    """Every channel peaking at exactly 1 means each was normalised to its own maximum in this
+    recording (OpenSim's Rajagopal walk is such a file): an uncalibrated model then puts every muscle
+    at full activation at its peak. A loud warning, not an error (calibration absorbs the scale)."""
+    from nmsctl.check import check_unit_interval
+    from nmsctl.io.sto import read_table
+
+    t = np.arange(0, 1.0 + 1e-9, 0.001)
+    shapes = np.column_stack([np.sin(np.pi * t) ** 2, np.cos(np.pi * t) ** 2, t])  # each peaks at 1
+    _sto(tmp_path / "own.sto", "emg", ["a", "b", "c"], t, shapes)
+    table = read_table(tmp_path / "own.sto")
+    issues, warnings = check_unit_interval(table, [0, 1, 2], "EMG envelopes")
+    assert issues == [] and len(warnings) == 1
+    assert warnings[0].startswith("own.sto: all 3 channels used peak at exactly 1: each envelope looks normalised "
+                                  "to its own maximum in this recording")
+    # two channels, or one channel below its own maximum, say nothing: a session maximum can be 1 somewhere
+    assert check_unit_interval(table, [0, 1], "EMG envelopes") == ([], [])
+    _sto(tmp_path / "session.sto", "emg", ["a", "b", "c"], t, shapes * [1.0, 0.97, 1.0])
+    assert check_unit_interval(read_table(tmp_path / "session.sto"), [0, 1, 2], "EMG envelopes") == ([], [])

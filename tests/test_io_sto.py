@@ -531,3 +531,63 @@ def test_real_file_rewrite_round_trip(tmp_path):
     assert again.labels == source.labels and again.in_degrees
     np.testing.assert_array_equal(again.data, source.data)
     np.testing.assert_array_equal(again.time, source.time)
+
+
+ANC_HEAD = ("File_Type:\tAnalog R/C ASCII\tGeneration#:\t2\n"
+            "Trial_Name:\ttrial\tTrial#:\t3\tDuration(Sec.):\t0.001500\t#Channels:\t3\n"
+            "BitDepth:\t16\tPreciseRate:\t2000.000000\n\n\n"
+            "Name\tF1X\tSOL\tTA\t\n"
+            "Rate\t2000\t2000\t2000\t\n"
+            "Range\t5000\t2500\t2500\t\n")
+
+
+def _anc(tmp_path, head=ANC_HEAD, rows=("0.000000\t1\t-197\t-350\t", "0.000500\t2\t-252\t-998\t",
+                                        "0.001000\t3\t-310\t-1450\t")):
+    p = tmp_path / "emg.anc"
+    p.write_text(head + "\n".join(rows) + "\n")
+    return p
+
+
+def test_motion_analysis_anc_reads_as_a_table(tmp_path):
+    t = read_table(_anc(tmp_path))
+    assert t.format == "motion-analysis-anc" and t.labels == ["F1X", "SOL", "TA"]
+    np.testing.assert_array_equal(t.data[:, 1], [-197, -252, -310])
+    assert t.sampling_rate == pytest.approx(2000.0) and t.label_line == 6 and t.first_data_line == 9
+    assert t.metadata["unit"] == "ADC counts" and t.metadata["Range"] == "5000\t2500\t2500"
+    assert t.metadata["BitDepth"] == "16" and t.metadata["Trial_Name"] == "trial"
+
+
+@pytest.mark.parametrize("edit, needles", [
+    # a bad value names its line (the header's three extra rows counted)
+    (lambda h, r: (h, (r[0], "0.000500\t2\tx\t-998\t", r[2])), ["emg.anc:10", "column 'SOL'"]),
+    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t2000\t1000\t2000"), r),
+     ["emg.anc:7", "<Rate>", "different rates (1000, 2000 Hz)"]),
+    (lambda h, r: (h.replace("Range\t5000\t2500\t2500\t\n", ""), r), ["Range row", "export the complete file"]),
+])
+def test_motion_analysis_anc_problems_name_the_line(tmp_path, edit, needles):
+    rows = ("0.000000\t1\t-197\t-350\t", "0.000500\t2\t-252\t-998\t", "0.001000\t3\t-310\t-1450\t")
+    head, rows = edit(ANC_HEAD, rows)
+    with pytest.raises(DataFileError) as exc:
+        read_table(_anc(tmp_path, head, rows))
+    for n in needles:
+        assert n in str(exc.value), str(exc.value)
+
+
+@pytest.mark.requires_data
+def test_real_rajagopal_raw_anc_envelopes_match_opensims_processed_emg():
+    """The raw analog recording of OpenSim's Rajagopal walk through nmsctl's default envelope
+    (30-300 Hz band-pass, rectification, 6 Hz low-pass, each normalised to its maximum) against the
+    processed envelopes the example ships (a peer's processing of the same signals)."""
+    from nmsctl.excitation import emg_envelope
+
+    raw = read_table(shared_path("walk-rajagopal2016", "emg_walk_raw.anc"))
+    ref = read_table(shared_path("walk-rajagopal2016", "electromyography.sto"))
+    assert raw.data.shape == (4780, 28) and np.array_equal(raw.time, ref.time)
+    channels = dict(zip(EMG_RAJAGOPAL, ["SOL", "GAS", "TA", "MH", "BF", "VL", "VM", "RF", "GMAX", "GMED"]))
+    r = {}
+    for name, ch in channels.items():
+        env = emg_envelope(raw.column(ch)[:, None], raw.sampling_rate)[:, 0]
+        r[name] = float(np.corrcoef(env / env.max(), ref.column(name))[0, 1])
+    # measured: 0.988-0.998 for nine channels, gluteus maximus 0.854 (README "Validation")
+    assert min(v for k, v in r.items() if k != "gluteus_maximus") > 0.985, r
+    assert r["gluteus_maximus"] == pytest.approx(0.854, abs=0.01), r

@@ -7,6 +7,9 @@ Formats read by :func:`read_table` (detected from the header, not the file exten
 * OpenSim STOFileAdapter (``version=3``): ``key=value`` metadata lines, ``endheader``, ...
 * Headers without a version line that still end in ``endheader`` (e.g. CEINMS-RT EMG files).
 * CEINMS trial files: ``datacolumns N`` / ``datarows M``, then the labels row (no endheader).
+* Motion Analysis analog ASCII (``.anc``, Cortex/EVaRT): ``File_Type:`` header lines, a ``Name``
+  row (the labels; its first column is time), ``Rate`` and ``Range`` rows, then time and the
+  channels in ADC counts (values are kept as counts: per-channel ranges are in the metadata).
 
 The first column is always time. Problems are reported as :class:`~nmsctl.errors.DataFileError`
 with the file, the 1-based line, the column and a suggested fix.
@@ -38,6 +41,7 @@ FORMAT_OPENSIM_V1 = "opensim-v1"
 FORMAT_OPENSIM_V3 = "opensim-v3"
 FORMAT_OPENSIM = "opensim"  # endheader but no version line
 FORMAT_CEINMS = "ceinms"
+FORMAT_ANC = "motion-analysis-anc"
 FORMAT_PLAIN = "plain"  # labels row on the first line, no header
 
 _CEINMS_KEYS = ("datacolumns", "datarows")
@@ -401,6 +405,7 @@ class _Header:
     label_line: int = 0
     labels_text: str = ""
     data_pos: int = 0  # text offset just after the labels row
+    data_line: int = 0  # line number at data_pos (0: the line after the labels row)
 
 
 def _parse_header(text: str, path: Path) -> _Header:
@@ -416,7 +421,49 @@ def _parse_header(text: str, path: Path) -> _Header:
     tokens = first[1].split()
     if tokens[0].lower() in _CEINMS_KEYS:
         return _parse_ceinms_header(text, path, first)
+    if tokens[0].lower() == "file_type:":
+        return _parse_anc_header(text, path, first)
     return _parse_opensim_header(text, path)
+
+
+def _parse_anc_header(text: str, path: Path, first) -> _Header:
+    """Motion Analysis ``.anc``: ``Key:<tab>value`` header lines, then the ``Name``, ``Rate`` and
+    ``Range`` rows; the channels must share one rate (the file has one time column)."""
+    header = _Header(FORMAT_ANC)
+    rows: dict = {}
+    lineno, line, pos = first
+    for lineno, line, pos in _lines(text):
+        cells = [c.strip() for c in line.split("\t")]
+        key = cells[0].lower()
+        if key in ("name", "rate", "range"):
+            rows[key] = (lineno, cells, pos)
+            if key == "range":
+                break
+            continue
+        if rows:  # a data or other line before Rate/Range
+            break
+        for k in range(0, len(cells) - 1, 2):  # Key:, value pairs
+            if cells[k].endswith(":") and cells[k + 1]:
+                header.metadata[cells[k][:-1]] = cells[k + 1]
+    missing = [k.capitalize() for k in ("name", "rate", "range") if k not in rows]
+    if missing:
+        raise DataFileError.at(path, lineno, None, f"Motion Analysis .anc header without its {', '.join(missing)} "
+                               "row(s) (Name, Rate and Range follow the File_Type lines); export the complete file")
+    name_line, names, _ = rows["name"]
+    rate_line, rates, _ = rows["rate"]
+    header.label_line, header.data_pos, header.data_line = name_line, rows["range"][2], rows["range"][0] + 1
+    header.labels_text = "\t".join(["time", *names[1:]])
+    values = [c for c in rates[1:] if c]
+    try:
+        numbers = sorted({float(c) for c in values})
+    except ValueError:
+        raise DataFileError.at(path, rate_line, "Rate", "rates must be numbers (Hz), one per channel") from None
+    if len(numbers) > 1:
+        raise DataFileError.at(path, rate_line, "Rate", f"channels at different rates ({', '.join(f'{r:g}' for r in numbers)} "
+                               "Hz) in one table with one time column; export them at one rate")
+    header.metadata["Range"] = "\t".join(c for c in rows["range"][1][1:] if c)
+    header.metadata["unit"] = "ADC counts"
+    return header
 
 
 def _parse_ceinms_header(text: str, path: Path, first) -> _Header:
@@ -752,8 +799,9 @@ def read_table(path) -> Table:
     full_labels = _check_labels(header, path)
     in_degrees = _in_degrees(header, path)
 
+    data_line = header.data_line or header.label_line + 1
     first_data_line = None
-    for lineno, line, _ in _lines(text, header.data_pos, header.label_line + 1):
+    for lineno, line, _ in _lines(text, header.data_pos, data_line):
         if line.strip():
             first_data_line = lineno
             break
@@ -764,11 +812,10 @@ def read_table(path) -> Table:
 
     values = _fast_parse(text, header.data_pos, len(full_labels))
     if values is None:
-        values, lines = _careful_parse(text, header.data_pos, header.label_line + 1,
-                                       full_labels, header.label_line, path)
+        values, lines = _careful_parse(text, header.data_pos, data_line, full_labels, header.label_line, path)
         row_lines = None if lines[-1] - lines[0] + 1 == lines.size else lines
     else:
-        row_lines = _row_lines(text, header.data_pos, header.label_line + 1, values.shape[0])
+        row_lines = _row_lines(text, header.data_pos, data_line, values.shape[0])
 
     time = np.ascontiguousarray(values[:, 0])
     data = np.ascontiguousarray(values[:, 1:])

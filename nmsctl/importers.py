@@ -32,6 +32,7 @@ from nmsctl.io.osim import OsimModel, read_osim
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, fit_bspline
 from nmsctl.model import DOF, MTU, Model, SplineGroup
 from nmsctl.mtu.curves import CURVE_SET_PARAMETERS, CURVE_SETS
+from nmsctl.opensim_bridge import opensim_available
 from nmsctl.setup.xml import suggestion
 
 __all__ = ["MuscleFit", "ImportResult", "import_osim", "import_ceinms_rt", "ACTIVATION_DEFAULTS",
@@ -40,15 +41,19 @@ __all__ = ["MuscleFit", "ImportResult", "import_osim", "import_ceinms_rt", "ACTI
 #: Activation parameters of imported MTUs (an .osim file has none): typical values inside
 #: CEINMS' calibration ranges, as in nmsctl's default model. Calibrate them.
 ACTIVATION_DEFAULTS = {"c1": -0.9, "c2": -0.85, "shape_factor": -1.5, "em_delay": 0.015}
-#: Curve set chosen by ``curve_set="auto"`` for each OpenSim muscle class. Millard2012's curves
-#: are not implemented; the DeGroote–Fregly 2016 curves are the closest analytic set (same tendon
-#: strain at one normalised force, 0.049) and are used with a warning.
+#: Curve set chosen by ``curve_set="auto"`` for each OpenSim muscle class. ``millard2012``:
+#: the muscles' own Millard2012 curves (quintic Bézier splines) sampled from OpenSim into point
+#: curves (:func:`nmsctl.opensim_bridge.millard_point_curves`); without the opensim package the
+#: DeGroote–Fregly 2016 curves, the closest analytic set (same tendon strain at one normalised
+#: force, 0.049), are used with a warning.
 CLASS_CURVE_SET = {
     "Thelen2003Muscle": "thelen2003",
     "DeGrooteFregly2016Muscle": "deGrooteFregly2016",
-    "Millard2012EquilibriumMuscle": "deGrooteFregly2016",
+    "Millard2012EquilibriumMuscle": "millard2012",
     "Millard2012AccelerationMuscle": "deGrooteFregly2016",
 }
+#: Curve sets that ``import_osim`` accepts besides the named ones (sampled from OpenSim).
+SAMPLED_CURVE_SETS = ("millard2012",)
 #: A geometric span is kept only when the sampled moment arm exceeds this somewhere (metres).
 SPAN_THRESHOLD = 1e-4
 #: Central-difference step (rad) of the validation moment arms (smaller picks up wrapping jitter).
@@ -184,19 +189,30 @@ def _curve_choice(osim: OsimModel, muscles, curve_set: str, warnings: list[str])
                         f"nmsctl uses one curve set per model, chosen from {main_class}")
     if curve_set == "auto":
         chosen = CLASS_CURVE_SET.get(main_class, "ceinms")
-        if main_class.startswith("Millard2012"):
+        if chosen == "millard2012" and not opensim_available():
+            chosen = "deGrooteFregly2016"
+            warnings.append(f"{main_class}: its own curves are sampled from OpenSim, which is not installed; using "
+                            f"the closest analytic set, '{chosen}' (pip install \"nmsctl[opensim]\" for Millard's)")
+        elif main_class.startswith("Millard2012") and chosen != "millard2012":
             warnings.append(f"{main_class} curves are not implemented in nmsctl; using the closest analytic set, "
                             f"'{chosen}' (choose another with --curve-set)")
         elif main_class not in CLASS_CURVE_SET:
             warnings.append(f"no nmsctl curve set for {main_class}; using CEINMS' curves")
-    elif curve_set in CURVE_SETS:
+    elif curve_set in CURVE_SETS or curve_set in SAMPLED_CURVE_SETS:
         chosen = curve_set
     else:
-        raise NmsctlError(f"unknown curve set '{curve_set}'{suggestion(curve_set, list(CURVE_SETS) + ['auto'])} "
-                          f"(choose auto, {', '.join(CURVE_SETS)})")
+        choices = list(CURVE_SETS) + list(SAMPLED_CURVE_SETS)
+        raise NmsctlError(f"unknown curve set '{curve_set}'{suggestion(curve_set, choices + ['auto'])} "
+                          f"(choose auto, {', '.join(choices)})")
+    if chosen == "millard2012":
+        others = sorted(m for m in muscles if osim.muscles[m].class_name != "Millard2012EquilibriumMuscle")
+        if others:
+            raise NmsctlError(f"curve set millard2012 samples each muscle's Millard2012EquilibriumMuscle curves, but "
+                              f"{', '.join(others[:5])}{' …' if len(others) > 5 else ''} are of another class; "
+                              "choose another --curve-set or leave those muscles out")
     # curve parameters: the muscles' own values when their class has the set's parameters
     params = {}
-    for key in CURVE_SET_PARAMETERS[chosen]:
+    for key in CURVE_SET_PARAMETERS.get(chosen, {}):
         values = [osim.muscles[m].properties[key] for m in muscles if key in osim.muscles[m].properties]
         if not values:
             continue
@@ -206,6 +222,29 @@ def _curve_choice(osim: OsimModel, muscles, curve_set: str, warnings: list[str])
             warnings.append(f"{key} differs between muscles ({', '.join(f'{v:g}' for v, _ in common)}); "
                             f"nmsctl uses one value per model: {common[0][0]:g}")
     return chosen, params, main_class
+
+
+def _sampled_millard_curves(osim_path, muscles, paths, warnings):
+    """(point curves, interpolation errors, OpenSim version) of the muscles' Millard2012 curves,
+    sampled from OpenSim: the first muscle's, with a warning naming the muscles whose differ."""
+    from nmsctl.opensim_bridge import millard_point_curves, require_opensim
+
+    osim_mod = require_opensim("sampling the muscles' Millard2012 curves (or choose another --curve-set)")
+    model = getattr(paths, "model", None)  # the OpenSim model that sampled the paths
+    if model is None:
+        try:
+            model = osim_mod.Model(str(osim_path))
+            model.initSystem()
+        except Exception as exc:  # OpenSim raises RuntimeError with its own message
+            raise NmsctlError(f"{osim_path}: OpenSim could not load the model: {exc}") from None
+    ms = model.getMuscles()
+    first, errors = millard_point_curves(ms.get(muscles[0]))
+    differ = [m for m in muscles[1:]
+              if any(not np.array_equal(c[1], first[k][1]) for k, c in millard_point_curves(ms.get(m))[0].items())]
+    if differ:
+        warnings.append(f"Millard2012 curve properties of {', '.join(differ[:5])}{' …' if len(differ) > 5 else ''} "
+                        f"differ from {muscles[0]}'s; nmsctl uses one curve set per model: {muscles[0]}'s")
+    return first, errors, getattr(osim_mod, "__version__", "")
 
 
 def _mtu(osim: OsimModel, name: str, curve_set: str, activation: dict) -> MTU:
@@ -256,9 +295,10 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
         Random poses (seeded) at which the fit is compared with OpenSim; 0 skips the check.
     seed : int, optional
         Seed of the validation poses.
-    curve_set : {"auto", "ceinms", "deGrooteFregly2016", "thelen2003"}
+    curve_set : {"auto", "ceinms", "deGrooteFregly2016", "thelen2003", "millard2012"}
         ``auto``: from the muscles' OpenSim class (:data:`CLASS_CURVE_SET`), with the muscles' own
-        curve parameters.
+        curve parameters; ``millard2012`` (needs OpenSim): the muscles' own Millard2012 curves
+        sampled from OpenSim into point curves.
     activation : dict, optional
         ``c1, c2, shape_factor, em_delay`` for every MTU (default :data:`ACTIVATION_DEFAULTS`).
     kinematics : bool, optional
@@ -403,6 +443,12 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
     held_any = sorted({c for m in chosen for c in held[m]})
     if held_any:
         warnings.append(f"coordinates spanned but not modelled, held at their default values: {', '.join(held_any)}")
+    sampled = None
+    if cs_name == "millard2012":
+        t0 = time.perf_counter()
+        sampled = _sampled_millard_curves(osim_path, chosen, paths, warnings)
+        seconds["curves"] = time.perf_counter() - t0
+        opensim_version = opensim_version or sampled[2]
     grid_desc = "; ".join(f"{'+'.join(g.dofs)}: " + ", ".join(
         f"{math.degrees(g.lower[j]):.1f}..{math.degrees(g.upper[j]):.1f} deg, {int(g.n_nodes[j])} nodes"
         for j in range(len(g.dofs))) for g in groups)
@@ -426,9 +472,16 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
     }
     if opensim_version:
         prov["opensim_version"] = opensim_version
+    if sampled is not None:
+        prov["curves"] = (f"Millard2012 curves of {chosen[0]} sampled from OpenSim's calcValue into point lists; "
+                          "largest interpolation error at the sample midpoints (x max isometric force): "
+                          + ", ".join(f"{k} {v:.1e}" for k, v in sampled[1].items()))
     for i, w in enumerate(warnings):
         prov[f"warning_{i + 1}"] = w
-    model = Model(name=name or osim.name, mtus=mtus, dofs=dof_list, curves={}, curve_set=cs_name,
+    # sampled curves: every curve given as points over CEINMS' (unused) base set
+    model = Model(name=name or osim.name, mtus=mtus, dofs=dof_list,
+                  curves={} if sampled is None else sampled[0],
+                  curve_set="ceinms" if sampled is not None else cs_name,
                   activation="exponential", spline_groups=groups, source_format="osim",
                   description=description, provenance=prov, curve_parameters=cs_params)
     seconds["total"] = time.perf_counter() - t_start

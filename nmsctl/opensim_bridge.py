@@ -24,6 +24,7 @@ import numpy as np
 from nmsctl.errors import NmsctlError
 
 __all__ = ["opensim_available", "require_opensim", "OpenSimPaths", "static_equilibrium", "timed_equilibrium",
+           "millard_point_curves", "MILLARD_SAMPLING",
            "INSTALL_HINT", "FD_STEP"]
 
 INSTALL_HINT = ('this needs the OpenSim Python API, which is not installed; install it with '
@@ -407,3 +408,68 @@ def run_muscle_analysis(osim_path, coordinates_file, results_dir, *, muscles, co
     except Exception as exc:
         raise NmsctlError(f"{setup_path}: OpenSim's AnalyzeTool failed: {exc}") from None
     return find_muscle_analysis(results_dir, name)
+
+
+#: How :func:`millard_point_curves` samples OpenSim's Millard2012 curves: per nmsctl curve
+#: (model-file name), the uniformly sampled range of its argument, the spacing, and far tail
+#: points (where each curve is flat or linear) so that the spline keeps OpenSim's extrapolation.
+#: The tendon curve's argument is nmsctl's strain (OpenSim's normalised tendon length minus 1).
+MILLARD_SAMPLING = {
+    "activeForceLength": (0.0, 2.2, 0.0025, (-5.0, 5.0)),
+    "passiveForceLength": (0.8, 2.2, 0.0025, (-5.0, 5.0)),
+    "forceVelocity": (-1.2, 1.2, 0.0025, (-10.0, 10.0)),
+    "tendonForceStrain": (-0.01, 0.12, 0.00025, (-1.0, 1.0)),
+}
+
+
+def _millard_curve_objects(muscle):
+    return {"activeForceLength": (muscle.getActiveForceLengthCurve(), 0.0),
+            "passiveForceLength": (muscle.getFiberForceLengthCurve(), 0.0),
+            "forceVelocity": (muscle.getForceVelocityCurve(), 0.0),
+            "tendonForceStrain": (muscle.getTendonForceLengthCurve(), 1.0)}
+
+
+def millard_point_curves(muscle):
+    """OpenSim's own Millard2012 curves of one muscle as nmsctl point curves.
+
+    The curves are quintic Bézier splines built from the muscle's curve properties; nmsctl does
+    not re-implement them but samples OpenSim's ``calcValue`` (:data:`MILLARD_SAMPLING`) into
+    the point lists of a model file, which nmsctl interpolates with CEINMS' cubic spline.
+
+    Parameters
+    ----------
+    muscle : opensim.Millard2012EquilibriumMuscle or opensim.Muscle
+        The muscle (e.g. ``model.getMuscles().get(name)``, kept referenced by the caller, or a
+        default ``opensim.Millard2012EquilibriumMuscle()``).
+
+    Returns
+    -------
+    curves : dict of str to (ndarray, ndarray)
+        ``activeForceLength``, ``passiveForceLength``, ``forceVelocity``, ``tendonForceStrain``.
+    errors : dict of str to float
+        Per curve, the largest difference between the interpolated curve and OpenSim's value at the
+        midpoints of the samples (in units of the maximum isometric force).
+
+    Raises
+    ------
+    NmsctlError
+        If the muscle is not a Millard2012EquilibriumMuscle.
+    """
+    osim = require_opensim("sampling OpenSim's Millard2012 curves")
+    from nmsctl.mtu.curves import Curve
+
+    millard = osim.Millard2012EquilibriumMuscle.safeDownCast(muscle)
+    if millard is None:
+        raise NmsctlError(f"muscle '{muscle.getName()}' is not a Millard2012EquilibriumMuscle")
+    curves, errors = {}, {}
+    for name, (curve, shift) in _millard_curve_objects(millard).items():
+        lo, hi, step, tails = MILLARD_SAMPLING[name]
+        inner = lo + step * np.arange(int(round((hi - lo) / step)) + 1)
+        x = np.concatenate([[tails[0]], inner, [tails[1]]])
+        y = np.array([curve.calcValue(float(v + shift)) for v in x])
+        spline = Curve(x, y, name=name)
+        mid = 0.5 * (inner[:-1] + inner[1:])
+        truth = np.array([curve.calcValue(float(v + shift)) for v in mid])
+        curves[name] = (x, y)
+        errors[name] = float(np.max(np.abs(spline(mid) - truth)))
+    return curves, errors

@@ -4,9 +4,8 @@
      default was chosen on it; the defaults were chosen on CEINMS' test trials). Model imported
      from the scaled full-body model subject_walk_scaled.osim (models/rajagopal2016_knee_ankle_hip_r.xml;
      the import command is in its provenance): the 18 right-leg MTUs spanning knee, ankle and hip
-     flexion that the 10 EMG channels can drive. Muscle parameters from the .osim file; its Millard
-     2012 curves are not implemented in nmsctl, so the import uses the DeGroote-Fregly 2016 curves
-     (its warning_1). Uncalibrated: strength coefficients 1 and nmsctl's default activation
+     flexion that the 10 EMG channels can drive. Muscle parameters from the .osim file and its own
+     Millard 2012 curves, sampled from OpenSim at import (the model's provenance item "curves"). Uncalibrated: strength coefficients 1 and nmsctl's default activation
      parameters. Elastic tendon, as OpenSim's Millard2012EquilibriumMuscle.
      Muscles with no channel are left out of the model, so their moments are missing from the
      prediction (nothing synthesises them in open loop):

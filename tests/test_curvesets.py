@@ -324,3 +324,72 @@ def test_degroote_curve_functions_match_opensim():
         assert cs.force_velocity(v) == pytest.approx(osim.DeGrooteFregly2016Muscle.calcForceVelocityMultiplier(v), abs=1e-8)
     for lt in np.linspace(0.99, 1.06, 15):
         assert cs.tendon_force_strain(lt - 1) == pytest.approx(mus.calcTendonForceMultiplier(lt), abs=1e-8)
+
+
+# --------------------------------------------------------------------------------------------
+# Millard2012: OpenSim's own curves sampled into point curves
+# --------------------------------------------------------------------------------------------
+def _millard_sampled(prm, m):
+    """Point curves sampled from the first of ``m`` Millard muscles of OpenSim's equilibrium model
+    (a muscle inside an initialised model: its curves follow its properties), and the model."""
+    from nmsctl.opensim_bridge import _equilibrium_model, millard_point_curves
+    from nmsctl.pipeline import _CURVE_ATTRS
+
+    model = _equilibrium_model("Millard2012EquilibriumMuscle", prm, m, None)
+    points, errors = millard_point_curves(model[2][0])
+    curves = CurveSet.ceinms_default().with_overrides(
+        name="millard2012-sampled", **{_CURVE_ATTRS[k]: Curve(x, y, name=k) for k, (x, y) in points.items()})
+    return curves, errors, model
+
+
+@needs_opensim
+@pytest.mark.requires_data
+def test_sampled_millard_curves_reproduce_opensims_static_equilibrium():
+    """nmsctl's elastic-tendon equilibrium with Millard2012's curves sampled from OpenSim agrees with
+    the reference computeEquilibrium of OpenSim 4.6 on all 3000 frames (its edge cases too: fibres
+    at the active curve's lower end with a nearly slack tendon)."""
+    muscles, piv, params, pp = _reference("Millard2012EquilibriumMuscle")
+    prm = {"max_isometric_force": pp.max_isometric_force.to_numpy(), "optimal_fiber_length": pp.optimal_fiber_length.to_numpy(),
+           "tendon_slack_length": pp.tendon_slack_length.to_numpy(),
+           "pennation_angle_at_optimal": pp.pennation_angle_at_optimal.to_numpy(),
+           "max_contraction_velocity": pp.max_contraction_velocity.to_numpy()}
+    curves, errors, _ = _millard_sampled(prm, len(muscles))
+    assert max(errors.values()) < 5e-7  # interpolation error of the point curves, x Fmax
+    a, lmt = piv("activation"), piv("mtu_length")
+    s = solve_elastic(np.arange(a.shape[0]) * 0.01, a, lmt, params, curves, initial_velocity="zero", max_passes=1)
+    conv = piv("converged").astype(bool)
+    fmax = pp["max_isometric_force"].to_numpy()
+    err_f = np.abs(s.force - piv("tendon_force")) / fmax * 100
+    assert conv.all() and s.n_failed == 0
+    assert err_f.max() < 1e-4, err_f.max()  # measured 1.4e-5 % Fmax
+    # the fibre length too, where the force determines it: OpenSim holds a fibre at its minimum
+    # length (0.4441 l0, where the active curve reaches 0) with a slack tendon, where nmsctl's
+    # fibre may be shorter at the same (zero) force
+    ref_l = piv("norm_fiber_length")
+    determined = ref_l > 0.46
+    assert determined.sum() > 2700
+    np.testing.assert_allclose(s.norm_fibre_length[determined], ref_l[determined], atol=1e-6)
+    np.testing.assert_allclose(curves.active_force_length(ref_l), piv("active_force_length_multiplier"), atol=1e-6)
+
+
+@needs_opensim
+def test_sampled_millard_curves_match_opensim_at_random_inputs():
+    from nmsctl.opensim_bridge import static_equilibrium
+
+    rng = np.random.default_rng(20261215)
+    m, n = 6, 60
+    l0, lts, phi0 = rng.uniform(0.04, 0.12, m), rng.uniform(0.1, 0.4, m), rng.uniform(0.0, 0.4, m)
+    fmax = rng.uniform(300, 5000, m)
+    prm = {"max_isometric_force": fmax, "optimal_fiber_length": l0, "tendon_slack_length": lts,
+           "pennation_angle_at_optimal": phi0, "max_contraction_velocity": np.full(m, 10.0)}
+    a = rng.uniform(0.02, 1.0, (n, m))
+    lmt = lts * 1.01 + rng.uniform(0.5, 1.6, (n, m)) * l0 * np.cos(phi0)
+    ref = static_equilibrium("Millard2012EquilibriumMuscle", prm, a, lmt)
+    curves, _, _ = _millard_sampled(prm, m)
+    p = MTUParameters.from_arrays(optimal_fibre_length=l0, pennation_at_optimal=phi0, tendon_slack_length=lts,
+                                  max_isometric_force=fmax, damping=0.0, percentage_change=0.0)
+    s = solve_elastic(np.arange(n) * 0.01, a, lmt, p, curves, initial_velocity="zero", max_passes=1)
+    c = ref["converged"]
+    assert c.mean() > 0.9
+    err = np.abs(s.force - ref["tendon_force"]) / fmax * 100
+    assert err[c].max() < 1e-3, err[c].max()

@@ -339,3 +339,46 @@ def test_committed_gait2392_model_regenerates_from_its_recorded_command(tmp_path
     for ga, gb in zip(again.spline_groups, committed.spline_groups):
         assert ga.dofs == gb.dofs and ga.mtus == gb.mtus
         np.testing.assert_allclose(ga.coefficients, gb.coefficients, rtol=0, atol=1e-12)
+
+
+@pytest.mark.requires_data
+@needs_opensim
+def test_millard_muscles_get_their_own_curves_sampled_from_opensim(tmp_path):
+    """A Millard2012 model (the Rajagopal walk's) keeps its own curves: OpenSim's quintic Bézier
+    curves of its muscles, sampled into point curves that the model file carries."""
+    import opensim as osim
+
+    from nmsctl.opensim_bridge import millard_point_curves
+    from nmsctl.pipeline import curve_set
+
+    res = import_osim(shared_path(*RAJAGOPAL), ["ankle_angle_r"], muscles=["soleus_r", "tibant_r"], kinematics=False)
+    m = res.model
+    assert sorted(m.curves) == ["activeForceLength", "forceVelocity", "passiveForceLength", "tendonForceStrain"]
+    assert "curve_set_choice" in m.provenance and "millard2012" in m.provenance["curve_set_choice"]
+    assert not [w for w in res.warnings if "not implemented" in w]
+    damping = read_osim(shared_path(*RAJAGOPAL)).muscles["soleus_r"].properties["fiber_damping"]
+    assert damping == 0.01 and m.mtu("soleus_r").damping == damping and m.mtu("soleus_r").percentage_change == 0.0
+    errors = {k: float(v.split()[0]) for k, v in (item.split(" ", 1) for item in
+              m.provenance["curves"].split(": ", 1)[1].split(", "))}
+    assert max(errors.values()) < 1e-6
+    # the curves are this model's soleus' own (not the class defaults) and survive the model file
+    model = osim.Model(str(shared_path(*RAJAGOPAL)))
+    model.initSystem()
+    soleus = osim.Millard2012EquilibriumMuscle.safeDownCast(model.getMuscles().get("soleus_r"))
+    write_model(m, tmp_path / "m.xml")
+    cs = curve_set(read_model(tmp_path / "m.xml"))
+    for lm in np.linspace(0.3, 2.0, 37):
+        assert cs.active_force_length(lm) == pytest.approx(soleus.getActiveForceLengthCurve().calcValue(lm), abs=1e-6)
+        assert cs.passive_force_length(lm) == pytest.approx(soleus.getFiberForceLengthCurve().calcValue(lm), abs=1e-6)
+    for v in np.linspace(-1.5, 1.5, 31):
+        assert cs.force_velocity(v) == pytest.approx(soleus.getForceVelocityCurve().calcValue(v), abs=1e-6)
+    for e in np.linspace(-0.01, 0.2, 43):
+        assert cs.tendon_force_strain(e) == pytest.approx(soleus.getTendonForceLengthCurve().calcValue(1 + e), abs=1e-6)
+    assert millard_point_curves(soleus)[0]["activeForceLength"][1].tolist() == m.curves["activeForceLength"][1].tolist()
+
+
+def test_millard_curve_set_refuses_muscles_of_another_class(tmp_path):
+    p = tmp_path / "mini.osim"
+    p.write_text(_MINI_OSIM.format(force="500"))
+    with pytest.raises(NmsctlError, match="are of another class"):
+        import_osim(p, ["knee_q"], curve_set="millard2012", paths=FakePaths(["knee_q", "hip_q"]))

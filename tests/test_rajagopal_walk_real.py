@@ -19,10 +19,10 @@ from nmsctl.setup.run_xml import read_run_setup
 
 SETUP = REPO / "setups" / "walk_rajagopal2016_uncalibrated.xml"
 # dof -> (R², Pearson r), uncalibrated, force-velocity curve as imported
-PINNED = {
-    "knee_angle_r": (-24.753, 0.878),
-    "ankle_angle_r": (-7.406, 0.965),
-    "hip_flexion_r": (-27.274, 0.747),
+PINNED = {  # with the model's own Millard2012 curves, sampled from OpenSim at import
+    "knee_angle_r": (-37.129, 0.840),
+    "ankle_angle_r": (-6.431, 0.945),
+    "hip_flexion_r": (-24.476, 0.568),
 }
 
 

@@ -118,7 +118,7 @@ def _written_by_nmsctl(path: Path) -> bool:
 @click.option("--validation-poses", type=click.IntRange(0, 100000), default=200, show_default=True,
               help="Random poses per spline group at which the fit is checked against OpenSim.")
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the validation poses.")
-@click.option("--curve-set", type=click.Choice(["auto", "ceinms", "deGrooteFregly2016", "thelen2003"]),
+@click.option("--curve-set", type=click.Choice(["auto", "ceinms", "deGrooteFregly2016", "thelen2003", "millard2012"]),
               default="auto", show_default=True, help="Muscle curves; auto: from the muscles' OpenSim class.")
 @click.option("--c1", type=FiniteFloat(), default=None, help="Activation c1 of every MTU (default -0.9).")
 @click.option("--c2", type=FiniteFloat(), default=None, help="Activation c2 of every MTU (default -0.85).")
@@ -155,7 +155,9 @@ def import_osim(ctx, osim, dofs, muscles, extra_coordinates, ranges, node_spacin
     for w in result.warnings:
         info(ctx, f"warning: {w}")
     m = result.model
-    info(ctx, f"wrote {output}: {len(m.mtus)} MTUs, DOFs {', '.join(m.dof_names)}, curve set {m.curve_set}, "
+    curves = f"curve set {m.curve_set}" if not m.curves else "point curves " + (
+        "(Millard2012, sampled from OpenSim)" if "curves" in m.provenance else f"over {m.curve_set}")
+    info(ctx, f"wrote {output}: {len(m.mtus)} MTUs, DOFs {', '.join(m.dof_names)}, {curves}, "
               f"{len(m.spline_groups)} spline groups ({result.seconds.get('total', 0.0):.1f} s)")
 
 

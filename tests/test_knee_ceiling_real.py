@@ -41,3 +41,22 @@ def test_walking_knee_fits_but_does_not_transfer(lines):
             ("uncalibrated", "subject file", "FastWalking1"): 0.631}
     for key, knee in pins.items():
         assert lines[key]["knee"] == pytest.approx(knee, abs=0.02), key
+
+
+@pytest.mark.requires_data
+def test_the_two_walks_relate_knee_emg_to_moment_differently():
+    """Model-free (README / closing note): FastWalking1 has 26 % more vasti envelope per N·m of
+    knee extension moment than FastWalking (56 % peak to peak), while the plantar flexors' envelope
+    per N·m of plantar-flexion moment changes by -5 % (-14 %): a per-subject parameter can carry the
+    ankle from one walk to the other but not the knee."""
+    shared_path("gait-ceinms-testdata", "FastWalking", "emg.txt")
+    spec = importlib.util.spec_from_file_location("knee_ceiling", REPO / "tools" / "knee_ceiling.py")
+    sys.path.insert(0, str(REPO / "tools"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    a, b = (mod.emg_per_moment(t) for t in ("FastWalking", "FastWalking1"))
+    ratio = {k: b[k] / a[k] for k in a if k.endswith(("_mean", "_peak"))}
+    assert ratio["knee_extensors_mean"] == pytest.approx(1.262, abs=0.005)
+    assert ratio["knee_extensors_peak"] == pytest.approx(1.558, abs=0.005)
+    assert ratio["plantarflexors_mean"] == pytest.approx(0.952, abs=0.005)
+    assert ratio["plantarflexors_peak"] == pytest.approx(0.864, abs=0.005)

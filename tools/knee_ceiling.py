@@ -19,7 +19,9 @@ For each it prints one JSON line per case:
   bound of what that parameter set can do on it);
 * ``sibling``: calibrated on one fast walk, knee and ankle R² on the other (same subject, same
   task, same session: the most favourable held-out case there is);
-* and once, ``uncalibrated``: the subject file itself (with the setup's force–velocity scale).
+* and once, ``uncalibrated``: the subject file itself (with the setup's force–velocity scale);
+* first, model-free (``emg_per_moment``): each walk's knee-extensor and plantar-flexor envelope per
+  N·m of the moment they produce, which says how differently the two walks relate EMG to moment.
 
 Nothing here chooses a default; it is a diagnostic reported in the closing note and the README.
 """
@@ -81,6 +83,32 @@ def fit(setup, trials, cache):
                      cache=cache, identify=False).model
 
 
+def emg_per_moment(trial: str) -> dict:
+    """Model-free: mean (and peak) extensor EMG envelope per N·m of knee extension moment, and
+    plantar-flexor envelope per N·m of plantar-flexion moment, on one CEINMS test trial
+    (envelopes at the torque frames; vasti = mean of vaslat_r and vasmed_r; plantar flexors = mean
+    of sol_r, gasmed_r, gaslat_r; knee extension is positive, plantar flexion negative there)."""
+    from nmsctl.io.sto import read_table
+
+    folder = REPO.parent / "shared" / "data" / "gait-ceinms-testdata" / trial
+    emg = read_table(folder / "emg.txt")
+    knee = read_table(folder / "R_knee_feTorque.txt")
+    ankle = read_table(folder / "R_ankle_feTorque.txt")
+
+    def channel(name):
+        return np.interp(knee.time, emg.time, emg.column(name))
+
+    vasti = 0.5 * (channel("vaslat_r") + channel("vasmed_r"))
+    plantar = (channel("sol_r") + channel("gasmed_r") + channel("gaslat_r")) / 3.0
+    extension = np.clip(knee.data[:, 0], 0.0, None)
+    plantarflexion = np.clip(-np.interp(knee.time, ankle.time, ankle.data[:, 0]), 0.0, None)
+    return {"variant": "data", "case": "emg_per_moment", "trial": trial,
+            "knee_extensors_mean": float(vasti.mean() / extension.mean()),
+            "knee_extensors_peak": float(vasti.max() / extension.max()),
+            "plantarflexors_mean": float(plantar.mean() / plantarflexion.mean()),
+            "plantarflexors_peak": float(plantar.max() / plantarflexion.max())}
+
+
 def main() -> list[dict]:
     bases = read_bases()
     cache: dict = {}
@@ -90,6 +118,8 @@ def main() -> list[dict]:
         lines.append(line)
         print(json.dumps(line), flush=True)
 
+    for name in WALKS:  # what differs between the two walks before any model
+        emit(emg_per_moment(name))
     default = build("default", bases)
     by_name = {t.name: t for t in default.trials}
     for name in IN_SAMPLE:

@@ -11,7 +11,8 @@ activations and MTU lengths. For each curve set:
   information, one pass on one thread: the work closest to one static equilibrium);
 * OpenSim: ``computeEquilibrium`` of the matching muscle class on the first K frames (default
   300) of the same inputs — ``Millard2012EquilibriumMuscle`` for CEINMS' curves,
-  ``DeGrooteFregly2016Muscle`` and ``Thelen2003Muscle`` — best and median of 3 runs; only the
+  ``DeGrooteFregly2016Muscle`` and ``Thelen2003Muscle``, and Millard's own curves sampled from
+  OpenSim against ``Millard2012EquilibriumMuscle`` (the like-for-like pairing) — best and median of 3 runs; only the
   equilibrium calls are timed (:func:`nmsctl.opensim_bridge.timed_equilibrium`).
 
 For information (not the target), the same muscles four times over on a quarter of the frames
@@ -42,12 +43,28 @@ from nmsctl.mtu.curves import CurveSet  # noqa: E402
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic  # noqa: E402
 from nmsctl.opensim_bridge import timed_equilibrium  # noqa: E402
 
-#: (label, nmsctl curve set, OpenSim class, CEINMS-style l0(a) and damping)
+#: (label, nmsctl curve set, OpenSim class, CEINMS-style l0(a) and damping); "millard2012" is
+#: OpenSim's own Millard curves sampled into point curves (as ``import-osim`` does)
 CASES = [
     ("ceinms", "ceinms", "Millard2012EquilibriumMuscle", True),
     ("degroote", "deGrooteFregly2016", "DeGrooteFregly2016Muscle", False),
     ("thelen", "thelen2003", "Thelen2003Muscle", False),
+    ("millard", "millard2012", "Millard2012EquilibriumMuscle", False),
 ]
+
+
+def _curves(name: str, os_params: dict) -> CurveSet:
+    """A named set, or Millard's curves sampled from a muscle of OpenSim's equilibrium model."""
+    if name != "millard2012":
+        return CurveSet.named(name)
+    from nmsctl.mtu.curves import Curve
+    from nmsctl.opensim_bridge import _equilibrium_model, millard_point_curves
+    from nmsctl.pipeline import _CURVE_ATTRS
+
+    model = _equilibrium_model("Millard2012EquilibriumMuscle", os_params, 1, None)
+    points, _ = millard_point_curves(model[2][0])
+    return CurveSet.ceinms_default().with_overrides(
+        name="millard2012-sampled", **{_CURVE_ATTRS[k]: Curve(x, y, name=k) for k, (x, y) in points.items()})
 REPEATS = 5
 OPENSIM_REPEATS = 3
 
@@ -101,7 +118,7 @@ def main(argv=None) -> dict:
     print(f"load average before: {fig['load_before']}  ({os.cpu_count()} CPUs)")
     for label, curve_name, os_class, ceinms_like in CASES:
         params = _with(base, ceinms_like)
-        curves = CurveSet.named(curve_name)
+        curves = _curves(curve_name, {k: v[:1] for k, v in os_params.items()})
         solve_elastic(t[:200], act[:200], lmt[:200], params, curves)  # warm-up (JIT cache, threads)
         for threads in sorted({1, min(2, threads_max)}):
             numba.set_num_threads(threads)

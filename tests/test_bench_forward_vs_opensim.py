@@ -38,7 +38,7 @@ def test_benchmark_reports_every_case(monkeypatch):
     import bench_forward_vs_opensim as bench
 
     fig = bench.main(["--frames", "400", "--opensim-frames", "2"])
-    for label in ("ceinms", "degroote", "thelen"):
+    for label in ("ceinms", "degroote", "thelen", "millard"):
         for key in ("nmsctl_1t_ns_best", "nmsctl_1t_cpu_ns_best", "opensim_ns_best", "opensim_cpu_ns_best",
                     "ratio_1t_best", "ratio_1t_cpu_best"):
             assert fig[f"{label}_{key}"] > 0, (label, key)

@@ -137,3 +137,29 @@ def test_two_grids_of_one_muscle_are_pooled_and_a_shared_unit_counted_once(tmp_p
     _run("analyze", "units", dec, "-o", tmp_path / "u")
     u = pd.read_csv(tmp_path / "u" / "unit_properties.csv", comment="#")
     assert list(u.columns[:3]) == ["muscle", "grid", "unit"] and list(u.grid) == ["a1"] * 6 + ["a2"] * 5 + ["b"] * 6
+
+
+def test_twitch_matches_grids_and_muscles_named_like_numbers_or_na(tmp_path, rng):
+    """Grid and muscle names may be digits or 'NA' (valid setup names): the unit_properties.csv
+    that `nmsctl analyze units` writes must still match them (pandas would read 1 or NaN)."""
+    dur = 5.0
+    n = int(dur * FS)
+    pools = {"1": ("NA", lif_pool(4, dur, FS, rng)), "2": ("7", lif_pool(4, dur, FS, rng))}
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, (muscle, units) in pools.items():
+            g = f.create_group(name)
+            g.attrs.update({"muscle": muscle, "fs": FS, "n_samples": n, "start_sample": 0, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+            g["discharge_sample"] = np.concatenate(units)
+            g["n_discharges"] = np.array([len(u) for u in units])
+    _run("analyze", "units", dec, "-o", tmp_path / "u")
+    props = pd.read_csv(tmp_path / "u" / "unit_properties.csv", comment="#")
+    props["rt_pct_max"] = 5.0 + np.arange(len(props))
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    assert read_table(tmp_path / "tw" / "mu_twitch.sto").labels == ["NA", "7"]
+    used = pd.read_csv(tmp_path / "tw" / "twitch_parameters.csv", comment="#", dtype=str, keep_default_na=False)
+    assert list(zip(used.muscle, used.grid)) == [("NA", "1")] * 4 + [("7", "2")] * 4

@@ -299,7 +299,7 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
 
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import motor_unit_twitch_excitation
-    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
+    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, read_unit_properties, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
     from nmsctl.provenance import provenance
@@ -307,7 +307,7 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
     sets = read_decomposition_dir(decomposition)
     d = Path(decomposition)
     inputs = [d / "decomposition.h5" if d.is_dir() else d, Path(properties)]
-    props = pd.read_csv(properties, comment="#")
+    props = read_unit_properties(properties)  # (names as text: a grid '1' or a muscle 'NA')
     missing = [c for c in ("muscle", "unit", "rt_pct_max") if c not in props.columns]
     if missing:
         raise DataFileError([Issue(Path(properties), 1, None, f"no column(s) {', '.join(missing)}; give the "

@@ -15,7 +15,7 @@ import numpy as np
 from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
-__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "write_csv"]
+__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv"]
 
 
 @dataclass(eq=False)
@@ -313,6 +313,32 @@ def read_decomposition_dir(path) -> list[UnitSet]:
     if not out:
         raise DataFileError([Issue(f5, None, None, "holds no decomposed grid; re-run `nmsctl decompose`")])
     return out
+
+
+def read_unit_properties(path):
+    """A unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
+
+    Muscle and grid names may be digits (``1``) or words pandas reads as missing (``NA``,
+    ``null``); they are read as the strings they are so that they match the decomposition's
+    names. Other columns are parsed as usual.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    import pandas as pd
+
+    frame = pd.read_csv(path, comment="#")
+    names = [c for c in ("muscle", "grid") if c in frame.columns]
+    if names:
+        text = pd.read_csv(path, comment="#", usecols=names, dtype=str, keep_default_na=False)
+        for c in names:
+            frame[c] = text[c]
+    return frame
 
 
 def write_csv(path, frame, provenance=None) -> Path:

@@ -163,3 +163,22 @@ def test_twitch_matches_grids_and_muscles_named_like_numbers_or_na(tmp_path, rng
     assert read_table(tmp_path / "tw" / "mu_twitch.sto").labels == ["NA", "7"]
     used = pd.read_csv(tmp_path / "tw" / "twitch_parameters.csv", comment="#", dtype=str, keep_default_na=False)
     assert list(zip(used.muscle, used.grid)) == [("NA", "1")] * 4 + [("7", "2")] * 4
+
+
+def test_pooling_grids_cropped_differently_keeps_a_shared_unit_where_only_one_grid_recorded(rng):
+    """Grid 'a' recorded all 10 s, grid 'b' only the last 2 s, with a higher SIL: the unit both
+    found is one unit (compared where both recorded, RoA 1 there though 0.2 over a's record), and
+    its pooled train keeps a's discharges before b's start (twitches use the whole record)."""
+    from nmsctl.io.analysis_io import UnitSet, pool_by_muscle
+
+    dur = 10.0
+    n = int(dur * FS)
+    units = lif_pool(2, dur, FS, rng)
+    b0 = int(8.0 * FS)
+    a = UnitSet("a", "m", FS, n, 0, [u.copy() for u in units], sil=np.array([0.9, 0.9]))
+    b = UnitSet("b", "m", FS, n - b0, b0, [units[0][units[0] >= b0]], sil=np.array([0.95]))
+    (pool,) = pool_by_muscle([a, b])
+    assert pool.n_duplicates == 1 and sorted(pool.origins) == [("a", 1), ("b", 0)]
+    shared = pool.discharges[pool.origins.index(("b", 0))]
+    np.testing.assert_array_equal(shared, units[0])  # b's discharges, and a's before 8 s
+    assert (pool.start_sample, pool.end_sample) == (b0, n)  # coherence: the span both recorded

@@ -343,3 +343,26 @@ def test_every_grid_is_checked_before_any_is_decomposed(tmp_path):
     out = one_line_error(r, "2 problems found", "channel 65 does not exist", "end=99 s is past the end")
     assert "left out" not in out and "units" not in out  # nothing was decomposed
 
+
+
+def test_grids_of_one_muscle_cropped_differently_keep_every_discharge_once(tmp_path):
+    """Grid 'b' covers 3-6 s of the record, grid 'a' all of it: a unit both found is compared where
+    both recorded, and outside b's span the muscle's CST still counts a's copy of it (only a
+    recorded there), so before 3 s the CST is grid a's discharges exactly."""
+    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+                              f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><timeRange start="3" end="6"/>'
+                              '<parameters><maxSources>24</maxSources></parameters></grid>'],
+                   extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
+    r = run(p)
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "out"
+    u = pd.read_csv(out / "units.csv", comment="#", keep_default_na=False)
+    d = pd.read_csv(out / "discharges.csv", comment="#")
+    assert (u.duplicate_of != "").any()  # the example's units are under both grids
+    t = read_table(out / "cst.sto")
+    before = t.time < 3.0
+    assert t.data[before, 0].sum() == ((d.grid == "a") & (d.time_s < 3.0)).sum()
+    # where both recorded, a unit found twice counts once: the kept units' discharges only
+    kept = u[u.duplicate_of == ""]
+    in_b = d[(d.time_s >= 3.0) & d.set_index(["grid", "unit"]).index.isin(list(zip(kept.grid, kept.unit)))]
+    assert t.data[~before, 0].sum() == len(in_b)

@@ -201,7 +201,8 @@ def mark_duplicates_between_grids(grids) -> None:
     marks, unchecked = duplicates_by_muscle(
         [g.muscle for g in grids], [g.fs for g in grids],
         [[u.discharges + g.start_sample for u in g.units] for g in grids], [[u.sil for u in g.units] for g in grids],
-        [g.decomposer.get_params() for g in grids])
+        [g.decomposer.get_params() for g in grids],
+        spans=[(g.start_sample, g.start_sample + g.n_samples) for g in grids])
     for g, mk in zip(grids, marks):
         g.duplicate_of = [None if m is None else (grids[m[0]].name, m[1]) for m in mk]
     for muscle in dict.fromkeys(g.muscle for g in grids):

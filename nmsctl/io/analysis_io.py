@@ -227,7 +227,8 @@ class MusclePool:
     start_sample, end_sample : int
         File samples that every grid of the muscle recorded (end exclusive).
     discharges : list of ndarray
-        File samples per unit.
+        File samples per unit (a unit two grids found: the kept copy's, plus the other copy's
+        outside the span of the kept copy's grid).
     origins : list of (str, int)
         Grid name and unit index of each unit.
     n_duplicates : int
@@ -254,12 +255,13 @@ def pool_by_muscle(sets, path=None) -> list[MusclePool]:
     DataFileError
         If the grids of one muscle have different sampling rates or no common span.
     """
-    from nmsctl.decomposition.duplicates import duplicates_by_muscle
+    from nmsctl.decomposition.duplicates import duplicates_by_muscle, pool_units
 
+    spans = [(s.start_sample, s.start_sample + s.n_samples) for s in sets]
     marks, unchecked = duplicates_by_muscle(
         [s.muscle for s in sets], [s.fs for s in sets], [s.discharges for s in sets],
         [s.sil if s.sil is not None else np.full(len(s.discharges), np.nan) for s in sets],
-        [s.extra.get("parameters") or {} for s in sets])
+        [s.extra.get("parameters") or {} for s in sets], spans=spans)
     issues = [Issue(path, None, None, f"the grids of muscle '{m}' have different sampling rates; their units cannot be pooled")
               for m in unchecked]
     pools = []
@@ -270,9 +272,13 @@ def pool_by_muscle(sets, path=None) -> list[MusclePool]:
         if end <= start and muscle not in unchecked:
             issues.append(Issue(path, None, None, f"the grids of muscle '{muscle}' "
                                 f"({', '.join(sets[g].name for g in idx)}) share no recorded span"))
-        keep = [(g, k) for g in idx for k in range(len(sets[g].discharges)) if marks[g][k] is None]
-        pools.append(MusclePool(muscle, sets[idx[0]].fs, start, end, [sets[g].discharges[k] for g, k in keep],
-                                [(sets[g].name, k) for g, k in keep],
+        # a kept unit's train gains its other copies' discharges where its own grid did not record
+        local = {g: j for j, g in enumerate(idx)}
+        pooled = pool_units([sets[g].discharges for g in idx],
+                            [[None if mk is None else (local[mk[0]], mk[1]) for mk in marks[g]] for g in idx],
+                            [spans[g] for g in idx])
+        pools.append(MusclePool(muscle, sets[idx[0]].fs, start, end, [x for _, x in pooled],
+                                [(sets[idx[j]].name, k) for (j, k), _ in pooled],
                                 sum(m is not None for g in idx for m in marks[g])))
     if issues:
         raise DataFileError(issues)

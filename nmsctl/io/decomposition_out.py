@@ -149,10 +149,12 @@ def write_cst_sto(path, grids, provenance=None) -> list[Path]:
     """Cumulative spike train per muscle, sampled at the EMG rate (``time`` from the file start).
 
     Grids of the same muscle are summed, a unit that several of them found (``duplicate_of``)
-    counted once. Grids cropped differently share one time axis (from
+    counted once (where only the marked copy's grid recorded, its discharges count). Grids cropped differently share one time axis (from
     the earliest start to the latest end, zero where a grid has no data). When the grids differ
     in sampling rate, one file per muscle is written instead (``cst_<muscle>.sto``).
     """
+    from nmsctl.decomposition.duplicates import pool_units
+
     path = Path(path)
     by_muscle: dict = {}
     for g in grids:
@@ -167,10 +169,15 @@ def write_cst_sto(path, grids, provenance=None) -> list[Path]:
         end = max(g.start_sample + g.n_samples for g in gs)
         cols = []
         for m in dict.fromkeys(g.muscle for g in gs):
-            # a unit that two grids of the muscle both found counts once (see duplicate_of)
-            trains = [u.discharges + g.start_sample - start for g in gs if g.muscle == m
-                      for k, u in enumerate(g.units) if not (g.duplicate_of and g.duplicate_of[k])]
-            cols.append(cumulative_spike_train(trains, end - start))
+            # a unit that two grids of the muscle both found counts once (see duplicate_of); outside
+            # the span of the kept copy's grid, the other copy's discharges are the unit's only record
+            gm = [g for g in gs if g.muscle == m]
+            index = {g.name: i for i, g in enumerate(gm)}
+            marks = [[None if not g.duplicate_of or g.duplicate_of[k] is None
+                      else (index[g.duplicate_of[k][0]], g.duplicate_of[k][1]) for k in range(len(g.units))] for g in gm]
+            pooled = pool_units([[u.discharges + g.start_sample for u in g.units] for g in gm], marks,
+                                [(g.start_sample, g.start_sample + g.n_samples) for g in gm])
+            cols.append(cumulative_spike_train([x - start for _, x in pooled], end - start))
         return start, end, cols
 
     if len({g.fs for g in grids}) <= 1 and grids:

@@ -182,3 +182,36 @@ def test_pooling_grids_cropped_differently_keeps_a_shared_unit_where_only_one_gr
     shared = pool.discharges[pool.origins.index(("b", 0))]
     np.testing.assert_array_equal(shared, units[0])  # b's discharges, and a's before 8 s
     assert (pool.start_sample, pool.end_sample) == (b0, n)  # coherence: the span both recorded
+
+
+def test_grids_of_one_muscle_sharing_no_span_still_give_twitches_and_other_muscles(tmp_path, rng):
+    """Grid 'a' recorded the first half of the trial, 'b' the second, over one muscle: twitches
+    (over the whole record) and coherence of the other muscle are computed; only the muscle's
+    own coherence, which needs its units recorded together, is skipped."""
+    dur = 10.0
+    n = int(dur * FS)
+    half = n // 2
+    units = lif_pool(4, dur, FS, rng)
+    other = lif_pool(4, dur, FS, rng)
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, muscle, trains, start, length in (
+                ("a", "m", [u[u < half] for u in units], 0, half),
+                ("b", "m", [u[u >= half] for u in units], half, n - half), ("c", "o", other, 0, n)):
+            g = f.create_group(name)
+            g.attrs.update({"muscle": muscle, "fs": FS, "n_samples": length, "start_sample": start, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(trains)])
+            g["discharge_sample"] = np.concatenate(trains)
+            g["n_discharges"] = np.array([len(u) for u in trains])
+    props = pd.DataFrame([{"muscle": m, "grid": g, "unit": k, "rt_pct_max": 5.0 + 10 * k}
+                          for g, m in (("a", "m"), ("b", "m"), ("c", "o")) for k in range(4)])
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    t = read_table(tmp_path / "tw" / "mu_twitch.sto")
+    assert t.labels == ["m", "o"] and t.time.size == n
+    assert t.data[: half // 2, 0].max() > 0 and t.data[half + half // 2:, 0].max() > 0  # both halves
+    r = _run("analyze", "coherence", dec, "-o", tmp_path / "coh", "--iterations", 5)
+    assert "m: no common recorded span, skipped" in r.output
+    assert set(pd.read_csv(tmp_path / "coh" / "coherence.csv", comment="#").pair) == {"o"}

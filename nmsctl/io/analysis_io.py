@@ -225,7 +225,8 @@ class MusclePool:
     muscle : str
     fs : float
     start_sample, end_sample : int
-        File samples that every grid of the muscle recorded (end exclusive).
+        File samples that every grid of the muscle recorded (end exclusive; equal when the grids
+        share no span).
     discharges : list of ndarray
         File samples per unit (a unit two grids found: the kept copy's, plus the other copy's
         outside the span of the kept copy's grid).
@@ -253,7 +254,7 @@ def pool_by_muscle(sets, path=None) -> list[MusclePool]:
     Raises
     ------
     DataFileError
-        If the grids of one muscle have different sampling rates or no common span.
+        If the grids of one muscle have different sampling rates.
     """
     from nmsctl.decomposition.duplicates import duplicates_by_muscle, pool_units
 
@@ -268,10 +269,9 @@ def pool_by_muscle(sets, path=None) -> list[MusclePool]:
     for muscle in dict.fromkeys(s.muscle for s in sets):
         idx = [g for g, s in enumerate(sets) if s.muscle == muscle]
         start = max(sets[g].start_sample for g in idx)
-        end = min(sets[g].start_sample + sets[g].n_samples for g in idx)
-        if end <= start and muscle not in unchecked:
-            issues.append(Issue(path, None, None, f"the grids of muscle '{muscle}' "
-                                f"({', '.join(sets[g].name for g in idx)}) share no recorded span"))
+        # (empty when the grids recorded different parts of the trial: the analyses that need
+        # the units recorded together skip or refuse it, twitches use each unit where it was seen)
+        end = max(start, min(sets[g].start_sample + sets[g].n_samples for g in idx))
         # a kept unit's train gains its other copies' discharges where its own grid did not record
         local = {g: j for j, g in enumerate(idx)}
         pooled = pool_units([sets[g].discharges for g in idx],

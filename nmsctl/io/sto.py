@@ -10,6 +10,8 @@ Formats read by :func:`read_table` (detected from the header, not the file exten
 * Motion Analysis analog ASCII (``.anc``, Cortex/EVaRT): ``File_Type:`` header lines, a ``Name``
   row (the labels; its first column is time), ``Rate`` and ``Range`` rows, then time and the
   channels in ADC counts (values are kept as counts: per-channel ranges are in the metadata).
+  ``#Channels:`` must agree with the Name row, and the Rate row (one positive rate per channel,
+  all equal) with the time column.
 
 The first column is always time. Problems are reported as :class:`~nmsctl.errors.DataFileError`
 with the file, the 1-based line, the column and a suggested fix.
@@ -428,7 +430,9 @@ def _parse_header(text: str, path: Path) -> _Header:
 
 def _parse_anc_header(text: str, path: Path, first) -> _Header:
     """Motion Analysis ``.anc``: ``Key:<tab>value`` header lines, then the ``Name``, ``Rate`` and
-    ``Range`` rows; the channels must share one rate (the file has one time column)."""
+    ``Range`` rows (in any order); the channels must share one rate (the file has one time column),
+    and ``#Channels:`` must agree with the Name row. The rate is checked against the time column
+    by :func:`_anc_rate_issues` once the data are read."""
     header = _Header(FORMAT_ANC)
     rows: dict = {}
     lineno, line, pos = first
@@ -437,33 +441,67 @@ def _parse_anc_header(text: str, path: Path, first) -> _Header:
         key = cells[0].lower()
         if key in ("name", "rate", "range"):
             rows[key] = (lineno, cells, pos)
-            if key == "range":
+            if len(rows) == 3:
                 break
             continue
-        if rows:  # a data or other line before Rate/Range
+        if rows:  # a data or other line before the three rows are complete
             break
         for k in range(0, len(cells) - 1, 2):  # Key:, value pairs
             if cells[k].endswith(":") and cells[k + 1]:
                 header.metadata[cells[k][:-1]] = cells[k + 1]
+                header.key_lines[cells[k][:-1].lower()] = (cells[k][:-1], lineno)
     missing = [k.capitalize() for k in ("name", "rate", "range") if k not in rows]
     if missing:
         raise DataFileError.at(path, lineno, None, f"Motion Analysis .anc header without its {', '.join(missing)} "
                                "row(s) (Name, Rate and Range follow the File_Type lines); export the complete file")
     name_line, names, _ = rows["name"]
     rate_line, rates, _ = rows["rate"]
-    header.label_line, header.data_pos, header.data_line = name_line, rows["range"][2], rows["range"][0] + 1
+    last = max(rows.values(), key=lambda r: r[0])
+    header.label_line, header.data_pos, header.data_line = name_line, last[2], last[0] + 1
     header.labels_text = "\t".join(["time", *names[1:]])
+    n_channels = len(names[1:]) - next((i for i, c in enumerate(reversed(names[1:])) if c), len(names) - 1)
+    if "#channels" in header.key_lines:
+        key, key_line = header.key_lines["#channels"]
+        declared = header.metadata[key]
+        if declared != str(n_channels):
+            raise DataFileError.at(path, key_line, None, f"{key}: {declared} disagrees with the Name row (line "
+                                   f"{name_line}), which names {n_channels} channels; fix the Name row or set "
+                                   f"{key}: {n_channels}")
     values = [c for c in rates[1:] if c]
     try:
         numbers = sorted({float(c) for c in values})
     except ValueError:
         raise DataFileError.at(path, rate_line, "Rate", "rates must be numbers (Hz), one per channel") from None
+    if len(values) != n_channels:
+        raise DataFileError.at(path, rate_line, "Rate", f"{len(values)} rate(s) for {n_channels} channels (Name row, "
+                               f"line {name_line}); give one rate (Hz) per channel")
+    if not all(np.isfinite(r) and r > 0 for r in numbers):
+        raise DataFileError.at(path, rate_line, "Rate", f"rates must be positive numbers (Hz), found "
+                               f"{', '.join(f'{r:g}' for r in numbers)}")
     if len(numbers) > 1:
         raise DataFileError.at(path, rate_line, "Rate", f"channels at different rates ({', '.join(f'{r:g}' for r in numbers)} "
                                "Hz) in one table with one time column; export them at one rate")
+    if numbers:
+        header.metadata["Rate"] = f"{numbers[0]:g}"
+        header.key_lines["rate"] = ("Rate", rate_line)
     header.metadata["Range"] = "\t".join(c for c in rows["range"][1][1:] if c)
     header.metadata["unit"] = "ADC counts"
     return header
+
+
+def _anc_rate_issues(header: _Header, path: Path, time: np.ndarray) -> list[Issue]:
+    """The ``.anc`` Rate row against the time column (mean step over the file; 1 % tolerance)."""
+    if header.format != FORMAT_ANC or "rate" not in header.key_lines or time.size < 2:
+        return []
+    step = float(time[-1] - time[0]) / (time.size - 1)
+    if not step > 0:
+        return []  # (time not increasing: reported with the values)
+    rate, actual = float(header.metadata["Rate"]), 1.0 / step
+    if abs(rate - actual) <= 0.01 * actual:
+        return []
+    return [Issue(path, header.key_lines["rate"][1], "Rate",
+                  f"the Rate row says {rate:g} Hz, the time column is sampled at {actual:.6g} Hz; fix the Rate row "
+                  "or the time column")]
 
 
 def _parse_ceinms_header(text: str, path: Path, first) -> _Header:
@@ -784,7 +822,8 @@ def read_table(path) -> Table:
         If the file is missing or malformed: no ``endheader``, no labels row, first label not
         ``time``, duplicate labels, ragged rows, non-numeric values, NaN/inf values, time not
         strictly increasing, no data rows, or ``nRows``/``nColumns`` (``datarows``/
-        ``datacolumns``) that disagree with the data. Each message names the file, the line
+        ``datacolumns``, an ``.anc`` file's ``#Channels:`` or Rate row) that disagree with the data.
+        Each message names the file, the line
         and the column, and says how to fix it.
 
     Warns
@@ -834,6 +873,8 @@ def read_table(path) -> Table:
     else:
         issues += count_issues
     issues += _value_issues(path, time, data, table.labels, table.line_of)
+    if not issues:
+        issues += _anc_rate_issues(header, path, time)
     if issues:
         raise DataFileError(issues)
     return table

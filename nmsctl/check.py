@@ -528,7 +528,9 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     values in (1, error_above] and below ``warn_below`` become a warning with their count (they
     are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
     (an envelope in volts), and so does the case where every one of three or more channels peaks
-    at exactly 1 (each normalised to its own maximum in this recording). Returns (issues, warnings).
+    at exactly 1 (each normalised to its own maximum in this recording), unless one of them stays
+    at 1 for more than max(5 samples, 1 % of them): that is an envelope clipped at 1. Returns
+    (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -559,7 +561,11 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
                             f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
     peaks = [float(table.data[:, j].max()) for j in columns]
-    if len(peaks) >= 3 and all(abs(v - 1.0) <= 1e-6 for v in peaks):
+    # an envelope divided by its own maximum touches 1 at one sample (a few when written with few
+    # digits); one that sits at 1 for longer was clipped there (e.g. MVC-normalised and above 1)
+    at_one = [int((np.abs(table.data[:, j] - 1.0) <= 1e-6).sum()) for j in columns]
+    plateau = max(5, int(0.01 * table.data.shape[0]))
+    if len(peaks) >= 3 and all(abs(v - 1.0) <= 1e-6 for v in peaks) and max(at_one) <= plateau:
         # a task's own maximum is not a maximal contraction: every muscle then reaches full
         # activation at its peak (an uncalibrated model's forces several times too large)
         warnings.append(f"{table.path.name if table.path else what}: all {len(peaks)} channels used peak at exactly 1: "

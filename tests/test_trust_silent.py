@@ -410,3 +410,22 @@ def test_envelopes_each_normalised_to_their_own_maximum_give_one_warning(tmp_pat
     assert check_unit_interval(table, [0, 1], "EMG envelopes") == ([], [])
     _sto(tmp_path / "session.sto", "emg", ["a", "b", "c"], t, shapes * [1.0, 0.97, 1.0])
     assert check_unit_interval(read_table(tmp_path / "session.sto"), [0, 1, 2], "EMG envelopes") == ([], [])
+
+
+def test_envelopes_clipped_at_one_are_not_called_normalised_to_their_own_maximum(tmp_path):
+    """MVC-normalised envelopes of a sprint exceed 1 in every muscle and are often exported clipped
+    at 1: they sit at 1 for a stretch, where an envelope divided by its own maximum touches 1 at
+    one sample (or a few, from rounding). A plateau at 1 is not the own-maximum warning."""
+    from nmsctl.check import check_unit_interval
+    from nmsctl.io.sto import read_table
+
+    t = np.arange(0, 1.0 + 1e-9, 0.001)
+    bumps = np.column_stack([1.3 * np.sin(np.pi * t) ** 2, 1.2 * np.sin(np.pi * t) ** 4, 1.1 * t])
+    _sto(tmp_path / "clipped.sto", "emg", ["a", "b", "c"], t, np.minimum(bumps, 1.0))
+    issues, warnings = check_unit_interval(read_table(tmp_path / "clipped.sto"), [0, 1, 2], "EMG envelopes")
+    assert issues == [] and not [w for w in warnings if "own maximum" in w], warnings
+    # the same shapes each divided by their own maximum, written with 4 decimals: still the warning
+    own = np.round(bumps / bumps.max(axis=0), 4)
+    _sto(tmp_path / "own4.sto", "emg", ["a", "b", "c"], t, own)
+    _, warnings = check_unit_interval(read_table(tmp_path / "own4.sto"), [0, 1, 2], "EMG envelopes")
+    assert [w for w in warnings if "own maximum" in w], warnings

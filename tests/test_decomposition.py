@@ -379,3 +379,30 @@ def test_a_band_above_nyquist_is_said(small_sim, caplog, band_high, clipped):
         assert "the band ends at 972.8 Hz" in said[0] and "bandHigh <= 972.8" in said[0], said
     else:
         assert not said, said
+
+
+def test_duplicates_between_grids_ranking_and_three_grids(rng):
+    """The cross-grid test keeps the best SIL of each group (NaN last, ties the earlier grid and
+    unit), never compares units of one grid, marks a unit that repeats two kept units as the
+    better one's, and with three grids points every copy at the one kept unit."""
+    from nmsctl.decomposition.duplicates import duplicates_between_grids, pool_units
+
+    def train(n=80):
+        return np.sort(rng.choice(np.arange(100, 40000), n, replace=False))
+
+    u, v, w = train(), train(), train()
+    kw = dict(tolerance=2, max_lag=60)
+    # the same unit on three grids: the best SIL (grid 2) is kept, a NaN SIL ranks last
+    assert duplicates_between_grids([[u], [u + 3], [u + 1]], [[0.9], [np.nan], [0.95]], **kw) == [
+        [(2, 0)], [(2, 0)], [None]]
+    # ties: the earlier grid is kept
+    assert duplicates_between_grids([[u], [u + 2]], [[0.9], [0.9]], **kw) == [[None], [(0, 0)]]
+    # two units of one grid that agree are not marked here (the grid's own decomposition decides)
+    assert duplicates_between_grids([[u, u + 1]], [[0.9, 0.8]], **kw) == [[None, None]]
+    # a unit of grid 1 that repeats two units of grid 0 (their discharges merged): the better one's
+    merged = np.union1d(u, v)
+    marks = duplicates_between_grids([[u, v, w], [merged]], [[0.9, 0.95, 0.9], [0.8]], **kw)
+    assert marks == [[None, None, None], [(0, 1)]]
+    # pooled: the kept units once each; a marked unit adds nothing where its kept copy's grid recorded
+    pooled = pool_units([[u, v, w], [merged]], marks, [(0, 50000), (0, 50000)])
+    assert [gk for gk, _ in pooled] == [(0, 0), (0, 1), (0, 2)]

@@ -137,3 +137,81 @@ def test_two_grids_of_one_muscle_are_pooled_and_a_shared_unit_counted_once(tmp_p
     _run("analyze", "units", dec, "-o", tmp_path / "u")
     u = pd.read_csv(tmp_path / "u" / "unit_properties.csv", comment="#")
     assert list(u.columns[:3]) == ["muscle", "grid", "unit"] and list(u.grid) == ["a1"] * 6 + ["a2"] * 5 + ["b"] * 6
+
+
+def test_twitch_matches_grids_and_muscles_named_like_numbers_or_na(tmp_path, rng):
+    """Grid and muscle names may be digits or 'NA' (valid setup names): the unit_properties.csv
+    that `nmsctl analyze units` writes must still match them (pandas would read 1 or NaN)."""
+    dur = 5.0
+    n = int(dur * FS)
+    pools = {"1": ("NA", lif_pool(4, dur, FS, rng)), "2": ("7", lif_pool(4, dur, FS, rng))}
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, (muscle, units) in pools.items():
+            g = f.create_group(name)
+            g.attrs.update({"muscle": muscle, "fs": FS, "n_samples": n, "start_sample": 0, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+            g["discharge_sample"] = np.concatenate(units)
+            g["n_discharges"] = np.array([len(u) for u in units])
+    _run("analyze", "units", dec, "-o", tmp_path / "u")
+    props = pd.read_csv(tmp_path / "u" / "unit_properties.csv", comment="#")
+    props["rt_pct_max"] = 5.0 + np.arange(len(props))
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    assert read_table(tmp_path / "tw" / "mu_twitch.sto").labels == ["NA", "7"]
+    used = pd.read_csv(tmp_path / "tw" / "twitch_parameters.csv", comment="#", dtype=str, keep_default_na=False)
+    assert list(zip(used.muscle, used.grid)) == [("NA", "1")] * 4 + [("7", "2")] * 4
+
+
+def test_pooling_grids_cropped_differently_keeps_a_shared_unit_where_only_one_grid_recorded(rng):
+    """Grid 'a' recorded all 10 s, grid 'b' only the last 2 s, with a higher SIL: the unit both
+    found is one unit (compared where both recorded, RoA 1 there though 0.2 over a's record), and
+    its pooled train keeps a's discharges before b's start (twitches use the whole record)."""
+    from nmsctl.io.analysis_io import UnitSet, pool_by_muscle
+
+    dur = 10.0
+    n = int(dur * FS)
+    units = lif_pool(2, dur, FS, rng)
+    b0 = int(8.0 * FS)
+    a = UnitSet("a", "m", FS, n, 0, [u.copy() for u in units], sil=np.array([0.9, 0.9]))
+    b = UnitSet("b", "m", FS, n - b0, b0, [units[0][units[0] >= b0]], sil=np.array([0.95]))
+    (pool,) = pool_by_muscle([a, b])
+    assert pool.n_duplicates == 1 and sorted(pool.origins) == [("a", 1), ("b", 0)]
+    shared = pool.discharges[pool.origins.index(("b", 0))]
+    np.testing.assert_array_equal(shared, units[0])  # b's discharges, and a's before 8 s
+    assert (pool.start_sample, pool.end_sample) == (b0, n)  # coherence: the span both recorded
+
+
+def test_grids_of_one_muscle_sharing_no_span_still_give_twitches_and_other_muscles(tmp_path, rng):
+    """Grid 'a' recorded the first half of the trial, 'b' the second, over one muscle: twitches
+    (over the whole record) and coherence of the other muscle are computed; only the muscle's
+    own coherence, which needs its units recorded together, is skipped."""
+    dur = 10.0
+    n = int(dur * FS)
+    half = n // 2
+    units = lif_pool(4, dur, FS, rng)
+    other = lif_pool(4, dur, FS, rng)
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        f.attrs["format"] = "nmsctl decomposition 1"
+        for name, muscle, trains, start, length in (
+                ("a", "m", [u[u < half] for u in units], 0, half),
+                ("b", "m", [u[u >= half] for u in units], half, n - half), ("c", "o", other, 0, n)):
+            g = f.create_group(name)
+            g.attrs.update({"muscle": muscle, "fs": FS, "n_samples": length, "start_sample": start, "source_file": ""})
+            g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(trains)])
+            g["discharge_sample"] = np.concatenate(trains)
+            g["n_discharges"] = np.array([len(u) for u in trains])
+    props = pd.DataFrame([{"muscle": m, "grid": g, "unit": k, "rt_pct_max": 5.0 + 10 * k}
+                          for g, m in (("a", "m"), ("b", "m"), ("c", "o")) for k in range(4)])
+    props.to_csv(tmp_path / "props.csv", index=False)
+    _run("analyze", "twitch", dec, "--properties", tmp_path / "props.csv", "-o", tmp_path / "tw")
+    t = read_table(tmp_path / "tw" / "mu_twitch.sto")
+    assert t.labels == ["m", "o"] and t.time.size == n
+    assert t.data[: half // 2, 0].max() > 0 and t.data[half + half // 2:, 0].max() > 0  # both halves
+    r = _run("analyze", "coherence", dec, "-o", tmp_path / "coh", "--iterations", 5)
+    assert "m: no common recorded span, skipped" in r.output
+    assert set(pd.read_csv(tmp_path / "coh" / "coherence.csv", comment="#").pair) == {"o"}

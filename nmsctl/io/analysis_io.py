@@ -15,7 +15,7 @@ import numpy as np
 from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
-__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "write_csv"]
+__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv"]
 
 
 @dataclass(eq=False)
@@ -225,9 +225,11 @@ class MusclePool:
     muscle : str
     fs : float
     start_sample, end_sample : int
-        File samples that every grid of the muscle recorded (end exclusive).
+        File samples that every grid of the muscle recorded (end exclusive; equal when the grids
+        share no span).
     discharges : list of ndarray
-        File samples per unit.
+        File samples per unit (a unit two grids found: the kept copy's, plus the other copy's
+        outside the span of the kept copy's grid).
     origins : list of (str, int)
         Grid name and unit index of each unit.
     n_duplicates : int
@@ -252,27 +254,31 @@ def pool_by_muscle(sets, path=None) -> list[MusclePool]:
     Raises
     ------
     DataFileError
-        If the grids of one muscle have different sampling rates or no common span.
+        If the grids of one muscle have different sampling rates.
     """
-    from nmsctl.decomposition.duplicates import duplicates_by_muscle
+    from nmsctl.decomposition.duplicates import duplicates_by_muscle, pool_units
 
+    spans = [(s.start_sample, s.start_sample + s.n_samples) for s in sets]
     marks, unchecked = duplicates_by_muscle(
         [s.muscle for s in sets], [s.fs for s in sets], [s.discharges for s in sets],
         [s.sil if s.sil is not None else np.full(len(s.discharges), np.nan) for s in sets],
-        [s.extra.get("parameters") or {} for s in sets])
+        [s.extra.get("parameters") or {} for s in sets], spans=spans)
     issues = [Issue(path, None, None, f"the grids of muscle '{m}' have different sampling rates; their units cannot be pooled")
               for m in unchecked]
     pools = []
     for muscle in dict.fromkeys(s.muscle for s in sets):
         idx = [g for g, s in enumerate(sets) if s.muscle == muscle]
         start = max(sets[g].start_sample for g in idx)
-        end = min(sets[g].start_sample + sets[g].n_samples for g in idx)
-        if end <= start and muscle not in unchecked:
-            issues.append(Issue(path, None, None, f"the grids of muscle '{muscle}' "
-                                f"({', '.join(sets[g].name for g in idx)}) share no recorded span"))
-        keep = [(g, k) for g in idx for k in range(len(sets[g].discharges)) if marks[g][k] is None]
-        pools.append(MusclePool(muscle, sets[idx[0]].fs, start, end, [sets[g].discharges[k] for g, k in keep],
-                                [(sets[g].name, k) for g, k in keep],
+        # (empty when the grids recorded different parts of the trial: the analyses that need
+        # the units recorded together skip or refuse it, twitches use each unit where it was seen)
+        end = max(start, min(sets[g].start_sample + sets[g].n_samples for g in idx))
+        # a kept unit's train gains its other copies' discharges where its own grid did not record
+        local = {g: j for j, g in enumerate(idx)}
+        pooled = pool_units([sets[g].discharges for g in idx],
+                            [[None if mk is None else (local[mk[0]], mk[1]) for mk in marks[g]] for g in idx],
+                            [spans[g] for g in idx])
+        pools.append(MusclePool(muscle, sets[idx[0]].fs, start, end, [x for _, x in pooled],
+                                [(sets[idx[j]].name, k) for (j, k), _ in pooled],
                                 sum(m is not None for g in idx for m in marks[g])))
     if issues:
         raise DataFileError(issues)
@@ -313,6 +319,32 @@ def read_decomposition_dir(path) -> list[UnitSet]:
     if not out:
         raise DataFileError([Issue(f5, None, None, "holds no decomposed grid; re-run `nmsctl decompose`")])
     return out
+
+
+def read_unit_properties(path):
+    """A unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
+
+    Muscle and grid names may be digits (``1``) or words pandas reads as missing (``NA``,
+    ``null``); they are read as the strings they are so that they match the decomposition's
+    names. Other columns are parsed as usual.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    import pandas as pd
+
+    frame = pd.read_csv(path, comment="#")
+    names = [c for c in ("muscle", "grid") if c in frame.columns]
+    if names:
+        text = pd.read_csv(path, comment="#", usecols=names, dtype=str, keep_default_na=False)
+        for c in names:
+            frame[c] = text[c]
+    return frame
 
 
 def write_csv(path, frame, provenance=None) -> Path:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from nmsctl.provenance import file_sha256
 
-__all__ = ["Job", "plan_jobs", "producers", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "plan_jobs", "replan", "producers", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -54,11 +54,25 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
         try:
             command, setup = read_any_setup(p, rd)
         except NmsctlError as e:
-            jobs.append(Job(setup=p, results_dir=rd, status="failed", reason=one_line(str(e)), exit_code=e.exit_code))
+            # the files it names, so that a run of a calibrated model that a calibration of the
+            # same batch has not made yet is known to wait for it (and is read again after it)
+            from nmsctl.setup.xml import named_files
+
+            jobs.append(Job(setup=p, results_dir=rd, status="failed", reason=one_line(str(e)), exit_code=e.exit_code,
+                            inputs=named_files(p)))
             continue
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
                         inputs=[Path(f).resolve() for f in setup.input_files]))
     return jobs
+
+
+def replan(job: Job, output_root=None) -> Job:
+    """``job`` read again (after the setups it reads the results of have run): the same job with
+    its results directory and inputs, or failed with the reason it still cannot be read."""
+    fresh = plan_jobs([job.setup], output_root)[0]
+    for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs"):
+        setattr(job, k, getattr(fresh, k))
+    return job
 
 
 def producers(jobs) -> dict[int, list[int]]:

@@ -43,7 +43,7 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, producers, run_job, summary_record, up_to_date
+    from nmsctl.batch import plan_jobs, producers, replan, run_job, summary_record, up_to_date
     from nmsctl.cli.progress import Progress, verbosity
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.atomic import atomic_write
@@ -82,10 +82,13 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
 
     # setups that read another setup's results (a run of a calibrated model) wait for it: waves
     deps = producers(plan)
-    pending = [k for k, j in enumerate(plan) if j.status != "failed"]
+    # a setup that could not be read but names files another setup of the batch makes (its
+    # calibrated model, on a fresh cohort) is read again once they have run
+    reread = {k for k, j in enumerate(plan) if j.status == "failed" and deps[k]}
+    pending = [k for k, j in enumerate(plan) if j.status != "failed" or k in reread]
     with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
-        for j in plan:
-            if j.status == "failed":
+        for k, j in enumerate(plan):
+            if j.status == "failed" and k not in reread:
                 bar.advance(f"FAILED  {j.setup}: {j.reason}")
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             child_v = -1 if verbosity(ctx) < 2 else verbosity(ctx) - 1  # -vv: the children's -v output too
@@ -100,6 +103,9 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         j.status, j.exit_code = "failed", None
                         j.reason = (f"not run: it reads the results of {failed[0].setup}, which failed "
                                     f"({failed[0].results_dir})")
+                        bar.advance(f"FAILED  {j.setup}: {j.reason}")
+                        continue
+                    if k in reread and replan(j, output_root).status == "failed":
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
                     elif not force and up_to_date(j):
                         j.status, j.reason = "skipped", "up to date (same setup and input hashes)"

@@ -91,8 +91,14 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     if re.fullmatch(r"0+[KMGT]?", mem.strip(), re.I):
         issues.append(Issue(None, None, "--mem", f"{mem!r}: a task needs memory; write e.g. 2G"))
     plan = plan_jobs(setups, results_root)
-    for j in plan:
-        if j.status == "failed":
+    deps = producers(plan)
+    for i, j in enumerate(plan):
+        made = [plan[k] for k in deps[i] if plan[k].status != "failed"]
+        if j.status == "failed" and made:  # its calibrated model is made by a task of this array
+            issues.append(Issue(j.setup, None, None, f"cannot be read until {made[0].setup} has run ({j.reason}); "
+                                f"make two arrays: first `nmsctl slurm {made[0].setup} ...`, then this setup "
+                                "with `sbatch --dependency=afterok:<job id>`"))
+        elif j.status == "failed":
             issues.append(Issue(j.setup, None, None, j.reason))
         elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
             issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
@@ -107,8 +113,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     tasks = [j for j in plan if force or not up_to_date(j)]
     # array tasks run at the same time: a setup that reads what another task writes (a run of a
     # calibrated model) would read the old version, or be left out as up to date against it
-    for i, deps in producers(plan).items():
-        for k in deps:
+    for i, ks in deps.items():
+        for k in ks:
             if plan[k] in tasks:
                 issues.append(Issue(plan[i].setup, None, None,
                                     f"reads {plan[k].results_dir} (the results of {plan[k].setup}), which a task of "

@@ -196,6 +196,29 @@ def resolve(base: Path, value: str) -> Path:
     return Path(os.path.normpath(p if p.is_absolute() else (Path(base).absolute().parent / p)))
 
 
+def named_files(path) -> list[Path]:
+    """Every file a setup names (``file=`` attributes and ``<model>``), resolved; best effort.
+
+    For a setup that cannot be read yet (its model is made by another setup of the same batch):
+    which results directories it reads. An XML that cannot be parsed names none.
+    """
+    from nmsctl.errors import NmsctlError
+
+    try:
+        root = parse_xml(Path(path)).getroot()
+    except NmsctlError:
+        return []
+    out = []
+    for el in root.iter():
+        if not isinstance(el.tag, str):
+            continue
+        if el.get("file"):
+            out.append(resolve(path, el.get("file")))
+        if el.tag == "model" and text(el):
+            out.append(resolve(path, text(el)))
+    return out
+
+
 def missing_files(root, path: Path) -> list[Issue]:
     """Files named by a setup (``file=`` attributes and ``<model>``) that do not exist.
 

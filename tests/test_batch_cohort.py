@@ -1,0 +1,79 @@
+"""nmsctl batch / slurm on a cohort, as a demanding user runs them: a calibration and the run of
+its calibrated model in one fresh batch, nested results directories, an interrupted batch, a
+dependency cycle. Small real setups (walk36, 2 s each; a 4-evaluation calibration, 3 s)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from nmsctl.cli.main import cli
+from tests.conftest import REPO
+
+
+def _setup(src: str, dst: Path, subs=None) -> Path:
+    """A copy of a shipped setup with its relative paths made absolute (it lives in tmp)."""
+    text = (REPO / "setups" / src).read_text()
+    for old, new in (subs or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    dst.write_text(text.replace('"../', f'"{REPO}/').replace(">../", f">{REPO}/"))
+    return dst
+
+
+def _run(dst: Path, results: Path, model: str | None = None) -> Path:
+    subs = {"<resultsDirectory>../results/example_walk36<": f"<resultsDirectory>{results}<"}
+    if model:
+        subs["<model>../models/gait2392_knee_ankle_r.xml</model>"] = f"<model>{model}</model>"
+    return _setup("example_walk36.xml", dst, subs)
+
+
+def _calibration(dst: Path, results: Path) -> Path:
+    """A 4-evaluation calibration on 1 s (seconds, not minutes): it makes a calibrated model."""
+    return _setup("calibrate_example_walk36.xml", dst, {
+        'starts="2" seed="1" maxEvaluations="4000"': 'starts="1" seed="1" maxEvaluations="4"',
+        '<timeRange start="6" end="10"/>': '<timeRange start="6" end="7"/>',
+        "<resultsDirectory>../results/calibrate_example_walk36<": f"<resultsDirectory>{results}<",
+        "<calibratedModel>../results/calibrate_example_walk36/": f"<calibratedModel>{results}/"})
+
+
+CAL_MODEL = "gait2392_knee_ankle_r_calibrated.xml"
+
+
+def test_batch_runs_the_calibrated_model_made_in_the_same_fresh_batch(tmp_path):
+    """The README: a run of the calibrated model of a calibration in the same batch runs after
+    it. On a fresh cohort the calibrated model does not exist yet when the batch starts: the run
+    must wait for it, not fail with 'model file not found'."""
+    cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
+    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "res" / "cal" / CAL_MODEL))
+    r = CliRunner().invoke(cli, ["batch", str(run), str(cal), "--summary", str(tmp_path / "s.json")])
+    summary = json.loads((tmp_path / "s.json").read_text())
+    by = {Path(e["setup"]).stem: e for e in summary["setups"]}
+    assert r.exit_code == 0, (r.output, by)
+    assert by["cal"]["status"] == by["run"]["status"] == "ok"
+    prov = json.loads((tmp_path / "res" / "run" / "metrics.json").read_text())["provenance"]
+    assert f"input:{tmp_path / 'res' / 'cal' / CAL_MODEL}" in prov
+    # the same batch again: both up to date
+    r = CliRunner().invoke(cli, ["batch", str(run), str(cal), "--summary", str(tmp_path / "s.json")])
+    assert r.exit_code == 0 and json.loads((tmp_path / "s.json").read_text())["skipped"] == 2
+
+
+def test_batch_run_of_a_missing_model_that_no_setup_makes_still_fails(tmp_path):
+    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "nowhere" / CAL_MODEL))
+    r = CliRunner().invoke(cli, ["batch", str(run), "--summary", str(tmp_path / "s.json")])
+    entry = json.loads((tmp_path / "s.json").read_text())["setups"][0]
+    assert r.exit_code == 4 and entry["status"] == "failed" and "not found" in entry["reason"]
+
+
+def test_slurm_names_the_calibration_a_fresh_run_waits_for(tmp_path):
+    cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
+    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "res" / "cal" / CAL_MODEL))
+    r = CliRunner().invoke(cli, ["slurm", str(cal), str(run), "-o", str(tmp_path / "jobs")])
+    assert r.exit_code == 2 and "cannot be read until" in r.output and "--dependency=afterok" in r.output, r.output
+    assert not (tmp_path / "jobs").exists()

@@ -21,7 +21,8 @@ __all__ = ["Job", "plan_jobs", "replan", "producers", "up_to_date", "run_job", "
 
 @dataclass
 class Job:
-    """One setup to run. ``status``: pending, ok, failed, skipped."""
+    """One setup to run. ``status``: pending, ok, failed, skipped, interrupted (by a SIGINT/SIGTERM
+    of the batch: not started, or stopped)."""
 
     setup: Path
     results_dir: Path | None
@@ -190,5 +191,5 @@ def summary_record(jobs, seconds: float) -> dict:
         d.pop("log")
         d["seconds"] = round(j.seconds, 3)
         return d
-    counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped")}
+    counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}
     return {"n_setups": len(jobs), **counts, "seconds": round(seconds, 3), "setups": [entry(j) for j in jobs]}

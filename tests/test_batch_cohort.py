@@ -77,3 +77,40 @@ def test_slurm_names_the_calibration_a_fresh_run_waits_for(tmp_path):
     r = CliRunner().invoke(cli, ["slurm", str(cal), str(run), "-o", str(tmp_path / "jobs")])
     assert r.exit_code == 2 and "cannot be read until" in r.output and "--dependency=afterok" in r.output, r.output
     assert not (tmp_path / "jobs").exists()
+
+
+def _interrupt_batch(tmp_path, signum):
+    """A real `nmsctl batch` of three setups, one at a time, signalled once the first is done."""
+    setups = [_run(tmp_path / f"S{i}.xml", tmp_path / "unused" / f"S{i}") for i in (1, 2, 3)]
+    out = tmp_path / "out"
+    out.mkdir()
+    # an earlier summary that the interrupted batch must replace, not leave standing as if current
+    (out / "batch_summary.json").write_text(json.dumps({"n_setups": 3, "ok": 3, "setups": []}))
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in p.stderr:  # plain progress lines (not a terminal): wait for S1's "ok"
+        lines.append(line)
+        if "S1.xml -> " in line:
+            break
+    time.sleep(0.3)  # S2 under way
+    p.send_signal(signum)
+    _, err = p.communicate(timeout=120)
+    return p.returncode, "".join(lines) + err, out
+
+
+def test_batch_interrupted_still_writes_a_complete_summary(tmp_path):
+    rc, err, out = _interrupt_batch(tmp_path, signal.SIGTERM)
+    assert rc == 143, err
+    summary = json.loads((out / "batch_summary.json").read_text())
+    by = {Path(e["setup"]).stem: e for e in summary["setups"]}
+    assert summary["n_setups"] == 3 and len(by) == 3
+    assert by["S1"]["status"] == "ok" and (out / "S1" / "results.h5").is_file()
+    assert by["S3"]["status"] == "interrupted" and "not run" in by["S3"]["reason"], by
+    assert by["S2"]["status"] in ("interrupted", "ok"), by  # stopped, or done just before the signal
+    if by["S2"]["status"] == "interrupted":
+        assert by["S2"]["exit_code"] == 143 and "SIGTERM" in by["S2"]["reason"]
+    assert summary["ok"] + summary["interrupted"] == 3
+    assert not (out / "S3").exists()
+    assert "interrupted (SIGTERM)" in err and "summary" in err

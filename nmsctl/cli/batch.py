@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 from nmsctl.cli.common import error_boundary
+from nmsctl.interrupts import Terminated
 
 #: exit code when at least one setup failed (the others ran; the summary says which and why)
 EXIT_SOME_FAILED = 4
@@ -43,10 +44,8 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, producers, replan, run_job, summary_record, up_to_date
-    from nmsctl.cli.progress import Progress, verbosity
+    from nmsctl.batch import plan_jobs, producers, summary_record
     from nmsctl.errors import InputError, Issue
-    from nmsctl.io.atomic import atomic_write
 
     t0 = time.perf_counter()
     plan = plan_jobs(setups, output_root)
@@ -86,6 +85,67 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     # calibrated model, on a fresh cohort) is read again once they have run
     reread = {k for k, j in enumerate(plan) if j.status == "failed" and deps[k]}
     pending = [k for k, j in enumerate(plan) if j.status != "failed" or k in reread]
+    try:
+        _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
+                   stopping)
+    except (KeyboardInterrupt, Terminated) as exc:
+        # Ctrl-C / SIGTERM: the children were stopped (each left its results directory as it
+        # was); the summary still says what finished and what did not
+        name = signal.Signals(signal.SIGINT if isinstance(exc, KeyboardInterrupt) else exc.signum).name
+        _mark_interrupted(plan, name)
+        try:
+            rec = summary_record(plan, time.perf_counter() - t0)
+            _write_summary(rec, spath, interrupted=True)
+            click.echo(f"batch: interrupted ({name}): {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} "
+                       f"skipped, {rec['interrupted']} not run or stopped of {rec['n_setups']}; summary "
+                       f"{spath.resolve() if spath else 'on standard output'}", err=True)
+        except OSError:
+            pass  # a full disk: the interruption is what gets reported
+        raise
+    rec = summary_record(plan, time.perf_counter() - t0)
+    _write_summary(rec, spath)
+    v = ctx.find_root().obj.get("verbosity", 0)
+    if v >= 0:
+        click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
+                   f"in {rec['seconds']:.1f} s; summary {spath.resolve() if spath else 'on standard output'}", err=True)
+    if rec["failed"]:
+        ctx.exit(EXIT_SOME_FAILED)
+
+
+def _write_summary(rec: dict, spath, interrupted: bool = False) -> None:
+    """The summary JSON to ``spath`` (atomically), or to standard output when ``spath`` is None.
+
+    ``interrupted``: written after a SIGINT/SIGTERM on purpose (the summary of what was done),
+    where a results commit would refuse to complete.
+    """
+    from nmsctl.io.atomic import atomic_write
+
+    if spath is None:
+        click.echo(json.dumps(rec, indent=2))
+        return
+    spath.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(spath, after_signal=interrupted) as fh:
+        json.dump(rec, fh, indent=2)
+        fh.write("\n")
+
+
+def _mark_interrupted(plan, name: str) -> None:
+    """After a SIGINT/SIGTERM: setups not started, and those stopped by it, are ``interrupted``."""
+    for j in plan:
+        if j.status == "pending":
+            j.status, j.exit_code = "interrupted", None
+            j.reason = f"not run: the batch was interrupted ({name})"
+        elif j.status == "failed" and j.exit_code is not None and (j.exit_code < 0 or j.exit_code in (129, 130, 143)):
+            j.status = "interrupted"  # the child's own line says whether its results were written
+            j.reason = f"stopped: the batch was interrupted ({name}): {j.reason}"
+
+
+def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
+               stopping) -> None:
+    """Run the plan wave by wave (a setup after those whose results it reads), ``jobs`` at a time."""
+    from nmsctl.batch import replan, run_job, up_to_date
+    from nmsctl.cli.progress import Progress, verbosity
+
     with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
         for k, j in enumerate(plan):
             if j.status == "failed" and k not in reread:
@@ -132,20 +192,6 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         for p in list(running):
                             p.send_signal(signal.SIGTERM)
                     raise
-    rec = summary_record(plan, time.perf_counter() - t0)
-    if spath is None:
-        click.echo(json.dumps(rec, indent=2))
-    else:
-        spath.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_write(spath) as fh:
-            json.dump(rec, fh, indent=2)
-            fh.write("\n")
-    v = ctx.find_root().obj.get("verbosity", 0)
-    if v >= 0:
-        click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
-                   f"in {rec['seconds']:.1f} s; summary {spath.resolve() if spath else 'on standard output'}", err=True)
-    if rec["failed"]:
-        ctx.exit(EXIT_SOME_FAILED)
 
 
 def _check_summary_path(spath: Path, plan) -> None:

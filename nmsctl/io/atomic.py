@@ -61,7 +61,8 @@ def _remove_quietly(path: Path) -> None:
 
 
 @contextmanager
-def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: str | None = None):
+def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: str | None = None, *,
+                 after_signal: bool = False):
     """Open a file for writing so that it appears at ``path`` only once fully written.
 
     Parameters
@@ -74,6 +75,9 @@ def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: st
         Passed to :func:`open` in text mode (use ``""`` to write ``\\n`` untranslated).
     encoding : str or None, optional
         Text encoding; UTF-8 when None (independent of the platform's locale).
+    after_signal : bool, optional
+        Complete the write even after a termination signal was received (a record of what an
+        interrupted command did, written on purpose); by default such a write is refused.
 
     Yields
     ------
@@ -98,7 +102,8 @@ def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: st
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
-        interrupts.raise_if_signalled()
+        if not after_signal:
+            interrupts.raise_if_signalled()
         os.replace(tmp, path)
     except BaseException:
         _remove_quietly(tmp)

@@ -373,6 +373,44 @@ def inside(path, folder) -> bool:
     return p == f or f in p.parents
 
 
+def results_dir_clashes(targets) -> list[Issue]:
+    """Setups of one batch or job array that would write the same results directory, or one
+    inside another's (the outer one's commit replaces it as a whole, with the inner results).
+
+    Parameters
+    ----------
+    targets : iterable of (setup, results directory)
+        A results directory may be None (unknown: not checked).
+
+    Returns
+    -------
+    list of Issue
+        One per clashing setup, naming the other.
+    """
+    seen = []
+    issues = []
+    for setup, rd in targets:
+        if rd is None:
+            continue
+        real = Path(os.path.realpath(rd))
+        for other_setup, other in seen:
+            if real == other:
+                issues.append(Issue(setup, None, None, f"writes the same results directory {rd} as {other_setup}; "
+                                    "give the setups distinct names or results directories"))
+            elif other in real.parents or real in other.parents:
+                outer, inner = (other_setup, setup) if other in real.parents else (setup, other_setup)
+                issues.append(Issue(setup, None, None, f"its results directory {rd} and that of {other_setup} "
+                                    f"({other}) lie one inside the other: writing {outer}'s would replace "
+                                    f"{inner}'s; give them results directories side by side"))
+            else:
+                continue
+            break
+        seen.append((setup, real))
+    return issues
+
+
+__all__ += ["results_dir_clashes"]
+
 __all__ += ["MIN_EMG_RATE_HZ", "MAX_EMG_RATE_HZ", "MIN_EMG_DURATION_S", "check_emg_record"]
 
 #: Lowest sampling rate (Hz) and shortest record (s) the HD-EMG decomposition accepts.

@@ -114,3 +114,16 @@ def test_batch_interrupted_still_writes_a_complete_summary(tmp_path):
     assert summary["ok"] + summary["interrupted"] == 3
     assert not (out / "S3").exists()
     assert "interrupted (SIGTERM)" in err and "summary" in err
+
+
+def test_batch_and_slurm_refuse_results_directories_one_inside_another(tmp_path):
+    """Run at the same time, the outer run's commit replaced the inner one's results (an internal
+    error, or an 'ok' whose results were gone); now exit 2 before anything runs."""
+    outer = _run(tmp_path / "outer.xml", tmp_path / "res" / "x")
+    inner = _run(tmp_path / "inner.xml", tmp_path / "res" / "x" / "y")
+    for args in (["batch", str(outer), str(inner), "-j", "2", "--summary", str(tmp_path / "s.json")],
+                 ["slurm", str(outer), str(inner), "-o", str(tmp_path / "jobs")]):
+        r = CliRunner().invoke(cli, args)
+        assert r.exit_code == 2 and "one inside the other" in r.output, r.output
+        assert len([ln for ln in r.output.splitlines() if "one inside the other" in ln]) == 1
+    assert not (tmp_path / "res").exists() and not (tmp_path / "s.json").exists()

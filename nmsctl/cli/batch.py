@@ -45,18 +45,12 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
     from nmsctl.batch import plan_jobs, producers, summary_record
+    from nmsctl.check import results_dir_clashes
     from nmsctl.errors import InputError, Issue
 
     t0 = time.perf_counter()
     plan = plan_jobs(setups, output_root)
-    seen = {}
-    dup = []
-    for j in plan:
-        if j.results_dir is not None:
-            if j.results_dir in seen:
-                dup.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
-                                 f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
-            seen.setdefault(j.results_dir, j.setup)
+    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan)
     if dup:
         raise InputError(dup)
     # without -o there is no one results directory to hold the summary: standard output, not the cwd
@@ -143,7 +137,8 @@ def _mark_interrupted(plan, name: str) -> None:
 def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
                stopping) -> None:
     """Run the plan wave by wave (a setup after those whose results it reads), ``jobs`` at a time."""
-    from nmsctl.batch import replan, run_job, up_to_date
+    from nmsctl.batch import one_line, replan, run_job, up_to_date
+    from nmsctl.check import results_dir_clashes
     from nmsctl.cli.progress import Progress, verbosity
 
     with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
@@ -165,7 +160,12 @@ def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_thr
                                     f"({failed[0].results_dir})")
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
                         continue
-                    if k in reread and replan(j, output_root).status == "failed":
+                    if k in reread and replan(j, output_root).status != "failed":
+                        clash = [c for c in results_dir_clashes([(o.setup, o.results_dir) for o in plan if o is not j]
+                                                                + [(j.setup, j.results_dir)]) if c.path == j.setup]
+                        if clash:  # read only now: its results directory was not known at the start
+                            j.status, j.reason, j.exit_code = "failed", one_line(str(clash[0])), 2
+                    if j.status == "failed":
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
                     elif not force and up_to_date(j):
                         j.status, j.reason = "skipped", "up to date (same setup and input hashes)"

@@ -71,7 +71,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
     from nmsctl.batch import plan_jobs, producers, up_to_date
-    from nmsctl.check import check_name
+    from nmsctl.check import check_name, results_dir_clashes
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import command_line
@@ -102,12 +102,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
             issues.append(Issue(j.setup, None, None, j.reason))
         elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
             issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
-    seen = {}
-    for j in plan:
-        if j.results_dir in seen and j.status != "failed":
-            issues.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
-                                f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
-        seen.setdefault(j.results_dir, j.setup)
+    issues += results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed")
     if issues:
         raise InputError(issues)
     tasks = [j for j in plan if force or not up_to_date(j)]

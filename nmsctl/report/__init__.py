@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from nmsctl.check import check_name
-from nmsctl.errors import InputError, Issue
+from nmsctl.errors import DataFileError, InputError, Issue
 from nmsctl.report.build import (CALIBRATION_CSV_FIELDS, CSV_FIELDS, calibration_rows, cohort_page, cohort_stats,
                                  metric_rows, run_page, write_csv)
 from nmsctl.report.data import (RunData, calibration_mismatch, calibration_run, read_calibration, read_decomposition,
@@ -73,9 +73,10 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
                             "directories); give them distinct results directories"))
     if issues:
         raise InputError(issues)
-    for d, n in zip(results_dirs, names):
-        if not all((Path(d) / f).is_file() for f in ("results.h5", "metrics.json")):
-            read_run(d, n)  # raises the message that says which command makes them, before anything is created
+    if not all((Path(d) / f).is_file() for d in results_dirs for f in ("results.h5", "metrics.json")):
+        # the messages that say which command makes them, before anything is created; with the
+        # problems of the other runs, so that one pass names every run that cannot be shown
+        _read_runs(results_dirs, names)
     if calibration is None:
         calibration = []
     elif isinstance(calibration, (str, os.PathLike)):
@@ -95,7 +96,7 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
             or Path(os.path.realpath(d)) in out_real.parents]
     with results_transaction(out_dir, command="report", inputs=inputs, where="report directory",
                              hold=hold) as stage:
-        runs = [read_run(d, n) for d, n in zip(results_dirs, names)]
+        runs = _read_runs(results_dirs, names)
         for i, run in enumerate(runs):
             run.events = ({t: list(events) for t in run.trials} if events is not None
                           else (setup_events[i] if setup_events else None))
@@ -125,6 +126,20 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
             written += ["cohort_metrics.csv", "cohort.html"]
     out = Path(out_dir).resolve()
     return [out / w for w in written]
+
+
+def _read_runs(results_dirs, names) -> list:
+    """Every run read; the problems of all unreadable ones (a damaged results.h5 or metrics.json in
+    a cohort) raised together, so one pass names each of them."""
+    runs, issues = [], []
+    for d, n in zip(results_dirs, names):
+        try:
+            runs.append(read_run(d, n))
+        except InputError as e:
+            issues += e.issues
+    if issues:
+        raise DataFileError(issues)
+    return runs
 
 
 def _name_calibrations(cals) -> None:

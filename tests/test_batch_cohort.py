@@ -127,3 +127,16 @@ def test_batch_and_slurm_refuse_results_directories_one_inside_another(tmp_path)
         assert r.exit_code == 2 and "one inside the other" in r.output, r.output
         assert len([ln for ln in r.output.splitlines() if "one inside the other" in ln]) == 1
     assert not (tmp_path / "res").exists() and not (tmp_path / "s.json").exists()
+
+
+def test_batch_reruns_results_made_by_another_nmsctl_version(tmp_path):
+    setup = _run(tmp_path / "S01.xml", tmp_path / "res" / "S01")
+    r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
+    assert r.exit_code == 0, r.output
+    mj = tmp_path / "res" / "S01" / "metrics.json"
+    metrics = json.loads(mj.read_text())
+    metrics["provenance"]["nmsctl_version"] = "0.0.1"
+    mj.write_text(json.dumps(metrics))
+    r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), summary

@@ -17,7 +17,7 @@ from pathlib import Path
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256
 
-__all__ = ["Job", "plan_jobs", "replan", "producers", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "plan_jobs", "replan", "producers", "redirected_reads", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -34,6 +34,7 @@ class Job:
     exit_code: int | None = None
     inputs: list = field(default_factory=list)
     log: str = ""  # the child's stderr (shown with -vv, not in the summary)
+    declared_dir: Path | None = None  # its <resultsDirectory>, when -o sends the results elsewhere
 
 
 def plan_jobs(setups, output_root=None) -> list[Job]:
@@ -53,6 +54,7 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
     for s in setups:
         p = Path(s).resolve()
         rd = Path(output_root).resolve() / p.stem if output_root else None
+        declared = _declared_results_dir(p) if output_root else None
         try:
             command, setup = read_any_setup(p, rd)
         except NmsctlError as e:
@@ -64,8 +66,45 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
                             inputs=named_files(p)))
             continue
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
-                        inputs=[Path(f).resolve() for f in setup.input_files]))
+                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared))
     return jobs
+
+
+def _declared_results_dir(path: Path):
+    """The results directory a setup names (``<resultsDirectory>``, default ``results``), or None."""
+    from nmsctl.errors import NmsctlError
+    from nmsctl.setup.xml import parse_xml, resolve, text
+
+    try:
+        el = parse_xml(path).getroot().find("resultsDirectory")
+    except NmsctlError:
+        return None
+    return Path(os.path.realpath(resolve(path, text(el) if el is not None and text(el) else "results")))
+
+
+def redirected_reads(jobs, option: str = "-o") -> list:
+    """Issues for setups that read a file inside the ``<resultsDirectory>`` of another setup of
+    the batch whose results ``-o`` sends elsewhere: they would read that setup's earlier results
+    (an old calibrated model) while this batch writes the new ones beside, and be run, or judged
+    up to date, against the old ones."""
+    from nmsctl.errors import Issue
+
+    issues = []
+    for i, j in enumerate(jobs):
+        for k, o in enumerate(jobs):
+            if k == i or o.declared_dir is None or o.results_dir is None:
+                continue
+            if Path(os.path.realpath(o.results_dir)) == o.declared_dir:
+                continue
+            hit = next((p for p in j.inputs if o.declared_dir in Path(os.path.realpath(p)).parents), None)
+            if hit is not None:
+                issues.append(Issue(j.setup, None, None, f"reads {hit}, inside the results directory that "
+                                    f"{o.setup} names ({o.declared_dir}), but {option} writes its results to "
+                                    f"{o.results_dir}: this setup would use its earlier results; name "
+                                    f"{Path(o.results_dir) / hit.relative_to(o.declared_dir)} in this setup, "
+                                    f"or run these setups without {option}"))
+                break
+    return issues
 
 
 def replan(job: Job, output_root=None) -> Job:
@@ -193,6 +232,7 @@ def summary_record(jobs, seconds: float) -> dict:
         d["setup"], d["results_dir"] = str(j.setup), (str(j.results_dir) if j.results_dir else None)
         d.pop("inputs")
         d.pop("log")
+        d.pop("declared_dir")
         d["seconds"] = round(j.seconds, 3)
         return d
     counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}

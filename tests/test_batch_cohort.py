@@ -140,3 +140,23 @@ def test_batch_reruns_results_made_by_another_nmsctl_version(tmp_path):
     r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
     summary = json.loads((tmp_path / "s.json").read_text())
     assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), summary
+
+
+def test_batch_o_refuses_a_run_that_would_read_the_calibration_it_redirects(tmp_path):
+    """An earlier `nmsctl calibrate cal.xml` left its calibrated model where cal.xml says; with
+    -o the batch's calibration goes to out/cal, and the run (naming the model where cal.xml
+    says) would have used the old model, reported 'ok' (or skipped as up to date)."""
+    cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
+    r = CliRunner().invoke(cli, ["calibrate", str(cal)])
+    assert r.exit_code == 0, r.output
+    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "res" / "cal" / CAL_MODEL))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["batch", str(cal), str(run), "-o", str(out)])
+    assert r.exit_code == 2 and "would use its earlier results" in r.output, r.output
+    assert str(out / "cal" / CAL_MODEL) in r.output and not out.exists()
+    r = CliRunner().invoke(cli, ["slurm", str(cal), str(run), "-o", str(tmp_path / "jobs"),
+                                 "--results-root", str(out)])
+    assert r.exit_code == 2 and "--results-root writes" in r.output, r.output
+    # alone, the run of the existing calibrated model is what the user asked for
+    r = CliRunner().invoke(cli, ["batch", str(run), "-o", str(out)])
+    assert r.exit_code == 0, r.output

@@ -44,13 +44,13 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, producers, summary_record
+    from nmsctl.batch import plan_jobs, producers, redirected_reads, summary_record
     from nmsctl.check import results_dir_clashes
     from nmsctl.errors import InputError, Issue
 
     t0 = time.perf_counter()
     plan = plan_jobs(setups, output_root)
-    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan)
+    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan) + redirected_reads(plan)
     if dup:
         raise InputError(dup)
     # without -o there is no one results directory to hold the summary: standard output, not the cwd

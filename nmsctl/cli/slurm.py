@@ -70,7 +70,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
-    from nmsctl.batch import plan_jobs, producers, up_to_date
+    from nmsctl.batch import plan_jobs, producers, redirected_reads, up_to_date
     from nmsctl.check import check_name, results_dir_clashes
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
@@ -103,6 +103,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
         elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
             issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
     issues += results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed")
+    issues += redirected_reads(plan, "--results-root")
     if issues:
         raise InputError(issues)
     tasks = [j for j in plan if force or not up_to_date(j)]

@@ -17,7 +17,7 @@ from pathlib import Path
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256
 
-__all__ = ["Job", "plan_jobs", "replan", "producers", "redirected_reads", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -62,8 +62,9 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
             # same batch has not made yet is known to wait for it (and is read again after it)
             from nmsctl.setup.xml import named_files
 
-            jobs.append(Job(setup=p, results_dir=rd, status="failed", reason=one_line(str(e)), exit_code=e.exit_code,
-                            inputs=named_files(p)))
+            # and where it will write (as far as the setup says), so that a setup reading it waits too
+            jobs.append(Job(setup=p, results_dir=rd or _declared_results_dir(p), status="failed",
+                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p)))
             continue
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
                         inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared))
@@ -129,6 +130,32 @@ def producers(jobs) -> dict[int, list[int]]:
         ins = [Path(os.path.realpath(p)) for p in j.inputs]
         out[i] = [k for k, rd in dirs.items() if k != i and any(p == rd or rd in p.parents for p in ins)]
     return out
+
+
+def dependency_cycle(deps) -> list[int] | None:
+    """Job indices forming a cycle of ``deps`` (each reads the next one's results), or None."""
+    state = {}
+
+    def visit(k, path):
+        state[k] = 1
+        path.append(k)
+        for d in deps.get(k, []):
+            if state.get(d) == 1:
+                return path[path.index(d):]
+            if d not in state:
+                found = visit(d, path)
+                if found:
+                    return found
+        state[k] = 2
+        path.pop()
+        return None
+
+    for k in deps:
+        if k not in state:
+            found = visit(k, [])
+            if found:
+                return found
+    return None
 
 
 def read_any_setup(path: Path, results_dir=None):

@@ -160,3 +160,16 @@ def test_batch_o_refuses_a_run_that_would_read_the_calibration_it_redirects(tmp_
     # alone, the run of the existing calibrated model is what the user asked for
     r = CliRunner().invoke(cli, ["batch", str(run), "-o", str(out)])
     assert r.exit_code == 0, r.output
+
+
+def test_batch_refuses_a_dependency_cycle(tmp_path):
+    """Two calibrations each starting from the other's calibrated model: no order works (they
+    ran at the same time, each reading the other's results while they were replaced)."""
+    a = _calibration(tmp_path / "a.xml", tmp_path / "res" / "a")
+    b = _calibration(tmp_path / "b.xml", tmp_path / "res" / "b")
+    for me, other in ((a, "b"), (b, "a")):
+        me.write_text(me.read_text().replace(f"<model>{REPO}/models/gait2392_knee_ankle_r.xml</model>",
+                                             f"<model>{tmp_path / 'res' / other / CAL_MODEL}</model>"))
+    r = CliRunner().invoke(cli, ["batch", str(a), str(b), "--summary", str(tmp_path / "s.json")])
+    assert r.exit_code == 2 and "break the cycle" in r.output, r.output
+    assert not (tmp_path / "res").exists() and not (tmp_path / "s.json").exists()

@@ -44,13 +44,15 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, producers, redirected_reads, summary_record
+    from nmsctl.batch import dependency_cycle, plan_jobs, producers, redirected_reads, summary_record
     from nmsctl.check import results_dir_clashes
     from nmsctl.errors import InputError, Issue
 
     t0 = time.perf_counter()
     plan = plan_jobs(setups, output_root)
-    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan) + redirected_reads(plan)
+    # (a setup that cannot be read is checked for where it writes when it is read again)
+    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed" or output_root)
+    dup += redirected_reads(plan)
     if dup:
         raise InputError(dup)
     # without -o there is no one results directory to hold the summary: standard output, not the cwd
@@ -75,6 +77,11 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
 
     # setups that read another setup's results (a run of a calibrated model) wait for it: waves
     deps = producers(plan)
+    cycle = dependency_cycle(deps)
+    if cycle:  # no order works: each would read the other's earlier results while they are replaced
+        names = " -> ".join(str(plan[k].setup) for k in [*cycle, cycle[0]])
+        raise InputError([Issue(plan[cycle[0]].setup, None, None, f"reads its own results through other setups of "
+                                f"the batch ({names}, each reading the next one's results); break the cycle")])
     # a setup that could not be read but names files another setup of the batch makes (its
     # calibrated model, on a fresh cohort) is read again once they have run
     reread = {k for k, j in enumerate(plan) if j.status == "failed" and deps[k]}
@@ -148,7 +155,7 @@ def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_thr
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             child_v = -1 if verbosity(ctx) < 2 else verbosity(ctx) - 1  # -vv: the children's -v output too
             while pending:
-                wave = [k for k in pending if not any(d in pending for d in deps[k])] or list(pending)
+                wave = [k for k in pending if not any(d in pending for d in deps[k])]  # no cycle: never empty
                 pending = [k for k in pending if k not in wave]
                 todo = []
                 for k in wave:

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
@@ -173,3 +175,55 @@ def test_batch_refuses_a_dependency_cycle(tmp_path):
     r = CliRunner().invoke(cli, ["batch", str(a), str(b), "--summary", str(tmp_path / "s.json")])
     assert r.exit_code == 2 and "break the cycle" in r.output, r.output
     assert not (tmp_path / "res").exists() and not (tmp_path / "s.json").exists()
+
+
+def _weird_folder(tmp_path) -> Path:
+    """A folder whose name has a space, quotes, a $ and a SLURM filename pattern (%j)."""
+    d = tmp_path / "a b $HOME 'q\" 50%j"
+    d.mkdir()
+    return d
+
+
+def test_slurm_log_paths_keep_a_percent_of_the_job_folder(tmp_path):
+    """'%j' in the job folder's name became the job id in '#SBATCH --output': the logs folder did
+    not exist and every task failed without a log. The '%' is doubled (SLURM's literal '%')."""
+    d = _weird_folder(tmp_path)
+    setup = _run(d / "S 1.xml", d / "res" / "S 1")
+    r = CliRunner().invoke(cli, ["slurm", str(setup), "-o", str(d / "jobs")])
+    assert r.exit_code == 0, r.output
+    script = (d / "jobs" / "nmsctl_array.sbatch").read_text()
+    out_line = next(ln for ln in script.splitlines() if ln.startswith("#SBATCH --output="))
+    assert "50%%j/jobs/logs" in out_line and "50%j/" not in out_line, out_line
+    assert subprocess.run(["bash", "-n", str(d / "jobs" / "nmsctl_array.sbatch")]).returncode == 0
+
+
+@pytest.mark.slow
+def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path):
+    """On a real one-node SLURM: the task runs, its logs land in the job folder's logs/, and a
+    relative --results-root resolves against the folder `nmsctl slurm` ran in."""
+    from tests.slurm_cluster import local_cluster, sbin, unavailable
+
+    why = unavailable()
+    if why:
+        pytest.skip(why)
+    d = _weird_folder(tmp_path)
+    setup = _run(d / "S 1.xml", d / "unused")
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    with local_cluster(tmp_path / "cluster", timeout=60) as env:
+        env = dict(env, PYTHONPATH=str(REPO))
+        p = subprocess.run([sys.executable, "-m", "nmsctl", "slurm", str(setup), "-o", str(d / "jobs"),
+                            "--results-root", "res", "--submit"], env=env, capture_output=True, text=True, cwd=cwd)
+        assert p.returncode == 0, p.stderr
+        job = p.stdout.strip().splitlines()[-1]
+        t0, states = time.monotonic(), []
+        while time.monotonic() - t0 < 120:
+            out = subprocess.run([sbin("scontrol"), "-o", "show", "job", job], env=env, capture_output=True,
+                                 text=True).stdout
+            states = re.findall(r"JobState=(\S+)", out)
+            if states and all(s in ("COMPLETED", "FAILED", "TIMEOUT", "CANCELLED") for s in states):
+                break
+            time.sleep(1)
+    assert states == ["COMPLETED"], states
+    assert "nmsctl task 1" in (d / "jobs" / "logs" / f"{job}_1.err").read_text()
+    assert (cwd / "res" / "S 1" / "metrics.json").is_file()

@@ -141,7 +141,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     v = ctx.find_root().obj.get("verbosity", 0)
     script = SCRIPT.format(list_name="setups.tsv", command=command_line(), job_name=job_name, n=len(tasks),
                            parallel=min(max_parallel, len(tasks)), cpus=cpus, mem=mem, time=time_limit,
-                           logs=shlex.quote(str(jd / "logs")), extra=extra,
+                           # '%' starts a SLURM filename pattern (%j: the job id): doubled, it is a '%'
+                           logs=shlex.quote(str(jd / "logs").replace("%", "%%")), extra=extra,
                            list_path=shlex.quote(str(jd / "setups.tsv")), python=shlex.quote(sys.executable),
                            verbosity="-v " if v >= 1 else "")
     with results_transaction(jd, command="slurm", inputs=[j.setup for j in tasks], where="job folder") as stage:

@@ -35,6 +35,7 @@ class Job:
     inputs: list = field(default_factory=list)
     log: str = ""  # the child's stderr (shown with -vv, not in the summary)
     declared_dir: Path | None = None  # its <resultsDirectory>, when -o sends the results elsewhere
+    outputs: list = field(default_factory=list)  # files it makes that others read (a calibrated model)
 
 
 def plan_jobs(setups, output_root=None) -> list[Job]:
@@ -66,8 +67,9 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
             jobs.append(Job(setup=p, results_dir=rd or _declared_results_dir(p), status="failed",
                             reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p)))
             continue
+        made = [Path(setup.calibrated_model).resolve()] if command == "calibrate" else []
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
-                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared))
+                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made))
     return jobs
 
 
@@ -112,7 +114,7 @@ def replan(job: Job, output_root=None) -> Job:
     """``job`` read again (after the setups it reads the results of have run): the same job with
     its results directory and inputs, or failed with the reason it still cannot be read."""
     fresh = plan_jobs([job.setup], output_root)[0]
-    for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs"):
+    for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs", "outputs"):
         setattr(job, k, getattr(fresh, k))
     return job
 
@@ -194,6 +196,8 @@ def up_to_date(job: Job) -> bool:
     mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
     if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
         return False
+    if not all(Path(f).is_file() for f in job.outputs):  # a calibrated model deleted since: make it again
+        return False
     try:
         prov = json.loads(mj.read_text(encoding="utf-8")).get("provenance", {})
         if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
@@ -260,6 +264,7 @@ def summary_record(jobs, seconds: float) -> dict:
         d.pop("inputs")
         d.pop("log")
         d.pop("declared_dir")
+        d.pop("outputs")
         d["seconds"] = round(j.seconds, 3)
         return d
     counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}

@@ -227,3 +227,17 @@ def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path)
     assert states == ["COMPLETED"], states
     assert "nmsctl task 1" in (d / "jobs" / "logs" / f"{job}_1.err").read_text()
     assert (cwd / "res" / "S 1" / "metrics.json").is_file()
+
+
+def test_batch_remakes_a_calibration_whose_calibrated_model_was_deleted(tmp_path):
+    """calibration.json alone made the calibration look up to date; the run of its model then
+    failed with 'model file not found'."""
+    cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
+    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "res" / "cal" / CAL_MODEL))
+    args = ["batch", str(cal), str(run), "--summary", str(tmp_path / "s.json")]
+    assert CliRunner().invoke(cli, args).exit_code == 0
+    (tmp_path / "res" / "cal" / CAL_MODEL).unlink()
+    r = CliRunner().invoke(cli, args)
+    by = {Path(e["setup"]).stem: e for e in json.loads((tmp_path / "s.json").read_text())["setups"]}
+    assert r.exit_code == 0 and by["cal"]["status"] == "ok", (r.output, by)
+    assert (tmp_path / "res" / "cal" / CAL_MODEL).is_file()

@@ -245,6 +245,10 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
     job.log = err
     if proc.returncode == 0:
         job.status = "ok"
+    elif proc.returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
+        job.status = "failed"
+        job.reason = (f"killed by {_signal_name(-proc.returncode)} (out of memory, or stopped by another process); "
+                      "no results were written, and the next nmsctl command on its results directory cleans up")
     else:
         job.status = "failed"
         msgs = [ln.strip() for ln in err.splitlines() if ln.strip()]
@@ -254,6 +258,15 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
         if len(errs) > 1:
             job.reason += f" (+{len(errs) - 1} more)"
     return job
+
+
+def _signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
 def summary_record(jobs, seconds: float) -> dict:

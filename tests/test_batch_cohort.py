@@ -241,3 +241,20 @@ def test_batch_remakes_a_calibration_whose_calibrated_model_was_deleted(tmp_path
     by = {Path(e["setup"]).stem: e for e in json.loads((tmp_path / "s.json").read_text())["setups"]}
     assert r.exit_code == 0 and by["cal"]["status"] == "ok", (r.output, by)
     assert (tmp_path / "res" / "cal" / CAL_MODEL).is_file()
+
+
+def test_a_child_killed_by_sigkill_is_named_so(tmp_path):
+    """A child killed by SIGKILL (the OOM killer) was reported as 'exit code -9', or by whatever
+    warning it had printed last."""
+    from nmsctl.batch import plan_jobs, run_job
+
+    job = plan_jobs([_run(tmp_path / "S01.xml", tmp_path / "res" / "S01")])[0]
+
+    def kill_at_once(proc, done=None):
+        if proc is not None:
+            proc.send_signal(signal.SIGKILL)
+
+    run_job(job, register=kill_at_once)
+    assert job.status == "failed" and job.exit_code == -signal.SIGKILL
+    assert job.reason.startswith("killed by SIGKILL"), job.reason
+    assert not (tmp_path / "res" / "S01").exists()

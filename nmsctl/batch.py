@@ -54,7 +54,8 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
     jobs = []
     for s in setups:
         p = Path(s).resolve()
-        rd = Path(output_root).resolve() / p.stem if output_root else None
+        # the name the user gave (a symlinked setup keeps its own name, not its target's)
+        rd = Path(output_root).resolve() / Path(s).stem if output_root else None
         declared = _declared_results_dir(p) if output_root else None
         try:
             command, setup = read_any_setup(p, rd)
@@ -166,7 +167,8 @@ def read_any_setup(path: Path, results_dir=None):
     from nmsctl.setup.xml import parse_xml
 
     if not path.is_file():
-        raise SetupError.at(None, None, None, f"setup not found (looked for {path}); check the path")
+        hint = " (a shell pattern that matched no file is passed on as it is)" if any(c in path.name for c in "*?[") else ""
+        raise SetupError.at(None, None, None, f"setup not found (looked for {path}){hint}; check the path")
     tag = parse_xml(path).getroot().tag
     if tag == "nmsctlCalibration":
         from nmsctl.setup.calibrate_xml import read_calibration_setup

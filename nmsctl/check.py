@@ -394,7 +394,10 @@ def results_dir_clashes(targets) -> list[Issue]:
             continue
         real = Path(os.path.realpath(rd))
         for other_setup, other in seen:
-            if real == other:
+            if real == other and Path(os.path.realpath(setup)) == Path(os.path.realpath(other_setup)):
+                issues.append(Issue(setup, None, None, f"is given twice (twice the same results directory {rd}): "
+                                    "a shell pattern and its name, or two patterns that match it; name each setup once"))
+            elif real == other:
                 issues.append(Issue(setup, None, None, f"writes the same results directory {rd} as {other_setup}; "
                                     "give the setups distinct names or results directories"))
             elif other in real.parents or real in other.parents:

@@ -258,3 +258,24 @@ def test_a_child_killed_by_sigkill_is_named_so(tmp_path):
     assert job.status == "failed" and job.exit_code == -signal.SIGKILL
     assert job.reason.startswith("killed by SIGKILL"), job.reason
     assert not (tmp_path / "res" / "S01").exists()
+
+
+def test_batch_o_names_a_symlinked_setup_by_its_own_name(tmp_path):
+    """README: -o DIR puts each setup's results in DIR/<setup file name>; a symlinked setup got
+    its target's name (two links to one template collided)."""
+    base = _run(tmp_path / "template.xml", tmp_path / "unused")
+    for n in ("S01", "S02"):
+        (tmp_path / f"{n}.xml").symlink_to(base)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "S01.xml"), str(tmp_path / "S02.xml"), "-j", "2", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (out / "S01" / "metrics.json").is_file() and (out / "S02" / "metrics.json").is_file()
+
+
+def test_batch_says_a_setup_is_given_twice_and_a_pattern_matched_nothing(tmp_path):
+    s = _run(tmp_path / "S01.xml", tmp_path / "res" / "S01")
+    r = CliRunner().invoke(cli, ["batch", str(s), str(s), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "is given twice" in r.output, r.output
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "X*.xml"), "--summary", str(tmp_path / "s.json")])
+    reason = json.loads((tmp_path / "s.json").read_text())["setups"][0]["reason"]
+    assert r.exit_code == 4 and "shell pattern that matched no file" in reason, reason

@@ -77,11 +77,15 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     from nmsctl.setup.xml import parse_xml
 
     dirs, setup_events, calibrations, run_setups = [], [], list(calibration), []
+    decompositions = []
     for s in setups:
         p = Path(s)
         if p.is_dir():
             if (p / "calibration.json").is_file() and not (p / "metrics.json").is_file():
                 calibrations.append(p)  # a calibration's results among the runs' (a cohort's glob)
+                continue
+            if (p / "decomposition.h5").is_file() and not (p / "results.h5").is_file():
+                decompositions.append(p)  # a decomposition's results among them (`results/*/`)
                 continue
             dirs.append(p)
             setup_events.append(None)
@@ -94,6 +98,12 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
         run_setups.append(len(dirs))
         dirs.append(s)
         setup_events.append(None)  # its <cycleStarts>, once the run-setup reader has validated it
+    if decompositions and (decomposition is not None or len(decompositions) > 1):
+        raise InputError([Issue(d, None, "report", "holds a decomposition's results (decomposition.h5), and a report "
+                                "shows one decomposition: name the one to show with --decomposition and leave the "
+                                "other decomposition results out of SETUPS") for d in decompositions])
+    if decompositions:
+        decomposition = decompositions[0]  # shown on the first run's page, as --decomposition
     if not dirs:
         raise InputError([Issue(None, None, "report", "no run among SETUPS (only calibrations); name the run setups "
                                 "or results directories to report, with the calibrations beside them")])

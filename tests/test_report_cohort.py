@@ -50,7 +50,7 @@ def test_report_of_a_cohort_glob_that_holds_decomposition_results(tmp_path):
 def test_report_takes_one_decomposition_results_directory_as_decomposition(tmp_path):
     (tmp_path / "dec1").mkdir()
     (tmp_path / "dec1" / "decomposition.h5").write_bytes(b"")  # damaged: read as a decomposition, not a run
-    (tmp_path / "res" / "S01").mkdir(parents=True)
+    assert CliRunner().invoke(cli, ["run", str(_run(tmp_path / "S01.xml", tmp_path / "res" / "S01"))]).exit_code == 0
     r = CliRunner().invoke(cli, ["report", str(tmp_path / "res" / "S01"), str(tmp_path / "dec1"),
                                  "-o", str(tmp_path / "report")])
     assert r.exit_code == 2 and "dec1/decomposition.h5: cannot be read as an nmsctl decomposition" in r.output, r.output

@@ -64,6 +64,13 @@ def test_batch_runs_the_calibrated_model_made_in_the_same_fresh_batch(tmp_path):
     # the same batch again: both up to date
     r = CliRunner().invoke(cli, ["batch", str(run), str(cal), "--summary", str(tmp_path / "s.json")])
     assert r.exit_code == 0 and json.loads((tmp_path / "s.json").read_text())["skipped"] == 2
+    # the calibrated model deleted: calibration.json alone made the calibration look up to date,
+    # and the run of its model failed with 'model file not found'
+    (tmp_path / "res" / "cal" / CAL_MODEL).unlink()
+    r = CliRunner().invoke(cli, ["batch", str(run), str(cal), "--summary", str(tmp_path / "s.json")])
+    by = {Path(e["setup"]).stem: e for e in json.loads((tmp_path / "s.json").read_text())["setups"]}
+    assert r.exit_code == 0 and by["cal"]["status"] == "ok", (r.output, by)
+    assert (tmp_path / "res" / "cal" / CAL_MODEL).is_file()
 
 
 def test_batch_run_of_a_missing_model_that_no_setup_makes_still_fails(tmp_path):
@@ -229,20 +236,6 @@ def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path)
     assert (cwd / "res" / "S 1" / "metrics.json").is_file()
 
 
-def test_batch_remakes_a_calibration_whose_calibrated_model_was_deleted(tmp_path):
-    """calibration.json alone made the calibration look up to date; the run of its model then
-    failed with 'model file not found'."""
-    cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
-    run = _run(tmp_path / "run.xml", tmp_path / "res" / "run", model=str(tmp_path / "res" / "cal" / CAL_MODEL))
-    args = ["batch", str(cal), str(run), "--summary", str(tmp_path / "s.json")]
-    assert CliRunner().invoke(cli, args).exit_code == 0
-    (tmp_path / "res" / "cal" / CAL_MODEL).unlink()
-    r = CliRunner().invoke(cli, args)
-    by = {Path(e["setup"]).stem: e for e in json.loads((tmp_path / "s.json").read_text())["setups"]}
-    assert r.exit_code == 0 and by["cal"]["status"] == "ok", (r.output, by)
-    assert (tmp_path / "res" / "cal" / CAL_MODEL).is_file()
-
-
 def test_a_child_killed_by_sigkill_is_named_so(tmp_path):
     """A child killed by SIGKILL (the OOM killer) was reported as 'exit code -9', or by whatever
     warning it had printed last."""
@@ -267,9 +260,13 @@ def test_batch_o_names_a_symlinked_setup_by_its_own_name(tmp_path):
     for n in ("S01", "S02"):
         (tmp_path / f"{n}.xml").symlink_to(base)
     out = tmp_path / "out"
-    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "S01.xml"), str(tmp_path / "S02.xml"), "-j", "2", "-o", str(out)])
+    r = CliRunner().invoke(cli, ["slurm", str(tmp_path / "S01.xml"), str(tmp_path / "S02.xml"), "-o", str(tmp_path / "jobs"),
+                                 "--results-root", str(out)])
     assert r.exit_code == 0, r.output
-    assert (out / "S01" / "metrics.json").is_file() and (out / "S02" / "metrics.json").is_file()
+    assert [ln.split("\t")[2] for ln in (tmp_path / "jobs" / "setups.tsv").read_text().splitlines()] == [
+        str(out / "S01"), str(out / "S02")]
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "S01.xml"), "-o", str(out)])
+    assert r.exit_code == 0 and (out / "S01" / "metrics.json").is_file(), r.output
 
 
 def test_batch_says_a_setup_is_given_twice_and_a_pattern_matched_nothing(tmp_path):

@@ -14,14 +14,16 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256
 
-__all__ = ["Job", "plan_jobs", "producers", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
 class Job:
-    """One setup to run. ``status``: pending, ok, failed, skipped."""
+    """One setup to run. ``status``: pending, ok, failed, skipped, interrupted (by a SIGINT/SIGTERM
+    of the batch: not started, or stopped)."""
 
     setup: Path
     results_dir: Path | None
@@ -32,6 +34,8 @@ class Job:
     exit_code: int | None = None
     inputs: list = field(default_factory=list)
     log: str = ""  # the child's stderr (shown with -vv, not in the summary)
+    declared_dir: Path | None = None  # its <resultsDirectory>, when -o sends the results elsewhere
+    outputs: list = field(default_factory=list)  # files it makes that others read (a calibrated model)
 
 
 def plan_jobs(setups, output_root=None) -> list[Job]:
@@ -50,15 +54,70 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
     jobs = []
     for s in setups:
         p = Path(s).resolve()
-        rd = Path(output_root).resolve() / p.stem if output_root else None
+        # the name the user gave (a symlinked setup keeps its own name, not its target's)
+        rd = Path(output_root).resolve() / Path(s).stem if output_root else None
+        declared = _declared_results_dir(p) if output_root else None
         try:
             command, setup = read_any_setup(p, rd)
         except NmsctlError as e:
-            jobs.append(Job(setup=p, results_dir=rd, status="failed", reason=one_line(str(e)), exit_code=e.exit_code))
+            # the files it names, so that a run of a calibrated model that a calibration of the
+            # same batch has not made yet is known to wait for it (and is read again after it)
+            from nmsctl.setup.xml import named_files
+
+            # and where it will write (as far as the setup says), so that a setup reading it waits too
+            jobs.append(Job(setup=p, results_dir=rd or _declared_results_dir(p), status="failed",
+                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p)))
             continue
+        made = [Path(setup.calibrated_model).resolve()] if command == "calibrate" else []
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
-                        inputs=[Path(f).resolve() for f in setup.input_files]))
+                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made))
     return jobs
+
+
+def _declared_results_dir(path: Path):
+    """The results directory a setup names (``<resultsDirectory>``, default ``results``), or None."""
+    from nmsctl.errors import NmsctlError
+    from nmsctl.setup.xml import parse_xml, resolve, text
+
+    try:
+        el = parse_xml(path).getroot().find("resultsDirectory")
+    except NmsctlError:
+        return None
+    return Path(os.path.realpath(resolve(path, text(el) if el is not None and text(el) else "results")))
+
+
+def redirected_reads(jobs, option: str = "-o") -> list:
+    """Issues for setups that read a file inside the ``<resultsDirectory>`` of another setup of
+    the batch whose results ``-o`` sends elsewhere: they would read that setup's earlier results
+    (an old calibrated model) while this batch writes the new ones beside, and be run, or judged
+    up to date, against the old ones."""
+    from nmsctl.errors import Issue
+
+    issues = []
+    for i, j in enumerate(jobs):
+        for k, o in enumerate(jobs):
+            if k == i or o.declared_dir is None or o.results_dir is None:
+                continue
+            if Path(os.path.realpath(o.results_dir)) == o.declared_dir:
+                continue
+            hit = next((p for p in j.inputs if o.declared_dir in Path(os.path.realpath(p)).parents), None)
+            if hit is not None:
+                issues.append(Issue(j.setup, None, None, f"reads {hit}, inside the results directory that "
+                                    f"{o.setup} names ({o.declared_dir}), but {option} writes its results to "
+                                    f"{o.results_dir}: this setup would use its earlier results; name "
+                                    f"{Path(o.results_dir) / hit.relative_to(o.declared_dir)} in this setup, "
+                                    f"or run these setups without {option}"))
+                break
+    return issues
+
+
+def replan(job: Job, output_root=None) -> Job:
+    """``job`` read again (after the setups it reads the results of have run): the same job with
+    its results directory and inputs, or failed with the reason it still cannot be read."""
+    fresh = plan_jobs([job.setup], output_root)[0]
+    for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs", "outputs"):
+        setattr(job, k, getattr(fresh, k))
+    return job
 
 
 def producers(jobs) -> dict[int, list[int]]:
@@ -76,13 +135,40 @@ def producers(jobs) -> dict[int, list[int]]:
     return out
 
 
+def dependency_cycle(deps) -> list[int] | None:
+    """Job indices forming a cycle of ``deps`` (each reads the next one's results), or None."""
+    state = {}
+
+    def visit(k, path):
+        state[k] = 1
+        path.append(k)
+        for d in deps.get(k, []):
+            if state.get(d) == 1:
+                return path[path.index(d):]
+            if d not in state:
+                found = visit(d, path)
+                if found:
+                    return found
+        state[k] = 2
+        path.pop()
+        return None
+
+    for k in deps:
+        if k not in state:
+            found = visit(k, [])
+            if found:
+                return found
+    return None
+
+
 def read_any_setup(path: Path, results_dir=None):
     """(command, setup) for a run setup (``<nmsctlRun>``) or a calibration setup (``<nmsctlCalibration>``)."""
     from nmsctl.errors import SetupError
     from nmsctl.setup.xml import parse_xml
 
     if not path.is_file():
-        raise SetupError.at(None, None, None, f"setup not found (looked for {path}); check the path")
+        hint = " (a shell pattern that matched no file is passed on as it is)" if any(c in path.name for c in "*?[") else ""
+        raise SetupError.at(None, None, None, f"setup not found (looked for {path}){hint}; check the path")
     tag = parse_xml(path).getroot().tag
     if tag == "nmsctlCalibration":
         from nmsctl.setup.calibrate_xml import read_calibration_setup
@@ -105,15 +191,20 @@ def one_line(text: str) -> str:
 
 def up_to_date(job: Job) -> bool:
     """True when ``job.results_dir/metrics.json`` (calibration.json for a calibration) was made from exactly this setup and these
-    inputs (same SHA-256 of the setup and of every input file, same set of input files)."""
+    inputs (same SHA-256 of the setup and of every input file, same set of input files) by this
+    nmsctl version."""
     if job.results_dir is None:
         return False
     mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
     if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
         return False
+    if not all(Path(f).is_file() for f in job.outputs):  # a calibrated model deleted since: make it again
+        return False
     try:
         prov = json.loads(mj.read_text(encoding="utf-8")).get("provenance", {})
         if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
+            return False
+        if prov.get("nmsctl_version") != __version__:  # made by another nmsctl: its results may differ
             return False
     # not ours, hand-edited or damaged (not UTF-8, not an object, nested too deeply): run it again
     except (OSError, ValueError, AttributeError, TypeError, RecursionError):
@@ -156,6 +247,10 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
     job.log = err
     if proc.returncode == 0:
         job.status = "ok"
+    elif proc.returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
+        job.status = "failed"
+        job.reason = (f"killed by {_signal_name(-proc.returncode)} (out of memory, or stopped by another process); "
+                      "no results were written, and the next nmsctl command on its results directory cleans up")
     else:
         job.status = "failed"
         msgs = [ln.strip() for ln in err.splitlines() if ln.strip()]
@@ -167,6 +262,15 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
     return job
 
 
+def _signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
 def summary_record(jobs, seconds: float) -> dict:
     """The batch summary: counts and one entry per setup."""
     def entry(j):
@@ -174,7 +278,9 @@ def summary_record(jobs, seconds: float) -> dict:
         d["setup"], d["results_dir"] = str(j.setup), (str(j.results_dir) if j.results_dir else None)
         d.pop("inputs")
         d.pop("log")
+        d.pop("declared_dir")
+        d.pop("outputs")
         d["seconds"] = round(j.seconds, 3)
         return d
-    counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped")}
+    counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}
     return {"n_setups": len(jobs), **counts, "seconds": round(seconds, 3), "setups": [entry(j) for j in jobs]}

@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 from nmsctl.cli.common import error_boundary
+from nmsctl.interrupts import Terminated
 
 #: exit code when at least one setup failed (the others ran; the summary says which and why)
 EXIT_SOME_FAILED = 4
@@ -43,21 +44,15 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.
     """
-    from nmsctl.batch import plan_jobs, producers, run_job, summary_record, up_to_date
-    from nmsctl.cli.progress import Progress, verbosity
+    from nmsctl.batch import dependency_cycle, plan_jobs, producers, redirected_reads, summary_record
+    from nmsctl.check import results_dir_clashes
     from nmsctl.errors import InputError, Issue
-    from nmsctl.io.atomic import atomic_write
 
     t0 = time.perf_counter()
     plan = plan_jobs(setups, output_root)
-    seen = {}
-    dup = []
-    for j in plan:
-        if j.results_dir is not None:
-            if j.results_dir in seen:
-                dup.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
-                                 f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
-            seen.setdefault(j.results_dir, j.setup)
+    # (a setup that cannot be read is checked for where it writes when it is read again)
+    dup = results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed" or output_root)
+    dup += redirected_reads(plan)
     if dup:
         raise InputError(dup)
     # without -o there is no one results directory to hold the summary: standard output, not the cwd
@@ -82,15 +77,85 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
 
     # setups that read another setup's results (a run of a calibrated model) wait for it: waves
     deps = producers(plan)
-    pending = [k for k, j in enumerate(plan) if j.status != "failed"]
+    cycle = dependency_cycle(deps)
+    if cycle:  # no order works: each would read the other's earlier results while they are replaced
+        names = " -> ".join(str(plan[k].setup) for k in [*cycle, cycle[0]])
+        raise InputError([Issue(plan[cycle[0]].setup, None, None, f"reads its own results through other setups of "
+                                f"the batch ({names}, each reading the next one's results); break the cycle")])
+    # a setup that could not be read but names files another setup of the batch makes (its
+    # calibrated model, on a fresh cohort) is read again once they have run
+    reread = {k for k, j in enumerate(plan) if j.status == "failed" and deps[k]}
+    pending = [k for k, j in enumerate(plan) if j.status != "failed" or k in reread]
+    try:
+        _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
+                   stopping)
+    except (KeyboardInterrupt, Terminated) as exc:
+        # Ctrl-C / SIGTERM: the children were stopped (each left its results directory as it
+        # was); the summary still says what finished and what did not
+        name = signal.Signals(signal.SIGINT if isinstance(exc, KeyboardInterrupt) else exc.signum).name
+        _mark_interrupted(plan, name)
+        try:
+            rec = summary_record(plan, time.perf_counter() - t0)
+            _write_summary(rec, spath, interrupted=True)
+            click.echo(f"batch: interrupted ({name}): {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} "
+                       f"skipped, {rec['interrupted']} not run or stopped of {rec['n_setups']}; summary "
+                       f"{spath.resolve() if spath else 'on standard output'}", err=True)
+        except OSError:
+            pass  # a full disk: the interruption is what gets reported
+        raise
+    rec = summary_record(plan, time.perf_counter() - t0)
+    _write_summary(rec, spath)
+    v = ctx.find_root().obj.get("verbosity", 0)
+    if v >= 0:
+        click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
+                   f"in {rec['seconds']:.1f} s; summary {spath.resolve() if spath else 'on standard output'}", err=True)
+    if rec["failed"]:
+        ctx.exit(EXIT_SOME_FAILED)
+
+
+def _write_summary(rec: dict, spath, interrupted: bool = False) -> None:
+    """The summary JSON to ``spath`` (atomically), or to standard output when ``spath`` is None.
+
+    ``interrupted``: written after a SIGINT/SIGTERM on purpose (the summary of what was done),
+    where a results commit would refuse to complete.
+    """
+    from nmsctl.io.atomic import atomic_write
+
+    if spath is None:
+        click.echo(json.dumps(rec, indent=2))
+        return
+    spath.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(spath, after_signal=interrupted) as fh:
+        json.dump(rec, fh, indent=2)
+        fh.write("\n")
+
+
+def _mark_interrupted(plan, name: str) -> None:
+    """After a SIGINT/SIGTERM: setups not started, and those stopped by it, are ``interrupted``."""
+    for j in plan:
+        if j.status == "pending":
+            j.status, j.exit_code = "interrupted", None
+            j.reason = f"not run: the batch was interrupted ({name})"
+        elif j.status == "failed" and j.exit_code is not None and (j.exit_code < 0 or j.exit_code in (129, 130, 143)):
+            j.status = "interrupted"  # the child's own line says whether its results were written
+            j.reason = f"stopped: the batch was interrupted ({name}): {j.reason}"
+
+
+def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
+               stopping) -> None:
+    """Run the plan wave by wave (a setup after those whose results it reads), ``jobs`` at a time."""
+    from nmsctl.batch import one_line, replan, run_job, up_to_date
+    from nmsctl.check import results_dir_clashes
+    from nmsctl.cli.progress import Progress, verbosity
+
     with Progress(ctx, total=len(plan), desc="batch", unit="setup") as bar:
-        for j in plan:
-            if j.status == "failed":
+        for k, j in enumerate(plan):
+            if j.status == "failed" and k not in reread:
                 bar.advance(f"FAILED  {j.setup}: {j.reason}")
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             child_v = -1 if verbosity(ctx) < 2 else verbosity(ctx) - 1  # -vv: the children's -v output too
             while pending:
-                wave = [k for k in pending if not any(d in pending for d in deps[k])] or list(pending)
+                wave = [k for k in pending if not any(d in pending for d in deps[k])]  # no cycle: never empty
                 pending = [k for k in pending if k not in wave]
                 todo = []
                 for k in wave:
@@ -100,6 +165,14 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         j.status, j.exit_code = "failed", None
                         j.reason = (f"not run: it reads the results of {failed[0].setup}, which failed "
                                     f"({failed[0].results_dir})")
+                        bar.advance(f"FAILED  {j.setup}: {j.reason}")
+                        continue
+                    if k in reread and replan(j, output_root).status != "failed":
+                        clash = [c for c in results_dir_clashes([(o.setup, o.results_dir) for o in plan if o is not j]
+                                                                + [(j.setup, j.results_dir)]) if c.path == j.setup]
+                        if clash:  # read only now: its results directory was not known at the start
+                            j.status, j.reason, j.exit_code = "failed", one_line(str(clash[0])), 2
+                    if j.status == "failed":
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
                     elif not force and up_to_date(j):
                         j.status, j.reason = "skipped", "up to date (same setup and input hashes)"
@@ -126,20 +199,6 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
                         for p in list(running):
                             p.send_signal(signal.SIGTERM)
                     raise
-    rec = summary_record(plan, time.perf_counter() - t0)
-    if spath is None:
-        click.echo(json.dumps(rec, indent=2))
-    else:
-        spath.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_write(spath) as fh:
-            json.dump(rec, fh, indent=2)
-            fh.write("\n")
-    v = ctx.find_root().obj.get("verbosity", 0)
-    if v >= 0:
-        click.echo(f"batch: {rec['ok']} ok, {rec['failed']} failed, {rec['skipped']} skipped of {rec['n_setups']} "
-                   f"in {rec['seconds']:.1f} s; summary {spath.resolve() if spath else 'on standard output'}", err=True)
-    if rec["failed"]:
-        ctx.exit(EXIT_SOME_FAILED)
 
 
 def _check_summary_path(spath: Path, plan) -> None:

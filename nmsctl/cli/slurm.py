@@ -70,8 +70,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
-    from nmsctl.batch import plan_jobs, producers, up_to_date
-    from nmsctl.check import check_name
+    from nmsctl.batch import plan_jobs, producers, redirected_reads, up_to_date
+    from nmsctl.check import check_name, results_dir_clashes
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import command_line
@@ -91,24 +91,26 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     if re.fullmatch(r"0+[KMGT]?", mem.strip(), re.I):
         issues.append(Issue(None, None, "--mem", f"{mem!r}: a task needs memory; write e.g. 2G"))
     plan = plan_jobs(setups, results_root)
-    for j in plan:
-        if j.status == "failed":
+    deps = producers(plan)
+    for i, j in enumerate(plan):
+        made = [plan[k] for k in deps[i] if plan[k].status != "failed"]
+        if j.status == "failed" and made:  # its calibrated model is made by a task of this array
+            issues.append(Issue(j.setup, None, None, f"cannot be read until {made[0].setup} has run ({j.reason}); "
+                                f"make two arrays: first `nmsctl slurm {made[0].setup} ...`, then this setup "
+                                "with `sbatch --dependency=afterok:<job id>`"))
+        elif j.status == "failed":
             issues.append(Issue(j.setup, None, None, j.reason))
         elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
             issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
-    seen = {}
-    for j in plan:
-        if j.results_dir in seen and j.status != "failed":
-            issues.append(Issue(j.setup, None, None, f"writes the same results directory {j.results_dir} as "
-                                f"{seen[j.results_dir]}; give the setups distinct names or results directories"))
-        seen.setdefault(j.results_dir, j.setup)
+    issues += results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed")
+    issues += redirected_reads(plan, "--results-root")
     if issues:
         raise InputError(issues)
     tasks = [j for j in plan if force or not up_to_date(j)]
     # array tasks run at the same time: a setup that reads what another task writes (a run of a
     # calibrated model) would read the old version, or be left out as up to date against it
-    for i, deps in producers(plan).items():
-        for k in deps:
+    for i, ks in deps.items():
+        for k in ks:
             if plan[k] in tasks:
                 issues.append(Issue(plan[i].setup, None, None,
                                     f"reads {plan[k].results_dir} (the results of {plan[k].setup}), which a task of "
@@ -139,7 +141,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     v = ctx.find_root().obj.get("verbosity", 0)
     script = SCRIPT.format(list_name="setups.tsv", command=command_line(), job_name=job_name, n=len(tasks),
                            parallel=min(max_parallel, len(tasks)), cpus=cpus, mem=mem, time=time_limit,
-                           logs=shlex.quote(str(jd / "logs")), extra=extra,
+                           # '%' starts a SLURM filename pattern (%j: the job id): doubled, it is a '%'
+                           logs=shlex.quote(str(jd / "logs").replace("%", "%%")), extra=extra,
                            list_path=shlex.quote(str(jd / "setups.tsv")), python=shlex.quote(sys.executable),
                            verbosity="-v " if v >= 1 else "")
     with results_transaction(jd, command="slurm", inputs=[j.setup for j in tasks], where="job folder") as stage:

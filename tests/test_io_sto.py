@@ -563,8 +563,25 @@ def test_motion_analysis_anc_reads_as_a_table(tmp_path):
     (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t2000\t1000\t2000"), r),
      ["emg.anc:7", "<Rate>", "different rates (1000, 2000 Hz)"]),
     (lambda h, r: (h.replace("Range\t5000\t2500\t2500\t\n", ""), r), ["Range row", "export the complete file"]),
+    # the header's channel count against the Name row (fewer labels than the data has columns too)
+    (lambda h, r: (h.replace("#Channels:\t3", "#Channels:\t5"), r),
+     ["emg.anc:2", "#Channels: 5", "Name row (line 6), which names 3 channels"]),
+    (lambda h, r: (h.replace("Name\tF1X\tSOL\tTA\t", "Name\tF1X\tSOL\t"), r),
+     ["emg.anc:2", "#Channels: 3", "Name row (line 6), which names 2 channels"]),
+    # the Rate row: one positive rate per channel, and the time column's
+    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t1000\t1000\t1000"), r),
+     ["emg.anc:7", "<Rate>", "1000 Hz", "time column", "2000 Hz"]),
+    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t0\t0\t0"), r), ["emg.anc:7", "<Rate>", "positive"]),
+    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t2000"), r),
+     ["emg.anc:7", "<Rate>", "1 rate(s) for 3 channels"]),
+    # Range before Rate is still a complete header: the Rate row is not reported missing
+    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000\t\nRange\t5000\t2500\t2500\t\n",
+                             "Range\t5000\t2500\t2500\t\nRate\t1000\t1000\t1000\t\n"), r),
+     ["emg.anc:8", "<Rate>", "1000 Hz"]),
 ])
 def test_motion_analysis_anc_problems_name_the_line(tmp_path, edit, needles):
+    """A bad value, rates that disagree (between channels, with the time column), missing rows or a
+    channel count that disagrees with the Name row: an error naming the line."""
     rows = ("0.000000\t1\t-197\t-350\t", "0.000500\t2\t-252\t-998\t", "0.001000\t3\t-310\t-1450\t")
     head, rows = edit(ANC_HEAD, rows)
     with pytest.raises(DataFileError) as exc:
@@ -591,32 +608,6 @@ def test_real_rajagopal_raw_anc_envelopes_match_opensims_processed_emg():
     # measured: 0.988-0.998 for nine channels, gluteus maximus 0.854 (README "Validation")
     assert min(v for k, v in r.items() if k != "gluteus_maximus") > 0.985, r
     assert r["gluteus_maximus"] == pytest.approx(0.854, abs=0.01), r
-
-
-@pytest.mark.parametrize("edit, needles", [
-    # the header's channel count against the Name row (fewer labels than the data has columns too)
-    (lambda h, r: (h.replace("#Channels:\t3", "#Channels:\t5"), r),
-     ["emg.anc:2", "#Channels: 5", "Name row (line 6), which names 3 channels"]),
-    (lambda h, r: (h.replace("Name\tF1X\tSOL\tTA\t", "Name\tF1X\tSOL\t"), r),
-     ["emg.anc:2", "#Channels: 3", "Name row (line 6), which names 2 channels"]),
-    # the Rate row: one positive rate per channel, and the time column's
-    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t1000\t1000\t1000"), r),
-     ["emg.anc:7", "<Rate>", "1000 Hz", "time column", "2000 Hz"]),
-    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t0\t0\t0"), r), ["emg.anc:7", "<Rate>", "positive"]),
-    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t2000"), r),
-     ["emg.anc:7", "<Rate>", "1 rate(s) for 3 channels"]),
-    # Range before Rate is still a complete header: the Rate row is not reported missing
-    (lambda h, r: (h.replace("Rate\t2000\t2000\t2000\t\nRange\t5000\t2500\t2500\t\n",
-                             "Range\t5000\t2500\t2500\t\nRate\t1000\t1000\t1000\t\n"), r),
-     ["emg.anc:8", "<Rate>", "1000 Hz"]),
-])
-def test_motion_analysis_anc_header_disagreeing_with_itself_or_the_data(tmp_path, edit, needles):
-    rows = ("0.000000\t1\t-197\t-350\t", "0.000500\t2\t-252\t-998\t", "0.001000\t3\t-310\t-1450\t")
-    head, rows = edit(ANC_HEAD, rows)
-    with pytest.raises(DataFileError) as exc:
-        read_table(_anc(tmp_path, head, rows))
-    for n in needles:
-        assert n in str(exc.value), str(exc.value)
 
 
 def test_motion_analysis_anc_header_rows_in_another_order_read_alike(tmp_path):

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from nmsctl._version import __version__
-from nmsctl.provenance import file_sha256
+from nmsctl.provenance import file_sha256, sources_sha256
 
 __all__ = ["Job", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
 
@@ -192,7 +192,7 @@ def one_line(text: str) -> str:
 def up_to_date(job: Job) -> bool:
     """True when ``job.results_dir/metrics.json`` (calibration.json for a calibration) was made from exactly this setup and these
     inputs (same SHA-256 of the setup and of every input file, same set of input files) by this
-    nmsctl version."""
+    nmsctl version and the same sources (:func:`~nmsctl.provenance.sources_sha256`)."""
     if job.results_dir is None:
         return False
     mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
@@ -205,6 +205,8 @@ def up_to_date(job: Job) -> bool:
         if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
             return False
         if prov.get("nmsctl_version") != __version__:  # made by another nmsctl: its results may differ
+            return False
+        if prov.get("nmsctl_sources_sha256") != sources_sha256():  # the same version, other code
             return False
     # not ours, hand-edited or damaged (not UTF-8, not an object, nested too deeply): run it again
     except (OSError, ValueError, AttributeError, TypeError, RecursionError):

@@ -20,6 +20,28 @@ def file_sha256(path) -> str:
     return h.hexdigest()
 
 
+_SOURCES_SHA256: str | None = None
+
+
+def sources_sha256() -> str:
+    """SHA-256 of this installation's Python sources (relative paths and contents, sorted).
+
+    The version number stays the same between development commits and local edits; the up-to-date
+    check of ``nmsctl batch``/``slurm`` compares this instead, so results made by other code are
+    made again. Computed once per process (about 1 MB of files).
+    """
+    global _SOURCES_SHA256
+    if _SOURCES_SHA256 is None:
+        root = Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0")
+            h.update(f.read_bytes())
+            h.update(b"\0")
+        _SOURCES_SHA256 = h.hexdigest()
+    return _SOURCES_SHA256
+
+
 def command_line() -> str:
     """The command line of this process, shell-quoted."""
     argv = list(sys.argv)
@@ -46,6 +68,7 @@ def provenance(setup_path, input_files=(), extra=None) -> dict[str, str]:
         "command": command_line(),
         "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "python": platform.python_version(),
+        "nmsctl_sources_sha256": sources_sha256(),
     }
     if setup_path is not None:
         rec["setup"] = str(Path(setup_path).resolve())

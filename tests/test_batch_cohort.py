@@ -276,3 +276,29 @@ def test_batch_says_a_setup_is_given_twice_and_a_pattern_matched_nothing(tmp_pat
     r = CliRunner().invoke(cli, ["batch", str(tmp_path / "X*.xml"), "--summary", str(tmp_path / "s.json")])
     reason = json.loads((tmp_path / "s.json").read_text())["setups"][0]["reason"]
     assert r.exit_code == 4 and "shell pattern that matched no file" in reason, reason
+
+
+def test_batch_reruns_results_made_by_other_code_of_the_same_version(tmp_path):
+    """The version stays 0.1.0 between development commits: results whose sources hash differs (or
+    that have none, from before the hash was recorded) are made again; the same code skips them."""
+    from nmsctl.provenance import sources_sha256
+
+    setup = _run(tmp_path / "S01.xml", tmp_path / "res" / "S01")
+    args = ["batch", str(setup), "--summary", str(tmp_path / "s.json")]
+    assert CliRunner().invoke(cli, args).exit_code == 0
+    mj = tmp_path / "res" / "S01" / "metrics.json"
+    metrics = json.loads(mj.read_text())
+    assert metrics["provenance"]["nmsctl_sources_sha256"] == sources_sha256()
+    r = CliRunner().invoke(cli, args)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (0, 1), summary
+    for edit in ("0" * 64, None):
+        metrics = json.loads(mj.read_text())
+        if edit is None:
+            del metrics["provenance"]["nmsctl_sources_sha256"]
+        else:
+            metrics["provenance"]["nmsctl_sources_sha256"] = edit
+        mj.write_text(json.dumps(metrics))
+        r = CliRunner().invoke(cli, args)
+        summary = json.loads((tmp_path / "s.json").read_text())
+        assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), (edit, summary)

@@ -286,18 +286,24 @@ def test_no_units_still_writes_valid_outputs(tmp_path, rng):
         assert json.loads(json.load(fh)["NUMBER_OF_MUS"]) == 0
 
 
-def test_two_grids_of_one_muscle_count_a_shared_unit_once(tmp_path):
-    """Two grids over one muscle decode the same motor units: the muscle's CST counts each once,
-    units.csv and decomposition.h5 say which unit repeats which, and a warning counts them."""
-    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
-                              f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>',
-                              f'<grid name="c" muscle="other"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>'],
-                   extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
+def _multi_grid_run(tmp_path, grids):
+    """Decompose ``grids`` (no JSON, no sources); (run result, units.csv, discharges.csv, results dir)."""
+    p = setup_file(tmp_path, grids, extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
     r = run(p)
     assert r.exit_code == 0, r.output
     out = tmp_path / "out"
     u = pd.read_csv(out / "units.csv", comment="#", keep_default_na=False)
     d = pd.read_csv(out / "discharges.csv", comment="#")
+    return r, u, d, out
+
+
+def test_two_grids_of_one_muscle_count_a_shared_unit_once(tmp_path):
+    """Two grids over one muscle decode the same motor units: the muscle's CST counts each once,
+    units.csv and decomposition.h5 say which unit repeats which, and a warning counts them."""
+    r, u, d, out = _multi_grid_run(tmp_path, [
+        f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+        f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>',
+        f'<grid name="c" muscle="other"><file>{EXAMPLE}</file><parameters><maxSources>16</maxSources></parameters></grid>'])
     a, b, c = (u[u.grid == g] for g in "abc")
     marked = u[u.duplicate_of != ""]
     # the same EMG: each of b's units is one of a's (b looked for fewer); of each pair the unit of
@@ -349,15 +355,10 @@ def test_grids_of_one_muscle_cropped_differently_keep_every_discharge_once(tmp_p
     """Grid 'b' covers 3-6 s of the record, grid 'a' all of it: a unit both found is compared where
     both recorded, and outside b's span the muscle's CST still counts a's copy of it (only a
     recorded there), so before 3 s the CST is grid a's discharges exactly."""
-    p = setup_file(tmp_path, [f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
-                              f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><timeRange start="3" end="6"/>'
-                              '<parameters><maxSources>24</maxSources></parameters></grid>'],
-                   extra="<writeOpenhdemg>false</writeOpenhdemg><writeSources>false</writeSources>")
-    r = run(p)
-    assert r.exit_code == 0, r.output
-    out = tmp_path / "out"
-    u = pd.read_csv(out / "units.csv", comment="#", keep_default_na=False)
-    d = pd.read_csv(out / "discharges.csv", comment="#")
+    r, u, d, out = _multi_grid_run(tmp_path, [
+        f'<grid name="a" muscle="ta"><file>{EXAMPLE}</file></grid>',
+        f'<grid name="b" muscle="ta"><file>{EXAMPLE}</file><timeRange start="3" end="6"/>'
+        '<parameters><maxSources>24</maxSources></parameters></grid>'])
     assert (u.duplicate_of != "").any()  # the example's units are under both grids
     t = read_table(out / "cst.sto")
     before = t.time < 3.0

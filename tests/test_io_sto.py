@@ -560,6 +560,8 @@ def test_motion_analysis_anc_reads_as_a_table(tmp_path):
 @pytest.mark.parametrize("edit, needles", [
     # a bad value names its line (the header's three extra rows counted)
     (lambda h, r: (h, (r[0], "0.000500\t2\tx\t-998\t", r[2])), ["emg.anc:10", "column 'SOL'"]),
+    (lambda h, r: (h, (r[0], "0.000500\t2\tnan\t-998\t", r[2])), ["emg.anc:10", "column 'SOL'"]),
+    (lambda h, r: (h, (r[0], r[1], "0.001000\t3\t-310\tinf\t")), ["emg.anc:11", "column 'TA'"]),
     (lambda h, r: (h.replace("Rate\t2000\t2000\t2000", "Rate\t2000\t1000\t2000"), r),
      ["emg.anc:7", "<Rate>", "different rates (1000, 2000 Hz)"]),
     (lambda h, r: (h.replace("Range\t5000\t2500\t2500\t\n", ""), r), ["Range row", "export the complete file"]),

@@ -5,7 +5,7 @@
 Runs ``setups/walk_rajagopal2016_uncalibrated.xml`` (one gait cycle, the 18 right-leg MTUs of
 ``models/rajagopal2016_knee_ankle_hip_r.xml`` that the 10 EMG channels drive, elastic tendon) with
 the model's force-velocity curve as imported (kappa 1), with its deviation from 1 halved
-(kappa 0.5, docs/calibration-rounds.md "Round 8") and removed (kappa 0; the imported damping is kept). Per DOF:
+(kappa 0.5, docs/calibration.md "Round 8") and removed (kappa 0; the imported damping is kept). Per DOF:
 
 - ``r2``, ``rmse``: the predicted moment against OpenSim's inverse dynamics, as ``nmsctl run``
   scores it;

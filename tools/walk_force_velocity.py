@@ -1,4 +1,4 @@
-"""walk36 <-> walk45 with the force-velocity deviation scaled (docs/calibration-rounds.md "Round 8", checked afterwards).
+"""walk36 <-> walk45 with the force-velocity deviation scaled (docs/calibration.md "Round 8", checked afterwards).
 
     python tools/walk_force_velocity.py          # about 1 min on 2 shared cores; needs ../shared/data
 

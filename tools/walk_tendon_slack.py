@@ -1,4 +1,4 @@
-"""walk36 <-> walk45 with the tendon slack lengths narrowed or fixed (docs/calibration-rounds.md "Rounds 10-11").
+"""walk36 <-> walk45 with the tendon slack lengths narrowed or fixed (docs/calibration.md "Rounds 10-11").
 
     python tools/walk_tendon_slack.py      # about 30 s; needs ../shared/data
 

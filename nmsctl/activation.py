@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from scipy.signal import lfilter
 
 __all__ = [
     "filter_coefficients",
@@ -222,6 +221,10 @@ def twitch_response(excitation, c1, c2, delay, *, clip=True, initial="steady"):
         return np.zeros(lead + (0, m))
     # Time on the last axis keeps every filtered series contiguous in memory.
     xd = _delayed(x, np.broadcast_to(delay, shape).reshape(-1, m))  # (K*m, n)
+
+    # scipy.signal is imported here, not at module level: it alone costs ~0.5 s of start-up
+    # (`nmsctl run --check` never filters).
+    from scipy.signal import lfilter
 
     # Batch the columns that share a filter: one lfilter call per distinct (c1, c2).
     pairs = np.stack([c1f.reshape(-1), c2f.reshape(-1)], axis=1)

@@ -19,7 +19,6 @@ import difflib
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from scipy.signal import butter, convolve, sosfiltfilt
 
 from nmsctl.activation import _check_range
 
@@ -272,6 +271,9 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
                 f"0 < low < high < fs/2 = {nyq:g} Hz (fs = {fs:g} Hz)"
             )
 
+    # Imported here: scipy.signal costs ~0.5 s at start-up and most commands never filter.
+    from scipy.signal import butter, sosfiltfilt
+
     def zero_lag(sos, y, what):
         try:
             return sosfiltfilt(sos, y, axis=0)
@@ -382,6 +384,8 @@ def _smooth(cst: np.ndarray, fs: float, window_s: float) -> np.ndarray:
     w /= w.sum()
     # Symmetric kernel + 'same' alignment = no phase shift (odd lengths exactly centred).
     # 'same' keeps the input length even when the window is longer than the record.
+    from scipy.signal import convolve  # lazy: start-up time (see emg_envelope)
+
     return convolve(cst, w[:, None], mode="same")
 
 

@@ -12,7 +12,7 @@ from nmsctl.activation import twitch_response, twitch_response_ceinms09
 from nmsctl.cli.main import cli
 from nmsctl.errors import SetupError
 from nmsctl.io.ceinms_outputs import read_ceinms_outputs
-from nmsctl.mtu.curves import fmm_coefficients
+from nmsctl.mtu.fmm import fmm_coefficients
 from nmsctl.mtu.dynamics import MTUParameters, solve_stiff
 from nmsctl.setup.run_xml import read_run_setup
 

@@ -19,6 +19,7 @@ from nmsctl.mtu.curves import (
     CurveSet,
     DeGrooteFregly2016Curves,
     Thelen2003Curves,
+    analytic_curve_set,
     analytic_curves,
 )
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
@@ -53,7 +54,7 @@ def test_hermite_tables_match_the_exact_curves(name, rng):
 
 def test_curve_tables_keep_kinks_exact():
     th = analytic_curves("thelen2003")
-    cs = th.curve_set()
+    cs = analytic_curve_set(th)
     # passive: zero up to l = 1, then rising; tendon: zero up to zero strain; fv kink at v = 0
     assert cs.passive_force_length(np.array([0.3, 0.9, 1.0])) == pytest.approx([0, 0, 0], abs=1e-15)
     assert cs.passive_force_length.derivative(1.0 - 1e-9) == pytest.approx(0.0, abs=1e-12)

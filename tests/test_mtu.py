@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from nmsctl.mtu.curves import (GRID_MIN_KNOTS, Curve, CurveSet, fmm_eval, fmm_eval_both_hint,
-                               VECTOR_TABLE_MAX_CELLS, vector_table, vector_table_eval,
-                               fmm_eval_deriv, fmm_locate, table_eval_both, table_locate)
+from nmsctl.mtu.curves import Curve, CurveSet
+from nmsctl.mtu.fmm import fmm_eval, fmm_eval_both_hint, fmm_eval_deriv, fmm_locate
+from nmsctl.mtu.tables import (GRID_MIN_KNOTS, VECTOR_TABLE_MAX_CELLS, table_eval_both, table_locate,
+                               vector_table, vector_table_eval)
 from nmsctl.mtu.dynamics import (
     MTUParameters,
     fibre_velocity_from_history,

@@ -733,7 +733,7 @@ def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
     code = ("import numba, numpy as np\n"
             "import nmsctl\n"
             "from numba.core import config\n"
-            "from nmsctl.mtu.dynamics import _stiff_x_kernel\n"
+            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
             "out = np.empty((1, 3))\n"
             "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
             "print(config.CACHE_DIR)\n")
@@ -757,7 +757,7 @@ def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
     src = os.path.abspath(os.path.dirname(nmsctl.mtu.__file__))
     sub = tmp_path / f"mtu_{hashlib.sha1(src.encode()).hexdigest()}"
     sub.mkdir()
-    (sub / "dynamics._solve-10.py311.nbi").write_bytes(b"")
+    (sub / "kernels._equilibrium_kernel-419.py311.nbi").write_bytes(b"")
     assert common.kernels_cached()
 
 

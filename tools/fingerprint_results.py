@@ -40,7 +40,11 @@ def _hash_h5(path: Path) -> dict[str, str]:
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset):
             data = obj[()]
-            raw = data.tobytes() if hasattr(data, "tobytes") else repr(data).encode()
+            if getattr(data, "dtype", None) is not None and data.dtype.kind in "OSU":
+                # strings: their text (an object array's bytes are pointers)
+                raw = json.dumps([v.decode() if isinstance(v, bytes) else str(v) for v in data.ravel()]).encode()
+            else:
+                raw = data.tobytes() if hasattr(data, "tobytes") else repr(data).encode()
             out[f"{path.name}:{name}"] = hashlib.sha256(raw).hexdigest()
 
     with h5py.File(path, "r") as f:

@@ -139,7 +139,7 @@ def kernels_cached() -> bool:
     # numba's layout for a user cache directory: <folder name>_<sha1 of the source folder>
     hashed = f"{os.path.basename(src_dir)}_{hashlib.sha1(src_dir.encode()).hexdigest()}"
     mirrored = os.path.splitdrive(src_dir)[1].lstrip(os.sep)  # older numba versions
-    return any(glob.glob(os.path.join(cache, sub, "dynamics.*.nbi")) for sub in (hashed, mirrored))
+    return any(glob.glob(os.path.join(cache, sub, "kernels.*.nbi")) for sub in (hashed, mirrored))
 
 
 def announce_compilation(ctx: click.Context) -> None:

@@ -25,6 +25,8 @@ def cli(ctx, verbose, quiet):
     nmsctl slurm SETUP.xml ... -o jobs/    a SLURM job array, one task per setup
     nmsctl import-osim MODEL.osim --dofs ... -o model.xml   OpenSim model -> nmsctl model
     nmsctl import-ceinms-rt SUBJECT.xml --splines DIR -o model.xml
+    nmsctl analyze units|coherence|synergies|twitch ...   motor-unit analyses
+    nmsctl warmup                compile and cache the numerical kernels (once per machine)
     """
     verbosity = -1 if quiet else verbose
     ctx.obj = {"verbosity": verbosity}
@@ -53,3 +55,6 @@ cli.add_command(import_ceinms_rt)
 from nmsctl.cli.analyze import analyze  # noqa: E402
 
 cli.add_command(analyze)
+from nmsctl.cli.warmup import warmup  # noqa: E402
+
+cli.add_command(warmup)

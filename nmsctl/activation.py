@@ -675,27 +675,38 @@ def motor_unit_twitch_parameters(thresholds, *, exponent: float = 1.0, force_ran
                                  contraction_time_range: float = 3.0, longest_contraction_time_s: float = 0.090):
     """Twitch force and contraction time of each unit from its recruitment threshold.
 
-    Size principle: a unit's peak twitch force relative to the lowest-threshold unit is
-    ``P = (RT / RT_min) ** exponent``. With thresholds measured on a *force* channel the
-    relation is about linear (Milner-Brown, Stein & Yemm 1973, J Physiol 230:359: twitch
-    tension proportional to recruitment force), the default ``exponent = 1``; with thresholds
-    on the *excitation* scale of Fuglevand, Winter & Patla (1993, J Neurophysiol 70:2470)
-    it is ``ln RP / ln RR = ln 100 / ln 30 = 1.354``. The contraction time follows Fuglevand
-    et al.: ``T = TL * P ** (-1 / log_RT(RP))`` (larger units are faster), RP = ``force_range``,
-    RT = ``contraction_time_range``, TL = ``longest_contraction_time_s``. ``P`` spans at most
-    ``force_range``: thresholds below ``max / force_range ** (1 / exponent)`` are raised to
-    it (the bottom of the pool; e.g. the first unit, recruited at zero force).
+    Convention (Fuglevand, Winter & Patla 1993, J Neurophysiol 70:2470): the twitch forces of
+    a pool in recruitment order are ``P_i = exp(b i)``, ``b = ln(RP) / n``: they are counted
+    from the *smallest* unit (``P ~ 1``) and span ``RP`` = ``force_range`` over the whole
+    pool. Decoded units are a sample of the pool recorded at a submaximal force, so their
+    largest unit is not the pool's largest: the lowest decoded threshold is taken as the bottom
+    of the pool and, by the size principle,
+
+        ``P = (RT / RT_min) ** exponent``
+
+    (1 for the lowest-threshold unit). With thresholds on a *force* channel the relation is
+    about linear (Milner-Brown, Stein & Yemm 1973, J Physiol 230:359: twitch tension
+    proportional to recruitment force), the default ``exponent = 1``; with thresholds on
+    Fuglevand et al.'s *excitation* scale ``RTE_i = exp(a i)``, ``a = ln(RR) / n``, it is
+    ``ln RP / ln RR = ln 100 / ln 30 = 1.354``, which gives their ``P_i / P_1`` exactly.
+    ``P`` spans at most ``force_range``: when the thresholds span more than
+    ``force_range ** (1 / exponent)`` (e.g. a unit recruited at zero force), those below
+    ``RT_max / force_range ** (1 / exponent)`` are raised to it, i.e. ``RT_min`` in the formula
+    is ``max(RT_min, RT_max / force_range ** (1 / exponent))``. The contraction time follows
+    Fuglevand et al.: ``T = TL * (1 / P) ** (1 / log_RT(RP))`` (larger units are faster),
+    RT = ``contraction_time_range``, TL = ``longest_contraction_time_s`` (the smallest unit's).
 
     Parameters
     ----------
     thresholds : array_like, shape (n_units,)
         Recruitment thresholds (>= 0, the largest > 0; any unit, e.g. % of the maximal force).
     exponent, force_range, contraction_time_range, longest_contraction_time_s : float
+        ``force_range`` > 1, ``contraction_time_range`` >= 1.
 
     Returns
     -------
     peak_force : ndarray, shape (n_units,)
-        Relative twitch force (1 at the bottom of the pool).
+        Relative twitch force (1 at the lowest threshold, at most ``force_range``).
     contraction_time_s : ndarray, shape (n_units,)
     """
     rt = _check_range("thresholds", thresholds, 0.0, None, lo_closed=True)
@@ -703,8 +714,18 @@ def motor_unit_twitch_parameters(thresholds, *, exponent: float = 1.0, force_ran
     if rt.max() <= 0:
         raise ValueError("every threshold is 0; thresholds must be on a scale where the last unit is > 0")
     exponent = float(_check_range("exponent", exponent, 0.0, None))
-    floor = rt.max() / force_range ** (1.0 / exponent)
-    P = (np.maximum(rt, floor) / floor) ** exponent
+    force_range = float(_check_range("force_range", force_range, 1.0, None))
+    contraction_time_range = float(_check_range("contraction_time_range", contraction_time_range, 1.0, None,
+                                                lo_closed=True))
+    # in logs (ratio ** exponent and force_range ** (1 / exponent) may overflow a float)
+    log_rt = np.full(rt.shape, -np.inf)
+    np.log(rt, out=log_rt, where=rt > 0)
+    log_range = np.log(force_range)
+    if rt.min() > 0 and exponent * (log_rt.max() - log_rt.min()) <= log_range:
+        log_p = exponent * (log_rt - log_rt.min())  # 0 (P = 1) at the lowest threshold
+    else:  # the bottom raised to RT_max / force_range ** (1 / exponent)
+        log_p = np.maximum(exponent * (log_rt - log_rt.max()) + log_range, 0.0)
+    P = np.exp(log_p)
     T = longest_contraction_time_s * P ** (-np.log(contraction_time_range) / np.log(force_range))
     return P, T
 

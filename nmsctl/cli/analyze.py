@@ -285,7 +285,7 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
 @click.option("--properties", type=click.Path(dir_okay=False, exists=True), required=True,
               help="unit_properties.csv of `nmsctl analyze units` (recruitment thresholds rt_pct_max).")
 @click.option("--exponent", type=FiniteFloat(min=0, min_open=True), default=1.0, show_default=True,
-              help="Twitch force = threshold ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
+              help="Twitch force = (threshold / lowest threshold) ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
 @click.option("--no-saturation", is_flag=True, help="No Fuglevand rate saturation of the twitches.")
 @click.pass_context
 @error_boundary

@@ -9,6 +9,9 @@ rate ``IDR_k = 1 / ISI_k``):
   i.e. of the first / last ``n_rec`` discharges (openhdemg's ``DR_rec``/``DR_derec``, n = 4).
 * ``rate_plateau_hz``, ``cov_isi_plateau_pct``: intervals whose two discharges both lie in the
   plateau (steady-state) window.
+* ``rate_steady_hz``, ``cov_isi_steady_pct``: the same over the intervals of steady firing: the
+  plateau's when a plateau is known, otherwise the intervals shorter than ``STEADY_MAX_ISI_S``
+  (0.5 s; longer ones are pauses between bursts, as in ``nmsctl decompose``'s ``cov_isi``).
 * ``cov_isi_all_pct``: 100 * sd(ISI) / mean(ISI), sample standard deviation (ddof = 1), as
   openhdemg's ``COVisi``.
 * ``rt_abs`` / ``dert_abs``: the force channel at the first / last discharge (mean over
@@ -26,6 +29,14 @@ rate ``IDR_k = 1 / ISI_k``):
   channels correlated >= ``min_corr`` with delays of one sign, 2-10 m/s); ``cv_m_s`` is
   IED / delay.
 
+Times (``first_s``, ``last_s``, ``plateau_start_s``, ``plateau_end_s``) are on the file's time
+base: ``(sample + start_sample) / fs``, with the discharges, force, EMG and sources counted from
+the record's first sample and ``start_sample`` the file sample of that first sample (as
+``discharges.csv`` and ``cst.sto`` of ``nmsctl decompose``).
+
+``missing`` says, per unit, why a value is empty (e.g. ``rt_*, dert_*: no force channel``);
+``flags`` names the criteria of :data:`FLAG_CRITERIA` a unit fails (see :func:`unit_flags`).
+
 Everything is vectorised over time; the loops are over units and channels only.
 """
 from __future__ import annotations
@@ -34,7 +45,8 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import butter, sosfiltfilt
 
-__all__ = ["discharge_properties", "spike_triggered_average", "muap_properties", "double_differential",
+__all__ = ["FLAG_CRITERIA", "STEADY_MAX_ISI_S", "unit_flags", "discharge_properties", "spike_triggered_average",
+           "muap_properties", "double_differential",
            "conduction_velocity", "plateau_from_force", "unit_properties", "bandpass_emg", "source_lag",
            "centroid_silhouette", "mle_delay"]
 
@@ -72,14 +84,68 @@ def plateau_from_force(force, fs: float, *, fraction: float = 0.9, smooth_s: flo
     return int(starts[k]), int(ends[k])
 
 
+#: Intervals of steady firing when no plateau is known: shorter than this (s); longer ones are
+#: pauses between bursts (the same bound as ``nmsctl decompose``'s ``cov_isi``/``mean_rate_hz``).
+STEADY_MAX_ISI_S = 0.5
+
+#: Criteria of an implausible unit: flag name -> (column, test, threshold, why). A flag is raised
+#: only where the value exists (a missing value flags nothing; ``missing`` says why it is missing).
+FLAG_CRITERIA = {
+    "few_discharges": ("n_discharges", "<", 30,
+                       "fewer than 30 discharges: rates and variability of fewer than 30 intervals are "
+                       "imprecise (standard error of the CoV ~ CoV / sqrt(2 (n - 1)) > 13 % of it)"),
+    "irregular": ("cov_isi_steady_pct", ">", 50.0,
+                  "CoV of the inter-discharge intervals of steady firing above 50 %: steady firing "
+                  "varies by 10-30 % (up to ~40 % just above recruitment; Moritz et al. 2005); "
+                  "more means missed or spurious discharges (Del Vecchio et al. 2020)"),
+    "rate_low": ("rate_steady_hz", "<", 4.0,
+                 "mean rate of steady firing below 4 Hz: human motor units do not discharge "
+                 "repetitively that slowly (missed discharges)"),
+    "rate_high": ("rate_steady_hz", ">", 50.0,
+                  "mean rate of steady firing above 50 Hz: beyond the steady rates of voluntary "
+                  "contractions (spurious discharges, or two units merged)"),
+    "low_sil": ("sil_centroid", "<", 0.9,
+                "SIL (Negro et al. 2016's definition, as openhdemg's compute_sil) below their acceptance "
+                "threshold of 0.9"),
+}
+
+
+def unit_flags(values) -> list[str]:
+    """Names of the :data:`FLAG_CRITERIA` each unit fails, ``";"``-joined (``""`` for none).
+
+    Parameters
+    ----------
+    values : mapping of str to array_like
+        Per-unit columns named as in :data:`FLAG_CRITERIA` (``n_discharges``,
+        ``cov_isi_steady_pct``, ``rate_steady_hz``, ``sil_centroid``); an absent column or a NaN
+        value raises no flag.
+
+    Returns
+    -------
+    list of str
+        One entry per unit.
+    """
+    n = len(next(iter(values.values()))) if values else 0
+    out = [[] for _ in range(n)]
+    for name, (column, op, limit, _) in FLAG_CRITERIA.items():
+        if column not in values:
+            continue
+        v = np.asarray(values[column], dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            hit = v < limit if op == "<" else v > limit
+        for k in np.flatnonzero(hit & np.isfinite(v)):
+            out[k].append(name)
+    return [";".join(f) for f in out]
+
+
 def discharge_properties(discharges, fs: float, *, force=None, mvc=None, plateau=None, n_rec: int = 4,
-                         n_firings: int = 1, max_isi_s: float | None = None):
+                         n_firings: int = 1, max_isi_s: float | None = None, start_sample: int = 0):
     """Discharge-rate, variability and threshold properties per unit.
 
     Parameters
     ----------
     discharges : sequence of 1-D int arrays
-        Discharge samples per unit.
+        Discharge samples per unit, counted from the record's first sample (that of ``force``).
     fs : float
         Sampling rate (Hz).
     force : array_like, shape (n_samples,), optional
@@ -87,13 +153,17 @@ def discharge_properties(discharges, fs: float, *, force=None, mvc=None, plateau
     mvc : float, optional
         Value that is 100 % for the relative thresholds; default the maximum of ``force``.
     plateau : (int, int), optional
-        First and last sample of the steady state (plateau values are NaN without it).
+        First and last sample of the steady state, counted like ``discharges`` (plateau values
+        are NaN without it).
     n_rec : int
         Discharges at recruitment / de-recruitment for the rates there (openhdemg: 4).
     n_firings : int
         Discharges averaged for the thresholds (openhdemg: 1).
     max_isi_s : float, optional
         Longer intervals are pauses, left out of ``rate_all_hz`` and ``cov_isi_all_pct``.
+    start_sample : int
+        File sample of the record's first sample: ``first_s``/``last_s`` are
+        ``(sample + start_sample) / fs``, the file's time base.
 
     Returns
     -------
@@ -104,7 +174,8 @@ def discharge_properties(discharges, fs: float, *, force=None, mvc=None, plateau
     units = _as_units(discharges)
     n_u = len(units)
     keys = ["n_discharges", "first_s", "last_s", "rate_all_hz", "rate_rec_hz", "rate_derec_hz", "rate_plateau_hz",
-            "cov_isi_all_pct", "cov_isi_plateau_pct", "rt_abs", "dert_abs", "rt_pct_max", "dert_pct_max"]
+            "cov_isi_all_pct", "cov_isi_plateau_pct", "rate_steady_hz", "cov_isi_steady_pct", "rt_abs", "dert_abs",
+            "rt_pct_max", "dert_pct_max"]
     out = {k: np.full(n_u, np.nan) for k in keys}
     f = None if force is None else np.asarray(force, dtype=np.float64)
     if f is not None:
@@ -113,7 +184,7 @@ def discharge_properties(discharges, fs: float, *, force=None, mvc=None, plateau
         out["n_discharges"][i] = len(d)
         if not len(d):
             continue
-        out["first_s"][i], out["last_s"][i] = d[0] / fs, d[-1] / fs
+        out["first_s"][i], out["last_s"][i] = (d[0] + start_sample) / fs, (d[-1] + start_sample) / fs
         isi = np.diff(d) / fs
         use = isi <= max_isi_s if max_isi_s is not None else np.ones(len(isi), bool)
         if use.sum() >= 1:
@@ -125,11 +196,17 @@ def discharge_properties(discharges, fs: float, *, force=None, mvc=None, plateau
             out["rate_derec_hz"][i] = np.mean(1.0 / isi[-(n_rec - 1):])
         if plateau is not None:
             a, b = plateau
-            inside = (d[:-1] >= a) & (d[1:] <= b)
-            if inside.sum() >= 1:
-                out["rate_plateau_hz"][i] = np.mean(1.0 / isi[inside])
-            if inside.sum() >= 2:
-                out["cov_isi_plateau_pct"][i] = 100.0 * np.std(isi[inside], ddof=1) / np.mean(isi[inside])
+            steady = (d[:-1] >= a) & (d[1:] <= b)
+            if steady.sum() >= 1:
+                out["rate_plateau_hz"][i] = np.mean(1.0 / isi[steady])
+            if steady.sum() >= 2:
+                out["cov_isi_plateau_pct"][i] = 100.0 * np.std(isi[steady], ddof=1) / np.mean(isi[steady])
+        else:
+            steady = isi < STEADY_MAX_ISI_S
+        if steady.sum() >= 1:
+            out["rate_steady_hz"][i] = np.mean(1.0 / isi[steady])
+        if steady.sum() >= 2:
+            out["cov_isi_steady_pct"][i] = 100.0 * np.std(isi[steady], ddof=1) / np.mean(isi[steady])
         if f is not None:
             ok = d[(d >= 0) & (d < len(f))]
             if len(ok):
@@ -407,21 +484,28 @@ def centroid_silhouette(source, discharges) -> float:
     return (b - w) / max(w, b) if max(w, b) > 0 else np.nan
 
 
+_MUAP_KEYS = ("p2p_max_uv", "p2p_mean_uv", "peak_channel", "peak_row", "peak_column", "centroid_row_mm",
+              "centroid_column_mm")
+_CV_KEYS = ("cv_m_s", "cv_line", "cv_channels", "cv_corr")
+_SOURCE_KEYS = ("source_lag", "sil", "sil_centroid", "pnr_db")
+
+
 def unit_properties(discharges, fs: float, *, emg=None, grid=None, force=None, mvc=None, plateau=None,
                     sources=None, fibre_axis: int = 0, max_isi_s: float | None = None, n_rec: int = 4,
                     template_half_width_s: float = 0.025, band=(20.0, 500.0), channel_mask=None,
-                    min_distance_s: float = 0.02):
+                    min_distance_s: float = 0.02, start_sample: int = 0):
     """All properties of a set of units, one row per unit.
 
     Parameters
     ----------
     discharges : sequence of 1-D int arrays
+        Samples counted from the record's first sample (that of ``emg``, ``force``, ``sources``).
     fs : float
     emg : array_like, shape (n_samples, n_channels), optional
         Raw EMG of the grid; MUAP and conduction-velocity columns are NaN without it.
     grid : GridLayout, optional
-    force, mvc, plateau, max_isi_s, n_rec
-        See :func:`discharge_properties`.
+    force, mvc, plateau, max_isi_s, n_rec, start_sample
+        See :func:`discharge_properties` (``plateau`` in samples counted like ``discharges``).
     sources : array_like, shape (n_units, n_samples), optional
         Separated sources (innervation pulse trains): SIL (``s|s|`` peaks, as the
         decomposition's), ``sil_centroid`` (openhdemg's definition) and PNR are computed on
@@ -438,13 +522,17 @@ def unit_properties(discharges, fs: float, *, emg=None, grid=None, force=None, m
     Returns
     -------
     pandas.DataFrame
-        One row per unit (index ``unit``); the MUAP templates are in ``.attrs["templates"]``.
+        One row per unit (index ``unit``), every column of the module docstring whatever the
+        inputs (NaN where a value cannot be computed, with the reason in ``missing``), the
+        plateau in file time (``plateau_start_s``, ``plateau_end_s``), ``flags``
+        (:func:`unit_flags`). The MUAP templates are in ``.attrs["templates"]``.
     """
     import pandas as pd
 
     props = discharge_properties(discharges, fs, force=force, mvc=mvc, plateau=plateau, n_rec=n_rec,
-                                 max_isi_s=max_isi_s)
+                                 max_isi_s=max_isi_s, start_sample=start_sample)
     n_u = len(discharges)
+    props.update({k: np.full(n_u, np.nan) for k in _MUAP_KEYS + _CV_KEYS + _SOURCE_KEYS})
     templates = None
     if emg is not None:
         x = bandpass_emg(emg, fs, band)
@@ -453,7 +541,7 @@ def unit_properties(discharges, fs: float, *, emg=None, grid=None, force=None, m
         templates = spike_triggered_average(x, discharges, fs, half_width_s=template_half_width_s)
         props.update(muap_properties(templates, grid, channel_mask=channel_mask))
         cvs = [conduction_velocity(templates[k], grid, fs, fibre_axis=fibre_axis) for k in range(n_u)]
-        for key in ("cv_m_s", "cv_line", "cv_channels", "cv_corr"):
+        for key in _CV_KEYS:
             props[key] = np.array([c[key] for c in cvs], dtype=np.float64)
     if sources is not None:
         from nmsctl.decomposition.spikes import pulse_to_noise_ratio, spike_silhouette
@@ -465,13 +553,66 @@ def unit_properties(discharges, fs: float, *, emg=None, grid=None, force=None, m
             lag = source_lag(S[k], d, int(round(0.01 * fs))) if len(d) else 0
             d = d + lag
             d = d[(d >= 0) & (d < S.shape[1])]
-            cols["source_lag"].append(lag)
+            cols["source_lag"].append(lag if len(d) else np.nan)
             cols["sil"].append(spike_silhouette(S[k], d, md) if len(d) else np.nan)
             cols["sil_centroid"].append(centroid_silhouette(S[k], d) if len(d) else np.nan)
             cols["pnr_db"].append(pulse_to_noise_ratio(S[k], d) if len(d) else np.nan)
         props.update({k: np.asarray(v, dtype=np.float64) for k, v in cols.items()})
+    pl = (np.nan, np.nan) if plateau is None else ((plateau[0] + start_sample) / fs, (plateau[1] + start_sample) / fs)
+    props["plateau_start_s"], props["plateau_end_s"] = np.full(n_u, pl[0]), np.full(n_u, pl[1])
     df = pd.DataFrame(props)
     df.index.name = "unit"
     df["n_discharges"] = df["n_discharges"].astype(int)
+    df["missing"] = _missing_reasons(df, force=force is not None, plateau=plateau is not None, emg=emg is not None,
+                                     grid=grid, sources=sources is not None, max_isi_s=max_isi_s, n_rec=n_rec,
+                                     half_width_s=template_half_width_s)
+    df["flags"] = unit_flags({c: df[c].to_numpy() for c, _, _, _ in FLAG_CRITERIA.values()})
     df.attrs["templates"] = templates
     return df
+
+
+def _missing_reasons(df, *, force, plateau, emg, grid, sources, max_isi_s, n_rec, half_width_s) -> list[str]:
+    """Per unit, ``"columns: reason"`` for every group of empty values, ``"; "``-joined."""
+    groups = []  # (columns, label, reason when the input is absent or a per-unit reason function)
+    nd = df["n_discharges"].to_numpy()
+    groups.append((["rate_all_hz"], "rate_all_hz",
+                   lambda k: "no interval up to max_isi_s" if max_isi_s is not None and nd[k] >= 2
+                   else "fewer than 2 discharges"))
+    groups.append((["cov_isi_all_pct"], "cov_isi_all_pct",
+                   lambda k: "fewer than 2 intervals up to max_isi_s" if max_isi_s is not None and nd[k] >= 3
+                   else "fewer than 3 discharges"))
+    groups.append((["rate_rec_hz", "rate_derec_hz"], "rate_rec_hz, rate_derec_hz",
+                   lambda k: f"fewer than {n_rec} discharges"))
+    steady = "in the plateau" if plateau else f"in intervals shorter than {STEADY_MAX_ISI_S:g} s"
+    groups.append((["rate_steady_hz"], "rate_steady_hz", lambda k: f"no interval {steady}"))
+    groups.append((["cov_isi_steady_pct"], "cov_isi_steady_pct", lambda k: f"fewer than 2 intervals {steady}"))
+    if plateau:
+        groups.append((["rate_plateau_hz"], "rate_plateau_hz", lambda k: "no interval in the plateau"))
+        groups.append((["cov_isi_plateau_pct"], "cov_isi_plateau_pct",
+                       lambda k: "fewer than 2 intervals in the plateau"))
+    else:
+        groups.append((["rate_plateau_hz", "cov_isi_plateau_pct", "plateau_start_s", "plateau_end_s"],
+                       "rate_plateau_hz, cov_isi_plateau_pct, plateau_*", "no force channel and no plateau given"))
+    groups.append((["rt_abs", "dert_abs", "rt_pct_max", "dert_pct_max"], "rt_*, dert_*",
+                   "no force channel" if not force else (lambda k: "no discharge inside the force record")))
+    groups.append((["p2p_max_uv", "p2p_mean_uv", "peak_channel", "centroid_row_mm", "centroid_column_mm"],
+                   "p2p_*, peak_channel, centroid_*", "no EMG" if not emg else
+                   (lambda k: f"no discharge {half_width_s * 1000:g} ms inside the record's ends")))
+    groups.append((["peak_row", "peak_column"], "peak_row, peak_column", "no EMG" if not emg else
+                   "no grid layout" if grid is None else (lambda k: "peak channel not on the grid layout")))
+    no_cv = ("no EMG" if not emg else "no grid layout" if grid is None else
+             "no inter-electrode distance" if not getattr(grid, "ied_mm", None) else
+             (lambda k: "no propagating run of 3 double-differential channels (2-10 m/s)"))
+    groups.append((list(_CV_KEYS), "cv_*", no_cv))
+    groups.append((list(_SOURCE_KEYS), "source_lag, sil, sil_centroid, pnr_db",
+                   "no sources" if not sources else (lambda k: "no discharge inside the sources")))
+    out = []
+    for k in range(len(df)):
+        parts = []
+        for cols, label, why in groups:
+            empty = [c for c in cols if not np.isfinite(df[c].iat[k])]
+            if empty:
+                text = why(k) if callable(why) else why
+                parts.append(f"{label if len(empty) == len(cols) else ', '.join(empty)}: {text}")
+        out.append("; ".join(parts))
+    return out

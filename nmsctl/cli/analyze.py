@@ -97,18 +97,19 @@ def analyze():
 @error_boundary
 def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, max_isi):
     """Per-unit properties: unit_properties.csv and muap_templates.h5."""
-    import h5py
     import numpy as np
     import pandas as pd
 
     from nmsctl.analysis.units import plateau_from_force, unit_properties
-    from nmsctl.io.analysis_io import write_csv
+    from nmsctl.errors import SetupError
+    from nmsctl.io.analysis_io import write_csv, write_muap_templates
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.emg import GridLayout
     from nmsctl.provenance import provenance
 
     pl_s = _range(plateau, "--plateau")
     sets, recs, inputs = _unit_sets(decomposition, emg, reference)
+    plateaus = _plateau_samples(ctx, sets, pl_s)
     prov = provenance(None, inputs, {"command_kind": "analyze units"})
     frames, templates = [], {}
     for s in sets:
@@ -117,35 +118,124 @@ def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, 
         force = None if rec is None or rec.force is None else rec.force[a:a + s.n_samples]
         grid = GridLayout(np.asarray(s.grid_layout), s.ied_mm) if s.grid_layout is not None else (
             rec.grid if rec is not None else None)
-        if pl_s is not None:
-            pl = (int(pl_s[0] * s.fs) - a, int(pl_s[1] * s.fs) - a)
+        if plateaus[s.name] is not None:
+            pl = plateaus[s.name]
         elif force is not None:
             pl = plateau_from_force(force, s.fs)
         else:
             pl = None
+        if force is not None and mvc is None and not np.max(force) > 0:
+            raise SetupError.at(None, None, "--mvc", f"the force channel's maximum over the record of grid '{s.name}' "
+                                f"is {np.max(force):g} (not > 0): thresholds are % of it; give the MVC (--mvc)")
         df = unit_properties(s.local(), s.fs, emg=None if rec is None else rec.emg[a:a + s.n_samples], grid=grid,
                              force=force, mvc=mvc, plateau=pl, sources=s.sources,
-                             fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi)
+                             fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi, start_sample=a)
         templates[s.name] = df.attrs.pop("templates")
         df.insert(0, "unit", np.arange(len(df)))
         df.insert(0, "grid", s.name)  # (units are numbered per grid)
         df.insert(0, "muscle", s.muscle)
-        if pl is not None:
-            df["plateau_start_s"], df["plateau_end_s"] = (pl[0] + a) / s.fs, (pl[1] + a) / s.fs
+        _check_thresholds(df, s.name, mvc)
         frames.append(df)
-        info(ctx, f"{s.name}: {len(df)} units" + ("" if rec is not None else " (no EMG: no MUAP/conduction velocity)"))
+        info(ctx, f"{s.name}: {len(df)} units")
+        for line in _unit_warnings(df, s, rec, force, pl, pl_s, mvc, decomposition):
+            info(ctx, f"warning: {line}")
     table = pd.concat(frames, ignore_index=True)
     with results_transaction(output, command="analyze units", inputs=inputs) as stage:
         write_csv(stage / "unit_properties.csv", table, prov)
-        with h5py.File(stage / "muap_templates.h5", "w") as f:
-            for k, v in prov.items():
-                f.attrs[f"provenance:{k}"] = str(v)
-            for name, t in templates.items():
-                if t is not None:
-                    ds = f.create_dataset(name, data=t.astype(np.float32), compression="gzip", shuffle=True)
-                    ds.attrs["description"] = "spike-triggered average of the band-passed EMG (units x channels x samples)"
-                    ds.attrs["unit"] = "uV"
+        write_muap_templates(stage / "muap_templates.h5", templates, prov)
     info(ctx, f"wrote {output}")
+
+
+def _plateau_samples(ctx, sets, pl_s) -> dict:
+    """``--plateau`` (file seconds) as first/last sample of each grid's record, or None per grid.
+
+    A window outside a grid's record is an error (it would give no plateau value); one that
+    extends beyond it is cut to the record, with a warning.
+    """
+    from nmsctl.errors import Issue, SetupError
+
+    out, problems = {}, []
+    for s in sets:
+        out[s.name] = None
+        if pl_s is None:
+            continue
+        t0, t1 = s.start_sample / s.fs, (s.start_sample + s.n_samples - 1) / s.fs
+        if pl_s[0] >= t1 or pl_s[1] <= t0:
+            problems.append(Issue(None, None, "--plateau", f"{pl_s[0]:g}:{pl_s[1]:g} s is outside the record of grid "
+                                  f"'{s.name}' ({t0:g}-{t1:g} s, file time); give a window inside it"))
+            continue
+        if pl_s[0] < t0 or pl_s[1] > t1:
+            info(ctx, f"warning: --plateau {pl_s[0]:g}:{pl_s[1]:g} s extends beyond the record of grid '{s.name}' "
+                      f"({t0:g}-{t1:g} s, file time); the plateau used is {max(pl_s[0], t0):g}-{min(pl_s[1], t1):g} s")
+        first = min(max(int(round(pl_s[0] * s.fs)) - s.start_sample, 0), s.n_samples - 1)
+        last = min(max(int(round(pl_s[1] * s.fs)) - s.start_sample, 0), s.n_samples - 1)
+        out[s.name] = (first, last)
+    if problems:
+        raise SetupError(problems)
+    return out
+
+
+#: Recruitment thresholds above this % of --mvc are an error (a unit cannot be recruited above the
+#: maximal force; up to it, an MVC measured in another trial, a warning).
+MAX_THRESHOLD_PCT = 150.0
+
+
+def _check_thresholds(df, grid, mvc):
+    """Thresholds far above 100 % of ``--mvc``: exit 2 (the MVC is not in the force channel's unit)."""
+    import numpy as np
+
+    from nmsctl.errors import SetupError
+
+    pct = df[["rt_pct_max", "dert_pct_max"]].to_numpy()
+    if mvc is not None and np.isfinite(pct).any() and np.nanmax(pct) > MAX_THRESHOLD_PCT:
+        k = int(np.nanargmax(np.nanmax(pct, axis=1)))
+        raise SetupError.at(None, None, "--mvc", f"{mvc:g} makes the thresholds of grid '{grid}' up to "
+                            f"{np.nanmax(pct):.3g} % of it (unit {k}; force {df.rt_abs.iat[k]:.4g} at recruitment), "
+                            f"more than {MAX_THRESHOLD_PCT:g} %: give the MVC in the force channel's unit")
+
+
+def _unit_warnings(df, s, rec, force, pl, pl_s, mvc, decomposition) -> list[str]:
+    """Why columns of a grid are empty, and the units that look implausible (counts, worst value)."""
+    import numpy as np
+
+    from nmsctl.analysis.units import FLAG_CRITERIA
+
+    out = []
+    name = f"grid '{s.name}'"
+    if rec is None:
+        why = f"the decomposed file {s.source_file} is not found" if s.source_file else "the decomposition names no file"
+        out.append(f"{name}: no EMG ({why}; give --emg FILE): the MUAP and conduction-velocity columns are empty")
+    if rec is not None and force is None:
+        out.append(f"{name}: no force channel in {rec.path or 'the EMG file'}: "
+                   "the recruitment thresholds (rt_*, dert_*) are empty" +
+                   ("" if pl_s is not None else " and there is no plateau (give --plateau START:END for the "
+                                                "plateau values)"))
+        if mvc is not None:
+            out.append(f"{name}: --mvc {mvc:g} is not used: there is no force channel")
+    if s.sources is None and decomposition is not None:
+        out.append(f"{name}: decomposition.h5 has no /{s.name}/sources (decomposed with "
+                   "<writeSources>false</writeSources>?): source_lag, sil, sil_centroid and pnr_db are empty")
+    pct = df["rt_pct_max"].to_numpy()
+    if mvc is not None and np.isfinite(pct).any() and np.nanmax(pct) > 100.0:
+        k = int(np.nanargmax(pct))
+        out.append(f"{name}: {int(np.sum(pct > 100.0))} unit(s) recruited above 100 % of --mvc {mvc:g} (worst "
+                   f"{pct[k]:.1f} %, unit {k}): is the MVC from this session?")
+    if np.isfinite(pct).any() and np.nanmin(pct) < 0:
+        k = int(np.nanargmin(pct))
+        out.append(f"{name}: {int(np.sum(pct < 0))} unit(s) with a negative recruitment threshold (worst "
+                   f"{pct[k]:.2f} %, unit {k}): the force channel has an offset; remove it before decomposing")
+    flags = [set(f.split(";")) - {""} for f in df["flags"]]
+    if any(flags):
+        parts = []
+        for flag, (column, op, _, _) in FLAG_CRITERIA.items():
+            hit = [k for k, f in enumerate(flags) if flag in f]
+            if hit:
+                v = df[column].to_numpy(dtype=np.float64)[hit]
+                k = hit[int(np.argmax(v) if op == ">" else np.argmin(v))]
+                parts.append(f"{flag} {len(hit)} (worst {column} {df[column].iat[k]:.3g}, unit {k})")
+        out.append(f"{name}: {sum(map(bool, flags))} of {len(df)} units flagged, see the flags column "
+                   "(criteria in docs/analyze.md): " + ", ".join(parts))
+    return out
 
 
 @analyze.command()

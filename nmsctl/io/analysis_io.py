@@ -15,7 +15,8 @@ import numpy as np
 from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
-__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv"]
+__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv",
+           "write_muap_templates"]
 
 
 @dataclass(eq=False)
@@ -355,4 +356,32 @@ def write_csv(path, frame, provenance=None) -> Path:
         for k, v in (provenance or {}).items():
             fh.write(f"# {k}: {v}\n")
         frame.to_csv(fh, index=False, float_format="%.10g", lineterminator="\n")
+    return Path(path)
+
+
+def write_muap_templates(path, templates, provenance=None) -> Path:
+    """Write ``muap_templates.h5``: per grid ``/<grid>`` the MUAP templates of its units.
+
+    Units x channels x samples, float32, uV; provenance as ``provenance:<key>`` root attributes.
+
+    The file is built in memory and written in one ordinary write (:func:`nmsctl.io.atomic.h5_file`):
+    a full disk or a file-size limit is a plain ``OSError`` and no partial file is left.
+
+    Parameters
+    ----------
+    path : str or Path
+    templates : dict of str to ndarray or None
+        Grid name -> templates; None (no EMG) writes no dataset for that grid.
+    provenance : dict, optional
+    """
+    from nmsctl.io.atomic import h5_file
+
+    with h5_file(path) as f:
+        for k, v in (provenance or {}).items():
+            f.attrs[f"provenance:{k}"] = str(v)
+        for name, t in templates.items():
+            if t is not None:
+                ds = f.create_dataset(name, data=np.asarray(t, dtype=np.float32), compression="gzip", shuffle=True)
+                ds.attrs["description"] = "spike-triggered average of the band-passed EMG (units x channels x samples)"
+                ds.attrs["unit"] = "uV"
     return Path(path)

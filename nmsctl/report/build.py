@@ -474,13 +474,28 @@ def decomposition_section(dec, run=None) -> tuple[str, str, str]:
                     inner += figure(F.to_data_uri(F.cst_vs_force(tt, cst, tr["time"], tr["force"][:, j], tr["mtus"][j])),
                                     f"decomposition-cst-force-{gname}-{tname}",
                                     f"cumulative spike train (200 ms Hann smoothing) vs the force of {tr['mtus'][j]}, trial {tname}")
+        flags = _unit_flags(g, nu)
         rows = "".join(f"<tr><td>{u}</td><td>{fmt(float(g['sil'][u]))}</td><td>{fmt(float(g['pnr'][u]), 1)}</td>"
-                       f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td></tr>"
+                       f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td>"
+                       f'<td class="l">{esc(flags[u].replace(";", ", "))}</td></tr>'
                        for u in range(nu)) if all(k in g for k in ("pnr", "mean_rate_hz", "n_discharges")) else ""
         if rows:
-            inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th></tr>"
-                      f"{rows}</table>")
+            inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th>"
+                      '<th class="l" title="criteria in docs/analyze.md, from the decomposition\'s own rate and CoV '
+                      f'(intervals &lt; 0.5 s)">flags</th></tr>{rows}</table>')
     return ("decomposition", "motor-unit decomposition", inner)
+
+
+def _unit_flags(g, nu) -> list[str]:
+    """Implausible-unit flags of ``nmsctl analyze units`` from what decomposition.h5 holds."""
+    from nmsctl.analysis.units import unit_flags
+
+    values = {"n_discharges": g["n_discharges"]} if "n_discharges" in g else {}
+    if "cov_isi" in g:  # a fraction, over the intervals < 0.5 s (the steady firing without a plateau)
+        values["cov_isi_steady_pct"] = 100.0 * np.asarray(g["cov_isi"], dtype=np.float64)
+    if "mean_rate_hz" in g:
+        values["rate_steady_hz"] = g["mean_rate_hz"]
+    return unit_flags(values) if values else [""] * nu
 
 
 def _driven_mtu(muscle, t_cst, cst, trial):

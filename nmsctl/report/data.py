@@ -287,7 +287,7 @@ def read_decomposition(path) -> dict:
                 if units is None:
                     continue
                 grid = {k: g[k][()] for k in ("discharge_unit", "discharge_sample", "sil", "pnr", "mean_rate_hz",
-                                              "n_discharges") if k in g}
+                                              "n_discharges", "cov_isi") if k in g}
                 grid["muap_templates"] = g["muap_templates"][()] if "muap_templates" in g else None
                 grid["channels_used"] = g["channels_used"][()] if "channels_used" in g else None
                 for k in ("discharge_unit", "discharge_sample"):  # whole numbers (checked), as indices
@@ -326,7 +326,7 @@ def _grid_issues(path: Path, gname: str, grid: dict) -> list:
     unit = grid["discharge_unit"]
     if unit.size and unit.max() >= nu:
         bad("discharge_unit", f"units {int(unit.min())}..{int(unit.max())}, but the SIL list has {nu} units")
-    for key in ("pnr", "mean_rate_hz", "n_discharges"):
+    for key in ("pnr", "mean_rate_hz", "n_discharges", "cov_isi"):
         a = grid.get(key)
         if a is not None and not (np.ndim(a) == 1 and np.size(a) == nu and np.asarray(a).dtype.kind in "biuf"):
             bad(key, f"has shape {np.shape(a)}, expected one number per unit ({nu})")

@@ -24,9 +24,12 @@ def run(*args, code=0):
     return r
 
 
-def write_recording(path: Path, *, force: bool = True, seed: int = 4) -> Path:
-    """An HDF5 EMG file of 10 simulated units (64 channels) with a force channel ``/aux/force``."""
-    sim = simulate_hdemg(duration_s=DURATION_S, fs=FS, n_units=10, snr_db=20, seed=seed, level=0.3, ramp_s=2.0)
+def write_recording(path: Path, *, force: bool = True, seed: int = 4, duration_s: float = DURATION_S) -> Path:
+    """Write an HDF5 EMG file of 10 simulated units (64 channels), force channel ``/aux/force``.
+
+    The trapezoid has a 0.5 s rest, a 2 s ramp, a plateau and the same at the end.
+    """
+    sim = simulate_hdemg(duration_s=duration_s, fs=FS, n_units=10, snr_db=20, seed=seed, level=0.3, ramp_s=2.0)
     write_emg_hdf5(path, sim.emg, FS, grid=sim.grid, muscle="sim",
                    aux={"force": FORCE_SCALE * sim.excitation} if force else None)
     return path

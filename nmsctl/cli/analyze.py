@@ -159,7 +159,7 @@ def _plateau_samples(ctx, sets, pl_s) -> dict:
         out[s.name] = None
         if pl_s is None:
             continue
-        t0, t1 = s.start_sample / s.fs, (s.start_sample + s.n_samples - 1) / s.fs
+        t0, t1 = s.start_sample / s.fs, (s.start_sample + s.n_samples) / s.fs  # (the record's end)
         if pl_s[0] >= t1 or pl_s[1] <= t0:
             problems.append(Issue(None, None, "--plateau", f"{pl_s[0]:g}:{pl_s[1]:g} s is outside the record of grid "
                                   f"'{s.name}' ({t0:g}-{t1:g} s, file time); give a window inside it"))
@@ -287,9 +287,11 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
         if group_size is not None and group_size > n_units:
             raise click.BadParameter(f"{group_size} units per group, but {label} allows at most {n_units} "
                                      "(two disjoint groups within a muscle)", param_hint="--group-size")
-        if window * a.fs > end - start:
-            raise click.BadParameter(f"{window:g} s is longer than the record of {label} "
-                                     f"({(end - start) / a.fs:g} s)", param_hint="--window")
+        if 2 * int(round(window * a.fs)) > end - start:
+            # the confidence level needs at least two disjoint segments
+            raise click.BadParameter(f"{window:g} s gives fewer than 2 disjoint segments of the "
+                                     f"{(end - start) / a.fs:g} s record of {label} (the confidence level needs 2); "
+                                     f"use at most {(end - start) / a.fs / 2:g} s", param_hint="--window")
         r = pooled_coherence(ua, end - start, a.fs, ub, group_size=group_size, n_iter=iterations, window_s=window,
                              alpha=alpha, seed=seed)
         spectra.append(pd.DataFrame({"pair": label, "frequency_hz": r.freqs, "coherence": r.coherence,
@@ -374,7 +376,7 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
 @click.option("--properties", type=click.Path(dir_okay=False, exists=True), required=True,
               help="unit_properties.csv of `nmsctl analyze units` (recruitment thresholds rt_pct_max).")
-@click.option("--exponent", type=FiniteFloat(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--exponent", type=FiniteFloat(min=0.2, max=5.0), default=1.0, show_default=True,
               help="Twitch force = (threshold / lowest threshold) ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
 @click.option("--no-saturation", is_flag=True, help="No Fuglevand rate saturation of the twitches.")
 @click.pass_context
@@ -398,7 +400,13 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
     d = Path(decomposition)
     inputs = [d / "decomposition.h5" if d.is_dir() else d, Path(properties)]
     props = read_unit_properties(properties)  # (names as text: a grid '1' or a muscle 'NA')
+    lines = dict(zip(props.index, props.attrs["lines"], strict=True))
     missing = [c for c in ("muscle", "unit", "rt_pct_max") if c not in props.columns]
+    if not missing and not pd.api.types.is_numeric_dtype(props["rt_pct_max"]):
+        bad = pd.to_numeric(props["rt_pct_max"], errors="coerce").isna() & props["rt_pct_max"].notna()
+        row = int(np.flatnonzero(bad.to_numpy())[0])
+        raise DataFileError([Issue(Path(properties), props.attrs["lines"][row], "column 'rt_pct_max'",
+                                   f"{props['rt_pct_max'].iat[row]!r} is not a number")])
     if missing:
         raise DataFileError([Issue(Path(properties), 1, None, f"no column(s) {', '.join(missing)}; give the "
                                                               "unit_properties.csv of `nmsctl analyze units`")])
@@ -421,14 +429,20 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
         for (grid, k), x in zip(pool.origins, pool.discharges):
             p = props[(props.grid == grid) if by_grid else (props.muscle == pool.muscle)]
             p = p[p.unit == k]
-            if len(p) != 1 or not np.isfinite(float(p["rt_pct_max"].iloc[0])):
+            rt = float(p["rt_pct_max"].iloc[0]) if len(p) == 1 else np.nan
+            if len(p) != 1 or not np.isfinite(rt) or rt < 0:
                 why = ("listed more than once" if len(p) > 1 else
+                       "not listed; give the unit_properties.csv of this decomposition" if len(p) == 0 else
+                       f"rt_pct_max = {rt:g} is negative: the force channel has an offset; remove it and re-run "
+                       "`nmsctl analyze units`" if rt < 0 else
                        "no recruitment threshold; run `nmsctl analyze units` with a force channel")
-                problems.append(Issue(Path(properties), None, None, f"{pool.muscle} (grid {grid}) unit {k}: {why}"))
+                line = lines[p.index[0]] if len(p) == 1 else None
+                problems.append(Issue(Path(properties), line, "column 'rt_pct_max'" if len(p) == 1 else None,
+                                      f"{pool.muscle} (grid {grid}) unit {k}: {why}"))
                 continue
             discharges.append(x - start)
             labels.append(m)
-            rts.append(float(p["rt_pct_max"].iloc[0]))
+            rts.append(rt)
             rows.append((pool.muscle, grid, k))
     if problems:
         raise DataFileError(problems)

@@ -323,7 +323,7 @@ def read_decomposition_dir(path) -> list[UnitSet]:
 
 
 def read_unit_properties(path):
-    """A unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
+    """Read a unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
 
     Muscle and grid names may be digits (``1``) or words pandas reads as missing (``NA``,
     ``null``); they are read as the strings they are so that they match the decomposition's
@@ -336,15 +336,39 @@ def read_unit_properties(path):
     Returns
     -------
     pandas.DataFrame
+        With ``.attrs["lines"]``: the 1-based file line of every row (for messages).
+
+    Raises
+    ------
+    DataFileError
+        If the file is not UTF-8 text or not a readable CSV table (naming the line).
     """
+    import io
+
     import pandas as pd
 
-    frame = pd.read_csv(path, comment="#")
-    names = [c for c in ("muscle", "grid") if c in frame.columns]
-    if names:
-        text = pd.read_csv(path, comment="#", usecols=names, dtype=str, keep_default_na=False)
-        for c in names:
-            frame[c] = text[c]
+    from nmsctl.io.text import TextProblem, decode_text
+
+    p = Path(path)
+    try:
+        text = decode_text(p.read_bytes())
+    except TextProblem as e:
+        raise DataFileError([Issue(p, e.line, None, f"{e.reason}: give the unit_properties.csv of "
+                                                    "`nmsctl analyze units`")]) from None
+    lines = text.splitlines()
+    data = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        frame = pd.read_csv(io.StringIO(text), comment="#")
+        names = [c for c in ("muscle", "grid") if c in frame.columns]
+        if names:
+            as_text = pd.read_csv(io.StringIO(text), comment="#", usecols=names, dtype=str, keep_default_na=False)
+            for c in names:
+                frame[c] = as_text[c]
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as e:
+        raise DataFileError([Issue(p, None, None, f"not a readable CSV table ({str(e).strip().splitlines()[0]}); give "
+                                                  "the unit_properties.csv of `nmsctl analyze units`")]) from None
+    # rows in file order: the header is the first data line
+    frame.attrs["lines"] = data[1:1 + len(frame)] if len(data) > len(frame) else [None] * len(frame)
     return frame
 
 

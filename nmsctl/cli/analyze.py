@@ -432,7 +432,8 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
             rt = float(p["rt_pct_max"].iloc[0]) if len(p) == 1 else np.nan
             if len(p) != 1 or not np.isfinite(rt) or rt < 0:
                 why = ("listed more than once" if len(p) > 1 else
-                       "not listed; give the unit_properties.csv of this decomposition" if len(p) == 0 else
+                       "no recruitment threshold: not listed; give the unit_properties.csv of this decomposition"
+                       if len(p) == 0 else
                        f"rt_pct_max = {rt:g} is negative: the force channel has an offset; remove it and re-run "
                        "`nmsctl analyze units`" if rt < 0 else
                        "no recruitment threshold; run `nmsctl analyze units` with a force channel")

@@ -72,6 +72,10 @@ def test_coherence_synergies_twitch_commands(tmp_path, rng):
     t = read_table(tmp_path / "syn" / "synergy_activations.sto")
     assert t.data.shape[1] == w.shape[1] - 1 and (t.data >= 0).all()
     v = pd.read_csv(tmp_path / "syn" / "synergy_vaf.csv", comment="#")
+    # ranks fitted up to the chosen one (the last row); --all-ranks fits all three
+    assert list(v.n_modules) == list(range(1, w.shape[1])) and list(v.chosen) == [False] * (len(v) - 1) + [True]
+    _run("analyze", "synergies", dec, "-o", tmp_path / "syn_all", "--all-ranks")
+    v = pd.read_csv(tmp_path / "syn_all" / "synergy_vaf.csv", comment="#")
     assert len(v) == 3 and v.vaf.iloc[-1] > 0.99
     # twitch: thresholds from a properties table
     props = pd.DataFrame([{"muscle": f"muscle_{m}", "unit": k, "rt_pct_max": 5.0 + 10 * k} for m in "abc" for k in range(6)])

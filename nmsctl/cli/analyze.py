@@ -317,16 +317,19 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
 @click.option("--smoothing", type=FiniteFloat(min=0, max=10, min_open=True), default=0.4, show_default=True, help="Hann window of the CSTs (s).")
 @click.option("--vaf", "vaf_threshold", type=FiniteFloat(min=0, max=1, min_open=True), default=0.9, show_default=True, help="VAF threshold.")
 @click.option("--muscle-vaf", type=FiniteFloat(min=0, max=1), default=0.75, show_default=True, help="Per-muscle VAF threshold.")
-@click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
+@click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True,
+              help="Resample the smoothed CSTs to this rate (Hz; anti-aliased, at most the EMG rate).")
 @click.option("--seed", type=SEED, default=0, show_default=True)
+@click.option("--all-ranks", is_flag=True, help="Fit every rank up to the number of muscles (the whole VAF curve); "
+                                                "by default the search stops at the chosen rank.")
 @click.pass_context
 @error_boundary
-def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed):
+def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed, all_ranks):
     """NMF of the muscles' smoothed CSTs: synergy_weights.csv, synergy_activations.sto, synergy_vaf.csv."""
     import numpy as np
     import pandas as pd
 
-    from nmsctl.analysis.synergies import Synergies
+    from nmsctl.analysis.synergies import Synergies, resample
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import cst_excitation, cumulative_spike_train
     from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
@@ -348,27 +351,43 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
                                                      "the muscles recorded together"))
     if problems:
         raise DataFileError(problems)
+    if rate > fs:
+        raise click.BadParameter(f"{rate:g} Hz is above the EMG rate of {fs:g} Hz", param_hint="--rate")
+    silent = [s.muscle for s in sets
+              if not any(np.any((x >= start) & (x < end)) for x in s.discharges)]
+    if len(silent) == len(sets):
+        raise DataFileError([Issue(inputs[0], None, None, "no muscle has a discharge in the span they were recorded "
+                                   "together (" + ", ".join(f"'{m}'" for m in silent) + "): nothing to factorise")])
+    if silent:
+        info(ctx, f"warning: {len(silent)} of {len(sets)} muscles have no discharge in the common span and are left "
+                  "out of the synergies: " + ", ".join(f"'{m}'" for m in silent))
+    sets = [s for s in sets if s.muscle not in silent]
     cols = []
     for s in sets:
         cst = cumulative_spike_train([x[(x >= start) & (x < end)] - start for x in s.discharges], end - start)
         cols.append(cst_excitation(cst, fs, smoothing_s=smoothing)[:, 0])
-    step = max(1, int(round(fs / rate)))
-    X = np.array(cols)[:, ::step]
-    model = Synergies(vaf_threshold=vaf_threshold, muscle_vaf_threshold=muscle_vaf, seed=seed).fit(X)
-    prov = provenance(None, inputs, {"command_kind": "analyze synergies", "seed": seed})
+    X, true_rate = resample(np.array(cols), fs, rate)
+    if abs(true_rate - rate) > 1e-9 * rate:
+        info(ctx, f"resampled at {true_rate:.10g} Hz (the nearest ratio of small integers to {fs:g} Hz)")
+    model = Synergies(vaf_threshold=vaf_threshold, muscle_vaf_threshold=muscle_vaf, seed=seed,
+                      all_ranks=all_ranks).fit(X)
+    prov = provenance(None, inputs, {"command_kind": "analyze synergies", "seed": seed, "rate_hz": repr(true_rate),
+                                     "all_ranks": all_ranks})
     muscles = [s.muscle for s in sets]
-    t = (start + np.arange(0, end - start, step)) / fs
+    t = start / fs + np.arange(X.shape[1]) / true_rate
     with results_transaction(output, command="analyze synergies", inputs=inputs) as stage:
         w = pd.DataFrame(model.weights_, columns=[f"module{j + 1}" for j in range(model.n_modules_)])
         w.insert(0, "muscle", muscles)
         write_csv(stage / "synergy_weights.csv", w, prov)
         write_sto(stage / "synergy_activations.sto", t, model.activations_.T,
                   [f"module{j + 1}" for j in range(model.n_modules_)], name="synergy_activations", provenance=prov)
-        v = pd.DataFrame({"n_modules": np.arange(1, len(model.vaf_curve_) + 1), "vaf": model.vaf_curve_,
-                          "min_muscle_vaf": np.nanmin(model.muscle_vaf_curve_, axis=1)})
+        v = pd.DataFrame({"n_modules": model.ranks_, "vaf": model.vaf_curve_,
+                          "min_muscle_vaf": np.nanmin(model.muscle_vaf_curve_, axis=1),
+                          "chosen": model.ranks_ == model.n_modules_})
         write_csv(stage / "synergy_vaf.csv", v, prov)
     info(ctx, f"{model.n_modules_} modules (VAF {model.vaf_:.3f}"
-              + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached") + f"); wrote {output}")
+              + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached")
+              + f"; ranks 1-{model.ranks_[-1]} fitted); wrote {output}")
 
 
 @analyze.command()

@@ -74,3 +74,35 @@ def test_documented_rule_including_the_clamp(rng, exponent):
     np.testing.assert_allclose(P, p, rtol=1e-12)
     np.testing.assert_allclose(T, t, rtol=1e-12)
     assert P.min() == pytest.approx(1.0) and P.max() <= RP * (1 + 1e-12)
+
+
+def test_cli_twitch_parameters_and_the_bound_warning(tmp_path, rng):
+    """`nmsctl analyze twitch` writes the documented P and T, and says when the 100-fold bound
+    raises units to the bottom of the pool (a unit recruited at zero force)."""
+    import h5py
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from nmsctl.cli.main import cli
+
+    fs, n = 2048.0, 4096
+    units = [np.sort(rng.choice(n, 20, replace=False)) for _ in range(12)]
+    dec = tmp_path / "dec"
+    dec.mkdir()
+    with h5py.File(dec / "decomposition.h5", "w") as f:
+        g = f.create_group("m")
+        g.attrs.update({"muscle": "m", "fs": fs, "n_samples": n, "start_sample": 0, "source_file": ""})
+        g["discharge_unit"] = np.concatenate([np.full(len(u), k) for k, u in enumerate(units)])
+        g["discharge_sample"] = np.concatenate(units)
+        g["n_discharges"] = np.array([len(u) for u in units])
+    for rt, warned in ((np.linspace(2.0, 25.0, 12), False), (np.r_[0.0, np.linspace(2.0, 25.0, 11)], True)):
+        pd.DataFrame({"muscle": "m", "grid": "m", "unit": range(12), "rt_pct_max": rt}).to_csv(tmp_path / "p.csv",
+                                                                                               index=False)
+        r = CliRunner().invoke(cli, ["analyze", "twitch", str(dec), "--properties", str(tmp_path / "p.csv"),
+                                     "-o", str(tmp_path / "tw")])
+        assert r.exit_code == 0, r.output
+        used = pd.read_csv(tmp_path / "tw" / "twitch_parameters.csv", comment="#")
+        p, t = documented_rule(list(rt), 1.0)
+        np.testing.assert_allclose(used.peak_force_rel, p, rtol=1e-9)
+        np.testing.assert_allclose(used.contraction_time_s, t, rtol=1e-9)
+        assert ("1 of 12 units recruited below 0.25 %" in r.output) == warned, r.output

@@ -468,6 +468,17 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
         raise DataFileError(problems)
     exc, P, T = motor_unit_twitch_excitation(discharges, fs, end - start, rts, unit_to_muscle=labels,
                                              n_muscles=len(pools), exponent=exponent, saturation=not no_saturation)
+    for m, pool in enumerate(pools):
+        # thresholds spanning more than the pool's 100-fold force range: the bottom is raised
+        rt_m = np.array([r for r, lab in zip(rts, labels, strict=True) if lab == m])
+        if len(rt_m) and rt_m.max() > 0:
+            floor = rt_m.max() / 100.0 ** (1.0 / exponent)
+            low = rt_m < floor
+            if low.any():
+                info(ctx, f"warning: {pool.muscle}: {int(low.sum())} of {len(rt_m)} units recruited below "
+                          f"{floor:.3g} % (the largest threshold / 100^(1/exponent); lowest {rt_m.min():.3g} %) get "
+                          "the smallest twitch (P = 1) and the largest unit P = 100: twitch forces span at most "
+                          "100-fold (Fuglevand et al. 1993)")
     prov = provenance(None, inputs, {"command_kind": "analyze twitch", "exponent": exponent,
                                      "saturation": not no_saturation})
     table = pd.DataFrame({"muscle": [r[0] for r in rows], "grid": [r[1] for r in rows], "unit": [r[2] for r in rows],

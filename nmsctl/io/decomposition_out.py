@@ -7,6 +7,8 @@ Layout of a results directory::
     cst.sto                     cumulative spike train per muscle at the EMG rate (OpenSim storage)
     decomposition.h5            per grid: sources, separation vectors and filters, discharges,
                                 MUAP templates per channel, quality, parameters; provenance
+                                (every name, type and shape: docs/decompose.md, "decomposition.h5
+                                format"; a test keeps the two in step)
     <grid>_openhdemg.json       gzip-compressed JSON in openhdemg's layout (open it in openhdemg's
                                 GUI or with ``openhdemg.library.emg_from_json``)
 

@@ -32,7 +32,7 @@ def written(path) -> dict:
     with h5py.File(path) as f:
         for k, v in f.attrs.items():
             out["/@provenance:<key>" if k.startswith("provenance:") else f"/@{k}"] = v
-        for gname, g in f.items():
+        for g in f.values():
             for k, v in g.attrs.items():
                 out[f"/<grid>/@{k}"] = v
             for k, ds in g.items():

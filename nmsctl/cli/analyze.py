@@ -97,18 +97,19 @@ def analyze():
 @error_boundary
 def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, max_isi):
     """Per-unit properties: unit_properties.csv and muap_templates.h5."""
-    import h5py
     import numpy as np
     import pandas as pd
 
     from nmsctl.analysis.units import plateau_from_force, unit_properties
-    from nmsctl.io.analysis_io import write_csv
+    from nmsctl.errors import SetupError
+    from nmsctl.io.analysis_io import write_csv, write_muap_templates
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.emg import GridLayout
     from nmsctl.provenance import provenance
 
     pl_s = _range(plateau, "--plateau")
     sets, recs, inputs = _unit_sets(decomposition, emg, reference)
+    plateaus = _plateau_samples(ctx, sets, pl_s)
     prov = provenance(None, inputs, {"command_kind": "analyze units"})
     frames, templates = [], {}
     for s in sets:
@@ -117,35 +118,124 @@ def units(ctx, decomposition, output, emg, reference, mvc, plateau, fibre_axis, 
         force = None if rec is None or rec.force is None else rec.force[a:a + s.n_samples]
         grid = GridLayout(np.asarray(s.grid_layout), s.ied_mm) if s.grid_layout is not None else (
             rec.grid if rec is not None else None)
-        if pl_s is not None:
-            pl = (int(pl_s[0] * s.fs) - a, int(pl_s[1] * s.fs) - a)
+        if plateaus[s.name] is not None:
+            pl = plateaus[s.name]
         elif force is not None:
             pl = plateau_from_force(force, s.fs)
         else:
             pl = None
+        if force is not None and mvc is None and not np.max(force) > 0:
+            raise SetupError.at(None, None, "--mvc", f"the force channel's maximum over the record of grid '{s.name}' "
+                                f"is {np.max(force):g} (not > 0): thresholds are % of it; give the MVC (--mvc)")
         df = unit_properties(s.local(), s.fs, emg=None if rec is None else rec.emg[a:a + s.n_samples], grid=grid,
                              force=force, mvc=mvc, plateau=pl, sources=s.sources,
-                             fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi)
+                             fibre_axis=0 if fibre_axis == "rows" else 1, max_isi_s=max_isi, start_sample=a)
         templates[s.name] = df.attrs.pop("templates")
         df.insert(0, "unit", np.arange(len(df)))
         df.insert(0, "grid", s.name)  # (units are numbered per grid)
         df.insert(0, "muscle", s.muscle)
-        if pl is not None:
-            df["plateau_start_s"], df["plateau_end_s"] = (pl[0] + a) / s.fs, (pl[1] + a) / s.fs
+        _check_thresholds(df, s.name, mvc)
         frames.append(df)
-        info(ctx, f"{s.name}: {len(df)} units" + ("" if rec is not None else " (no EMG: no MUAP/conduction velocity)"))
+        info(ctx, f"{s.name}: {len(df)} units")
+        for line in _unit_warnings(df, s, rec, force, pl, pl_s, mvc, decomposition):
+            info(ctx, f"warning: {line}")
     table = pd.concat(frames, ignore_index=True)
     with results_transaction(output, command="analyze units", inputs=inputs) as stage:
         write_csv(stage / "unit_properties.csv", table, prov)
-        with h5py.File(stage / "muap_templates.h5", "w") as f:
-            for k, v in prov.items():
-                f.attrs[f"provenance:{k}"] = str(v)
-            for name, t in templates.items():
-                if t is not None:
-                    ds = f.create_dataset(name, data=t.astype(np.float32), compression="gzip", shuffle=True)
-                    ds.attrs["description"] = "spike-triggered average of the band-passed EMG (units x channels x samples)"
-                    ds.attrs["unit"] = "uV"
+        write_muap_templates(stage / "muap_templates.h5", templates, prov)
     info(ctx, f"wrote {output}")
+
+
+def _plateau_samples(ctx, sets, pl_s) -> dict:
+    """``--plateau`` (file seconds) as first/last sample of each grid's record, or None per grid.
+
+    A window outside a grid's record is an error (it would give no plateau value); one that
+    extends beyond it is cut to the record, with a warning.
+    """
+    from nmsctl.errors import Issue, SetupError
+
+    out, problems = {}, []
+    for s in sets:
+        out[s.name] = None
+        if pl_s is None:
+            continue
+        t0, t1 = s.start_sample / s.fs, (s.start_sample + s.n_samples) / s.fs  # (the record's end)
+        if pl_s[0] >= t1 or pl_s[1] <= t0:
+            problems.append(Issue(None, None, "--plateau", f"{pl_s[0]:g}:{pl_s[1]:g} s is outside the record of grid "
+                                  f"'{s.name}' ({t0:g}-{t1:g} s, file time); give a window inside it"))
+            continue
+        if pl_s[0] < t0 or pl_s[1] > t1:
+            info(ctx, f"warning: --plateau {pl_s[0]:g}:{pl_s[1]:g} s extends beyond the record of grid '{s.name}' "
+                      f"({t0:g}-{t1:g} s, file time); the plateau used is {max(pl_s[0], t0):g}-{min(pl_s[1], t1):g} s")
+        first = min(max(int(round(pl_s[0] * s.fs)) - s.start_sample, 0), s.n_samples - 1)
+        last = min(max(int(round(pl_s[1] * s.fs)) - s.start_sample, 0), s.n_samples - 1)
+        out[s.name] = (first, last)
+    if problems:
+        raise SetupError(problems)
+    return out
+
+
+#: Recruitment thresholds above this % of --mvc are an error (a unit cannot be recruited above the
+#: maximal force; up to it, an MVC measured in another trial, a warning).
+MAX_THRESHOLD_PCT = 150.0
+
+
+def _check_thresholds(df, grid, mvc):
+    """Thresholds far above 100 % of ``--mvc``: exit 2 (the MVC is not in the force channel's unit)."""
+    import numpy as np
+
+    from nmsctl.errors import SetupError
+
+    pct = df[["rt_pct_max", "dert_pct_max"]].to_numpy()
+    if mvc is not None and np.isfinite(pct).any() and np.nanmax(pct) > MAX_THRESHOLD_PCT:
+        k = int(np.nanargmax(np.nanmax(pct, axis=1)))
+        raise SetupError.at(None, None, "--mvc", f"{mvc:g} makes the thresholds of grid '{grid}' up to "
+                            f"{np.nanmax(pct):.3g} % of it (unit {k}; force {df.rt_abs.iat[k]:.4g} at recruitment), "
+                            f"more than {MAX_THRESHOLD_PCT:g} %: give the MVC in the force channel's unit")
+
+
+def _unit_warnings(df, s, rec, force, pl, pl_s, mvc, decomposition) -> list[str]:
+    """Why columns of a grid are empty, and the units that look implausible (counts, worst value)."""
+    import numpy as np
+
+    from nmsctl.analysis.units import FLAG_CRITERIA
+
+    out = []
+    name = f"grid '{s.name}'"
+    if rec is None:
+        why = f"the decomposed file {s.source_file} is not found" if s.source_file else "the decomposition names no file"
+        out.append(f"{name}: no EMG ({why}; give --emg FILE): the MUAP and conduction-velocity columns are empty")
+    if rec is not None and force is None:
+        out.append(f"{name}: no force channel in {rec.path or 'the EMG file'}: "
+                   "the recruitment thresholds (rt_*, dert_*) are empty" +
+                   ("" if pl_s is not None else " and there is no plateau (give --plateau START:END for the "
+                                                "plateau values)"))
+        if mvc is not None:
+            out.append(f"{name}: --mvc {mvc:g} is not used: there is no force channel")
+    if s.sources is None and decomposition is not None:
+        out.append(f"{name}: decomposition.h5 has no /{s.name}/sources (decomposed with "
+                   "<writeSources>false</writeSources>?): source_lag, sil, sil_centroid and pnr_db are empty")
+    pct = df["rt_pct_max"].to_numpy()
+    if mvc is not None and np.isfinite(pct).any() and np.nanmax(pct) > 100.0:
+        k = int(np.nanargmax(pct))
+        out.append(f"{name}: {int(np.sum(pct > 100.0))} unit(s) recruited above 100 % of --mvc {mvc:g} (worst "
+                   f"{pct[k]:.1f} %, unit {k}): is the MVC from this session?")
+    if np.isfinite(pct).any() and np.nanmin(pct) < 0:
+        k = int(np.nanargmin(pct))
+        out.append(f"{name}: {int(np.sum(pct < 0))} unit(s) with a negative recruitment threshold (worst "
+                   f"{pct[k]:.2f} %, unit {k}): the force channel has an offset; remove it before decomposing")
+    flags = [set(f.split(";")) - {""} for f in df["flags"]]
+    if any(flags):
+        parts = []
+        for flag, (column, op, _, _) in FLAG_CRITERIA.items():
+            hit = [k for k, f in enumerate(flags) if flag in f]
+            if hit:
+                v = df[column].to_numpy(dtype=np.float64)[hit]
+                k = hit[int(np.argmax(v) if op == ">" else np.argmin(v))]
+                parts.append(f"{flag} {len(hit)} (worst {column} {df[column].iat[k]:.3g}, unit {k})")
+        out.append(f"{name}: {sum(map(bool, flags))} of {len(df)} units flagged, see the flags column "
+                   "(criteria in docs/analyze.md): " + ", ".join(parts))
+    return out
 
 
 @analyze.command()
@@ -197,9 +287,11 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
         if group_size is not None and group_size > n_units:
             raise click.BadParameter(f"{group_size} units per group, but {label} allows at most {n_units} "
                                      "(two disjoint groups within a muscle)", param_hint="--group-size")
-        if window * a.fs > end - start:
-            raise click.BadParameter(f"{window:g} s is longer than the record of {label} "
-                                     f"({(end - start) / a.fs:g} s)", param_hint="--window")
+        if 2 * int(round(window * a.fs)) > end - start:
+            # the confidence level needs at least two disjoint segments
+            raise click.BadParameter(f"{window:g} s gives fewer than 2 disjoint segments of the "
+                                     f"{(end - start) / a.fs:g} s record of {label} (the confidence level needs 2); "
+                                     f"use at most {(end - start) / a.fs / 2:g} s", param_hint="--window")
         r = pooled_coherence(ua, end - start, a.fs, ub, group_size=group_size, n_iter=iterations, window_s=window,
                              alpha=alpha, seed=seed)
         spectra.append(pd.DataFrame({"pair": label, "frequency_hz": r.freqs, "coherence": r.coherence,
@@ -225,16 +317,19 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
 @click.option("--smoothing", type=FiniteFloat(min=0, max=10, min_open=True), default=0.4, show_default=True, help="Hann window of the CSTs (s).")
 @click.option("--vaf", "vaf_threshold", type=FiniteFloat(min=0, max=1, min_open=True), default=0.9, show_default=True, help="VAF threshold.")
 @click.option("--muscle-vaf", type=FiniteFloat(min=0, max=1), default=0.75, show_default=True, help="Per-muscle VAF threshold.")
-@click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True, help="Resample the smoothed CSTs to this rate (Hz).")
+@click.option("--rate", type=FiniteFloat(min=1, max=100000), default=100.0, show_default=True,
+              help="Resample the smoothed CSTs to this rate (Hz; anti-aliased, at most the EMG rate).")
 @click.option("--seed", type=SEED, default=0, show_default=True)
+@click.option("--all-ranks", is_flag=True, help="Fit every rank up to the number of muscles (the whole VAF curve); "
+                                                "by default the search stops at the chosen rank.")
 @click.pass_context
 @error_boundary
-def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed):
+def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, rate, seed, all_ranks):
     """NMF of the muscles' smoothed CSTs: synergy_weights.csv, synergy_activations.sto, synergy_vaf.csv."""
     import numpy as np
     import pandas as pd
 
-    from nmsctl.analysis.synergies import Synergies
+    from nmsctl.analysis.synergies import Synergies, resample
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import cst_excitation, cumulative_spike_train
     from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
@@ -256,27 +351,43 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
                                                      "the muscles recorded together"))
     if problems:
         raise DataFileError(problems)
+    if rate > fs:
+        raise click.BadParameter(f"{rate:g} Hz is above the EMG rate of {fs:g} Hz", param_hint="--rate")
+    silent = [s.muscle for s in sets
+              if not any(np.any((x >= start) & (x < end)) for x in s.discharges)]
+    if len(silent) == len(sets):
+        raise DataFileError([Issue(inputs[0], None, None, "no muscle has a discharge in the span they were recorded "
+                                   "together (" + ", ".join(f"'{m}'" for m in silent) + "): nothing to factorise")])
+    if silent:
+        info(ctx, f"warning: {len(silent)} of {len(sets)} muscles have no discharge in the common span and are left "
+                  "out of the synergies: " + ", ".join(f"'{m}'" for m in silent))
+    sets = [s for s in sets if s.muscle not in silent]
     cols = []
     for s in sets:
         cst = cumulative_spike_train([x[(x >= start) & (x < end)] - start for x in s.discharges], end - start)
         cols.append(cst_excitation(cst, fs, smoothing_s=smoothing)[:, 0])
-    step = max(1, int(round(fs / rate)))
-    X = np.array(cols)[:, ::step]
-    model = Synergies(vaf_threshold=vaf_threshold, muscle_vaf_threshold=muscle_vaf, seed=seed).fit(X)
-    prov = provenance(None, inputs, {"command_kind": "analyze synergies", "seed": seed})
+    X, true_rate = resample(np.array(cols), fs, rate)
+    if abs(true_rate - rate) > 1e-9 * rate:
+        info(ctx, f"resampled at {true_rate:.10g} Hz (the nearest ratio of small integers to {fs:g} Hz)")
+    model = Synergies(vaf_threshold=vaf_threshold, muscle_vaf_threshold=muscle_vaf, seed=seed,
+                      all_ranks=all_ranks).fit(X)
+    prov = provenance(None, inputs, {"command_kind": "analyze synergies", "seed": seed, "rate_hz": repr(true_rate),
+                                     "all_ranks": all_ranks})
     muscles = [s.muscle for s in sets]
-    t = (start + np.arange(0, end - start, step)) / fs
+    t = start / fs + np.arange(X.shape[1]) / true_rate
     with results_transaction(output, command="analyze synergies", inputs=inputs) as stage:
         w = pd.DataFrame(model.weights_, columns=[f"module{j + 1}" for j in range(model.n_modules_)])
         w.insert(0, "muscle", muscles)
         write_csv(stage / "synergy_weights.csv", w, prov)
         write_sto(stage / "synergy_activations.sto", t, model.activations_.T,
                   [f"module{j + 1}" for j in range(model.n_modules_)], name="synergy_activations", provenance=prov)
-        v = pd.DataFrame({"n_modules": np.arange(1, len(model.vaf_curve_) + 1), "vaf": model.vaf_curve_,
-                          "min_muscle_vaf": np.nanmin(model.muscle_vaf_curve_, axis=1)})
+        v = pd.DataFrame({"n_modules": model.ranks_, "vaf": model.vaf_curve_,
+                          "min_muscle_vaf": np.nanmin(model.muscle_vaf_curve_, axis=1),
+                          "chosen": model.ranks_ == model.n_modules_})
         write_csv(stage / "synergy_vaf.csv", v, prov)
     info(ctx, f"{model.n_modules_} modules (VAF {model.vaf_:.3f}"
-              + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached") + f"); wrote {output}")
+              + ("" if model.threshold_reached_ else f", threshold {vaf_threshold} not reached")
+              + f"; ranks 1-{model.ranks_[-1]} fitted); wrote {output}")
 
 
 @analyze.command()
@@ -284,8 +395,8 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
 @click.option("--properties", type=click.Path(dir_okay=False, exists=True), required=True,
               help="unit_properties.csv of `nmsctl analyze units` (recruitment thresholds rt_pct_max).")
-@click.option("--exponent", type=FiniteFloat(min=0, min_open=True), default=1.0, show_default=True,
-              help="Twitch force = threshold ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
+@click.option("--exponent", type=FiniteFloat(min=0.2, max=5.0), default=1.0, show_default=True,
+              help="Twitch force = (threshold / lowest threshold) ** exponent (1: force thresholds, Milner-Brown et al. 1973).")
 @click.option("--no-saturation", is_flag=True, help="No Fuglevand rate saturation of the twitches.")
 @click.pass_context
 @error_boundary
@@ -308,7 +419,13 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
     d = Path(decomposition)
     inputs = [d / "decomposition.h5" if d.is_dir() else d, Path(properties)]
     props = read_unit_properties(properties)  # (names as text: a grid '1' or a muscle 'NA')
+    lines = dict(zip(props.index, props.attrs["lines"], strict=True))
     missing = [c for c in ("muscle", "unit", "rt_pct_max") if c not in props.columns]
+    if not missing and not pd.api.types.is_numeric_dtype(props["rt_pct_max"]):
+        bad = pd.to_numeric(props["rt_pct_max"], errors="coerce").isna() & props["rt_pct_max"].notna()
+        row = int(np.flatnonzero(bad.to_numpy())[0])
+        raise DataFileError([Issue(Path(properties), props.attrs["lines"][row], "column 'rt_pct_max'",
+                                   f"{props['rt_pct_max'].iat[row]!r} is not a number")])
     if missing:
         raise DataFileError([Issue(Path(properties), 1, None, f"no column(s) {', '.join(missing)}; give the "
                                                               "unit_properties.csv of `nmsctl analyze units`")])
@@ -331,19 +448,37 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
         for (grid, k), x in zip(pool.origins, pool.discharges):
             p = props[(props.grid == grid) if by_grid else (props.muscle == pool.muscle)]
             p = p[p.unit == k]
-            if len(p) != 1 or not np.isfinite(float(p["rt_pct_max"].iloc[0])):
+            rt = float(p["rt_pct_max"].iloc[0]) if len(p) == 1 else np.nan
+            if len(p) != 1 or not np.isfinite(rt) or rt < 0:
                 why = ("listed more than once" if len(p) > 1 else
+                       "no recruitment threshold: not listed; give the unit_properties.csv of this decomposition"
+                       if len(p) == 0 else
+                       f"rt_pct_max = {rt:g} is negative: the force channel has an offset; remove it and re-run "
+                       "`nmsctl analyze units`" if rt < 0 else
                        "no recruitment threshold; run `nmsctl analyze units` with a force channel")
-                problems.append(Issue(Path(properties), None, None, f"{pool.muscle} (grid {grid}) unit {k}: {why}"))
+                line = lines[p.index[0]] if len(p) == 1 else None
+                problems.append(Issue(Path(properties), line, "column 'rt_pct_max'" if len(p) == 1 else None,
+                                      f"{pool.muscle} (grid {grid}) unit {k}: {why}"))
                 continue
             discharges.append(x - start)
             labels.append(m)
-            rts.append(float(p["rt_pct_max"].iloc[0]))
+            rts.append(rt)
             rows.append((pool.muscle, grid, k))
     if problems:
         raise DataFileError(problems)
     exc, P, T = motor_unit_twitch_excitation(discharges, fs, end - start, rts, unit_to_muscle=labels,
                                              n_muscles=len(pools), exponent=exponent, saturation=not no_saturation)
+    for m, pool in enumerate(pools):
+        # thresholds spanning more than the pool's 100-fold force range: the bottom is raised
+        rt_m = np.array([r for r, lab in zip(rts, labels, strict=True) if lab == m])
+        if len(rt_m) and rt_m.max() > 0:
+            floor = rt_m.max() / 100.0 ** (1.0 / exponent)
+            low = rt_m < floor
+            if low.any():
+                info(ctx, f"warning: {pool.muscle}: {int(low.sum())} of {len(rt_m)} units recruited below "
+                          f"{floor:.3g} % (the largest threshold / 100^(1/exponent); lowest {rt_m.min():.3g} %) get "
+                          "the smallest twitch (P = 1) and the largest unit P = 100: twitch forces span at most "
+                          "100-fold (Fuglevand et al. 1993)")
     prov = provenance(None, inputs, {"command_kind": "analyze twitch", "exponent": exponent,
                                      "saturation": not no_saturation})
     table = pd.DataFrame({"muscle": [r[0] for r in rows], "grid": [r[1] for r in rows], "unit": [r[2] for r in rows],

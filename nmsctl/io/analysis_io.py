@@ -15,7 +15,8 @@ import numpy as np
 from nmsctl.check import MAX_EMG_RATE_HZ
 from nmsctl.errors import DataFileError, Issue
 
-__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv"]
+__all__ = ["UnitSet", "MusclePool", "pool_by_muscle", "read_decomposition_dir", "read_unit_properties", "write_csv",
+           "write_muap_templates"]
 
 
 @dataclass(eq=False)
@@ -322,7 +323,7 @@ def read_decomposition_dir(path) -> list[UnitSet]:
 
 
 def read_unit_properties(path):
-    """A unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
+    """Read a unit_properties.csv (of ``nmsctl analyze units``) as a DataFrame, names kept as text.
 
     Muscle and grid names may be digits (``1``) or words pandas reads as missing (``NA``,
     ``null``); they are read as the strings they are so that they match the decomposition's
@@ -335,15 +336,39 @@ def read_unit_properties(path):
     Returns
     -------
     pandas.DataFrame
+        With ``.attrs["lines"]``: the 1-based file line of every row (for messages).
+
+    Raises
+    ------
+    DataFileError
+        If the file is not UTF-8 text or not a readable CSV table (naming the line).
     """
+    import io
+
     import pandas as pd
 
-    frame = pd.read_csv(path, comment="#")
-    names = [c for c in ("muscle", "grid") if c in frame.columns]
-    if names:
-        text = pd.read_csv(path, comment="#", usecols=names, dtype=str, keep_default_na=False)
-        for c in names:
-            frame[c] = text[c]
+    from nmsctl.io.text import TextProblem, decode_text
+
+    p = Path(path)
+    try:
+        text = decode_text(p.read_bytes())
+    except TextProblem as e:
+        raise DataFileError([Issue(p, e.line, None, f"{e.reason}: give the unit_properties.csv of "
+                                                    "`nmsctl analyze units`")]) from None
+    lines = text.splitlines()
+    data = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        frame = pd.read_csv(io.StringIO(text), comment="#")
+        names = [c for c in ("muscle", "grid") if c in frame.columns]
+        if names:
+            as_text = pd.read_csv(io.StringIO(text), comment="#", usecols=names, dtype=str, keep_default_na=False)
+            for c in names:
+                frame[c] = as_text[c]
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as e:
+        raise DataFileError([Issue(p, None, None, f"not a readable CSV table ({str(e).strip().splitlines()[0]}); give "
+                                                  "the unit_properties.csv of `nmsctl analyze units`")]) from None
+    # rows in file order: the header is the first data line
+    frame.attrs["lines"] = data[1:1 + len(frame)] if len(data) > len(frame) else [None] * len(frame)
     return frame
 
 
@@ -355,4 +380,32 @@ def write_csv(path, frame, provenance=None) -> Path:
         for k, v in (provenance or {}).items():
             fh.write(f"# {k}: {v}\n")
         frame.to_csv(fh, index=False, float_format="%.10g", lineterminator="\n")
+    return Path(path)
+
+
+def write_muap_templates(path, templates, provenance=None) -> Path:
+    """Write ``muap_templates.h5``: per grid ``/<grid>`` the MUAP templates of its units.
+
+    Units x channels x samples, float32, uV; provenance as ``provenance:<key>`` root attributes.
+
+    The file is built in memory and written in one ordinary write (:func:`nmsctl.io.atomic.h5_file`):
+    a full disk or a file-size limit is a plain ``OSError`` and no partial file is left.
+
+    Parameters
+    ----------
+    path : str or Path
+    templates : dict of str to ndarray or None
+        Grid name -> templates; None (no EMG) writes no dataset for that grid.
+    provenance : dict, optional
+    """
+    from nmsctl.io.atomic import h5_file
+
+    with h5_file(path) as f:
+        for k, v in (provenance or {}).items():
+            f.attrs[f"provenance:{k}"] = str(v)
+        for name, t in templates.items():
+            if t is not None:
+                ds = f.create_dataset(name, data=np.asarray(t, dtype=np.float32), compression="gzip", shuffle=True)
+                ds.attrs["description"] = "spike-triggered average of the band-passed EMG (units x channels x samples)"
+                ds.attrs["unit"] = "uV"
     return Path(path)

@@ -59,18 +59,29 @@ def parse_xml(path: Path) -> etree._ElementTree:
 
 def _join_split_text(tree: etree._ElementTree) -> None:
     """Drop comments and processing instructions inside elements that hold text only, joining the
-    text on both sides (lxml keeps only the part before the first one in ``.text``)."""
-    for node in list(tree.iter(etree.Comment, etree.PI)):
-        parent = node.getparent()
-        if parent is None or any(isinstance(child.tag, str) for child in parent):
-            continue  # outside the root element, or between elements: not part of a value
-        previous = node.getprevious()
-        tail = node.tail or ""
-        if previous is None:
-            parent.text = (parent.text or "") + tail
-        else:
-            previous.tail = (previous.tail or "") + tail
-        parent.remove(node)
+    text on both sides (lxml keeps only the part before the first one in ``.text``).
+
+    One pass over the elements, each one's children looked at once: linear in the size of the
+    file (a per-comment scan of the siblings made a setup of 50 MB of comments take hours).
+    """
+    for parent in tree.getroot().iter(tag=etree.Element):
+        kids = list(parent)
+        if not kids or any(isinstance(k.tag, str) for k in kids):
+            continue  # no children, or elements among them: comments there are not part of a value
+        if all(isinstance(k, (etree._Comment, etree._ProcessingInstruction)) for k in kids):
+            parent.text = (parent.text or "") + "".join(k.tail or "" for k in kids)
+            del parent[:]
+            continue
+        for node in kids:  # other nodes (entity references) stay, with the text around them
+            if not isinstance(node, (etree._Comment, etree._ProcessingInstruction)):
+                continue
+            previous = node.getprevious()
+            tail = node.tail or ""
+            if previous is None:
+                parent.text = (parent.text or "") + tail
+            else:
+                previous.tail = (previous.tail or "") + tail
+            parent.remove(node)
 
 
 _DECLARED_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")

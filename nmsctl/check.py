@@ -21,7 +21,7 @@ import numpy as np
 from nmsctl.errors import InputError, Issue
 
 __all__ = [
-    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
+    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "unique_names", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
     "short_text", "line_at", "input_file_problem", "interval_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
 ]
@@ -181,6 +181,48 @@ def check_name(name, what: str, *, path=None, line=None, element=None, issues=No
     if stem in RESERVED_NAMES or stem.split(".")[0] in RESERVED_NAMES:
         return bad("is reserved (nmsctl or the operating system uses it)")
     return name
+
+
+def unique_names(names, kind: str, *, context: str = "", path=None, line=None, element=None, issues=None) -> list:
+    """The one rule for every name list of a setup or model: each name once.
+
+    A name given twice in a list (tracked or predicted MTUs, DOFs, a DOF's MTUs, a calibration
+    group, a mapping's channels, decomposition channels) would count twice -- a tracked MTU
+    solved twice over, a DOF's moment added twice -- so it is an error: one :class:`Issue` per
+    repeated name, e.g. ``"MTU 'soleus_r' listed twice; list each MTU once"``.
+
+    Parameters
+    ----------
+    names : str or sequence
+        White-space separated text, or the items themselves (shown with ``str``, quoted when
+        they are text).
+    kind : str
+        What the items are, for the message (``"MTU"``, ``"DOF"``, ``"channel"``).
+    context : str, optional
+        Said after "listed twice" (e.g. ``" in this step (its moments would count twice)"``).
+    path, line, element, issues : optional
+        Where the list is, and the list that collects the problems (raised without it).
+
+    Returns
+    -------
+    list
+        The items in their first order, each once (so that later checks report a name once).
+    """
+    items = names.split() if isinstance(names, str) else list(names)
+    counts: dict = {}
+    for item in items:
+        counts[item] = counts.get(item, 0) + 1
+    problems = []
+    for item, n in counts.items():
+        if n > 1:
+            shown = f"'{item}'" if isinstance(item, str) else str(item)
+            times = "twice" if n == 2 else f"{n} times"
+            problems.append(Issue(path, line, element, f"{kind} {shown} listed {times}{context}; list each {kind} once"))
+    if problems and issues is None:
+        raise InputError(problems)
+    if issues is not None:
+        issues.extend(problems)
+    return list(counts)
 
 
 def safe_name(text: str, default: str = "data") -> str:

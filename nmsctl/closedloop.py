@@ -816,14 +816,16 @@ def resolve_lists(spec, mtu_names, excitation):
     index = {n: i for i, n in enumerate(mtu_names)}
     measured = set(measured_mtus(excitation).tolist())
     allm = list(range(len(mtu_names)))
+    # the lists are sets: a name given twice is one MTU (the setup readers refuse it, see
+    # nmsctl.check.unique_names); a repeated index would solve the MTU twice over
     if spec.predicted is not None:
-        predicted = [index[n] for n in spec.predicted if n in index]
+        predicted = list(dict.fromkeys(index[n] for n in spec.predicted if n in index))
     elif spec.kind == "staticOptimisation":
         predicted = allm
     else:
         predicted = [j for j in allm if j not in measured]
     if spec.tracked is not None:
-        tracked = [index[n] for n in spec.tracked if n in index and index[n] not in predicted]
+        tracked = list(dict.fromkeys(index[n] for n in spec.tracked if n in index and index[n] not in predicted))
     elif spec.kind == "emgAssisted":
         tracked = [j for j in allm if j in measured and j not in predicted]
     else:

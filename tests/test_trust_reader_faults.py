@@ -393,8 +393,9 @@ def test_excitation_mapping_file_problems_are_exit_2_all_at_once(tmp_path):
     ValueError; NaN or negative weights, an <emg> without id and an MTU mapped twice were used."""
     run_xml = _mapping_setup(tmp_path, w1="abc", tokens="flexor*x flexor*NaN flexor*-2",
                              extra='<emg operation="assign">ext</emg><emg id="extensor" operation="assign">ext</emg>')
-    out = error_text(*invoke("run", run_xml, "--check"), "6 problems found:",
+    out = error_text(*invoke("run", run_xml, "--check"), "7 problems found:",
                      "map.xml:5: <input>: weight 'abc' is not a number",
+                     "map.xml:7: <emg id='flexor'>: channel 'flexor' listed 3 times; list each channel once",
                      "map.xml:7: <emg>: in 'flexor*x', the weight 'x' is not a number",
                      "map.xml:7: <emg>: in 'flexor*NaN', the weight is 'NaN'; give a finite number",
                      "map.xml:7: <emg>: in 'flexor*-2', the weight = -2 is outside [0, inf)",

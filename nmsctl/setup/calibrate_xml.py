@@ -16,7 +16,7 @@ from nmsctl.check import check_calibration_range, check_compounded_range, check_
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
-from nmsctl.check import parse_number
+from nmsctl.check import parse_number, unique_names
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec
 
@@ -350,12 +350,8 @@ def _starts_outside(spec: ParameterSpec, model: Model, step_mtus, path: Path) ->
 def _read_step(el, path, issues, model, activation, warnings=None) -> Step | None:
     name = el.get("name", f"step{el.sourceline}")
     dofs_el = once(el, "dofs", path, issues, required=True)
-    dofs = text(dofs_el).split() if dofs_el is not None else []
-    twice = sorted({d for d in dofs if dofs.count(d) > 1})
-    if twice:
-        issues.append(Issue(path, dofs_el.sourceline, "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice "
-                            "in this step (its moments would count twice); list each DOF once"))
-        dofs = list(dict.fromkeys(dofs))
+    dofs = unique_names(text(dofs_el), "DOF", context=" in this step (its moments would count twice)", path=path,
+                        line=dofs_el.sourceline, element="dofs", issues=issues) if dofs_el is not None else []
     if model is not None:
         for d in dofs:
             if d not in model.dof_names:
@@ -453,7 +449,8 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         if mtus:
             check_calibration_range(name, lo, hi, admissible, base=model.parameter_array(attr, mtus), mtu_names=mtus,
                                     path=path, line=rng.sourceline, element=mode, issues=issues)
-    groups = [text(g).split() for g in children(p, "group")]
+    groups = [unique_names(text(g), "MTU", path=path, line=g.sourceline, element="group", issues=issues)
+              for g in children(p, "group")]
     if sharing == "groups":
         if not groups:
             issues.append(Issue(path, p.sourceline, where, "sharing=\"groups\" needs <group>mtu names</group> children"))

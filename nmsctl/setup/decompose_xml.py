@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import MAX_EMG_CHANNELS, check_name, input_file_problem, short_text
+from nmsctl.check import MAX_EMG_CHANNELS, check_name, input_file_problem, short_text, unique_names
 from nmsctl.errors import Issue, SetupError
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
@@ -140,13 +140,8 @@ def parse_channel_list(value: str, *, path=None, line=None, element="channels", 
                                 f"{MAX_EMG_CHANNELS}; give the channels of the recording"))
             continue
         out.extend(range(a - 1, b))
-    seen, twice = set(), []
-    for c in out:
-        if c in seen and c not in twice:
-            twice.append(c)
-        seen.add(c)
-    for c in twice:
-        issues.append(Issue(path, line, element, f"channel {c + 1} listed twice; list each channel once"))
+    out = [c - 1 for c in unique_names([c + 1 for c in out], "channel", path=path, line=line, element=element,
+                                       issues=issues)]
     if own and issues:
         raise SetupError(issues)
     return out

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_range, parse_number, path_length_problem, short_text
+from nmsctl.check import check_range, parse_number, path_length_problem, short_text, unique_names
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ModeSpec
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text
@@ -18,6 +18,13 @@ MODE_KINDS = ("openLoop", "staticOptimisation", "emgAssisted", "hybrid", "synerg
 _CEINMS_TENDON = {"stiff": "stiff", "equilibriumElastic": "elastic", "integrationElastic": "elastic"}
 #: CEINMS' alpha, beta, gamma as its hybrid objective uses them (MinTorqueTrackEMGs)
 _CEINMS_WEIGHTS = {"alpha": "moment_weight", "beta": "tracking_weight", "gamma": "excitation_weight"}
+
+
+def _names(el, path, issues) -> list[str]:
+    """The MTU names of a list element (each once: :func:`nmsctl.check.unique_names`)."""
+    if el is None:
+        return []
+    return unique_names(text(el), "MTU", path=path, line=el.sourceline, element=el.tag, issues=issues)
 
 
 def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
@@ -68,8 +75,8 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                             setattr(spec, attr, v)
                 tr = once(k, "trackedMuscles", path, issues)
                 pr = once(k, "predictedMuscles", path, issues)
-                spec.tracked = text(tr).split() if tr is not None else []
-                spec.predicted = text(pr).split() if pr is not None else []
+                spec.tracked = _names(tr, path, issues)
+                spec.predicted = _names(pr, path, issues)
                 for c in k:
                     if isinstance(c.tag, str) and c.tag == "algorithm":
                         spec.ignored.append("hybrid/algorithm (nmsctl's per-frame solver is used)")
@@ -186,7 +193,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
     for tag, attr in (("trackedMTUs", "tracked"), ("predictedMTUs", "predicted")):
         c = once(el, tag, path, issues)
         if c is not None:
-            setattr(spec, attr, text(c).split())
+            setattr(spec, attr, _names(c, path, issues))
     if model is not None:
         known = model.mtu_names
         for attr, what in (("tracked", "tracked"), ("predicted", "predicted")):

@@ -15,7 +15,7 @@ import numpy as np
 from lxml import etree
 
 from nmsctl._version import __version__
-from nmsctl.check import parse_number
+from nmsctl.check import parse_number, unique_names
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
@@ -151,8 +151,7 @@ def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[
         if d.name in names:
             issues.append(Issue(path, d.line, "dof", f"DOF '{d.name}' defined twice"))
         names.add(d.name)
-        for m in sorted({m for m in d.mtus if d.mtus.count(m) > 1}, key=d.mtus.index):
-            issues.append(Issue(path, d.line, f"dof name='{d.name}'", f"MTU '{m}' listed twice; list each MTU once"))
+        d.mtus = unique_names(d.mtus, "MTU", path=path, line=d.line, element=f"dof name='{d.name}'", issues=issues)
         for m in d.mtus:
             if m not in known:
                 issues.append(Issue(path, d.line, f"dof name='{d.name}'",

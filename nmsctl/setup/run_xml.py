@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_name, input_file_problem, path_length_problem
+from nmsctl.check import check_name, input_file_problem, path_length_problem, unique_names
 from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
@@ -67,7 +67,8 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     results = value("resultsDirectory", "results")
     results_path = Path(results_dir) if results_dir is not None else resolve(path, results)
     dofs_text = value("dofs", None)
-    dofs = dofs_text.split() if dofs_text else None
+    dofs = unique_names(dofs_text, "DOF", path=path, line=lines.get("dofs"), element="dofs",
+                        issues=issues) if dofs_text else None
     compatibility = value("compatibility", "none")
     compatibility = None if compatibility == "none" else compatibility
     if compatibility == "ceinms09" and tendon != "stiff":
@@ -77,10 +78,6 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if not (0 < tolerance < 1e-2):
         issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
-    twice = sorted({d for d in dofs or [] if dofs.count(d) > 1})
-    if twice:
-        issues.append(Issue(path, lines.get("dofs"), "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice; "
-                            "list each DOF once"))
     if model is not None:
         if dofs:
             for d in dofs:
@@ -388,6 +385,9 @@ def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
         op = e.get("operation", "assign")
         inputs = [c for c in e if isinstance(c.tag, str)]
         tokens = text(e).split()
+        # a channel twice would count twice (a mean's weights would no longer be equal)
+        unique_names([t.partition("*")[0] for t in tokens] + [text(c) for c in inputs], "channel", path=path,
+                     line=e.sourceline, element=f"{e.tag} id='{mtu}'", issues=issues)
         if op == "nil":
             mapping[mtu] = []
         elif op == "assign":

@@ -603,8 +603,16 @@ def check_covers(table, start: float, end: float, what: str, *, element=None) ->
     return []
 
 
+#: Highest peak over the channels of an envelope file below which the envelopes do not look
+#: normalised to a maximal contraction: MVC-normalised envelopes of a task peak at 0.3-1 in some
+#: muscle (the highest channel peaks at 0.59-1 in every file of ../shared/data and
+#: example_data/, single channels as low as 0.03).
+LOW_ENVELOPE_PEAK = 0.1
+
+
 def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
-                        warn_below: float = -0.01, tiny: float = 1e-3) -> tuple[list[Issue], list[str]]:
+                        warn_below: float = -0.01, tiny: float = 1e-3,
+                        low_peak: float = LOW_ENVELOPE_PEAK) -> tuple[list[Issue], list[str]]:
     """Excitations must lie in [0, 1].
 
     Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
@@ -612,8 +620,10 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
     (an envelope in volts), and so does the case where every one of three or more channels peaks
     at exactly 1 (each normalised to its own maximum in this recording), unless one of them stays
-    at 1 for more than max(5 samples, 1 % of them): that is an envelope clipped at 1. Returns
-    (issues, warnings).
+    at 1 for more than max(5 samples, 1 % of them): that is an envelope clipped at 1. When the
+    highest peak over all the channels is below ``low_peak`` (but not every channel below
+    ``tiny``, which has its own warning), one warning names that channel, its peak and its time:
+    the envelopes look unnormalised or very low. Returns (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -644,6 +654,15 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
                             f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
     peaks = [float(table.data[:, j].max()) for j in columns]
+    if peaks and tiny <= max(peaks) < low_peak:
+        k = int(np.argmax(peaks))
+        j = columns[k]
+        t_peak = float(table.time[int(np.argmax(table.data[:, j]))])
+        warnings.append(f"{table.path.name if table.path else what}: the envelopes look unnormalised or very low: the "
+                        f"highest peak of the {len(peaks)} channel{'s' if len(peaks) > 1 else ''} used is "
+                        f"{peaks[k]:.3g} (column '{table.labels[j]}' at {t_peak:g} s), below {low_peak:g}; "
+                        "MVC-normalised envelopes of a task peak at 0.3-1 in some muscle: normalise to a maximal "
+                        "contraction or to the session's maximum (or calibrate the strength)")
     # an envelope divided by its own maximum touches 1 at one sample (a few when written with few
     # digits); one that sits at 1 for longer was clipped there (e.g. MVC-normalised and above 1)
     at_one = [int((np.abs(table.data[:, j] - 1.0) <= 1e-6).sum()) for j in columns]
@@ -658,7 +677,8 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     return issues, warnings
 
 
-def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile: float = 99.9) -> list[Issue]:
+def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile: float = 99.9,
+                   part: str = "channel") -> list[Issue]:
     """Isolated samples far beyond a channel's normal range (e.g. one 1e300 from a corrupt export).
 
     A sample is an outlier when its distance from the channel's median exceeds ``factor`` times the
@@ -677,7 +697,7 @@ def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile
         if bad.any():
             r = int(np.argmax(d))
             issues.append(Issue(table.path, _line_of(table, r), f"column '{table.labels[j]}'",
-                                f"{int(bad.sum())} {what} sample(s) more than {factor:g} times the channel's "
+                                f"{int(bad.sum())} {what} sample(s) more than {factor:g} times the {part}'s "
                                 f"normal range (the largest, {x[r]:g} in row {r + 1}); remove or interpolate "
                                 "these artefacts, or crop the trial to exclude them"))
     return issues
@@ -687,16 +707,25 @@ def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile
 MAX_JOINT_ANGLE_RAD = math.pi
 
 
-def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, source: str) -> list[Issue]:
+def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, source: str,
+                      declared_at: str = "the setup") -> tuple[list[Issue], list[str]]:
     """Joint angles in degrees read as radians (or the reverse).
 
-    ``in_degrees`` is the unit used; ``explicit`` when the setup's ``unit`` chose it (then only
-    impossible values are errors). Read as radians, |angle| > pi is impossible for a joint spanned
-    by muscles: the file is in degrees. Read as degrees without an explicit unit, every angle within
-    +-pi degrees while some vary is what radians look like.
+    ``in_degrees`` is the unit used; ``explicit`` when the setup's ``unit`` chose it. Read as
+    radians, |angle| > pi is impossible for a joint spanned by muscles: the file is in degrees (an
+    error, whoever declared the unit). Read as degrees, every angle within +-pi degrees while some
+    column moves by more than 0.1 is what radians look like: an error when the file's header (or
+    nothing) said degrees; a loud warning with the evidence when the setup's ``unit="deg"`` said so
+    (``declared_at`` names where), since the user's word is the only way to run a joint that truly
+    moves by less than 3 degrees.
+
+    Returns
+    -------
+    (list of Issue, list of str)
+        Problems and warnings.
     """
     if not columns:
-        return []
+        return [], []
     x = table.data[:, columns]
     labels = [table.labels[j] for j in columns]
     where = "<jointAngles unit=\"deg\">" if not in_degrees else "<jointAngles unit=\"rad\">"
@@ -707,17 +736,23 @@ def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, sourc
             r = int(np.argmax(np.abs(x[:, worst])))
             return [Issue(table.path, _line_of(table, r), f"column '{labels[worst]}'",
                           f"joint angle {x[r, worst]:g} read as radians ({source}) is beyond +-180 degrees: the "
-                          f"file is probably in degrees; set inDegrees=yes in its header or {where} in the setup")]
-        return []
+                          f"file is probably in degrees; set inDegrees=yes in its header or {where} in the setup")], []
+        return [], []
+    ptp = np.ptp(x, axis=0)
+    if not (np.abs(x).max() <= MAX_JOINT_ANGLE_RAD and ptp.max() > 0.1):
+        return [], []
     if explicit:
-        return []
-    if np.abs(x).max() <= MAX_JOINT_ANGLE_RAD and np.ptp(x, axis=0).max() > 0.1:
-        return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
-                      f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
-                      f"(a range of motion of {np.ptp(x, axis=0).max():.3g} degrees at most): they look like "
-                      f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
-                      "degrees, say so with <jointAngles unit=\"deg\">)")]
-    return []
+        k = int(np.argmax(ptp))
+        name = table.path.name if table.path else "joint angles"
+        return [], [f"{name}: joint angles read as degrees ({declared_at}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} "
+                    f"degrees although they move (column '{labels[k]}' spans {x[:, k].min():.3g} to {x[:, k].max():.3g} "
+                    f"degrees): they look like radians; if they are, set {where} (a joint that moves by less than "
+                    f"{MAX_JOINT_ANGLE_RAD:.3g} degrees over the trial is rare)"]
+    return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
+                  f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
+                  f"(a range of motion of {ptp.max():.3g} degrees at most): they look like "
+                  f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
+                  "degrees, say so with <jointAngles unit=\"deg\">)")], []
 
 
 # --------------------------------------------------------------------------------------------

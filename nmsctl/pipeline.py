@@ -137,6 +137,28 @@ MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "muTwitch": 50.0, "k
 #: these a unit slip (millimetres) or a broken spline is certain.
 MAX_MTU_LENGTH_M = 5.0
 MAX_MOMENT_ARM_M = 0.5
+#: No human joint moment reaches 5 kN*m (peak knee and hip moments are a few hundred N*m): beyond
+#: it the file is in N*mm or corrupt.
+MAX_JOINT_MOMENT_NM = 5000.0
+
+
+def _moment_value_issues(table, j) -> list:
+    """A joint-moment column's values: no isolated outlier (one 1e300 made R2 nan and RMSE inf),
+    nothing beyond :data:`MAX_JOINT_MOMENT_NM`."""
+    bad = check_outliers(table, [j], "joint-moment", part="column")
+    if bad:
+        return bad
+    x = table.data[:, j]
+    big = np.abs(x) > MAX_JOINT_MOMENT_NM
+    if big.any():
+        r = int(np.argmax(np.abs(x)))
+        n = int(big.sum())
+        why = ("N*mm given?): joint moments are in N*m" if n > 0.05 * x.size else
+               "a corrupt value?): remove or interpolate it, or crop the trial to exclude it")
+        return [Issue(table.path, table.line_of(r), f"column '{table.labels[j]}'",
+                      f"joint moment {x[r]:.4g} N*m in row {r + 1} is beyond {MAX_JOINT_MOMENT_NM:g} N*m "
+                      f"({n} such row{'s' if n > 1 else ''}; {why}")]
+    return []
 
 
 def _check_table(table, what, min_rate, issues):
@@ -280,7 +302,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
                   else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
                   if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
-        issues += check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source)
+        bad, warn = check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source,
+                                      declared_at=f"unit=\"{'deg' if deg else 'rad'}\" in {setup.path.name} line "
+                                                  f"{trial.lines.get('jointAngles')}")
+        issues += bad
+        warnings += [f"{trial.name}: {w}" for w in warn]
         if issues:
             raise DataFileError(issues)
         angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
@@ -397,6 +423,7 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     recorded = None
     if trial.moments:
         recorded = np.full((time.shape[0], len(dof_names)), np.nan)
+        found_for = set()
         for spec_m, mt in idtabs:
             issues.extend(check_covers(mt, t_first, t_last, f"the joint moments in {mt.path.name}",
                                        element="column 'time'"))
@@ -412,7 +439,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                     continue
                 for c in cands:
                     if c in mt.labels:
-                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        j = mt.labels.index(c)
+                        bad = _moment_value_issues(mt, j)
+                        issues += bad
+                        if not bad:
+                            recorded[:, k] = _resample(mt.time, mt.data[:, j], time)
+                        found_for.add(d)
                         break
                 else:
                     if d in spec_m.columns:
@@ -420,6 +452,18 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             _column(mt, cands, f"joint moment of '{d}'")
                         except DataFileError as e:
                             issues.extend(e.issues)
+        missing = [d for d in dof_names if d not in found_for]
+        if found_for and missing and not issues:
+            # a modelled DOF without a moment column was an internal error when the results were
+            # written (an all-NaN column); say it before any work, at --check too
+            first = idtabs[0][1]
+            files = ", ".join(s.file.name for s in trial.moments)
+            for d in missing:
+                issues.append(Issue(first.path, first.label_line or None, "columns",
+                                    f"no joint-moment column for DOF '{d}' in {files} (looked for '{d}', '{d}_moment', "
+                                    f"'{d}_force'); add the column, name it with <dof name=\"{d}\" column=\"...\"/> "
+                                    f"inside <jointMoments> ({setup.path.name} line {trial.moments[0].line}), or leave "
+                                    "the DOF out with <dofs>"))
         if issues:
             raise DataFileError(issues)
         if np.all(np.isnan(recorded)):

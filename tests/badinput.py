@@ -71,3 +71,33 @@ def error_text(code, out, *needles) -> str:
 
 def warning_lines(out: str) -> list[str]:
     return [line for line in out.splitlines() if line.startswith("warning: ")]
+
+
+def walk36_in(folder: Path, subs: dict | None = None, *, start: float = 10.0, end: float = 11.0) -> Path:
+    """The shipped two-DOF example (setups/example_walk36.xml: walk36, gait2392 knee and ankle,
+    example_data/walk36/, in the repository) as a setup in ``folder`` with absolute paths, results
+    in ``folder/out`` and the window ``start``-``end`` s; ``subs`` edits its text. Returns the setup."""
+    repo = Path(__file__).resolve().parents[1]
+    text = (repo / "setups" / "example_walk36.xml").read_text().replace("../", f"{repo}/")
+    text = text.replace(f"<resultsDirectory>{repo}/results/example_walk36</resultsDirectory>",
+                        f"<resultsDirectory>{folder / 'out'}</resultsDirectory>")
+    text = text.replace('<timeRange start="10" end="22"/>', f'<timeRange start="{start:g}" end="{end:g}"/>')
+    for old, new in (subs or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    setup = folder / "walk36.xml"
+    setup.write_text(text)
+    return setup
+
+
+def walk36_columns(folder: Path, name: str, keep) -> Path:
+    """example_data/walk36/``name`` rewritten into ``folder`` with only the columns ``keep`` (and time)."""
+    repo = Path(__file__).resolve().parents[1]
+    lines = (repo / "example_data" / "walk36" / name).read_text().splitlines()
+    end = lines.index("endheader")
+    labels = lines[end + 1].split("\t")
+    cols = [0] + [labels.index(k) for k in keep]
+    out = [line.replace(f"nColumns={len(labels)}", f"nColumns={len(cols)}") for line in lines[:end + 1]]
+    out += ["\t".join(line.split("\t")[c] for c in cols) for line in lines[end + 1:] if line.strip()]
+    (folder / name).write_text("\n".join(out) + "\n")
+    return folder / name

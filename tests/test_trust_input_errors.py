@@ -115,8 +115,8 @@ SETUP_PROBLEMS = [
     ("spline-negative-lengths", _spline([-0.3] * 5),
      "model.xml:33: <mtu name='flexor'>: its B-spline gives 101 MTU lengths that are not finite or outside (0, 5] m"),
     ("spline-huge-coefficients", _spline([1e308] * 5),
-     "its B-spline gives 101 MTU lengths that are not finite or outside (0, 5] m over trial 't1' (e.g. 1e+308 m)"),
-    ("spline-in-millimetres", _spline([300.0] * 5), "(e.g. 300 m)"),
+     "<mtu name='flexor'>: B-spline coefficient 1 of 5 is 1e+308, beyond +-50 m (5 such coefficients)"),
+    ("spline-in-millimetres", _spline([300.0] * 5), "B-spline coefficient 1 of 5 is 300, beyond +-50 m"),
     # non-UTF-8 bytes in UTF-8 files
     ("latin1-run", lambda d: (d / "run.xml").write_bytes((d / "run.xml").read_bytes().replace(b"<trial", b"<!-- caf\xe9 --><trial")),
      "run.xml:7: byte b'\\xe9' at offset"),

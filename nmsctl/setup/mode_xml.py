@@ -46,6 +46,12 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
     SetupError
         Every problem found, with file:line.
     """
+    spec, settings, _ = _read_ceinms_execution(path)
+    return spec, settings
+
+
+def _read_ceinms_execution(path) -> tuple[ModeSpec, dict, dict]:
+    """:func:`read_ceinms_execution`, and the lines of alpha, beta and gamma (``{tag: line}``)."""
     path = Path(path)
     root = parse_xml(path).getroot()
     issues: list[Issue] = []
@@ -54,6 +60,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                             f"{suggestion(root.tag, ['execution'])}")
     spec = ModeSpec(source=path, line=root.sourceline)
     settings = {"tendon": None, "activation": None}
+    lines = {}
     nms = once(root, "NMSmodel", path, issues, required=True)
     if nms is not None:
         typ = once(nms, "type", path, issues, required=True)
@@ -68,6 +75,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                 for tag, attr in _CEINMS_WEIGHTS.items():
                     el = once(k, tag, path, issues, required=True)
                     if el is not None:
+                        lines[tag] = el.sourceline
                         v = parse_number(text(el), f"<{tag}>", path=path, line=el.sourceline, element=tag,
                                          issues=issues)
                         if v is not None and check_range(v, f"<{tag}>", 0.0, path=path, line=el.sourceline,
@@ -98,7 +106,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
             spec.ignored.append(tag)
     if issues:
         raise SetupError(issues)
-    return spec, settings
+    return spec, settings, lines
 
 
 def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: str, activation: str):
@@ -119,6 +127,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
     if el is None:
         return None
     spec = ModeSpec(line=el.sourceline)
+    exe_lines = {}
     if el.get("file") is not None:
         exe = resolve(path, el.get("file"))
         reason = path_length_problem(exe)
@@ -130,7 +139,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
                                 f"(looked for {exe})"))
             return None
         try:
-            spec, settings = read_ceinms_execution(exe)
+            spec, settings, exe_lines = _read_ceinms_execution(exe)
         except SetupError as e:
             issues.extend(e.issues)
             return None
@@ -167,6 +176,15 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
         v = number(tag)
         if v is not None:
             setattr(spec, attr, v)
+    if spec.kind != "openLoop" and spec.moment_weight == 0:
+        # every closed-loop mode exists to follow the recorded moments: without the moment term
+        # the synthesised excitations go to their lower bound and the adjusted ones stay recorded
+        mw = once(el, "momentWeight", path, [])
+        where = ((path, mw.sourceline, "momentWeight", "momentWeight = 0") if mw is not None
+                 else (spec.source, exe_lines.get("alpha"), "alpha", "alpha = 0 (CEINMS' moment weight)"))
+        issues.append(Issue(where[0], where[1], where[2], f"{where[3]} leaves the joint moments out of the closed-loop "
+                            f"objective, so mode '{spec.kind}' tracks nothing (all weights 0 make every excitation "
+                            "optimal); give momentWeight > 0 (1 is the default)"))
     v = number("maxAdjustment", 0.0, 1.0, low_open=True)
     if v is not None:
         spec.max_adjustment = v

@@ -33,6 +33,10 @@ BUILTIN_DEFAULTS = {
 #: Largest |angle| of a B-spline grid: a full turn. A knee grid of -120..10 without unit="deg" is
 #: degrees read as radians (the moment arms would then be per degree, 57 times too small).
 MAX_GRID_ANGLE_RAD = 2 * math.pi
+#: Largest |B-spline coefficient|: coefficients are MTU lengths in metres (near the lengths at the
+#: nodes; the outer ones a little beyond), and no MTU is longer than 5 m. Checked on every
+#: coefficient, also those a trial never reaches (the run checks the lengths it evaluates).
+MAX_SPLINE_COEFFICIENT_M = 50.0
 MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
              "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
@@ -310,6 +314,13 @@ def _read_spline_group(g, path, issues, mtu_names):
             issues.append(Issue(path, m.sourceline, "mtu", f"spline for '{name}', which is not in the MTU set{suggestion(name, mtu_names)}"))
             continue
         c = _floats(text(m), m, path, issues)
+        big = np.flatnonzero(np.abs(c) > MAX_SPLINE_COEFFICIENT_M)
+        if big.size:
+            k = int(big[np.argmax(np.abs(c[big]))])
+            issues.append(Issue(path, m.sourceline, f"mtu name='{name}'",
+                                f"B-spline coefficient {k + 1} of {c.size} is {c[k]:.4g}, beyond +-{MAX_SPLINE_COEFFICIENT_M:g} m "
+                                f"({big.size} such coefficient{'s' if big.size > 1 else ''}); they are MTU lengths in "
+                                "metres: fix the coefficients (or re-import the model)"))
         if c.size != size:
             issues.append(Issue(path, m.sourceline, f"mtu name='{name}'",
                                 f"{c.size} coefficients, but the grid {'x'.join(map(str, nodes))} nodes needs "

@@ -116,6 +116,13 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     mode = read_mode_element(root, path, issues, model, tendon=tendon, activation=activation)
     if mode is not None and mode.source is not None:
         inputs.append(mode.source)
+    if compatibility == "ceinms09" and mode is not None and mode.kind != "openLoop":
+        # the closed loop runs nmsctl's own activation scheme (EMG rate) and per-frame solver,
+        # not 0.9's: results.h5 would say ceinms09 for a run that is not
+        issues.append(Issue(path, lines.get("compatibility"), "compatibility",
+                            f"ceinms09 compatibility reproduces CEINMS 0.9's open-loop evaluation only, but <mode> "
+                            f"(line {mode.line}) asks for {mode.kind}, which nmsctl solves with its own activation "
+                            "scheme and per-frame solver; remove <compatibility> or the <mode>"))
     if issues:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,

@@ -648,11 +648,12 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
             continue
         if n_above:
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_above} of {x.size} "
-                            f"samples above 1 (max {mx:.4g}); clipped to 1")
+                            f"samples above 1 (max {mx:.4g} at {float(table.time[int(np.argmax(x))]):g} s); clipped to 1")
         n_below = int((x < warn_below).sum())
         if n_below:
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
-                            f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
+                            f"samples below {warn_below:g} (min {float(x.min()):.4g} at "
+                            f"{float(table.time[int(np.argmin(x))]):g} s); clipped to 0")
     peaks = [float(table.data[:, j].max()) for j in columns]
     if peaks and tiny <= max(peaks) < low_peak:
         k = int(np.argmax(peaks))

@@ -557,6 +557,12 @@ def _fd_arms(paths, poses, cols, limits, names, step=FD_STEP):
 _SHAPE_RANGE = {"exponential": (-3.0, 0.0), "piecewise": (0.0, 0.12)}
 
 
+def _first_names(names, shown: int = 5) -> str:
+    """``a, b, c`` or ``a, b, c, d, e, +3 more`` (for warnings that count MTUs)."""
+    more = f", +{len(names) - shown} more" if len(names) > shown else ""
+    return ", ".join(names[:shown]) + more
+
+
 def import_ceinms_rt(subject_xml, splines, *, activation: str = "exponential", em_delay: float | None = None,
                      all_mtus: bool = False, name: str | None = None) -> ImportResult:
     """A CEINMS-RT subject with its B-spline coefficient files as an nmsctl model.
@@ -626,25 +632,26 @@ def import_ceinms_rt(subject_xml, splines, *, activation: str = "exponential", e
             kept_groups.append(replace(g, mtus=[g.mtus[i] for i in keep], coefficients=g.coefficients[keep],
                                        fit_rms_error=g.fit_rms_error[keep]))
     lo, hi = _SHAPE_RANGE[activation]
-    moved = Counter()
+    moved: dict = {}
     fixed = []
     for m in mtus:
         a = m.shape_factor
         ok = (lo < a <= hi) if activation == "exponential" else (lo <= a <= hi)
         if not ok:
             new = min(max(a, lo + 1e-3), hi)
-            moved[(a, new)] += 1
+            moved.setdefault((a, new), []).append(m.name)
             m = replace(m, shape_factor=new)
         if em_delay is not None:
             m = replace(m, em_delay=float(em_delay))
         fixed.append(m)
-    for (a, new), count in moved.items():
-        warnings.append(f"shapeFactor {a:g} of {count} MTUs is outside nmsctl's range for {activation} activation; "
-                        f"set to {new:g}")
+    for (a, new), which in moved.items():
+        warnings.append(f"shapeFactor {a:g} of {len(which)} MTUs ({_first_names(which)}) is outside nmsctl's range "
+                        f"for {activation} activation; set to {new:g}")
     dofs = [DOF(name=d.name, mtus=list(d.mtus)) for d in subject.dofs]
     without = [m.name for m in fixed if m.name not in where]
     if without:
-        warnings.append(f"{len(without)} MTUs without splines kept (--all-mtus): they need <mtuLengths> inputs")
+        warnings.append(f"{len(without)} MTUs without splines kept (--all-mtus: {_first_names(without)}): they need "
+                        "<mtuLengths> inputs")
     prov = {
         "importer": "nmsctl.importers.import_ceinms_rt",
         "subject_file": str(subject_xml.resolve()),

@@ -25,7 +25,7 @@ from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_extremes, nonphysical_warnings
 
 log = logging.getLogger("nmsctl")
 
@@ -282,9 +282,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         total = float(weights[i].sum())
         over = excitation[:, i] > 1.0 + 1e-6
         if total > 1.0 + 1e-9 and over.any():
+            peak = int(np.nanargmax(excitation[:, i]))
             warnings.append(f"{trial.name}: MTU '{m}': its channel weights sum to {total:g} (mapping in "
                             f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
-                            f"of {over.size} samples (max {float(np.nanmax(excitation[:, i])):.4g}); clipped to 1")
+                            f"of {over.size} samples (max {float(excitation[peak, i]):.4g} at {etab.time[peak]:g} s); "
+                            "clipped to 1")
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -325,8 +327,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             outside = out_of_grid(grid, q)
             for d, count in zip(g.dofs, outside):
                 if count:
+                    c = g.dofs.index(d)
+                    beyond = np.maximum(grid.lower[c] - q[:, c], q[:, c] - grid.upper[c])
+                    far = int(np.argmax(beyond))
                     w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
-                         f"[{np.degrees(grid.lower[g.dofs.index(d)]):.1f}, {np.degrees(grid.upper[g.dofs.index(d)]):.1f}] deg; clamped")
+                         f"[{np.degrees(grid.lower[c]):.1f}, {np.degrees(grid.upper[c]):.1f}] deg (farthest "
+                         f"{np.degrees(q[far, c]):.1f} deg at {time[far]:g} s); clamped")
                     if w not in warnings:
                         warnings.append(w)
             L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
@@ -423,7 +429,6 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     recorded = None
     if trial.moments:
         recorded = np.full((time.shape[0], len(dof_names)), np.nan)
-        found_for = set()
         for spec_m, mt in idtabs:
             issues.extend(check_covers(mt, t_first, t_last, f"the joint moments in {mt.path.name}",
                                        element="column 'time'"))
@@ -444,7 +449,6 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                         issues += bad
                         if not bad:
                             recorded[:, k] = _resample(mt.time, mt.data[:, j], time)
-                        found_for.add(d)
                         break
                 else:
                     if d in spec_m.columns:
@@ -452,18 +456,6 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             _column(mt, cands, f"joint moment of '{d}'")
                         except DataFileError as e:
                             issues.extend(e.issues)
-        missing = [d for d in dof_names if d not in found_for]
-        if found_for and missing and not issues:
-            # a modelled DOF without a moment column was an internal error when the results were
-            # written (an all-NaN column); say it before any work, at --check too
-            first = idtabs[0][1]
-            files = ", ".join(s.file.name for s in trial.moments)
-            for d in missing:
-                issues.append(Issue(first.path, first.label_line or None, "columns",
-                                    f"no joint-moment column for DOF '{d}' in {files} (looked for '{d}', '{d}_moment', "
-                                    f"'{d}_force'); add the column, name it with <dof name=\"{d}\" column=\"...\"/> "
-                                    f"inside <jointMoments> ({setup.path.name} line {trial.moments[0].line}), or leave "
-                                    "the DOF out with <dofs>"))
         if issues:
             raise DataFileError(issues)
         if np.all(np.isnan(recorded)):
@@ -608,8 +600,11 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
         arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}
         err = float(np.sqrt(np.mean(arrays["table_error"] ** 2)))
         if setup.tendon == "elastic" or err > 0.5:
+            i, k = np.unravel_index(int(np.argmax(np.abs(arrays["table_error"]))), arrays["table_error"].shape)
             inputs.warnings.append(f"{trial.name}: closed-loop solver's force tables differ from the full model's moments "
-                                   f"by {err:.2f} N*m RMS (closed_loop_table_errors); the {setup.tendon} tendon's "
+                                   f"by {err:.2f} N*m RMS (largest {arrays['table_error'][i, k]:.3g} N*m: "
+                                   f"{inputs.dof_names[k]} at {inputs.time[i]:g} s; closed_loop_table_errors); the "
+                                   f"{setup.tendon} tendon's "
                                    "tables are approximate" + ("; a stiff tendon makes them exact up to interpolation"
                                                                if setup.tendon == "elastic" else ""))
     n_failed = int(arrays.pop("n_failed"))
@@ -630,20 +625,40 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
     warnings = list(inputs.warnings)
     curves = curve_set(model)
     nonphysical = count_nonphysical(arrays, inputs.mtu_names, curves)
+    extremes = nonphysical_extremes(arrays, inputs.mtu_names, curves, inputs.time)
     if n_failed:
         ranked = sorted(nonphysical["failed_equilibrium"].items(), key=lambda kv: (-kv[1], kv[0]))
         worst = ", ".join(f"{k} {v}/{inputs.time.shape[0]}" for k, v in ranked[:3])
+        first = extremes.get("failed_equilibrium")
+        at = f"; first at {first[2]:g} s in {first[1]}" if first else ""
         warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
-                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}); the stiff-tendon "
+                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}{at}); the stiff-tendon "
                         "solution was used there")
-    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
+    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves, extremes=extremes)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
                        arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
                        nonphysical=nonphysical)
 
 
-def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
+def _dofs_without_moments(setup: RunSetup, trial: Trial, inputs: TrialInputs) -> list[Issue]:
+    """A run's trial with joint moments must have them for every DOF it simulates (a missing
+    column was an internal error when the results were written). A calibration's trial may lack
+    a DOF (the step fits it on the other trials), so only ``run`` asks this."""
+    if inputs.recorded_moments is None:
+        return []
+    files = ", ".join(m.file.name for m in trial.moments)
+    return [Issue(setup.path, trial.moments[0].line, "jointMoments",
+                  f"trial '{trial.name}': no joint-moment column for DOF '{d}' in {files} (looked for '{d}', "
+                  f"'{d}_moment', '{d}_force'); add the column, name it with <dof name=\"{d}\" column=\"...\"/> inside "
+                  "<jointMoments>, or leave the DOF out with <dofs>")
+            for k, d in enumerate(inputs.dof_names) if np.all(np.isnan(inputs.recorded_moments[:, k]))]
+
+
+def load_trials(setup: RunSetup, trials, model: Model, *, every_dof_moment: bool = False) -> list[TrialInputs]:
     """:func:`load_trial` for each of ``trials``, the problems of all of them raised together.
+
+    ``every_dof_moment``: a trial with joint moments must have them for every DOF (``run``; a
+    calibration trial may lack some).
 
     Raises
     ------
@@ -656,6 +671,9 @@ def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
             inputs.append(load_trial(setup, trial, model))
         except InputError as exc:
             problems += exc.issues
+            continue
+        if every_dof_moment:
+            problems += _dofs_without_moments(setup, trial, inputs[-1])
     if problems:
         raise DataFileError(problems)
     return inputs
@@ -672,7 +690,7 @@ def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
         Listing every problem of every trial.
     """
     model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
-    return model, load_trials(setup, setup.trials, model)
+    return model, load_trials(setup, setup.trials, model, every_dof_moment=True)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:

@@ -203,7 +203,7 @@ def test_calibration_prints_the_trials_input_warnings(tmp_path):
     (tmp_path / "cal.xml").write_text(CAL)
     code, out = invoke("calibrate", tmp_path / "cal.xml")
     assert code == 0, out
-    line = "t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"
+    line = "t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2 at 0 s); clipped to 1"
     assert warning_lines(out) == [f"warning: {line}"]
     assert json.loads((tmp_path / "cal" / "calibration.json").read_text())["warnings"] == [line]
 

@@ -101,8 +101,12 @@ def test_silent_muscle_shortening_with_damping_gives_negative_force(tmp_path):
     assert expected > 0
     assert metrics["nonphysical"]["negative_force"] == {"flexor": expected}
     lines = [w for w in warning_lines(out) if "negative MTU force" in w]
+    worst = int(np.argmin(arrays["force"][:, 0]))
+    with h5py.File(tmp_path / "out" / "results.h5") as h5:
+        t = h5["t1"]["time"][()]
     assert lines == [f"warning: t1: negative MTU force on {expected} MTU-frames in 1 MTUs (worst: flexor "
-                     f"{expected}/{arrays['force'].shape[0]})"]
+                     f"{expected}/{arrays['force'].shape[0]}); most negative {arrays['force'][worst, 0]:.4g} N "
+                     f"(flexor at {t[worst]:g} s)"]
     assert lines[0][len("warning: "):] in metrics["warnings"]
 
 
@@ -139,7 +143,8 @@ def test_failed_equilibria_are_counted_per_mtu(tmp_path):
     assert failed > 0 and res.nonphysical["failed_equilibrium"] == {"flexor": failed}
     assert [w for w in res.warnings if "tendon equilibrium had no root" in w] == [
         f"t1: tendon equilibrium had no root on {failed} MTU-frames ({100 * failed / res.arrays['force'].size:.2f} %; "
-        f"worst: flexor {failed}/{res.time.size}); the stiff-tendon solution was used there"]
+        f"worst: flexor {failed}/{res.time.size}; first at "
+        f"{res.time[int(np.argmax(~res.arrays['converged'][:, 0]))]:g} s in flexor); the stiff-tendon solution was used there"]
 
 
 def test_example_walk_flags_semimembranosus(tmp_path):

@@ -128,7 +128,8 @@ def test_moments_missing_for_a_modelled_dof_is_an_error_up_front(tmp_path, check
     repo_id = str(walk36_in(tmp_path).read_text().split('<jointMoments file="')[1].split('"')[0])
     setup = walk36_in(tmp_path, {repo_id: str(tmp_path / "id.sto")})
     out = error_text(*invoke("run", setup, *(["--check"] if check else [])),
-                     "id.sto:", "no joint-moment column for DOF 'ankle_angle_r'",
+                     "walk36.xml:25: <jointMoments>: trial 'walk36': no joint-moment column for DOF 'ankle_angle_r' "
+                     "in id.sto",
                      "looked for 'ankle_angle_r', 'ankle_angle_r_moment', 'ankle_angle_r_force'",
                      "<dof name=\"ankle_angle_r\" column=\"...\"/>", "leave the DOF out with <dofs>")
     assert "knee_angle_r'" not in out.split("no joint-moment column for DOF")[1].split("\n")[0].split(";")[0]

@@ -118,9 +118,9 @@ def test_silent_wrong_result_is_now_an_error(tmp_path, mutate, needles, check):
 
 WARNINGS = [
     ("envelope-slightly-above-1", lambda d: write_emg(d, ext=np.where(np.arange(T_EMG.size) % 20 == 0, 1.2, 0.3)),
-     "emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"),
+     "emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2 at 0 s); clipped to 1"),
     ("envelope-ringing-below-0", lambda d: write_emg(d, ext=np.where(np.arange(T_EMG.size) < 30, -0.05, 0.3)),
-     "emg.sto: column 'ext': 30 of 1001 samples below -0.01 (min -0.05); clipped to 0"),
+     "emg.sto: column 'ext': 30 of 1001 samples below -0.01 (min -0.05 at 0 s); clipped to 0"),
 ]
 
 
@@ -341,7 +341,7 @@ def test_check_prints_the_input_warnings_of_the_run(tmp_path):
     write_emg(tmp_path, ext=np.where(np.arange(T_EMG.size) % 20 == 0, 1.2, 0.3))
     code, out = invoke("run", run_xml, "--check")
     assert code == 0, out
-    assert warning_lines(out) == ["warning: t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2); clipped to 1"]
+    assert warning_lines(out) == ["warning: t1: emg.sto: column 'ext': 51 of 1001 samples above 1 (max 1.2 at 0 s); clipped to 1"]
     assert "OK (1 trials" in out
     assert not (tmp_path / "out").exists()
 

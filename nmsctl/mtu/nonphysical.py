@@ -19,7 +19,7 @@ import numpy as np
 
 from nmsctl.mtu.curves import CurveSet
 
-__all__ = ["KINDS", "fibre_length_domain", "count_nonphysical", "nonphysical_warnings"]
+__all__ = ["KINDS", "fibre_length_domain", "count_nonphysical", "nonphysical_extremes", "nonphysical_warnings"]
 
 #: kind -> description used in the warning lines
 KINDS = {
@@ -51,6 +51,77 @@ def fibre_length_domain(curves: CurveSet) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+def _masks(arrays: dict, curves: CurveSet) -> dict[str, np.ndarray]:
+    """kind -> (n_frames, n_mtus) mask of the frames in that state."""
+    lo, hi = fibre_length_domain(curves)
+    force = np.asarray(arrays["force"], dtype=float)
+    x = np.asarray(arrays["norm_fibre_length"], dtype=float)
+    return {
+        "negative_force": force < -FORCE_TOLERANCE_N,
+        "fibre_length_outside_domain": (x < lo) | (x > hi),
+        "negative_mtu_stiffness": np.asarray(arrays["mtu_stiffness"], dtype=float) < 0,
+        "failed_equilibrium": ~np.asarray(arrays["converged"], dtype=bool),
+        "non_finite": ~(np.isfinite(force) & np.isfinite(x)),
+    }
+
+
+def nonphysical_extremes(arrays: dict, mtu_names, curves: CurveSet, time) -> dict[str, tuple]:
+    """The worst frame of each non-physical state: ``{kind: (value, mtu, time)}``.
+
+    ``negative_force``: the most negative force (N); ``fibre_length_outside_domain``: the l/l0
+    farthest outside the domain; ``negative_mtu_stiffness``: the most negative MTU stiffness
+    (N/m); ``failed_equilibrium``: the first failed frame of the MTU with most failures (value
+    None); ``non_finite``: the first non-finite force or fibre length. Kinds without frames are
+    left out.
+
+    Parameters
+    ----------
+    arrays : dict of ndarray
+        As :func:`count_nonphysical`.
+    mtu_names : list of str
+    curves : CurveSet
+    time : ndarray, shape (n_frames,)
+    """
+    lo, hi = fibre_length_domain(curves)
+    time = np.asarray(time, dtype=float)
+    force = np.asarray(arrays["force"], dtype=float)
+    x = np.asarray(arrays["norm_fibre_length"], dtype=float)
+    stiffness = np.asarray(arrays["mtu_stiffness"], dtype=float)
+    out = {}
+    for kind, mask in _masks(arrays, curves).items():
+        if not mask.any():
+            continue
+        if kind == "negative_force":
+            score, values = np.where(mask, -force, -np.inf), force
+        elif kind == "fibre_length_outside_domain":
+            finite = np.where(np.isfinite(x), x, 1.0)
+            score, values = np.where(mask & np.isfinite(x), np.maximum(lo - finite, finite - hi), -np.inf), x
+            if not np.isfinite(score).any():
+                continue  # only non-finite lengths: reported as non_finite
+        elif kind == "negative_mtu_stiffness":
+            score, values = np.where(mask, -stiffness, -np.inf), stiffness
+        elif kind == "failed_equilibrium":
+            j = int(np.argmax(mask.sum(axis=0)))
+            i = int(np.argmax(mask[:, j]))
+            out[kind] = (None, str(mtu_names[j]), float(time[i]))
+            continue
+        else:  # non_finite: the first
+            i, j = np.unravel_index(int(np.argmax(mask)), mask.shape)
+            v = force[i, j] if not np.isfinite(force[i, j]) else x[i, j]
+            out[kind] = (float(v), str(mtu_names[j]), float(time[i]))
+            continue
+        i, j = np.unravel_index(int(np.argmax(score)), score.shape)
+        out[kind] = (float(values[i, j]), str(mtu_names[j]), float(time[i]))
+    return out
+
+
+#: how each kind's extreme is said in its warning line
+_EXTREME_TEXT = {"negative_force": ("most negative", "{:.4g} N"),
+                 "fibre_length_outside_domain": ("farthest outside", "l/l0 = {:.4g}"),
+                 "negative_mtu_stiffness": ("most negative", "{:.4g} N/m"),
+                 "non_finite": ("first", "{:g}")}
+
+
 def count_nonphysical(arrays: dict, mtu_names, curves: CurveSet) -> dict[str, dict[str, int]]:
     """Frames per MTU in each non-physical state.
 
@@ -68,26 +139,17 @@ def count_nonphysical(arrays: dict, mtu_names, curves: CurveSet) -> dict[str, di
         ``{kind: {mtu: n_frames}}`` for every kind of :data:`KINDS`; MTUs without such frames
         are left out.
     """
-    lo, hi = fibre_length_domain(curves)
-    force = np.asarray(arrays["force"], dtype=float)
-    x = np.asarray(arrays["norm_fibre_length"], dtype=float)
-    masks = {
-        "negative_force": force < -FORCE_TOLERANCE_N,
-        "fibre_length_outside_domain": (x < lo) | (x > hi),
-        "negative_mtu_stiffness": np.asarray(arrays["mtu_stiffness"], dtype=float) < 0,
-        "failed_equilibrium": ~np.asarray(arrays["converged"], dtype=bool),
-        "non_finite": ~(np.isfinite(force) & np.isfinite(x)),
-    }
     out = {}
-    for kind, mask in masks.items():
+    for kind, mask in _masks(arrays, curves).items():
         counts = mask.sum(axis=0)
         out[kind] = {str(m): int(c) for m, c in zip(mtu_names, counts) if c}
     return out
 
 
 def nonphysical_warnings(trial: str, counts: dict, n_frames: int, curves: CurveSet, *, worst: int = 3,
-                         skip=("failed_equilibrium",)) -> list[str]:
-    """One line per kind with frames: total MTU-frames, how many MTUs, the worst ``worst`` MTUs."""
+                         skip=("failed_equilibrium",), extremes: dict | None = None) -> list[str]:
+    """One line per kind with frames: total MTU-frames, how many MTUs, the worst ``worst`` MTUs,
+    and, given ``extremes`` (:func:`nonphysical_extremes`), the worst value with its MTU and time."""
     lo, hi = fibre_length_domain(curves)
     lines = []
     for kind, per_mtu in counts.items():
@@ -97,6 +159,11 @@ def nonphysical_warnings(trial: str, counts: dict, n_frames: int, curves: CurveS
         shown = ", ".join(f"{m} {c}/{n_frames}" for m, c in ranked[:worst])
         more = f", +{len(ranked) - worst} more" if len(ranked) > worst else ""
         what = KINDS[kind] + (f" [{lo:g}, {hi:g}]" if kind == "fibre_length_outside_domain" else "")
+        extreme = ""
+        if extremes and kind in extremes and kind in _EXTREME_TEXT:
+            value, mtu, t = extremes[kind]
+            word, fmt = _EXTREME_TEXT[kind]
+            extreme = f"; {word} {fmt.format(value)} ({mtu} at {t:g} s)"
         lines.append(f"{trial}: {what} on {sum(per_mtu.values())} MTU-frames in {len(per_mtu)} MTUs "
-                     f"(worst: {shown}{more})")
+                     f"(worst: {shown}{more}){extreme}")
     return lines

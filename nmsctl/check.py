@@ -23,7 +23,8 @@ from nmsctl.errors import InputError, Issue
 __all__ = [
     "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "unique_names", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "line_at", "input_file_problem", "interval_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "short_text", "line_at", "input_file_problem", "interval_text", "plain", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "mtu_parameter_problem", "MTU_UNITS",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -255,12 +256,27 @@ def parse_number(text, what: str, *, path=None, line=None, element=None, issues=
     return value
 
 
+def plain(value) -> str:
+    """``value`` as a user reads it: numbers and arrays as plain Python numbers and lists (never
+    ``np.float64(0.5)`` or ``array([...])``), text quoted, bytes decoded, long text shortened."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def check_finite(value, what: str, *, path=None, line=None, element=None, issues=None):
     """A single finite float (NaN and +-inf rejected)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        return _fail(Issue(path, line, element, f"{what} {value!r} is not a number"), issues)
+        return _fail(Issue(path, line, element, f"{what} {plain(value)} is not a number"), issues)
     if not math.isfinite(v):
         return _fail(Issue(path, line, element, f"{what} is {v!r}; give a finite number"), issues)
     return v
@@ -291,8 +307,38 @@ def check_finite_array(values, what: str, *, path=None, line=None, element=None,
     if bad.any():
         first = np.unravel_index(int(np.argmax(bad)), a.shape) if a.ndim else ()
         return _fail(Issue(path, line, element, f"{what} has {int(bad.sum())} non-finite values (first at index "
-                           f"{tuple(int(i) for i in first)}: {a[first]!r}); replace them with finite numbers"), issues)
+                           f"{tuple(int(i) for i in first)}: {plain(a[first])}); replace them with finite numbers"), issues)
     return a
+
+
+#: units of the MTU parameters in messages
+MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
+             "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
+
+
+def mtu_parameter_problem(attr: str, value: float) -> str | None:
+    """Why an MTU parameter's value is not admissible (:data:`nmsctl.specs.MTU_RANGES`), or None.
+
+    The one check behind the model reader and the importers, e.g. ``"maxIsometricForce = 1e+308
+    is outside its admissible range (0, 100000] N; fix the value"``. ``attr`` is the attribute
+    name (``max_isometric_force``); the pennation angle is in radians and shown in degrees; NaN
+    is not judged here (parse_number reports it where it is read).
+    """
+    from nmsctl.specs import MTU_RANGES
+
+    for a, lo, hi, lo_open, hi_open, label in MTU_RANGES:
+        if a != attr:
+            continue
+        v = float(value)
+        if math.isnan(v):
+            return None
+        if (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi):
+            rng = interval_text(lo, hi, lo_open, hi_open)
+            if attr == "pennation_angle":
+                v, rng = math.degrees(v), "[0, 90) degrees"
+            return f"{label} = {v:g} is outside its admissible range {rng}{MTU_UNITS.get(attr, '')}; fix the value"
+        return None
+    return None
 
 
 def interval_text(lo, hi, lo_open, hi_open) -> str:
@@ -506,7 +552,8 @@ def check_emg_record(n_samples: int, n_channels: int, fs: float, *, source=None)
                                "expected samples x channels (transpose it?)"))
 
 
-__all__ += ["check_sampling", "check_covers", "check_unit_interval", "check_outliers", "check_angle_units"]
+__all__ += ["check_sampling", "check_covers", "check_duration", "check_unit_interval", "check_outliers",
+            "check_angle_units"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -586,6 +633,30 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
                             f"{residual[worst] / slope:.2f} sampling intervals away from a constant rate of "
                             f"{1 / slope:.6g} Hz; resample the file to a constant rate"))
     return issues
+
+
+def check_duration(table, min_seconds: float, what: str, why: str) -> list[Issue]:
+    """``table`` spans at least ``min_seconds`` (e.g. a raw EMG record long enough for its envelope
+    filter; a 30-sample record gave a negative "envelope" and an internal message).
+
+    Parameters
+    ----------
+    table : Table
+    min_seconds : float
+    what : str
+        What the file holds (``"raw EMG"``).
+    why : str
+        Why that long, for the message (``"an envelope low-passed at 6 Hz (lowPass in run.xml line 8)"``).
+    """
+    t = np.asarray(table.time, dtype=float)
+    if t.size < 2:
+        return []  # reported by check_sampling
+    duration = float(t[-1] - t[0])
+    if duration >= min_seconds:
+        return []
+    return [Issue(table.path, None, "column 'time'",
+                  f"{what} record of {t.size} samples spans {duration:.3g} s, too short for {why}, which needs at "
+                  f"least {min_seconds:.3g} s; give a longer record")]
 
 
 def check_covers(table, start: float, end: float, what: str, *, element=None) -> list[Issue]:

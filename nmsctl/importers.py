@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nmsctl.check import MAX_SPLINE_NODES
+from nmsctl.check import MAX_SPLINE_NODES, mtu_parameter_problem
 from nmsctl.errors import Issue, NmsctlError, SetupError
 from nmsctl.io.osim import OsimModel, read_osim
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, fit_bspline
@@ -261,6 +261,40 @@ def _mtu(osim: OsimModel, name: str, curve_set: str, activation: dict) -> MTU:
                em_delay=activation["em_delay"], damping=damping, percentage_change=gamma)
 
 
+#: the .osim element each imported MTU parameter comes from (the others come from options)
+_OSIM_SOURCE = {"optimal_fibre_length": "optimal_fiber_length", "pennation_angle": "pennation_angle_at_optimal",
+                "tendon_slack_length": "tendon_slack_length", "max_isometric_force": "max_isometric_force",
+                "max_contraction_velocity": "max_contraction_velocity", "damping": "fiber_damping"}
+_OPTION = {"c1": "--c1", "c2": "--c2", "shape_factor": "--shape-factor", "em_delay": "--em-delay"}
+
+
+def _check_parameters(osim: OsimModel, osim_path: Path, chosen, curve_set: str, activation: dict) -> None:
+    """Every imported MTU parameter must be admissible (:func:`nmsctl.check.mtu_parameter_problem`),
+    checked before any work and reported where the value comes from: the .osim element and its
+    line, or the command-line option (the written model's read-back check used to name a deleted
+    temporary file)."""
+    from nmsctl.specs import MTU_RANGES
+
+    issues, options = [], set()
+    for name in chosen:
+        mtu, muscle = _mtu(osim, name, curve_set, activation), osim.muscles[name]
+        for attr, *_, label in MTU_RANGES:
+            problem = mtu_parameter_problem(attr, getattr(mtu, attr))
+            if not problem:
+                continue
+            key = _OSIM_SOURCE.get(attr)
+            if key is not None and (key in muscle.parameters or key in muscle.properties):
+                issues.append(Issue(osim_path, muscle.lines.get(key, muscle.line), f"{muscle.class_name} name='{name}'/{key}",
+                                    problem.replace(label, key, 1)))
+            elif attr in _OPTION and attr not in options:
+                options.add(attr)  # one message per option, not per muscle
+                issues.append(Issue(None, None, _OPTION[attr], problem.replace(label, _OPTION[attr], 1)))
+            elif attr not in _OPTION:
+                issues.append(Issue(osim_path, muscle.line, f"{muscle.class_name} name='{name}'", problem))
+    if issues:
+        raise SetupError(issues)
+
+
 def _n_nodes(lo, hi, spacing) -> int:
     return max(4, int(math.ceil((hi - lo) / spacing - 1e-9)) + 1)
 
@@ -333,6 +367,7 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
     warnings: list[str] = []
     cs_name, cs_params, main_class = _curve_choice(osim, chosen, curve_set, warnings)
     act = {**ACTIVATION_DEFAULTS, **(activation or {})}
+    _check_parameters(osim, osim_path, chosen, cs_name, act)
     spans = {m: [d for d in varied if d in osim.spanned_coordinates(m)] for m in chosen}
     held = {m: [c for c in osim.spanned_coordinates(m) if c not in varied] for m in chosen}
     defaults_used = sorted({k for m in chosen for k in osim.muscles[m].defaults_used})
@@ -603,6 +638,9 @@ def import_ceinms_rt(subject_xml, splines, *, activation: str = "exponential", e
 
     subject_xml = Path(subject_xml)
     subject = read_model(subject_xml)
+    if em_delay is not None and mtu_parameter_problem("em_delay", em_delay):
+        raise SetupError([Issue(None, None, "--em-delay", mtu_parameter_problem("em_delay", em_delay).replace(
+            "emDelay", "--em-delay", 1))])
     files = read_spline_directory(splines)
     groups = [f.spline_group() for f in files]
     warnings: list[str] = []

@@ -114,7 +114,7 @@ def moment_metrics(time, predicted, recorded, dof_names):
         raise ValueError(f"time has shape {t.shape}; expected ({p.shape[0]},)")
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise ValueError(f"time[{bad[0]}] = {t[bad[0]]!r} is not finite")
+        raise ValueError(f"time[{bad[0]}] = {float(t[bad[0]]):g} is not finite")
     if len(names) != p.shape[1]:
         raise ValueError(f"{len(names)} dof_names for {p.shape[1]} DOF columns")
     out = {}

@@ -16,8 +16,8 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
-                          suggestion)
+from nmsctl.check import (check_angle_units, check_covers, check_duration, check_outliers, check_sampling,
+                          check_unit_interval, suggestion)
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
@@ -230,6 +230,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             warnings += [f"{trial.name}: {w}" for w in warn]
         elif spec.kind == "raw":
             issues += check_outliers(etab, used, "raw EMG")
+            # the zero-lag low-pass needs about one period of its cut-off: shorter records gave
+            # garbage envelopes (all negative) instead of an error
+            issues += check_duration(etab, 1.0 / spec.lowpass_hz, "raw EMG",
+                                     f"an envelope low-passed at {spec.lowpass_hz:g} Hz (lowPass of <excitations>, "
+                                     f"{setup.path.name} line {spec.line})")
             if etab.time.size >= 2:
                 nyq = etab.sampling_rate / 2
                 for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
@@ -401,13 +406,18 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         raise DataFileError(issues)
     # time range: frames inside the requested range and inside the excitation span
     t0, t1 = etab.time[0], etab.time[-1]
+    kin_file = (trial.joint_angles or trial.mtu_lengths).name
+    spans = (f"{trial.excitations.file.name} covers {t0:g}-{t1:g} s and {kin_file} {time[0]:g}-{time[-1]:g} s"
+             + ("" if max(time[0], t0) < min(time[-1], t1) else
+                ", which do not overlap: put the files' time columns on one clock"))
     if trial.time_range is not None:
         start, end = trial.time_range
         span = (max(time[0], t0), min(time[-1], t1))
         if start < span[0] - 1e-9 or end > span[1] + 1e-9:
+            fix = f"; choose a window within {span[0]:g}-{span[1]:g} s" if span[0] < span[1] else ""
             raise SetupError.at(setup.path, trial.lines.get("timeRange"), "timeRange",
-                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}', "
-                                f"which covers {span[0]:g}–{span[1]:g} s (kinematics and excitations overlap)")
+                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}': "
+                                f"{spans}{fix}")
     else:
         start, end = t0, t1
     keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
@@ -420,9 +430,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             f"but the kinematics {time[0]:g}-{time[-1]:g} s; {dropped} of {time.shape[0]} kinematic "
                             "frames outside the excitations are not simulated (give <timeRange> to choose the window)")
     if keep.sum() < 4:
+        window = (f" and the time range {trial.time_range[0]:g}-{trial.time_range[1]:g} s"
+                  if trial.time_range is not None else "")
         raise DataFileError.at(trial.excitations.file, None, "time",
-                               f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
-                               f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+                               f"trial '{trial.name}': fewer than 4 kinematic frames lie inside both the excitations "
+                               f"and the kinematics{window} ({spans}); check the files' time columns")
     t_first, t_last = float(time[keep][0]), float(time[keep][-1])
     # recorded moments: they must cover the frames used (values held beyond the ends of the file
     # would be compared with the model as if they were measured)

@@ -10,6 +10,9 @@ from click.testing import CliRunner
 from minimal import _sto, write_minimal
 from nmsctl.cli.main import cli
 
+#: numpy reprs that must never reach a user message
+NUMPY_REPRS = ("np.float64(", "np.float32(", "np.int64(", "np.int32(", "np.bool_(", "array([")
+
 T_EMG = np.arange(0, 1.0 + 1e-9, 0.001)
 T_KIN = np.arange(0, 1.0 + 1e-9, 0.01)
 
@@ -64,13 +67,19 @@ def error_text(code, out, *needles) -> str:
     out = "\n".join(line for line in out.splitlines() if not line.startswith("nmsctl: compiling")) + "\n"
     assert "Traceback" not in out and "internal error" not in out, out
     assert out.startswith("nmsctl: error: "), out
+    for leak in NUMPY_REPRS:  # messages show plain numbers (issue 21)
+        assert leak not in out, (leak, out)
     for n in needles:
         assert n in out, (n, out)
     return out
 
 
 def warning_lines(out: str) -> list[str]:
-    return [line for line in out.splitlines() if line.startswith("warning: ")]
+    lines = [line for line in out.splitlines() if line.startswith("warning: ")]
+    for line in lines:
+        for leak in NUMPY_REPRS:
+            assert leak not in line, (leak, line)
+    return lines
 
 
 def walk36_in(folder: Path, subs: dict | None = None, *, start: float = 10.0, end: float = 11.0) -> Path:

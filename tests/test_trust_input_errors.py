@@ -299,7 +299,8 @@ def _short_raw(d, rng):
 @pytest.mark.parametrize("make, needle", [
     (lambda d, rng: _raw(d, rng.normal(size=T_EMG.size), np.zeros(T_EMG.size)),
      "emg.sto:7: column 'ext': raw EMG is constant over the whole file (a disconnected electrode?)"),
-    (_short_raw, "emg.sto: cannot compute the envelope of this raw EMG (raw has 12 samples, too few"),
+    (_short_raw, "emg.sto: column 'time': raw EMG record of 12 samples spans 0.011 s, too short for an envelope "
+                 "low-passed at 6 Hz (lowPass of <excitations>, run.xml line 8), which needs at least 0.167 s"),
 ], ids=["flat-mapped-channel", "too-short-for-filters"])
 def test_raw_emg_that_has_no_envelope_is_exit_2(tmp_path, rng, make, needle):
     run_xml = setup_in(tmp_path)

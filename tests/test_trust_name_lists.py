@@ -13,6 +13,7 @@ import pytest
 from badinput import edit, error_text, invoke, setup_in
 from nmsctl.errors import InputError, Issue
 
+
 EXECUTION = """<?xml version="1.0" encoding="UTF-8"?>
 <execution>
   <NMSmodel>

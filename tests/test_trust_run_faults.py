@@ -13,9 +13,21 @@ import re
 import numpy as np
 import pytest
 
-from badinput import (T_EMG, T_KIN, edit, error_text, invoke, setup_in, walk36_columns, walk36_in, warning_lines,
-                      write_emg, write_id, write_ik)
+from badinput import (
+    T_EMG,
+    T_KIN,
+    edit,
+    error_text,
+    invoke,
+    setup_in,
+    walk36_columns,
+    walk36_in,
+    warning_lines,
+    write_emg,
+    write_ik,
+)
 from minimal import _sto
+
 
 HYBRID = '<mode type="hybrid">{}</mode>\n  <trial name='
 

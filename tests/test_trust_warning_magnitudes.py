@@ -17,6 +17,7 @@ import pytest
 from badinput import T_EMG, edit, invoke, setup_in, warning_lines, write_emg
 from nmsctl.mtu.curves import CurveSet
 
+
 NUMBER = r"-?\d+(?:\.\d+)?(?:e[+-]?\d+)?"
 #: a count of frames, samples or MTU-frames ("17 MTU-frames", "51 of 1001 samples", "23 frames")
 COUNTS = re.compile(r"\b\d+ (?:of \d+ )?(?:MTU-frames|frames|samples)\b")

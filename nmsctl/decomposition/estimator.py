@@ -43,7 +43,7 @@ from nmsctl.decomposition.preprocessing import (MAX_EDGE_SHARE, applied_band_hig
 from nmsctl.decomposition.refine import reestimate, refine, spike_triggered_vector
 from nmsctl.decomposition.spikes import classify_spikes, isi_cov, pulse_to_noise_ratio
 from nmsctl.decomposition.whitening import extended_covariance, whiten, whitening_matrix
-from nmsctl.check import check_emg_record
+from nmsctl.check import check_emg_record, plain
 from nmsctl.errors import InputError, Issue
 from nmsctl.specs import DECOMPOSER_DEFAULTS as DEFAULTS
 
@@ -421,7 +421,7 @@ class Decomposer:
         try:
             fs = float(fs)
         except (TypeError, ValueError):
-            raise InputError([Issue(source, None, "fs", f"sampling rate {fs!r} is not a number")]) from None
+            raise InputError([Issue(source, None, "fs", f"sampling rate {plain(fs)} is not a number")]) from None
         n_samples, n_ch = emg.shape
         self.check_input(n_samples, n_ch, fs, source=source)
         keep, excluded = self._select_channels(emg, fs, exclude, channel_names, source)

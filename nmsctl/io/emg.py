@@ -32,6 +32,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from nmsctl.check import plain
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_path, h5_file
 from nmsctl.io.text import TextProblem, decode_text
@@ -226,12 +227,12 @@ def _err(path, element, message):
 def _check_fs(path, value, where: str, given=None) -> float:
     """A sampling rate from a file, validated (and compared with the one given)."""
     if np.iscomplexobj(value):
-        raise _err(path, where, f"sampling rate {complex(np.asarray(value).ravel()[0])!r} is not a real number; store fs "
+        raise _err(path, where, f"sampling rate {complex(np.asarray(value).ravel()[0])} is not a real number; store fs "
                    "in Hz as a real number")
     try:
         arr = np.asarray(value, dtype=np.float64).ravel()
     except (TypeError, ValueError):
-        raise _err(path, where, f"sampling rate {value!r} is not a number; store fs in Hz") from None
+        raise _err(path, where, f"sampling rate {plain(value)} is not a number; store fs in Hz") from None
     if arr.size != 1:
         raise _err(path, where, f"sampling rate must be one number, got {arr.size} values")
     fs = float(arr[0])
@@ -249,7 +250,7 @@ def _given_fs(path, fs):
     try:
         v = float(fs)
     except (TypeError, ValueError):
-        raise _err(path, "'fs'", f"sampling rate {fs!r} is not a number") from None
+        raise _err(path, "'fs'", f"sampling rate {plain(fs)} is not a number") from None
     if not np.isfinite(v) or v <= 0:
         raise _err(path, "'fs'", f"sampling rate {v:g} must be a positive number of Hz")
     return v
@@ -587,7 +588,7 @@ def _read_hdf5(path, given_fs) -> EmgRecording:
                     raise _err(path, "'/emg' attribute ied_mm", f"ied_mm must be one number, got {ieds.size} values")
                 ied = float(ieds[0])
                 if not (np.isfinite(ied) and ied > 0):
-                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm = {ied!r} must be a positive distance in mm")
+                    raise _err(path, "'/emg' attribute ied_mm", f"ied_mm = {ied:g} must be a positive distance in mm")
             grid = GridLayout(lay, ied, code)
         elif code is not None:
             grid = GridLayout.from_code(code)

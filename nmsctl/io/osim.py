@@ -136,6 +136,8 @@ class OsimMuscle:
         path length has a kink (or a small jump) there.
     applies_force : bool
     line : int or None
+    lines : dict of str to int
+        Line of each parameter or property given in the file (OpenSim names), for messages.
     """
 
     name: str
@@ -148,6 +150,7 @@ class OsimMuscle:
     switches: list[tuple[str, float]] = field(default_factory=list)
     applies_force: bool = True
     line: int | None = None
+    lines: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -445,7 +448,7 @@ def _coordinate_is_rotational(joint, cname, motion_type_el) -> bool:
 
 
 def _read_muscle(m, tag, name, path, issues, frames, wrap_body, coordinates) -> OsimMuscle:
-    params, used = {}, []
+    params, used, lines = {}, [], {}
     for key, default in MUSCLE_DEFAULTS.items():
         el = _child(m, key)
         if el is None:
@@ -453,6 +456,7 @@ def _read_muscle(m, tag, name, path, issues, frames, wrap_body, coordinates) -> 
             used.append(key)
         else:
             params[key] = _float_text(el, path, issues, f"{tag} name='{name}'/{key}")
+            lines[key] = el.sourceline
     props = {}
     for key, default in CLASS_CURVE_PROPERTIES.get(tag, {}).items():
         el = _child(m, key)
@@ -461,6 +465,7 @@ def _read_muscle(m, tag, name, path, issues, frames, wrap_body, coordinates) -> 
             used.append(key)
         else:
             props[key] = _float_text(el, path, issues, f"{tag} name='{name}'/{key}")
+            lines[key] = el.sourceline
     applies = _child(m, "appliesForce")
     disabled = _child(m, "isDisabled")
     applies_force = (_bool_text(applies) if applies is not None else True) and not (
@@ -520,4 +525,4 @@ def _read_muscle(m, tag, name, path, issues, frames, wrap_body, coordinates) -> 
         issues.append(Issue(path, m.sourceline, f"{tag} name='{name}'", "muscle without a GeometryPath"))
     return OsimMuscle(name=name, class_name=tag, parameters=params, properties=props, defaults_used=used,
                       bodies=bodies, path_coordinates=coords, switches=switches, applies_force=applies_force,
-                      line=m.sourceline)
+                      line=m.sourceline, lines=lines)

@@ -15,7 +15,7 @@ import numpy as np
 from lxml import etree
 
 from nmsctl._version import __version__
-from nmsctl.check import parse_number, unique_names
+from nmsctl.check import MTU_UNITS, mtu_parameter_problem, parse_number, unique_names  # noqa: F401 (MTU_UNITS re-exported)
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
@@ -37,8 +37,6 @@ MAX_GRID_ANGLE_RAD = 2 * math.pi
 #: nodes; the outer ones a little beyond), and no MTU is longer than 5 m. Checked on every
 #: coefficient, also those a trial never reaches (the run checks the lengths it evaluates).
 MAX_SPLINE_COEFFICIENT_M = 50.0
-MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
-             "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
                 "tendonSlackLength", "maxIsometricForce")
 
@@ -134,18 +132,10 @@ def _check_mtus(mtus: list[MTU], path: Path, issues: list[Issue]):
         if m.name in seen:
             issues.append(Issue(path, m.line, "mtu", f"MTU '{m.name}' defined twice (also line {seen[m.name]})"))
         seen[m.name] = m.line
-        for attr, lo, hi, lo_open, hi_open, label in MTU_RANGES:
-            v = getattr(m, attr)
-            if math.isnan(v):
-                continue  # already reported where it was read (not a number, NaN or inf)
-            bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
-            if bad:
-                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-                if attr == "pennation_angle":
-                    v, rng = math.degrees(v), "[0, 90) degrees"
-                unit = MTU_UNITS.get(attr, "")
-                issues.append(Issue(path, m.line, f"mtu name='{m.name}'",
-                                    f"{label} = {v:g} is outside its admissible range {rng}{unit}; fix the value"))
+        for attr, *_ in MTU_RANGES:
+            problem = mtu_parameter_problem(attr, getattr(m, attr))  # NaN: reported where it was read
+            if problem:
+                issues.append(Issue(path, m.line, f"mtu name='{m.name}'", problem))
 
 
 def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[Issue]):

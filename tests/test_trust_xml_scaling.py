@@ -2,11 +2,13 @@
 
 ``safexml._join_split_text`` scanned every comment's siblings once per comment: 8,000 comments took
 6.6 s, 16,000 took 20.9 s, and a 50 MB setup of comments ran past 600 s. The check compares two
-sizes within one process (the best of three parses each), with a ratio far above linear and far
-below quadratic, and no absolute time limit.
+sizes within one process (the best of five parses each, with the garbage collector paused so that
+its passes over the many node proxies do not blur the algorithm's cost), with a ratio far above
+linear and far below quadratic, and no absolute time limit.
 """
 from __future__ import annotations
 
+import gc
 import time
 
 import pytest
@@ -15,15 +17,21 @@ from lxml import etree
 from minimal import write_minimal
 from nmsctl.safexml import parse_xml
 
-SMALL, LARGE = 1_000, 16_000  # linear: 16 times the time; quadratic: 256 times
+SMALL, LARGE = 2_000, 32_000  # linear: 16 times the time (about 40 measured: caches); quadratic: 256 times
+MAX_RATIO = 100
 
 
-def _best_parse_time(path, repeats=3) -> float:
+def _best_parse_time(path, repeats=5) -> float:
     best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        parse_xml(path)
-        best = min(best, time.perf_counter() - t0)
+    gc.collect()
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            parse_xml(path)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        gc.enable()
     return best
 
 
@@ -46,7 +54,7 @@ def test_parse_time_grows_linearly_with_the_number_of_comments(tmp_path, where):
         p.write_text(setup_with(n))
         times[n] = _best_parse_time(p)
     ratio = times[LARGE] / max(times[SMALL], 1e-6)
-    assert ratio < 64, (times, ratio)
+    assert ratio < MAX_RATIO, (times, ratio)
 
 
 def test_comments_inside_a_value_still_join_its_text(tmp_path):

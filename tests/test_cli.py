@@ -96,7 +96,7 @@ def test_bad_number(runner, setup):
 
 def test_time_range_outside_data(runner, setup):
     setup.write_text(setup.read_text().replace('end="0.9"', 'end="3.0"'))
-    one_line_error(runner.invoke(cli, ["run", str(setup)]), "run.xml:13", "<timeRange>", "outside the data", "0–1 s")
+    one_line_error(runner.invoke(cli, ["run", str(setup)]), "run.xml:13", "<timeRange>", "outside the data", "emg.sto covers 0-1 s and ik.mot 0-1 s")
 
 
 def test_channel_missing_from_file(runner, setup):

@@ -295,7 +295,7 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
         flat = np.flatnonzero(~(peak > 0))
         if flat.size:
             raise ValueError(
-                f"raw[:, {flat[0]}] has no positive envelope (maximum {float(peak[flat[0]]):g}); give "
+                f"raw[:, {flat[0]}] is flat (envelope maximum {float(peak[flat[0]]):g}); give "
                 f"normalise_to for it or drop the channel"
             )
     else:

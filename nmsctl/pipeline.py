@@ -16,8 +16,8 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
-                          suggestion)
+from nmsctl.check import (check_angle_units, check_covers, check_duration, check_outliers, check_sampling,
+                          check_unit_interval, suggestion)
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
@@ -25,7 +25,7 @@ from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_extremes, nonphysical_warnings
 
 log = logging.getLogger("nmsctl")
 
@@ -137,6 +137,28 @@ MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "muTwitch": 50.0, "k
 #: these a unit slip (millimetres) or a broken spline is certain.
 MAX_MTU_LENGTH_M = 5.0
 MAX_MOMENT_ARM_M = 0.5
+#: No human joint moment reaches 5 kN*m (peak knee and hip moments are a few hundred N*m): beyond
+#: it the file is in N*mm or corrupt.
+MAX_JOINT_MOMENT_NM = 5000.0
+
+
+def _moment_value_issues(table, j) -> list:
+    """A joint-moment column's values: no isolated outlier (one 1e300 made R2 nan and RMSE inf),
+    nothing beyond :data:`MAX_JOINT_MOMENT_NM`."""
+    bad = check_outliers(table, [j], "joint-moment", part="column")
+    if bad:
+        return bad
+    x = table.data[:, j]
+    big = np.abs(x) > MAX_JOINT_MOMENT_NM
+    if big.any():
+        r = int(np.argmax(np.abs(x)))
+        n = int(big.sum())
+        why = ("N*mm given?): joint moments are in N*m" if n > 0.05 * x.size else
+               "a corrupt value?): remove or interpolate it, or crop the trial to exclude it")
+        return [Issue(table.path, table.line_of(r), f"column '{table.labels[j]}'",
+                      f"joint moment {x[r]:.4g} N*m in row {r + 1} is beyond {MAX_JOINT_MOMENT_NM:g} N*m "
+                      f"({n} such row{'s' if n > 1 else ''}; {why}")]
+    return []
 
 
 def _check_table(table, what, min_rate, issues):
@@ -208,6 +230,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             warnings += [f"{trial.name}: {w}" for w in warn]
         elif spec.kind == "raw":
             issues += check_outliers(etab, used, "raw EMG")
+            # the zero-lag low-pass needs about one period of its cut-off: shorter records gave
+            # garbage envelopes (all negative) instead of an error
+            issues += check_duration(etab, 1.0 / spec.lowpass_hz, "raw EMG",
+                                     f"an envelope low-passed at {spec.lowpass_hz:g} Hz (lowPass of <excitations>, "
+                                     f"{setup.path.name} line {spec.line})")
             if etab.time.size >= 2:
                 nyq = etab.sampling_rate / 2
                 for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
@@ -260,9 +287,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         total = float(weights[i].sum())
         over = excitation[:, i] > 1.0 + 1e-6
         if total > 1.0 + 1e-9 and over.any():
+            peak = int(np.nanargmax(excitation[:, i]))
             warnings.append(f"{trial.name}: MTU '{m}': its channel weights sum to {total:g} (mapping in "
                             f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
-                            f"of {over.size} samples (max {float(np.nanmax(excitation[:, i])):.4g}); clipped to 1")
+                            f"of {over.size} samples (max {float(excitation[peak, i]):.4g} at {etab.time[peak]:g} s); "
+                            "clipped to 1")
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -280,7 +309,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
                   else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
                   if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
-        issues += check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source)
+        bad, warn = check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source,
+                                      declared_at=f"unit=\"{'deg' if deg else 'rad'}\" in {setup.path.name} line "
+                                                  f"{trial.lines.get('jointAngles')}")
+        issues += bad
+        warnings += [f"{trial.name}: {w}" for w in warn]
         if issues:
             raise DataFileError(issues)
         angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
@@ -299,8 +332,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             outside = out_of_grid(grid, q)
             for d, count in zip(g.dofs, outside):
                 if count:
+                    c = g.dofs.index(d)
+                    beyond = np.maximum(grid.lower[c] - q[:, c], q[:, c] - grid.upper[c])
+                    far = int(np.argmax(beyond))
                     w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
-                         f"[{np.degrees(grid.lower[g.dofs.index(d)]):.1f}, {np.degrees(grid.upper[g.dofs.index(d)]):.1f}] deg; clamped")
+                         f"[{np.degrees(grid.lower[c]):.1f}, {np.degrees(grid.upper[c]):.1f}] deg (farthest "
+                         f"{np.degrees(q[far, c]):.1f} deg at {time[far]:g} s); clamped")
                     if w not in warnings:
                         warnings.append(w)
             L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
@@ -369,13 +406,18 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         raise DataFileError(issues)
     # time range: frames inside the requested range and inside the excitation span
     t0, t1 = etab.time[0], etab.time[-1]
+    kin_file = (trial.joint_angles or trial.mtu_lengths).name
+    spans = (f"{trial.excitations.file.name} covers {t0:g}-{t1:g} s and {kin_file} {time[0]:g}-{time[-1]:g} s"
+             + ("" if max(time[0], t0) < min(time[-1], t1) else
+                ", which do not overlap: put the files' time columns on one clock"))
     if trial.time_range is not None:
         start, end = trial.time_range
         span = (max(time[0], t0), min(time[-1], t1))
         if start < span[0] - 1e-9 or end > span[1] + 1e-9:
+            fix = f"; choose a window within {span[0]:g}-{span[1]:g} s" if span[0] < span[1] else ""
             raise SetupError.at(setup.path, trial.lines.get("timeRange"), "timeRange",
-                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}', "
-                                f"which covers {span[0]:g}–{span[1]:g} s (kinematics and excitations overlap)")
+                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}': "
+                                f"{spans}{fix}")
     else:
         start, end = t0, t1
     keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
@@ -388,9 +430,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             f"but the kinematics {time[0]:g}-{time[-1]:g} s; {dropped} of {time.shape[0]} kinematic "
                             "frames outside the excitations are not simulated (give <timeRange> to choose the window)")
     if keep.sum() < 4:
+        window = (f" and the time range {trial.time_range[0]:g}-{trial.time_range[1]:g} s"
+                  if trial.time_range is not None else "")
         raise DataFileError.at(trial.excitations.file, None, "time",
-                               f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
-                               f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+                               f"trial '{trial.name}': fewer than 4 kinematic frames lie inside both the excitations "
+                               f"and the kinematics{window} ({spans}); check the files' time columns")
     t_first, t_last = float(time[keep][0]), float(time[keep][-1])
     # recorded moments: they must cover the frames used (values held beyond the ends of the file
     # would be compared with the model as if they were measured)
@@ -412,7 +456,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                     continue
                 for c in cands:
                     if c in mt.labels:
-                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        j = mt.labels.index(c)
+                        bad = _moment_value_issues(mt, j)
+                        issues += bad
+                        if not bad:
+                            recorded[:, k] = _resample(mt.time, mt.data[:, j], time)
                         break
                 else:
                     if d in spec_m.columns:
@@ -564,8 +612,11 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
         arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}
         err = float(np.sqrt(np.mean(arrays["table_error"] ** 2)))
         if setup.tendon == "elastic" or err > 0.5:
+            i, k = np.unravel_index(int(np.argmax(np.abs(arrays["table_error"]))), arrays["table_error"].shape)
             inputs.warnings.append(f"{trial.name}: closed-loop solver's force tables differ from the full model's moments "
-                                   f"by {err:.2f} N*m RMS (closed_loop_table_errors); the {setup.tendon} tendon's "
+                                   f"by {err:.2f} N*m RMS (largest {arrays['table_error'][i, k]:.3g} N*m: "
+                                   f"{inputs.dof_names[k]} at {inputs.time[i]:g} s; closed_loop_table_errors); the "
+                                   f"{setup.tendon} tendon's "
                                    "tables are approximate" + ("; a stiff tendon makes them exact up to interpolation"
                                                                if setup.tendon == "elastic" else ""))
     n_failed = int(arrays.pop("n_failed"))
@@ -586,20 +637,40 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
     warnings = list(inputs.warnings)
     curves = curve_set(model)
     nonphysical = count_nonphysical(arrays, inputs.mtu_names, curves)
+    extremes = nonphysical_extremes(arrays, inputs.mtu_names, curves, inputs.time)
     if n_failed:
         ranked = sorted(nonphysical["failed_equilibrium"].items(), key=lambda kv: (-kv[1], kv[0]))
         worst = ", ".join(f"{k} {v}/{inputs.time.shape[0]}" for k, v in ranked[:3])
+        first = extremes.get("failed_equilibrium")
+        at = f"; first at {first[2]:g} s in {first[1]}" if first else ""
         warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
-                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}); the stiff-tendon "
+                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}{at}); the stiff-tendon "
                         "solution was used there")
-    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
+    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves, extremes=extremes)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
                        arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
                        nonphysical=nonphysical)
 
 
-def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
+def _dofs_without_moments(setup: RunSetup, trial: Trial, inputs: TrialInputs) -> list[Issue]:
+    """A run's trial with joint moments must have them for every DOF it simulates (a missing
+    column was an internal error when the results were written). A calibration's trial may lack
+    a DOF (the step fits it on the other trials), so only ``run`` asks this."""
+    if inputs.recorded_moments is None:
+        return []
+    files = ", ".join(m.file.name for m in trial.moments)
+    return [Issue(setup.path, trial.moments[0].line, "jointMoments",
+                  f"trial '{trial.name}': no joint-moment column for DOF '{d}' in {files} (looked for '{d}', "
+                  f"'{d}_moment', '{d}_force'); add the column, name it with <dof name=\"{d}\" column=\"...\"/> inside "
+                  "<jointMoments>, or leave the DOF out with <dofs>")
+            for k, d in enumerate(inputs.dof_names) if np.all(np.isnan(inputs.recorded_moments[:, k]))]
+
+
+def load_trials(setup: RunSetup, trials, model: Model, *, every_dof_moment: bool = False) -> list[TrialInputs]:
     """:func:`load_trial` for each of ``trials``, the problems of all of them raised together.
+
+    ``every_dof_moment``: a trial with joint moments must have them for every DOF (``run``; a
+    calibration trial may lack some).
 
     Raises
     ------
@@ -612,6 +683,9 @@ def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
             inputs.append(load_trial(setup, trial, model))
         except InputError as exc:
             problems += exc.issues
+            continue
+        if every_dof_moment:
+            problems += _dofs_without_moments(setup, trial, inputs[-1])
     if problems:
         raise DataFileError(problems)
     return inputs
@@ -628,7 +702,7 @@ def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
         Listing every problem of every trial.
     """
     model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
-    return model, load_trials(setup, setup.trials, model)
+    return model, load_trials(setup, setup.trials, model, every_dof_moment=True)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:

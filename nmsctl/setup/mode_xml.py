@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_range, parse_number, path_length_problem, short_text
+from nmsctl.check import check_range, parse_number, path_length_problem, short_text, unique_names
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import ModeSpec
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text
@@ -18,6 +18,13 @@ MODE_KINDS = ("openLoop", "staticOptimisation", "emgAssisted", "hybrid", "synerg
 _CEINMS_TENDON = {"stiff": "stiff", "equilibriumElastic": "elastic", "integrationElastic": "elastic"}
 #: CEINMS' alpha, beta, gamma as its hybrid objective uses them (MinTorqueTrackEMGs)
 _CEINMS_WEIGHTS = {"alpha": "moment_weight", "beta": "tracking_weight", "gamma": "excitation_weight"}
+
+
+def _names(el, path, issues) -> list[str]:
+    """The MTU names of a list element (each once: :func:`nmsctl.check.unique_names`)."""
+    if el is None:
+        return []
+    return unique_names(text(el), "MTU", path=path, line=el.sourceline, element=el.tag, issues=issues)
 
 
 def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
@@ -39,6 +46,12 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
     SetupError
         Every problem found, with file:line.
     """
+    spec, settings, _ = _read_ceinms_execution(path)
+    return spec, settings
+
+
+def _read_ceinms_execution(path) -> tuple[ModeSpec, dict, dict]:
+    """:func:`read_ceinms_execution`, and the lines of alpha, beta and gamma (``{tag: line}``)."""
     path = Path(path)
     root = parse_xml(path).getroot()
     issues: list[Issue] = []
@@ -47,6 +60,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                             f"{suggestion(root.tag, ['execution'])}")
     spec = ModeSpec(source=path, line=root.sourceline)
     settings = {"tendon": None, "activation": None}
+    lines = {}
     nms = once(root, "NMSmodel", path, issues, required=True)
     if nms is not None:
         typ = once(nms, "type", path, issues, required=True)
@@ -61,6 +75,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                 for tag, attr in _CEINMS_WEIGHTS.items():
                     el = once(k, tag, path, issues, required=True)
                     if el is not None:
+                        lines[tag] = el.sourceline
                         v = parse_number(text(el), f"<{tag}>", path=path, line=el.sourceline, element=tag,
                                          issues=issues)
                         if v is not None and check_range(v, f"<{tag}>", 0.0, path=path, line=el.sourceline,
@@ -68,8 +83,8 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
                             setattr(spec, attr, v)
                 tr = once(k, "trackedMuscles", path, issues)
                 pr = once(k, "predictedMuscles", path, issues)
-                spec.tracked = text(tr).split() if tr is not None else []
-                spec.predicted = text(pr).split() if pr is not None else []
+                spec.tracked = _names(tr, path, issues)
+                spec.predicted = _names(pr, path, issues)
                 for c in k:
                     if isinstance(c.tag, str) and c.tag == "algorithm":
                         spec.ignored.append("hybrid/algorithm (nmsctl's per-frame solver is used)")
@@ -91,7 +106,7 @@ def read_ceinms_execution(path) -> tuple[ModeSpec, dict]:
             spec.ignored.append(tag)
     if issues:
         raise SetupError(issues)
-    return spec, settings
+    return spec, settings, lines
 
 
 def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: str, activation: str):
@@ -112,6 +127,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
     if el is None:
         return None
     spec = ModeSpec(line=el.sourceline)
+    exe_lines = {}
     if el.get("file") is not None:
         exe = resolve(path, el.get("file"))
         reason = path_length_problem(exe)
@@ -123,7 +139,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
                                 f"(looked for {exe})"))
             return None
         try:
-            spec, settings = read_ceinms_execution(exe)
+            spec, settings, exe_lines = _read_ceinms_execution(exe)
         except SetupError as e:
             issues.extend(e.issues)
             return None
@@ -160,6 +176,15 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
         v = number(tag)
         if v is not None:
             setattr(spec, attr, v)
+    if spec.kind != "openLoop" and spec.moment_weight == 0:
+        # every closed-loop mode exists to follow the recorded moments: without the moment term
+        # the synthesised excitations go to their lower bound and the adjusted ones stay recorded
+        mw = once(el, "momentWeight", path, [])
+        where = ((path, mw.sourceline, "momentWeight", "momentWeight = 0") if mw is not None
+                 else (spec.source, exe_lines.get("alpha"), "alpha", "alpha = 0 (CEINMS' moment weight)"))
+        issues.append(Issue(where[0], where[1], where[2], f"{where[3]} leaves the joint moments out of the closed-loop "
+                            f"objective, so mode '{spec.kind}' tracks nothing (all weights 0 make every excitation "
+                            "optimal); give momentWeight > 0 (1 is the default)"))
     v = number("maxAdjustment", 0.0, 1.0, low_open=True)
     if v is not None:
         spec.max_adjustment = v
@@ -186,7 +211,7 @@ def read_mode_element(root, path: Path, issues: list[Issue], model, *, tendon: s
     for tag, attr in (("trackedMTUs", "tracked"), ("predictedMTUs", "predicted")):
         c = once(el, tag, path, issues)
         if c is not None:
-            setattr(spec, attr, text(c).split())
+            setattr(spec, attr, _names(c, path, issues))
     if model is not None:
         known = model.mtu_names
         for attr, what in (("tracked", "tracked"), ("predicted", "predicted")):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_name, input_file_problem, path_length_problem
+from nmsctl.check import check_name, input_file_problem, path_length_problem, unique_names
 from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
@@ -67,7 +67,8 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     results = value("resultsDirectory", "results")
     results_path = Path(results_dir) if results_dir is not None else resolve(path, results)
     dofs_text = value("dofs", None)
-    dofs = dofs_text.split() if dofs_text else None
+    dofs = unique_names(dofs_text, "DOF", path=path, line=lines.get("dofs"), element="dofs",
+                        issues=issues) if dofs_text else None
     compatibility = value("compatibility", "none")
     compatibility = None if compatibility == "none" else compatibility
     if compatibility == "ceinms09" and tendon != "stiff":
@@ -77,10 +78,6 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     if not (0 < tolerance < 1e-2):
         issues.append(Issue(path, lines.get("tolerance"), "tolerance", f"{tolerance:g} must be in (0, 0.01)"))
 
-    twice = sorted({d for d in dofs or [] if dofs.count(d) > 1})
-    if twice:
-        issues.append(Issue(path, lines.get("dofs"), "dofs", f"DOF {', '.join(repr(d) for d in twice)} listed twice; "
-                            "list each DOF once"))
     if model is not None:
         if dofs:
             for d in dofs:
@@ -119,6 +116,13 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     mode = read_mode_element(root, path, issues, model, tendon=tendon, activation=activation)
     if mode is not None and mode.source is not None:
         inputs.append(mode.source)
+    if compatibility == "ceinms09" and mode is not None and mode.kind != "openLoop":
+        # the closed loop runs nmsctl's own activation scheme (EMG rate) and per-frame solver,
+        # not 0.9's: results.h5 would say ceinms09 for a run that is not
+        issues.append(Issue(path, lines.get("compatibility"), "compatibility",
+                            f"ceinms09 compatibility reproduces CEINMS 0.9's open-loop evaluation only, but <mode> "
+                            f"(line {mode.line}) asks for {mode.kind}, which nmsctl solves with its own activation "
+                            "scheme and per-frame solver; remove <compatibility> or the <mode>"))
     if issues:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
@@ -388,6 +392,9 @@ def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
         op = e.get("operation", "assign")
         inputs = [c for c in e if isinstance(c.tag, str)]
         tokens = text(e).split()
+        # a channel twice would count twice (a mean's weights would no longer be equal)
+        unique_names([t.partition("*")[0] for t in tokens] + [text(c) for c in inputs], "channel", path=path,
+                     line=e.sourceline, element=f"{e.tag} id='{mtu}'", issues=issues)
         if op == "nil":
             mapping[mtu] = []
         elif op == "assign":

@@ -1,15 +1,14 @@
 """Issue 21, item 13: a setup with many comments must parse in time linear in their number.
 
 ``safexml._join_split_text`` scanned every comment's siblings once per comment: 8,000 comments took
-6.6 s, 16,000 took 20.9 s, and a 50 MB setup of comments ran past 600 s. The check compares two
-sizes within one process (the best of five parses each, with the garbage collector paused so that
-its passes over the many node proxies do not blur the algorithm's cost), with a ratio far above
-linear and far below quadratic, and no absolute time limit.
+6.6 s, 16,000 took 20.9 s, and a 50 MB setup of comments ran past 600 s. The check counts work,
+not time (a timing ratio flakes on a loaded machine): the Python and C function calls that parsing
+makes (``sys.setprofile``), for two sizes. Four times the comments must cost about four times the
+calls (the quadratic version made sixteen times as many: one ``isinstance`` per sibling per comment).
 """
 from __future__ import annotations
 
-import gc
-import time
+import sys
 
 import pytest
 from lxml import etree
@@ -17,22 +16,25 @@ from lxml import etree
 from minimal import write_minimal
 from nmsctl.safexml import parse_xml
 
-SMALL, LARGE = 2_000, 32_000  # linear: 16 times the time (about 40 measured: caches); quadratic: 256 times
-MAX_RATIO = 100
+SMALL, LARGE = 500, 2_000  # 4 times the comments: linear about 4 times the calls, quadratic 16
+MAX_RATIO = 6
 
 
-def _best_parse_time(path, repeats=5) -> float:
-    best = float("inf")
-    gc.collect()
-    gc.disable()
+def _parse_calls(path) -> int:
+    """The number of function calls (Python and C) that parsing ``path`` makes."""
+    calls = 0
+
+    def count(frame, event, arg):
+        nonlocal calls
+        if event in ("call", "c_call"):
+            calls += 1
+
+    sys.setprofile(count)
     try:
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            parse_xml(path)
-            best = min(best, time.perf_counter() - t0)
+        parse_xml(path)
     finally:
-        gc.enable()
-    return best
+        sys.setprofile(None)
+    return calls
 
 
 @pytest.mark.parametrize("where", ["before-first-element", "inside-a-value", "after-last-element"])
@@ -48,13 +50,16 @@ def test_parse_time_grows_linearly_with_the_number_of_comments(tmp_path, where):
             return text.replace("<tendon>elastic</tendon>", f"<tendon>elas{comments}tic</tendon>", 1)
         return text.replace("</nmsctlRun>", comments + "</nmsctlRun>", 1)
 
-    times = {}
+    base = tmp_path / "run_0.xml"
+    base.write_text(setup_with(0))
+    fixed = _parse_calls(base)  # the calls that do not depend on the comments
+    calls = {}
     for n in (SMALL, LARGE):
         p = tmp_path / f"run_{n}.xml"
         p.write_text(setup_with(n))
-        times[n] = _best_parse_time(p)
-    ratio = times[LARGE] / max(times[SMALL], 1e-6)
-    assert ratio < MAX_RATIO, (times, ratio)
+        calls[n] = _parse_calls(p) - fixed
+    ratio = calls[LARGE] / max(calls[SMALL], 1)
+    assert ratio < MAX_RATIO, (calls, ratio)
 
 
 def test_comments_inside_a_value_still_join_its_text(tmp_path):

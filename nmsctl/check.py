@@ -612,7 +612,9 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
         warnings.append(f"{table.path.name if table.path else what}: all {len(peaks)} channels used peak at exactly 1: "
                         "each envelope looks normalised to its own maximum in this recording, not to a maximal "
                         "contraction, so every muscle reaches full activation at its peak; calibrate the strength "
-                        "(nmsctl calibrate) or normalise to MVC or to the session's maximum over all trials")
+                        "(nmsctl calibrate) or normalise to MVC or to the session's maximum over all trials: give "
+                        "the raw EMG (type=\"raw\") with <emgNormalisation method=\"maxOverTrials\"/> (the "
+                        "maximum over all the subject's trials of the setup) or <mvc file=\"...\"/>")
     return issues, warnings
 
 

@@ -19,7 +19,7 @@ import difflib
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from scipy.signal import butter, convolve, sosfiltfilt
+from scipy.signal import butter, convolve, sosfilt, sosfiltfilt
 
 from nmsctl.activation import _check_range
 
@@ -212,12 +212,16 @@ def remove_baseline(envelopes, percentile=5.0):
     return np.clip(x - floor[None, :], 0.0, None)
 
 
-def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise_to=None):
+def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, zero_phase=True, rectification="full",
+                 normalise_to=None):
     """Linear envelope of raw EMG (MOtoNMS recipe).
 
     Steps, per channel: remove the mean; zero-lag Butterworth band-pass ``band`` (forward–
     backward, second-order sections); full-wave rectify; zero-lag Butterworth low-pass at
     ``lowpass``; divide by the per-channel maximum of the envelope or by ``normalise_to``.
+    ``zero_phase=False`` filters forward only (causal, as a real-time system must: the envelope
+    lags by the filters' group delay); ``rectification="half"`` keeps the positive half-wave
+    (``max(y, 0)``) instead of ``|y|``.
 
     Parameters
     ----------
@@ -233,6 +237,10 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
     order : int, optional
         Butterworth order of the design (default 2). Forward–backward filtering doubles the
         effective order and squares the magnitude response (−6 dB at the cut-off).
+    zero_phase : bool, optional
+        Forward–backward filtering (default, no lag) or forward only.
+    rectification : {"full", "half"}, optional
+        ``|y|`` (default) or ``max(y, 0)`` of the band-passed signal ``y``.
     normalise_to : float or array_like of shape (n_channels,), optional
         Per-channel divisors (> 0), e.g. maxima of the envelopes over chosen (MVC) trials.
         ``None`` (default) divides by this record's own per-channel maximum; pass ``1.0`` to
@@ -248,7 +256,8 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
     ------
     ValueError
         On non-finite samples, ``fs <= 0``, cut-offs outside ``(0, fs/2)`` or in the wrong
-        order, a non-positive ``order``, a record too short for the forward–backward filter,
+        order, a non-positive ``order``, an unknown ``rectification``, a record too short for
+        the forward–backward filter,
         a flat channel (zero maximum) when ``normalise_to`` is None, or bad divisors.
     """
     x = np.asarray(raw, dtype=float)
@@ -272,7 +281,12 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
                 f"0 < low < high < fs/2 = {nyq:g} Hz (fs = {fs:g} Hz)"
             )
 
+    if rectification not in ("full", "half"):
+        raise ValueError(f"rectification = {rectification!r} must be 'full' or 'half'")
+
     def zero_lag(sos, y, what):
+        if not zero_phase:
+            return sosfilt(sos, y, axis=0)
         try:
             return sosfiltfilt(sos, y, axis=0)
         except ValueError as err:
@@ -287,7 +301,7 @@ def emg_envelope(raw, fs, *, band=(30.0, 300.0), lowpass=6.0, order=2, normalise
     if band is not None:
         sos = butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos")
         y = zero_lag(sos, y, "band-pass")
-    y = np.abs(y)
+    y = np.abs(y) if rectification == "full" else np.maximum(y, 0.0)
     env = zero_lag(butter(order, lowpass, btype="lowpass", fs=fs, output="sos"), y, "low-pass")
 
     if normalise_to is None:

@@ -260,6 +260,37 @@ class ExcitationSpec:
     #: subtract each channel's value at this percentile over the trial (its floor), clip at 0
     baseline_percentile: float | None = None
     line: int | None = None
+    #: raw EMG: Butterworth order, forward-backward (zero-phase) filtering, "full" or "half" rectification
+    order: int = 2
+    zero_phase: bool = True
+    rectification: str = "full"
+
+    def envelope_settings(self) -> dict:
+        """The envelope pipeline of raw EMG, as stated in the setup (for outputs and comparisons)."""
+        return {"band_pass_hz": list(self.band_hz), "rectification": self.rectification,
+                "low_pass_hz": self.lowpass_hz, "order": self.order, "zero_phase": self.zero_phase}
+
+
+@dataclass
+class EmgNormalisationSpec:
+    """``<emgNormalisation>`` of a setup: what each raw EMG channel's envelope is divided by.
+
+    Per channel, the first that applies: a given ``value`` (volts); the maximum of its envelope
+    over the ``mvc`` recordings that have it (``(file, channels or None, line)``); by ``method``:
+    ``"trial"`` (each trial's own maximum, the default), ``"maxOverTrials"`` (the maximum over
+    ``recordings``: the named trials' files and the extra recordings, ``(name, file, line)``), or
+    ``"mvc"`` (every channel used must have an MVC recording). ``envelope`` is the envelope
+    pipeline of the setup's raw trials (one for all of them), applied to every recording.
+    """
+
+    method: str = "trial"
+    recordings: list = field(default_factory=list)
+    mvc: list = field(default_factory=list)
+    values: dict = field(default_factory=dict)
+    envelope: "ExcitationSpec | None" = None
+    line: int | None = None
+    #: the divisors once computed (nmsctl.pipeline.emg_normalisation), shared by the trials
+    result: object = field(default=None, repr=False, compare=False)
 
 
 @dataclass
@@ -307,6 +338,11 @@ class RunSetup:
     compatibility: str | None = None
     #: closed-loop mode (``<mode>``); None is open loop
     mode: "ModeSpec | None" = None
+    #: ``<emgNormalisation>``; None: each raw trial normalised to its own maxima
+    normalisation: "EmgNormalisationSpec | None" = None
+    #: ``<unmappedMTUs policy=...>``: "error" (default), "zero" or "synthesise"; and its line
+    unmapped_policy: str = "error"
+    unmapped_line: int | None = None
 
 
 @dataclass

@@ -17,7 +17,7 @@ from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
 from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
-                          suggestion)
+                          closest, suggestion)
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
@@ -59,6 +59,11 @@ class TrialInputs:
     warnings: list[str] = field(default_factory=list)
     #: the excitation already is the twitch response (type="muTwitch"): Eq. 1 is not applied again
     twitch_applied: bool = False
+    #: MTUs without an EMG channel that a closed-loop mode must synthesise (<unmappedMTUs policy="synthesise">)
+    synthesise: list[str] = field(default_factory=list)
+    #: how the excitations were made (file, envelope pipeline, normalisation divisors, unmapped MTUs),
+    #: written to metrics.json and shown by the report
+    emg: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -75,6 +80,8 @@ class TrialResult:
     warnings: list[str]
     #: kind -> {mtu: frames} of non-physical states (see :mod:`nmsctl.mtu.nonphysical`)
     nonphysical: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: how the excitations were made (:attr:`TrialInputs.emg`)
+    emg: dict = field(default_factory=dict)
 
 
 def curve_set(model: Model) -> CurveSet:
@@ -143,19 +150,229 @@ def _check_table(table, what, min_rate, issues):
     issues.extend(check_sampling(table, what, min_rate=min_rate))
 
 
-def _missing_channels(mtu_names, etab, mapping, setup, spec) -> list:
-    """Every MTU whose channel is not in the excitation file, at once (one Issue each)."""
+def _missing_channels(mtu_names, etab, mapping, setup, spec) -> tuple[list, list]:
+    """Channels the mapping names that the excitation file lacks (one Issue each), and the MTUs
+    with no mapping and no channel of their name (handled by the setup's ``<unmappedMTUs>``)."""
     labels = set(etab.labels)
-    issues = []
+    issues, unmapped = [], []
     for m in mtu_names:
-        wanted = [c if isinstance(c, str) else c[0] for c in mapping[m]] if m in mapping else [m]
-        for c in wanted:
+        if m not in mapping:
+            if m not in labels:
+                unmapped.append(m)
+            continue
+        for c in [c if isinstance(c, str) else c[0] for c in mapping[m]]:
             if c not in labels:
-                how = (f"mapped to channel '{c}'" if m in mapping else "has no mapping and no channel of its name")
-                issues.append(Issue(etab.path, etab.label_line, f"column '{c}'",
-                                    f"MTU '{m}' {how}, which {etab.path.name} does not have{suggestion(c, etab.labels)}; "
-                                    f"map it in <excitations> ({setup.path.name} line {spec.line}) or fix the file"))
-    return issues
+                issues.append(Issue(etab.path, etab.label_line or None, f"column '{c}'",
+                                    f"MTU '{m}' mapped to channel '{c}', which {etab.path.name} does not have"
+                                    f"{suggestion(c, etab.labels)}; map it in <excitations> ({setup.path.name} line "
+                                    f"{spec.line}) or fix the file"))
+    return issues, unmapped
+
+
+def _unmapped_issue(unmapped, etab, setup, spec) -> Issue:
+    """One problem for every MTU without a channel (policy "error"): the list once, and the ways out."""
+    def named(m):  # a channel named almost like the MTU is likely a typo in one of them
+        best = closest(m, etab.labels)
+        return f"{m} (did you mean channel '{best}'?)" if best else m
+
+    shown = ", ".join(named(m) for m in unmapped[:40]) + (f", ... ({len(unmapped) - 40} more)"
+                                                          if len(unmapped) > 40 else "")
+    return Issue(setup.path, spec.line, "unmappedMTUs",
+                 f"{len(unmapped)} of the model's MTUs have no EMG channel (no <mtu> mapping in <excitations> and no "
+                 f"channel of their name in {etab.path.name}): {shown}; map them in <excitations> "
+                 "(<mtu name=\"...\"><channel>label</channel></mtu>), or say what to do with them: "
+                 "<unmappedMTUs policy=\"zero\"/> (no excitation: passive force only) or policy=\"synthesise\" "
+                 "(excitations made by a closed-loop <mode type=\"hybrid\"> or synergyExtrapolation)")
+
+
+@dataclass
+class EmgDivisors:
+    """What every raw EMG channel's envelope is divided by (:func:`emg_normalisation`).
+
+    ``by_value``, ``by_mvc`` and ``by_trials`` map a channel to ``(divisor in V, source)``; ``method``
+    says which applies to a channel in none of the first two; ``skipped`` maps a channel that
+    could not give a maximum (flat, non-finite) to why.
+    """
+
+    method: str
+    by_value: dict = field(default_factory=dict)
+    by_mvc: dict = field(default_factory=dict)
+    by_trials: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)
+    envelope: dict = field(default_factory=dict)
+
+    def divisor(self, channel: str):
+        """``(divisor, source)``, or None when the channel takes its trial's own maximum."""
+        for table in (self.by_value, self.by_mvc):
+            if channel in table:
+                return table[channel]
+        if self.method == "maxOverTrials":
+            return self.by_trials.get(channel, (None, self.skipped.get(channel, "in no recording of the set")))
+        if self.method == "mvc":
+            return (None, self.skipped.get(channel, "in no <mvc> recording"))
+        return None
+
+
+def _envelope_peaks(table, spec, issues, what) -> tuple[dict, dict]:
+    """Per channel of ``table``: (maximum of its envelope, where), and why a channel has none."""
+    peaks, skipped = {}, {}
+    issues.extend(check_sampling(table, what, min_rate=MIN_RATE_HZ["raw"]))
+    if table.time.size < 2 or issues:
+        return peaks, skipped
+    nyq = table.sampling_rate / 2
+    for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
+        if v >= nyq:
+            issues.append(Issue(table.path, None, None, f"{attr}={v:g} Hz of the trials' <excitations> is not below the "
+                                f"Nyquist frequency of this recording ({nyq:g} Hz); lower {attr}"))
+            return peaks, skipped
+    for j, ch in enumerate(table.labels):
+        x = table.data[:, j]
+        if not np.all(np.isfinite(x)):
+            skipped[ch] = f"non-finite samples in {table.path.name}"
+            continue
+        if np.ptp(x) == 0:
+            skipped[ch] = f"constant in {table.path.name}"
+            continue
+        try:
+            env = exc.emg_envelope(x, table.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz,
+                                   order=spec.order, zero_phase=spec.zero_phase, rectification=spec.rectification,
+                                   normalise_to=1.0)
+        except ValueError as e:
+            issues.append(Issue(table.path, None, f"column '{ch}'", f"cannot compute its envelope ({e}); give a longer "
+                                "recording"))
+            continue
+        k = int(np.argmax(env))
+        peaks[ch] = (float(env[k]), float(table.time[k]))
+    return peaks, skipped
+
+
+def emg_normalisation(setup) -> EmgDivisors | None:
+    """The divisors of ``setup``'s ``<emgNormalisation>`` (None without one), computed once.
+
+    Each recording of the set (``method="maxOverTrials"``) and each MVC recording is read
+    (:func:`nmsctl.io.trial.read_excitation_table`: tables or C3D files) and every channel's envelope
+    computed with the trials' envelope pipeline, unnormalised (volts for EMG in volts); a channel's
+    divisor is the largest envelope value over the recordings that have it. The result is kept on
+    the specification, so that every trial, fold and replicate of a setup uses the same divisors.
+
+    Raises
+    ------
+    DataFileError
+        A recording that cannot be read, or too slow a sampling rate for the envelope filters;
+        an MVC recording without a channel it is named for.
+    """
+    from nmsctl.io.trial import read_excitation_table
+
+    spec = getattr(setup, "normalisation", None)
+    if spec is None:
+        return None
+    if spec.result is not None:
+        return spec.result
+    env = spec.envelope
+    out = EmgDivisors(method=spec.method, envelope=env.envelope_settings())
+    issues: list[Issue] = []
+
+    def peaks_of(path, what):
+        try:
+            table = read_excitation_table(path)
+        except DataFileError as e:
+            issues.extend(e.issues)
+            return None, {}, {}
+        n0 = len(issues)
+        peaks, skipped = _envelope_peaks(table, env, issues, what)
+        return (table if len(issues) == n0 else None), peaks, skipped
+
+    if spec.method == "maxOverTrials":
+        for name, path, _ in spec.recordings:
+            table, peaks, skipped = peaks_of(path, "raw EMG")
+            for ch, (v, t) in peaks.items():
+                if ch not in out.by_trials or v > out.by_trials[ch][0]:
+                    out.by_trials[ch] = (v, t, name)
+            for ch, why in skipped.items():
+                out.skipped.setdefault(ch, why)
+        names = ", ".join(n for n, _, _ in spec.recordings)
+        out.by_trials = {ch: (v, f"maximum over the trials {names} (at {t:.3f} s of {n})")
+                         for ch, (v, t, n) in out.by_trials.items()}
+    for path, chans, line in spec.mvc:
+        table, peaks, skipped = peaks_of(path, "MVC EMG")
+        if table is None:
+            continue
+        for ch in chans or table.labels:
+            if ch not in table.labels:
+                issues.append(Issue(setup.path, line, "mvc", f"channel '{ch}' is not in {path.name}"
+                                    f"{suggestion(ch, table.labels)}"))
+            elif ch in peaks:
+                v, t = peaks[ch]
+                if ch not in out.by_mvc or v > out.by_mvc[ch][0]:
+                    out.by_mvc[ch] = (v, f"MVC {path.name} (maximum at {t:.3f} s)")
+            elif chans:  # named for this channel, which gives no maximum
+                issues.append(Issue(path, None, f"column '{ch}'", f"the MVC recording's channel '{ch}' has no envelope "
+                                    f"maximum ({skipped.get(ch)}); record the MVC again or remove it from <mvc> "
+                                    f"({setup.path.name} line {line})"))
+    for ch, (v, line) in spec.values.items():
+        out.by_value[ch] = (v, f"given in {setup.path.name} line {line}")
+    if issues:
+        raise DataFileError(issues)
+    spec.result = out
+    return out
+
+
+def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[np.ndarray, dict]:
+    """Envelopes of the used raw channels, each divided by its divisor; and the divisors, for the outputs."""
+    raw = etab.data[:, used]
+    bad = [(etab.labels[j], int((~np.isfinite(etab.data[:, j])).sum())) for j in used
+           if not np.all(np.isfinite(etab.data[:, j]))]
+    if bad:
+        raise DataFileError([Issue(etab.path, None, f"column '{c}'",
+                                   f"{n} of {etab.data.shape[0]} raw EMG samples are NaN or infinite (the first at "
+                                   f"{etab.time[np.argmax(~np.isfinite(etab.data[:, etab.labels.index(c)]))]:g} s); the "
+                                   "channel has gaps: fill them in the acquisition software, or map another channel")
+                             for c, n in bad])
+    try:
+        env = exc.emg_envelope(raw, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz, order=spec.order,
+                               zero_phase=spec.zero_phase, rectification=spec.rectification, normalise_to=1.0)
+    except ValueError as e:  # a record too short for the zero-lag filters
+        raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
+                               "give a longer record") from None
+    factors, problems, own = {}, [], []
+    unit = {etab.labels[j]: etab.metadata.get(f"unit:{etab.labels[j]}") for j in used}
+    for k, j in enumerate(used):
+        ch = etab.labels[j]
+        got = divisors.divisor(ch) if divisors is not None else None
+        if got is None:
+            d, source = float(env[:, k].max()), "this trial's own maximum"
+            own.append(ch)
+        elif got[0] is None:
+            where = setup.normalisation.line if setup.normalisation is not None else None
+            problems.append(Issue(setup.path, where, "emgNormalisation",
+                                  f"trial '{trial.name}' uses channel '{ch}', which has no divisor: {got[1]} "
+                                  f"(method=\"{divisors.method}\"); add an <mvc> recording or a <value channel=\"{ch}\"> "
+                                  "for it, or name trials that have it"))
+            continue
+        else:
+            d, source = got
+        factors[ch] = {"divisor": d, "unit": unit[ch] or "as in the file", "source": source,
+                       "trial_peak_over_divisor": float(env[:, k].max() / d)}
+        env[:, k] /= d
+    if problems:
+        raise SetupError(problems)
+    not_volts = sorted(ch for ch in unit if unit[ch] not in (None, "V"))
+    if not_volts:
+        warnings.append(f"{trial.name}: channel(s) {', '.join(repr(c) for c in not_volts)} of {etab.path.name} have "
+                        f"ANALOG:UNITS {', '.join(repr(unit[c]) for c in not_volts)}, not a voltage; used as raw EMG as "
+                        "stored (check that they are EMG channels)")
+    if own and len(own) == len(used):
+        warnings.append(f"{trial.name}: raw EMG envelopes normalised to each channel's own maximum in this trial "
+                        f"({len(own)} channels): a task's own maximum is not a maximal contraction, so every muscle "
+                        "reaches full activation at its peak; normalise across the subject's trials with "
+                        f"<emgNormalisation method=\"maxOverTrials\"/> in {setup.path.name} (or to MVC trials: "
+                        "<mvc file=\"...\"/>), or calibrate the strength")
+    over = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items() if f["trial_peak_over_divisor"] > 1 + 1e-9}
+    if over:
+        worst = max(over, key=over.get)
+        warnings.append(f"{trial.name}: the envelope of {len(over)} channel(s) exceeds its divisor (worst '{worst}': "
+                        f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are clipped")
+    return env, factors
 
 
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
@@ -192,9 +409,22 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                  MIN_RATE_HZ[spec.kind], issues)
     # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
     mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-    missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
+    missing, unmapped = _missing_channels(mtu_names, etab, mapping, setup, spec)
     issues += missing
-    if not missing:
+    policy = getattr(setup, "unmapped_policy", "error")
+    synthesise = []
+    if unmapped:
+        if policy == "error":
+            issues.append(_unmapped_issue(unmapped, etab, setup, spec))
+        else:  # "zero" or "synthesise": no excitation recorded for them
+            mapping.update({m: [] for m in unmapped})
+            if policy == "zero":
+                warnings.append(f"{trial.name}: {len(unmapped)} MTUs without an EMG channel get zero excitation "
+                                f"(<unmappedMTUs policy=\"zero\">, {setup.path.name} line {setup.unmapped_line}), so "
+                                f"passive force only: {', '.join(unmapped)}")
+            else:
+                synthesise = list(unmapped)
+    if not missing and not (unmapped and policy == "error"):
         try:
             weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
         except ValueError as e:
@@ -232,22 +462,27 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
 
     # excitations
     data = etab.data
+    emg = {"file": str(etab.path), "type": spec.kind,
+           "unmapped_mtus": {"policy": policy, "mtus": list(unmapped)} if unmapped else None}
+    if "c3d" in etab.metadata:
+        import json
+
+        emg["c3d"] = json.loads(etab.metadata["c3d"])
     if spec.kind == "raw":
         # only the channels the mapping uses: an unused flat channel (a disconnected electrode) is fine
         used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
         flat = [etab.labels[j] for j in used if np.ptp(etab.data[:, j]) == 0]
         if flat:
-            raise DataFileError([Issue(etab.path, etab.label_line, f"column '{c}'",
+            raise DataFileError([Issue(etab.path, etab.label_line or None, f"column '{c}'",
                                        "raw EMG is constant over the whole file (a disconnected electrode?), so it "
                                        "has no envelope to normalise; map another channel or none to this MTU")
                                  for c in flat])
         data = np.zeros_like(etab.data)
-        try:
-            data[:, used] = exc.emg_envelope(etab.data[:, used], etab.sampling_rate, band=spec.band_hz,
-                                             lowpass=spec.lowpass_hz)
-        except ValueError as e:  # a record too short for the zero-lag filters
-            raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
-                                   "give a longer record") from None
+        divisors = emg_normalisation(setup)
+        data[:, used], factors = _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings)
+        emg["envelope"] = spec.envelope_settings()
+        emg["normalisation"] = {"method": divisors.method if divisors is not None else "trial",
+                                "channels": factors}
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
     if spec.baseline_percentile is not None:
@@ -433,7 +668,7 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                        excitation_time=etab.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
                        joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
-                       twitch_applied=twitch_applied)
+                       twitch_applied=twitch_applied, synthesise=synthesise, emg=emg)
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)
@@ -595,7 +830,7 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
     warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
                        arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
-                       nonphysical=nonphysical)
+                       nonphysical=nonphysical, emg=inputs.emg)
 
 
 def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:

@@ -223,13 +223,14 @@ def test_report_on_a_corrupt_results_file_is_exit_2(tmp_path, content):
 
 
 def test_every_missing_channel_at_once(tmp_path):
-    """Both MTUs lack a channel: both are named in one report (not one per attempt)."""
+    """Both MTUs lack a channel: both are named in one report (not one per attempt). The MTU with
+    no mapping is listed by the setup's <unmappedMTUs> problem (one for all such MTUs)."""
     run_xml = setup_in(tmp_path)
     _sto(tmp_path / "emg.sto", "emg", ["flexr", "extt"], T_EMG, np.full((T_EMG.size, 2), 0.2))
     code, out = invoke("run", run_xml, "--check")
     error_text(code, out, "2 problems found:",
-               "emg.sto:7: column 'flexor': MTU 'flexor' has no mapping and no channel of its name, which emg.sto "
-               "does not have; did you mean 'flexr'?",
+               "run.xml:8: <unmappedMTUs>: 1 of the model's MTUs have no EMG channel (no <mtu> mapping in "
+               "<excitations> and no channel of their name in emg.sto): flexor (did you mean channel 'flexr'?)",
                "emg.sto:7: column 'ext': MTU 'extensor' mapped to channel 'ext'")
 
 

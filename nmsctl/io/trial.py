@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.sto import Table, read_table
 
-__all__ = ["RawTrial", "read_raw_trial"]
+__all__ = ["RawTrial", "read_raw_trial", "read_excitation_table"]
 
 
 @dataclass
@@ -35,9 +35,19 @@ class RawTrial:
     moments: list = field(default_factory=list)
 
 
-def _read(path, issues: list[Issue]):
+def read_excitation_table(path) -> Table:
+    """An excitation or raw-EMG file: a C3D file's analog channels (``.c3d``, :mod:`nmsctl.io.c3d`)
+    or a table (:func:`nmsctl.io.sto.read_table`)."""
+    if str(path).lower().endswith(".c3d"):
+        from nmsctl.io.c3d import read_c3d_table
+
+        return read_c3d_table(path)
+    return read_table(path)
+
+
+def _read(path, issues: list[Issue], reader=read_table):
     try:
-        return read_table(path)
+        return reader(path)
     except DataFileError as exc:
         issues.extend(exc.issues)
         return None
@@ -58,7 +68,7 @@ def read_raw_trial(trial, dof_names) -> RawTrial:
         With the problems of every file at once (each reader's file:line messages).
     """
     issues: list[Issue] = []
-    excitations = _read(trial.excitations.file, issues)
+    excitations = _read(trial.excitations.file, issues, read_excitation_table)
     kinematics = _read(trial.joint_angles if trial.joint_angles is not None else trial.mtu_lengths, issues)
     arms = {d: _read(trial.moment_arms[d], issues) for d in dof_names} if trial.joint_angles is None else {}
     moments = [(m, _read(m.file, issues)) for m in trial.moments]

@@ -15,7 +15,8 @@ import numpy as np
 from nmsctl.check import check_calibration_range, check_compounded_range, check_name, check_range
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
-from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
+from nmsctl.setup.run_xml import (SHAPE_FACTOR_RANGES, load_model_element, normalisation_files, read_emg_normalisation,
+                                  read_trials, read_unmapped_policy)
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec
@@ -75,11 +76,18 @@ class CalibrationSetup:
     force_velocity_scale: float = 1.0
     #: setup warnings (e.g. model values outside an absolute range), printed and kept by calibrate
     warnings: list[str] = field(default_factory=list)
+    #: ``<emgNormalisation>`` (None: each raw trial to its own maxima), shared with every fold and replicate
+    normalisation: object = None
+    #: ``<unmappedMTUs policy>``: "error" or "zero" (a calibration runs open loop); and its line
+    unmapped_policy: str = "error"
+    unmapped_line: int | None = None
 
     def run_setup(self) -> RunSetup:
         """The equivalent run setup (for loading trials with the pipeline)."""
         return RunSetup(path=self.path, model=self.model, trials=self.trials, tendon=self.tendon,
-                        activation=self.activation, results_dir=self.results_dir, tolerance=self.tolerance)
+                        activation=self.activation, results_dir=self.results_dir, tolerance=self.tolerance,
+                        normalisation=self.normalisation, unmapped_policy=self.unmapped_policy,
+                        unmapped_line=self.unmapped_line)
 
 
 def _num(raw, what, path, el, issues, fallback):
@@ -226,6 +234,10 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         if not 0 < uncertainty["level"] < 1:
             issues.append(Issue(path, unc_el.sourceline, "uncertainty", f"level={uncertainty['level']:g} must be in "
                                 "(0, 1), e.g. 0.95 for a 2.5-97.5 % band"))
+    policy, policy_line = read_unmapped_policy(root, path, issues, calibration=True)
+    normalisation = read_emg_normalisation(root, path, issues, trials, validation)
+    if normalisation is not None:
+        inputs += normalisation_files(normalisation, trials + validation)
     for trial in trials + validation:
         if not trial.moments:
             issues.append(Issue(path, trial.line, f"trial name='{trial.name}'", "a calibration or validation trial "
@@ -236,7 +248,8 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
                             optimizer_options=options, tendon=tendon, activation=activation, tolerance=tolerance,
                             results_dir=results, calibrated_model=calibrated, input_files=inputs,
                             validation_trials=validation, leave_one_trial_out=loto, uncertainty=uncertainty,
-                            force_velocity_scale=fv_scale, warnings=warnings)
+                            force_velocity_scale=fv_scale, warnings=warnings, normalisation=normalisation,
+                            unmapped_policy=policy, unmapped_line=policy_line)
 
 
 def _calibrated_model_name(el, path, setup_results: Path, issues) -> str:

@@ -119,11 +119,130 @@ def read_run_setup(path, *, results_dir=None, model_path=None) -> RunSetup:
     mode = read_mode_element(root, path, issues, model, tendon=tendon, activation=activation)
     if mode is not None and mode.source is not None:
         inputs.append(mode.source)
+    policy, policy_line = read_unmapped_policy(root, path, issues, mode=mode)
+    normalisation = read_emg_normalisation(root, path, issues, trials)
+    if normalisation is not None:
+        inputs += normalisation_files(normalisation, trials)
     if issues:
         raise SetupError(issues)
     return RunSetup(path=path, model=model, trials=trials, tendon=tendon, activation=activation,
                     dofs=dofs, results_dir=results_path, tolerance=tolerance, write_sto=write_sto,
-                    input_files=inputs, lines=lines, compatibility=compatibility, mode=mode)
+                    input_files=inputs, lines=lines, compatibility=compatibility, mode=mode,
+                    normalisation=normalisation, unmapped_policy=policy, unmapped_line=policy_line)
+
+
+#: closed-loop modes that synthesise the excitations of MTUs without a recorded one
+SYNTHESISING_MODES = ("hybrid", "synergyExtrapolation", "emgAssisted", "staticOptimisation")
+
+
+def read_unmapped_policy(root, path: Path, issues: list[Issue], *, mode=None, calibration: bool = False):
+    """``<unmappedMTUs policy="error|zero|synthesise"/>``: (policy, line); ("error", None) when absent."""
+    el = once(root, "unmappedMTUs", path, issues)
+    if el is None:
+        return "error", None
+    policy = el.get("policy")
+    if policy == "synthesise":
+        if calibration:
+            issues.append(Issue(path, el.sourceline, "unmappedMTUs", "policy=\"synthesise\" needs a closed-loop "
+                                "<mode>, and a calibration runs the model open loop; use policy=\"zero\" (their "
+                                "parameters then act through passive force only), or map the MTUs"))
+        elif mode is None or mode.kind not in SYNTHESISING_MODES:
+            now = "no <mode> (open loop)" if mode is None else f"<mode type=\"{mode.kind}\">"
+            issues.append(Issue(path, el.sourceline, "unmappedMTUs", f"policy=\"synthesise\" needs a closed-loop mode "
+                                f"that synthesises excitations ({', '.join(SYNTHESISING_MODES)}), but this setup has "
+                                f"{now}; add <mode type=\"hybrid\"/> (or synergyExtrapolation), or use "
+                                "policy=\"zero\""))
+    return policy, el.sourceline
+
+
+def _envelope_key(spec: ExcitationSpec) -> tuple:
+    return (tuple(spec.band_hz), spec.lowpass_hz, spec.order, spec.zero_phase, spec.rectification)
+
+
+def read_emg_normalisation(root, path: Path, issues: list[Issue], trials, extra_trials=()):
+    """``<emgNormalisation>`` of a run or calibration setup (None when absent).
+
+    ``trials`` are the setup's trials, ``extra_trials`` a calibration's validation trials: the
+    default set of ``method="maxOverTrials"`` is every raw trial of both. Problems go to ``issues``.
+    """
+    el = once(root, "emgNormalisation", path, issues)
+    if el is None:
+        return None
+    from nmsctl.model import EmgNormalisationSpec
+
+    spec = EmgNormalisationSpec(method=el.get("method", "trial"), line=el.sourceline)
+    everything = list(trials) + list(extra_trials)
+    raw = [t for t in everything if t.excitations.kind == "raw"]
+    if not raw:
+        issues.append(Issue(path, el.sourceline, "emgNormalisation", "normalises raw EMG envelopes, but no trial has "
+                            "<excitations type=\"raw\">; remove it, or give the raw EMG"))
+        return None
+    # one envelope pipeline for every raw trial: the divisors are maxima of those envelopes
+    first = raw[0]
+    for t in raw[1:]:
+        if _envelope_key(t.excitations) != _envelope_key(first.excitations):
+            issues.append(Issue(path, t.excitations.line, "excitations", f"trial '{t.name}' computes its envelope with "
+                                f"{t.excitations.envelope_settings()}, trial '{first.name}' (line {first.excitations.line}) "
+                                f"with {first.excitations.envelope_settings()}; with <emgNormalisation> (line "
+                                f"{el.sourceline}) every raw trial needs the same bandLow, bandHigh, lowPass, order, "
+                                "zeroPhase and rectification (the divisors are maxima of these envelopes)"))
+    spec.envelope = first.excitations
+    names_el = once(el, "trials", path, issues)
+    by_name = {t.name: t for t in everything}
+    if names_el is not None:
+        chosen = []
+        for name in text(names_el).split():
+            t = by_name.get(name)
+            if t is None:
+                issues.append(Issue(path, names_el.sourceline, "trials", f"trial '{name}' is not a trial of this setup"
+                                    f"{suggestion(name, list(by_name))} (trials: {', '.join(by_name)})"))
+            elif t.excitations.kind != "raw":
+                issues.append(Issue(path, names_el.sourceline, "trials", f"trial '{name}' has <excitations type=\""
+                                    f"{t.excitations.kind}\">, not raw EMG; list trials with raw EMG only"))
+            else:
+                chosen.append(t)
+    else:
+        chosen = raw
+    spec.recordings = [(t.name, t.excitations.file, t.excitations.line) for t in chosen]
+    for r in children(el, "recording"):
+        f = _file(r, "file", path, issues, "EMG recording")
+        spec.recordings.append((Path(r.get("file")).name, f, r.sourceline))
+    for m in children(el, "mvc"):
+        f = _file(m, "file", path, issues, "MVC recording")
+        chans = [text(c) for c in children(m, "channel")]
+        spec.mvc.append((f, chans or None, m.sourceline))
+    for v in children(el, "value"):
+        ch = v.get("channel", "").strip()
+        if ch in spec.values:
+            issues.append(Issue(path, v.sourceline, "value", f"channel '{ch}' is given a value twice (also line "
+                                f"{spec.values[ch][1]}); keep one"))
+            continue
+        x = parse_number(text(v), f"the divisor of channel '{ch}'", path=path, line=v.sourceline, element="value",
+                         issues=issues)
+        if x is not None:
+            x = check_range(x, f"the divisor of channel '{ch}'", 0.0, None, low_open=True, unit="V", path=path,
+                            line=v.sourceline,
+                            element="value", issues=issues)
+        if x is not None:
+            spec.values[ch] = (x, v.sourceline)
+    if spec.method == "maxOverTrials" and not spec.recordings:
+        issues.append(Issue(path, el.sourceline, "emgNormalisation", "method=\"maxOverTrials\" has no recording to "
+                            "take the maxima over; name trials in <trials> or add <recording file=.../>"))
+    if spec.method == "mvc" and not spec.mvc:
+        issues.append(Issue(path, el.sourceline, "emgNormalisation", "method=\"mvc\" names no MVC recording; add "
+                            "<mvc file=\"...\"/> (its channels' envelope maxima divide those channels)"))
+    return spec
+
+
+def normalisation_files(spec, trials) -> list[Path]:
+    """The files ``<emgNormalisation>`` reads beyond the trials' own (for provenance hashes)."""
+    seen = {t.excitations.file for t in trials}
+    out = []
+    for f in [f for _, f, _ in spec.recordings] + [f for f, _, _ in spec.mvc]:
+        if f not in seen:
+            seen.add(f)
+            out.append(f)
+    return out
 
 
 def load_model_element(root, path: Path, issues: list[Issue], *, override=None):
@@ -207,6 +326,9 @@ def _number(el, attr, default, path, issues, low=None, high=None, *, low_open=Tr
 #: low-pass must also be below the file's Nyquist frequency (checked when the file is read).
 LOWPASS_RANGE_HZ = (0.0, 1000.0)
 SMOOTHING_RANGE_S = (0.0, 10.0)
+#: Butterworth orders of the envelope filters: above 8 the band-pass of a 2 kHz recording is
+#: numerically fragile and no EMG recipe uses one
+MAX_FILTER_ORDER = 8
 
 
 def _check_dof_columns(el, path, issues, model) -> None:
@@ -263,7 +385,7 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
         band = (_number(exc_el, "bandLow", 30.0, path, issues), _number(exc_el, "bandHigh", 300.0, path, issues))
         if len(issues) == n_before and not 0 < band[0] < band[1]:
             issues.append(Issue(path, exc_el.sourceline, "excitations", f"bandLow={band[0]:g}, bandHigh={band[1]:g}: need 0 < bandLow < bandHigh"))
-        for attr in ("bandLow", "bandHigh", "lowPass"):
+        for attr in ("bandLow", "bandHigh", "lowPass", "order", "zeroPhase", "rectification"):
             if exc_el.get(attr) is not None and kind != "raw":
                 issues.append(Issue(path, exc_el.sourceline, "excitations",
                                     f"{attr}={exc_el.get(attr)} applies to type=\"raw\" only (this trial's type is "
@@ -282,12 +404,16 @@ def _read_trial(el, path, issues, model, dofs) -> Trial | None:
                                 f"baselinePercentile={exc_el.get('baselinePercentile')} must be in [0, 50) (e.g. 5: "
                                 "each channel's floor is its 5th percentile over the trial)"))
             baseline = None
+        order = _number(exc_el, "order", 2, path, issues, 1, MAX_FILTER_ORDER, low_open=False)
         excitation = ExcitationSpec(file=_file(exc_el, "file", path, issues, "excitation"), kind=kind,
                                     mapping=mapping, band_hz=band,
                                     lowpass_hz=6.0 if lowpass is None else lowpass,
                                     smoothing_s=smoothing,
                                     baseline_percentile=baseline,
-                                    line=exc_el.sourceline)
+                                    line=exc_el.sourceline,
+                                    order=2 if order is None else int(order),
+                                    zero_phase=exc_el.get("zeroPhase", "true") in ("true", "1"),
+                                    rectification=exc_el.get("rectification", "full"))
     ja = once(el, "jointAngles", path, issues)
     lm = once(el, "mtuLengths", path, issues)
     joint_angles = mtu_lengths = None

@@ -806,18 +806,21 @@ def measured_mtus(excitation):
     return np.flatnonzero(np.any(np.asarray(excitation) > 0, axis=0))
 
 
-def resolve_lists(spec, mtu_names, excitation):
+def resolve_lists(spec, mtu_names, excitation, synthesise=()):
     """Tracked (adjusted) and predicted (synthesised) MTU indices of a mode specification.
 
     Defaults: staticOptimisation — every MTU predicted; emgAssisted — every MTU with a
     recorded excitation tracked, the others predicted; hybrid and synergyExtrapolation — MTUs
-    without a recorded excitation predicted (hybrid: none tracked). Explicit lists win.
+    without a recorded excitation predicted (hybrid: none tracked). Explicit lists win, except
+    that the MTUs in ``synthesise`` (those without an EMG channel, under
+    ``<unmappedMTUs policy="synthesise">``) are always predicted: they have nothing to track.
     """
     index = {n: i for i, n in enumerate(mtu_names)}
     measured = set(measured_mtus(excitation).tolist())
     allm = list(range(len(mtu_names)))
     if spec.predicted is not None:
         predicted = [index[n] for n in spec.predicted if n in index]
+        predicted += [index[n] for n in synthesise if n in index and index[n] not in predicted]
     elif spec.kind == "staticOptimisation":
         predicted = allm
     else:
@@ -882,7 +885,7 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     u_open = act.twitch_response_at(inputs.excitation, params["c1"], params["c2"], delay_s * fs, positions)[0]
     force, slope = force_tables(inputs.time, inputs.mtu_length, params, curves, activation_model=activation_model,
                                 tendon=tendon, tolerance=tolerance, n_nodes=n_nodes)
-    tracked, predicted = resolve_lists(spec, names, inputs.excitation)
+    tracked, predicted = resolve_lists(spec, names, inputs.excitation, getattr(inputs, "synthesise", ()))
     x_rec = _recorded_filter_input(inputs, delay_s)
     n, m = inputs.mtu_length.shape
     wM, wE, wT = spec.moment_weight, spec.excitation_weight, spec.tracking_weight

@@ -172,12 +172,22 @@ def _value(params, group, name, default=None):
     return v.get("value", default) if isinstance(v, dict) else default
 
 
+def _text(s) -> str:
+    """A C3D string as text: ezc3d hands bytes that are not UTF-8 over as surrogate escapes; C3D
+    files of Windows software write ``µ`` as the single byte 0xB5 (Latin-1)."""
+    raw = str(s).encode("utf-8", "surrogateescape")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
 def _strings(v) -> list[str]:
     if v is None:
         return []
     if isinstance(v, str):
-        return [v]
-    return [str(s) for s in v]
+        return [_text(v)]
+    return [_text(s) for s in v]
 
 
 def _numbers(path, v, parameter, n=None) -> np.ndarray:
@@ -190,7 +200,7 @@ def _numbers(path, v, parameter, n=None) -> np.ndarray:
                    "damaged or was edited by hand: give one value per channel")
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
-        raise _err(path, parameter, f"value {bad[0] + 1} is {a[bad[0]]!r}, not a finite number; the file is damaged")
+        raise _err(path, parameter, f"value {bad[0] + 1} is {float(a[bad[0]])}, not a finite number; the file is damaged")
     return a
 
 
@@ -245,14 +255,11 @@ def read_c3d_analogs(path) -> C3DAnalogs:
     head = _header(path)
     c = _load(path)
     params = c["parameters"]
-    if "ANALOG" not in params:
-        raise _err(path, "ANALOG", "the file has no ANALOG group, so no analog channels (EMG); export the trial with "
-                   "its analog devices, or give the EMG as a .sto table")
-    used = _value(params, "ANALOG", "USED")
+    used = _value(params, "ANALOG", "USED")  # ezc3d adds an empty ANALOG group to a file without one
     n = int(np.ravel(used)[0]) if used is not None and len(np.ravel(used)) else 0
     if n < 1:
-        raise _err(path, "ANALOG:USED", "the file holds no analog channel (ANALOG:USED = 0); export the trial with its "
-                   "EMG device")
+        raise _err(path, "ANALOG:USED", "the file holds no analog channel (no ANALOG group, or ANALOG:USED = 0), so no "
+                   "EMG; export the trial with its EMG device, or give the EMG as a .sto table")
     if n > MAX_ANALOG_CHANNELS or _value(params, "ANALOG", "LABELS2") is not None:
         raise _err(path, "ANALOG:LABELS2", f"{n} analog channels, more than {MAX_ANALOG_CHANNELS} (labels continued in "
                    "ANALOG:LABELS2): not read, because ezc3d applies ANALOG:SCALE to the first 255 channels only; "

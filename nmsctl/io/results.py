@@ -137,6 +137,8 @@ def write_run_results(results, out_dir, provenance: dict, *, tendon: str, activa
                 "dofs": res.metrics, "n_failed_equilibria": res.n_failed_equilibria,
                 "nonphysical": getattr(res, "nonphysical", {}), "warnings": res.warnings,
             }
+            if getattr(res, "emg", None):  # file, envelope pipeline, normalisation divisors, unmapped MTUs
+                summary["trials"][res.name]["excitations"] = res.emg
     with open(stage / "metrics.json", "w") as fh:
         json.dump(summary, fh, indent=2, default=_json_default, allow_nan=True)
         fh.write("\n")

@@ -462,8 +462,9 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
 
     # excitations
     data = etab.data
-    emg = {"file": str(etab.path), "type": spec.kind,
-           "unmapped_mtus": {"policy": policy, "mtus": list(unmapped)} if unmapped else None}
+    emg = {"file": str(etab.path), "type": spec.kind}
+    if unmapped:
+        emg["unmapped_mtus"] = {"policy": policy, "mtus": list(unmapped)}
     if "c3d" in etab.metadata:
         import json
 

@@ -302,6 +302,10 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
                         f"{a}-mtu-stiffness", "MTU stiffness, fibre and tendon in series")
     if inner:
         secs.append((f"{a}-stiffness", f"{tname}: stiffness and co-activation", inner))
+    # --- how the excitations were made: file, envelope pipeline, normalisation divisors
+    ex = tm.get("excitations")
+    if isinstance(ex, dict) and ex:
+        secs.append((f"{a}-excitations", f"{tname}: excitations", excitations_html(ex)))
     # --- warnings
     warns = Counter(tm.get("warnings") or trial.get("warnings") or [])
     nf = int(tm.get("n_failed_equilibria", trial.get("n_failed_equilibria", 0)) or 0)
@@ -310,6 +314,34 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
         inner += f'<div class="warn">tendon equilibrium had no root on {nf} MTU-frames (stiff tendon used there)</div>'
     secs.append((f"{a}-warnings", f"{tname}: warnings", inner or '<p class="note">none</p>'))
     return secs
+
+
+def excitations_html(ex: dict) -> str:
+    """The excitations' source, envelope pipeline, normalisation divisors and unmapped MTUs of a trial."""
+    out = f'<p>{esc(str(ex.get("type", "?")))} excitations from <code>{esc(str(ex.get("file", "?")))}</code>'
+    c3d = ex.get("c3d")
+    if isinstance(c3d, dict):
+        out += (f' (C3D, {esc(str(c3d.get("format", "")))}, analog rate {esc(fmt(c3d.get("analog_rate_hz")))} Hz, '
+                f'first frame {esc(str(c3d.get("first_frame", "?")))} at {esc(fmt(c3d.get("first_sample_time_s")))} s; '
+                'values in V)')
+    out += "</p>"
+    env = ex.get("envelope")
+    if isinstance(env, dict):
+        out += ('<p>envelope: ' + ", ".join(f"{esc(str(k))} {esc(str(v))}" for k, v in env.items()) + "</p>")
+    norm = ex.get("normalisation")
+    if isinstance(norm, dict):
+        rows = "".join(f'<tr><td class="l">{esc(ch)}</td><td>{c["divisor"]:.4g}</td>'
+                       f'<td class="l">{esc(c["unit"])}</td><td>{c["trial_peak_over_divisor"]:.3g}</td>'
+                       f'<td class="l">{esc(c["source"])}</td></tr>'
+                       for ch, c in (norm.get("channels") or {}).items())
+        out += (f'<p>normalisation: method {esc(str(norm.get("method", "?")))}; each channel\'s envelope divided by '
+                'its divisor</p><table class="metrics"><tr><th class="l">channel</th><th>divisor</th>'
+                '<th class="l">unit</th><th>trial peak / divisor</th><th class="l">source</th></tr>' + rows + "</table>")
+    un = ex.get("unmapped_mtus")
+    if isinstance(un, dict) and un.get("mtus"):
+        out += (f'<p>{len(un["mtus"])} MTUs without an EMG channel (policy {esc(str(un.get("policy")))}): '
+                + esc(", ".join(un["mtus"])) + "</p>")
+    return out
 
 
 def calibration_section(cal) -> tuple[str, str, str]:

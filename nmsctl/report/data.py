@@ -111,7 +111,14 @@ METRICS_JSON = {
     "trials": ["map", {
         "dofs": ["map", {"r2!": "real", "rmse!": "real", "nrmse!": "real", "pearson_r!": "real", "n_frames": "count",
                          "band_coverage": "num", "prediction_band_coverage": "num"}],
-        "n_failed_equilibria": "int", "warnings": ["list", "str"]}],
+        "n_failed_equilibria": "int", "warnings": ["list", "str"],
+        # how the excitations were made (nmsctl.pipeline.TrialInputs.emg)
+        "excitations": {"file": "str", "type": "str", "envelope": "any",
+                        "c3d": {"format": "str", "analog_rate_hz": "num", "first_sample_time_s": "num"},
+                        "normalisation": {"method": "str",
+                                          "channels": ["map", {"divisor!": "real", "unit!": "str", "source!": "str",
+                                                               "trial_peak_over_divisor!": "real"}]},
+                        "unmapped_mtus": {"policy": "str", "mtus": ["list", "str"]}}}],
 }
 
 

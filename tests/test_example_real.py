@@ -26,7 +26,7 @@ def test_readme_walkthrough_is_the_shipped_setup_verbatim():
 
 def test_example_data_is_small_and_attributed():
     size = sum(p.stat().st_size for p in (REPO / "example_data").rglob("*") if p.is_file())
-    assert size < 5.5e6
+    assert size < 6.1e6  # 0.7 MB of it the lab example (example_data/lab_c3d, docs/lab-data.md)
     attribution = (REPO / "example_data" / "walk36" / "ATTRIBUTION.md").read_text()
     assert "Apache-2.0" in attribution and (REPO / "example_data" / "walk36" / "LICENSE-Apache-2.0.txt").is_file()
 

@@ -222,8 +222,8 @@ def _envelope_peaks(table, spec, issues, what) -> tuple[dict, dict]:
     nyq = table.sampling_rate / 2
     for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
         if v >= nyq:
-            issues.append(Issue(table.path, None, None, f"{attr}={v:g} Hz of the trials' <excitations> is not below the "
-                                f"Nyquist frequency of this recording ({nyq:g} Hz); lower {attr}"))
+            issues.append(Issue(table.path, None, None, f"{attr}={v:g} Hz of the trials' <excitations> is not below "
+                                f"the Nyquist frequency of this recording ({nyq:g} Hz); lower {attr}"))
             return peaks, skipped
     for j, ch in enumerate(table.labels):
         x = table.data[:, j]
@@ -320,14 +320,13 @@ def emg_normalisation(setup) -> EmgDivisors | None:
 def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[np.ndarray, dict]:
     """Envelopes of the used raw channels, each divided by its divisor; and the divisors, for the outputs."""
     raw = etab.data[:, used]
-    bad = [(etab.labels[j], int((~np.isfinite(etab.data[:, j])).sum())) for j in used
-           if not np.all(np.isfinite(etab.data[:, j]))]
+    bad = [(etab.labels[j], ~np.isfinite(etab.data[:, j])) for j in used if not np.all(np.isfinite(etab.data[:, j]))]
     if bad:
         raise DataFileError([Issue(etab.path, None, f"column '{c}'",
-                                   f"{n} of {etab.data.shape[0]} raw EMG samples are NaN or infinite (the first at "
-                                   f"{etab.time[np.argmax(~np.isfinite(etab.data[:, etab.labels.index(c)]))]:g} s); the "
-                                   "channel has gaps: fill them in the acquisition software, or map another channel")
-                             for c, n in bad])
+                                   f"{int(gap.sum())} of {gap.size} raw EMG samples are NaN or infinite (the first at "
+                                   f"{etab.time[np.argmax(gap)]:g} s); the channel has gaps: fill them in the "
+                                   "acquisition software, or map another channel")
+                             for c, gap in bad])
     try:
         env = exc.emg_envelope(raw, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz, order=spec.order,
                                zero_phase=spec.zero_phase, rectification=spec.rectification, normalise_to=1.0)
@@ -346,8 +345,8 @@ def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[
             where = setup.normalisation.line if setup.normalisation is not None else None
             problems.append(Issue(setup.path, where, "emgNormalisation",
                                   f"trial '{trial.name}' uses channel '{ch}', which has no divisor: {got[1]} "
-                                  f"(method=\"{divisors.method}\"); add an <mvc> recording or a <value channel=\"{ch}\"> "
-                                  "for it, or name trials that have it"))
+                                  f"(method=\"{divisors.method}\"); add an <mvc> recording or a "
+                                  f"<value channel=\"{ch}\"> for it, or name trials that have it"))
             continue
         else:
             d, source = got
@@ -359,8 +358,8 @@ def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[
     not_volts = sorted(ch for ch in unit if unit[ch] not in (None, "V"))
     if not_volts:
         warnings.append(f"{trial.name}: channel(s) {', '.join(repr(c) for c in not_volts)} of {etab.path.name} have "
-                        f"ANALOG:UNITS {', '.join(repr(unit[c]) for c in not_volts)}, not a voltage; used as raw EMG as "
-                        "stored (check that they are EMG channels)")
+                        f"ANALOG:UNITS {', '.join(repr(unit[c]) for c in not_volts)}, not a voltage; used as raw EMG "
+                        "as stored (check that they are EMG channels)")
     if own and len(own) == len(used):
         warnings.append(f"{trial.name}: raw EMG envelopes normalised to each channel's own maximum in this trial "
                         f"({len(own)} channels): a task's own maximum is not a maximal contraction, so every muscle "
@@ -371,7 +370,8 @@ def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[
     if over:
         worst = max(over, key=over.get)
         warnings.append(f"{trial.name}: the envelope of {len(over)} channel(s) exceeds its divisor (worst '{worst}': "
-                        f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are clipped")
+                        f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are "
+                        "clipped")
     return env, factors
 
 

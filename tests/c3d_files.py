@@ -59,8 +59,9 @@ def write_c3d(path, analogs, labels, *, analog_rate=1000.0, point_rate=100.0, in
     units = ["V"] * n_ch if units is None else units
     last = first_frame + n_frames - 1
     groups = {
-        "POINT": {"USED": ("int", n_points), "RATE": ("float", point_rate), "SCALE": ("float", 0.1 if integer else -1.0),
-                  "FRAMES": ("int", n_frames), "DATA_START": ("int", 0), "LABELS": ("char", [f"M{i}" for i in range(n_points)] or [""]),
+        "POINT": {"USED": ("int", n_points), "RATE": ("float", point_rate),
+                  "SCALE": ("float", 0.1 if integer else -1.0), "FRAMES": ("int", n_frames), "DATA_START": ("int", 0),
+                  "LABELS": ("char", [f"M{i}" for i in range(n_points)] or [""]),
                   "UNITS": ("char", "mm")},
         "ANALOG": {"USED": ("int", n_ch), "LABELS": ("char", list(labels)), "SCALE": ("float", scale),
                    "OFFSET": ("int", offset), "GEN_SCALE": ("float", gen_scale), "UNITS": ("char", list(units)),

@@ -212,6 +212,25 @@ def test_run_reads_c3d_emg_and_records_what_it_applied(tmp_path, rng):
     assert '<emgNormalisation method="maxOverTrials"/>' in out
 
 
+def test_several_devices_and_units(tmp_path, rng):
+    """EMG in mV beside a force plate in N (one ANALOG group): only a used channel's unit matters."""
+    run_xml = setup_in(tmp_path)
+    t = np.arange(0, 1.0, 0.001)
+    raw = _raw_emg(rng, t, 0.2 + 0.2 * np.sin(2 * np.pi * t) ** 2, 0.1 + 0.3 * np.cos(2 * np.pi * t) ** 2)
+    force = 700 + 50 * rng.standard_normal((1, t.size))
+    write_c3d(tmp_path / "trial.c3d", np.vstack([raw * 1000, force]), ["Amp.flexor", "Amp.ext", "FP1.Fz"],
+              integer=False, units=["mV", "mV", "N"])
+    edit(run_xml, '<excitations file="emg.sto" type="envelope">', '<excitations file="trial.c3d" type="raw">'
+         '<mtu name="flexor"><channel>Amp.flexor</channel></mtu>')
+    edit(run_xml, '<channel weight="1">ext</channel>', '<channel weight="1">Amp.ext</channel>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0 and "not a voltage" not in out, out
+    edit(run_xml, '<channel weight="1">Amp.ext</channel>', '<channel weight="1">FP1.Fz</channel>')
+    code, out = invoke("run", run_xml, "--check")
+    assert code == 0, out
+    assert "channel(s) 'FP1.Fz' of trial.c3d have ANALOG:UNITS 'N', not a voltage" in out
+
+
 def test_run_c3d_label_typo_gets_did_you_mean(tmp_path, rng):
     run_xml = _c3d_setup(tmp_path, rng, labels=("flexor", "Ext"))
     error_text(*invoke("run", run_xml, "--check"), "trial.c3d: column 'ext': MTU 'extensor' mapped to channel 'ext', "

@@ -57,11 +57,17 @@ def test_setups_read_and_walkthrough_commands_are_the_tools(tool, tmp_path):
     assert setup.normalisation.method == "mvc" and [t.name for t in setup.trials] == ["walk_a"]
     assert [t.name for t in setup.validation_trials] == ["walk_b"]
     assert LAB / "mvc.c3d" in setup.input_files
+    # the C3D foot strikes are the cycles of the calibration's cycle bootstrap
+    text = cal.read_text().replace("<step ", '<uncertainty bootstrap="2" over="cycles"/>\n  <step ', 1)
+    cal.write_text(text)
+    setup = read_calibration_setup(cal)
+    strikes = [e.time_s for e in read_c3d_events(LAB / "walk_a.c3d")]
+    assert setup.uncertainty["cycle_starts"]["walk_a"] == pytest.approx(strikes) and len(strikes) == 3
 
 
 @pytest.mark.slow
 def test_lab_example_gives_the_docs_figures(tool, tmp_path):
-    """import -> calibrate -> run -> report; the table of docs/lab-data.md is this run's."""
+    """Import -> calibrate -> run -> report; the table of docs/lab-data.md is this run's."""
     pytest.importorskip("opensim")
     res = tool.run_example(tmp_path)
     assert res["import"].startswith("nmsctl import-osim")

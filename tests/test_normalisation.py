@@ -149,7 +149,8 @@ def test_report_shows_the_divisors(lab):
 
 
 @pytest.mark.parametrize("inner, method, needle", [
-    ("<trials>t1 t11</trials>", "maxOverTrials", "<trials>: trial 't11' is not a trial of this setup; did you mean 't1'?"),
+    ("<trials>t1 t11</trials>", "maxOverTrials",
+     "<trials>: trial 't11' is not a trial of this setup; did you mean 't1'?"),
     ('<mvc file="mvc_flexor.sto"><channel>flexr</channel></mvc>', None,
      "<mvc>: channel 'flexr' is not in mvc_flexor.sto; did you mean 'flexor'?"),
     ('<mvc file="nope.sto"/>', None, "MVC recording file 'nope.sto' not found"),
@@ -239,7 +240,8 @@ CAL = """<?xml version="1.0" encoding="UTF-8"?>
 
 def test_calibration_takes_the_maximum_over_calibration_and_validation_trials(lab):
     """A calibration normalises its calibration and held-out trials alike (the subject's session);
-    the divisors are computed once and shared by both."""
+    the divisors are computed once and shared by both.
+    """
     (lab["dir"] / "cal.xml").write_text(CAL.format(policy=""))
     setup = read_calibration_setup(lab["dir"] / "cal.xml")
     assert [n for n, _, _ in setup.normalisation.recordings] == ["t1", "t2"]

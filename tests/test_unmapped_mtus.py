@@ -160,7 +160,8 @@ def test_rajagopal_open_loop_zero(tmp_path):
 def test_rajagopal_synthesise(tmp_path, kind):
     """The four MTUs are synthesised; the 18 recorded ones keep their excitations (no knee MTU is
     synthesised, so the knee is the open loop's). Hip flexion gains most: iliacus and psoas are
-    its main flexors."""
+    its main flexors.
+    """
     shared_path("walk-rajagopal2016", "electromyography.sto")
     setup = HYBRID
     if kind != "hybrid":
@@ -175,7 +176,7 @@ def test_rajagopal_synthesise(tmp_path, kind):
     with h5py.File(tmp_path / "out" / "results.h5") as h5:
         names = [str(n) for n in h5["walk"].attrs["mtu_names"]]
         role = h5["walk"]["closed_loop_role"][()]
-    assert sorted(n for n, r in zip(names, role) if r == 2) == UNMAPPED
+    assert sorted(n for n, r in zip(names, role, strict=True) if r == 2) == UNMAPPED
     for dof, r2 in PINNED[kind].items():
         assert m["dofs"][dof]["r2"] == pytest.approx(r2, abs=0.05), dof
         assert m["dofs"][dof]["open_loop_r2"] == pytest.approx(PINNED["zero"][dof], abs=0.02), dof

@@ -72,7 +72,7 @@ def crosscheck(data_dir: Path = DATA) -> dict:
            "max_time_difference_s": float(np.max(np.abs(t_export - a.table.time))) if frame.size == a.table.time.size
            else None, "analog_rate_hz": a.analog_rate, "channels": {}}
     index = {k: j for j, k in enumerate(keys)}
-    for j, (label, desc) in enumerate(zip(a.table.labels, a.descriptions)):
+    for j, (label, desc) in enumerate(zip(a.table.labels, a.descriptions, strict=True)):
         k = c3d_key(label, desc)
         col = index[k]
         diff = np.abs(a.table.data[:, j] - values[:, col])
@@ -88,7 +88,8 @@ def crosscheck(data_dir: Path = DATA) -> dict:
 
 
 def markdown(res: dict) -> str:
-    lines = ["| C3D label | Nexus export column | unit | max \\|value\\| (V) | max \\|Δ\\| (V) | max \\|Δ\\| / export rounding |",
+    lines = ["| C3D label | Nexus export column | unit | max \\|value\\| (V) | max \\|Δ\\| (V) "
+             "| max \\|Δ\\| / export rounding |",
              "|---|---|---|---|---|---|"]
     for lab, c in res["channels"].items():
         lines.append(f"| {lab} | {c['export_column']} | {c['stored_unit']} | {c['peak_abs_v']:.3g} | "

@@ -136,7 +136,8 @@ def run_example(work: Path) -> dict:
 def _reference(work: Path, model: Path) -> dict:
     """The same model, windows and calibration on walk36's own envelopes (emg.sto)."""
     env = ('<excitations file="../example_data/walk36/emg.sto" type="envelope">'
-           '<mtu name="vas_int_r"><channel weight="0.5">vas_lat_r</channel><channel weight="0.5">vas_med_r</channel></mtu>'
+           '<mtu name="vas_int_r"><channel weight="0.5">vas_lat_r</channel>'
+           '<channel weight="0.5">vas_med_r</channel></mtu>'
            '<mtu name="bifemsh_r"><channel>bifemlh_r</channel></mtu></excitations>')
     out = {}
     for kind in ("calibrate_lab_c3d.xml", "lab_c3d.xml"):
@@ -147,8 +148,10 @@ def _reference(work: Path, model: Path) -> dict:
             text = text[:a] + env + text[b:]
         a, b = text.index("<emgNormalisation"), text.index("</emgNormalisation>") + len("</emgNormalisation>")
         text = text[:a] + text[b:]
-        text = text.replace("<model>../results/lab_c3d_model/gait2392_knee_ankle_r.xml</model>", f"<model>{model}</model>")
-        text = text.replace("<resultsDirectory>../results/calibrate_lab_c3d<", f"<resultsDirectory>{work}/results/ref_cal<")
+        text = text.replace("<model>../results/lab_c3d_model/gait2392_knee_ankle_r.xml</model>",
+                            f"<model>{model}</model>")
+        text = text.replace("<resultsDirectory>../results/calibrate_lab_c3d<",
+                            f"<resultsDirectory>{work}/results/ref_cal<")
         text = text.replace("<resultsDirectory>../results/lab_c3d<", f"<resultsDirectory>{work}/results/ref_run<")
         text = text.replace('"../', f'"{REPO}/').replace(">../", f">{REPO}/")
         (work / "setups" / f"ref_{kind}").write_text(text)
@@ -201,7 +204,7 @@ def figure(res: dict, work: Path, path: Path) -> None:
         x, m, rec = g["excitation"][()], g["joint_moments"][()], g["recorded_moments"][()]
         dofs = [str(d) for d in g.attrs["dof_names"]]
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.2), constrained_layout=True)
-    for ax, mtu in zip(axes[0], ("soleus_r", "tib_ant_r", "vas_lat_r")):
+    for ax, mtu in zip(axes[0], ("soleus_r", "tib_ant_r", "vas_lat_r"), strict=True):
         ax.plot(e.time, env[mtu], color="0.6", lw=1.2, label="walk36 envelope (emg.sto)")
         ax.plot(t, x[:, names.index(mtu)], color="C0", lw=1.0, label="from the C3D (raw, MVC-normalised)")
         ax.set_xlim(t[0], t[-1])
@@ -209,7 +212,7 @@ def figure(res: dict, work: Path, path: Path) -> None:
         ax.set_xlabel("time (s)")
     axes[0][0].set_ylabel("excitation")
     axes[0][0].legend(fontsize=7, loc="upper right")
-    for k, (ax, dof) in enumerate(zip(axes[1], dofs)):
+    for k, (ax, dof) in enumerate(zip(axes[1][:len(dofs)], dofs, strict=True)):
         ax.plot(t, rec[:, k], color="0.3", lw=1.4, label="inverse dynamics")
         ax.plot(t, m[:, k], color="C3", lw=1.0, label="nmsctl, calibrated on walk_a")
         r2 = res["calibrated"]["walk_b"][dof][0]

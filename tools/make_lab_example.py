@@ -77,7 +77,8 @@ def synthetic_raw(envelope_time, envelopes, t, rng):
 
 #: the MVC series: (event label, walk36 channels contracting)
 MVC = [("MVC plantarflexion", ("soleus_r", "med_gas_r", "lat_gas_r")), ("MVC dorsiflexion", ("tib_ant_r",)),
-       ("MVC knee extension", ("vas_lat_r", "rect_fem_r", "vas_med_r")), ("MVC knee flexion", ("semimem_r", "bifemlh_r"))]
+       ("MVC knee extension", ("vas_lat_r", "rect_fem_r", "vas_med_r")),
+       ("MVC knee flexion", ("semimem_r", "bifemlh_r"))]
 MVC_PAUSE_S = 0.25
 
 
@@ -104,7 +105,8 @@ def write_trial(path: Path, t0: float, t1: float, raw, strikes, events=None) -> 
     c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
     c["parameters"]["ANALOG"]["RATE"]["value"] = [FS]
     c["parameters"]["ANALOG"]["LABELS"]["value"] = [v[0] for v in CHANNELS.values()]
-    c["parameters"]["ANALOG"]["DESCRIPTIONS"]["value"] = [f"Delsys Trigno EMG::Sensor {v[1]}" for v in CHANNELS.values()]
+    c["parameters"]["ANALOG"]["DESCRIPTIONS"]["value"] = [f"Delsys Trigno EMG::Sensor {v[1]}"
+                                                         for v in CHANNELS.values()]
     c["parameters"]["ANALOG"]["UNITS"]["value"] = ["V"] * len(CHANNELS)
     c["header"]["points"]["first_frame"] = first - 1  # ezc3d counts from 0
     c.add_parameter("TRIAL", "ACTUAL_START_FIELD", [first, 0])
@@ -144,7 +146,8 @@ def trim_osim(src: Path, dst: Path) -> None:
             joints.remove(j)
     model.insert(0, etree.Comment(
         " Trimmed by nmsctl tools/make_lab_example.py from CEINMS-RT's gait2392.osim (Apache-2.0): the 11 right-leg "
-        "muscles of the example, pelvis, right leg and torso; the left leg, the other muscles and the markers removed. "))
+        "muscles of the example, pelvis, right leg and torso; the left leg, the other muscles and the markers "
+        "removed. "))
     tree.write(str(dst), xml_declaration=True, encoding="UTF-8")
 
 
@@ -173,7 +176,7 @@ def main(argv=None) -> None:
     env, starts_mvc = mvc_envelopes(t)
     raw = synthetic_raw(t, env, t, rng)
     write_trial(OUT / "mvc.c3d", 0.0, duration, raw, [],
-                events=[("General", label, a) for (label, _), a in zip(MVC, starts_mvc)])
+                events=[("General", label, a) for (label, _), a in zip(MVC, starts_mvc, strict=True)])
     lines.append(f"- `mvc.c3d`: {duration:g} s, {len(MVC)} contractions; SHA-256 "
                  f"{hashlib.sha256((OUT / 'mvc.c3d').read_bytes()).hexdigest()}")
     trim_osim(args.osim, OUT / "gait2392_right_leg.osim")

@@ -120,7 +120,7 @@ class C3DAnalogs:
             "channels": {lab: {"stored_unit": u, "volts_per_unit": f, "scale": float(s), "offset": int(o),
                                "description": d}
                          for lab, u, f, s, o, d in zip(self.table.labels, self.stored_units, self.volts_per_unit,
-                                                       self.scale, self.offset, self.descriptions)},
+                                                       self.scale, self.offset, self.descriptions, strict=True)},
         }
 
 
@@ -174,7 +174,8 @@ def _value(params, group, name, default=None):
 
 def _text(s) -> str:
     """A C3D string as text: ezc3d hands bytes that are not UTF-8 over as surrogate escapes; C3D
-    files of Windows software write ``µ`` as the single byte 0xB5 (Latin-1)."""
+    files of Windows software write ``µ`` as the single byte 0xB5 (Latin-1).
+    """
     raw = str(s).encode("utf-8", "surrogateescape")
     try:
         return raw.decode("utf-8")
@@ -200,7 +201,8 @@ def _numbers(path, v, parameter, n=None) -> np.ndarray:
                    "damaged or was edited by hand: give one value per channel")
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
-        raise _err(path, parameter, f"value {bad[0] + 1} is {float(a[bad[0]])}, not a finite number; the file is damaged")
+        raise _err(path, parameter, f"value {bad[0] + 1} is {float(a[bad[0]])}, not a finite number; the file is "
+                   "damaged")
     return a
 
 
@@ -230,8 +232,8 @@ def _first_frame(path, params, header_first: int) -> int:
     if actual < 1:
         raise _err(path, "TRIAL:ACTUAL_START_FIELD", f"first frame {actual} is not a frame number (they start at 1)")
     if header_first != min(actual, 65535):
-        raise _err(path, "TRIAL:ACTUAL_START_FIELD", f"says the first frame is {actual}, the header says {header_first}; "
-                   "they must agree (export the trial again)")
+        raise _err(path, "TRIAL:ACTUAL_START_FIELD", f"says the first frame is {actual}, the header says "
+                   f"{header_first}; they must agree (export the trial again)")
     return actual
 
 
@@ -281,7 +283,8 @@ def read_c3d_analogs(path) -> C3DAnalogs:
             twice.append(f"'{s}' (channels {seen[s] + 1} and {i + 1})")
         seen.setdefault(s, i)
     if twice:
-        raise _err(path, "ANALOG:LABELS", f"label {', '.join(twice[:4])} used twice{' (and more)' if len(twice) > 4 else ''}; "
+        more = " (and more)" if len(twice) > 4 else ""
+        raise _err(path, "ANALOG:LABELS", f"label {', '.join(twice[:4])} used twice{more}; "
                    "channels are mapped by label: rename the channels in the acquisition software so that each "
                    "label is unique")
     point_rate = float(c["header"]["points"]["frame_rate"])
@@ -323,15 +326,16 @@ def read_c3d_analogs(path) -> C3DAnalogs:
         w = np.ravel(np.asarray(end_field, dtype=np.int64))
         n_frames = int(w[0] & 0xFFFF) + 65536 * int(w[1] & 0xFFFF) - first + 1
     if n_frames < 1:
-        raise _err(path, "header", f"first frame {head['first']} is after the last, {head['last']}; the file is damaged")
+        raise _err(path, "header", f"first frame {head['first']} is after the last, {head['last']}; the file is "
+                   "damaged")
     width = 2 if head["integer"] else 4
     need = (head["data_start"] - 1) * 512 + n_frames * (4 * head["n_points"] + head["analog_per_frame"]) * width
     analogs = np.asarray(c["data"]["analogs"], dtype=np.float64)
     n_samples = n_frames * head["samples_per_frame"]
     if head["size"] < need or analogs.ndim != 3 or analogs.shape[1] != n or analogs.shape[2] < n_samples:
         got = analogs.shape[2] if analogs.ndim == 3 else 0
-        raise _err(path, "POINT:DATA_START", f"truncated: the header says {n_frames} frames ({n_samples} analog samples "
-                   f"per channel) from block {head['data_start']}, which needs {need} bytes, but the file has "
+        raise _err(path, "POINT:DATA_START", f"truncated: the header says {n_frames} frames ({n_samples} analog "
+                   f"samples per channel) from block {head['data_start']}, which needs {need} bytes, but the file has "
                    f"{head['size']} bytes ({got} samples read); copy or export the file again")
     x = analogs[0, :, :n_samples].T.copy()  # (samples, channels)
 
@@ -363,7 +367,7 @@ def read_c3d_analogs(path) -> C3DAnalogs:
             x[:, j] *= f
     time = (first - 1) / point_rate + np.arange(x.shape[0]) / analog_rate
     meta = {"format": "c3d"}
-    for lab, u, f in zip(labels, units, factors):
+    for lab, u, f in zip(labels, units, factors, strict=True):
         meta[f"unit:{lab}"] = "V" if f is not None else u
     out = C3DAnalogs(table=None, stored_units=units, volts_per_unit=factors, scale=scale, offset=offset,
                      gen_scale=gen_scale, integer=head["integer"], unsigned=unsigned, first_frame=first,

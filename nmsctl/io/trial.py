@@ -36,8 +36,11 @@ class RawTrial:
 
 
 def read_excitation_table(path) -> Table:
-    """An excitation or raw-EMG file: a C3D file's analog channels (``.c3d``, :mod:`nmsctl.io.c3d`)
-    or a table (:func:`nmsctl.io.sto.read_table`)."""
+    """An excitation or raw-EMG file.
+
+    A C3D file's analog channels (``.c3d``, :mod:`nmsctl.io.c3d`), or a table
+    (:func:`nmsctl.io.sto.read_table`).
+    """
     if str(path).lower().endswith(".c3d"):
         from nmsctl.io.c3d import read_c3d_table
 

@@ -336,7 +336,8 @@ def excitations_html(ex: dict) -> str:
                        for ch, c in (norm.get("channels") or {}).items())
         out += (f'<p>normalisation: method {esc(str(norm.get("method", "?")))}; each channel\'s envelope divided by '
                 'its divisor</p><table class="metrics"><tr><th class="l">channel</th><th>divisor</th>'
-                '<th class="l">unit</th><th>trial peak / divisor</th><th class="l">source</th></tr>' + rows + "</table>")
+                '<th class="l">unit</th><th>trial peak / divisor</th><th class="l">source</th></tr>' + rows
+                + "</table>")
     un = ex.get("unmapped_mtus")
     if isinstance(un, dict) and un.get("mtus"):
         out += (f'<p>{len(un["mtus"])} MTUs without an EMG channel (policy {esc(str(un.get("policy")))}): '

@@ -182,8 +182,9 @@ def read_emg_normalisation(root, path: Path, issues: list[Issue], trials, extra_
     for t in raw[1:]:
         if _envelope_key(t.excitations) != _envelope_key(first.excitations):
             issues.append(Issue(path, t.excitations.line, "excitations", f"trial '{t.name}' computes its envelope with "
-                                f"{t.excitations.envelope_settings()}, trial '{first.name}' (line {first.excitations.line}) "
-                                f"with {first.excitations.envelope_settings()}; with <emgNormalisation> (line "
+                                f"{t.excitations.envelope_settings()}, trial '{first.name}' (line "
+                                f"{first.excitations.line}) with {first.excitations.envelope_settings()}; with "
+                                "<emgNormalisation> (line "
                                 f"{el.sourceline}) every raw trial needs the same bandLow, bandHigh, lowPass, order, "
                                 "zeroPhase and rectification (the divisors are maxima of these envelopes)"))
     spec.envelope = first.excitations

@@ -34,7 +34,7 @@ import numpy as np
 
 from nmsctl.check import plain
 from nmsctl.errors import DataFileError, Issue
-from nmsctl.io.atomic import atomic_path, h5_file
+from nmsctl.io.atomic import h5_file
 from nmsctl.io.text import TextProblem, decode_text
 
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",

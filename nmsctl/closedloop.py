@@ -60,6 +60,8 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import joints
 from nmsctl.errors import InputError, Issue
+from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
+from nmsctl.mtu.model_inputs import curve_set, model_parameters, mtu_parameters
 
 MODES = ("openLoop", "staticOptimisation", "emgAssisted", "hybrid", "synergyExtrapolation")
 
@@ -97,14 +99,12 @@ def activation_of(u, shape_factor, activation_model):
 
 
 def _solve_mtus(time, a, lmt, params, curves, tendon, tolerance):
-    from nmsctl.mtu.dynamics import solve_elastic, solve_stiff
     if tendon == "elastic":
         return solve_elastic(time, a, lmt, params, curves, tol=tolerance)
     return solve_stiff(time, a, lmt, params, curves)
 
 
 def _tiled_parameters(params: dict, reps: int):
-    from nmsctl.mtu.dynamics import MTUParameters
     t = lambda k: np.tile(np.asarray(params[k], dtype=float), reps)  # noqa: E731
     return MTUParameters.from_arrays(
         optimal_fibre_length=t("optimal_fibre_length"), pennation_at_optimal=t("pennation_angle"),
@@ -122,7 +122,7 @@ def force_tables(time, mtu_length, params: dict, curves, *, activation_model="ex
     time : ndarray, shape (n,)
     mtu_length : ndarray, shape (n, m)
     params : dict of ndarray
-        :data:`nmsctl.pipeline.FORWARD_PARAMETERS`, each (m,).
+        :data:`nmsctl.mtu.model_inputs.FORWARD_PARAMETERS`, each (m,).
     curves : CurveSet
     activation_model, tendon : str
     n_nodes : int
@@ -870,7 +870,6 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
         ``table_error`` (n, d) tabulated − full-model moments; ``solver_iterations`` (n, 1) is
         left out of the tables (HDF5 only); ``free_mtus`` (m,) 0 fixed, 1 adjusted, 2 synthesised.
     """
-    from nmsctl.pipeline import curve_set, model_parameters
 
     names = inputs.mtu_names
     params = model_parameters(model, names)
@@ -952,7 +951,6 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
         extra["_solution"] = sol
     # full forward model with the solved twitch responses
     a = activation_of(u, np.asarray(params["shape_factor"], float), activation_model)
-    from nmsctl.pipeline import mtu_parameters
     state = _solve_mtus(inputs.time, a, inputs.mtu_length, mtu_parameters(model, names), curves, tendon, tolerance)
     out = dict(open_loop)
     out["open_loop_activation"] = open_loop["activation"]

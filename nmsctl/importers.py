@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from nmsctl.check import MAX_SPLINE_NODES, mtu_parameter_problem
+from nmsctl.curvesets import CURVE_SET_PARAMETERS, CURVE_SETS
 from nmsctl.errors import Issue, NmsctlError, SetupError
 from nmsctl.io.osim import OsimModel, read_osim
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, fit_bspline
 from nmsctl.model import DOF, MTU, Model, SplineGroup
-from nmsctl.mtu.curves import CURVE_SET_PARAMETERS, CURVE_SETS
 from nmsctl.opensim_bridge import opensim_available
 from nmsctl.setup.xml import suggestion
 

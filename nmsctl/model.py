@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nmsctl.curvesets import CEINMS_DEFAULT_POINTS
+
 #: MTU parameters in model files, with the attribute that holds each one.
 MTU_PARAMETERS = {
     "c1": "c1",
@@ -203,9 +205,7 @@ class Model:
         if "forceVelocity" in self.curves:
             x, y = self.curves["forceVelocity"]
         elif self.curve_set == "ceinms":
-            from nmsctl.mtu.curves import CurveSet  # CEINMS' default points
-
-            x, y = CurveSet.ceinms_default().force_velocity.x, CurveSet.ceinms_default().force_velocity.y
+            x, y = (np.asarray(v, dtype=np.float64) for v in CEINMS_DEFAULT_POINTS["force_velocity"])
         if analytic:
             # the analytic sets (OpenSim's muscle classes) take the scale as a curve parameter:
             # the published formula scaled, tabulated like the original

@@ -16,25 +16,37 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.check import (check_angle_units, check_covers, check_duration, check_outliers, check_sampling,
-                          check_unit_interval, closest, suggestion)
+from nmsctl.check import (
+    check_angle_units,
+    check_covers,
+    check_duration,
+    check_outliers,
+    check_sampling,
+    check_unit_interval,
+    closest,
+    suggestion,
+)
+from nmsctl.closedloop import run_closed_loop
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
 from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
-from nmsctl.mtu.curves import Curve, CurveSet
+from nmsctl.mtu.curves import CurveSet
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_extremes, nonphysical_warnings
+from nmsctl.mtu.model_inputs import (
+    FORWARD_PARAMETERS,
+    curve_set,
+    model_parameters,
+)
+from nmsctl.mtu.nonphysical import (
+    count_nonphysical,
+    nonphysical_extremes,
+    nonphysical_warnings,
+)
 
 log = logging.getLogger("nmsctl")
 
-_CURVE_ATTRS = {
-    "activeForceLength": "active_force_length",
-    "passiveForceLength": "passive_force_length",
-    "forceVelocity": "force_velocity",
-    "tendonForceStrain": "tendon_force_strain",
-}
 
 
 @dataclass
@@ -82,29 +94,6 @@ class TrialResult:
     nonphysical: dict[str, dict[str, int]] = field(default_factory=dict)
     #: how the excitations were made (:attr:`TrialInputs.emg`)
     emg: dict = field(default_factory=dict)
-
-
-def curve_set(model: Model) -> CurveSet:
-    """The model's curves: its named curve set (CEINMS' defaults unless ``<curveSet>`` says
-    otherwise, with its ``<curveParameters>``), with the model's own point lists replacing curves."""
-    base = CurveSet.named(model.curve_set, **model.curve_parameters)
-    overrides = {_CURVE_ATTRS[k]: Curve.from_points(x, y, name=k) for k, (x, y) in model.curves.items()}
-    return base.with_overrides(**overrides) if overrides else base
-
-
-def mtu_parameters(model: Model, mtu_names) -> MTUParameters:
-    """The MTU parameter arrays in ``mtu_names`` order."""
-    p = model.parameter_array
-    return MTUParameters.from_arrays(
-        optimal_fibre_length=p("optimal_fibre_length", mtu_names),
-        pennation_at_optimal=p("pennation_angle", mtu_names),
-        tendon_slack_length=p("tendon_slack_length", mtu_names),
-        max_isometric_force=p("max_isometric_force", mtu_names),
-        strength_coefficient=p("strength_coefficient", mtu_names),
-        max_contraction_velocity=p("max_contraction_velocity", mtu_names),
-        damping=p("damping", mtu_names),
-        percentage_change=p("percentage_change", mtu_names),
-    )
 
 
 def _column(table: Table, candidates, what: str):
@@ -721,16 +710,6 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)
-FORWARD_PARAMETERS = ("c1", "c2", "shape_factor", "em_delay", "optimal_fibre_length", "pennation_angle",
-                      "tendon_slack_length", "max_isometric_force", "strength_coefficient",
-                      "max_contraction_velocity", "damping", "percentage_change")
-
-
-def model_parameters(model: Model, mtu_names) -> dict[str, np.ndarray]:
-    """Every per-MTU parameter of the forward model, as arrays of shape (n_mtus,)."""
-    return {k: model.parameter_array(k, mtu_names) for k in FORWARD_PARAMETERS}
-
-
 def forward(inputs: TrialInputs, params: dict[str, np.ndarray], curves: CurveSet, *, tendon: str = "stiff",
             activation_model: str = "exponential", tolerance: float = 1e-6, compatibility: str | None = None) -> dict:
     """The forward model for one or many parameter sets (pure: arrays in, arrays out).
@@ -842,7 +821,6 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
                       tolerance=setup.tolerance, compatibility=setup.compatibility)
     mode = getattr(setup, "mode", None)
     if mode is not None and mode.kind != "openLoop":
-        from nmsctl.closedloop import run_closed_loop  # closed-loop modes: excitations adjusted per frame
         arrays = run_closed_loop(inputs, model, mode, arrays, tendon=setup.tendon, activation_model=setup.activation,
                                  tolerance=setup.tolerance)
         arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}

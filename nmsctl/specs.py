@@ -109,3 +109,4 @@ class ParameterSpec:
     @property
     def attribute(self) -> str:
         return CALIBRATABLE[self.name]
+

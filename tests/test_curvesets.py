@@ -334,7 +334,7 @@ def _millard_sampled(prm, m):
     """Point curves sampled from the first of ``m`` Millard muscles of OpenSim's equilibrium model
     (a muscle inside an initialised model: its curves follow its properties), and the model."""
     from nmsctl.opensim_bridge import _equilibrium_model, millard_point_curves
-    from nmsctl.pipeline import _CURVE_ATTRS
+    from nmsctl.mtu.model_inputs import _CURVE_ATTRS
 
     model = _equilibrium_model("Millard2012EquilibriumMuscle", prm, m, None)
     points, errors = millard_point_curves(model[2][0])

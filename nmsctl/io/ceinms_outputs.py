@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+from nmsctl.check import suggestion
 from nmsctl.errors import DataFileError
 from nmsctl.io.sto import read_table
-from nmsctl.setup.xml import suggestion
 
 __all__ = ["CEINMS_OUTPUTS", "read_ceinms_outputs"]
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from nmsctl.errors import DataFileError, Issue
+from nmsctl.io.recording import EmgRecording, GridLayout, _check_fs
 
 __all__ = ["read_otb_plus", "POWER_SUPPLY_V"]
 
@@ -72,7 +73,6 @@ def read_otb_plus(path, given_fs=None, grid_sel=None):
     grid_sel : str, optional
         Grid number (1-based), muscle or grid code when the archive holds several grids.
     """
-    from nmsctl.io.emg import EmgRecording, GridLayout, _check_fs
 
     path = Path(path)
     try:

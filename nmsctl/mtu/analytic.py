@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from nmsctl.curvesets import CURVE_SET_COMMON, CURVE_SET_DEFAULTS, curve_set_problem
+
 __all__ = ["ANALYTIC_SETS", "DeGrooteFregly2016Curves", "Thelen2003Curves", "analytic_curves"]
 
 
@@ -28,30 +30,19 @@ class _AnalyticCurves:
 
     Subclasses define ``NAME``, ``DEFAULTS`` (parameter name -> default), ``_segments(curve)``
     returning ``(f_list, df_list, breaks, step)`` for each curve in :data:`CURVE_NAMES` and
-    ``_check()`` for the parameter ranges.
+    the parameter ranges in :func:`nmsctl.curvesets.curve_parameter_problem`.
     """
 
     NAME = ""
     DEFAULTS: dict = {}
-    #: nmsctl's own parameters of every analytic set (not OpenSim properties):
-    #: ``forceVelocityScale`` kappa in [0, 1] makes the force-velocity curve 1 + kappa (fv - 1)
-    #: (the calibration setups' ``<forceVelocityScale>``; 1 is the published curve, bit for bit)
-    COMMON = {"forceVelocityScale": 1.0}
+    #: nmsctl's own parameters of every analytic set (:data:`nmsctl.curvesets.CURVE_SET_COMMON`)
+    COMMON = CURVE_SET_COMMON
 
     def __init__(self, **params):
-        known = {**self.DEFAULTS, **self.COMMON}
-        unknown = sorted(set(params) - set(known))
-        if unknown:
-            raise ValueError(f"curve set '{self.NAME}': unknown parameter(s) {', '.join(unknown)}; "
-                             f"expected {', '.join(known)}")
-        self.params = {k: float(params.get(k, v)) for k, v in known.items()}
-        for k, v in self.params.items():
-            if not math.isfinite(v):
-                raise ValueError(f"curve set '{self.NAME}': {k} = {v!r} must be finite")
-        if not 0.0 <= self.params["forceVelocityScale"] <= 1.0:
-            raise ValueError(f"curve set '{self.NAME}': forceVelocityScale = {self.params['forceVelocityScale']:g} "
-                             "must be in [0, 1]")
-        self._check()
+        problem = curve_set_problem(self.NAME, params)
+        if problem:
+            raise ValueError(problem)
+        self.params = {k: float(params.get(k, v)) for k, v in {**self.DEFAULTS, **self.COMMON}.items()}
 
     def segments(self, curve: str):
         """``(f_list, df_list, breaks, step)`` of ``curve``: ``_segments`` with the force-velocity curve's deviation from 1 scaled by kappa (the
@@ -63,9 +54,6 @@ class _AnalyticCurves:
         f = [(lambda u, g=g: kappa * g(u) + (1.0 - kappa)) for g in f]
         df = [(lambda u, g=g: kappa * g(u)) for g in df]
         return f, df, breaks, step
-
-    def _check(self):  # pragma: no cover - overridden
-        pass
 
     def _segments(self, curve: str):  # pragma: no cover - overridden
         raise NotImplementedError
@@ -145,20 +133,7 @@ class DeGrooteFregly2016Curves(_AnalyticCurves):
     """
 
     NAME = "deGrooteFregly2016"
-    DEFAULTS = {
-        "active_force_width_scale": 1.0,
-        "passive_fiber_strain_at_one_norm_force": 0.6,
-        "tendon_strain_at_one_norm_force": 0.049,
-    }
-
-    def _check(self):
-        p = self.params
-        if not p["active_force_width_scale"] >= 1.0:
-            raise ValueError(f"curve set '{self.NAME}': active_force_width_scale = "
-                             f"{p['active_force_width_scale']:g} must be >= 1")
-        for k in ("passive_fiber_strain_at_one_norm_force", "tendon_strain_at_one_norm_force"):
-            if not 0.0 < p[k] < 1.0:
-                raise ValueError(f"curve set '{self.NAME}': {k} = {p[k]:g} must be in (0, 1)")
+    DEFAULTS = CURVE_SET_DEFAULTS["deGrooteFregly2016"]
 
     @property
     def tendon_stiffness_exponent(self) -> float:
@@ -237,29 +212,10 @@ class Thelen2003Curves(_AnalyticCurves):
     """
 
     NAME = "thelen2003"
-    DEFAULTS = {
-        "FmaxTendonStrain": 0.04,
-        "FmaxMuscleStrain": 0.6,
-        "KshapeActive": 0.45,
-        "KshapePassive": 5.0,
-        "Af": 0.25,
-        "Flen": 1.4,
-        "fv_linear_extrap_threshold": 0.95,
-    }
+    DEFAULTS = CURVE_SET_DEFAULTS["thelen2003"]
     #: published toe-region constants
     KTOE = 3.0
     FTOE = 0.33
-
-    def _check(self):
-        p = self.params
-        for k in ("FmaxTendonStrain", "FmaxMuscleStrain", "KshapeActive", "KshapePassive", "Af"):
-            if not p[k] > 0.0:
-                raise ValueError(f"curve set '{self.NAME}': {k} = {p[k]:g} must be > 0")
-        if not p["Flen"] > 1.0:
-            raise ValueError(f"curve set '{self.NAME}': Flen = {p['Flen']:g} must be > 1")
-        if not 1.0 / p["Flen"] < p["fv_linear_extrap_threshold"] < 1.0:
-            raise ValueError(f"curve set '{self.NAME}': fv_linear_extrap_threshold = "
-                             f"{p['fv_linear_extrap_threshold']:g} must be in (1/Flen, 1)")
 
     @property
     def toe(self):

@@ -29,6 +29,12 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from nmsctl.curvesets import (
+    CEINMS_DEFAULT_POINTS,
+    CURVE_SET_PARAMETERS,
+    CURVE_SETS,
+    curve_set_problem,
+)
 from nmsctl.mtu.analytic import (
     DeGrooteFregly2016Curves,
     Thelen2003Curves,
@@ -344,30 +350,6 @@ class Curve:
 
 
 # CEINMS' default curves (the point lists of its public subject files, e.g. the mtuDefault block).
-_CEINMS_DEFAULT_POINTS = {
-    "active_force_length": (
-        [-5, 0, 0.401, 0.402, 0.4035, 0.52725, 0.62875, 0.71875, 0.86125, 1.045, 1.2175,
-         1.43875, 1.61875, 1.62, 1.621, 2.2, 5],
-        [0, 0, 0, 0, 0, 0.226667, 0.636667, 0.856667, 0.95, 0.993333, 0.77, 0.246667, 0, 0, 0,
-         0, 0],
-    ),
-    "passive_force_length": (
-        [-5, 0.998, 0.999, 1, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.601, 1.602, 5],
-        [0, 0, 0, 0, 0.035, 0.12, 0.26, 0.55, 1.17, 2, 2, 2, 2],
-    ),
-    "force_velocity": (
-        [-10, -1, -0.6, -0.3, -0.1, 0, 0.1, 0.3, 0.6, 0.8, 10],
-        [0, 0, 0.08, 0.2, 0.55, 1, 1.4, 1.6, 1.7, 1.75, 1.75],
-    ),
-    "tendon_force_strain": (
-        [-10, -0.002, -0.001, 0, 0.00131, 0.00281, 0.00431, 0.00581, 0.00731, 0.00881, 0.0103,
-         0.0118, 0.0123, 9.2, 9.201, 9.202, 20],
-        [0, 0, 0, 0, 0.0108, 0.0257, 0.0435, 0.0652, 0.0915, 0.123, 0.161, 0.208, 0.227, 345,
-         345, 345, 345],
-    ),
-}
-
-
 @dataclass(frozen=True)
 class CurveSet:
     """The four normalised curves of a Hill-type MTU.
@@ -407,7 +389,7 @@ class CurveSet:
         -------
         CurveSet
         """
-        curves = {k: Curve(x, y, name=k) for k, (x, y) in _CEINMS_DEFAULT_POINTS.items()}
+        curves = {k: Curve(x, y, name=k) for k, (x, y) in CEINMS_DEFAULT_POINTS.items()}
         return cls(**curves, name="ceinms-default")
 
     @classmethod
@@ -494,29 +476,15 @@ class CurveSet:
         return [(f.name, getattr(self, f.name)) for f in fields(self) if f.name in CURVE_NAMES]
 
 
-#: Curve sets selectable by name (``<curveSet>`` in the model XML).
-CURVE_SETS = ("ceinms", "deGrooteFregly2016", "thelen2003")
-#: Parameters of each curve set and their defaults (OpenSim 4.6 class defaults).
-CURVE_SET_PARAMETERS = {
-    "ceinms": {},
-    "deGrooteFregly2016": {**DeGrooteFregly2016Curves.DEFAULTS, **_AnalyticCurves.COMMON},
-    "thelen2003": {**Thelen2003Curves.DEFAULTS, **_AnalyticCurves.COMMON},
-}
 
 
 
 def _named_curve_set(name: str, **params) -> CurveSet:
+    problem = curve_set_problem(name, params)
+    if problem:
+        raise ValueError(problem)
     if name == "ceinms":
-        if params:
-            raise ValueError(f"curve set 'ceinms' takes no parameters (got {', '.join(sorted(params))}); "
-                             "give point lists with <curve> instead")
         return CurveSet.ceinms_default()
-    if name not in CURVE_SETS:
-        from difflib import get_close_matches
-
-        close = get_close_matches(name, CURVE_SETS, n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
-        raise ValueError(f"unknown curve set '{name}'{hint} (expected one of {', '.join(CURVE_SETS)})")
     return _cached_analytic_set(name, tuple(sorted((k, float(v)) for k, v in params.items())))
 
 

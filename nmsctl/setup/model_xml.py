@@ -16,6 +16,7 @@ from lxml import etree
 
 from nmsctl._version import __version__
 from nmsctl.check import MTU_UNITS, mtu_parameter_problem, parse_number, unique_names  # noqa: F401 (MTU_UNITS re-exported)
+from nmsctl.curvesets import CURVE_SET_PARAMETERS, curve_set_problem
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
@@ -245,8 +246,6 @@ def _read_nmsctl(tree, path: Path) -> Model:
 
 def _check_curve_parameters(curve_set, curve_set_line, given, d_el, path, issues) -> dict[str, float]:
     """Parameters of the selected curve set: each must belong to it, and the set must build."""
-    from nmsctl.mtu.curves import CURVE_SET_PARAMETERS, CurveSet
-
     allowed = CURVE_SET_PARAMETERS.get(curve_set, {})
     out = {}
     for name, (value, line) in given.items():
@@ -259,11 +258,10 @@ def _check_curve_parameters(curve_set, curve_set_line, given, d_el, path, issues
         elif not math.isnan(value):
             out[name] = value
     if len(out) == len(given):
-        try:
-            CurveSet.named(curve_set, **out)
-        except ValueError as exc:
+        problem = curve_set_problem(curve_set, out)
+        if problem:
             line = curve_set_line or (d_el.sourceline if d_el is not None else None)
-            issues.append(Issue(path, line, "curveParameters", f"{exc}"))
+            issues.append(Issue(path, line, "curveParameters", problem))
     return out
 
 

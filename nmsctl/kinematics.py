@@ -22,13 +22,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numba
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numba import njit, prange
+
+if TYPE_CHECKING:  # annotations only: scipy.sparse is imported where a fit needs it (start-up time)
+    import scipy.sparse as sp
 
 __all__ = [
     "SplineGrid",
@@ -371,6 +372,8 @@ def fit_bspline(grid: SplineGrid, lengths, *, points=None, smoothing: float = 0.
             f"fit_bspline: points ({n_samples} scattered samples) do not determine the spline on grid "
             f"{grid.names}; spread the samples over every DOF's range"
         )
+    import scipy.sparse.linalg as spla  # lazy, as scipy.sparse below: ~0.15 s of every command's start-up
+
     solve = spla.splu((ata + lam * penalty).tocsc()).solve
     coef = solve(np.ascontiguousarray(a.T @ rhs))
     coef = coef.T.reshape((-1, *grid.shape))
@@ -379,6 +382,8 @@ def fit_bspline(grid: SplineGrid, lengths, *, points=None, smoothing: float = 0.
 
 def _scattered_design(grid: SplineGrid, pts: np.ndarray) -> sp.csr_matrix:
     """Sparse tensor-product collocation matrix ``(n_samples, prod(grid.shape))``."""
+    import scipy.sparse as sp  # lazy: start-up time (see fit_bspline)
+
     n_samples, nd = pts.shape
     shape = grid.shape
     strides = np.array([int(np.prod(shape[j + 1:])) for j in range(nd)], dtype=np.int64)
@@ -395,6 +400,8 @@ def _scattered_design(grid: SplineGrid, pts: np.ndarray) -> sp.csr_matrix:
 
 def _scattered_penalty(grid: SplineGrid) -> sp.csc_matrix:
     """Sum over axes of the 1-D roughness penalty ``D'D`` embedded in the tensor product."""
+    import scipy.sparse as sp  # lazy: start-up time (see fit_bspline)
+
     shape = grid.shape
     total = None
     for j, n in enumerate(grid.n_nodes):

@@ -37,7 +37,7 @@ def write_sidecar(ensemble: dict, model_path) -> Path:
     return path
 
 
-def _is_number(v) -> bool:
+def _is_json_number(v) -> bool:
     """A JSON number (``true``/``false`` are not, although Python's bool is an int)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -116,12 +116,12 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
                     if attr not in ADMISSIBLE:
                         raise ValueError(f"replicate {k + 1}: '{attr}' of {mtu} is not a calibratable MTU parameter")
                     adm = _admissible(attr, activation if run_mtus is None or mtu in run_mtus else None)
-                    if not (_is_number(v) and is_admissible(v, adm)):
+                    if not (_is_json_number(v) and is_admissible(v, adm)):
                         raise ValueError(f"replicate {k + 1}: {attr} of {mtu} = {v!r} is outside its admissible range "
                                          f"{interval_text(*adm)}" + (f" for {activation} activation"
                                                                       if adm != ADMISSIBLE[attr] else ""))
         level = data["level"]
-        if not (_is_number(level) and 0 < level < 1):
+        if not (_is_json_number(level) and 0 < level < 1):
             raise ValueError(f"level {level!r} is not a number strictly between 0 and 1")
         if not isinstance(data["method"], str):
             raise ValueError("method is not a text")
@@ -132,14 +132,14 @@ def read_sidecar(model_path, activation: str | None = None, mtus=None, model_mtu
             raise ValueError('"prediction" is not an object with a "source" text and "dofs" an object')
         for dof, p in pred.get("dofs", {}).items():
             q = p["quantiles"]
-            if not (isinstance(q, list) and all(_is_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
+            if not (isinstance(q, list) and all(_is_json_number(v) and math.isfinite(v) for v in q) and q == sorted(q)):
                 raise ValueError(f"prediction residuals of {dof} are not a sorted list of finite numbers")
             floor = p.get("scale_floor")
             if q and "scale_floor" not in p:
                 raise ValueError(f"written by an earlier nmsctl: the prediction residuals of {dof} are stored "
                                  "relative to the predicted moment's range over the trial, no scale_floor, and "
                                  "cannot give a band on the current scale (|predicted moment| + floor)")
-            if q and not (_is_number(floor) and math.isfinite(floor) and floor > 0):
+            if q and not (_is_json_number(floor) and math.isfinite(floor) and floor > 0):
                 raise ValueError(f"prediction residuals of {dof} have no scale_floor > 0 (got {floor!r})")
     except RecursionError:  # nested deeper than the JSON reader recurses: not a file nmsctl wrote
         raise DataFileError([Issue(path, None, "bootstrap", "not a readable bootstrap file (nested too deeply to be "

@@ -43,7 +43,7 @@ from nmsctl.io.recording import (
     _err,
     _given_fs,
 )
-from nmsctl.io.text import TextProblem, decode_text
+from nmsctl.io.text import TextProblem, decode_text, is_number
 
 __all__ = ["GridLayout", "EmgRecording", "read_emg", "list_grids", "write_emg_hdf5", "select_channels",
            "KNOWN_GRIDS", "FORMATS"]
@@ -463,14 +463,6 @@ def write_emg_hdf5(path, emg, fs: float, *, channel_names=None, grid: GridLayout
 # CSV
 
 
-def _is_number(tok: str) -> bool:
-    try:
-        float(tok)
-        return True
-    except ValueError:
-        return False
-
-
 def _read_csv(path, given_fs) -> EmgRecording:
     try:
         text = decode_text(path.read_bytes())
@@ -487,12 +479,12 @@ def _read_csv(path, given_fs) -> EmgRecording:
         delim = None  # whitespace
     tokens = sample.split(delim) if delim else sample.split()
     tokens = [t.strip().strip('"') for t in tokens]
-    numeric = [t for t in tokens if t and _is_number(t)]
+    numeric = [t for t in tokens if t and is_number(t)]
     has_header = len(numeric) < len([t for t in tokens if t])
     if has_header and numeric and not all(re.fullmatch(r"[+-]?\d+", t) for t in numeric):
         # A labels row may hold channel numbers (1, 2, ...) but not measured values: a first row
         # of decimals with one bad token is data with a typo, not a header.
-        j, tok = next((j, t) for j, t in enumerate(tokens) if t and not _is_number(t))
+        j, tok = next((j, t) for j, t in enumerate(tokens) if t and not is_number(t))
         raise DataFileError([Issue(path, first + 1, f"column {j + 1}",
                                    f"the first row mixes numbers ({numeric[0]!r}, ...) with '{tok}', so it is "
                                    "neither a header nor data; fix the value, or make every label of the header "

@@ -34,7 +34,7 @@ import pandas as pd
 
 from nmsctl.errors import DataFileError, Issue
 from nmsctl.io.atomic import atomic_write
-from nmsctl.io.text import TextProblem, decode_text
+from nmsctl.io.text import TextProblem, decode_text, is_number
 
 __all__ = ["Table", "read_table", "write_sto", "DataFileWarning"]
 
@@ -377,14 +377,6 @@ def _lines(text: str, pos: int = 0, lineno: int = 1):
         lineno += 1
 
 
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return "_" not in token  # Python accepts 1_000; data parsers do not
-
-
 def _split_labels(line: str) -> list[str]:
     """Labels of a labels row: tab-separated when there are tabs, else whitespace-separated."""
     if "\t" not in line:
@@ -528,7 +520,7 @@ def _parse_ceinms_header(text: str, path: Path, first) -> _Header:
                 "no column labels after the 'datacolumns'/'datarows' header; add a "
                 "tab-separated labels row starting with 'time'") from None
         pos = nxt
-    if _is_number(line.split()[0]):
+    if is_number(line.split()[0]):
         raise DataFileError.at(
             path, lineno, None,
             "expected the column labels row (starting with 'time') after the "
@@ -551,7 +543,7 @@ def _parse_opensim_header(text: str, path: Path) -> _Header:
         if tokens and "=" not in stripped:
             if tokens[0].lower() == "time" and candidate is None:
                 candidate = (lineno, line, nxt)
-            elif _is_number(tokens[0]):
+            elif is_number(tokens[0]):
                 stop_line = lineno
                 break
         header_lines.append((lineno, line))
@@ -613,7 +605,7 @@ def _parse_opensim_header(text: str, path: Path) -> _Header:
     endline, pos = endheader
     for lineno, line, nxt in _lines(text, pos, endline + 1):
         if line.strip():
-            if _is_number(line.split()[0]):
+            if is_number(line.split()[0]):
                 raise DataFileError.at(
                     path, lineno, None,
                     "expected the column labels row (starting with 'time') after 'endheader', "
@@ -696,7 +688,7 @@ def _careful_parse(text: str, pos: int, first_lineno: int, labels: list[str], la
                 f"{len(tokens)}; make every row as long as the labels row")
         values = []
         for j, token in enumerate(tokens):
-            if not _is_number(token):
+            if not is_number(token):
                 raise DataFileError.at(
                     path, lineno, f"column '{labels[j]}'",
                     f"'{token}' in row {row} (column {j + 1}) is not a number; replace it "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from nmsctl.check import line_at
 
-__all__ = ["bom_codec", "decode_text", "TextProblem"]
+__all__ = ["bom_codec", "decode_text", "is_number", "TextProblem"]
 
 # longest first: the UTF-32 LE mark begins with the UTF-16 LE one
 _BOMS = ((b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
@@ -57,3 +57,16 @@ def decode_text(raw: bytes, *, latin1_fallback: bool = False) -> str:
             return raw.decode("latin-1")
         raise TextProblem(line_at(raw, e.start), f"byte {raw[e.start:e.start + 1]!r} at offset {e.start} is not "
                           "valid UTF-8") from None
+
+
+def is_number(token: str) -> bool:
+    """Whether a text table's token is a number (``1.5``, ``-2e-3``, ``nan``, ``inf``).
+
+    Python's ``float`` also takes ``1_000``, which data files and other parsers do not: such a
+    token is text here.
+    """
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return "_" not in token

@@ -8,6 +8,7 @@ arms, ``(n_frames, n_dofs)`` for joint quantities.
 """
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass, field
 
@@ -408,10 +409,41 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     Checks sampling, coverage, units and value ranges (:mod:`nmsctl.check`), maps EMG channels to
     MTUs, computes the envelope (raw EMG) or CST excitation, evaluates the B-splines (or takes
     lengths and moment arms from the tables), and keeps the frames inside the time range and the
-    excitations' span.
+    excitations' span. Each phase reports every problem it finds at once (``DataFileError``).
     """
-    mtu_names, dof_names = model.mtu_names, model.dof_names
     warnings: list[str] = []
+    mapped = _check_trial_tables(setup, trial, model, raw, warnings)
+    excitation, emg = _trial_excitations(setup, trial, model, raw.excitations, mapped, warnings)
+    twitch_applied = trial.excitations.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
+    if trial.joint_angles is not None:
+        time, lengths, arms, darms, angles = _kinematics_from_angles(setup, trial, model, raw.kinematics, warnings)
+    else:
+        time, lengths, arms = _kinematics_from_tables(trial, model, raw.kinematics, raw.moment_arms, warnings)
+        darms = angles = None
+    keep = _frames_kept(setup, trial, raw.excitations.time, time, warnings)
+    t_first, t_last = float(time[keep][0]), float(time[keep][-1])
+    recorded = _recorded_moments(trial, model, raw.moments, time, t_first, t_last)
+    sel = lambda a: None if a is None else a[keep]  # noqa: E731
+    return TrialInputs(name=trial.name, mtu_names=model.mtu_names, dof_names=model.dof_names,
+                       excitation_time=raw.excitations.time, excitation=excitation, time=time[keep],
+                       mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
+                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
+                       twitch_applied=twitch_applied, synthesise=mapped.synthesise, emg=emg)
+
+
+@dataclass
+class _Mapped:
+    """The channel -> MTU mapping of a trial, after its checks (:func:`_check_trial_tables`)."""
+
+    weights: np.ndarray
+    unmapped: list
+    policy: str
+    synthesise: list
+
+
+def _check_trial_tables(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial, warnings: list) -> _Mapped:
+    """Phase 1: sampling and values of every table, the channel mapping (every problem at once)."""
+    mtu_names = model.mtu_names
     issues: list = []
     spec = trial.excitations
     etab, ktab, mtabs, idtabs = raw.excitations, raw.kinematics, raw.moment_arms, raw.moments
@@ -475,15 +507,20 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         _check_table(t, "joint-moment", MIN_RATE_HZ["kinematics"], issues)
     if issues:
         raise DataFileError(issues)
+    return _Mapped(weights=weights, unmapped=unmapped, policy=policy, synthesise=synthesise)
 
-    # excitations
+
+def _trial_excitations(setup: RunSetup, trial: Trial, model: Model, etab: Table, mapped: _Mapped,
+                       warnings: list) -> tuple[np.ndarray, dict]:
+    """Phase 2: the MTU excitations (envelopes, CST, normalisation, channel weights) and the
+    record of how they were made (``emg`` of the results)."""
+    mtu_names, spec = model.mtu_names, trial.excitations
+    weights, unmapped, policy = mapped.weights, mapped.unmapped, mapped.policy
     data = etab.data
     emg = {"file": str(etab.path), "type": spec.kind}
     if unmapped:
         emg["unmapped_mtus"] = {"policy": policy, "mtus": list(unmapped)}
     if "c3d" in etab.metadata:
-        import json
-
         emg["c3d"] = json.loads(etab.metadata["c3d"])
     if spec.kind == "raw":
         # only the channels the mapping uses: an unused flat channel (a disconnected electrode) is fine
@@ -505,7 +542,6 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
     if spec.baseline_percentile is not None:
         data = exc.remove_baseline(data, spec.baseline_percentile)
     excitation = exc.map_excitations(data, weights)
-    twitch_applied = spec.kind == "muTwitch"  # mu_twitch.sto of `nmsctl analyze twitch`, used as is
     # channel weights summing above 1 can lift an excitation made of normalised channels above 1,
     # where the model clips it: count those samples (a mean's weights sum to 1)
     for i, m in enumerate(mtu_names):
@@ -517,120 +553,135 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
                             f"of {over.size} samples (max {float(excitation[peak, i]):.4g} at {etab.time[peak]:g} s); "
                             "clipped to 1")
-    # kinematics
-    angles = None
-    if trial.joint_angles is not None:
-        atab = ktab
-        deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
-        needed = sorted({d for g in model.spline_groups for d in g.dofs}, key=lambda d: (d not in dof_names, d))
-        cols, col_index = [], []
-        for d in needed:
-            col = trial.angle_columns.get(d)
-            try:
-                cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
-                col_index.append(atab.labels.index(col or d))
-            except DataFileError as e:
-                issues.extend(e.issues)
-        source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
-                  else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
-                  if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
-        bad, warn = check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source,
-                                      declared_at=f"unit=\"{'deg' if deg else 'rad'}\" in {setup.path.name} line "
-                                                  f"{trial.lines.get('jointAngles')}")
-        issues += bad
-        warnings += [f"{trial.name}: {w}" for w in warn]
-        if issues:
-            raise DataFileError(issues)
-        angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
-        time = atab.time
-        n = time.shape[0]
-        lengths = np.zeros((n, len(mtu_names)))
-        arms = np.zeros((n, len(mtu_names), len(dof_names)))
-        darms = np.zeros_like(arms)
-        index = {m: i for i, m in enumerate(mtu_names)}
-        for g in model.spline_groups:
-            members = [i for i, m in enumerate(g.mtus) if m in index]
-            if not members:
-                continue
-            grid = SplineGrid(names=tuple(g.dofs), lower=g.lower, upper=g.upper, n_nodes=g.n_nodes)
-            q = np.column_stack([angle_by_dof[d] for d in g.dofs])
-            outside = out_of_grid(grid, q)
-            for d, count in zip(g.dofs, outside):
-                if count:
-                    c = g.dofs.index(d)
-                    beyond = np.maximum(grid.lower[c] - q[:, c], q[:, c] - grid.upper[c])
-                    far = int(np.argmax(beyond))
-                    w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
-                         f"[{np.degrees(grid.lower[c]):.1f}, {np.degrees(grid.upper[c]):.1f}] deg (farthest "
-                         f"{np.degrees(q[far, c]):.1f} deg at {time[far]:g} s); clamped")
-                    if w not in warnings:
-                        warnings.append(w)
-            L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
-            cols_m = [index[g.mtus[i]] for i in members]
-            lengths[:, cols_m] = L
-            for j, d in enumerate(g.dofs):
-                if d in dof_names:
-                    k = dof_names.index(d)
-                    arms[:, cols_m, k] = r[:, :, j]
-                    darms[:, cols_m, k] = dr[:, :, j]
-            for i, c in zip(members, cols_m):
-                bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0) & (lengths[:, c] <= MAX_MTU_LENGTH_M))
-                if bad.any():
-                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
-                                        f"its B-spline gives {int(bad.sum())} MTU lengths that are not finite or outside "
-                                        f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
-                                        f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
-                                        "MTU lengths in metres)"))
-                big = np.abs(arms[:, c]).max(axis=1) > MAX_MOMENT_ARM_M
-                if big.any() and not bad.any():
-                    issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
-                                        f"its B-spline gives moment arms beyond {MAX_MOMENT_ARM_M:g} m on {int(big.sum())} "
-                                        f"frames of trial '{trial.name}' (largest {np.abs(arms[:, c]).max():g} m); check "
-                                        "the spline coefficients (MTU lengths in metres, angles in radians)"))
-        angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
-    else:
-        ltab = ktab
-        time = ltab.time
-        lengths = np.zeros((time.shape[0], len(mtu_names)))
-        for i, m in enumerate(mtu_names):
-            try:
-                lengths[:, i] = _column(ltab, [m], f"MTU length of '{m}'")
-            except DataFileError as e:
-                issues.extend(e.issues)
-                continue
-            bad = (lengths[:, i] <= 0) | (lengths[:, i] > MAX_MTU_LENGTH_M)
-            if bad.any():
-                r = int(np.argmax(bad))
-                issues.append(Issue(ltab.path, ltab.line_of(r), f"column '{m}'",
-                                    f"MTU length {lengths[r, i]:g} m in row {r + 1} is not in (0, {MAX_MTU_LENGTH_M:g}] m "
-                                    f"({int(bad.sum())} such rows); MTU lengths are in metres"))
-        arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
-        for k, d in enumerate(dof_names):
-            mtab = mtabs[d]
-            spanning = model.dof(d).mtus
-            try:
-                vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
-            except DataFileError as e:
-                issues.extend(e.issues)
-                continue
-            issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
-            for j, m in enumerate(spanning):
-                big = np.abs(vals[:, j]) > MAX_MOMENT_ARM_M
-                if big.any():
-                    r = int(np.argmax(big))
-                    issues.append(Issue(mtab.path, mtab.line_of(r), f"column '{m}'",
-                                        f"moment arm {vals[r, j]:g} m in row {r + 1} is beyond {MAX_MOMENT_ARM_M:g} m "
-                                        f"({int(big.sum())} such rows): moment arms are in metres (millimetres "
-                                        "given?)"))
-            vals = _resample(mtab.time, vals, time)
-            for j, m in enumerate(spanning):
-                arms[:, mtu_names.index(m), k] = vals[:, j]
-        darms = None
-        warnings.append(f"{trial.name}: moment arms come from files, so the dr/dtheta*F term of joint stiffness is omitted")
+    return excitation, emg
+
+
+def _kinematics_from_angles(setup: RunSetup, trial: Trial, model: Model, atab: Table, warnings: list):
+    """Phase 3 (joint angles): MTU lengths, moment arms and their derivatives from the B-splines;
+    ``(time, lengths, arms, darms, angles)``."""
+    mtu_names, dof_names = model.mtu_names, model.dof_names
+    issues: list = []
+    deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
+    needed = sorted({d for g in model.spline_groups for d in g.dofs}, key=lambda d: (d not in dof_names, d))
+    cols, col_index = [], []
+    for d in needed:
+        col = trial.angle_columns.get(d)
+        try:
+            cols.append(_column(atab, [col] if col else [d], f"joint angle '{d}'"))
+            col_index.append(atab.labels.index(col or d))
+        except DataFileError as e:
+            issues.extend(e.issues)
+    source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
+              else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
+              if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
+    bad, warn = check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source,
+                                  declared_at=f"unit=\"{'deg' if deg else 'rad'}\" in {setup.path.name} line "
+                                              f"{trial.lines.get('jointAngles')}")
+    issues += bad
+    warnings += [f"{trial.name}: {w}" for w in warn]
     if issues:
         raise DataFileError(issues)
+    angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
+    time = atab.time
+    n = time.shape[0]
+    lengths = np.zeros((n, len(mtu_names)))
+    arms = np.zeros((n, len(mtu_names), len(dof_names)))
+    darms = np.zeros_like(arms)
+    index = {m: i for i, m in enumerate(mtu_names)}
+    for g in model.spline_groups:
+        members = [i for i, m in enumerate(g.mtus) if m in index]
+        if not members:
+            continue
+        grid = SplineGrid(names=tuple(g.dofs), lower=g.lower, upper=g.upper, n_nodes=g.n_nodes)
+        q = np.column_stack([angle_by_dof[d] for d in g.dofs])
+        outside = out_of_grid(grid, q)
+        for d, count in zip(g.dofs, outside):
+            if count:
+                c = g.dofs.index(d)
+                beyond = np.maximum(grid.lower[c] - q[:, c], q[:, c] - grid.upper[c])
+                far = int(np.argmax(beyond))
+                w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
+                     f"[{np.degrees(grid.lower[c]):.1f}, {np.degrees(grid.upper[c]):.1f}] deg (farthest "
+                     f"{np.degrees(q[far, c]):.1f} deg at {time[far]:g} s); clamped")
+                if w not in warnings:
+                    warnings.append(w)
+        L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
+        cols_m = [index[g.mtus[i]] for i in members]
+        lengths[:, cols_m] = L
+        for j, d in enumerate(g.dofs):
+            if d in dof_names:
+                k = dof_names.index(d)
+                arms[:, cols_m, k] = r[:, :, j]
+                darms[:, cols_m, k] = dr[:, :, j]
+        for i, c in zip(members, cols_m):
+            bad = ~(np.isfinite(lengths[:, c]) & (lengths[:, c] > 0) & (lengths[:, c] <= MAX_MTU_LENGTH_M))
+            if bad.any():
+                issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                    f"its B-spline gives {int(bad.sum())} MTU lengths that are not finite or outside "
+                                    f"(0, {MAX_MTU_LENGTH_M:g}] m over trial '{trial.name}' (e.g. "
+                                    f"{lengths[np.argmax(bad), c]:g} m); check the spline coefficients (they are "
+                                    "MTU lengths in metres)"))
+            big = np.abs(arms[:, c]).max(axis=1) > MAX_MOMENT_ARM_M
+            if big.any() and not bad.any():
+                issues.append(Issue(model.path, g.line, f"mtu name='{g.mtus[i]}'",
+                                    f"its B-spline gives moment arms beyond {MAX_MOMENT_ARM_M:g} m on {int(big.sum())} "
+                                    f"frames of trial '{trial.name}' (largest {np.abs(arms[:, c]).max():g} m); check "
+                                    "the spline coefficients (MTU lengths in metres, angles in radians)"))
+    angles = np.column_stack([angle_by_dof.get(d, np.full(n, np.nan)) for d in dof_names])
+    if issues:
+        raise DataFileError(issues)
+    return time, lengths, arms, darms, angles
+
+
+def _kinematics_from_tables(trial: Trial, model: Model, ltab: Table, mtabs: dict, warnings: list):
+    """Phase 3 (lengths and moment arms given as tables): ``(time, lengths, arms)``."""
+    mtu_names, dof_names = model.mtu_names, model.dof_names
+    issues: list = []
+    time = ltab.time
+    lengths = np.zeros((time.shape[0], len(mtu_names)))
+    for i, m in enumerate(mtu_names):
+        try:
+            lengths[:, i] = _column(ltab, [m], f"MTU length of '{m}'")
+        except DataFileError as e:
+            issues.extend(e.issues)
+            continue
+        bad = (lengths[:, i] <= 0) | (lengths[:, i] > MAX_MTU_LENGTH_M)
+        if bad.any():
+            r = int(np.argmax(bad))
+            issues.append(Issue(ltab.path, ltab.line_of(r), f"column '{m}'",
+                                f"MTU length {lengths[r, i]:g} m in row {r + 1} is not in (0, {MAX_MTU_LENGTH_M:g}] m "
+                                f"({int(bad.sum())} such rows); MTU lengths are in metres"))
+    arms = np.zeros((time.shape[0], len(mtu_names), len(dof_names)))
+    for k, d in enumerate(dof_names):
+        mtab = mtabs[d]
+        spanning = model.dof(d).mtus
+        try:
+            vals = np.column_stack([_column(mtab, [m], f"moment arm of '{m}' about '{d}'") for m in spanning])
+        except DataFileError as e:
+            issues.extend(e.issues)
+            continue
+        issues.extend(check_covers(mtab, time[0], time[-1], f"the moment arms in {mtab.path.name}"))
+        for j, m in enumerate(spanning):
+            big = np.abs(vals[:, j]) > MAX_MOMENT_ARM_M
+            if big.any():
+                r = int(np.argmax(big))
+                issues.append(Issue(mtab.path, mtab.line_of(r), f"column '{m}'",
+                                    f"moment arm {vals[r, j]:g} m in row {r + 1} is beyond {MAX_MOMENT_ARM_M:g} m "
+                                    f"({int(big.sum())} such rows): moment arms are in metres (millimetres "
+                                    "given?)"))
+        vals = _resample(mtab.time, vals, time)
+        for j, m in enumerate(spanning):
+            arms[:, mtu_names.index(m), k] = vals[:, j]
+    warnings.append(f"{trial.name}: moment arms come from files, so the dr/dtheta*F term of joint stiffness is omitted")
+    if issues:
+        raise DataFileError(issues)
+    return time, lengths, arms
+
+
+def _frames_kept(setup: RunSetup, trial: Trial, etime: np.ndarray, time: np.ndarray, warnings: list) -> np.ndarray:
+    """Phase 4: the kinematic frames inside the time range and the excitations' span."""
     # time range: frames inside the requested range and inside the excitation span
-    t0, t1 = etab.time[0], etab.time[-1]
+    t0, t1 = etime[0], etime[-1]
     kin_file = (trial.joint_angles or trial.mtu_lengths).name
     spans = (f"{trial.excitations.file.name} covers {t0:g}-{t1:g} s and {kin_file} {time[0]:g}-{time[-1]:g} s"
              + ("" if max(time[0], t0) < min(time[-1], t1) else
@@ -660,7 +711,13 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         raise DataFileError.at(trial.excitations.file, None, "time",
                                f"trial '{trial.name}': fewer than 4 kinematic frames lie inside both the excitations "
                                f"and the kinematics{window} ({spans}); check the files' time columns")
-    t_first, t_last = float(time[keep][0]), float(time[keep][-1])
+    return keep
+
+
+def _recorded_moments(trial: Trial, model: Model, idtabs, time: np.ndarray, t_first: float, t_last: float):
+    """Phase 5: the inverse-dynamics moments per DOF on the kinematic frames, or None."""
+    dof_names = model.dof_names
+    issues: list = []
     # recorded moments: they must cover the frames used (values held beyond the ends of the file
     # would be compared with the model as if they were measured)
     recorded = None
@@ -701,12 +758,7 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                                    f"no joint-moment column matches any model DOF ({', '.join(dof_names)}; looked for "
                                    f"'<dof>', '<dof>_moment', '<dof>_force') in {files}; map them with "
                                    f"<dof name=... column=.../> inside <jointMoments>")
-    sel = lambda a: None if a is None else a[keep]  # noqa: E731
-    return TrialInputs(name=trial.name, mtu_names=mtu_names, dof_names=dof_names,
-                       excitation_time=etab.time, excitation=excitation, time=time[keep],
-                       mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
-                       joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
-                       twitch_applied=twitch_applied, synthesise=synthesise, emg=emg)
+    return recorded
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)

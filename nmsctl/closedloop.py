@@ -45,7 +45,7 @@ Synergy extrapolation (as the NMSM Pipeline's muscle-tendon personalisation): th
 of predicted MTUs are non-negative combinations ``x_p = H w_p`` of synergy activations ``H``
 extracted by NMF from the measured channels; ``w`` is constant over the trial and found by
 tracking the moments over all frames at once (the twitch response is linear in ``w``).
-:func:`nmf` is a minimal multiplicative-update NMF, kept here until a shared one exists.
+:func:`nmsctl.analysis.synergies.nmf` (the analyses' NMF, best of its seeded starts) extracts them.
 
 Shapes: ``(n_frames, n_mtus)``, moment arms ``(n_frames, n_mtus, n_dofs)``.
 """
@@ -59,6 +59,7 @@ import numpy as np
 
 from nmsctl import activation as act
 from nmsctl import joints
+from nmsctl.analysis.synergies import nmf
 from nmsctl.errors import InputError, Issue
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
 from nmsctl.mtu.model_inputs import curve_set, model_parameters, mtu_parameters
@@ -679,52 +680,6 @@ def frame_objective(problem: ClosedLoopProblem, i, x, u_free, gain):
 # NMF and synergy extrapolation
 
 
-def nmf(V, n_components, *, max_iter=2000, tol=1e-7, seed=0):
-    """Non-negative matrix factorisation ``V ≈ H @ W`` by multiplicative updates (Lee & Seung 2001).
-
-    Parameters
-    ----------
-    V : ndarray, shape (n_samples, n_channels), non-negative
-    n_components : int
-    max_iter, tol : stopping rule on the relative change of the squared error
-    seed : int
-        Seed of the random non-negative start (reproducible).
-
-    Returns
-    -------
-    H : ndarray, shape (n_samples, n_components)
-        Synergy activations.
-    W : ndarray, shape (n_components, n_channels)
-        Synergy weights, each row scaled to unit maximum (H absorbs the scale).
-    vaf : float
-        Variance accounted for, 1 - ||V - HW||^2 / ||V||^2.
-    """
-    V = np.asarray(V, dtype=float)
-    if V.ndim != 2 or np.any(V < 0) or not np.all(np.isfinite(V)):
-        raise ValueError("nmf needs a finite, non-negative 2-D array")
-    if not 1 <= n_components <= min(V.shape):
-        raise ValueError(f"n_components = {n_components} must be in [1, {min(V.shape)}]")
-    rng = np.random.default_rng(seed)
-    scale = math.sqrt(max(V.mean(), 1e-12) / n_components)
-    H = rng.uniform(0.5, 1.5, (V.shape[0], n_components)) * scale
-    W = rng.uniform(0.5, 1.5, (n_components, V.shape[1])) * scale
-    eps = 1e-12
-    prev = np.inf
-    norm = max(float(np.sum(V * V)), eps)
-    for _ in range(max_iter):
-        W *= (H.T @ V) / (H.T @ H @ W + eps)
-        H *= (V @ W.T) / (H @ (W @ W.T) + eps)
-        err = float(np.sum((V - H @ W) ** 2)) / norm
-        if prev - err < tol * max(prev, eps) and np.isfinite(prev):
-            break
-        prev = err
-    peak = W.max(axis=1, keepdims=True)
-    peak[peak <= 0] = 1.0
-    W = W / peak
-    H = H * peak.T
-    return H, W, 1.0 - float(np.sum((V - H @ W) ** 2)) / norm
-
-
 def synergy_weights(H_u, force_table, slope_table, arms, target, u_fixed, predicted, H_frames, *,
                     moment_weight=1.0, excitation_weight=0.0):
     """Non-negative synergy weights of the predicted MTUs that track the moments over all frames.
@@ -904,7 +859,8 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
         _, first = np.unique(np.round(E, 12), axis=1, return_index=True)
         channels = E[:, np.sort(first)]   # one column per distinct recorded channel
         k = min(spec.synergies, channels.shape[1])
-        Hs, Ws, vaf = nmf(channels, k, seed=0)
+        _, H, vaf = nmf(channels.T, k, seed=0)  # the analyses' NMF: (channels, frames) = W H
+        Hs = np.ascontiguousarray(H.T)       # synergy activations, (n_samples, k)
         H_u = np.stack([act.twitch_response_at(Hs, np.full(k, params["c1"][p]), np.full(k, params["c2"][p]),
                                                np.full(k, delay_s[p] * fs), positions, clip=False)[0]
                         for p in predicted])

@@ -9,10 +9,10 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from scipy.optimize import minimize
-
 from conftest import REPO, shared_path
 from minimal import write_minimal
+from scipy.optimize import minimize
+
 from nmsctl import activation as act
 from nmsctl import closedloop as cl
 from nmsctl import metrics, pipeline
@@ -113,21 +113,6 @@ def test_each_frame_is_at_least_as_good_as_scipy(rng, weights):
                   for x0 in (np.clip(xr, lo, hi), (lo + hi) / 2))
         worst = max(worst, (f(sol["x"][i]) - ref) / max(ref, 1.0))
     assert worst < 1e-6
-
-
-def test_nmf_recovers_a_known_factorisation(rng):
-    H = np.maximum(rng.normal(size=(400, 3)), 0.0) ** 2        # sparse activations: a unique factorisation
-    W = rng.uniform(0, 1, (3, 7)) * (rng.uniform(size=(3, 7)) > 0.5)   # sparse weights
-    W[np.arange(3), np.arange(3)] = 1.0                      # identifiable: each synergy owns a channel
-    V = H @ W
-    Hs, Ws, vaf = cl.nmf(V, 3, max_iter=5000, tol=1e-14, seed=1)
-    assert vaf > 0.9999
-    assert Hs.min() >= 0 and Ws.min() >= 0
-    # each true synergy weight vector matches one extracted one (cosine > 0.99)
-    cos = (W / np.linalg.norm(W, axis=1, keepdims=True)) @ (Ws / np.linalg.norm(Ws, axis=1, keepdims=True)).T
-    assert np.all(cos.max(axis=1) > 0.99)
-    with pytest.raises(ValueError):
-        cl.nmf(-V, 2)
 
 
 def _minimal_with_mode(tmp_path, mode_xml):

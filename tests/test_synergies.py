@@ -59,3 +59,17 @@ def test_threshold_and_input_checks(rng):
         nmf(-X, 2)
     with pytest.raises(ValueError, match="rank"):
         nmf(X, 9)
+
+
+def test_nmf_recovers_a_known_factorisation(rng):
+    """The one NMF (the analyses' and synergy extrapolation's): an identifiable sparse
+    factorisation is found again (each synergy owns a channel)."""
+    H = np.maximum(rng.normal(size=(400, 3)), 0.0) ** 2        # sparse activations (frames, k)
+    W = rng.uniform(0, 1, (3, 7)) * (rng.uniform(size=(3, 7)) > 0.5)   # sparse weights (k, channels)
+    W[np.arange(3), np.arange(3)] = 1.0
+    X = (H @ W).T                                              # (channels, frames)
+    W_fit, H_fit, v = nmf(X, 3, max_iter=5000, tol=1e-14, seed=1)
+    assert v > 0.9999
+    assert W_fit.min() >= 0 and H_fit.min() >= 0
+    cos = (W / np.linalg.norm(W, axis=1, keepdims=True)) @ (W_fit / np.linalg.norm(W_fit, axis=0))
+    assert np.all(cos.max(axis=1) > 0.99)

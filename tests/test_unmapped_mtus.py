@@ -109,7 +109,7 @@ UNMAPPED = ["edl_r", "ehl_r", "iliacus_r", "psoas_r"]
 PINNED = {
     "zero": {"knee_angle_r": -37.129, "ankle_angle_r": -6.431, "hip_flexion_r": -24.219},
     "hybrid": {"knee_angle_r": -37.129, "ankle_angle_r": -4.895, "hip_flexion_r": -8.466},
-    "synergyExtrapolation": {"knee_angle_r": -37.129, "ankle_angle_r": -6.421, "hip_flexion_r": -14.639},
+    "synergyExtrapolation": {"knee_angle_r": -37.129, "ankle_angle_r": -4.995, "hip_flexion_r": -14.052},
 }
 
 

@@ -91,9 +91,10 @@ class ParameterSpec:
     sharing : {"global", "single", "groups"}
     groups : list of list of str
         For ``groups``: the MTU names of each group.
-    mode : {"absolute", "relative"}
+    mode : {"absolute", "relative", "fibre_lengths"}
         ``absolute``: the calibrated value is the value; ``relative``: a factor on each MTU's
-        model value.
+        model value; ``fibre_lengths`` (tendon slack length only): a shift of each MTU's model
+        value by that many of its optimal fibre lengths (``<fibreLengths>`` in a setup).
     lo, hi : float
     line : int or None
     """

@@ -10,6 +10,8 @@ from nmsctl import metrics
 from nmsctl.calibration.objective import CalibrationProblem
 from nmsctl.calibration.optimizers import least_squares_multistart, simulated_annealing
 from nmsctl.calibration.parameters import ParameterSpace
+from nmsctl.calibration.plausibility import plausibility
+from nmsctl.calibration.plausibility import summary_lines as plausibility_lines
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import MTU_PARAMETERS, Model
 from nmsctl.pipeline import curve_set, load_trial, load_trials, simulate
@@ -33,6 +35,9 @@ class StepResult:
     optimizer: str
     message: str = ""
     identifiability: dict = field(default_factory=dict)
+    #: labels held at the model's values in the refit (``unidentifiable="hold"``), flagged by the
+    #: first fit's identifiability report; empty otherwise
+    held: list = field(default_factory=list)
 
 
 @dataclass
@@ -41,6 +46,10 @@ class CalibrationResult:
     steps: list[StepResult] = field(default_factory=list)
     #: held-out scores (see :func:`validate`); empty without ``<validation>``
     validation: dict = field(default_factory=dict)
+    #: the calibrated muscles' operating ranges, passive force and parameters at a bound on the
+    #: calibration trials (:func:`nmsctl.calibration.plausibility.plausibility`); empty when not
+    #: computed (folds, bootstrap replicates)
+    plausibility: dict = field(default_factory=dict)
 
     @property
     def objective(self) -> float:
@@ -138,16 +147,17 @@ def missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
 
 
 def build_problem(setup: CalibrationSetup, step, model: Model, trials=None, cache=None,
-                  frame_weights=None) -> CalibrationProblem:
+                  frame_weights=None, held=()) -> CalibrationProblem:
     """The step's problem on ``model`` (its trials loaded on the step's MTUs and DOFs).
 
     ``trials`` defaults to the setup's calibration trials; ``cache`` (a dict) keeps loaded
     trial inputs between calls; ``frame_weights`` (one array or None per trial) weight the
-    frames in the objective (:class:`CalibrationProblem`).
+    frames in the objective (:class:`CalibrationProblem`); ``held``: parameter labels kept at
+    the model's values.
     """
     step_model = model.subset(step.dofs)
     loaded = [trial_inputs(setup, t, model, step.dofs, cache) for t in (setup.trials if trials is None else trials)]
-    space = ParameterSpace(step_model, step.parameters)
+    space = ParameterSpace(step_model, step.parameters, held=held)
     return CalibrationProblem(space, loaded, step.dofs, curve_set(model), tendon=setup.tendon,
                               activation_model=setup.activation, dof_weights=step.dof_weights,
                               fibre_band=step.fibre_band, fibre_weight=step.fibre_weight,
@@ -266,8 +276,10 @@ def fold_values(result: CalibrationResult, fold: CalibrationResult) -> dict[str,
     differs between the fold and the full calibration (and between folds), so the fold's own
     factor is not comparable: its value is then the full calibration's factor times the mean
     ratio fold / full of the MTUs' final values (the factor that takes the full calibration's
-    start of that step to the fold's values). A relative parameter whose attribute a later step
-    recalibrates as well cannot be recovered from the final models and is left out.
+    start of that step to the fold's values). A shift in optimal fibre lengths (``fibre_lengths``)
+    is likewise the full calibration's shift plus the MTUs' mean (fold − full) / l0. A relative
+    parameter whose attribute a later step recalibrates as well cannot be recovered from the final
+    models and is left out.
 
     Parameters
     ----------
@@ -295,10 +307,16 @@ def fold_values(result: CalibrationResult, fold: CalibrationResult) -> dict[str,
             continue
         attr = MTU_PARAMETERS.get(row.get("name"))
         mtus = set(row.get("mtus", []))
-        if row.get("mode") != "relative" or attr is None or not touches(result.steps[:i], attr, mtus):
+        if row.get("mode") not in ("relative", "fibre_lengths") or attr is None \
+                or not touches(result.steps[:i], attr, mtus):
             out[label] = raw[label]  # the same start in every fold
             continue
         if touches(result.steps[i + 1:], attr, mtus):
+            continue
+        if row.get("mode") == "fibre_lengths":  # a shift in l0: the mean shift fold - full, in l0
+            shifts = [(getattr(fold_mtus[m], attr) - getattr(full_mtus[m], attr)) / full_mtus[m].optimal_fibre_length
+                      for m in row["mtus"] if m in fold_mtus and m in full_mtus]
+            out[label] = float(row["value"]) + float(np.mean(shifts)) if shifts else raw[label]
             continue
         ratios = [getattr(fold_mtus[m], attr) / getattr(full_mtus[m], attr) for m in row["mtus"]
                   if m in fold_mtus and m in full_mtus and getattr(full_mtus[m], attr) != 0]
@@ -367,7 +385,8 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
     cache : dict, optional
         Loaded trial inputs shared between calls (cross-validation folds).
     identify : bool
-        Compute the identifiability report of every step from its final Jacobian.
+        Compute the identifiability report of every step from its final Jacobian, and the
+        plausibility report of the calibrated model (:attr:`CalibrationResult.plausibility`).
     frame_weights : list of (ndarray or None), optional
         Per calibration trial (in ``setup.trials`` order), a weight per frame in every step's
         objective (the cycle bootstrap's multiplicities); None: every frame counts once.
@@ -379,7 +398,6 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
     cache = {} if cache is None else cache
     preload_trials(setup, model, cache, require_moments=require_moments)
     result = CalibrationResult(model=model)
-    opts = setup.optimizer_options
     for step in setup.steps:
         t0 = time.perf_counter()
         problem = build_problem(setup, step, model, cache=cache, frame_weights=frame_weights)
@@ -387,39 +405,69 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
         j0 = float(problem.objective(z0[None])[0])
         before = _scores(problem, z0)
         report = (lambda n, best, s=step.name: progress(s, n, best)) if progress else None
-        if setup.optimizer == "simulatedAnnealing":
-            found = simulated_annealing(problem, z0, T=opts["T"], rt=opts["rt"], NS=opts["NS"], NT=opts["NT"],
-                                        epsilon=opts["epsilon"], no_epsilon=opts["noEpsilon"],
-                                        max_evaluations=opts["maxNoEval"], seed=opts["seed"], progress=report)
-        else:
-            found = least_squares_multistart(problem, z0, starts=opts["starts"], seed=opts["seed"],
-                                             # the start's evaluation (j0) counts against the budget
-                                             max_evaluations=opts["maxEvaluations"] - problem.n_evaluations,
-                                             progress=report)
-            if opts.get("polishEvaluations", 0) > 0:
-                # The least-squares basins are narrow and many; a short, cold annealing run from
-                # the best one finds lower ones nearby (measured on the walk36 set-up: objective
-                # 0.253 -> 0.235, against 0.234 for 91,500 evaluations of annealing from the start).
-                polished = simulated_annealing(problem, found.z, T=0.01 * found.objective, rt=0.5, NS=5, NT=3,
-                                               epsilon=1e-6 * found.objective, no_epsilon=4,
-                                               max_evaluations=opts["polishEvaluations"], seed=opts["seed"],
-                                               progress=report)
-                if polished.objective < found.objective:
-                    polished.history = found.history + [dict(h, stage="polish") for h in polished.history]
-                    polished.n_evaluations += found.n_evaluations
-                    found = polished
+        found = _search(setup, problem, z0, report)
         z = found.z if found.objective <= j0 else z0  # never return something worse than the start
+        n_evaluations, held = problem.n_evaluations, []
+        if getattr(step, "unidentifiable", "free") == "hold":
+            held = identifiability(problem, z)["not_identifiable"]
+        if held:
+            # The data cannot determine these (zero sensitivity, or a partner they trade off
+            # against): hold them at the model's values and refit the others from the first fit.
+            first = dict(zip(problem.space.labels, z))
+            problem = build_problem(setup, step, model, cache=cache, frame_weights=frame_weights, held=held)
+            z_start = np.array([first[label] for label in problem.space.labels])
+            refit_report = (lambda n, best, s=f"{step.name} (held {len(held)})": progress(s, n, best)) \
+                if progress else None
+            refit = _search(setup, problem, z_start, refit_report, starts=1)
+            z_held0 = problem.space.start()
+            j_held0 = float(problem.objective(z_held0[None])[0])  # the model itself (= j0)
+            z, found = (refit.z if refit.objective <= j_held0 else z_held0), refit
+            found.history = [dict(h, stage="refit, unidentifiable held") for h in found.history]
+            n_evaluations += problem.n_evaluations
         model = problem.space.apply(z, model)
-        n_evaluations, seconds = problem.n_evaluations, time.perf_counter() - t0
+        seconds = time.perf_counter() - t0
         ident = identifiability(problem, z) if identify else {}
         result.steps.append(StepResult(
             name=step.name, dofs=step.dofs, objective_start=j0, objective=min(found.objective, j0),
             n_evaluations=n_evaluations, seconds=seconds,
             parameters=problem.space.table(z), history=found.history, metrics_before=before,
             metrics_after=_scores(problem, z), optimizer=setup.optimizer, message=str(found.message),
-            identifiability=ident))
+            identifiability=ident, held=list(held)))
     result.model = model
+    if identify and result.steps:
+        dofs = calibrated_dofs(setup)
+        inputs = [trial_inputs(setup, t, model, dofs, cache) for t in setup.trials]
+        result.plausibility = plausibility(inputs, model, dofs, [st.parameters for st in result.steps],
+                                           tendon=setup.tendon, activation_model=setup.activation,
+                                           tolerance=setup.tolerance)
     return result
+
+
+def _search(setup: CalibrationSetup, problem: CalibrationProblem, z0, report, starts=None):
+    """The setup's optimiser on ``problem`` from ``z0`` (``starts`` overrides the multi-start count)."""
+    opts = setup.optimizer_options
+    if setup.optimizer == "simulatedAnnealing":
+        return simulated_annealing(problem, z0, T=opts["T"], rt=opts["rt"], NS=opts["NS"], NT=opts["NT"],
+                                   epsilon=opts["epsilon"], no_epsilon=opts["noEpsilon"],
+                                   max_evaluations=opts["maxNoEval"], seed=opts["seed"], progress=report)
+    found = least_squares_multistart(problem, z0, starts=opts["starts"] if starts is None else starts,
+                                     seed=opts["seed"],
+                                     # the start's evaluation (j0) counts against the budget
+                                     max_evaluations=opts["maxEvaluations"] - problem.n_evaluations,
+                                     progress=report)
+    if opts.get("polishEvaluations", 0) > 0:
+        # The least-squares basins are narrow and many; a short, cold annealing run from
+        # the best one finds lower ones nearby (measured on the walk36 set-up: objective
+        # 0.253 -> 0.235, against 0.234 for 91,500 evaluations of annealing from the start).
+        polished = simulated_annealing(problem, found.z, T=0.01 * found.objective, rt=0.5, NS=5, NT=3,
+                                       epsilon=1e-6 * found.objective, no_epsilon=4,
+                                       max_evaluations=opts["polishEvaluations"], seed=opts["seed"],
+                                       progress=report)
+        if polished.objective < found.objective:
+            polished.history = found.history + [dict(h, stage="polish") for h in polished.history]
+            polished.n_evaluations += found.n_evaluations
+            found = polished
+    return found
 
 
 #: |correlation| above which two parameters are reported as not separable by the data
@@ -517,6 +565,8 @@ def summary_lines(result: CalibrationResult) -> list[str]:
                              f"corr {p['correlation']:+.2f} with {p['most_correlated_with']}")
             if len(worst) > 8:
                 lines.append(f"    ... {len(worst) - 8} more in calibration.json")
+    if result.plausibility:
+        lines += plausibility_lines(result.plausibility)
     v = result.validation
     for key, title in (("validation_trials", "held-out validation trials"),
                        ("leave_one_trial_out", "leave-one-trial-out (each trial predicted without it)")):

@@ -1,5 +1,12 @@
 """Calibrated parameters: sharing (global / single / groups), ranges, vector <-> model arrays.
 
+A range is ``absolute`` (the value itself), ``relative`` (a factor on each MTU's own value) or,
+for the tendon slack length only, ``fibre_lengths``: a shift of each MTU's own tendon slack length
+by ``x`` of its optimal fibre lengths, l_ts = l_ts0 + x l0. A relative range moves the fibre
+operating point by (factor − 1) l_ts0 / l0 optimal fibre lengths, which is 10 times the factor's
+deviation for a tendon 10 times longer than its fibres (medial gastrocnemius): a shift in l0
+bounds every MTU's operating-point change alike.
+
 The definitions the setup reader shares (admissible ranges, calibratable names,
 :class:`ParameterSpec`) live in :mod:`nmsctl.specs` and are re-exported here.
 """
@@ -33,6 +40,9 @@ class ParameterSpace:
     model : Model
         The model restricted to the step's MTUs (``mtu_names`` gives their order).
     specs : list of ParameterSpec
+    held : iterable of str, optional
+        Labels of components not calibrated: they keep the model's values (a step's
+        ``unidentifiable="hold"`` refit holds the parameters its first fit could not identify).
 
     Notes
     -----
@@ -40,11 +50,14 @@ class ParameterSpace:
     same scale.
     """
 
-    def __init__(self, model: Model, specs: list[ParameterSpec]):
+    def __init__(self, model: Model, specs: list[ParameterSpec], held=()):
         self.model = model
         self.mtu_names = model.mtu_names
         self.specs = specs
+        self.held = sorted(set(held))
         self.base = {k: model.parameter_array(k) for k in ADMISSIBLE}
+        #: the optimal fibre lengths, the unit of ``fibre_lengths`` ranges
+        self.base_l0 = model.parameter_array("optimal_fibre_length")
         index = {m: i for i, m in enumerate(self.mtu_names)}
         comps = []
         for spec in specs:
@@ -56,9 +69,13 @@ class ParameterSpace:
                 sets = [(f"{spec.name}[{'+'.join(g)}]", [index[m] for m in g if m in index]) for g in spec.groups]
                 sets = [(lab, ix) for lab, ix in sets if ix]
             for label, ix in sets:
+                if label in self.held:
+                    continue
                 ix = np.array(ix, dtype=int)
                 if spec.mode == "relative":
                     start = 1.0
+                elif spec.mode == "fibre_lengths":
+                    start = 0.0
                 else:
                     start = float(np.mean(self.base[spec.attribute][ix]))
                 comps.append(Component(spec, label, ix, spec.lo, spec.hi, float(np.clip(start, spec.lo, spec.hi))))
@@ -101,6 +118,9 @@ class ParameterSpace:
                 out[attr] = np.tile(self.base[attr], (x.shape[0], 1))
             if c.spec.mode == "relative":
                 out[attr][:, c.mtu_index] = self.base[attr][c.mtu_index][None, :] * x[:, k : k + 1]
+            elif c.spec.mode == "fibre_lengths":
+                out[attr][:, c.mtu_index] = (self.base[attr][c.mtu_index][None, :]
+                                             + self.base_l0[c.mtu_index][None, :] * x[:, k : k + 1])
             else:
                 out[attr][:, c.mtu_index] = x[:, k : k + 1]
         return out

@@ -83,7 +83,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
               # the scale the calibrated model's curve carries: the setup's times an earlier one
               "model_force_velocity_scale": _model_fv_scale(s.model, s.force_velocity_scale),
               "calibrated_model": str(s.calibrated_model), "seconds": elapsed,
-              "steps": [vars(st) for st in result.steps], "validation": result.validation}
+              "steps": [vars(st) for st in result.steps], "validation": result.validation,
+              "plausibility": result.plausibility}
     write_model_like_source(result.model, model_file, model_prov)
     if s.uncertainty:
         from nmsctl.calibration.uncertainty import bootstrap, write_sidecar
@@ -109,6 +110,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
     # excitations do not cover...), once each: the calibration fits on those inputs as a run would
     warnings = list(dict.fromkeys(list(s.warnings) + [w for inputs in cache.values()
                                                       for w in getattr(inputs, "warnings", [])]))
+    # input and setup warnings; the muscles' plausibility warnings are in report["plausibility"]
+    # and printed with the summary below
     report["warnings"] = warnings
     with open(stage / "calibration.json", "w") as fh:
         json.dump(report, fh, indent=2, default=float)

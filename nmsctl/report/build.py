@@ -363,6 +363,7 @@ def calibration_section(cal) -> tuple[str, str, str]:
             if rows:
                 inner += ('<table class="identifiability"><tr><th class="l">parameter</th><th>sensitivity</th>'
                           f'<th class="l">most correlated with</th><th>correlation</th></tr>{rows}</table>')
+    inner += plausibility_table(cal.get("plausibility") or {})
     inner += validation_tables(cal.get("validation") or {})
     boot = cal.get("bootstrap")
     if boot:
@@ -392,6 +393,25 @@ def _bootstrap_units(boot: dict) -> str:
         counts = ", ".join(f"{esc(t)} {sum(d.count(t) for d in drawn)}" for t in names)
         return f'<p class="note">trials drawn over the {len(drawn)} replicates (with repetition): {counts}</p>'
     return ""
+
+
+def plausibility_table(pl: dict) -> str:
+    """The calibrated muscles' plausibility (``calibration.json``'s ``plausibility``): its warnings
+    and, per MTU, the fibre operating range, the peak passive force and the passive share."""
+    if not pl.get("mtus"):
+        return ""
+    warns = "".join(f"<li>{esc(w)}</li>" for w in pl.get("warnings", []))
+    rows = "".join(f'<tr><td class="l">{esc(r["mtu"])}</td><td>{fmt(r.get("fibre_length_p01"), 2)}–'
+                   f'{fmt(r.get("fibre_length_p99"), 2)}</td><td>{fmt(r.get("passive_peak_n"), 0)}</td>'
+                   f'<td>{fmt(r.get("passive_peak_share"), 2)}</td><td>{fmt(r.get("activation_at_passive_peak"), 2)}</td>'
+                   f'<td>{fmt(r.get("passive_share"), 2)}</td></tr>' for r in pl["mtus"])
+    return (f'<h3>plausibility of the calibrated muscles</h3><p class="note">over the calibration trials; warnings '
+            f'when fibres leave {fmt(pl["limits"]["fibre_warn_band"][0], 1)}–{fmt(pl["limits"]["fibre_warn_band"][1], 1)} '
+            f'l0 (1st–99th percentile), passive force exceeds {fmt(pl["limits"]["passive_peak_limit"], 2)} F_iso or '
+            f'{fmt(100 * pl["limits"]["passive_share_limit"], 0)} % of the force, or parameters end at a bound</p>'
+            + (f'<ul class="plausibility-warnings">{warns}</ul>' if warns else '<p class="note">no warnings</p>')
+            + '<table class="plausibility"><tr><th class="l">MTU</th><th>l/l0 (1–99 %)</th><th>peak passive (N)</th>'
+              f'<th>× F_iso</th><th>activation there</th><th>passive share</th></tr>{rows}</table>')
 
 
 def validation_tables(val: dict) -> str:

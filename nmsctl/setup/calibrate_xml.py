@@ -46,6 +46,9 @@ class Step:
     dof_weights: dict[str, float] = field(default_factory=dict)
     prior_weight: float = 0.0
     line: int | None = None
+    #: ``"hold"``: after the fit, the parameters its identifiability report flags are held at the
+    #: model's values and the rest refitted (``<step unidentifiable="hold">``); ``"free"``: not
+    unidentifiable: str = "free"
 
 
 @dataclass
@@ -298,6 +301,12 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
                 lo0, hi0, via = reach.get((attr, m), (v, v, []))
                 if spec.mode == "absolute":
                     new = (spec.lo, spec.hi)
+                elif spec.mode == "fibre_lengths":
+                    l0 = float(model.parameter_array("optimal_fibre_length", [m])[0])
+                    new = (lo0 + spec.lo * l0, hi0 + spec.hi * l0)
+                    if via:
+                        compounded[m] = new
+                        earlier = list(dict.fromkeys(earlier + via))
                 else:
                     ends = (lo0 * spec.lo, lo0 * spec.hi, hi0 * spec.lo, hi0 * spec.hi)
                     new = (min(ends), max(ends))
@@ -305,7 +314,7 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
                         compounded[m] = new
                         earlier = list(dict.fromkeys(earlier + via))
                 # an absolute range sets the values afresh: later factors apply to this step's only
-                reach[(attr, m)] = (*new, via + [st.name] if spec.mode == "relative" else [st.name])
+                reach[(attr, m)] = (*new, via + [st.name] if spec.mode != "absolute" else [st.name])
             if not compounded:
                 continue
             admissible = ADMISSIBLE[attr]
@@ -410,7 +419,28 @@ def _read_step(el, path, issues, model, activation, warnings=None) -> Step | Non
                 issues.append(Issue(path, pr.sourceline, "prior", f"weight={pr.get('weight')} must be >= 0 "
                                     "(0 switches the pull toward the uncalibrated values off)"))
     return Step(name=name, dofs=dofs, parameters=params, fibre_band=band, fibre_weight=fw, failure_weight=ffail,
-                dof_weights=weights, prior_weight=prior, line=el.sourceline)
+                dof_weights=weights, prior_weight=prior, line=el.sourceline,
+                unidentifiable=el.get("unidentifiable", "free"))
+
+
+def _check_fibre_length_shift(name, lo, hi, admissible, model, mtus, path, line, issues) -> None:
+    """Every tendon slack length a ``<fibreLengths>`` range reaches (l_ts0 + x l0, x in [lo, hi])
+    must be one the model reader accepts; the first MTU that leaves it is named, with the shift
+    that keeps every MTU inside."""
+    a_lo, a_hi, lo_open, hi_open = admissible
+    base = model.parameter_array("tendon_slack_length", mtus)
+    l0 = model.parameter_array("optimal_fibre_length", mtus)
+    low, high = base + lo * l0, base + hi * l0
+    bad = [i for i in range(len(mtus)) if (low[i] <= a_lo if lo_open else low[i] < a_lo)
+           or (high[i] >= a_hi if hi_open else high[i] > a_hi)]
+    if bad:
+        i = bad[0]
+        keep = float(np.max((a_lo - base) / l0))
+        issues.append(Issue(path, line, "fibreLengths", f"range [{lo:g}, {hi:g}] optimal fibre lengths takes "
+                            f"{name} of {mtus[i]} (tendon slack length {base[i]:g} m, optimal fibre length "
+                            f"{l0[i]:g} m) to {low[i]:.4g}-{high[i]:.4g} m, outside its admissible range "
+                            f"(the lowest shift every MTU of the parameter allows is {keep:.3g}; {len(bad)} MTU(s) "
+                            "affected); narrow the range"))
 
 
 def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterSpec | None:
@@ -420,12 +450,17 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         issues.append(Issue(path, p.sourceline, where, f"unknown parameter{suggestion(name, CALIBRATABLE)} "
                             f"(calibratable: {', '.join(CALIBRATABLE)})"))
         return None
-    absolute, relative = children(p, "absolute"), children(p, "relative")
-    if len(absolute) + len(relative) != 1:
-        issues.append(Issue(path, p.sourceline, where, "give exactly one range: <absolute lo=... hi=.../> or <relative lo=... hi=.../>"))
+    absolute, relative, shift = children(p, "absolute"), children(p, "relative"), children(p, "fibreLengths")
+    if len(absolute) + len(relative) + len(shift) != 1:
+        issues.append(Issue(path, p.sourceline, where, "give exactly one range: <absolute lo=... hi=.../>, <relative "
+                            "lo=... hi=.../> or (tendonSlackLength only) <fibreLengths lo=... hi=.../>"))
         return None
-    rng = (absolute or relative)[0]
-    mode = "absolute" if absolute else "relative"
+    rng = (absolute or relative or shift)[0]
+    mode = "absolute" if absolute else "relative" if relative else "fibre_lengths"
+    if mode == "fibre_lengths" and name != "tendonSlackLength":
+        issues.append(Issue(path, rng.sourceline, "fibreLengths", f"<fibreLengths> (a shift in optimal fibre lengths) "
+                            f"is for tendonSlackLength only, not {name}; give <absolute> or <relative>"))
+        return None
     n_before = len(issues)
     lo, hi = _num(rng.get("lo"), "lo", path, rng, issues, 0.0), _num(rng.get("hi"), "hi", path, rng, issues, 1.0)
     if len(issues) > n_before:
@@ -441,6 +476,13 @@ def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterS
         admissible = (a_lo, a_hi, True, False)
     if mode == "relative" and lo <= 0:
         issues.append(Issue(path, rng.sourceline, mode, f"relative range factors must be > 0 (got lo={lo:g})"))
+    elif mode == "fibre_lengths":
+        if model is not None and step_mtus:
+            mtus = step_mtus
+            if sharing == "groups":
+                members = {m for g in children(p, "group") for m in text(g).split()}
+                mtus = [m for m in step_mtus if m in members]
+            _check_fibre_length_shift(name, lo, hi, admissible, model, mtus, path, rng.sourceline, issues)
     elif mode == "absolute":
         check_calibration_range(name, lo, hi, admissible, path=path, line=rng.sourceline, element=mode, issues=issues)
     elif model is not None and step_mtus:

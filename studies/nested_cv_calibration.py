@@ -682,7 +682,7 @@ def markdown(result: dict) -> str:
                  f"(paired-SE variant: {result['choice_paired']['chosen']})")
     if result.get("nested"):
         n = result["nested"]
-        lines.append(f"\nnested: " + "; ".join(f"{lab}: {f['chosen']} -> {f['score']:.3f}" for lab, f in n["folds"].items())
+        lines.append("\nnested: " + "; ".join(f"{lab}: {f['chosen']} -> {f['score']:.3f}" for lab, f in n["folds"].items())
                      + f"; mean {n['mean']:.3f} (SE {n['se']:.3f}); by DOF "
                      + ", ".join(f"{d} {v:.3f}" for d, v in n["mean_by_dof"].items()))
     return "\n".join(lines)

@@ -416,8 +416,8 @@ def calibrate(setup: CalibrationSetup, progress=None, *, cache=None, identify=Tr
             first = dict(zip(problem.space.labels, z))
             problem = build_problem(setup, step, model, cache=cache, frame_weights=frame_weights, held=held)
             z_start = np.array([first[label] for label in problem.space.labels])
-            refit_report = (lambda n, best, s=f"{step.name} (held {len(held)})": progress(s, n, best)) \
-                if progress else None
+            label = f"{step.name} (held {len(held)})"
+            refit_report = (lambda n, best, s=label: progress(s, n, best)) if progress else None
             refit = _search(setup, problem, z_start, refit_report, starts=1)
             z_held0 = problem.space.start()
             j_held0 = float(problem.objective(z_held0[None])[0])  # the model itself (= j0)

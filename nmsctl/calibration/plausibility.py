@@ -44,7 +44,7 @@ def tendon_strain_at_fmax(curves, hi: float = 0.2) -> float:
 
     Found on a 1e-5 grid of strains in [0, ``hi``]; NaN when the curve stays below 1 there.
     """
-    e = np.linspace(0.0, hi, int(round(hi / 1e-5)) + 1)
+    e = np.linspace(0.0, hi, round(hi / 1e-5) + 1)
     f = np.asarray(curves.tendon_force_strain(e), dtype=float)
     above = np.nonzero(f >= 1.0)[0]
     return float(e[above[0]]) if above.size else float("nan")
@@ -172,8 +172,8 @@ def plausibility(inputs: list, model: Model, dofs: list[str], step_tables: list[
 def summary_lines(report: dict) -> list[str]:
     """stderr lines: the warnings, or that there are none, and the ranges of the MTUs."""
     rows = report["mtus"]
-    lines = [f"plausibility over the calibration trials ({len(rows)} MTUs; tendon strain at F_iso "
-             f"{report['tendon_strain_at_fmax']:.1%}):"]
+    lines = [(f"plausibility over the calibration trials ({len(rows)} MTUs; tendon strain at F_iso "
+              f"{report['tendon_strain_at_fmax']:.1%}):")]
     for w in report["warnings"]:
         lines.append(f"  warning: {w}")
     if not report["warnings"]:

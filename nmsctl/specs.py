@@ -13,7 +13,7 @@ import numpy as np
 from nmsctl.model import MTU_PARAMETERS
 
 __all__ = ["DECOMPOSER_DEFAULTS", "MTU_RANGES", "SHAPE_FACTOR_RANGES", "ADMISSIBLE", "CALIBRATABLE",
-           "ParameterSpec"]
+           "FIBRE_SHIFT_TENDON_CAP", "ParameterSpec", "fibre_length_shift_range"]
 
 # ------------------------------------------------------------------------------ decomposition
 #: Default parameters of :class:`~nmsctl.decomposition.Decomposer` (also the defaults of the
@@ -78,6 +78,23 @@ ADMISSIBLE = {attr: (lo, hi, lo_open, hi_open) for attr, lo, hi, lo_open, hi_ope
 ADMISSIBLE["shape_factor"] = (-3.0, 0.12, True, False)
 #: XML names of the calibratable parameters (every one of them reaches the forward model)
 CALIBRATABLE = {k: v for k, v in MTU_PARAMETERS.items() if v in ADMISSIBLE}
+
+
+#: a ``fibre_lengths`` shift never changes a tendon slack length by more than this share of its
+#: own value: a tendon much shorter than its fibres (sartorius: 1.6 cm of tendon, 56 cm of fibre)
+#: would otherwise be shortened below zero by a shift of a few hundredths of l0
+FIBRE_SHIFT_TENDON_CAP = 0.5
+
+
+def fibre_length_shift_range(lo: float, hi: float, tendon_slack, optimal_fibre_length) -> tuple[float, float]:
+    """The shift range (in optimal fibre lengths) of a ``fibre_lengths`` component.
+
+    ``[lo, hi]`` intersected, for every MTU the component sets, with ±:data:`FIBRE_SHIFT_TENDON_CAP`
+    of its own tendon slack length in units of its optimal fibre length, so that
+    l_ts0 + x l0 stays within (1 ± cap) l_ts0.
+    """
+    cap = float(np.min(FIBRE_SHIFT_TENDON_CAP * np.asarray(tendon_slack) / np.asarray(optimal_fibre_length)))
+    return max(lo, -cap), min(hi, cap)
 
 
 @dataclass

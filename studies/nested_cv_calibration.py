@@ -116,6 +116,8 @@ CANDIDATES = [
 ]
 BY_NAME = {c["name"]: c for c in CANDIDATES}
 DEFAULT_PRIOR = 10.0
+#: ``--table``: assemble from the cache only, never calibrate
+CACHE_ONLY = False
 DEFAULT_BAND = (0.5, 1.5)
 
 
@@ -387,8 +389,12 @@ def _cache_path(subject: Subject, cand: dict, train) -> Path:
     return OUT / "cache" / subject.name / cand["name"] / f"{'+'.join(sorted(train)) or 'none'}-{digest}.json"
 
 
-def calibration_record(subject: Subject, cand: dict, train: list[str], *, recompute: bool = False) -> dict:
+def calibration_record(subject: Subject, cand: dict, train: list[str], *, recompute: bool = False,
+                       store: bool = True) -> dict:
     """Calibrate ``cand`` on the subject's ``train`` trials (cached) and score every trial.
+
+    ``recompute``: calibrate even when the cache has the record; ``store``: write the record to
+    the cache (False: nothing is written, e.g. in tests).
 
     Returns
     -------
@@ -405,6 +411,8 @@ def calibration_record(subject: Subject, cand: dict, train: list[str], *, recomp
     path = _cache_path(subject, cand, train)
     if path.exists() and not recompute:
         return json.loads(path.read_text())
+    if CACHE_ONLY:
+        sys.exit(f"--table: no cached calibration of {cand['name']} on {'+'.join(train)} ({subject.name}): {path}")
     s = candidate_setup(subject, cand)
     trials = {t.name: t for t in s.trials}
     t0, c0 = time.perf_counter(), time.process_time()
@@ -432,10 +440,11 @@ def calibration_record(subject: Subject, cand: dict, train: list[str], *, recomp
            "scores": {t: {d: {"r2": m["r2"], "rmse": m["rmse"]} for d, m in dd.items()} for t, dd in sc.items()},
            "plausibility": {"warnings": pl["warnings"], "mtus": pl["mtus"],
                             "n_at_bound": len(pl["at_bound"]), "n_parameters": pl["n_parameters"]}}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(rec, default=float))
-    tmp.replace(path)  # complete or absent
+    if store:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(rec, default=float))
+        tmp.replace(path)  # complete or absent
     return rec
 
 
@@ -561,8 +570,10 @@ def run_subject(subject: Subject, names: list[str], progress=print) -> dict:
             inner_summary = cv_summary(inner_records, inner, dofs, inner_tasks_of)
             ch = choose(inner_summary, order)
             r = outer_records[ch["chosen"]][lab]
-            nested[lab] = {"chosen": ch["chosen"], "best_inner": ch["best"], "excluded_inner": sorted(ch["excluded"]),
-                           "inner_means": {n: inner_summary[n]["mean"] for n in order},
+            nested[lab] = {"chosen": ch["chosen"], "best_inner": ch["best"], "excluded_inner": ch["excluded"],
+                           "threshold_inner": ch["threshold"],
+                           "inner": {n: {k: inner_summary[n][k] for k in ("fold_scores", "mean", "se", "task_dof")}
+                                     for n in order},
                            "score": fold_score(r, test, dofs),
                            "test": {t: {d: r["scores"][t][d] for d in dofs} for t in test}}
         scores = [v["score"] for v in nested.values()]
@@ -695,6 +706,8 @@ def main(argv=None) -> None:
     ap.add_argument("--recovery", action="store_true", help="also the synthetic recovery table")
     ap.add_argument("--table", action="store_true", help="only assemble from the cache (fails on a missing entry)")
     args = ap.parse_args(argv)
+    global CACHE_ONLY
+    CACHE_ONLY = args.table
     if not DATA.is_dir():
         sys.exit("needs ../shared/data")
     names = [n for n in args.candidates.split(",") if n]
@@ -725,6 +738,8 @@ def main(argv=None) -> None:
                            "candidates": CANDIDATES, "default_prior": DEFAULT_PRIOR, "default_band": DEFAULT_BAND,
                            "recovery_tolerance": RECOVERY_TOLERANCE, "synthetic_noise": SYNTHETIC_NOISE}
     results["code"] = _code_hash()
+    # the code hashes of the cached calibrations the tables were assembled from
+    results["calibration_code"] = sorted({json.loads(p.read_text()).get("code") for p in (OUT / "cache").rglob("*.json")})
     results["load_end"] = os.getloadavg()
     _write(results, out_json)
     print(json.dumps({"seconds": round(time.perf_counter() - t_start, 1), "load": os.getloadavg(),

@@ -119,6 +119,13 @@ def test_tendon_slack_shift_in_optimal_fibre_lengths(tmp_path):
     np.testing.assert_allclose(lts, base[None] + shift * l0[None], rtol=0, atol=1e-15)
     table = space.table(z[1])
     assert [r["mode"] for r in table] == ["fibre_lengths"] * 2 and table[0]["value"] == pytest.approx(0.05)
+    # a shift never takes more than half of a tendon slack length: the flexor's l_ts / l0 is 2,
+    # so its range [-2, 2] becomes [-1, 1]; the extensor's (2.75) [-1.375, 1.375]
+    wide = ParameterSpace(model, [ParameterSpec("tendonSlackLength", "single", -2.0, 2.0, mode="fibre_lengths")])
+    np.testing.assert_allclose(wide.lower, -0.5 * base / l0)
+    np.testing.assert_allclose(wide.upper, 0.5 * base / l0)
+    lts = wide.arrays(np.array([[0.0, 1.0]]))["tendon_slack_length"][0]
+    np.testing.assert_allclose(lts, [0.5 * base[0], 1.5 * base[1]])
     # held components keep the model's values and leave the vector
     held = ParameterSpace(model, [spec], held=["tendonSlackLength[flexor]"])
     assert held.labels == ["tendonSlackLength[extensor]"]
@@ -128,8 +135,7 @@ def test_tendon_slack_shift_in_optimal_fibre_lengths(tmp_path):
 
 @pytest.mark.parametrize("parameter, message", [
     ('<parameter name="c1"><fibreLengths lo="-0.1" hi="0.1"/></parameter>', "is for tendonSlackLength only"),
-    ('<parameter name="tendonSlackLength"><fibreLengths lo="-3" hi="0.1"/></parameter>',
-     "optimal fibre lengths takes tendonSlackLength of"),
+    ('<parameter name="tendonSlackLength"><fibreLengths lo="0.1" hi="-0.1"/></parameter>', "must be below hi"),
     ('<parameter name="tendonSlackLength"><fibreLengths lo="-0.1" hi="0.1"/><relative lo="0.9" hi="1.1"/></parameter>',
      "give exactly one range"),
 ])

@@ -2,7 +2,8 @@
 
 A range is ``absolute`` (the value itself), ``relative`` (a factor on each MTU's own value) or,
 for the tendon slack length only, ``fibre_lengths``: a shift of each MTU's own tendon slack length
-by ``x`` of its optimal fibre lengths, l_ts = l_ts0 + x l0. A relative range moves the fibre
+by ``x`` of its optimal fibre lengths, l_ts = l_ts0 + x l0 (never more than half its own tendon
+slack length: :data:`FIBRE_SHIFT_TENDON_CAP`). A relative range moves the fibre
 operating point by (factor − 1) l_ts0 / l0 optimal fibre lengths, which is 10 times the factor's
 deviation for a tendon 10 times longer than its fibres (medial gastrocnemius): a shift in l0
 bounds every MTU's operating-point change alike.
@@ -17,7 +18,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from nmsctl.model import Model
-from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec  # noqa: F401 (re-exported)
+from nmsctl.specs import (  # noqa: F401 (re-exported)
+    ADMISSIBLE,
+    CALIBRATABLE,
+    FIBRE_SHIFT_TENDON_CAP,
+    ParameterSpec,
+    fibre_length_shift_range,
+)
 
 
 @dataclass
@@ -72,13 +79,16 @@ class ParameterSpace:
                 if label in self.held:
                     continue
                 ix = np.array(ix, dtype=int)
+                lo, hi = spec.lo, spec.hi
                 if spec.mode == "relative":
                     start = 1.0
                 elif spec.mode == "fibre_lengths":
                     start = 0.0
+                    lo, hi = fibre_length_shift_range(spec.lo, spec.hi, self.base[spec.attribute][ix],
+                                                      self.base_l0[ix])
                 else:
                     start = float(np.mean(self.base[spec.attribute][ix]))
-                comps.append(Component(spec, label, ix, spec.lo, spec.hi, float(np.clip(start, spec.lo, spec.hi))))
+                comps.append(Component(spec, label, ix, lo, hi, float(np.clip(start, lo, hi))))
         self.components = comps
 
     @property

@@ -18,7 +18,7 @@ from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.setup.run_xml import SHAPE_FACTOR_RANGES, load_model_element, read_trials
 from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
-from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec
+from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec, fibre_length_shift_range
 
 OPTIMIZER_DEFAULTS = {
     "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},
@@ -424,23 +424,24 @@ def _read_step(el, path, issues, model, activation, warnings=None) -> Step | Non
 
 
 def _check_fibre_length_shift(name, lo, hi, admissible, model, mtus, path, line, issues) -> None:
-    """Every tendon slack length a ``<fibreLengths>`` range reaches (l_ts0 + x l0, x in [lo, hi])
-    must be one the model reader accepts; the first MTU that leaves it is named, with the shift
-    that keeps every MTU inside."""
+    """Every tendon slack length a ``<fibreLengths>`` range reaches (l_ts0 + x l0, x in [lo, hi]
+    limited per MTU by :func:`nmsctl.specs.fibre_length_shift_range`) must be one the model reader
+    accepts; the first MTU that leaves it is named."""
     a_lo, a_hi, lo_open, hi_open = admissible
     base = model.parameter_array("tendon_slack_length", mtus)
     l0 = model.parameter_array("optimal_fibre_length", mtus)
-    low, high = base + lo * l0, base + hi * l0
-    bad = [i for i in range(len(mtus)) if (low[i] <= a_lo if lo_open else low[i] < a_lo)
-           or (high[i] >= a_hi if hi_open else high[i] > a_hi)]
+    bad = []
+    for i in range(len(mtus)):
+        s_lo, s_hi = fibre_length_shift_range(lo, hi, base[i:i + 1], l0[i:i + 1])
+        low, high = base[i] + s_lo * l0[i], base[i] + s_hi * l0[i]
+        if (low <= a_lo if lo_open else low < a_lo) or (high >= a_hi if hi_open else high > a_hi):
+            bad.append((i, low, high))
     if bad:
-        i = bad[0]
-        keep = float(np.max((a_lo - base) / l0))
+        i, low, high = bad[0]
         issues.append(Issue(path, line, "fibreLengths", f"range [{lo:g}, {hi:g}] optimal fibre lengths takes "
                             f"{name} of {mtus[i]} (tendon slack length {base[i]:g} m, optimal fibre length "
-                            f"{l0[i]:g} m) to {low[i]:.4g}-{high[i]:.4g} m, outside its admissible range "
-                            f"(the lowest shift every MTU of the parameter allows is {keep:.3g}; {len(bad)} MTU(s) "
-                            "affected); narrow the range"))
+                            f"{l0[i]:g} m) to {low:.4g}-{high:.4g} m, outside its admissible range "
+                            f"({len(bad)} MTU(s) affected); narrow the range or correct the model's values"))
 
 
 def _read_parameter(p, path, issues, model, step_mtus, activation) -> ParameterSpec | None:

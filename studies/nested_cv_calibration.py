@@ -49,6 +49,10 @@ outer folds to choose the default:
    the best's standard error. Simplest: fewest free parameters on the subject, ties broken by the
    order of :data:`CANDIDATES` (which lists more constrained variants first).
 
+Added after the first CEINMS outer table was seen (it chose ``U``, no calibration at all), and
+so not part of the declared rule: the same rule among the candidates that calibrate something
+(``choice_calibrated``), because a calibration setup has to calibrate a parameter.
+
 Also reported, not used to choose: leave-one-trial-out (``ceinms``: the closest proxy for new
 trials of tasks the calibration has seen), in-sample fit, the worst task next to the mean, the
 plausibility warnings of every calibration on all trials, and the rule with the standard error
@@ -556,7 +560,10 @@ def run_subject(subject: Subject, names: list[str], progress=print) -> dict:
     outer_summary = cv_summary(outer_records, outer, dofs, tasks_of)
     out = {"subject": subject.name, "dofs": dofs, "tasks": subject.tasks, "order": order,
            "n_free": {n: n_free(subject, BY_NAME[n]) for n in order}, "outer": outer_summary,
-           "choice": choose(outer_summary, order), "choice_paired": choose(outer_summary, order, paired=True)}
+           "choice": choose(outer_summary, order), "choice_paired": choose(outer_summary, order, paired=True),
+           # added after the first outer table (CEINMS) chose U, no calibration: the same rule among
+           # the candidates that calibrate something (a calibration setup needs a parameter)
+           "choice_calibrated": choose(outer_summary, [n for n in order if BY_NAME[n]["blocks"]])}
     # nested: the choice inside each outer fold's inner folds, scored on the outer fold
     if subject.inner is not None:
         nested = {}
@@ -595,6 +602,32 @@ def run_subject(subject: Subject, names: list[str], progress=print) -> dict:
                                 "plausibility_warnings": r["plausibility"]["warnings"],
                                 "n_at_bound": r["plausibility"]["n_at_bound"], "seconds": r["seconds"],
                                 "evaluations": r["evaluations"], "held": r["held"]}
+    return out
+
+
+def ceinms09_comparison(res: dict) -> dict:
+    """CEINMS 0.9's own calibration (``ceinms09-reference/out_cal``, calibrated on CrossOvers1)
+    per task and DOF, next to the nested-CV outer scores and the chosen default's outer scores:
+    the shared-data equivalent of the issue's target "no task more than 0.05 below CEINMS 0.9".
+    Its cross-over is its own fit, not a prediction."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from loto_table import ceinms_output_scores
+
+    per_trial = {t: ceinms_output_scores(DATA / "ceinms09-reference" / "out_cal", t, res["dofs"])
+                 for ts in res["tasks"].values() for t in ts}
+    out = {"ceinms09": {task: {d: float(np.mean([per_trial[t][d]["r2"] for t in ts])) for d in res["dofs"]}
+                        for task, ts in res["tasks"].items()}}
+    nested = res.get("nested", {}).get("folds", {})
+    out["nested"] = {lab: {d: float(np.mean([f["test"][t][d]["r2"] for t in f["test"]])) for d in res["dofs"]}
+                     for lab, f in nested.items()}
+    chosen = res["choice"]["chosen"]
+    out["chosen"] = chosen
+    out["chosen_outer"] = {task: {d: m["r2"] for d, m in dd.items()} for task, dd in res["outer"][chosen]["task_dof"].items()}
+    for key in ("nested", "chosen_outer"):
+        out[f"{key}_more_than_0.05_below"] = [
+            f"{task} {d}: {v:.3f} vs {out['ceinms09'][task][d]:.3f}" for task, dd in out[key].items()
+            for d, v in dd.items() if v < out["ceinms09"][task][d] - 0.05]
+        out[f"{key}_mean_by_dof"] = {d: float(np.mean([dd[d] for dd in out[key].values()])) for d in res["dofs"]}
     return out
 
 
@@ -728,6 +761,8 @@ def main(argv=None) -> None:
         results["subjects"][subject.name] = res
         print(markdown(res), flush=True)
         _write(results, out_json)
+    if "ceinms" in results["subjects"]:
+        results["ceinms09_reference"] = ceinms09_comparison(results["subjects"]["ceinms"])
     if args.recovery:
         results["recovery"] = [recovery(1, "group", SYNTHETIC_NOISE), recovery(1, "group", 0.0),
                                recovery(2, "mtu", SYNTHETIC_NOISE)]

@@ -60,7 +60,7 @@ of paired differences.
 
 Every calibration is cached (studies/output/cache, not committed) per subject, candidate and
 training trials, so a rerun or a crash resumes where it stopped; ``--table`` rebuilds the tables
-from the cache. The final table is written to ``studies/results/nested_cv_calibration.json``
+from the cache. The final table is written to ``studies/tables/nested_cv_calibration.json``
 and ``.csv`` (committed). Nothing here reads any trial of CEINMS' test subject beyond the five
 shared ones.
 """
@@ -81,7 +81,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
 OUT = REPO / "studies" / "output"
-RESULTS = REPO / "studies" / "results"
+RESULTS = REPO / "studies" / "tables"
 #: the lost-task margin and the baseline of the rule
 LOST_TASK_MARGIN = 0.1
 BASELINE = "S"
@@ -221,7 +221,8 @@ def synthetic_truth(subject: Subject, seed: int, family: str):
     ``family`` ``"group"``: strength, c1, c2 and shape factor per strength group, one maximum
     contraction velocity and damping, a tendon slack shift per MTU in [−0.03, 0.03] l0 (the
     family of candidate ``SAgVT5``); ``"mtu"``: the same with c1, c2 and shape factor per MTU
-    (``SAmVT5``). Strength log-uniform in [0.7, 1.5], c1, c2 uniform in [−0.99, −0.6], shape
+    (``SAmVT5``); ``"activation"``: strength, c1, c2 and shape factor per group only (``SAg``);
+    ``"strength"``: strength per group only (``S``, the shipped CEINMS default's family). Strength log-uniform in [0.7, 1.5], c1, c2 uniform in [−0.99, −0.6], shape
     factor in [−2.5, −0.5], velocity in [8, 15] l0/s, damping in [0.02, 0.08].
 
     Returns
@@ -242,16 +243,21 @@ def synthetic_truth(subject: Subject, seed: int, family: str):
         truth[f"strengthCoefficient[{'+'.join(g)}]"] = s_
         shared = {"c1": rng.uniform(-0.99, -0.6), "c2": rng.uniform(-0.99, -0.6), "shapeFactor": rng.uniform(-2.5, -0.5)}
         for m in g:
-            own = shared if family == "group" else {"c1": rng.uniform(-0.99, -0.6), "c2": rng.uniform(-0.99, -0.6),
-                                                   "shapeFactor": rng.uniform(-2.5, -0.5)}
+            own = shared if family != "mtu" else {"c1": rng.uniform(-0.99, -0.6), "c2": rng.uniform(-0.99, -0.6),
+                                                  "shapeFactor": rng.uniform(-2.5, -0.5)}
+            if family == "strength":
+                mtus[m] = replace(mtus[m], strength_coefficient=s_)
+                continue
             mtus[m] = replace(mtus[m], strength_coefficient=s_, c1=float(own["c1"]), c2=float(own["c2"]),
                               shape_factor=float(own["shapeFactor"]))
             if family == "mtu":
                 for k, v in own.items():
                     truth[f"{k}[{m}]"] = float(v)
-        if family == "group":
+        if family in ("group", "activation"):
             for k, v in shared.items():
                 truth[f"{k}[{'+'.join(g)}]"] = float(v)
+    if family in ("strength", "activation"):
+        return replace(model, mtus=[mtus[m.name] for m in model.mtus]), truth
     vmax, damp = float(rng.uniform(8, 15)), float(rng.uniform(0.02, 0.08))
     truth["maxContractionVelocity"], truth["damping"] = vmax, damp
     for m in sub.mtu_names:
@@ -635,18 +641,25 @@ def ceinms09_comparison(res: dict) -> dict:
 RECOVERY_TOLERANCE = 0.05  #: |recovered - true| as a share of the parameter's range
 
 
-def recovery(seed: int, family: str, noise: float) -> dict:
+def recovery(seed: int, family: str, noise: float, data_only: bool = True) -> dict:
     """Calibrate the family's candidate on all five synthetic trials (from the model's values and
-    2 Latin-hypercube starts, as the setups do) and compare with the truth.
+    2 Latin-hypercube starts) and compare with the truth.
 
-    Per parameter: true and recovered value, error as a share of its range, the identifiability
-    report's flag and Gauss-Newton standard error; "within" = error <= :data:`RECOVERY_TOLERANCE`.
+    ``data_only``: prior 0 and no fibre-length penalty, 20,000 evaluations, so that the
+    objective's minimum is the truth when there is no noise (the subject's own fibres leave the
+    penalty's band, so with the setups' penalty and prior 10 the minimum is elsewhere: False
+    measures that bias). Per parameter: true and recovered value, error as a share of its range,
+    the identifiability report's flag and Gauss-Newton standard error; "within" = error <=
+    :data:`RECOVERY_TOLERANCE`.
     """
     from nmsctl.calibration.calibrate import calibrate
 
     subj = synthetic_subject(seed, family, noise)
-    cand = BY_NAME["SAgVT5" if family == "group" else "SAmVT5"]
+    cand = BY_NAME[{"group": "SAgVT5", "mtu": "SAmVT5", "activation": "SAg", "strength": "S"}[family]]
     s = candidate_setup(subj, cand)
+    if data_only:
+        s = replace(s, steps=[replace(s.steps[0], prior_weight=0.0, fibre_weight=0.0)],
+                    optimizer_options=dict(s.optimizer_options, maxEvaluations=20000))
     t0 = time.perf_counter()
     res = calibrate(s, cache=subj.cache, identify=True)
     secs = time.perf_counter() - t0
@@ -658,14 +671,21 @@ def recovery(seed: int, family: str, noise: float) -> dict:
         err = (p["value"] - true) / (p["upper"] - p["lower"])
         q = ident[p["parameter"]]
         rows.append({"parameter": p["parameter"], "true": true, "recovered": p["value"], "error_share": err,
+                     "range": p["upper"] - p["lower"],
                      "identifiable": q["identifiable"], "std_error": q["std_error"],
                      "within": bool(abs(err) <= RECOVERY_TOLERANCE), "at_bound": p["at_bound"]})
     ok = [r for r in rows if r["identifiable"]]
     bad = [r for r in rows if not r["identifiable"]]
-    return {"seed": seed, "family": family, "noise": noise, "candidate": cand["name"], "seconds": round(secs, 1),
+    # locally well determined: the Gauss-Newton standard error below 5 % of the range
+    tight = [r for r in rows if r["std_error"] <= RECOVERY_TOLERANCE * r["range"]]
+    return {"seed": seed, "family": family, "noise": noise, "candidate": cand["name"], "data_only": data_only,
+            "evaluations": step.n_evaluations, "seconds": round(secs, 1),
             "objective": step.objective, "rows": rows,
             "identifiable": {"n": len(ok), "within": sum(r["within"] for r in ok),
                              "median_abs_error_share": float(np.median([abs(r["error_share"]) for r in ok])) if ok else None},
+            "std_error_below_tolerance": {"n": len(tight), "within": sum(r["within"] for r in tight)},
+            "all": {"n": len(rows), "within": sum(r["within"] for r in rows),
+                    "median_abs_error_share": float(np.median([abs(r["error_share"]) for r in rows]))},
             "not_identifiable": {"n": len(bad), "within": sum(r["within"] for r in bad),
                                  "median_abs_error_share": float(np.median([abs(r["error_share"]) for r in bad])) if bad else None},
             "fit": {t: {d: m["r2"] for d, m in dd.items()} for t, dd in step.metrics_after.items()}}
@@ -756,16 +776,24 @@ def main(argv=None) -> None:
         subject = SUBJECTS[key]()
         t0, c0 = time.perf_counter(), time.process_time()
         res = run_subject(subject, names, progress=lambda m: print(m, file=sys.stderr, flush=True))
-        res["wall_seconds_this_run"] = round(time.perf_counter() - t0, 1)
-        res["cpu_seconds_this_run"] = round(time.process_time() - c0, 1)
+        old = results["subjects"].get(subject.name, {})
+        if args.table:  # only assembled: the run's times are the calibrating run's
+            res.update({k: old[k] for k in ("wall_seconds_this_run", "cpu_seconds_this_run") if k in old})
+        else:
+            res["wall_seconds_this_run"] = round(time.perf_counter() - t0, 1)
+            res["cpu_seconds_this_run"] = round(time.process_time() - c0, 1)
         results["subjects"][subject.name] = res
         print(markdown(res), flush=True)
         _write(results, out_json)
     if "ceinms" in results["subjects"]:
         results["ceinms09_reference"] = ceinms09_comparison(results["subjects"]["ceinms"])
     if args.recovery:
-        results["recovery"] = [recovery(1, "group", SYNTHETIC_NOISE), recovery(1, "group", 0.0),
-                               recovery(2, "mtu", SYNTHETIC_NOISE)]
+        results["recovery"] = [recovery(3, "strength", 0.0), recovery(3, "strength", SYNTHETIC_NOISE),
+                               recovery(3, "strength", SYNTHETIC_NOISE, data_only=False),
+                               recovery(4, "activation", 0.0), recovery(4, "activation", SYNTHETIC_NOISE),
+                               recovery(1, "group", 0.0), recovery(1, "group", SYNTHETIC_NOISE),
+                               recovery(2, "mtu", 0.0), recovery(2, "mtu", SYNTHETIC_NOISE),
+                               recovery(1, "group", SYNTHETIC_NOISE, data_only=False)]
         for r in results["recovery"]:
             print(json.dumps({k: v for k, v in r.items() if k != "rows"}), flush=True)
         _write(results, out_json)
@@ -774,7 +802,12 @@ def main(argv=None) -> None:
                            "recovery_tolerance": RECOVERY_TOLERANCE, "synthetic_noise": SYNTHETIC_NOISE}
     results["code"] = _code_hash()
     # the code hashes of the cached calibrations the tables were assembled from
-    results["calibration_code"] = sorted({json.loads(p.read_text()).get("code") for p in (OUT / "cache").rglob("*.json")})
+    cached = [json.loads(p.read_text()) for p in (OUT / "cache").rglob("*.json")]
+    results["calibration_code"] = sorted({r.get("code") for r in cached})
+    results["calibrations"] = {"n": len(cached), "cpu_seconds": round(sum(r["cpu_seconds"] for r in cached), 1),
+                               "wall_seconds": round(sum(r["seconds"] for r in cached), 1),
+                               "load_1min_range": [min(r["load_1min"] for r in cached),
+                                                   max(r["load_1min"] for r in cached)]}
     results["load_end"] = os.getloadavg()
     _write(results, out_json)
     print(json.dumps({"seconds": round(time.perf_counter() - t_start, 1), "load": os.getloadavg(),
@@ -782,9 +815,22 @@ def main(argv=None) -> None:
                       "choices": {k: v["choice"]["chosen"] for k, v in results["subjects"].items()}}))
 
 
+def _rounded(obj, digits: int = 6):
+    """``obj`` with every float rounded to ``digits`` decimals (a committed table, not a cache)."""
+    if isinstance(obj, float):
+        return round(obj, digits) if np.isfinite(obj) else obj
+    if isinstance(obj, dict):
+        return {k: _rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_rounded(v, digits) for v in obj]
+    if isinstance(obj, np.floating):
+        return _rounded(float(obj), digits)
+    return obj
+
+
 def _write(results: dict, path: Path) -> None:
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(results, indent=1, default=float) + "\n")
+    tmp.write_text(json.dumps(_rounded(results), separators=(",", ":"), default=float) + "\n")
     tmp.replace(path)
     rows = [r for res in results["subjects"].values() for r in table_rows(res)]
     keys = ["subject", "scheme", "candidate", "n_free", "task", "dof", "r2", "rmse", "r2_min_over_trials",

@@ -7,7 +7,7 @@ Each setup is calibrated as ``nmsctl calibrate`` does (its steps, optimiser and 
 ``<validation>`` folds and ``<uncertainty>`` replicates are not run: they do not change the
 calibrated model) and its plausibility report (:mod:`nmsctl.calibration.plausibility`) computed
 on its calibration trials. Prints one line per setup, then one JSON object (also written to
-``studies/results/plausibility_of_setups.json``) with, per setup, the warnings, the number of
+``studies/tables/plausibility_of_setups.json``) with, per setup, the warnings, the number of
 parameters at a bound, the fibre operating range over all MTUs, the largest passive force and
 the per-MTU rows. Needs ../shared/data.
 """
@@ -21,7 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-RESULTS = REPO / "studies" / "results"
+RESULTS = REPO / "studies" / "tables"
 
 
 def report(name: str) -> dict:

@@ -9,13 +9,12 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO, shared_path
 
 sys.path.insert(0, str(REPO / "studies"))
-import nested_cv_calibration as study  # noqa: E402
+import nested_cv_calibration as study
 
-RESULTS = REPO / "studies" / "results" / "nested_cv_calibration.json"
+RESULTS = REPO / "studies" / "tables" / "nested_cv_calibration.json"
 
 
 def _summary(task_r2: dict, folds: dict) -> dict:
@@ -92,19 +91,22 @@ def test_committed_choices_follow_from_the_committed_numbers(committed):
         for key, paired in (("choice", False), ("choice_paired", True)):
             got = study.choose(res["outer"], order, paired=paired)
             assert got["chosen"] == res[key]["chosen"], (name, key)
+        calibrating = [n for n in order if study.BY_NAME[n]["blocks"]]
+        assert study.choose(res["outer"], calibrating)["chosen"] == res["choice_calibrated"]["chosen"], name
         for n, s in res["outer"].items():
             scores = list(s["fold_scores"].values())
-            assert s["mean"] == pytest.approx(np.mean(scores))
-            assert s["se"] == pytest.approx(np.std(scores, ddof=1) / np.sqrt(len(scores)))
+            assert s["mean"] == pytest.approx(np.mean(scores), abs=1e-5), (name, n)  # stored to 6 decimals
+            assert s["se"] == pytest.approx(np.std(scores, ddof=1) / np.sqrt(len(scores)), abs=1e-5)
         for lab, f in (res.get("nested") or {}).get("folds", {}).items():
             assert study.choose(f["inner"], order)["chosen"] == f["chosen"], (name, lab)
             test = res["outer"][f["chosen"]]["task_dof"][lab]
             for d in res["dofs"]:
-                assert np.mean([f["test"][t][d]["r2"] for t in f["test"]]) == pytest.approx(test[d]["r2"])
+                assert np.mean([f["test"][t][d]["r2"] for t in f["test"]]) == pytest.approx(test[d]["r2"], abs=1e-5)
 
 
 def test_committed_csv_is_the_json(committed):
-    rows = list(csv.DictReader(open(RESULTS.with_suffix(".csv"))))
+    with open(RESULTS.with_suffix(".csv")) as fh:
+        rows = list(csv.DictReader(fh))
     for r in rows:
         if r["scheme"] != "outer":
             continue
@@ -117,15 +119,39 @@ def test_committed_csv_is_the_json(committed):
 @pytest.mark.slow
 @pytest.mark.requires_data
 def test_one_outer_fold_recomputed_equals_the_committed_table(committed):
-    """CEINMS' test subject, the chosen default on the run fold (calibrated on the other four
-    trials, Running1 held out): recomputed from the study's own functions, without the cache."""
+    """CEINMS' test subject, the run fold (calibrated on the other four trials, Running1 held out),
+    recomputed from the study's own functions without the cache: the shipped default's candidate
+    (the rule's choice among calibrations, S), the previous default (D) and the rule's choice (U);
+    their held-out R² and RMSE equal the committed table's."""
     shared_path("gait-ceinms-testdata")
     res = committed["subjects"]["ceinms"]
-    chosen = res["choice"]["chosen"]
     subject = study.ceinms_subject()
     train = [t for t in subject.trial_names if t != "Running1"]
-    rec = study.calibration_record(subject, study.BY_NAME[chosen], train, recompute=True, store=False)
-    pinned = res["outer"][chosen]["task_dof"]["run"]
-    for d in subject.dofs:
-        assert rec["scores"]["Running1"][d]["r2"] == pytest.approx(pinned[d]["r2"], abs=0.01), d
-        assert rec["scores"]["Running1"][d]["rmse"] == pytest.approx(pinned[d]["rmse"], rel=0.02), d
+    names = dict.fromkeys([res["choice_calibrated"]["chosen"], "D", res["choice"]["chosen"]])
+    for name in names:
+        rec = study.calibration_record(subject, study.BY_NAME[name], train, recompute=True, store=False)
+        pinned = res["outer"][name]["task_dof"]["run"]
+        for d in subject.dofs:
+            assert rec["scores"]["Running1"][d]["r2"] == pytest.approx(pinned[d]["r2"], abs=0.01), (name, d)
+            assert rec["scores"]["Running1"][d]["rmse"] == pytest.approx(pinned[d]["rmse"], rel=0.02), (name, d)
+
+
+@pytest.mark.requires_data
+def test_shipped_default_is_the_chosen_calibrating_candidate(committed):
+    """setups/calibrate_ceinms_testdata_default.xml calibrates what the study chose among the
+    calibrating candidates on CEINMS' subject: same parameters, ranges, prior, band and
+    force-velocity scale, on all five shared trials."""
+    shared_path("gait-ceinms-testdata")
+    from nmsctl.setup.calibrate_xml import read_calibration_setup
+
+    chosen = committed["subjects"]["ceinms"]["choice_calibrated"]["chosen"]
+    subject = study.ceinms_subject()
+    want = study.candidate_setup(subject, study.BY_NAME[chosen])
+    got = read_calibration_setup(REPO / "setups" / "calibrate_ceinms_testdata_default.xml", results_dir="/tmp/x")
+    key = [(p.name, p.sharing, p.lo, p.hi, p.mode, p.groups) for p in want.steps[0].parameters]
+    assert [(p.name, p.sharing, p.lo, p.hi, p.mode, p.groups) for p in got.steps[0].parameters] == key
+    for attr in ("prior_weight", "fibre_band", "fibre_weight", "dofs", "unidentifiable"):
+        assert getattr(got.steps[0], attr) == getattr(want.steps[0], attr), attr
+    assert got.force_velocity_scale == want.force_velocity_scale and got.tendon == want.tendon
+    assert [t.name for t in got.trials] == subject.trial_names
+    assert got.optimizer_options == want.optimizer_options

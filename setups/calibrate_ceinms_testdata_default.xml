@@ -12,10 +12,14 @@
      anything it chose this one (S), within one standard error of U. Every richer candidate lost a
      task it had not seen (mostly the walks' knee or ankle) by more than 0.1. Leave-one-trial-out
      cross-validation reports each trial predicted by a calibration on the other four.
-     The uncalibrated subject's fibres leave 0.6-1.4 l0 before any calibration (biceps femoris
-     long head from 0.0 l0, peroneus brevis up to 1.7 l0 with 2 F_iso of passive force, from its
-     tendon slack lengths and these MTU lengths): the plausibility warnings of this calibration are
-     the subject's, which a strength-only calibration does not change (docs/calibration.md).
+     On synthetic data a strength-only calibration recovers its parameters (exactly without noise);
+     every richer family fitted noise-free moments to R2 0.99 with parameters far from the truth.
+     Plausibility: the uncalibrated subject's fibres leave 0.6-1.4 l0 before any calibration
+     (biceps femoris long head from 0.0 l0, peroneus brevis up to 1.7 l0 with 2 F_iso of passive
+     force: its tendon slack lengths do not match these MTU lengths), so the fibre-range and
+     passive-force warnings of this calibration are the subject's, which a strength-only
+     calibration does not change; two strengths (hamstrings; peronei + tibialis anterior) end at
+     their upper bound 2.5 (docs/calibration.md).
        nmsctl calibrate setups/calibrate_ceinms_testdata_default.xml -->
 <nmsctlCalibration version="1">
   <model>../../shared/data/gait-ceinms-testdata/config/subject.xml</model>

@@ -22,7 +22,7 @@ from nmsctl.cli.main import cli
 from nmsctl.errors import SetupError
 from nmsctl.pipeline import curve_set, load_trial
 from nmsctl.report.build import trial_cycles
-from nmsctl.report.cycles import find_cycles, frame_cycles
+from nmsctl.cycles import find_cycles, frame_cycles
 from nmsctl.setup.calibrate_xml import read_calibration_setup
 from nmsctl.setup.run_xml import read_run_setup
 

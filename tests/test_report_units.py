@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nmsctl.cli.progress import Progress, WarningTally
-from nmsctl.report.cycles import detect_cycles, estimate_period, normalise_cycles
+from nmsctl.cycles import detect_cycles, estimate_period, normalise_cycles
 from nmsctl.report.names import dof_label, sign_note
 
 
@@ -167,7 +167,7 @@ def test_trial_section_draws_the_prediction_band(rng):
 
 
 def test_given_cycle_starts_outside_the_trial_are_said_to_be_ignored():
-    from nmsctl.report.cycles import find_cycles
+    from nmsctl.cycles import find_cycles
 
     t = np.arange(0, 5, 0.01)
     cycles, how = find_cycles(t, None, ["knee"], [1, 2.5, 4, 100])

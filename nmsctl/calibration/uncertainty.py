@@ -11,7 +11,7 @@ resample drawn with replacement, with its own multi-start seed, of either
   number of cycles); a cycle drawn k times weights its frames k in the objective
   (:class:`~nmsctl.calibration.objective.CalibrationProblem` ``frame_weights``), while the trial
   is still simulated once, whole. Cycles are found exactly as ``nmsctl report`` finds them
-  (:func:`nmsctl.report.cycles.find_cycles`: the trial's ``<cycleStarts>``, else detected from
+  (:func:`nmsctl.cycles.find_cycles`: the trial's ``<cycleStarts>``, else detected from
   the knee angle). Frames outside every complete cycle (before the first, after the last, or in
   a gap the detector left) keep weight 1 in every replicate: they are fitted as in the main
   calibration but not resampled, so each replicate's objective has the main one's structure and
@@ -65,6 +65,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from nmsctl.cycles import find_cycles, frame_cycles
 from nmsctl.errors import Issue
 from nmsctl.io.bootstrap import read_sidecar, sidecar_path, write_sidecar  # noqa: F401 (re-exported)
 from nmsctl.model import Model
@@ -268,7 +269,6 @@ def cycle_plan(setup, cache=None, *, strict=True) -> list[dict]:
     """
     from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
     from nmsctl.errors import NmsctlError, SetupError
-    from nmsctl.report.cycles import find_cycles, frame_cycles
 
     dofs = calibrated_dofs(setup)
     # the report finds cycles from the knee angle first: give it the knee even when only other

@@ -8,9 +8,17 @@ from pathlib import Path
 
 import numpy as np
 
+from nmsctl.cycles import find_cycles, normalise_cycles
 from nmsctl.report import figures as F
-from nmsctl.report.cycles import find_cycles, normalise_cycles
-from nmsctl.report.html import esc, figure, fmt, num_cell, page, provenance_table, window_figures
+from nmsctl.report.html import (
+    esc,
+    figure,
+    fmt,
+    num_cell,
+    page,
+    provenance_table,
+    window_figures,
+)
 from nmsctl.report.names import dof_label, sign_note
 
 METRIC_KEYS = ("r2", "rmse", "nrmse", "pearson_r", "n_frames")
@@ -140,7 +148,7 @@ def trial_cycles(trial, events=None):
     """(cycles (c, 2), how they were found) for a trial; empty when none.
 
     ``events``: cycle start times (s) for this trial, or None to detect cycles from the angles
-    (:func:`nmsctl.report.cycles.find_cycles`, which calibration's cycle bootstrap uses too).
+    (:func:`nmsctl.cycles.find_cycles`, which calibration's cycle bootstrap uses too).
     """
     cycles, how = find_cycles(trial["time"], trial.get("joint_angles"), trial["dofs"], events)
     if events is None and len(cycles) == 0 and trial.get("joint_angles") is not None:

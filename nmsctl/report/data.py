@@ -12,6 +12,7 @@ import numpy as np
 from nmsctl.check import check_json_shape
 from nmsctl.io.analysis_io import read_unit_set
 from nmsctl.errors import DataFileError
+from nmsctl.setup.cycles_xml import cycle_starts_from_setup  # noqa: F401 (re-exported for the report)
 
 __all__ = ["RunData", "read_run", "read_calibration", "calibration_mismatch", "read_decomposition",
            "cycle_starts_from_setup"]
@@ -341,72 +342,3 @@ def _grid_issues(path: Path, gname: str, grid: dict) -> list:
     if tpl is not None and len(np.shape(tpl)) and np.shape(tpl)[0] and not (np.ndim(tpl) == 3 and np.shape(tpl)[0] == nu):
         bad("muap_templates", f"has shape {np.shape(tpl)}, expected (units ({nu}), channels, samples)")
     return out
-
-
-def cycle_starts_from_setup(setup_path) -> dict:
-    """``{trial name: [cycle start times]}`` from the ``<cycleStarts>`` of a run setup's trials.
-
-    The setup has already been validated by the run-setup reader (the schema allows
-    ``<cycleStarts>`` inside ``<trial>``); every number is checked, all problems reported at once.
-    ``<cycleStarts event="Foot Strike" context="Right"/>`` takes the times of those events of a C3D
-    file (``file=``, default the trial's ``<excitations>`` file) instead of listed times.
-    """
-    from nmsctl.check import parse_number
-    from nmsctl.errors import SetupError
-    from nmsctl.setup.xml import parse_xml
-
-    path = Path(setup_path).resolve()
-    out, issues = {}, []
-    for trial in parse_xml(path).getroot().iter("trial"):
-        for el in trial.iter("cycleStarts"):
-            if el.get("event") is not None:  # the times of a C3D file's events
-                out[trial.get("name")] = _c3d_cycle_starts(path, trial, el, issues)
-                continue
-            if el.get("context") is not None or el.get("file") is not None:
-                issues.append(_issue(path, el.sourceline, "context= and file= go with event=\"...\" (the C3D event "
-                                     "that starts a cycle, e.g. event=\"Foot Strike\" context=\"Right\")"))
-                continue
-            vals = [parse_number(tok, "cycle start time (s)", path=path, line=el.sourceline, element="cycleStarts",
-                                 issues=issues) for tok in (el.text or "").split()]
-            vals = [v for v in vals if v is not None]
-            if any(b <= a for a, b in zip(vals, vals[1:])):
-                issues.append(_issue(path, el.sourceline, "cycle start times must increase; sort them"))
-            out[trial.get("name")] = vals
-    if issues:
-        raise SetupError(issues)
-    return out
-
-
-def _c3d_cycle_starts(path: Path, trial, el, issues) -> list:
-    """``<cycleStarts event="Foot Strike" context="Right" [file="trial.c3d"]/>``: the times of those
-    events in the C3D file (default: the trial's ``<excitations>`` file, when it is a C3D file)."""
-    from nmsctl.errors import InputError
-    from nmsctl.io.c3d import c3d_event_times
-    from nmsctl.setup.xml import resolve
-
-    if (el.text or "").strip():
-        issues.append(_issue(path, el.sourceline, "give either times or event=\"...\", not both"))
-        return []
-    name = el.get("file")
-    if name is None:
-        exc = next((e for e in trial.iter("excitations")), None)
-        name = exc.get("file") if exc is not None else None
-        if name is None or not name.lower().endswith(".c3d"):
-            issues.append(_issue(path, el.sourceline, f"event=\"{el.get('event')}\" needs a C3D file: the trial's "
-                                 "excitations are not one; name it with file=\"trial.c3d\""))
-            return []
-    f = resolve(path, name)
-    if not f.is_file():
-        issues.append(_issue(path, el.sourceline, f"C3D file '{name}' not found (looked for {f})"))
-        return []
-    try:
-        return c3d_event_times(f, el.get("event"), el.get("context"), where=(path, el.sourceline))
-    except InputError as e:
-        issues.extend(e.issues)
-        return []
-
-
-def _issue(path, line, message):
-    from nmsctl.errors import Issue
-
-    return Issue(path, line, "cycleStarts", message)

@@ -12,14 +12,41 @@ from pathlib import Path
 
 import numpy as np
 
-from nmsctl.check import check_calibration_range, check_compounded_range, check_name, check_range
+from nmsctl.check import (
+    check_calibration_range,
+    check_compounded_range,
+    check_name,
+    check_range,
+    parse_number,
+    unique_names,
+)
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import Model, RunSetup, Trial
-from nmsctl.setup.run_xml import (SHAPE_FACTOR_RANGES, load_model_element, normalisation_files, read_emg_normalisation,
-                                  read_trials, read_unmapped_policy)
-from nmsctl.check import parse_number, unique_names
-from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
-from nmsctl.specs import ADMISSIBLE, CALIBRATABLE, ParameterSpec, fibre_length_shift_range
+from nmsctl.setup.cycles_xml import cycle_starts_from_setup
+from nmsctl.setup.run_xml import (
+    SHAPE_FACTOR_RANGES,
+    load_model_element,
+    normalisation_files,
+    read_emg_normalisation,
+    read_trials,
+    read_unmapped_policy,
+)
+from nmsctl.setup.xml import (
+    children,
+    missing_files,
+    once,
+    parse_xml,
+    resolve,
+    suggestion,
+    text,
+    validate,
+)
+from nmsctl.specs import (
+    ADMISSIBLE,
+    CALIBRATABLE,
+    ParameterSpec,
+    fibre_length_shift_range,
+)
 
 OPTIMIZER_DEFAULTS = {
     "leastSquares": {"starts": 3, "seed": 0, "maxEvaluations": 20000, "polishEvaluations": 8000},
@@ -222,8 +249,6 @@ def read_calibration_setup(path, *, results_dir=None) -> CalibrationSetup:
         uncertainty = {"bootstrap": int(unc_el.get("bootstrap")), "seed": int(unc_el.get("seed", "0")),
                        "level": float(unc_el.get("level", "0.95")), "over": unc_el.get("over"),
                        "line": unc_el.sourceline, "cycle_starts": {}}
-        from nmsctl.report.data import cycle_starts_from_setup
-
         try:  # cycle start times of the calibration trials, for the cycle bootstrap
             uncertainty["cycle_starts"] = cycle_starts_from_setup(path)
         except SetupError as e:

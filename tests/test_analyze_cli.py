@@ -173,7 +173,8 @@ def test_pooling_grids_cropped_differently_keeps_a_shared_unit_where_only_one_gr
     """Grid 'a' recorded all 10 s, grid 'b' only the last 2 s, with a higher SIL: the unit both
     found is one unit (compared where both recorded, RoA 1 there though 0.2 over a's record), and
     its pooled train keeps a's discharges before b's start (twitches use the whole record)."""
-    from nmsctl.io.analysis_io import UnitSet, pool_by_muscle
+    from nmsctl.analysis.pooling import pool_by_muscle
+    from nmsctl.io.analysis_io import UnitSet
 
     dur = 10.0
     n = int(dur * FS)

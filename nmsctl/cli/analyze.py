@@ -256,7 +256,8 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
 
     from nmsctl.analysis.coherence import pooled_coherence
     from nmsctl.errors import DataFileError, Issue
-    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
+    from nmsctl.analysis.pooling import pool_by_muscle
+    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import provenance
 
@@ -332,7 +333,8 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
     from nmsctl.analysis.synergies import Synergies, resample
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import cst_excitation, cumulative_spike_train
-    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, write_csv
+    from nmsctl.analysis.pooling import pool_by_muscle
+    from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
     from nmsctl.provenance import provenance
@@ -410,7 +412,8 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
 
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import motor_unit_twitch_excitation
-    from nmsctl.io.analysis_io import pool_by_muscle, read_decomposition_dir, read_unit_properties, write_csv
+    from nmsctl.analysis.pooling import pool_by_muscle
+    from nmsctl.io.analysis_io import read_decomposition_dir, read_unit_properties, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
     from nmsctl.provenance import provenance

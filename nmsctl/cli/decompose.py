@@ -12,7 +12,12 @@ from nmsctl.cli.common import FiniteFloat, error_boundary, info, output_option
 def _quick_setup(emg, fs, fmt, muscle, select, layout_code, bad, time_range, params, output):
     """A one-grid setup from the command-line options (same defaults as a setup file)."""
     from nmsctl.errors import SetupError
-    from nmsctl.setup.decompose_xml import DecomposeSetup, GridSpec, parse_channel_list, parameters_from_options
+    from nmsctl.setup.decompose_xml import (
+        DecomposeSetup,
+        GridSpec,
+        parameters_from_options,
+        parse_channel_list,
+    )
 
     path = Path(emg)
     if not path.is_file():
@@ -89,6 +94,7 @@ def decompose(ctx, setup, output, emg, fs, fmt, muscle, select, layout_code, bad
         raise click.UsageError("give either SETUP or --emg, not both")
     if setup is None and emg is None:
         raise click.UsageError("missing SETUP (or use --emg FILE, or --print-template)")
+    from nmsctl.decomposition.cst import muscle_csts
     from nmsctl.decomposition.pipeline import decompose_setup
     from nmsctl.io.decomposition_out import write_decomposition_results
     from nmsctl.provenance import provenance
@@ -122,7 +128,8 @@ def decompose(ctx, setup, output, emg, fs, fmt, muscle, select, layout_code, bad
             results = decompose_setup(s, progress=lambda name, msg: bar.advance(f"{name}: {msg}") if "units in" in msg
                                       else bar.detail(f"{name}: {msg}"))
         prov = provenance(s.path, s.input_files, {"command_kind": "decompose"})
-        write_decomposition_results(results, stage, prov, openhdemg=s.write_openhdemg and not no_openhdemg,
+        write_decomposition_results(results, stage, prov, csts=muscle_csts(results),
+                                    openhdemg=s.write_openhdemg and not no_openhdemg,
                                     store_sources=s.write_sources)
     for res in results:
         d = res.decomposer  # excluded channels were already logged (as warnings) by the estimator

@@ -34,7 +34,7 @@ from nmsctl.io.sto import write_sto
 
 __all__ = ["GridDecomposition", "write_decomposition_results", "write_discharges_csv",
            "write_units_csv", "write_cst_sto", "write_decomposition_h5", "write_openhdemg_json",
-           "cumulative_spike_train", "openhdemg_dict"]
+           "openhdemg_dict"]
 
 
 @dataclass(eq=False)
@@ -137,65 +137,24 @@ def _duplicate_label(g: GridDecomposition, k: int) -> str:
     return "" if mark is None else f"{mark[0]}:{mark[1]}"
 
 
-def cumulative_spike_train(trains, n_samples: int) -> np.ndarray:
-    """Number of discharges of all ``trains`` at every sample (length ``n_samples``)."""
-    out = np.zeros(n_samples, dtype=np.float64)
-    for t in trains:
-        t = np.asarray(t, dtype=np.int64)
-        t = t[(t >= 0) & (t < n_samples)]
-        out += np.bincount(t, minlength=n_samples)
-    return out
+def write_cst_sto(path, tables, provenance=None) -> list[Path]:
+    """Write the cumulative spike trains per muscle (:func:`nmsctl.decomposition.cst.muscle_csts`).
 
-
-def write_cst_sto(path, grids, provenance=None) -> list[Path]:
-    """Cumulative spike train per muscle, sampled at the EMG rate (``time`` from the file start).
-
-    Grids of the same muscle are summed, a unit that several of them found (``duplicate_of``)
-    counted once (where only the marked copy's grid recorded, its discharges count). Grids cropped differently share one time axis (from
-    the earliest start to the latest end, zero where a grid has no data). When the grids differ
-    in sampling rate, one file per muscle is written instead (``cst_<muscle>.sto``).
+    One table (grids sharing one sampling rate) is ``path`` itself (``cst.sto``); with several
+    (grids that differ in sampling rate) each is ``cst_<muscle>.sto`` beside it. ``time`` counts
+    from the start of the EMG file.
     """
-    from nmsctl.decomposition.duplicates import pool_units
-
     path = Path(path)
-    by_muscle: dict = {}
-    for g in grids:
-        by_muscle.setdefault(g.muscle, []).append(g)
     prov = {k: v for k, v in (provenance or {}).items() if not k.startswith("input:")}
     prov = {k.replace(" ", "_").replace("=", "_"): v for k, v in prov.items()}
     prov["unit"] = "discharges per sample"
     note = "cumulative spike train per muscle: number of motor-unit discharges at each EMG sample"
-
-    def table(gs):
-        start = min(g.start_sample for g in gs)
-        end = max(g.start_sample + g.n_samples for g in gs)
-        cols = []
-        for m in dict.fromkeys(g.muscle for g in gs):
-            # a unit that two grids of the muscle both found counts once (see duplicate_of); outside
-            # the span of the kept copy's grid, the other copy's discharges are the unit's only record
-            gm = [g for g in gs if g.muscle == m]
-            index = {g.name: i for i, g in enumerate(gm)}
-            marks = [[None if not g.duplicate_of or g.duplicate_of[k] is None
-                      else (index[g.duplicate_of[k][0]], g.duplicate_of[k][1]) for k in range(len(g.units))] for g in gm]
-            pooled = pool_units([[u.discharges + g.start_sample for u in g.units] for g in gm], marks,
-                                [(g.start_sample, g.start_sample + g.n_samples) for g in gm])
-            cols.append(cumulative_spike_train([x - start for _, x in pooled], end - start))
-        return start, end, cols
-
-    if len({g.fs for g in grids}) <= 1 and grids:
-        fs = grids[0].fs
-        start, end, cols = table(grids)
-        time = (start + np.arange(end - start)) / fs
-        return [write_sto(path, time, np.column_stack(cols), [_label(m) for m in by_muscle], name="cst",
-                          provenance=prov, comments=note)]
     written = []
-    for m, gs in by_muscle.items():
-        if len({g.fs for g in gs}) > 1:
-            raise ValueError(f"grids of muscle {m!r} have different sampling rates")
-        start, end, cols = table(gs)
-        time = (start + np.arange(end - start)) / gs[0].fs
-        written.append(write_sto(path.with_name(f"cst_{_label(m)}.sto"), time, cols[0][:, None], [_label(m)],
-                                 name="cst", provenance=prov, comments=note))
+    for tab in tables:
+        time = (tab.start_sample + np.arange(tab.values.shape[0])) / tab.fs
+        target = path if len(tables) == 1 and tab.single_file else path.with_name(f"cst_{_label(tab.muscles[0])}.sto")
+        written.append(write_sto(target, time, tab.values, [_label(m) for m in tab.muscles], name="cst",
+                                 provenance=prov, comments=note))
     return written
 
 
@@ -315,9 +274,12 @@ def write_openhdemg_json(path, g: GridDecomposition, compresslevel: int = 4) -> 
     return path
 
 
-def write_decomposition_results(grids, results_dir, provenance=None, *, openhdemg: bool = True,
+def write_decomposition_results(grids, results_dir, provenance=None, *, csts=(), openhdemg: bool = True,
                                 store_sources: bool = True) -> list[Path]:
     """Write every output of a decomposition into ``results_dir`` (created if needed).
+
+    ``csts`` are the muscles' cumulative spike trains (:func:`nmsctl.decomposition.cst.muscle_csts`),
+    written as ``cst.sto``.
 
     Returns
     -------
@@ -335,7 +297,7 @@ def write_decomposition_results(grids, results_dir, provenance=None, *, openhdem
         raise InputError(issues)
     out = [write_discharges_csv(results_dir / "discharges.csv", grids, provenance),
            write_units_csv(results_dir / "units.csv", grids, provenance)]
-    out += write_cst_sto(results_dir / "cst.sto", grids, provenance)
+    out += write_cst_sto(results_dir / "cst.sto", csts, provenance)
     out.append(write_decomposition_h5(results_dir / "decomposition.h5", grids, provenance, store_sources=store_sources))
     if openhdemg:
         for g in grids:

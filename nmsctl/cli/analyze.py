@@ -355,3 +355,67 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
                   comments="motor-unit-specific twitch activation per muscle (sum of per-unit twitches / its maximum)")
         write_csv(stage / "twitch_parameters.csv", table, prov)
     info(ctx, f"{len(discharges)} units, {len(pools)} muscle(s); wrote {output}")
+
+
+# ------------------------------------------------------------------------------ track (issue 23)
+@analyze.command("track")
+@click.argument("decompositions", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True, help="Results directory.")
+@click.option("--threshold", type=FiniteFloat(min=0.0, max=1.0), default=0.8, show_default=True,
+              help="Smallest MUAP similarity (normalised 2-D cross-correlation) of a matched pair.")
+@click.option("--max-shift", type=click.IntRange(min=0, max=4), default=1, show_default=True,
+              help="Largest grid displacement searched, in electrodes along each axis.")
+@click.option("--max-lag", type=FiniteFloat(min=0.0, max=0.05), default=0.01, show_default=True,
+              help="Largest time lag searched between two MUAPs (s).")
+@click.option("--derivation", type=click.Choice(["sd", "dd", "monopolar"]), default="sd", show_default=True,
+              help="Compare single or double differentials along the fibres, or monopolar MUAPs.")
+@click.option("--fibre-axis", type=click.Choice(["rows", "columns"]), default="rows", show_default=True,
+              help="Grid axis the fibres run along.")
+@click.pass_context
+@error_boundary
+def track(ctx, decompositions, output, threshold, max_shift, max_lag, derivation, fibre_axis):
+    """Follow units across decompositions of the same muscle by their MUAP shapes over the grid.
+
+    \b
+    nmsctl analyze track SESSION1_DIR SESSION2_DIR [MORE...] -o OUT
+    Writes tracking.csv (matched pairs and their similarity) and tracking_similarity.csv (every
+    pair of units); one summary line per pair of recordings.
+    """
+    import pandas as pd
+
+    from nmsctl.analysis.tracking import grid_templates, track_units
+    from nmsctl.errors import SetupError
+    from nmsctl.io.analysis_io import write_csv
+    from nmsctl.io.commit import results_transaction
+    from nmsctl.io.tracking_io import read_template_sets
+    from nmsctl.provenance import provenance
+
+    sets = read_template_sets(decompositions)
+    if len(sets) < 2:
+        raise SetupError.at(None, None, "DECOMPOSITIONS", f"{len(sets)} grid in {', '.join(decompositions)}: give two "
+                                                          "or more decompositions (or one with several grids)")
+    grids = [grid_templates(s.templates, s.layout, derivation=derivation, fibre_axis=fibre_axis) for s in sets]
+    lag = int(round(max_lag * sets[0].fs))
+    pairs, mats = track_units(grids, threshold=threshold, max_shift=max_shift, max_lag=lag)
+    inputs = list(dict.fromkeys(s.path for s in sets))
+    prov = provenance(None, inputs, {"command_kind": "analyze track", "threshold": threshold, "max_shift": max_shift,
+                                     "max_lag_s": max_lag, "derivation": derivation, "fibre_axis": fibre_axis})
+    fs = sets[0].fs
+    table = pd.DataFrame({
+        "recording_a": [sets[p.a].label for p in pairs], "unit_a": [p.unit_a for p in pairs],
+        "recording_b": [sets[p.b].label for p in pairs], "unit_b": [p.unit_b for p in pairs],
+        "similarity": [round(p.similarity, 6) for p in pairs], "lag_ms": [1000.0 * p.lag_samples / fs for p in pairs],
+        "shift_rows": [p.shift_rows for p in pairs], "shift_columns": [p.shift_columns for p in pairs]},
+        columns=["recording_a", "unit_a", "recording_b", "unit_b", "similarity", "lag_ms", "shift_rows", "shift_columns"])
+    rows = [(sets[a].label, i, sets[b].label, j, float(m[i, j]))
+            for (a, b), m in mats.items() for i in range(m.shape[0]) for j in range(m.shape[1])]
+    full = pd.DataFrame(rows, columns=["recording_a", "unit_a", "recording_b", "unit_b", "similarity"])
+    with results_transaction(output, command="analyze track", inputs=inputs) as stage:
+        write_csv(stage / "tracking.csv", table, prov)
+        write_csv(stage / "tracking_similarity.csv", full, prov)
+    for (a, b), m in mats.items():
+        got = [p for p in pairs if p.a == a and p.b == b]
+        med = f", similarity median {float(pd.Series([p.similarity for p in got]).median()):.3f}" if got else ""
+        info(ctx, f"{sets[a].label} ({m.shape[0]} units) - {sets[b].label} ({m.shape[1]} units): "
+                  f"{len(got)} matched at >= {threshold:g}{med}")
+    info(ctx, f"wrote {output}")

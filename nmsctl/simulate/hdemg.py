@@ -191,10 +191,16 @@ def _kernel(dx, r):
 def muap_templates(grid: GridLayout, n_channels: int, fs: float, rng, n_units: int, amplitude_uv,
                    *, depth_range_mm=(3.0, 12.0), cv_mean: float = 4.0, cv_sd: float = 0.3,
                    fibre_half_length_mm=(35.0, 60.0), spread_mm: float = 4.0,
-                   window_s=(-0.005, 0.030), oversample: int = _OVERSAMPLE):
+                   window_s=(-0.005, 0.030), oversample: int = _OVERSAMPLE, grid_offset_mm=(0.0, 0.0),
+                   lateral_spread: float = 1.0):
     """Multi-channel MUAP templates of ``n_units`` units under ``grid``.
 
     Fibres run along the grid rows (the row axis). Returns oversampled templates.
+
+    ``grid_offset_mm`` = (along, across) moves the electrodes relative to the muscle (the units
+    stay where they are): the same units seen by a grid placed differently, e.g. in another
+    session. ``lateral_spread`` scales the range of the units' lateral positions (below 1 the
+    units crowd under the middle of the grid, so their MUAPs look more alike).
 
     Returns
     -------
@@ -211,10 +217,14 @@ def muap_templates(grid: GridLayout, n_channels: int, fs: float, rng, n_units: i
     width = (np.nanmax(across) - np.nanmin(across)) if n_channels > 1 else ied
     length = (np.nanmax(along) - np.nanmin(along)) if n_channels > 1 else ied
     depth = rng.uniform(*depth_range_mm, n_units)
-    lateral = rng.uniform(-width / 2 - ied, width / 2 + ied, n_units)
+    half_width = lateral_spread * (width / 2 + ied)
+    lateral = rng.uniform(-half_width, half_width, n_units)
     iz = rng.normal(0.0, 0.12 * length, n_units)
     cv = np.clip(rng.normal(cv_mean, cv_sd, n_units), 2.5, 6.0)
     half = rng.uniform(*fibre_half_length_mm, (n_units, 2))
+    # the electrodes move, the muscle stays: applied after the units are placed
+    along = along + float(grid_offset_mm[0])
+    across = across + float(grid_offset_mm[1])
     dt = 1.0 / (fs * oversample)
     pre = int(round(-window_s[0] * fs))  # template samples before the discharge
     n_t = int(round((window_s[1] - window_s[0]) * fs))
@@ -251,7 +261,10 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
                    n_units: int = 40, excitation=None, level: float = 0.25, ramp_s: float = 2.0,
                    snr_db: float | None = 20.0, powerline_hz: float | None = None,
                    powerline_uv: float = 20.0, bad_channel: int | bool | None = None,
-                   isi_cov: float = 0.2, amplitude_range_uv=(15.0, 250.0), seed: int = 0) -> Simulation:
+                   isi_cov: float = 0.2, amplitude_range_uv=(15.0, 250.0), seed: int = 0,
+                   noise_band=None, units_seed: int | None = None, noise_seed: int | None = None,
+                   grid_offset_mm=(0.0, 0.0), lateral_spread: float = 1.0,
+                   depth_range_mm=(3.0, 12.0)) -> Simulation:
     """Simulate HD-EMG of one grid with ground truth.
 
     Parameters
@@ -279,6 +292,22 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
         with 30 % random variation), before depth attenuation.
     seed : int
         Seed of the random generator.
+    noise_band : (float, float) or None
+        Band-limit the additive noise to this band (Hz; zero-phase 4th-order Butterworth),
+        scaled to the same SNR; None (default) for white noise.
+    units_seed : int or None
+        Draw the units (amplitudes, MUAP geometry) from their own generator with this seed, so
+        that recordings of other seeds share the same units (sessions of one muscle); None
+        (default) draws them from the main generator.
+    noise_seed : int or None
+        Draw the noise from its own generator with this seed; None (default): the main one.
+    grid_offset_mm : (float, float)
+        Electrodes moved (along the fibres, across) relative to the muscle; see
+        :func:`muap_templates`.
+    lateral_spread : float
+        Scale of the units' lateral spread (below 1: more similar MUAPs).
+    depth_range_mm : (float, float)
+        Depths of the units.
 
     Returns
     -------
@@ -298,10 +327,12 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
     if len(e) != n:
         raise ValueError(f"excitation has {len(e)} samples, expected {n}")
     times, thresholds = motor_neuron_pool(e, fs, n_units, rng, isi_cov=isi_cov)
+    urng = rng if units_seed is None else np.random.default_rng(units_seed)
     a0, a1 = amplitude_range_uv
     amp = a0 * np.exp(np.log(a1 / a0) * np.arange(n_units) / max(1, n_units - 1))
-    amp *= np.exp(0.3 * rng.standard_normal(n_units))
-    tmpl, onset_os, props = muap_templates(grid, n_ch, fs, rng, n_units, amp)
+    amp *= np.exp(0.3 * urng.standard_normal(n_units))
+    tmpl, onset_os, props = muap_templates(grid, n_ch, fs, urng, n_units, amp, grid_offset_mm=grid_offset_mm,
+                                           lateral_spread=lateral_spread, depth_range_mm=depth_range_mm)
     os_ = _OVERSAMPLE
     L = tmpl.shape[2] // os_
     onset = onset_os // os_
@@ -333,7 +364,16 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
     noise_rms = 0.0
     if snr_db is not None and sig_power > 0:
         noise_rms = float(np.sqrt(sig_power / 10 ** (snr_db / 10)))
-        emg += noise_rms * rng.standard_normal(emg.shape)
+        nrng = rng if noise_seed is None else np.random.default_rng(noise_seed)
+        noise = nrng.standard_normal(emg.shape)
+        if noise_band is not None:
+            from scipy.signal import butter, sosfiltfilt
+
+            lo, hi = float(noise_band[0]), min(float(noise_band[1]), 0.95 * fs / 2)
+            sos = butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
+            noise = sosfiltfilt(sos, noise, axis=1)
+            noise /= np.sqrt(np.mean(noise ** 2))
+        emg += noise_rms * noise
     t = np.arange(n) / fs
     if powerline_hz:
         phase0 = rng.uniform(0, 2 * np.pi)
@@ -357,7 +397,9 @@ def simulate_hdemg(duration_s: float = 20.0, fs: float = 2048.0, *, grid: GridLa
         params=dict(duration_s=duration_s, fs=fs, n_units=n_units, level=level, ramp_s=ramp_s,
                     snr_db=snr_db, powerline_hz=powerline_hz, powerline_uv=powerline_uv,
                     bad_channel=bad, isi_cov=isi_cov, amplitude_range_uv=list(amplitude_range_uv), seed=seed,
-                    grid_code=grid.code),
+                    grid_code=grid.code, noise_band=None if noise_band is None else list(noise_band),
+                    units_seed=units_seed, noise_seed=noise_seed, grid_offset_mm=list(grid_offset_mm),
+                    lateral_spread=lateral_spread, depth_range_mm=list(depth_range_mm)),
     )
 
 

@@ -1,0 +1,218 @@
+"""Following motor units across recordings by the shape of their MUAPs over the grid.
+
+Two decompositions of the same muscle (sessions, trials, or overlapping grids) find some of the
+same motor units, but their discharges cannot be compared (different recordings). What stays is
+the unit's action potential over the grid. The similarity of two units is the largest
+normalised cross-correlation of their grid MUAPs over a time lag and a spatial shift of the
+grid (a grid placed up to ``max_shift`` electrodes elsewhere, the idea of openhdemg's
+``tracking``, which correlates spike-triggered averages in two dimensions):
+
+    sim(a, b) = max over (dr, dc, tau) of
+        sum_{overlap, t} a[r, c, t] b[r + dr, c + dc, t + tau]
+        / sqrt(sum_{overlap, t} a[r, c, t]^2 * sum_{overlap, t} b[r + dr, c + dc, t]^2)
+
+where the sums run over the electrodes present in both grids after the shift (``overlap``)
+and over the whole template window; the energies do not depend on the lag, so a lag that
+pushes part of a MUAP out of the window lowers the similarity (never inflates it). Templates
+are compared after a single differential along the fibres (the default, as openhdemg's
+``derivation="sd"``), which removes what all electrodes share and sharpens the spatial
+pattern. Units are then paired one to one (the assignment of largest total similarity among
+pairs at or above the threshold).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["grid_templates", "muap_similarity", "similarity_matrix", "match_by_similarity", "TrackedPair",
+           "track_units", "DERIVATIONS"]
+
+DERIVATIONS = ("monopolar", "sd", "dd")
+
+
+def grid_templates(templates, layout, *, derivation: str = "sd", fibre_axis: str = "rows") -> np.ndarray:
+    """MUAP templates arranged on the grid, optionally differentiated along the fibres.
+
+    Parameters
+    ----------
+    templates : array_like, shape (n_units, n_channels, n_samples)
+        Spike-triggered MUAPs per channel (NaN for channels left out).
+    layout : array_like of int, shape (rows, columns)
+        Channel index at every electrode position, -1 where there is none.
+    derivation : {"monopolar", "sd", "dd"}
+        Monopolar, single or double differential between neighbouring electrodes along
+        ``fibre_axis``.
+    fibre_axis : {"rows", "columns"}
+        The grid axis the fibres run along (the row index of a 13 x 5 grid by default).
+
+    Returns
+    -------
+    ndarray, float64, shape (n_units, rows', columns', n_samples)
+        NaN where an electrode (or a differential's partner) is missing.
+    """
+    if derivation not in DERIVATIONS:
+        raise ValueError(f"derivation must be one of {', '.join(DERIVATIONS)}, not {derivation!r}")
+    if fibre_axis not in ("rows", "columns"):
+        raise ValueError(f"fibre_axis must be 'rows' or 'columns', not {fibre_axis!r}")
+    t = np.asarray(templates, dtype=np.float64)
+    lay = np.asarray(layout, dtype=np.int64)
+    n_units, n_ch, n_t = t.shape
+    g = np.full((n_units, lay.shape[0], lay.shape[1], n_t), np.nan)
+    ok = (lay >= 0) & (lay < n_ch)
+    rr, cc = np.nonzero(ok)
+    g[:, rr, cc, :] = t[:, lay[rr, cc], :]
+    axis = 1 if fibre_axis == "rows" else 2
+    for _ in range({"monopolar": 0, "sd": 1, "dd": 2}[derivation]):
+        g = np.diff(g, axis=axis)
+    return g
+
+
+def _shifted_overlap(a, b, dr, dc):
+    """Views of ``a`` and ``b`` (rows, columns, time) over electrodes (r, c) of a and
+    (r + dr, c + dc) of b, both inside their grids."""
+    R, C = a.shape[:2]
+    ra0, ra1 = max(0, -dr), min(R, b.shape[0] - dr)
+    ca0, ca1 = max(0, -dc), min(C, b.shape[1] - dc)
+    if ra1 <= ra0 or ca1 <= ca0:
+        return None, None
+    return a[ra0:ra1, ca0:ca1], b[ra0 + dr:ra1 + dr, ca0 + dc:ca1 + dc]
+
+
+def muap_similarity(a, b, *, max_shift: int = 1, max_lag: int = 20):
+    """Similarity of two grid MUAPs (see the module docstring).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (rows, columns, n_samples)
+        Grid MUAPs (:func:`grid_templates` of one unit each); NaN where no electrode. The grids
+        may differ in size; sample counts must agree.
+    max_shift : int
+        Largest spatial shift searched, in electrodes, along each grid axis.
+    max_lag : int
+        Largest time lag searched, in samples.
+
+    Returns
+    -------
+    similarity : float
+        In [-1, 1]; 0 when no shift leaves a common electrode.
+    lag : int
+        Samples by which ``b`` is later than ``a`` at the maximum.
+    shift : (int, int)
+        (rows, columns) by which the grid of ``b`` is displaced relative to that of ``a``:
+        electrode (r, c) of ``a`` lines up with (r + dr, c + dc) of ``b``.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape[2] != b.shape[2]:
+        raise ValueError(f"templates of {a.shape[2]} and {b.shape[2]} samples: compare templates of equal length")
+    n_t = a.shape[2]
+    max_lag = int(min(max_lag, n_t - 1))
+    best = (0.0, 0, (0, 0))
+    for dr in range(-max_shift, max_shift + 1):
+        for dc in range(-max_shift, max_shift + 1):
+            oa, ob = _shifted_overlap(a, b, dr, dc)
+            if oa is None:
+                continue
+            both = np.isfinite(oa).all(axis=2) & np.isfinite(ob).all(axis=2)
+            if not both.any():
+                continue
+            xa = oa[both]  # (n_electrodes, n_t)
+            xb = ob[both]
+            xa = xa - xa.mean(axis=1, keepdims=True)
+            xb = xb - xb.mean(axis=1, keepdims=True)
+            den = np.sqrt(np.sum(xa * xa) * np.sum(xb * xb))
+            if den <= 0:
+                continue
+            # sum over electrodes of the cross-correlation at every lag (full length 2 n_t - 1)
+            nfft = 1 << int(np.ceil(np.log2(2 * n_t - 1)))
+            fa = np.fft.rfft(xa, nfft, axis=1)
+            fb = np.fft.rfft(xb, nfft, axis=1)
+            cc = np.fft.irfft(np.sum(np.conj(fa) * fb, axis=0), nfft)
+            lags = np.arange(-max_lag, max_lag + 1)
+            vals = cc[lags % nfft] / den
+            k = int(np.argmax(vals))
+            if vals[k] > best[0]:
+                best = (float(vals[k]), int(lags[k]), (dr, dc))
+    return best
+
+
+def similarity_matrix(A, B, *, max_shift: int = 1, max_lag: int = 20):
+    """:func:`muap_similarity` of every unit of ``A`` with every unit of ``B``.
+
+    Returns
+    -------
+    sim : ndarray, shape (len(A), len(B))
+    lag : ndarray of int, same shape
+    shift : ndarray of int, shape (len(A), len(B), 2)
+    """
+    sim = np.zeros((len(A), len(B)))
+    lag = np.zeros((len(A), len(B)), dtype=np.int64)
+    shift = np.zeros((len(A), len(B), 2), dtype=np.int64)
+    for i, a in enumerate(A):
+        for j, b in enumerate(B):
+            s, tau, sh = muap_similarity(a, b, max_shift=max_shift, max_lag=max_lag)
+            sim[i, j], lag[i, j], shift[i, j] = s, tau, sh
+    return sim, lag, shift
+
+
+def match_by_similarity(sim, threshold: float):
+    """One-to-one pairs of largest total similarity among the entries at or above ``threshold``.
+
+    Returns
+    -------
+    list of (int, int)
+        (row, column) pairs, sorted by row.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    sim = np.asarray(sim, dtype=np.float64)
+    if sim.size == 0:
+        return []
+    ok = sim >= threshold
+    # pairs below the threshold are forbidden: a large cost keeps them out of the assignment
+    cost = np.where(ok, -sim, 1e6)
+    rows, cols = linear_sum_assignment(cost)
+    return sorted((int(r), int(c)) for r, c in zip(rows, cols) if ok[r, c])
+
+
+@dataclass(frozen=True)
+class TrackedPair:
+    """A unit of recording ``a`` matched with one of recording ``b``."""
+
+    a: int
+    unit_a: int
+    b: int
+    unit_b: int
+    similarity: float
+    lag_samples: int
+    shift_rows: int
+    shift_columns: int
+
+
+def track_units(grid_sets, *, threshold: float = 0.8, max_shift: int = 1, max_lag: int = 20):
+    """Match the units of every pair of recordings.
+
+    Parameters
+    ----------
+    grid_sets : sequence of ndarray, each (n_units, rows, columns, n_samples)
+        :func:`grid_templates` of each recording.
+    threshold, max_shift, max_lag
+        See :func:`match_by_similarity` and :func:`muap_similarity`.
+
+    Returns
+    -------
+    pairs : list of TrackedPair
+        For every pair of recordings (a < b), its matched units.
+    matrices : dict of (int, int) -> ndarray
+        The full similarity matrix of every pair of recordings.
+    """
+    pairs, mats = [], {}
+    for ia in range(len(grid_sets)):
+        for ib in range(ia + 1, len(grid_sets)):
+            sim, lag, shift = similarity_matrix(grid_sets[ia], grid_sets[ib], max_shift=max_shift, max_lag=max_lag)
+            mats[ia, ib] = sim
+            for i, j in match_by_similarity(sim, threshold):
+                pairs.append(TrackedPair(ia, i, ib, j, float(sim[i, j]), int(lag[i, j]), int(shift[i, j, 0]),
+                                         int(shift[i, j, 1])))
+    return pairs, mats

@@ -26,6 +26,7 @@ def main():
     ap.add_argument("--radius", type=float, default=12.0, help="muscle radius, mm")
     ap.add_argument("--fat", type=float, default=1.0, help="fat thickness, mm")
     ap.add_argument("--tz", type=int, default=256, help="t/z discretisation of the volume conductor")
+    ap.add_argument("--density", type=float, default=5.0, help="fibres per mm^2 (MyoGen simulates every fibre)")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
     import myogen
@@ -39,7 +40,7 @@ def main():
     muscle = simulator.Muscle(recruitment_thresholds=np.asarray(thr), radius__mm=a.radius * pq.mm,
                               length__mm=80.0 * pq.mm, mean_fiber_length__mm=80.0 * pq.mm,
                               var_fiber_length__mm=4.0 * pq.mm, fat_thickness__mm=a.fat * pq.mm,
-                              fiber_density__fibers_per_mm2=100 * pq.mm ** -2, autorun=True)
+                              fiber_density__fibers_per_mm2=a.density * pq.mm ** -2, autorun=True)
     grid = simulator.SurfaceElectrodeArray(num_rows=8, num_cols=8, inter_electrode_distance__mm=10 * pq.mm,
                                            electrode_radius__mm=2.5 * pq.mm)
     emg = simulator.SurfaceEMG(muscle_model=muscle, electrode_arrays=[grid], sampling_frequency__Hz=2048.0 * pq.Hz,

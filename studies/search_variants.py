@@ -58,7 +58,9 @@ def run_variant(c, params):
     wall = time.perf_counter() - t0
     sc = score(truth, d.discharges_, sim.fs)
     return {"wall_s": round(wall, 2), "accepted": len(d.units_), "n_candidates": d.n_candidates_, **sc,
-            "sil": [round(u.sil, 3) for u in d.units_], "timings": {k: round(v, 2) for k, v in d.timings_.items()}}
+            "sil": [round(u.sil, 3) for u in d.units_], "pnr": [round(u.pnr, 2) for u in d.units_],
+            "cov_isi": [round(u.cov_isi, 3) for u in d.units_], "n_discharges": [len(u.discharges) for u in d.units_],
+            "timings": {k: round(v, 2) for k, v in d.timings_.items()}}
 
 
 def main():

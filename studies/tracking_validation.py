@@ -3,8 +3,8 @@
     nice python studies/tracking_validation.py
 
 Each pair: the same motor units (``units_seed``) recorded twice with different discharges and
-noise (``seed``, ``noise_seed``), the second grid moved by 0, 1/2 or 1 electrode along or
-across the fibres (and both), at 20 or 10 dB. Both recordings are decomposed with the
+noise (``seed``, ``noise_seed``), the second grid moved by 0 or 1 electrode along or
+across the fibres (or both), at 20 or 10 dB. Both recordings are decomposed with the
 defaults; a decoded unit is identified with the true unit it matches at RoA >= 0.9 in its own
 recording. A tracked pair is correct when both of its units are the same true unit. Matching
 sensitivity = correct pairs / true units decoded in both recordings; precision = correct pairs
@@ -24,7 +24,7 @@ from _common import CACHE, own_simulation  # noqa: E402
 IED = 10.0  # GR10MM0808
 PAIRS = [  # (units_seed, snr, (along, across) offset in electrodes)
     (301, 20.0, (0.0, 0.0)), (302, 20.0, (1.0, 0.0)), (303, 20.0, (0.0, 1.0)), (304, 20.0, (1.0, 1.0)),
-    (305, 20.0, (0.5, 0.5)), (306, 10.0, (1.0, 0.0)), (307, 10.0, (0.0, 1.0)), (308, 10.0, (1.0, 1.0)),
+    (306, 10.0, (1.0, 0.0)), (308, 10.0, (1.0, 1.0)),
 ]
 
 

@@ -69,6 +69,20 @@ def test_a_grid_moved_by_one_electrode_and_delayed_is_found(rng):
     assert muap_similarity(m, far, max_shift=1, max_lag=10)[0] < 0.5
 
 
+def test_one_displacement_for_all_units_keeps_neighbours_apart(rng):
+    """Units one electrode apart look alike in a grid moved by one electrode: a per-pair shift
+    matches each unit with its neighbour's copy, a common shift does not."""
+    centres = [(3.0, c) for c in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)]
+    A = np.stack([_blob(8, 8, 50, r, c, rng, width=0.8) * (1 + 0.1 * k) for k, (r, c) in enumerate(centres)])
+    B = np.full_like(A, np.nan)
+    B[:, :, :-1] = A[:, :, 1:]  # the second grid sits one column further: unit k is at column c - 1
+    B = B + 0.02 * rng.standard_normal(B.shape)
+    sim, _, shift = similarity_matrix(A, B, max_shift=1, max_lag=5)
+    assert match_by_similarity(sim, 0.8) == [(k, k) for k in range(6)] and (shift == (0, -1)).all()
+    free, _, _ = similarity_matrix(A, B, max_shift=1, max_lag=5, common_shift=False)
+    assert (free >= 0.8).sum() > 6  # neighbours match too when each pair picks its own shift
+
+
 def test_grid_templates_place_channels_and_differentiate():
     lay = np.array([[0, 1], [2, -1], [3, 4]])
     t = np.arange(5 * 3, dtype=float).reshape(1, 5, 3)

@@ -16,8 +16,11 @@ and over the whole template window; the energies do not depend on the lag, so a 
 pushes part of a MUAP out of the window lowers the similarity (never inflates it). Templates
 are compared after a single differential along the fibres (the default, as openhdemg's
 ``derivation="sd"``), which removes what all electrodes share and sharpens the spatial
-pattern. Units are then paired one to one (the assignment of largest total similarity among
-pairs at or above the threshold).
+pattern. A grid is placed once per session, so by default one displacement is searched for all
+units of two recordings (the shift whose one-to-one assignment has the largest total
+similarity), not one per pair: in a grid one electrode away, a unit's MUAP looks like the one
+its neighbour had, and a per-pair shift matches the two. Units are then paired one to one (the
+assignment of largest total similarity among pairs at or above the threshold).
 """
 from __future__ import annotations
 
@@ -79,6 +82,43 @@ def _shifted_overlap(a, b, dr, dc):
     return a[ra0:ra1, ca0:ca1], b[ra0 + dr:ra1 + dr, ca0 + dc:ca1 + dc]
 
 
+def _shift_similarities(a, b, max_shift, max_lag):
+    """{(dr, dc): (similarity, lag)} of two grid MUAPs for every shift (see the module docstring)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape[2] != b.shape[2]:
+        raise ValueError(f"templates of {a.shape[2]} and {b.shape[2]} samples: compare templates of equal length")
+    n_t = a.shape[2]
+    max_lag = int(min(max_lag, n_t - 1))
+    nfft = 1 << int(np.ceil(np.log2(2 * n_t - 1)))
+    lags = np.arange(-max_lag, max_lag + 1)
+    out = {}
+    for dr in range(-max_shift, max_shift + 1):
+        for dc in range(-max_shift, max_shift + 1):
+            out[dr, dc] = (0.0, 0)
+            oa, ob = _shifted_overlap(a, b, dr, dc)
+            if oa is None:
+                continue
+            both = np.isfinite(oa).all(axis=2) & np.isfinite(ob).all(axis=2)
+            if not both.any():
+                continue
+            xa = oa[both]  # (n_electrodes, n_t)
+            xb = ob[both]
+            xa = xa - xa.mean(axis=1, keepdims=True)
+            xb = xb - xb.mean(axis=1, keepdims=True)
+            den = np.sqrt(np.sum(xa * xa) * np.sum(xb * xb))
+            if den <= 0:
+                continue
+            # sum over electrodes of the cross-correlation at every lag
+            fa = np.fft.rfft(xa, nfft, axis=1)
+            fb = np.fft.rfft(xb, nfft, axis=1)
+            cc = np.fft.irfft(np.sum(np.conj(fa) * fb, axis=0), nfft)
+            vals = cc[lags % nfft] / den
+            k = int(np.argmax(vals))
+            out[dr, dc] = (float(vals[k]), int(lags[k]))
+    return out
+
+
 def muap_similarity(a, b, *, max_shift: int = 1, max_lag: int = 20):
     """Similarity of two grid MUAPs (see the module docstring).
 
@@ -102,43 +142,21 @@ def muap_similarity(a, b, *, max_shift: int = 1, max_lag: int = 20):
         (rows, columns) by which the grid of ``b`` is displaced relative to that of ``a``:
         electrode (r, c) of ``a`` lines up with (r + dr, c + dc) of ``b``.
     """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    if a.shape[2] != b.shape[2]:
-        raise ValueError(f"templates of {a.shape[2]} and {b.shape[2]} samples: compare templates of equal length")
-    n_t = a.shape[2]
-    max_lag = int(min(max_lag, n_t - 1))
     best = (0.0, 0, (0, 0))
-    for dr in range(-max_shift, max_shift + 1):
-        for dc in range(-max_shift, max_shift + 1):
-            oa, ob = _shifted_overlap(a, b, dr, dc)
-            if oa is None:
-                continue
-            both = np.isfinite(oa).all(axis=2) & np.isfinite(ob).all(axis=2)
-            if not both.any():
-                continue
-            xa = oa[both]  # (n_electrodes, n_t)
-            xb = ob[both]
-            xa = xa - xa.mean(axis=1, keepdims=True)
-            xb = xb - xb.mean(axis=1, keepdims=True)
-            den = np.sqrt(np.sum(xa * xa) * np.sum(xb * xb))
-            if den <= 0:
-                continue
-            # sum over electrodes of the cross-correlation at every lag (full length 2 n_t - 1)
-            nfft = 1 << int(np.ceil(np.log2(2 * n_t - 1)))
-            fa = np.fft.rfft(xa, nfft, axis=1)
-            fb = np.fft.rfft(xb, nfft, axis=1)
-            cc = np.fft.irfft(np.sum(np.conj(fa) * fb, axis=0), nfft)
-            lags = np.arange(-max_lag, max_lag + 1)
-            vals = cc[lags % nfft] / den
-            k = int(np.argmax(vals))
-            if vals[k] > best[0]:
-                best = (float(vals[k]), int(lags[k]), (dr, dc))
+    for shift, (v, lag) in _shift_similarities(a, b, max_shift, max_lag).items():
+        if v > best[0]:
+            best = (v, lag, shift)
     return best
 
 
-def similarity_matrix(A, B, *, max_shift: int = 1, max_lag: int = 20):
+def similarity_matrix(A, B, *, max_shift: int = 1, max_lag: int = 20, common_shift: bool = True):
     """:func:`muap_similarity` of every unit of ``A`` with every unit of ``B``.
+
+    With ``common_shift`` (default) the two grids are taken to be displaced by one shift for
+    all units (a grid placed once per session): the shift kept is the one whose one-to-one
+    assignment has the largest total similarity, and every pair's similarity is taken at that
+    shift. Without it each pair gets its own best shift (as openhdemg's ``tracking``), which
+    lets a unit match a neighbour whose MUAP is the same shape one electrode away.
 
     Returns
     -------
@@ -146,14 +164,32 @@ def similarity_matrix(A, B, *, max_shift: int = 1, max_lag: int = 20):
     lag : ndarray of int, same shape
     shift : ndarray of int, shape (len(A), len(B), 2)
     """
-    sim = np.zeros((len(A), len(B)))
-    lag = np.zeros((len(A), len(B)), dtype=np.int64)
-    shift = np.zeros((len(A), len(B), 2), dtype=np.int64)
+    from scipy.optimize import linear_sum_assignment
+
+    shifts = [(dr, dc) for dr in range(-max_shift, max_shift + 1) for dc in range(-max_shift, max_shift + 1)]
+    S = np.zeros((len(shifts), len(A), len(B)))
+    L = np.zeros((len(shifts), len(A), len(B)), dtype=np.int64)
     for i, a in enumerate(A):
         for j, b in enumerate(B):
-            s, tau, sh = muap_similarity(a, b, max_shift=max_shift, max_lag=max_lag)
-            sim[i, j], lag[i, j], shift[i, j] = s, tau, sh
-    return sim, lag, shift
+            per = _shift_similarities(a, b, max_shift, max_lag)
+            for k, sh in enumerate(shifts):
+                S[k, i, j], L[k, i, j] = per[sh]
+    if S.shape[1] == 0 or S.shape[2] == 0:
+        return S[0] if len(S) else np.zeros((len(A), len(B))), L[0], np.zeros((len(A), len(B), 2), dtype=np.int64)
+    if common_shift:
+        totals = []
+        for k in range(len(shifts)):
+            r, c = linear_sum_assignment(-S[k])
+            totals.append(float(S[k][r, c].sum()))
+        # ties (e.g. no overlap at all) keep the smallest displacement
+        k = max(range(len(shifts)), key=lambda q: (round(totals[q], 12), -abs(shifts[q][0]) - abs(shifts[q][1])))
+        sim, lag = S[k], L[k]
+        shift = np.broadcast_to(np.array(shifts[k], dtype=np.int64), (len(A), len(B), 2)).copy()
+        return sim, lag, shift
+    k = np.argmax(S, axis=0)
+    ii, jj = np.indices(k.shape)
+    shift = np.array(shifts, dtype=np.int64)[k]
+    return S[k, ii, jj], L[k, ii, jj], shift
 
 
 def match_by_similarity(sim, threshold: float):
@@ -190,15 +226,16 @@ class TrackedPair:
     shift_columns: int
 
 
-def track_units(grid_sets, *, threshold: float = 0.8, max_shift: int = 1, max_lag: int = 20):
+def track_units(grid_sets, *, threshold: float = 0.8, max_shift: int = 1, max_lag: int = 20,
+                common_shift: bool = True):
     """Match the units of every pair of recordings.
 
     Parameters
     ----------
     grid_sets : sequence of ndarray, each (n_units, rows, columns, n_samples)
         :func:`grid_templates` of each recording.
-    threshold, max_shift, max_lag
-        See :func:`match_by_similarity` and :func:`muap_similarity`.
+    threshold, max_shift, max_lag, common_shift
+        See :func:`match_by_similarity` and :func:`similarity_matrix`.
 
     Returns
     -------
@@ -210,7 +247,8 @@ def track_units(grid_sets, *, threshold: float = 0.8, max_shift: int = 1, max_la
     pairs, mats = [], {}
     for ia in range(len(grid_sets)):
         for ib in range(ia + 1, len(grid_sets)):
-            sim, lag, shift = similarity_matrix(grid_sets[ia], grid_sets[ib], max_shift=max_shift, max_lag=max_lag)
+            sim, lag, shift = similarity_matrix(grid_sets[ia], grid_sets[ib], max_shift=max_shift, max_lag=max_lag,
+                                                common_shift=common_shift)
             mats[ia, ib] = sim
             for i, j in match_by_similarity(sim, threshold):
                 pairs.append(TrackedPair(ia, i, ib, j, float(sim[i, j]), int(lag[i, j]), int(shift[i, j, 0]),

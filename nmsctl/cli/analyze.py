@@ -371,9 +371,12 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
               help="Compare single or double differentials along the fibres, or monopolar MUAPs.")
 @click.option("--fibre-axis", type=click.Choice(["rows", "columns"]), default="rows", show_default=True,
               help="Grid axis the fibres run along.")
+@click.option("--per-unit-shift", is_flag=True,
+              help="Search the grid displacement per pair of units (as openhdemg) instead of one for all units "
+                   "of two recordings.")
 @click.pass_context
 @error_boundary
-def track(ctx, decompositions, output, threshold, max_shift, max_lag, derivation, fibre_axis):
+def track(ctx, decompositions, output, threshold, max_shift, max_lag, derivation, fibre_axis, per_unit_shift):
     """Follow units across decompositions of the same muscle by their MUAP shapes over the grid.
 
     \b
@@ -396,10 +399,12 @@ def track(ctx, decompositions, output, threshold, max_shift, max_lag, derivation
                                                           "or more decompositions (or one with several grids)")
     grids = [grid_templates(s.templates, s.layout, derivation=derivation, fibre_axis=fibre_axis) for s in sets]
     lag = int(round(max_lag * sets[0].fs))
-    pairs, mats = track_units(grids, threshold=threshold, max_shift=max_shift, max_lag=lag)
+    pairs, mats = track_units(grids, threshold=threshold, max_shift=max_shift, max_lag=lag,
+                              common_shift=not per_unit_shift)
     inputs = list(dict.fromkeys(s.path for s in sets))
     prov = provenance(None, inputs, {"command_kind": "analyze track", "threshold": threshold, "max_shift": max_shift,
-                                     "max_lag_s": max_lag, "derivation": derivation, "fibre_axis": fibre_axis})
+                                     "max_lag_s": max_lag, "derivation": derivation, "fibre_axis": fibre_axis,
+                                     "common_shift": not per_unit_shift})
     fs = sets[0].fs
     table = pd.DataFrame({
         "recording_a": [sets[p.a].label for p in pairs], "unit_a": [p.unit_a for p in pairs],
@@ -416,6 +421,8 @@ def track(ctx, decompositions, output, threshold, max_shift, max_lag, derivation
     for (a, b), m in mats.items():
         got = [p for p in pairs if p.a == a and p.b == b]
         med = f", similarity median {float(pd.Series([p.similarity for p in got]).median()):.3f}" if got else ""
+        if got and not per_unit_shift:
+            med += f", grid displaced by {got[0].shift_rows:+d} rows, {got[0].shift_columns:+d} columns"
         info(ctx, f"{sets[a].label} ({m.shape[0]} units) - {sets[b].label} ({m.shape[1]} units): "
                   f"{len(got)} matched at >= {threshold:g}{med}")
     info(ctx, f"wrote {output}")

@@ -184,6 +184,16 @@ class Decomposer:
         Minimum distance between detected discharges (s).
     sil_threshold : float
         Acceptance threshold on SIL (default 0.9).
+    sil_threshold_regular, max_cov_regular : float
+        A unit below ``sil_threshold`` is still accepted when its SIL is at least
+        ``sil_threshold_regular`` (default 0.85) and its discharges are regular: coefficient of
+        variation of the inter-discharge intervals (< 0.5 s) at most ``max_cov_regular``
+        (default 0.4). Small units whose peaks vary with the activity of others reach
+        SIL 0.85-0.9 with accurate discharges; noise sources at those SILs are irregular.
+    search_sil_threshold : float
+        During the search a candidate with this SIL or more (default 0.8) is kept and peeled
+        off, so that later candidates look for other units; which of them are units is decided
+        by the acceptance above, after the final re-estimation.
     min_discharges : int
         Sources with fewer discharges are rejected.
     duplicate_roa : float
@@ -253,6 +263,11 @@ class Decomposer:
         changed = {k: v for k, v in self.get_params().items() if v != DEFAULTS[k]}
         return "Decomposer(" + ", ".join(f"{k}={v!r}" for k, v in changed.items()) + ")"
 
+    def accepts(self, sil: float, cov_isi: float) -> bool:
+        """The acceptance rule: ``sil >= sil_threshold``, or ``sil >= sil_threshold_regular``
+        with ``cov_isi <= max_cov_regular`` (see the parameters)."""
+        return bool(sil >= self.sil_threshold or (sil >= self.sil_threshold_regular and cov_isi <= self.max_cov_regular))
+
     # ----------------------------------------------------------------------------------------
     def _check_params(self, fs):
         issues = []
@@ -274,6 +289,12 @@ class Decomposer:
             bad("extensionFactor", f"{self.extension_factor} must be >= 1")
         if not 0 < self.sil_threshold < 1:
             bad("silThreshold", f"{self.sil_threshold:g} must be in (0, 1)")
+        if not 0 < self.sil_threshold_regular < 1:
+            bad("silThresholdRegular", f"{self.sil_threshold_regular:g} must be in (0, 1)")
+        if not self.max_cov_regular >= 0:
+            bad("maxCovRegular", f"{self.max_cov_regular:g} must be >= 0")
+        if not 0 < self.search_sil_threshold < 1:
+            bad("searchSilThreshold", f"{self.search_sil_threshold:g} must be in (0, 1)")
         if not 0 < self.duplicate_roa <= 1:
             bad("duplicateRoa", f"{self.duplicate_roa:g} must be in (0, 1]")
         for name in ("max_sources", "batch_size", "max_iter", "min_discharges"):
@@ -532,7 +553,7 @@ class Decomposer:
                 n_new = 0
                 for c in cands:
                     new_vectors.append(c.w)
-                    if c.sil < self.sil_threshold or len(c.spikes) < self.min_discharges:
+                    if c.sil < min(self.search_sil_threshold, self.sil_threshold) or len(c.spikes) < self.min_discharges:
                         continue
                     dup = [k for k, f in enumerate(found)
                            if is_duplicate(f.spikes, c.spikes, tolerance=tol, max_lag=max_lag, threshold=self.duplicate_roa)]
@@ -607,10 +628,10 @@ class Decomposer:
                 if self.final_peel:
                     _subtract_pattern(Z, t, pats[k][0], pats[k][1], -1.0)
                 sp = cls.spikes.astype(np.int64)
-                if len(sp) < self.min_discharges or sil < self.sil_threshold:
+                cov = float(isi_cov(sp, fs))
+                if len(sp) < self.min_discharges or not self.accepts(sil, cov):
                     continue
-                units.append(MotorUnit(sp, float(sil), float(pulse_to_noise_ratio(s, sp)),
-                                       float(isi_cov(sp, fs)), _mean_rate(sp, fs), w))
+                units.append(MotorUnit(sp, float(sil), float(pulse_to_noise_ratio(s, sp)), cov, _mean_rate(sp, fs), w))
                 scale = float(np.mean(s[sp]))
                 srcs.append((s / (scale if scale > 0 else 1.0)).astype(np.float32))
         finally:

@@ -70,6 +70,9 @@ PARAMETERS = {
     "refineIterations": ("refine_iter", int, lambda v: 0 <= v <= 1000, "0..1000"),
     "minDistance": ("min_distance_s", _finite, lambda v: 0.001 <= v <= 0.2, "0.001..0.2 s"),
     "silThreshold": ("sil_threshold", _finite, lambda v: 0 < v < 1, "in (0, 1)"),
+    "silThresholdRegular": ("sil_threshold_regular", _finite, lambda v: 0 < v < 1, "in (0, 1)"),
+    "maxCovRegular": ("max_cov_regular", _finite, lambda v: v >= 0, ">= 0"),
+    "searchSilThreshold": ("search_sil_threshold", _finite, lambda v: 0 < v < 1, "in (0, 1)"),
     "minDischarges": ("min_discharges", int, lambda v: v >= 2, ">= 2"),
     "duplicateRoa": ("duplicate_roa", _finite, lambda v: 0 < v <= 1, "in (0, 1]"),
     "duplicateTolerance": ("duplicate_tolerance_s", _finite, lambda v: 0 <= v <= 0.01, "0..0.01 s"),
@@ -428,6 +431,9 @@ TEMPLATE = """<?xml version="1.0" encoding="UTF-8"?>
     <refineIterations>10</refineIterations> <!-- CKC refinement steps (while regularity improves) -->
     <minDistance>0.02</minDistance>       <!-- s between discharges at least -->
     <silThreshold>0.9</silThreshold>      <!-- accept sources with SIL >= this -->
+    <silThresholdRegular>0.85</silThresholdRegular> <!-- ... or with SIL >= this and regular discharges: -->
+    <maxCovRegular>0.4</maxCovRegular>    <!-- CoV of the intervals (< 0.5 s) <= this -->
+    <searchSilThreshold>0.8</searchSilThreshold> <!-- candidates peeled off during the search -->
     <minDischarges>10</minDischarges>
     <duplicateRoa>0.3</duplicateRoa>      <!-- units agreeing this much (at the best lag) are duplicates -->
     <duplicateTolerance>0.001</duplicateTolerance>   <!-- s -->

@@ -1,0 +1,212 @@
+"""Sensitivity, precision and RoA of ``nmsctl decompose`` against SNR, pool size, MUAP similarity
+and recording length, next to muniverse-emg's CBSS and its upper bound on the same signals.
+
+    nice python benchmarks/bench_decompose_curves.py [--axes snr,pool,similarity,length]
+        [--seeds 401 402] [--cbss snr] [--simulator own|external] [--muaps FILE.npz]
+
+Simulators:
+
+* ``own``: ``nmsctl.simulate.simulate_hdemg`` in the issue's conditions (8 x 8 grid, 10 mm,
+  2048 Hz, trapezoid, band-limited 20-500 Hz noise). The seeds here (401...) are not those
+  the defaults were chosen on (studies/search_variants.py uses 201-206).
+* ``external``: MUAPs of another simulator (an .npz with ``muaps``: units x 64 channels x
+  samples on an 8 x 8 grid, e.g. MyoGen's cylindrical volume conductor written by
+  ``studies/myogen_muaps.py``) driven by nmsctl's Fuglevand pool, with the same noise.
+
+Peers on the same signals: muniverse-emg's ``FastIcaCBSS`` (its defaults; accepted = its own
+peel-off criterion SIL >= 0.9 and CoV ISI <= 0.35, duplicates not removed) where ``--cbss``
+names the axis, and ``UpperBoundCBSS`` (given the true MUAPs: the filter a method that knew
+them would use) everywhere. Sensitivity: true units with RoA >= 0.9 (tolerance 0.5 ms, best lag
+within 50 ms); precision: accepted units with RoA >= 0.9 to a true unit. Every case is cached
+per condition in ``$NMSCTL_BENCH_CACHE`` (default /tmp/nmsctl_bench_cache), outside git. The
+last line is one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+CACHE = Path(os.environ.get("NMSCTL_BENCH_CACHE", "/tmp/nmsctl_bench_cache"))
+FS = 2048.0
+BASE = {"snr": 20.0, "n_units": 30, "level": 0.5, "lateral_spread": 1.0, "duration": 20.0}
+AXES = {
+    "snr": [("snr", v) for v in (5.0, 10.0, 15.0, 20.0, 30.0)],
+    "pool": [("n_units", v) for v in (12, 30, 50)],  # about 10, 27, 40 active at level 0.5
+    "similarity": [("lateral_spread", v) for v in (1.0, 0.5, 0.25)],
+    "length": [("duration", v) for v in (10.0, 20.0, 40.0)],
+}
+
+
+def _cached(key, fn):
+    CACHE.mkdir(parents=True, exist_ok=True)
+    p = CACHE / f"{key}.json"
+    if p.is_file():
+        return json.loads(p.read_text())
+    out = fn()
+    tmp = p.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(p)
+    return out
+
+
+def own_recording(cond, seed):
+    from nmsctl.simulate import simulate_hdemg
+
+    sim = simulate_hdemg(cond["duration"], FS, grid="GR10MM0808", n_units=int(cond["n_units"]), level=cond["level"],
+                         snr_db=cond["snr"], seed=seed, noise_band=(20.0, 500.0),
+                         lateral_spread=cond["lateral_spread"], ramp_s=min(2.0, cond["duration"] / 5))
+    act = sim.active_units
+    return sim.emg, [sim.discharges[i] for i in act], sim.muaps[act]
+
+
+def external_recording(cond, seed, muap_file):
+    """Recording from another simulator's MUAPs, nmsctl's Fuglevand pool and band-limited noise."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from nmsctl.simulate.hdemg import motor_neuron_pool, trapezoid
+
+    z = np.load(muap_file)
+    all_muaps = np.asarray(z["muaps"], dtype=np.float64)  # units x channels x samples, onset at the middle
+    rng = np.random.default_rng(seed)
+    n_units = min(int(cond["n_units"]), len(all_muaps))
+    # recruitment order follows MUAP size (large units late), as in the pool model
+    size = np.ptp(all_muaps, axis=2).max(axis=1)
+    pick = np.sort(rng.choice(len(all_muaps), n_units, replace=False))
+    pick = pick[np.argsort(size[pick])]
+    muaps = all_muaps[pick]
+    n = int(round(cond["duration"] * FS))
+    e = trapezoid(cond["duration"], FS, cond["level"], min(2.0, cond["duration"] / 5))
+    times, _ = motor_neuron_pool(e, FS, n_units, rng)
+    L = muaps.shape[2]
+    onset = L // 2
+    emg = np.zeros((muaps.shape[1], n + L))
+    truth = []
+    for i, ts in enumerate(times):
+        s = np.rint(ts * FS).astype(np.int64)
+        s = s[(s >= onset) & (s < n)]
+        truth.append(s)
+        for t in s:
+            emg[:, t - onset:t - onset + L] += muaps[i]
+    emg = emg[:, :n]
+    p = float(np.mean(emg ** 2))
+    noise = rng.standard_normal(emg.shape)
+    noise = sosfiltfilt(butter(4, [20.0, 500.0], btype="bandpass", fs=FS, output="sos"), noise, axis=1)
+    emg += np.sqrt(p / 10 ** (cond["snr"] / 10)) * noise / np.sqrt(np.mean(noise ** 2))
+    act = [i for i, t in enumerate(truth) if len(t) >= 10]
+    return emg.T.astype(np.float32), [truth[i] for i in act], muaps[act]
+
+
+def _score(truth, trains):
+    from nmsctl.decomposition import match_units
+
+    if not trains:
+        return {"sensitivity": 0.0, "precision": None, "n_accepted": 0, "median_roa_found": None}
+    _, mat = match_units(truth, trains, FS)
+    best = mat.max(axis=1)
+    return {"sensitivity": round(float(np.mean(best >= 0.9)), 4),
+            "precision": round(float(np.mean(mat.max(axis=0) >= 0.9)), 4), "n_accepted": len(trains),
+            "median_roa_found": round(float(np.median(best[best >= 0.9])), 4) if (best >= 0.9).any() else None,
+            "best_roa": [round(float(v), 3) for v in best]}
+
+
+def run_nmsctl(emg, truth):
+    from nmsctl.decomposition import Decomposer
+
+    t0 = time.perf_counter()
+    d = Decomposer(n_threads=1).fit(emg, FS)
+    out = _score(truth, d.discharges_)
+    out.update(wall_s=round(time.perf_counter() - t0, 2), sil=[round(u.sil, 3) for u in d.units_],
+               n_candidates=d.n_candidates_)
+    return out
+
+
+def run_upper_bound(emg, truth, muaps):
+    from muniverse.algorithms.upperbound import UpperBoundCBSS
+
+    t0 = time.perf_counter()
+    spikes, _, scores = UpperBoundCBSS(verbose=False).fit_predict(np.ascontiguousarray(emg.T, dtype=np.float64),
+                                                                 np.asarray(muaps, dtype=np.float64), FS)
+    trains = [spikes.loc[spikes.unit_id == i, "sample"].to_numpy().astype(np.int64) for i in range(len(muaps))]
+    sens = [_score([t], [tr])["sensitivity"] if len(tr) else 0.0 for t, tr in zip(truth, trains)]
+    return {"sensitivity": round(float(np.mean(sens)), 4), "wall_s": round(time.perf_counter() - t0, 2),
+            "sil": [round(float(v), 3) for v in scores["sil"]]}
+
+
+def run_cbss(emg, truth):
+    from muniverse.algorithms.cbss import FastIcaCBSS
+
+    t0 = time.perf_counter()
+    spikes, _, scores = FastIcaCBSS(verbose=False).fit_predict(np.ascontiguousarray(emg.T, dtype=np.float64), FS)
+    sil, cov = np.asarray(scores["sil"], float), np.asarray(scores["cov_isi"], float)
+    trains = []
+    for u, g in spikes.groupby("unit_id"):
+        u = int(u)
+        if len(g) >= 10 and sil[u] >= 0.9 and cov[u] <= 0.35:
+            trains.append(g["sample"].to_numpy().astype(np.int64))
+    out = _score(truth, trains)
+    out.update(wall_s=round(time.perf_counter() - t0, 2), candidates=len(sil))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--axes", default="snr,pool,similarity,length")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[401, 402])
+    ap.add_argument("--cbss", default="snr", help="axes on which muniverse's CBSS also runs (slow), comma-separated, or none")
+    ap.add_argument("--cbss-seeds", type=int, default=1, help="how many of the seeds CBSS runs on")
+    ap.add_argument("--simulator", choices=["own", "external"], default="own")
+    ap.add_argument("--muaps", default=None, help="the external simulator's MUAPs (.npz)")
+    ap.add_argument("--tag", default="", help="added to the cache keys (e.g. the code version)")
+    a = ap.parse_args(argv)
+    if a.simulator == "external" and not a.muaps:
+        ap.error("--simulator external needs --muaps FILE.npz")
+    cbss_axes = set() if a.cbss == "none" else set(a.cbss.split(","))
+    results = {"simulator": a.simulator, "load_1min_start": round(os.getloadavg()[0], 2), "axes": {}}
+    for axis in a.axes.split(","):
+        rows = []
+        for name, value in AXES[axis]:
+            cond = {**BASE, name: value}
+            for k, seed in enumerate(a.seeds):
+                key = f"{a.simulator}{a.tag}_{axis}_{name}{value:g}_s{seed}"
+
+                def make(cond=cond, seed=seed):
+                    if a.simulator == "own":
+                        return own_recording(cond, seed)
+                    return external_recording(cond, seed, a.muaps)
+
+                rec = None
+
+                def get(fn, rec_box=[None], make=make):  # noqa: B006 (one recording per condition)
+                    if rec_box[0] is None:
+                        rec_box[0] = make()
+                    return fn(*rec_box[0])
+
+                box = [None]
+                row = {"axis": axis, name: value, "seed": seed,
+                       "nmsctl": _cached(key + "_nmsctl", lambda: get(lambda e, t, m: run_nmsctl(e, t), box)),
+                       "upper_bound": _cached(key + "_ub", lambda: get(lambda e, t, m: run_upper_bound(e, t, m), box))}
+                if axis in cbss_axes and k < a.cbss_seeds:
+                    row["cbss"] = _cached(key + "_cbss", lambda: get(lambda e, t, m: run_cbss(e, t), box))
+                row["n_active"] = len(row["nmsctl"]["best_roa"]) if "best_roa" in row["nmsctl"] else None
+                del rec
+                rows.append(row)
+                n, u = row["nmsctl"], row["upper_bound"]
+                c = row.get("cbss")
+                print(f"{axis:10s} {name}={value:<6g} seed {seed}: active {row['n_active']}, nmsctl sens "
+                      f"{n['sensitivity']:.2f} prec {n['precision'] if n['precision'] is None else round(n['precision'], 2)} "
+                      f"({n['n_accepted']} acc, {n['wall_s']} s) | upper bound {u['sensitivity']:.2f}"
+                      + (f" | CBSS sens {c['sensitivity']:.2f} prec {c['precision']} ({c['wall_s']} s)" if c else ""),
+                      flush=True)
+        results["axes"][axis] = rows
+    results["load_1min_end"] = round(os.getloadavg()[0], 2)
+    print(json.dumps(results))
+    return results
+
+
+if __name__ == "__main__":
+    main()

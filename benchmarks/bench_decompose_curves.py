@@ -159,6 +159,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="+", default=[401, 402])
     ap.add_argument("--cbss", default="snr", help="axes on which muniverse's CBSS also runs (slow), comma-separated, or none")
     ap.add_argument("--cbss-seeds", type=int, default=1, help="how many of the seeds CBSS runs on")
+    ap.add_argument("--cbss-snr", type=float, nargs="*", default=[], help="only at these SNRs (default: all)")
+    ap.add_argument("--seeds-for", default="snr", help="axes that run every seed; the others run the first only")
     ap.add_argument("--simulator", choices=["own", "external"], default="own")
     ap.add_argument("--muaps", default=None, help="the external simulator's MUAPs (.npz)")
     ap.add_argument("--tag", default="", help="added to the cache keys (e.g. the code version)")
@@ -171,8 +173,11 @@ def main(argv=None):
         rows = []
         for name, value in AXES[axis]:
             cond = {**BASE, name: value}
-            for k, seed in enumerate(a.seeds):
-                key = f"{a.simulator}{a.tag}_{axis}_{name}{value:g}_s{seed}"
+            seeds = a.seeds if axis in a.seeds_for.split(",") else a.seeds[:1]
+            for k, seed in enumerate(seeds):
+                # one key per condition (the base point is shared by every axis)
+                key = (f"{a.simulator}{a.tag}_snr{cond['snr']:g}_n{cond['n_units']:g}_lat{cond['lateral_spread']:g}"
+                       f"_d{cond['duration']:g}_s{seed}")
 
                 def make(cond=cond, seed=seed):
                     if a.simulator == "own":
@@ -190,7 +195,7 @@ def main(argv=None):
                 row = {"axis": axis, name: value, "seed": seed,
                        "nmsctl": _cached(key + "_nmsctl", lambda: get(lambda e, t, m: run_nmsctl(e, t), box)),
                        "upper_bound": _cached(key + "_ub", lambda: get(lambda e, t, m: run_upper_bound(e, t, m), box))}
-                if axis in cbss_axes and k < a.cbss_seeds:
+                if axis in cbss_axes and k < a.cbss_seeds and (not a.cbss_snr or cond["snr"] in a.cbss_snr):
                     row["cbss"] = _cached(key + "_cbss", lambda: get(lambda e, t, m: run_cbss(e, t), box))
                 row["n_active"] = len(row["nmsctl"]["best_roa"]) if "best_roa" in row["nmsctl"] else None
                 del rec

@@ -45,13 +45,25 @@ def main():
                                            electrode_radius__mm=2.5 * pq.mm)
     emg = simulator.SurfaceEMG(muscle_model=muscle, electrode_arrays=[grid], sampling_frequency__Hz=2048.0 * pq.Hz,
                                sampling_points_in_t_and_z_domains=a.tz)
-    block = emg.simulate_muaps(n_jobs=1, verbose=False, use_gpu=False)
-    print(type(block), time.perf_counter() - t0)
-    np.save(a.output + ".raw.npy", np.array([0]))
-    import pickle
+    block = emg.simulate_muaps(n_jobs=1, verbose=True, use_gpu=False)
+    from scipy.signal import resample_poly
 
-    with open(a.output + ".pkl", "wb") as fh:
-        pickle.dump({"block": block, "thr": np.asarray(thr)}, fh)
+    muaps = []
+    for seg in block.groups[0].segments:
+        sig = seg.analogsignals[0]
+        arr = np.asarray(sig.magnitude, dtype=np.float64)  # (time, 8, 8) or (time, 64)
+        arr = arr.reshape(arr.shape[0], -1).T  # channels x time
+        fs_m = float(sig.sampling_rate.rescale("Hz").magnitude)
+        up, down = 2048, int(round(fs_m))
+        g = np.gcd(up, down)
+        muaps.append(resample_poly(arr, up // g, down // g, axis=1))
+    n_t = min(m.shape[1] for m in muaps)
+    muaps = np.stack([m[:, :n_t] for m in muaps]) * 1000.0  # mV -> uV
+    # centre the window on the discharge so that nmsctl's recording builder (onset = middle) keeps all of it
+    muaps = np.concatenate([np.zeros_like(muaps), muaps], axis=2)
+    np.savez(a.output, muaps=muaps.astype(np.float32), thresholds=np.asarray(thr, dtype=np.float64),
+             params=np.array([a.seed, a.units, a.radius, a.fat, a.tz, a.density]))
+    print(f"{muaps.shape} MUAPs in {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,8 @@
 Each pair: the same motor units (``units_seed``) recorded twice with different discharges and
 noise (``seed``, ``noise_seed``), the second grid moved by 0 or 1 electrode along or
 across the fibres (or both), at 20 or 10 dB. Both recordings are decomposed with the
-defaults; a decoded unit is identified with the true unit it matches at RoA >= 0.9 in its own
-recording. A tracked pair is correct when both of its units are the same true unit. Matching
+defaults; a decoded unit is identified with the true unit it agrees with best in its own
+recording (when at RoA >= 0.5). A tracked pair is correct when both of its units are the same true unit. Matching
 sensitivity = correct pairs / true units decoded in both recordings; precision = correct pairs
 / pairs reported. Last line: one JSON object.
 """
@@ -32,7 +32,7 @@ def decode(units_seed, snr, offset, session):
     """Decomposition of one session; returns (templates, layout, identities, n_units)."""
     from nmsctl.decomposition import Decomposer, match_units
 
-    key = CACHE / f"track_{units_seed}_{snr:g}_{offset[0]:g}_{offset[1]:g}_{session}.npz"
+    key = CACHE / f"track2_{units_seed}_{snr:g}_{offset[0]:g}_{offset[1]:g}_{session}.npz"
     if key.is_file():
         z = np.load(key)
         return z["templates"], z["layout"], z["ident"]
@@ -41,12 +41,14 @@ def decode(units_seed, snr, offset, session):
                          grid_offset_mm=(offset[0] * IED, offset[1] * IED) if session else (0.0, 0.0))
     d = Decomposer(n_threads=1).fit(sim.emg, sim.fs)
     truth = [sim.discharges[i] for i in range(len(sim.discharges))]
+    # identity of a decoded unit: the true unit it agrees with best, when at RoA >= 0.5 (a unit
+    # decoded less accurately in one session is still the same unit for tracking); -1 otherwise
     ident = np.full(len(d.units_), -1)
     if d.units_:
         _, mat = match_units(truth, d.discharges_, sim.fs)
         for j in range(mat.shape[1]):
             i = int(np.argmax(mat[:, j]))
-            if mat[i, j] >= 0.9:
+            if mat[i, j] >= 0.5:
                 ident[j] = i
     CACHE.mkdir(parents=True, exist_ok=True)
     np.savez(key, templates=d.templates_, layout=sim.grid.layout, ident=ident)

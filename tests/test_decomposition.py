@@ -234,7 +234,7 @@ def test_decomposer_finds_true_units(small_sim, small_fit):
     assert len(d.units_) >= 10
     assert np.mean(mat.max(axis=0) >= 0.9) >= 0.9  # accepted units are real
     for u in d.units_:
-        assert u.sil >= 0.9 and len(u.discharges) >= 10 and np.all(np.diff(u.discharges) > 0)
+        assert d.accepts(u.sil, u.cov_isi) and len(u.discharges) >= 10 and np.all(np.diff(u.discharges) > 0)
     assert d.sources_.shape == (len(d.units_), small_sim.n_samples) and d.sources_.dtype == np.float32
     assert d.templates_.shape[:2] == (len(d.units_), 64)
     assert d.filters_.shape == (64 * d.extension_factor_, len(d.units_))
@@ -321,7 +321,7 @@ def test_contrasts_and_deflations_run(small_sim):
         d = Decomposer(contrast=contrast, deflation=deflation, max_sources=16, batch_size=8, **ONE).fit(emg, small_sim.fs)
         assert d.n_candidates_ <= 16
     d = Decomposer(deflation="delays", deflation_lags=2, max_sources=16, **ONE).fit(emg, small_sim.fs)
-    assert all(u.sil >= 0.9 for u in d.units_)
+    assert all(d.accepts(u.sil, u.cov_isi) for u in d.units_)
 
 
 def test_blas_threads_context_restores_the_count():

@@ -32,4 +32,4 @@ def test_sensitivity_and_precision(seed, snr):
     min_found, min_precision = PINNED[seed, snr]
     assert found >= min_found
     assert precision >= min_precision
-    assert all(u.sil >= 0.9 for u in d.units_)
+    assert all(d.accepts(u.sil, u.cov_isi) for u in d.units_)

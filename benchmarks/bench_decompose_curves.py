@@ -132,7 +132,7 @@ def run_upper_bound(emg, truth, muaps):
     spikes, _, scores = UpperBoundCBSS(verbose=False).fit_predict(np.ascontiguousarray(emg.T, dtype=np.float64),
                                                                  np.asarray(muaps, dtype=np.float64), FS)
     trains = [spikes.loc[spikes.unit_id == i, "sample"].to_numpy().astype(np.int64) for i in range(len(muaps))]
-    sens = [_score([t], [tr])["sensitivity"] if len(tr) else 0.0 for t, tr in zip(truth, trains)]
+    sens = [_score([t], [tr])["sensitivity"] if len(tr) else 0.0 for t, tr in zip(truth, trains, strict=True)]
     return {"sensitivity": round(float(np.mean(sens)), 4), "wall_s": round(time.perf_counter() - t0, 2),
             "sil": [round(float(v), 3) for v in scores["sil"]]}
 
@@ -151,6 +151,49 @@ def run_cbss(emg, truth):
     out = _score(truth, trains)
     out.update(wall_s=round(time.perf_counter() - t0, 2), candidates=len(sil))
     return out
+
+
+class _Lazy:
+    """A recording made on first use (not at all when every result of its condition is cached)."""
+
+    def __init__(self, fn, *args):
+        self.fn, self.args, self.value = fn, args, None
+
+    def __call__(self):
+        if self.value is None:
+            self.value = self.fn(*self.args)
+        return self.value
+
+
+def _mean(values):
+    v = [x for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def _fmt(x, nd=2):
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def _markdown(results):
+    """One Markdown table per axis: means over the seeds of each point."""
+    names = {"snr": ("snr", "SNR (dB)"), "pool": ("n_units", "pool (units)"),
+             "similarity": ("lateral_spread", "lateral spread"), "length": ("duration", "length (s)")}
+    for axis, rows in results["axes"].items():
+        key, label = names[axis]
+        print(f"\n{results['simulator']} simulator, {label}:\n")
+        print(f"| {label} | active | seeds | nmsctl sensitivity | nmsctl precision | nmsctl median RoA | "
+              "upper bound sensitivity | CBSS sensitivity | CBSS precision | nmsctl s | CBSS s |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        for value in dict.fromkeys(r[key] for r in rows):
+            rs = [r for r in rows if r[key] == value]
+            cb = [r["cbss"] for r in rs if "cbss" in r]
+            print(f"| {value:g} | {_fmt(_mean([r['n_active'] for r in rs]), 0)} | {len(rs)} | "
+                  f"{_fmt(_mean([r['nmsctl']['sensitivity'] for r in rs]))} | "
+                  f"{_fmt(_mean([r['nmsctl']['precision'] for r in rs]))} | "
+                  f"{_fmt(_mean([r['nmsctl'].get('median_roa_found') for r in rs]), 3)} | "
+                  f"{_fmt(_mean([r['upper_bound']['sensitivity'] for r in rs]))} | "
+                  f"{_fmt(_mean([c['sensitivity'] for c in cb]))} | {_fmt(_mean([c['precision'] for c in cb]))} | "
+                  f"{_fmt(_mean([r['nmsctl']['wall_s'] for r in rs]), 0)} | {_fmt(_mean([c['wall_s'] for c in cb]), 0)} |")
 
 
 def main(argv=None):
@@ -179,26 +222,14 @@ def main(argv=None):
                 key = (f"{a.simulator}{a.tag}_snr{cond['snr']:g}_n{cond['n_units']:g}_lat{cond['lateral_spread']:g}"
                        f"_d{cond['duration']:g}_s{seed}")
 
-                def make(cond=cond, seed=seed):
-                    if a.simulator == "own":
-                        return own_recording(cond, seed)
-                    return external_recording(cond, seed, a.muaps)
-
-                rec = None
-
-                def get(fn, rec_box=[None], make=make):  # noqa: B006 (one recording per condition)
-                    if rec_box[0] is None:
-                        rec_box[0] = make()
-                    return fn(*rec_box[0])
-
-                box = [None]
+                rec = _Lazy(own_recording, cond, seed) if a.simulator == "own" else \
+                    _Lazy(external_recording, cond, seed, a.muaps)
                 row = {"axis": axis, name: value, "seed": seed,
-                       "nmsctl": _cached(key + "_nmsctl", lambda: get(lambda e, t, m: run_nmsctl(e, t), box)),
-                       "upper_bound": _cached(key + "_ub", lambda: get(lambda e, t, m: run_upper_bound(e, t, m), box))}
+                       "nmsctl": _cached(key + "_nmsctl", lambda r=rec: run_nmsctl(*r()[:2])),
+                       "upper_bound": _cached(key + "_ub", lambda r=rec: run_upper_bound(*r()))}
                 if axis in cbss_axes and k < a.cbss_seeds and (not a.cbss_snr or cond["snr"] in a.cbss_snr):
-                    row["cbss"] = _cached(key + "_cbss", lambda: get(lambda e, t, m: run_cbss(e, t), box))
+                    row["cbss"] = _cached(key + "_cbss", lambda r=rec: run_cbss(*r()[:2]))
                 row["n_active"] = len(row["nmsctl"]["best_roa"]) if "best_roa" in row["nmsctl"] else None
-                del rec
                 rows.append(row)
                 n, u = row["nmsctl"], row["upper_bound"]
                 c = row.get("cbss")
@@ -209,6 +240,7 @@ def main(argv=None):
                       flush=True)
         results["axes"][axis] = rows
     results["load_1min_end"] = round(os.getloadavg()[0], 2)
+    _markdown(results)
     print(json.dumps(results))
     return results
 

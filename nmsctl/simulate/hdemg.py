@@ -222,9 +222,6 @@ def muap_templates(grid: GridLayout, n_channels: int, fs: float, rng, n_units: i
     iz = rng.normal(0.0, 0.12 * length, n_units)
     cv = np.clip(rng.normal(cv_mean, cv_sd, n_units), 2.5, 6.0)
     half = rng.uniform(*fibre_half_length_mm, (n_units, 2))
-    # the electrodes move, the muscle stays: applied after the units are placed
-    along = along + float(grid_offset_mm[0])
-    across = across + float(grid_offset_mm[1])
     dt = 1.0 / (fs * oversample)
     pre = int(round(-window_s[0] * fs))  # template samples before the discharge
     n_t = int(round((window_s[1] - window_s[0]) * fs))
@@ -233,7 +230,9 @@ def muap_templates(grid: GridLayout, n_channels: int, fs: float, rng, n_units: i
     out = np.zeros((n_units, n_channels, len(t)))
     amp = np.asarray(amplitude_uv, dtype=np.float64)
     ok = np.isfinite(along)
-    for i in range(n_units):
+    moved = bool(grid_offset_mm[0] or grid_offset_mm[1])
+
+    def potentials(i, along, across):
         v = cv[i] * 1000.0  # mm/s
         r = np.sqrt(depth[i] ** 2 + (across - lateral[i]) ** 2 + spread_mm ** 2)  # (n_ch,)
         phi = np.zeros((n_channels, len(t)))
@@ -252,7 +251,15 @@ def muap_templates(grid: GridLayout, n_channels: int, fs: float, rng, n_units: i
         atten = (spread_mm / np.sqrt(depth[i] ** 2 + spread_mm ** 2)) * (spread_mm / r) ** 1.0
         phi *= atten[:, None]
         phi[~ok] = 0.0
+        return phi
+
+    for i in range(n_units):
+        phi = potentials(i, along, across)
+        # the amplitude is set on the grid in its reference place; a moved grid (the electrodes
+        # move, the muscle stays) sees the same unit with the same scale
         peak = np.max(np.abs(phi))
+        if moved:
+            phi = potentials(i, along + float(grid_offset_mm[0]), across + float(grid_offset_mm[1]))
         out[i] = amp[i] * phi / peak if peak > 0 else 0.0
     return out, onset, {"depth_mm": depth, "lateral_mm": lateral, "iz_mm": iz, "cv_m_s": cv}
 

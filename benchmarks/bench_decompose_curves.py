@@ -207,6 +207,7 @@ def main(argv=None):
     ap.add_argument("--simulator", choices=["own", "external"], default="own")
     ap.add_argument("--muaps", default=None, help="the external simulator's MUAPs (.npz)")
     ap.add_argument("--tag", default="", help="added to the cache keys (e.g. the code version)")
+    ap.add_argument("--no-upper-bound", action="store_true", help="nmsctl only (e.g. another commit, --tag)")
     a = ap.parse_args(argv)
     if a.simulator == "external" and not a.muaps:
         ap.error("--simulator external needs --muaps FILE.npz")
@@ -226,7 +227,8 @@ def main(argv=None):
                     _Lazy(external_recording, cond, seed, a.muaps)
                 row = {"axis": axis, name: value, "seed": seed,
                        "nmsctl": _cached(key + "_nmsctl", lambda r=rec: run_nmsctl(*r()[:2])),
-                       "upper_bound": _cached(key + "_ub", lambda r=rec: run_upper_bound(*r()))}
+                       "upper_bound": {"sensitivity": None} if a.no_upper_bound else
+                       _cached(key + "_ub", lambda r=rec: run_upper_bound(*r()))}
                 if axis in cbss_axes and k < a.cbss_seeds and (not a.cbss_snr or cond["snr"] in a.cbss_snr):
                     row["cbss"] = _cached(key + "_cbss", lambda r=rec: run_cbss(*r()[:2]))
                 row["n_active"] = len(row["nmsctl"]["best_roa"]) if "best_roa" in row["nmsctl"] else None
@@ -235,7 +237,7 @@ def main(argv=None):
                 c = row.get("cbss")
                 print(f"{axis:10s} {name}={value:<6g} seed {seed}: active {row['n_active']}, nmsctl sens "
                       f"{n['sensitivity']:.2f} prec {n['precision'] if n['precision'] is None else round(n['precision'], 2)} "
-                      f"({n['n_accepted']} acc, {n['wall_s']} s) | upper bound {u['sensitivity']:.2f}"
+                      f"({n['n_accepted']} acc, {n['wall_s']} s) | upper bound {_fmt(u['sensitivity'])}"
                       + (f" | CBSS sens {c['sensitivity']:.2f} prec {c['precision']} ({c['wall_s']} s)" if c else ""),
                       flush=True)
         results["axes"][axis] = rows

@@ -67,27 +67,29 @@ def main():
         ta, la, ia = decode(units_seed, snr, off, 0)
         tb, lb, ib = decode(units_seed, snr, off, 1)
         ga, gb = grid_templates(ta, la), grid_templates(tb, lb)
-        sim, _, shift = similarity_matrix(ga, gb, max_shift=1, max_lag=20)
         both = set(ia[ia >= 0]) & set(ib[ib >= 0])
-        for thr in (0.7, 0.8, 0.9):
+        for thr, common in ((0.7, True), (0.8, True), (0.9, True), (0.8, False)):
+            sim, _, _ = similarity_matrix(ga, gb, max_shift=1, max_lag=20, common_shift=common)
             pairs = match_by_similarity(sim, thr)
             correct = sum(1 for i, j in pairs if ia[i] >= 0 and ia[i] == ib[j])
             # pairs whose units are both unidentified (not at RoA >= 0.9 with any true unit) are not judged
             judged = [(i, j) for i, j in pairs if ia[i] >= 0 or ib[j] >= 0]
             rows.append({"units_seed": units_seed, "snr": snr, "offset_electrodes": list(off), "threshold": thr,
+                         "shift": "common" if common else "per pair",
                          "units_a": len(ia), "units_b": len(ib), "true_in_both": len(both), "pairs": len(pairs),
                          "judged": len(judged), "correct": correct,
                          "sensitivity": correct / len(both) if both else float("nan"),
                          "precision": correct / len(judged) if judged else float("nan")})
             r = rows[-1]
-            print(f"{units_seed} {snr:4.0f} dB offset {off} thr {thr}: {r['units_a']}/{r['units_b']} units, "
+            print(f"{units_seed} {snr:4.0f} dB offset {off} thr {thr} {r['shift']}: "
+                  f"{r['units_a']}/{r['units_b']} units, "
                   f"{r['true_in_both']} true in both, {r['pairs']} pairs, {correct} correct -> sensitivity "
                   f"{r['sensitivity']:.2f} precision {r['precision']:.2f}", flush=True)
     summary = {}
-    for thr in (0.7, 0.8, 0.9):
-        rs = [r for r in rows if r["threshold"] == thr]
+    for thr, shift in ((0.7, "common"), (0.8, "common"), (0.9, "common"), (0.8, "per pair")):
+        rs = [r for r in rows if r["threshold"] == thr and r["shift"] == shift]
         c, b, j = (sum(r[k] for r in rs) for k in ("correct", "true_in_both", "judged"))
-        summary[str(thr)] = {"sensitivity": c / b, "precision": c / j if j else float("nan"), "correct": c,
+        summary[f"{thr} {shift}"] = {"sensitivity": c / b, "precision": c / j if j else float("nan"), "correct": c,
                              "true_in_both": b, "judged": j}
     print(json.dumps({"rows": rows, "summary": summary}))
 

@@ -222,15 +222,16 @@ def main(argv=None):
                 # one key per condition (the base point is shared by every axis)
                 key = (f"{a.simulator}{a.tag}_snr{cond['snr']:g}_n{cond['n_units']:g}_lat{cond['lateral_spread']:g}"
                        f"_d{cond['duration']:g}_s{seed}")
+                peer_key = key.replace(a.tag, "", 1) if a.tag else key  # the peers do not depend on nmsctl's code
 
                 rec = _Lazy(own_recording, cond, seed) if a.simulator == "own" else \
                     _Lazy(external_recording, cond, seed, a.muaps)
                 row = {"axis": axis, name: value, "seed": seed,
                        "nmsctl": _cached(key + "_nmsctl", lambda r=rec: run_nmsctl(*r()[:2])),
                        "upper_bound": {"sensitivity": None} if a.no_upper_bound else
-                       _cached(key + "_ub", lambda r=rec: run_upper_bound(*r()))}
+                       _cached(peer_key + "_ub", lambda r=rec: run_upper_bound(*r()))}
                 if axis in cbss_axes and k < a.cbss_seeds and (not a.cbss_snr or cond["snr"] in a.cbss_snr):
-                    row["cbss"] = _cached(key + "_cbss", lambda r=rec: run_cbss(*r()[:2]))
+                    row["cbss"] = _cached(peer_key + "_cbss", lambda r=rec: run_cbss(*r()[:2]))
                 row["n_active"] = len(row["nmsctl"]["best_roa"]) if "best_roa" in row["nmsctl"] else None
                 rows.append(row)
                 n, u = row["nmsctl"], row["upper_bound"]

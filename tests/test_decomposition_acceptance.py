@@ -18,7 +18,13 @@ from nmsctl.errors import InputError
     (0.87, float("inf"), False),  # fewer than three intervals: no regularity to speak of
 ])
 def test_acceptance_rule(sil, cov, accepted):
-    assert Decomposer().accepts(sil, cov) is accepted
+    # the rule with its lower bound switched on (the default 0.9 leaves it off)
+    assert Decomposer(sil_threshold_regular=0.85).accepts(sil, cov) is accepted
+
+
+def test_the_default_accepts_sil_0_9_only():
+    d = Decomposer()
+    assert d.accepts(0.9, 5.0) and not d.accepts(0.899, 0.1)
 
 
 def test_acceptance_rule_follows_its_parameters():
@@ -28,7 +34,7 @@ def test_acceptance_rule_follows_its_parameters():
 
 def test_defaults_of_the_rule():
     assert (DEFAULTS["sil_threshold"], DEFAULTS["sil_threshold_regular"], DEFAULTS["max_cov_regular"],
-            DEFAULTS["search_sil_threshold"]) == (0.9, 0.85, 0.4, 0.8)
+            DEFAULTS["search_sil_threshold"]) == (0.9, 0.9, 0.4, 0.9)
 
 
 @pytest.mark.parametrize("kwargs, needle", [

@@ -106,7 +106,7 @@ def test_units_csv_and_cst(decomposed):
     assert list(u.columns) == ["muscle", "unit", "n_discharges", "sil", "pnr", "mean_rate_hz", "cov_isi", "grid",
                                "duplicate_of"]
     assert u.duplicate_of.isna().all()  # one grid per muscle: nothing to compare
-    assert ((u.sil >= 0.9) | ((u.sil >= 0.85) & (u.cov_isi <= 0.4))).all() and (u.n_discharges >= 10).all()
+    assert (u.sil >= 0.9).all() and (u.n_discharges >= 10).all()
     d = pd.read_csv(out / "discharges.csv", comment="#")
     assert u.n_discharges.sum() == len(d)
     # grids cropped differently share the file's time axis

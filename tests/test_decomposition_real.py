@@ -22,12 +22,10 @@ from test_io_emg import openhdemg_testfile
 from nmsctl.decomposition import match_units
 from nmsctl.io.emg import read_emg
 
-# Measured RoA of the best-matching unit per reference unit: 0.817, 1.000, 0.902, 0.950, 0.960
-# (20 units; before issue 23's acceptance change 0.817, 1.000, 0.980, 0.950, 0.963 with 16 units:
-# unit 2 is now first found by a candidate of SIL 0.8-0.9, whose final re-estimate agrees less).
-# Reference unit 0 is irregular (its own SIL is 0.88); the issue's target of 0.85 is not met
-# for it: it is pinned at what is achieved.
-MIN_ROA = [0.80, 0.97, 0.88, 0.93, 0.94]
+# Measured RoA of the best-matching unit per reference unit: 0.817, 1.000, 0.980, 0.950, 0.963
+# (16 units). Reference unit 0 is irregular (its own SIL is 0.88); the issue's target of 0.85 is
+# not met for it: it is pinned at what is achieved.
+MIN_ROA = [0.80, 0.97, 0.95, 0.93, 0.94]
 
 
 @pytest.mark.slow
@@ -45,8 +43,7 @@ def test_real_recording_end_to_end(tmp_path):
     for got, want in zip(roas, MIN_ROA):
         assert got >= want
     units = pd.read_csv(tmp_path / "out" / "units.csv", comment="#")
-    # the acceptance rule: SIL >= 0.9, or SIL >= 0.85 with regular discharges
-    assert ((units.sil >= 0.9) | ((units.sil >= 0.85) & (units.cov_isi <= 0.4))).all()
+    assert (units.sil >= 0.9).all()  # the default acceptance
     assert len(est) >= 14  # at least as many as MUedit reports on this recording
     extra = len(est) - 5
     assert extra >= 6  # more units than the reference has, all with SIL >= 0.9

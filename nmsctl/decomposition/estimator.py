@@ -186,14 +186,16 @@ class Decomposer:
         Acceptance threshold on SIL (default 0.9).
     sil_threshold_regular, max_cov_regular : float
         A unit below ``sil_threshold`` is still accepted when its SIL is at least
-        ``sil_threshold_regular`` (default 0.85) and its discharges are regular: coefficient of
-        variation of the inter-discharge intervals (< 0.5 s) at most ``max_cov_regular``
-        (default 0.4). Small units whose peaks vary with the activity of others reach
-        SIL 0.85-0.9 with accurate discharges; noise sources at those SILs are irregular.
+        ``sil_threshold_regular`` and its discharges are regular: coefficient of variation of
+        the inter-discharge intervals (< 0.5 s) at most ``max_cov_regular`` (default 0.4). The
+        default ``sil_threshold_regular`` = 0.9 = ``sil_threshold`` leaves this off: 0.85 found
+        more units on nmsctl's simulator but fewer, and more false ones, on another (see
+        docs/decompose.md).
     search_sil_threshold : float
-        During the search a candidate with this SIL or more (default 0.8) is kept and peeled
-        off, so that later candidates look for other units; which of them are units is decided
-        by the acceptance above, after the final re-estimation.
+        During the search a candidate with this SIL or more (default 0.9; never above
+        ``sil_threshold``) is kept and peeled off, so that later candidates look for other
+        units; which of them are units is decided by the acceptance above, after the final
+        re-estimation.
     min_discharges : int
         Sources with fewer discharges are rejected.
     duplicate_roa : float

@@ -431,9 +431,9 @@ TEMPLATE = """<?xml version="1.0" encoding="UTF-8"?>
     <refineIterations>10</refineIterations> <!-- CKC refinement steps (while regularity improves) -->
     <minDistance>0.02</minDistance>       <!-- s between discharges at least -->
     <silThreshold>0.9</silThreshold>      <!-- accept sources with SIL >= this -->
-    <silThresholdRegular>0.85</silThresholdRegular> <!-- ... or with SIL >= this and regular discharges: -->
+    <silThresholdRegular>0.9</silThresholdRegular> <!-- ... or with SIL >= this and regular discharges: -->
     <maxCovRegular>0.4</maxCovRegular>    <!-- CoV of the intervals (< 0.5 s) <= this -->
-    <searchSilThreshold>0.8</searchSilThreshold> <!-- candidates peeled off during the search -->
+    <searchSilThreshold>0.9</searchSilThreshold> <!-- candidates peeled off during the search -->
     <minDischarges>10</minDischarges>
     <duplicateRoa>0.3</duplicateRoa>      <!-- units agreeing this much (at the best lag) are duplicates -->
     <duplicateTolerance>0.001</duplicateTolerance>   <!-- s -->

@@ -93,6 +93,7 @@ def case_real(threads):
         "reference": per_unit, "all_reference_found_roa_ge_0.85": all(u["roa"] >= 0.85 for u in per_unit),
         "min_roa": min(u["roa"] for u in per_unit),
         "extra_units": len(extra), "extra_sil": [round(d.units_[j].sil, 3) for j in extra],
+        "sil_all": sorted(round(u.sil, 3) for u in d.units_), "reference_matched_sil": [round(d.units_[j].sil, 3) for j, _ in pairs],
         "extra_pnr_db": [round(d.units_[j].pnr, 1) for j in extra],
         "extra_max_roa_to_reference": [round(float(mat[:, j].max()), 3) for j in extra],
     }

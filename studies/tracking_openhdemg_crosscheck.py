@@ -7,7 +7,9 @@ second half, two "trials" of the same muscle with the same motor units (the ramp
 ramp down of one contraction). Each half is decomposed by ``nmsctl decompose``; the two results
 are tracked by ``nmsctl analyze track`` and, on the openhdemg JSON files the decompositions
 wrote, by openhdemg's ``tracking`` (single differential, 2-D cross-correlation, threshold
-0.8, its defaults otherwise, no GUI). openhdemg needs seaborn and tkinter here (not nmsctl's
+0.8, its defaults otherwise, no GUI). Because both halves come from one recording, the
+decomposition of the whole recording tells which units are the same (their discharges agree
+within each half): both trackers' pairs are scored against that. openhdemg needs seaborn and tkinter here (not nmsctl's
 dependencies). Prints both tables, their agreement, and one JSON line.
 """
 from __future__ import annotations
@@ -96,7 +98,39 @@ def main():
     print(f"common {len(both)}, only nmsctl {sorted(p_ours - p_theirs)}, only openhdemg {sorted(p_theirs - p_ours)}")
     for p, xo, xt in zip(sorted(p_theirs), xcc_ours_at_theirs, xcc_theirs):
         print(f"  {p}: openhdemg XCC {xt:.3f}, nmsctl similarity {xo:.3f}")
-    out = {"units": [int(full.unit_a.max()) + 1, int(full.unit_b.max()) + 1],
+    # identities from the decomposition of the whole recording: a unit of a half is the unit of
+    # the whole whose discharges inside that half agree with it at RoA >= 0.8 (same recording,
+    # so the discharges can be compared); a tracked pair is correct when both halves' units are
+    # the same unit of the whole
+    from nmsctl.decomposition import match_units
+    from nmsctl.io.analysis_io import read_decomposition_dir
+
+    whole_dir = work / "whole_dec"
+    if not (whole_dir / "decomposition.h5").is_file():
+        f = work / "whole.h5"
+        write_emg_hdf5(f, rec.emg, rec.fs, grid=rec.grid, muscle="vastus_lateralis")
+        r = runner.invoke(cli, ["decompose", "--emg", str(f), "-o", str(whole_dir)])
+        assert r.exit_code == 0, r.output
+    whole = read_decomposition_dir(whole_dir)[0].discharges
+    ident = []
+    for k, (lo, hi) in enumerate(((0, half), (half, rec.n_samples))):
+        units = read_decomposition_dir(dirs[k])[0].discharges
+        part = [w[(w >= lo) & (w < hi)] - lo for w in whole]
+        _, mat = match_units(units, part, rec.fs)
+        ident.append([int(mat[i].argmax()) if mat[i].max() >= 0.8 else -1 for i in range(len(units))])
+    both = set(i for i in ident[0] if i >= 0) & set(i for i in ident[1] if i >= 0)
+
+    def judge(pairs):
+        correct = sum(1 for a, b in pairs if ident[0][a] >= 0 and ident[0][a] == ident[1][b])
+        judged = sum(1 for a, b in pairs if ident[0][a] >= 0 or ident[1][b] >= 0)
+        return {"pairs": len(pairs), "correct": correct, "judged": judged, "units_of_whole_in_both": len(both)}
+
+    scores = {"nmsctl": judge(p_ours), "openhdemg": judge(p_theirs)}
+    print(f"identities (unit of the whole recording) half 0: {ident[0]}, half 1: {ident[1]}")
+    print(f"units of the whole found in both halves: {len(both)}; nmsctl {scores['nmsctl']}, "
+          f"openhdemg {scores['openhdemg']}")
+    out = {"units": [int(full.unit_a.max()) + 1, int(full.unit_b.max()) + 1], "scores": scores,
+           "identities": ident,
            "nmsctl_pairs": sorted(map(list, p_ours)), "openhdemg_pairs": sorted(map(list, p_theirs)),
            "common": len(both), "nmsctl_s": round(t_ours, 2), "openhdemg_s": round(t_theirs, 2),
            "openhdemg_xcc": xcc_theirs, "nmsctl_similarity_at_openhdemg_pairs": xcc_ours_at_theirs,

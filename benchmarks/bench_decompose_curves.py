@@ -1,5 +1,7 @@
-"""Sensitivity, precision and RoA of ``nmsctl decompose`` against SNR, pool size, MUAP similarity
-and recording length, next to muniverse-emg's CBSS and its upper bound on the same signals.
+"""Accuracy curves of ``nmsctl decompose`` next to muniverse-emg's CBSS and upper bound.
+
+Sensitivity, precision and RoA against SNR, pool size, MUAP similarity and recording length, on
+the same signals for every decomposer.
 
     nice python benchmarks/bench_decompose_curves.py [--axes snr,pool,similarity,length]
         [--seeds 401 402] [--cbss snr] [--simulator own|external] [--muaps FILE.npz]
@@ -55,6 +57,7 @@ def _cached(key, fn):
 
 
 def own_recording(cond, seed):
+    """Our simulator in the condition: (EMG samples x channels, true discharges, true MUAPs)."""
     from nmsctl.simulate import simulate_hdemg
 
     sim = simulate_hdemg(cond["duration"], FS, grid="GR10MM0808", n_units=int(cond["n_units"]), level=cond["level"],
@@ -65,7 +68,7 @@ def own_recording(cond, seed):
 
 
 def external_recording(cond, seed, muap_file):
-    """Recording from another simulator's MUAPs, nmsctl's Fuglevand pool and band-limited noise."""
+    """Make a recording from another simulator's MUAPs, nmsctl's Fuglevand pool and band-limited noise."""
     from scipy.signal import butter, sosfiltfilt
 
     from nmsctl.simulate.hdemg import motor_neuron_pool, trapezoid
@@ -115,6 +118,7 @@ def _score(truth, trains):
 
 
 def run_nmsctl(emg, truth):
+    """Run nmsctl with its defaults (one BLAS thread) and score it."""
     from nmsctl.decomposition import Decomposer
 
     t0 = time.perf_counter()
@@ -126,6 +130,7 @@ def run_nmsctl(emg, truth):
 
 
 def run_upper_bound(emg, truth, muaps):
+    """Run muniverse's UpperBoundCBSS given the true MUAPs: the sensitivity of its filters."""
     from muniverse.algorithms.upperbound import UpperBoundCBSS
 
     t0 = time.perf_counter()
@@ -138,6 +143,7 @@ def run_upper_bound(emg, truth, muaps):
 
 
 def run_cbss(emg, truth):
+    """Run muniverse's FastIcaCBSS (defaults); its units by its own peel-off criterion, scored."""
     from muniverse.algorithms.cbss import FastIcaCBSS
 
     t0 = time.perf_counter()
@@ -197,6 +203,7 @@ def _markdown(results):
 
 
 def main(argv=None):
+    """Run the axes, print one line per case, the Markdown tables and the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--axes", default="snr,pool,similarity,length")
     ap.add_argument("--seeds", type=int, nargs="+", default=[401, 402])

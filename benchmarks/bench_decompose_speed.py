@@ -1,5 +1,6 @@
-"""Speed of ``nmsctl decompose`` as a ratio against another commit in the same run, and the peak
-memory of a 4-grid decomposition.
+"""Speed of ``nmsctl decompose`` against another commit in the same run, and peak memory.
+
+The speed is a ratio against a baseline commit; the memory that of a 4-grid decomposition.
 
     nice python benchmarks/bench_decompose_speed.py [--baseline REV] [--repeats 2] [--memory]
 
@@ -58,6 +59,7 @@ def _run_child(src_dir, threads):
 
 
 def speed(baseline, repeats, threads):
+    """Time the real recording by the baseline and this checkout, alternately."""
     tmp = Path(tempfile.mkdtemp(prefix="nmsctl_baseline_"))
     wt = tmp / "tree"
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(wt), baseline], check=True,
@@ -76,6 +78,7 @@ def speed(baseline, repeats, threads):
 
 
 def memory(threads):
+    """Peak memory of decomposing 4 simulated grids x 64 channels x 60 s in one setup."""
     tmp = Path(tempfile.mkdtemp(prefix="nmsctl_mem_"))
     grids = []
     for k in range(4):
@@ -98,6 +101,7 @@ def memory(threads):
 
 
 def main(argv=None):
+    """Run the cases and print the figures; the last line is JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="HEAD~1")
     ap.add_argument("--repeats", type=int, default=2)

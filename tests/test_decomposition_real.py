@@ -22,9 +22,9 @@ from test_io_emg import openhdemg_testfile
 from nmsctl.decomposition import match_units
 from nmsctl.io.emg import read_emg
 
-# Measured RoA of the best-matching unit per reference unit: 0.817, 1.000, 0.980, 0.950, 0.963.
-# Reference unit 0 is irregular (its own SIL is 0.88); the target of 0.85 is not met
-# for it: it is pinned at what is achieved.
+# Measured RoA of the best-matching unit per reference unit: 0.817, 1.000, 0.980, 0.950, 0.963
+# (16 units). Reference unit 0 is irregular (its own SIL is 0.88); the target of 0.85 is
+# not met for it: it is pinned at what is achieved.
 MIN_ROA = [0.80, 0.97, 0.95, 0.93, 0.94]
 
 
@@ -43,7 +43,8 @@ def test_real_recording_end_to_end(tmp_path):
     for got, want in zip(roas, MIN_ROA):
         assert got >= want
     units = pd.read_csv(tmp_path / "out" / "units.csv", comment="#")
-    assert (units.sil >= 0.9).all()
+    assert (units.sil >= 0.9).all()  # the default acceptance
+    assert len(est) >= 14  # at least as many as MUedit reports on this recording
     extra = len(est) - 5
     assert extra >= 6  # more units than the reference has, all with SIL >= 0.9
     with gzip.open(tmp_path / "out" / "vastus_lateralis_openhdemg.json", "rt") as fh:

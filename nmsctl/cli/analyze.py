@@ -70,7 +70,7 @@ def _unit_sets(decomposition, emg, reference):
 
 @click.group()
 def analyze():
-    """Analyses of decoded motor units (properties, coherence, synergies).
+    """Analyses of decoded motor units (properties, coherence, synergies, twitches, tracking).
 
     \b
     nmsctl analyze units DECOMP_DIR -o OUT        rates, CoV, thresholds, MUAPs, conduction velocity
@@ -79,6 +79,7 @@ def analyze():
     nmsctl analyze synergies DECOMP_DIR -o OUT    NMF of smoothed CSTs, modules by VAF
     nmsctl analyze twitch DECOMP_DIR --properties UNITS/unit_properties.csv -o OUT
                                                   motor-unit-specific twitch activation (mu_twitch.sto)
+    nmsctl analyze track DIR_A DIR_B ... -o OUT   the same units in several recordings (MUAP similarity)
     """
 
 

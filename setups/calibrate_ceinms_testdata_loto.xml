@@ -9,7 +9,7 @@
      trial predicted by a calibration on the other four. These choices won leave-one-trial-out
      comparisons (20 stiff-tendon variants, then 9 on the tendon, the activation form, the prior
      and the fibre length, then the c1/c2 range, then the velocity scale, then the force-velocity curve; README "Calibration that
-     generalises", tools/loto_variants.py); the
+     generalises", studies/loto_variants.py); the
      stiff tendon with prior 1 (the first default) predicted the knee and the ankle worse
      (0.450 vs 0.641 and 0.763 vs 0.822 over the five trials).
      calibrate_ceinms_testdata_alldofs.xml is the same on all four DOFs with a stiff tendon.
@@ -20,7 +20,7 @@
   <activation>exponential</activation>
   <!-- half of the force-velocity curve's deviation from 1 (round 8): with the full curve the
        predicted moments lead the recorded ones (the force follows the fibre velocity), on these
-       trials and on walk36/walk45 alike (tools/knee_lead_diagnosis.py); halving it predicted the
+       trials and on walk36/walk45 alike (studies/knee_lead_diagnosis.py); halving it predicted the
        held-out trials better (score 0.668 -> 0.731) -->
   <forceVelocityScale>0.5</forceVelocityScale>
   <resultsDirectory>../results/calibrate_ceinms_testdata_loto</resultsDirectory>
@@ -42,7 +42,7 @@
     <parameter name="tendonSlackLength" sharing="single"><relative lo="0.85" hi="1.15"/></parameter>
     <!-- one maximum contraction velocity and one damping coefficient for all MTUs (round 7): the
          held-out knee moment led the recorded one through the velocity-dependent force
-         (tools/knee_lead_diagnosis.py); calibrating the velocity scale within 5-20 l0/s
+         (studies/knee_lead_diagnosis.py); calibrating the velocity scale within 5-20 l0/s
          predicted better than CEINMS' fixed 10 l0/s and 0.1 -->
     <parameter name="maxContractionVelocity" sharing="global"><absolute lo="5" hi="20"/></parameter>
     <parameter name="damping" sharing="global"><absolute lo="0" hi="0.1"/></parameter>

@@ -3,7 +3,7 @@
 CEINMS' test trials are single stance phases: the cycle bootstrap refuses them, naming every
 trial's line. walk36 (8-18 s, 8 complete cycles) calibrated and resampled by cycles, walk45
 held out: the band's coverage of the recorded moment and its width are pinned (5 replicates;
-the README's table has 20, ``python tools/bootstrap_coverage.py 20 --case walk36 --over cycles``).
+the README's table has 20, ``python studies/bootstrap_coverage.py 20 --case walk36 --over cycles``).
 """
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_cycle_bootstrap_refuses_stance_only_trials():
 def test_cycle_bootstrap_band_on_held_out_walk():
     shared_path("gait-ceinms-rt", "walk36")
     shared_path("gait-ceinms-rt", "walk45")
-    sys.path.insert(0, str(REPO / "tools"))
+    sys.path.insert(0, str(REPO / "studies"))
     from bootstrap_coverage import run_case
 
     rec = run_case("walk36", 5, "cycles")

@@ -3,7 +3,7 @@
 The integer files are written byte by byte here (tests/c3d_files.py), so the expected values are
 computed from the stored integers independently of ezc3d; float files are written with the same
 writer and with ezc3d itself. The real-data test compares a Vicon Nexus C3D with Nexus' own CSV
-export (tools/c3d_crosscheck.py), and pins the table in docs/lab-data.md.
+export (studies/c3d_crosscheck.py), and pins the table in docs/lab-data.md.
 """
 from __future__ import annotations
 
@@ -285,7 +285,7 @@ def test_cycle_starts_from_c3d_events(tmp_path, rng):
 
 @pytest.fixture(scope="module")
 def crosscheck_tool():
-    spec = importlib.util.spec_from_file_location("c3d_crosscheck", REPO / "tools" / "c3d_crosscheck.py")
+    spec = importlib.util.spec_from_file_location("c3d_crosscheck", REPO / "studies" / "c3d_crosscheck.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -1,4 +1,4 @@
-"""tools/knee_ceiling.py on CEINMS' test trials (issue 9): the walking knee moment can be fitted
+"""studies/knee_ceiling.py on CEINMS' test trials (issue 9): the walking knee moment can be fitted
 but does not transfer from one fast walk to the other. Pins the figures quoted in the README and
 the closing note (slow: 18 small calibrations, about 10-20 s)."""
 from __future__ import annotations
@@ -14,8 +14,8 @@ from conftest import REPO, shared_path
 @pytest.fixture(scope="module")
 def lines():
     shared_path("gait-ceinms-testdata", "config", "subject.xml")
-    sys.path.insert(0, str(REPO / "tools"))
-    spec = importlib.util.spec_from_file_location("knee_ceiling", REPO / "tools" / "knee_ceiling.py")
+    sys.path.insert(0, str(REPO / "studies"))
+    spec = importlib.util.spec_from_file_location("knee_ceiling", REPO / "studies" / "knee_ceiling.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return {(d["variant"], d["case"], d["trial"]): d for d in mod.main()}
@@ -50,8 +50,8 @@ def test_the_two_walks_relate_knee_emg_to_moment_differently():
     per N·m of plantar-flexion moment changes by -5 % (-14 %): a per-subject parameter can carry the
     ankle from one walk to the other but not the knee."""
     shared_path("gait-ceinms-testdata", "FastWalking", "emg.txt")
-    spec = importlib.util.spec_from_file_location("knee_ceiling", REPO / "tools" / "knee_ceiling.py")
-    sys.path.insert(0, str(REPO / "tools"))
+    spec = importlib.util.spec_from_file_location("knee_ceiling", REPO / "studies" / "knee_ceiling.py")
+    sys.path.insert(0, str(REPO / "studies"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     a, b = (mod.emg_per_moment(t) for t in ("FastWalking", "FastWalking1"))

@@ -1,4 +1,4 @@
-"""tools/loto_variants.py: a declared round builds the setup it meant when it ran, whatever the
+"""studies/loto_variants.py: a declared round builds the setup it meant when it ran, whatever the
 shipped default became afterwards (needs ../shared/data; no calibration is run)."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from nmsctl.setup.model_xml import read_model
 
 @pytest.fixture(scope="module")
 def tool():
-    spec = importlib.util.spec_from_file_location("loto_variants", REPO / "tools" / "loto_variants.py")
+    spec = importlib.util.spec_from_file_location("loto_variants", REPO / "studies" / "loto_variants.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -1,9 +1,9 @@
 """Where the lead of the predicted knee moment on the recorded one comes from (issue 9).
 
-    python tools/knee_lead_diagnosis.py        # about 1 min; needs ../shared/data
+    python studies/knee_lead_diagnosis.py        # about 1 min; needs ../shared/data
 
 The default calibration's held-out knee moment leads the recorded one by 12-24 ms
-(tools/knee_heldout_diagnosis.py). Three diagnostics, none of which is used by the tool itself:
+(studies/knee_heldout_diagnosis.py). Three diagnostics, none of which is used by the tool itself:
 
 1. **CEINMS 0.9's own outputs** (``ceinms09-reference``, three subjects, five trials): the time
    shift within +/-100 ms of CEINMS' predicted knee/ankle torque that best matches the recorded

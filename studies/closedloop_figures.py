@@ -2,7 +2,7 @@
 far adjusted excitations moved from the recorded ones, peaks of synthesised excitations.
 
     nmsctl run setups/ceinms_testdata_hybrid.xml -o /tmp/hybrid
-    python tools/closedloop_figures.py /tmp/hybrid
+    python studies/closedloop_figures.py /tmp/hybrid
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
     pip download muniverse-emg==0.1.4 --no-deps -d /tmp/mu && unzip -q -o /tmp/mu/*.whl -d /tmp/mu/whl
     pip install scikit-learn          # muniverse's spike clustering uses sklearn's KMeans
-    python tools/compare_muniverse.py /tmp/mu/whl [--seconds 32.5]
+    python studies/compare_muniverse.py /tmp/mu/whl [--seconds 32.5]
 
 Only ``muniverse/algorithms/{core,cbss}.py`` and ``muniverse/evaluation/evaluate.py`` are loaded
 (under empty package objects): the package ``__init__`` pulls in pyedflib, torch and container

@@ -1,6 +1,6 @@
 """Where the plantar-flexor moment the imported gait2392 model predicts in swing on walk45 comes from.
 
-    python tools/passive_moments_walk45.py [MODEL ...]
+    python studies/passive_moments_walk45.py [MODEL ...]
 
 Default models: the uncalibrated import (models/gait2392_knee_ankle_r.xml) and, when present,
 the walk36 calibration's result (results/calibrate_gait_ceinms_rt_walk36/...). For each: swing

@@ -1,8 +1,8 @@
 """Leave-one-trial-out comparison of calibration variants on CEINMS' five test trials (the
 table "Defaults chosen by held-out prediction" in the README).
 
-    python tools/loto_variants.py                 # all 20 variants (about 20-40 min on 2 shared cores)
-    python tools/loto_variants.py '[{"prior": 1, "dofs": ["R_knee_fe", "R_ankle_fe"]}]'
+    python studies/loto_variants.py                 # all 20 variants (about 20-40 min on 2 shared cores)
+    python studies/loto_variants.py '[{"prior": 1, "dofs": ["R_knee_fe", "R_ankle_fe"]}]'
 
 Base: setups/calibrate_ceinms_testdata_alldofs.xml with c1, c2 and shape factor per MTU (as the
 comparison was run), then each variant's changes: ``prior`` (weight), ``dofs``, ``weights``
@@ -27,16 +27,16 @@ base setup's ``<forceVelocityScale>``, not multiplied onto it), ``damping0`` (tr
 for every MTU). One JSON line per variant: mean held-out knee/ankle R² over the
 walking-like trials and over all five, and per trial and DOF.
 
-    python tools/loto_variants.py --round2        # the issue-9 round (tendon, activation)
-    python tools/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
-    python tools/loto_variants.py --round4        # issue 9, one shared electromechanical delay
-    python tools/loto_variants.py --round5        # issue 9, one delay per strength group
-    python tools/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
-    python tools/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
-    python tools/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
-    python tools/loto_variants.py --round9        # issue 9, the prior weight again, with the round-8 model
-    python tools/loto_variants.py --round10       # issue 9, the tendon slack length's range
-    python tools/loto_variants.py --round11       # issue 9, tendon slack lengths of the ankle's MTUs only
+    python studies/loto_variants.py --round2        # the issue-9 round (tendon, activation)
+    python studies/loto_variants.py --round3        # issue 9, elastic-tendon follow-ups
+    python studies/loto_variants.py --round4        # issue 9, one shared electromechanical delay
+    python studies/loto_variants.py --round5        # issue 9, one delay per strength group
+    python studies/loto_variants.py --round6        # issue 9, c1/c2 range containing the start values
+    python studies/loto_variants.py --round7        # issue 9, the force-velocity scale (max contraction velocity)
+    python studies/loto_variants.py --round8        # issue 9, a weaker or no force-velocity effect (fixed)
+    python studies/loto_variants.py --round9        # issue 9, the prior weight again, with the round-8 model
+    python studies/loto_variants.py --round10       # issue 9, the tendon slack length's range
+    python studies/loto_variants.py --round11       # issue 9, tendon slack lengths of the ankle's MTUs only
 
 Criterion of the issue-9 round, declared before it was run: the score of a variant is the mean
 of its ten held-out knee and ankle R² over all five trials; a variant replaces the default only
@@ -145,7 +145,7 @@ ROUND6 = as_before([
     {"base": "loto", "tendon": "elastic", "prior": 10, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
     {"base": "loto", "tendon": "stiff", "prior": 1, "bounds": {"c1": [-0.995, -0.05], "c2": [-0.995, -0.05]}},
 ], BEFORE_ROUND7)
-#: issue 9, seventh round (declared before running, after tools/knee_lead_diagnosis.py found that
+#: issue 9, seventh round (declared before running, after studies/knee_lead_diagnosis.py found that
 #: the predicted knee moment's lead on the recorded one comes from the velocity-dependent force
 #: (force-velocity and damping), not from excitation timing: delaying the MTU lengths by 20 ms
 #: lifts the uncalibrated knee on every trial, delaying the excitations does not, and with a flat

@@ -1,6 +1,6 @@
 """How well can the model represent and transfer the walking knee moment at all? (issue 9)
 
-    python tools/knee_ceiling.py          # about 20-40 s on 2 cores
+    python studies/knee_ceiling.py          # about 20-40 s on 2 cores
 
 The held-out walking knee R² of the default calibration stays near 0.55 (target 0.7). This tool
 separates the two explanations — the model cannot *represent* the walking knee moment, or what
@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
+sys.path.insert(0, str(REPO / "studies"))
 from loto_variants import read_bases, variant_setup  # noqa: E402
 
 WALKS = ("FastWalking", "FastWalking1")

@@ -1,6 +1,6 @@
 """What nmsctl reads from a real Vicon Nexus C3D, against Nexus' own CSV export of the same analogs.
 
-    python tools/c3d_crosscheck.py            # needs ../shared/data/c3d-delsys-pyomeca
+    python studies/c3d_crosscheck.py            # needs ../shared/data/c3d-delsys-pyomeca
 
 Every analog channel of ``markers_analogs.c3d`` (38 channels, 2 kHz, Delsys Trigno EMG) read by
 :func:`nmsctl.io.c3d.read_c3d_analogs` is matched to its column of ``analogs_nexus_export.csv`` by

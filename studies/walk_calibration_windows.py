@@ -1,6 +1,6 @@
 """walk36 <-> walk45: does a longer calibration window predict the other walk better?
 
-    python tools/walk_calibration_windows.py [8-18 8-28 8-38]     # about 1-2 min per window
+    python studies/walk_calibration_windows.py [8-18 8-28 8-38]     # about 1-2 min per window
 
 Each variant calibrates (setups/calibrate_gait_ceinms_rt_walk36_walk45.xml's step and options) on
 one walk's window and scores the other walk on two fixed windows: 8-18 s (as the pinned table)

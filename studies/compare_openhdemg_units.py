@@ -1,6 +1,6 @@
 """Properties of the 5 reference units of openhdemg's test recording: nmsctl next to openhdemg.
 
-    python tools/compare_openhdemg_units.py
+    python studies/compare_openhdemg_units.py
 
 openhdemg 0.1.2's own functions (compute_dr, compute_thresholds, compute_covisi, compute_sil,
 compute_pnr, mle_cv_est) are called on the same discharges, force and sources (loaded as in

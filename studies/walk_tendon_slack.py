@@ -1,6 +1,6 @@
 """walk36 <-> walk45 with the tendon slack lengths narrowed or fixed (docs/calibration.md "Rounds 10-11").
 
-    python tools/walk_tendon_slack.py      # about 30 s; needs ../shared/data
+    python studies/walk_tendon_slack.py      # about 30 s; needs ../shared/data
 
 Each fold of setups/calibrate_gait_ceinms_rt_walk36_walk45.xml's leave-one-trial-out is a
 one-trial calibration, so this tests, on data independent of CEINMS' test trials, whether per-MTU
@@ -16,7 +16,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "tools"))
+sys.path.insert(0, str(REPO / "studies"))
 
 from nmsctl.setup.calibrate_xml import read_calibration_setup  # noqa: E402
 from walk_force_velocity import print_held_out  # noqa: E402

@@ -1,6 +1,6 @@
 """OpenSim's Rajagopal 2016 walk through nmsctl, uncalibrated: a check, not used to choose anything.
 
-    python tools/rajagopal_walk.py          # about 1 min on 2 shared cores; needs ../shared/data
+    python studies/rajagopal_walk.py          # about 1 min on 2 shared cores; needs ../shared/data
 
 Runs ``setups/walk_rajagopal2016_uncalibrated.xml`` (one gait cycle, the 18 right-leg MTUs of
 ``models/rajagopal2016_knee_ankle_hip_r.xml`` that the 10 EMG channels drive, elastic tendon) with

@@ -1,10 +1,10 @@
 """Where the held-out knee error of the default calibration sits (issue 9): by phase of the
 stance (the five CEINMS test trials are stance phases) and by muscle group.
 
-    python tools/knee_heldout_diagnosis.py            # all five trials held out in turn (about 2-4 min)
-    python tools/knee_heldout_diagnosis.py FastWalking CrossOvers1
-    python tools/knee_heldout_diagnosis.py --tendon=stiff --prior=1   # the previous default
-    python tools/knee_heldout_diagnosis.py --delays   # + held-out R² with 10/20/30 ms excitation delays added
+    python studies/knee_heldout_diagnosis.py            # all five trials held out in turn (about 2-4 min)
+    python studies/knee_heldout_diagnosis.py FastWalking CrossOvers1
+    python studies/knee_heldout_diagnosis.py --tendon=stiff --prior=1   # the previous default
+    python studies/knee_heldout_diagnosis.py --delays   # + held-out R² with 10/20/30 ms excitation delays added
 
 For every held-out trial the default setup (``setups/calibrate_ceinms_testdata_loto.xml``) is
 calibrated on the other trials (as its leave-one-trial-out does), then on the held-out trial:

@@ -1,6 +1,6 @@
 """R² of the ankle example's moment and stiffness against the simulated truth.
 
-    python tools/compare_ankle_example.py [results/ankle_example]
+    python studies/compare_ankle_example.py [results/ankle_example]
 
 Reads run_truth, run_mu_twitch and run_cst (results.h5 of `nmsctl run setups/ankle_*.xml`) and
 prints, per model, R² and RMSE of the ankle moment and joint stiffness against run_truth (the

@@ -1,6 +1,6 @@
 """Why reference unit 0 of openhdemg's test recording stays at RoA 0.82: the evidence.
 
-    python tools/reference_unit0_evidence.py      (decomposes the file: ~11 s on 2 free cores)
+    python studies/reference_unit0_evidence.py      (decomposes the file: ~11 s on 2 free cores)
 
 Decomposes the recording with the default parameters, takes our source of the unit matched to
 reference unit 0 and asks what any re-classification of that source could achieve:

@@ -1,6 +1,6 @@
 """Coverage of the calibration bootstrap band on a held-out trial, over trials or gait cycles.
 
-    python tools/bootstrap_coverage.py [N_REPLICATES] [--case CASE] [--over trials|cycles]
+    python studies/bootstrap_coverage.py [N_REPLICATES] [--case CASE] [--over trials|cycles]
 
 N_REPLICATES defaults to 10. Cases:
 

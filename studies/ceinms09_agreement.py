@@ -5,7 +5,7 @@ with ../shared/data/ceinms09-reference/out_<subject>/<trial>/. Prints a markdown
 (max |Δ activation|, max |Δ moment| / range of the reference moment per DOF, max |Δ force|) and,
 with --default, the same for nmsctl's default (EMG-rate filter) on the same inputs.
 
-    PYTHONPATH=. python tools/ceinms09_agreement.py [--default]
+    PYTHONPATH=. python studies/ceinms09_agreement.py [--default]
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """walk36 <-> walk45 with the force-velocity deviation scaled (docs/calibration.md "Round 8", checked afterwards).
 
-    python tools/walk_force_velocity.py          # about 1 min on 2 shared cores; needs ../shared/data
+    python studies/walk_force_velocity.py          # about 1 min on 2 shared cores; needs ../shared/data
 
 setups/calibrate_gait_ceinms_rt_walk36_walk45.xml's model uses the analytic Thelen 2003 curves.
 Their force-velocity formula is scaled exactly, fv -> 1 + kappa (fv - 1) (the ``forceVelocityScale``

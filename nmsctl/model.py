@@ -146,19 +146,23 @@ class Model:
 
     @property
     def mtu_names(self) -> list[str]:
+        """MTU names in model order."""
         return [m.name for m in self.mtus]
 
     @property
     def dof_names(self) -> list[str]:
+        """DOF names in model order."""
         return [d.name for d in self.dofs]
 
     def mtu(self, name: str) -> MTU:
+        """The MTU called ``name`` (``KeyError`` if absent)."""
         for m in self.mtus:
             if m.name == name:
                 return m
         raise KeyError(name)
 
     def dof(self, name: str) -> DOF:
+        """The DOF called ``name`` (``KeyError`` if absent)."""
         for d in self.dofs:
             if d.name == name:
                 return d

@@ -129,5 +129,6 @@ class ParameterSpec:
 
     @property
     def attribute(self) -> str:
+        """The MTU attribute (model field) the parameter sets."""
         return CALIBRATABLE[self.name]
 

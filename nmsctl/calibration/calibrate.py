@@ -42,6 +42,7 @@ class StepResult:
 
 @dataclass
 class CalibrationResult:
+    """The calibrated model and what each step and the validation found."""
     model: Model
     steps: list[StepResult] = field(default_factory=list)
     #: held-out scores (see :func:`validate`); empty without ``<validation>``
@@ -53,6 +54,7 @@ class CalibrationResult:
 
     @property
     def objective(self) -> float:
+        """The last step's final objective (NaN without steps)."""
         return self.steps[-1].objective if self.steps else float("nan")
 
 

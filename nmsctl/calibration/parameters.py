@@ -93,18 +93,22 @@ class ParameterSpace:
 
     @property
     def size(self) -> int:
+        """Number of free parameters."""
         return len(self.components)
 
     @property
     def labels(self) -> list[str]:
+        """One label per free parameter (``name:scope``)."""
         return [c.label for c in self.components]
 
     @property
     def lower(self) -> np.ndarray:
+        """Lower bounds, shape (size,)."""
         return np.array([c.lo for c in self.components])
 
     @property
     def upper(self) -> np.ndarray:
+        """Upper bounds, shape (size,)."""
         return np.array([c.hi for c in self.components])
 
     def start(self) -> np.ndarray:
@@ -112,9 +116,11 @@ class ParameterSpace:
         return self.to_unit(np.array([c.start for c in self.components]))
 
     def to_unit(self, x):
+        """``x`` in units of each parameter's range: 0 at the lower bound, 1 at the upper."""
         return (np.asarray(x, dtype=float) - self.lower) / (self.upper - self.lower)
 
     def from_unit(self, z):
+        """Inverse of :meth:`to_unit`, with ``z`` clipped to [0, 1] (inside the bounds)."""
         z = np.clip(np.asarray(z, dtype=float), 0.0, 1.0)
         return self.lower + z * (self.upper - self.lower)
 

@@ -1,0 +1,1 @@
+"""The ``nmsctl`` command line: one thin click module per command."""

@@ -254,6 +254,7 @@ class Decomposer:
         return {k: getattr(self, k) for k in DEFAULTS}
 
     def set_params(self, **params) -> "Decomposer":
+        """Set parameters by name (scikit-learn style); unknown names raise ``TypeError``."""
         unknown = sorted(set(params) - set(DEFAULTS))
         if unknown:
             raise TypeError(f"unknown Decomposer parameter(s): {', '.join(unknown)}")

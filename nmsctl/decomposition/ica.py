@@ -66,7 +66,6 @@ def orthonormal_extend(B, V, min_norm: float = 1e-3):
     V = np.asarray(V, dtype=B.dtype)
     if V.ndim == 1:
         V = V[:, None]
-    cols = [B] if B.shape[1] else []
     cur = B
     for j in range(V.shape[1]):
         v = V[:, j]

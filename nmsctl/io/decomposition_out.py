@@ -81,10 +81,12 @@ class GridDecomposition:
 
     @property
     def units(self):
+        """The accepted motor units of the grid (the decomposer's ``units_``)."""
         return self.decomposer.units_
 
     @property
     def n_samples(self) -> int:
+        """Samples per channel of the decomposed record."""
         return int(self.emg.shape[0])
 
 

@@ -168,6 +168,7 @@ class OsimModel:
 
     @property
     def muscle_names(self) -> list[str]:
+        """Names of the model's muscles, in file order."""
         return list(self.muscles)
 
     def independent(self, coordinate: str, _seen=None) -> list[str]:

@@ -68,10 +68,12 @@ class GridLayout:
 
     @property
     def rows(self) -> int:
+        """Electrode rows of the grid."""
         return int(self.layout.shape[0])
 
     @property
     def columns(self) -> int:
+        """Electrode columns of the grid."""
         return int(self.layout.shape[1])
 
     @classmethod
@@ -104,6 +106,7 @@ class GridLayout:
         return pos
 
     def to_attrs(self) -> dict:
+        """The layout as HDF5 attributes (``grid_layout`` and, when known, ``ied_mm``, ``grid_code``)."""
         out = {"grid_layout": self.layout.astype(np.int64)}
         if self.ied_mm is not None:
             out["ied_mm"] = float(self.ied_mm)
@@ -155,14 +158,17 @@ class EmgRecording:
 
     @property
     def n_samples(self) -> int:
+        """Samples per channel."""
         return int(self.emg.shape[0])
 
     @property
     def n_channels(self) -> int:
+        """Number of channels."""
         return int(self.emg.shape[1])
 
     @property
     def duration_s(self) -> float:
+        """Length of the record in seconds."""
         return self.n_samples / self.fs
 
     @property

@@ -1,0 +1,1 @@
+"""Muscle-tendon units: curves, compiled stiff and elastic solvers, stiffness, non-physical states."""

@@ -145,12 +145,12 @@ class DeGrooteFregly2016Curves(_AnalyticCurves):
         if curve == "active_force_length":
             w = p["active_force_width_scale"]
 
-            def fa(l):
-                s = 1.0 + (l - 1.0) / w
+            def fa(lf):
+                s = 1.0 + (lf - 1.0) / w
                 return sum(b1 * np.exp(-0.5 * (s - b2) ** 2 / (b3 + b4 * s) ** 2) for b1, b2, b3, b4 in _DGF_B)
 
-            def dfa(l):
-                s = 1.0 + (l - 1.0) / w
+            def dfa(lf):
+                s = 1.0 + (lf - 1.0) / w
                 total = 0.0
                 for b1, b2, b3, b4 in _DGF_B:
                     den = b3 + b4 * s
@@ -165,8 +165,8 @@ class DeGrooteFregly2016Curves(_AnalyticCurves):
             off = math.exp(_DGF_KPE * (_DGF_MIN_NORM_FIBRE_LENGTH - 1.0) / e0)
             den = math.exp(_DGF_KPE) - off
             top = 1.0 + e0 * math.log(50.0 * den + off) / _DGF_KPE  # where fp reaches 50
-            return ([lambda l: (np.exp(_DGF_KPE * (l - 1.0) / e0) - off) / den],
-                    [lambda l: (_DGF_KPE / e0) * np.exp(_DGF_KPE * (l - 1.0) / e0) / den],
+            return ([lambda lf: (np.exp(_DGF_KPE * (lf - 1.0) / e0) - off) / den],
+                    [lambda lf: (_DGF_KPE / e0) * np.exp(_DGF_KPE * (lf - 1.0) / e0) / den],
                     np.array([0.0, max(top, 2.0)]), 0.0025 * e0 / 0.6)
         if curve == "force_velocity":
             return ([lambda v: _DGF_D1 * np.arcsinh(_DGF_D2 * v + _DGF_D3) + _DGF_D4],
@@ -232,16 +232,16 @@ class Thelen2003Curves(_AnalyticCurves):
         zero = lambda u: np.zeros_like(np.asarray(u, dtype=np.float64))  # noqa: E731
         if curve == "active_force_length":
             g = p["KshapeActive"]
-            return ([lambda l: np.exp(-(l - 1.0) ** 2 / g)],
-                    [lambda l: -2.0 * (l - 1.0) / g * np.exp(-(l - 1.0) ** 2 / g)],
+            return ([lambda lf: np.exp(-(lf - 1.0) ** 2 / g)],
+                    [lambda lf: -2.0 * (lf - 1.0) / g * np.exp(-(lf - 1.0) ** 2 / g)],
                     np.array([1.0 - 6.0 * math.sqrt(g), 1.0 + 6.0 * math.sqrt(g)]),
                     0.01 * math.sqrt(g))
         if curve == "passive_force_length":
             kpe, e0 = p["KshapePassive"], p["FmaxMuscleStrain"]
             den = math.expm1(kpe)
             top = 1.0 + e0 * math.log1p(1e3 * den) / kpe  # where fp reaches 1000
-            return ([zero, lambda l: np.expm1(kpe * (l - 1.0) / e0) / den],
-                    [zero, lambda l: kpe / e0 * np.exp(kpe * (l - 1.0) / e0) / den],
+            return ([zero, lambda lf: np.expm1(kpe * (lf - 1.0) / e0) / den],
+                    [zero, lambda lf: kpe / e0 * np.exp(kpe * (lf - 1.0) / e0) / den],
                     np.array([0.0, 1.0, max(top, 2.5)]), [1.0, 0.02 * e0 / kpe])
         if curve == "tendon_force_strain":
             etoe, klin = self.toe

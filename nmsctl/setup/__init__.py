@@ -1,0 +1,1 @@
+"""XML setups and models: schemas, readers, writers and templates."""

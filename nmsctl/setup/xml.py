@@ -168,10 +168,12 @@ def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Iss
 
 
 def children(element, tag: str):
+    """The child elements of ``element`` named ``tag`` (comments skipped)."""
     return [c for c in element if isinstance(c.tag, str) and c.tag == tag]
 
 
 def text(element) -> str:
+    """The element's text, stripped ('' when empty)."""
     return (element.text or "").strip()
 
 

@@ -95,6 +95,7 @@ class Simulation:
 
     @property
     def n_samples(self) -> int:
+        """Samples per channel."""
         return int(self.emg.shape[0])
 
 

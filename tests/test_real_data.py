@@ -5,7 +5,6 @@ The CEINMS figures are pinned so a numerical change shows up as a failure; see t
 """
 from __future__ import annotations
 
-import filecmp
 import subprocess
 import sys
 
@@ -16,6 +15,7 @@ from conftest import REPO, shared_path
 from nmsctl.io.sto import read_table
 from nmsctl.pipeline import run_setup
 from nmsctl.setup.run_xml import read_run_setup
+from numeric_text import assert_text_numerically_equal
 
 # (trial, dof) -> (R2, RMSE N*m) with CEINMS' calibrated subject, stiff tendon, exponential activation
 CEINMS_CALIBRATED = {
@@ -62,14 +62,18 @@ def test_example_data_and_default_model_regenerate_identically(tmp_path):
                    check=True, capture_output=True)
     committed = (REPO / "models" / "lower_limb_knee_ankle_r.xml").read_text()
     rebuilt = (tmp_path / "m.xml").read_text()
-    strip = lambda s: [ln for ln in s.splitlines() if "written by nmsctl" not in ln]  # noqa: E731
-    assert strip(rebuilt) == strip(committed)
+    strip = lambda s: "\n".join(ln for ln in s.splitlines() if "written by nmsctl" not in ln)  # noqa: E731
+    # another machine (libm, BLAS, CPU) prints the same floats with other last digits: every number
+    # to 1e-9 relative, every name, tag and count exactly (bit-identical reruns are tested on one machine)
+    assert_text_numerically_equal(strip(rebuilt), strip(committed), "models/lower_limb_knee_ankle_r.xml")
     subprocess.run([sys.executable, str(REPO / "tools" / "make_example_data.py"), str(tmp_path / "ex")],
                    check=True, capture_output=True)
-    # inputs bit-identical; the moments (made by the forward model) to solver tolerance, so that
-    # a harmless change of the root finder's iterations does not demand regenerating the example
+    # the inputs to round-off, their headers and labels exactly; the moments (made by the forward
+    # model) to solver tolerance, so that a harmless change of the root finder's iterations does
+    # not demand regenerating the example
     for name in ("walk_ik.mot", "walk_excitations.sto", "isometric_ik.mot"):
-        assert filecmp.cmp(tmp_path / "ex" / name, REPO / "example_data" / name, shallow=False), name
+        assert_text_numerically_equal((tmp_path / "ex" / name).read_text(),
+                                      (REPO / "example_data" / name).read_text(), f"example_data/{name}")
     new, old = read_table(tmp_path / "ex" / "walk_id.sto"), read_table(REPO / "example_data" / "walk_id.sto")
     assert new.labels == old.labels
     np.testing.assert_allclose(new.data, old.data, rtol=0, atol=1e-6)

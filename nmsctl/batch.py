@@ -14,6 +14,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from nmsctl import interrupts
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256, sources_sha256
 
@@ -236,7 +237,11 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
     if job.results_dir is not None:
         cmd += ["-o", str(job.results_dir)]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(threads))
+    # the child starts with SIGINT/SIGTERM/SIGHUP held until its handlers are installed: one
+    # forwarded while its Python is still importing is handled (exit 130/143), not fatal (-15)
+    with interrupts.held_for_children():
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=child_env(threads))
     if register:
         register(proc)
     try:

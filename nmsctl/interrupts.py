@@ -6,13 +6,24 @@ exception the handler raises is printed as "Exception ignored in ..." and lost, 
 would go on to write complete results and exit 0 (observed on a SIGTERM during ``decompose``).
 So the handler also records the signal, and :func:`raise_if_signalled` (called by the results
 commit, before anything is swapped in) raises it again at a point where it cannot be lost.
+
+A child started by ``nmsctl batch`` could be signalled before its Python had installed these
+handlers (while importing), and die of the signal's default action (exit -15, not 143). So the
+batch starts its children with the termination signals blocked (:func:`held_for_children`); a
+signal sent meanwhile stays pending, and :func:`install` unblocks them once the handlers are in
+place, so it is handled like any other.
 """
 from __future__ import annotations
 
 import signal
 import sys
+from contextlib import contextmanager
 
-__all__ = ["Terminated", "handle", "install", "raise_if_signalled", "received", "reset"]
+__all__ = ["TERMINATION_SIGNALS", "Terminated", "handle", "held_for_children", "install", "raise_if_signalled",
+           "received", "reset"]
+
+#: the signals that stop a command cleanly (SIGHUP where the platform has it)
+TERMINATION_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 _received: list[int] = []
 
@@ -54,15 +65,44 @@ def _quiet_after_signal(unraisable) -> None:
 
 
 def install() -> None:
-    """Handle SIGTERM and SIGHUP, and SIGINT unless it was inherited ignored (a background job)."""
+    """Handle SIGTERM and SIGHUP, and SIGINT unless it was inherited ignored (a background job).
+
+    Then unblock the handled signals (a child of ``nmsctl batch`` starts with them blocked, see
+    :func:`held_for_children`): one that arrived before is delivered now, and raised here as
+    KeyboardInterrupt or :class:`Terminated`.
+    """
     if sys.unraisablehook is not _quiet_after_signal:
         _previous_hook[0] = sys.unraisablehook
         sys.unraisablehook = _quiet_after_signal
+    handled = set()
     for name in ("SIGTERM", "SIGHUP"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), handle)
+            handled.add(getattr(signal, name))
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, handle)
+        handled.add(signal.SIGINT)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, handled)
+
+
+@contextmanager
+def held_for_children():
+    """Block the termination signals in this thread while it starts child processes.
+
+    A child inherits the blocked mask across ``fork``/``exec``: a signal sent to it before it has
+    installed its handlers (an ``nmsctl`` child: :func:`install`) stays pending instead of killing
+    it by its default action, and is handled once it is ready. Use it in a thread that is not the
+    main thread (the main thread's own signals would wait until the block ends).
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover (Windows: no such signals)
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, TERMINATION_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def received() -> int | None:

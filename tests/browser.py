@@ -46,7 +46,7 @@ def chromium() -> str:
                 "installs it)")
 
 
-def load(page: Path, tmp: Path, timeout: float = 90.0):
+def load(page: Path, tmp: Path, timeout: float = 600.0):
     """Open ``page`` in headless Chromium; return (dom text, list of problems)."""
     exe = chromium()
     tmp.mkdir(parents=True, exist_ok=True)
@@ -72,7 +72,7 @@ def load(page: Path, tmp: Path, timeout: float = 90.0):
     return p.stdout, problems
 
 
-def screenshot(page: Path, png: Path, tmp: Path, size=(1280, 2200), timeout: float = 90.0) -> None:
+def screenshot(page: Path, png: Path, tmp: Path, size=(1280, 2200), timeout: float = 600.0) -> None:
     exe = chromium()
     cmd = [exe, *FLAGS, f"--user-data-dir={tmp / 'profile-shot'}", "--hide-scrollbars",
            f"--window-size={size[0]},{size[1]}", "--virtual-time-budget=5000", f"--screenshot={png}",

@@ -9,6 +9,11 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
 
+#: failure deadline (s) for a child process or a condition a test waits for: generous, so that a
+#: loaded machine (a shared 2-core box, a cold compile cache) is never mistaken for a hang; no
+#: outcome depends on it (tests synchronise by readiness, never by elapsed time)
+DEADLINE_S = 600
+
 
 def shared_path(*parts: str) -> Path:
     """Path inside ../shared/data; skips the calling test when it is absent."""

@@ -79,7 +79,7 @@ PartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP
 
 
 @contextlib.contextmanager
-def local_cluster(tmp: Path, timeout: float = 60.0):
+def local_cluster(tmp: Path, timeout: float = 600.0):
     """Yield an environment dict (SLURM_CONF set) for sbatch/squeue/scontrol against the cluster."""
     d = Path(tmp)
     for sub in ("state", "spool", "munge"):
@@ -102,10 +102,17 @@ def local_cluster(tmp: Path, timeout: float = 60.0):
             [_which("munged"), "--foreground", "--force", f"--socket={sock}", f"--key-file={key}",
              f"--pid-file={d / 'munge' / 'munged.pid'}", f"--log-file={d / 'munge' / 'munged.log'}",
              f"--seed-file={d / 'munge' / 'munged.seed'}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        _wait(lambda: sock.exists(), 10, "munged did not create its socket", d / "munge" / "munged.log")
+        _wait(lambda: sock.exists(), timeout, "munged did not create its socket", d / "munge" / "munged.log")
         procs.append(subprocess.Popen([_which("slurmctld"), "-D", "-i", "-f", str(conf)], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        time.sleep(1.0)
+        def controller_up():
+            if procs[-1].poll() is not None:
+                raise RuntimeError(f"slurmctld exited ({procs[-1].returncode}):\n" + _tail(d / "slurmctld.log"))
+            r = subprocess.run([_which("scontrol"), "ping"], env=env, capture_output=True, text=True)
+            return r.returncode == 0 and "UP" in r.stdout
+
+        # slurmd registers with a running controller: wait for it (readiness), not a fixed delay
+        _wait(controller_up, timeout, "slurmctld did not answer", d / "slurmctld.log")
         procs.append(subprocess.Popen([_which("slurmd"), "-D", "-f", str(conf), "-N", host], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 

@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
-from tests.conftest import REPO
+from tests.conftest import DEADLINE_S, REPO
 
 
 def _setup(src: str, dst: Path, subs=None) -> Path:
@@ -88,8 +88,25 @@ def test_slurm_names_the_calibration_a_fresh_run_waits_for(tmp_path):
     assert not (tmp_path / "jobs").exists()
 
 
+def child_started(parent_pid: int, setup: Path) -> bool:
+    """True once a ``python -m nmsctl ... run SETUP`` child of ``parent_pid`` has been exec'd
+    (before exec a forked child still shows its parent's command line)."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            argv = (d / "cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == parent_pid and b"run" in argv and str(setup).encode() in argv:
+            return True
+    return False
+
+
 def _interrupt_batch(tmp_path, signum):
-    """A real `nmsctl batch` of three setups, one at a time, signalled once the first is done."""
+    """A real `nmsctl batch` of three setups, one at a time, signalled as soon as the second setup's
+    process exists (readiness, whatever the machine's load: it may still be importing nmsctl)."""
     setups = [_run(tmp_path / f"S{i}.xml", tmp_path / "unused" / f"S{i}") for i in (1, 2, 3)]
     out = tmp_path / "out"
     out.mkdir()
@@ -98,31 +115,44 @@ def _interrupt_batch(tmp_path, signum):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    for line in p.stderr:  # plain progress lines (not a terminal): wait for S1's "ok"
-        lines.append(line)
-        if "S1.xml -> " in line:
-            break
-    time.sleep(0.3)  # S2 under way
-    p.send_signal(signum)
-    _, err = p.communicate(timeout=120)
+    try:
+        lines = []
+        for line in p.stderr:  # plain progress lines (not a terminal): S1's "ok" comes before S2 starts
+            lines.append(line)
+            if "S1.xml -> " in line:
+                break
+        t0 = time.monotonic()
+        while not child_started(p.pid, setups[1]):
+            assert p.poll() is None and time.monotonic() - t0 < DEADLINE_S, "".join(lines)
+            time.sleep(0.001)  # polling for the condition; no outcome depends on this interval
+        p.send_signal(signum)
+        _, err = p.communicate(timeout=DEADLINE_S)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     return p.returncode, "".join(lines) + err, out
 
 
-def test_batch_interrupted_still_writes_a_complete_summary(tmp_path):
-    rc, err, out = _interrupt_batch(tmp_path, signal.SIGTERM)
-    assert rc == 143, err
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc to see the batch's children")
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_batch_interrupted_still_writes_a_complete_summary(tmp_path, signum, code):
+    """S1 done, S2 stopped the moment its process exists (under load it used to die of the
+    SIGTERM the batch forwards before its handler was installed: -15 in the summary where the
+    README promises 143), S3 not run; the summary is complete; the batch exits 143 or 130."""
+    rc, err, out = _interrupt_batch(tmp_path, signum)
+    assert rc == code, err
     summary = json.loads((out / "batch_summary.json").read_text())
     by = {Path(e["setup"]).stem: e for e in summary["setups"]}
     assert summary["n_setups"] == 3 and len(by) == 3
     assert by["S1"]["status"] == "ok" and (out / "S1" / "results.h5").is_file()
+    # the batch stops its children with SIGTERM, whichever signal stopped it
+    assert by["S2"]["status"] == "interrupted" and by["S2"]["exit_code"] == 143, by
+    assert "terminated (SIGTERM); no partial results were written" in by["S2"]["reason"], by
     assert by["S3"]["status"] == "interrupted" and "not run" in by["S3"]["reason"], by
-    assert by["S2"]["status"] in ("interrupted", "ok"), by  # stopped, or done just before the signal
-    if by["S2"]["status"] == "interrupted":
-        assert by["S2"]["exit_code"] == 143 and "SIGTERM" in by["S2"]["reason"]
-    assert summary["ok"] + summary["interrupted"] == 3
-    assert not (out / "S3").exists()
-    assert "interrupted (SIGTERM)" in err and "summary" in err
+    assert (summary["ok"], summary["interrupted"]) == (1, 2)
+    assert not (out / "S2").exists() and not (out / "S3").exists()
+    assert f"interrupted ({signal.Signals(signum).name})" in err and "summary" in err
 
 
 def test_batch_and_slurm_refuse_results_directories_one_inside_another(tmp_path):
@@ -217,14 +247,14 @@ def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path)
     setup = _run(d / "S 1.xml", d / "unused")
     cwd = tmp_path / "cwd"
     cwd.mkdir()
-    with local_cluster(tmp_path / "cluster", timeout=60) as env:
+    with local_cluster(tmp_path / "cluster") as env:
         env = dict(env, PYTHONPATH=str(REPO))
         p = subprocess.run([sys.executable, "-m", "nmsctl", "slurm", str(setup), "-o", str(d / "jobs"),
                             "--results-root", "res", "--submit"], env=env, capture_output=True, text=True, cwd=cwd)
         assert p.returncode == 0, p.stderr
         job = p.stdout.strip().splitlines()[-1]
         t0, states = time.monotonic(), []
-        while time.monotonic() - t0 < 120:
+        while time.monotonic() - t0 < DEADLINE_S:
             out = subprocess.run([sbin("scontrol"), "-o", "show", "job", job], env=env, capture_output=True,
                                  text=True).stdout
             states = re.findall(r"JobState=(\S+)", out)

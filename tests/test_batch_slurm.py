@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
-from tests.conftest import REPO
+from tests.conftest import DEADLINE_S, REPO
 
 
 def _setup_copy(src: str, dst: Path, subs=None) -> Path:
@@ -113,7 +113,7 @@ def test_slurm_array_on_a_real_one_node_cluster(cohort):
         '<simulatedAnnealing><epsilon>0</epsilon><maxNoEval>100000000</maxNoEval></simulatedAnnealing>'})
     cal.write_text(re.sub(r"<calibratedModel>[^<]*</calibratedModel>",
                           "<calibratedModel>C01_calibrated.xml</calibratedModel>", cal.read_text()))
-    with local_cluster(tmp / "cluster", timeout=60) as env:
+    with local_cluster(tmp / "cluster") as env:
         def submit(args, jobs):
             p = subprocess.run([sys.executable, "-m", "nmsctl", "slurm", *args, "-o", str(jobs), "--results-root", str(res),
                                 "--submit"], env=env, capture_output=True, text=True, cwd=tmp)
@@ -128,7 +128,7 @@ def test_slurm_array_on_a_real_one_node_cluster(cohort):
             out = subprocess.run([sbin("scontrol"), "-o", "show", "job", job], env=env, capture_output=True, text=True).stdout
             return re.findall(r"JobState=(\S+)", out)
 
-        while time.monotonic() - t0 < 170:
+        while time.monotonic() - t0 < DEADLINE_S:  # a failure deadline, generous for a loaded machine
             st = state(array) + state(killed)
             if st and all(s in ("COMPLETED", "FAILED", "TIMEOUT", "CANCELLED") for s in st):
                 break

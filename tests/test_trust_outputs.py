@@ -26,6 +26,7 @@ import pytest
 from click.testing import CliRunner
 
 from badinput import edit
+from conftest import DEADLINE_S
 from minimal import write_minimal
 from nmsctl.cli.main import cli
 from nmsctl.setup.model_xml import read_model
@@ -84,7 +85,7 @@ def subprocess_env(**extra) -> dict:
     return env
 
 
-def wait_for(predicate, timeout=60.0, interval=0.005):
+def wait_for(predicate, timeout=DEADLINE_S, interval=0.005):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if predicate():
@@ -422,18 +423,18 @@ def start_and_freeze_mid_work(cmd, parent: Path, **popen):
     """
     for _ in range(5):
         proc = subprocess.Popen(cmd, env=subprocess_env(), preexec_fn=_interactive_sigint, **popen)
-        assert wait_for(lambda: has_stage(parent) or proc.poll() is not None, timeout=180)
+        assert wait_for(lambda: has_stage(parent) or proc.poll() is not None, timeout=DEADLINE_S)
         os.kill(proc.pid, signal.SIGSTOP)
         if has_stage(parent) and proc.poll() is None:
             return proc
         os.kill(proc.pid, signal.SIGCONT)  # finished before we froze it: try again
-        proc.communicate(timeout=120)
+        proc.communicate(timeout=DEADLINE_S)
     pytest.fail("could not catch the command while it was working")
 
 
 def _previous_results(setup: Path) -> dict:
     r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(), capture_output=True, text=True,
-                       timeout=300)
+                       timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     return snapshot(setup.parent / "out")
 
@@ -443,7 +444,7 @@ def _signalled_mid_work(cmd, cwd, sig, code) -> str:
     proc = start_and_freeze_mid_work(cmd, cwd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     proc.send_signal(sig)
     os.kill(proc.pid, signal.SIGCONT)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=DEADLINE_S)
     assert proc.returncode == code, err
     return err
 
@@ -461,18 +462,26 @@ def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     assert no_leftovers(parent)
 
 
-@pytest.mark.parametrize("delay", [1.5, 3.0])
-def test_signal_during_kernel_compilation_ends_with_one_line(setup, tmp_path, delay):
+def _cold_cache_files(cache: Path) -> list:
+    return list(cache.rglob("*.nbi")) if cache.is_dir() else []
+
+
+@pytest.mark.parametrize("when", ["stage created", "first kernel cached"])
+def test_signal_during_kernel_compilation_ends_with_one_line(setup, tmp_path, when):
     """A cold kernel cache (first run after installing): SIGTERM while numba compiles used to end
     stderr with a traceback of the signal raised inside a compiler callback, or with llvmlite's
     'Exception ignored ... PassBuilder' from objects torn down at exit (a clean-clone CI run saw
-    it); the one line saying what happened is now the last and only word."""
+    it); the one line saying what happened is now the last and only word. Signalled by readiness
+    (the staging directory exists: compilation about to start; the first compiled kernel is in the
+    cache: compilation under way), not after a delay that a loaded or fast machine misses."""
+    cache = tmp_path / "cold-cache"
     proc = subprocess.Popen(nmsctl_cmd("run", setup, "-o", tmp_path / "out"), cwd=setup.parent,
-                            env=subprocess_env(NUMBA_CACHE_DIR=str(tmp_path / "cold-cache")),
+                            env=subprocess_env(NUMBA_CACHE_DIR=str(cache)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
+    ready = (lambda: has_stage(tmp_path)) if when == "stage created" else (lambda: bool(_cold_cache_files(cache)))
+    assert wait_for(lambda: ready() or proc.poll() is not None)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=DEADLINE_S)
     if proc.returncode == 0:
         pytest.skip("the run finished before the signal (a fast machine)")
     assert proc.returncode == 143, err
@@ -487,7 +496,7 @@ def test_signal_during_calibrate_keeps_previous_calibration(setup, sig, code, wo
     the next one (a long annealing polish keeps it busy), with no staging left behind."""
     cal = write_calibration(setup)
     r = subprocess.run(nmsctl_cmd("-q", "calibrate", cal), env=subprocess_env(), capture_output=True, text=True,
-                       timeout=300)
+                       timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     folder = setup.parent
     before = snapshot(folder / "cal")
@@ -584,11 +593,11 @@ def test_sigkill_then_rerun_recovers(slow_setup):
     parent = slow_setup.parent
     proc = start_and_freeze_mid_work(nmsctl_cmd("run", slow_setup), parent, stderr=subprocess.DEVNULL)
     proc.kill()
-    proc.wait(timeout=60)
+    proc.wait(timeout=DEADLINE_S)
     assert has_stage(parent)  # what SIGKILL leaves behind ...
     assert (parent / "out" / "results.h5").is_file()  # ... beside the intact previous results
     r = subprocess.run(nmsctl_cmd("-q", "run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
-                       timeout=300)
+                       timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     assert no_leftovers(parent)
 
@@ -599,13 +608,13 @@ def test_concurrent_runs_into_one_directory(slow_setup):
                                       text=True)
     try:
         second = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True,
-                                text=True, timeout=300)
+                                text=True, timeout=DEADLINE_S)
     finally:
         os.kill(first.pid, signal.SIGCONT)
     assert second.returncode == 2, second.stderr
     assert second.stderr.strip().startswith("nmsctl: error: results directory ")
     assert f"is being written by nmsctl pid {first.pid}" in second.stderr
-    _, err = first.communicate(timeout=300)
+    _, err = first.communicate(timeout=DEADLINE_S)
     assert first.returncode == 0, err
     assert len([p for p in (parent / "out").iterdir() if p.is_dir()]) == 12
     assert no_leftovers(parent)
@@ -615,14 +624,14 @@ def test_signal_during_decompose_keeps_previous_results(tmp_path):
     setup = REPO / "setups" / "decompose_example.xml"
     out = tmp_path / "dec"
     r = subprocess.run(nmsctl_cmd("-q", "decompose", setup, "-o", out), env=subprocess_env(), capture_output=True,
-                       text=True, timeout=300)
+                       text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     before = snapshot(out)
     proc = start_and_freeze_mid_work(nmsctl_cmd("decompose", setup, "-o", out), tmp_path, stderr=subprocess.PIPE,
                                      stdout=subprocess.DEVNULL, text=True)
     proc.send_signal(signal.SIGTERM)
     os.kill(proc.pid, signal.SIGCONT)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=DEADLINE_S)
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "nmsctl: terminated (SIGTERM); no partial results were written"
     assert snapshot(out) == before
@@ -641,7 +650,7 @@ def test_file_size_limit_is_one_line_and_keeps_previous_results(slow_setup, kib)
     parent = slow_setup.parent
     slow_setup.write_text(slow_setup.read_text().replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"))
     r = subprocess.run(nmsctl_cmd("run", slow_setup), env=subprocess_env(), capture_output=True, text=True,
-                       timeout=300, preexec_fn=_limit_file_size(kib))
+                       timeout=DEADLINE_S, preexec_fn=_limit_file_size(kib))
     assert r.returncode == 3, (r.returncode, r.stderr)
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("nmsctl: error: file too large"), r.stderr
@@ -660,14 +669,14 @@ def test_full_filesystem_is_one_line_and_keeps_previous_results(slow_setup, tmp_
     try:
         small = minimal_case(mnt / "case")
         r = subprocess.run(nmsctl_cmd("-q", "run", small), env=subprocess_env(), capture_output=True, text=True,
-                           timeout=300)
+                           timeout=DEADLINE_S)
         assert r.returncode == 0, r.stderr
         before = snapshot(mnt / "case" / "out")
         big = slow_setup.read_text().replace("<resultsDirectory>out</resultsDirectory>",
                                              "<resultsDirectory>out</resultsDirectory>")
         small.write_text(big)
         r = subprocess.run(nmsctl_cmd("run", small), env=subprocess_env(), capture_output=True, text=True,
-                           timeout=300)
+                           timeout=DEADLINE_S)
         assert r.returncode == 3, (r.returncode, r.stderr)
         assert r.stderr.strip().splitlines()[-1].startswith("nmsctl: error: no space left on the device"), r.stderr
         assert snapshot(mnt / "case" / "out") == before
@@ -716,7 +725,7 @@ def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, 
     package = Path(nmsctl.__file__).resolve().parent
     before = {p for p in package.rglob("*.nb[ic]")}
     r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(NUMBA_CACHE_DIR=str(cache)),
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     assert list(cache.rglob("*.nbi")), "compiled kernels were not cached where NUMBA_CACHE_DIR says"
     assert {p for p in package.rglob("*.nb[ic]")} == before
@@ -739,7 +748,7 @@ def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
             "print(config.CACHE_DIR)\n")
     env = subprocess_env(XDG_CACHE_HOME=str(tmp_path))
     env.pop("NUMBA_CACHE_DIR", None)
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     used = Path(r.stdout.strip())
     assert tmp_path / "nmsctl" / "numba" in used.parents
@@ -794,7 +803,7 @@ def test_printed_run_template_finds_the_example_after_a_plain_install(tmp_path):
         shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
     site = tmp_path / "site"
     r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--target", str(site),
-                        str(src)], capture_output=True, text=True, timeout=600)
+                        str(src)], capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr[-3000:]
     shutil.rmtree(src)  # nothing may point back at the source tree
     env = dict(os.environ, PYTHONPATH=str(site), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
@@ -802,7 +811,7 @@ def test_printed_run_template_finds_the_example_after_a_plain_install(tmp_path):
     home.mkdir()
 
     def installed(*cmd):
-        return subprocess.run(cmd, env=env, cwd=home, capture_output=True, text=True, timeout=600)
+        return subprocess.run(cmd, env=env, cwd=home, capture_output=True, text=True, timeout=DEADLINE_S)
 
     where = installed(sys.executable, "-c", "import nmsctl; print(nmsctl.__file__)").stdout.strip()
     assert Path(where).is_relative_to(site), where
@@ -863,7 +872,7 @@ def test_batch_without_output_writes_nothing_outside_the_results_directories(set
     cwd.mkdir()
     before = snapshot(setup.parent)
     r = subprocess.run(nmsctl_cmd("batch", setup), env=subprocess_env(), capture_output=True, text=True, cwd=cwd,
-                       timeout=600)
+                       timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     assert (summary["n_setups"], summary["ok"]) == (1, 1) and "summary on standard output" in r.stderr
@@ -964,7 +973,7 @@ def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
     assert runner.invoke(cli, ["run", str(run_cal)]).exit_code == 0
     edit(cal, 'hi="2"', 'hi="1.5"')  # the calibration changes: its model will, so must the run's results
     r = subprocess.run(nmsctl_cmd("batch", run_cal, cal, "-j", "2", "--summary", str(folder / "s.json")),
-                       env=subprocess_env(), capture_output=True, text=True, timeout=600)
+                       env=subprocess_env(), capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     summary = json.loads((folder / "s.json").read_text())
     assert [(Path(e["setup"]).name, e["status"]) for e in summary["setups"]] == [("run_cal.xml", "ok"),
@@ -1217,7 +1226,7 @@ def test_report_inside_a_run_holds_the_runs_lock(runner, setup):
         fh = real_lock(lock_path)
         if lock_path.name == ".report.nmsctl-lock":  # the report's own lock: the run's is held now
             r = subprocess.run(nmsctl_cmd("run", setup), env=subprocess_env(), capture_output=True, text=True,
-                               timeout=600)
+                               timeout=DEADLINE_S)
             seen["run"] = (r.returncode, r.stderr)
         return fh
 

@@ -28,23 +28,36 @@ def configure_logging(verbosity: int) -> None:
 
 def install_signal_handlers() -> None:
     """SIGTERM/SIGHUP -> :class:`Terminated`, SIGINT -> KeyboardInterrupt, each also remembered
-    (:mod:`nmsctl.interrupts`); SIGXFSZ ignored so a file-size limit is an error, not a crash."""
+    (:mod:`nmsctl.interrupts`); SIGXFSZ ignored so a file-size limit is an error, not a crash.
+
+    A signal that was held while this process started (a child of ``nmsctl batch``) is delivered
+    when the handlers are installed: the command then stops at once, before doing anything, with
+    the same line and exit code as a signal during its work.
+    """
     interrupts.reset()
-    interrupts.install()
     if hasattr(signal, "SIGXFSZ"):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        interrupts.install()
+    except KeyboardInterrupt:
+        _signalled(signal.SIGINT)
+    except Terminated as exc:
+        _signalled(exc.signum)
+
+
+def _signalled(signum: int) -> None:
+    """Say that a termination signal stopped the command before anything was committed; exit 128 + signum."""
+    if signum == signal.SIGINT:
+        click.echo("nmsctl: interrupted (SIGINT); no partial results were written", err=True)
+    else:
+        click.echo(f"nmsctl: terminated ({signal.Signals(signum).name}); no partial results were written", err=True)
+    sys.exit(128 + signum)
 
 
 def error_boundary(func):
     """Map our own exceptions to a clear message and exit code 2, without a traceback."""
 
-    def signalled(signum):
-        if signum == signal.SIGINT:
-            click.echo("nmsctl: interrupted (SIGINT); no partial results were written", err=True)
-        else:
-            click.echo(f"nmsctl: terminated ({signal.Signals(signum).name}); no partial results were written",
-                       err=True)
-        sys.exit(128 + signum)
+    signalled = _signalled
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):

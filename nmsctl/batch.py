@@ -37,9 +37,47 @@ class Job:
     log: str = ""  # the child's stderr (shown with -vv, not in the summary)
     declared_dir: Path | None = None  # its <resultsDirectory>, when -o sends the results elsewhere
     outputs: list = field(default_factory=list)  # files it makes that others read (a calibrated model)
+    given: Path | None = None  # the setup path as given (a symlink keeps its own name under -o)
 
 
-def plan_jobs(setups, output_root=None) -> list[Job]:
+def shown(path) -> str:
+    """``path`` for a one-line message: as it is, or quoted with escapes when it holds control
+    characters (a newline in a file name would split the message)."""
+    text = str(path)
+    return repr(text) if any(ord(c) < 32 or ord(c) == 127 for c in text) else text
+
+
+def results_names(setups, option: str = "-o") -> list[str]:
+    """The results directory name of each setup under ``option DIR``: its file name without the
+    extension (the name the user gave: a symlinked setup keeps its own name, not its target's).
+
+    Each must pass the rules of trial names (:func:`nmsctl.check.check_name`): a setup file
+    ``...xml`` (stem ``..``) would put its results in DIR's parent, replacing another run's, and
+    ``..xml`` (stem ``.``) would write into DIR itself.
+
+    Raises
+    ------
+    InputError
+        Naming every setup whose name is not a safe folder name, and the fix.
+    """
+    from nmsctl.check import check_name
+    from nmsctl.errors import InputError, Issue
+
+    names, issues = [], []
+    for s in setups:
+        name = Path(s).stem
+        found = []
+        if check_name(name, "its results directory name", issues=found) is None:
+            issues.append(Issue(shown(Path(s)), None, None, f"with {option} DIR its results go to DIR/<setup file "
+                                f"name without .xml>, and {found[0].message}; rename the setup file, or run it "
+                                f"without {option} (into its own <resultsDirectory>)"))
+        names.append(name)
+    if issues:
+        raise InputError(issues)
+    return names
+
+
+def plan_jobs(setups, output_root=None, option: str = "-o") -> list[Job]:
     """Read each setup for its results directory and inputs; a setup that cannot be read is a
     failed job (with the one-line reason), not an error of the whole batch.
 
@@ -48,15 +86,22 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
     setups : list of path-like
     output_root : path-like, optional
         Results go to ``output_root/<setup file stem>`` instead of each setup's
-        ``<resultsDirectory>``.
+        ``<resultsDirectory>``; every stem must be a safe folder name (:func:`results_names`).
+    option : str
+        How ``output_root`` was given, for messages (``-o``, ``--results-root``).
+
+    Raises
+    ------
+    InputError
+        With ``output_root``, a setup file name that is not a safe results directory name.
     """
     from nmsctl.errors import NmsctlError
 
+    names = results_names(setups, option) if output_root else [None] * len(setups)
     jobs = []
-    for s in setups:
+    for s, name in zip(setups, names, strict=True):
         p = Path(s).resolve()
-        # the name the user gave (a symlinked setup keeps its own name, not its target's)
-        rd = Path(output_root).resolve() / Path(s).stem if output_root else None
+        rd = Path(output_root).resolve() / name if output_root else None
         declared = _declared_results_dir(p) if output_root else None
         try:
             command, setup = read_any_setup(p, rd)
@@ -67,11 +112,12 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
 
             # and where it will write (as far as the setup says), so that a setup reading it waits too
             jobs.append(Job(setup=p, results_dir=rd or _declared_results_dir(p), status="failed",
-                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p)))
+                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p), given=Path(s)))
             continue
         made = [Path(setup.calibrated_model).resolve()] if command == "calibrate" else []
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
-                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made))
+                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made,
+                        given=Path(s)))
     return jobs
 
 
@@ -115,7 +161,7 @@ def redirected_reads(jobs, option: str = "-o") -> list:
 def replan(job: Job, output_root=None) -> Job:
     """``job`` read again (after the setups it reads the results of have run): the same job with
     its results directory and inputs, or failed with the reason it still cannot be read."""
-    fresh = plan_jobs([job.setup], output_root)[0]
+    fresh = plan_jobs([job.given or job.setup], output_root)[0]
     for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs", "outputs"):
         setattr(job, k, getattr(fresh, k))
     return job
@@ -287,6 +333,7 @@ def summary_record(jobs, seconds: float) -> dict:
         d.pop("log")
         d.pop("declared_dir")
         d.pop("outputs")
+        d.pop("given")
         d["seconds"] = round(j.seconds, 3)
         return d
     counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}

@@ -29,7 +29,8 @@ __all__ = [
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
 #: letters, digits, '_', '-', '.', '+', starting with a letter or digit. No path separators, no
 #: '..', no white space; checked before anything is written.
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+\-]*$")
+# fullmatch: "$" would also match before a final newline ("t1\n" passed)
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+\-]*")
 MAX_NAME_LENGTH = 100
 #: Names of files nmsctl writes at the top of a results directory, and names that Windows reserves.
 RESERVED_NAMES = frozenset({
@@ -175,7 +176,7 @@ def check_name(name, what: str, *, path=None, line=None, element=None, issues=No
         return bad("contains a path separator")
     if ".." in name:
         return bad("contains '..'")
-    if not NAME_PATTERN.match(name):
+    if not NAME_PATTERN.fullmatch(name):
         return bad("contains characters that are not allowed")
     stem = name.lower()
     if stem in RESERVED_NAMES or stem.split(".")[0] in RESERVED_NAMES:

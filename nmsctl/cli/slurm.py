@@ -90,7 +90,10 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
                                 "and _ . , + - (a comma-separated list for several)"))
     if re.fullmatch(r"0+[KMGT]?", mem.strip(), re.I):
         issues.append(Issue(None, None, "--mem", f"{mem!r}: a task needs memory; write e.g. 2G"))
-    plan = plan_jobs(setups, results_root)
+    try:
+        plan = plan_jobs(setups, results_root, "--results-root")
+    except InputError as e:  # a setup file name that is no safe results directory name: all problems at once
+        raise InputError(issues + e.issues) from None
     deps = producers(plan)
     for i, j in enumerate(plan):
         made = [plan[k] for k in deps[i] if plan[k].status != "failed"]

@@ -237,14 +237,15 @@ def test_slurm_log_paths_keep_a_percent_of_the_job_folder(tmp_path):
 @pytest.mark.slow
 def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path):
     """On a real one-node SLURM: the task runs, its logs land in the job folder's logs/, and a
-    relative --results-root resolves against the folder `nmsctl slurm` ran in."""
+    relative --results-root resolves against the folder `nmsctl slurm` ran in. (The setup's own
+    name follows the rules of results directory names under --results-root: no space.)"""
     from tests.slurm_cluster import local_cluster, sbin, unavailable
 
     why = unavailable()
     if why:
         pytest.skip(why)
     d = _weird_folder(tmp_path)
-    setup = _run(d / "S 1.xml", d / "unused")
+    setup = _run(d / "S-1.xml", d / "unused")
     cwd = tmp_path / "cwd"
     cwd.mkdir()
     with local_cluster(tmp_path / "cluster") as env:
@@ -263,7 +264,7 @@ def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path)
             time.sleep(1)
     assert states == ["COMPLETED"], states
     assert "nmsctl task 1" in (d / "jobs" / "logs" / f"{job}_1.err").read_text()
-    assert (cwd / "res" / "S 1" / "metrics.json").is_file()
+    assert (cwd / "res" / "S-1" / "metrics.json").is_file()
 
 
 def test_a_child_killed_by_sigkill_is_named_so(tmp_path):

@@ -1,6 +1,7 @@
 """``nmsctl slurm``: a SLURM job array, one task per setup, and (optionally) its submission."""
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import shutil
@@ -14,6 +15,8 @@ from nmsctl.cli.common import error_boundary, info
 
 SCRIPT = """#!/bin/bash
 # nmsctl SLURM job array: task i runs line i of {list_name} (command<TAB>setup<TAB>results directory).
+# It needs a file system shared with the submit host: the Python interpreter, this job folder,
+# the setups and the results directories are used by their absolute paths (docs/cohorts.md).
 # Written by: {command}
 #SBATCH --job-name={job_name}
 #SBATCH --array=1-{n}%{parallel}
@@ -24,22 +27,56 @@ SCRIPT = """#!/bin/bash
 #SBATCH --error={logs}/%A_%a.err
 {extra}set -euo pipefail
 LIST={list_path}
-IFS=$'\\t' read -r KIND SETUP OUT < <(sed -n "${{SLURM_ARRAY_TASK_ID}}p" "$LIST")
-if [ -z "${{SETUP:-}}" ]; then
-    echo "nmsctl: error: task ${{SLURM_ARRAY_TASK_ID}} has no line in $LIST" >&2
-    exit 2
+PYTHON={python}
+fail() {{ echo "nmsctl: error: $*" >&2; exit 2; }}
+# a path the submit host wrote or used is not on this node: the job needs the shared file system
+missing() {{
+    fail "$1 not found on node ${{HOSTNAME:-$(uname -n)}}: this job needs a file system shared with the submit" \\
+         "host, with the nmsctl installation, the job folder, the setups and the results directories at the" \\
+         "same absolute paths (see docs/cohorts.md)"
+}}
+TASK="${{SLURM_ARRAY_TASK_ID:-}}"
+if [ -z "$TASK" ]; then
+    fail "SLURM_ARRAY_TASK_ID is not set: submit this script with sbatch (a job array of tasks 1 to {n})"
 fi
+case "$TASK" in
+    *[!0-9]*) fail "SLURM_ARRAY_TASK_ID '$TASK' is not a task number (this array has tasks 1 to {n})" ;;
+esac
+[ -x "$PYTHON" ] || missing "the Python interpreter $PYTHON"
+[ -r "$LIST" ] || missing "the task list $LIST"
+# not 'read < <(sed ...)': under set -e a task without a line would end here silently (exit 1)
+LINE="$(sed -n "${{TASK}}p" "$LIST" 2>/dev/null)" || LINE=""
+if [ -z "$LINE" ]; then
+    fail "task $TASK has no line in $LIST (this array has tasks 1 to {n}); submit the script nmsctl wrote with it"
+fi
+IFS=$'\\t' read -r KIND SETUP OUT <<< "$LINE" || true
+case "${{KIND:-}}" in
+    run|calibrate) ;;
+    *) fail "line $TASK of $LIST does not start with run or calibrate; write the list again with nmsctl slurm" ;;
+esac
+[ -f "${{SETUP:-}}" ] || missing "the setup ${{SETUP:-}} (task $TASK)"
 # one thread per allocated CPU (numba kernels, BLAS)
 export NUMBA_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}" OMP_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}"
 export OPENBLAS_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}" MKL_NUM_THREADS="${{SLURM_CPUS_PER_TASK:-1}}"
-echo "nmsctl task ${{SLURM_ARRAY_TASK_ID}}: $KIND $SETUP -> $OUT" >&2
+echo "nmsctl task $TASK: $KIND $SETUP -> $OUT" >&2
 # exec: SLURM's SIGTERM at the time limit reaches nmsctl itself, which stops cleanly (exit 143)
 # and leaves the results directory as it was before the task
-exec {python} -m nmsctl {verbosity}"$KIND" "$SETUP" -o "$OUT"
+exec "$PYTHON" -m nmsctl {verbosity}"$KIND" "$SETUP" -o "$OUT"
 """
 
-_MEM = re.compile(r"^\d+[KMGT]?$")
-_TIME = re.compile(r"^(\d+-)?\d+(:\d{1,2}){0,2}$")
+# fullmatch: a regex '$' also matches before a final newline ('2G\n' passed and broke the script)
+_MEM = re.compile(r"\d+[KMGT]?")
+_TIME = re.compile(r"(\d+-)?\d+(:\d{1,2}){0,2}")
+
+
+def control_character(text: str) -> str | None:
+    """The first control character of ``text`` (shown escaped, e.g. ``'\\n'``), or None.
+
+    Nothing with one is written into the array script: a newline would end a ``#SBATCH`` comment
+    line and turn the rest of the value into shell commands that every task runs.
+    """
+    bad = next((c for c in str(text) if ord(c) < 32 or ord(c) == 127), None)
+    return None if bad is None else repr(bad)
 
 
 @click.command()
@@ -76,10 +113,23 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import command_line
 
+    from nmsctl.batch import shown
+
     issues = []
-    if not _MEM.match(mem):
+    for opt, value in (("-o", jobs_dir), ("--results-root", results_root)):
+        if value is not None:
+            full = os.path.abspath(os.path.expanduser(value))  # the current folder's name goes into the script too
+            if control_character(full):
+                issues.append(Issue(None, None, opt, f"{shown(full)} contains a control character "
+                                    f"({control_character(full)}), which would break the array script (or run "
+                                    "part of the path as a command); use a path without one"))
+    if control_character(sys.executable):
+        issues.append(Issue(None, None, None, f"the Python interpreter's path {shown(sys.executable)} contains a "
+                            f"control character ({control_character(sys.executable)}), which the array script "
+                            "cannot hold; install nmsctl in a folder without one"))
+    if not _MEM.fullmatch(mem):
         issues.append(Issue(None, None, "--mem", f"{mem!r} is not a SLURM memory size; write e.g. 2G or 500M"))
-    if not _TIME.match(time_limit):
+    if not _TIME.fullmatch(time_limit):
         issues.append(Issue(None, None, "--time", f"{time_limit!r} is not a SLURM time; write minutes (30), "
                             "HH:MM:SS (01:30:00) or D-HH:MM:SS"))
     check_name(job_name, "job name", element="--job-name", issues=issues)
@@ -103,8 +153,13 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
                                 "with `sbatch --dependency=afterok:<job id>`"))
         elif j.status == "failed":
             issues.append(Issue(j.setup, None, None, j.reason))
-        elif any(c in str(j.setup) + str(j.results_dir) for c in "\t\n"):
-            issues.append(Issue(j.setup, None, None, "path contains a tab or newline; rename it"))
+        else:
+            for what, path in (("setup", j.setup), ("results directory", j.results_dir)):
+                if control_character(str(path)):
+                    issues.append(Issue(shown(j.setup), None, None, f"its {what} path {shown(path)} contains a "
+                                        f"control character ({control_character(str(path))}), which the task list "
+                                        "and the array script cannot hold; rename it"))
+                    break
     issues += results_dir_clashes((j.setup, j.results_dir) for j in plan if j.status != "failed")
     issues += redirected_reads(plan, "--results-root")
     if issues:
@@ -142,7 +197,9 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
                           for j in inside])
     extra = "".join(f"#SBATCH --{k}={v}\n" for k, v in (("partition", partition), ("account", account)) if v)
     v = ctx.find_root().obj.get("verbosity", 0)
-    script = SCRIPT.format(list_name="setups.tsv", command=command_line(), job_name=job_name, n=len(tasks),
+    # the command line is a comment: its control characters escaped (they were refused in the values used)
+    command = "".join(repr(c)[1:-1] if ord(c) < 32 or ord(c) == 127 else c for c in command_line())
+    script = SCRIPT.format(list_name="setups.tsv", command=command, job_name=job_name, n=len(tasks),
                            parallel=min(max_parallel, len(tasks)), cpus=cpus, mem=mem, time=time_limit,
                            # '%' starts a SLURM filename pattern (%j: the job id): doubled, it is a '%'
                            logs=shlex.quote(str(jd / "logs").replace("%", "%%")), extra=extra,

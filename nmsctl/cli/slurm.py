@@ -107,13 +107,11 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
-    from nmsctl.batch import plan_jobs, producers, redirected_reads, up_to_date
+    from nmsctl.batch import plan_jobs, producers, redirected_reads, shown, up_to_date
     from nmsctl.check import check_name, results_dir_clashes
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import command_line
-
-    from nmsctl.batch import shown
 
     issues = []
     for opt, value in (("-o", jobs_dir), ("--results-root", results_root)):

@@ -18,7 +18,7 @@ from nmsctl import interrupts
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256, sources_sha256
 
-__all__ = ["Job", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "classify", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -296,19 +296,36 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
         if register:
             register(None, proc)
     job.seconds = time.perf_counter() - t0
-    job.exit_code = proc.returncode
+    return classify(job, proc.returncode, err)
+
+
+#: the last line of a command signalled during or after its commit (nmsctl.cli.common)
+_COMPLETE = "received after the results were written; they are complete"
+
+
+def classify(job: Job, returncode: int, err: str) -> Job:
+    """Fill in ``job``'s status, reason and exit code from its child's exit code and stderr.
+
+    A child stopped by a signal during or just after its commit exits 128 + n but says its
+    results are complete: that setup is ``ok`` (its results are in place), the reason says so.
+    """
+    job.exit_code = returncode
     job.log = err
-    if proc.returncode == 0:
+    last = next((ln.strip() for ln in reversed(err.splitlines()) if ln.strip()), "")
+    if returncode == 0:
         job.status = "ok"
-    elif proc.returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
+    elif returncode > 128 and _COMPLETE in last:
+        job.status = "ok"
+        job.reason = last.removeprefix("nmsctl: ")
+    elif returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
         job.status = "failed"
-        job.reason = (f"killed by {_signal_name(-proc.returncode)} (out of memory, or stopped by another process); "
+        job.reason = (f"killed by {_signal_name(-returncode)} (out of memory, or stopped by another process); "
                       "no results were written, and the next nmsctl command on its results directory cleans up")
     else:
         job.status = "failed"
         msgs = [ln.strip() for ln in err.splitlines() if ln.strip()]
         errs = [m for m in msgs if m.startswith("nmsctl: ")]
-        reason = (errs[0] if errs else (msgs[-1] if msgs else f"exit code {proc.returncode}"))
+        reason = (errs[0] if errs else (msgs[-1] if msgs else f"exit code {returncode}"))
         job.reason = reason.removeprefix("nmsctl: error: ").removeprefix("nmsctl: ")
         if len(errs) > 1:
             job.reason += f" (+{len(errs) - 1} more)"

@@ -12,20 +12,30 @@ handlers (while importing), and die of the signal's default action (exit -15, no
 batch starts its children with the termination signals blocked (:func:`held_for_children`); a
 signal sent meanwhile stays pending, and :func:`install` unblocks them once the handlers are in
 place, so it is handled like any other.
+
+The two renames of a results commit must not be split by a signal. Blocking the signals in the
+main thread is not enough: numba and BLAS worker threads can take a process-directed signal,
+and Python then runs the handler in the main thread anyway. So the commit runs :func:`deferred`:
+the handler only records a signal that arrives inside, and it is raised when the section ends,
+with the commit complete (:func:`mark_committed`), so that the command says its results are
+complete instead of "no partial results were written".
 """
 from __future__ import annotations
 
 import signal
 import sys
+import threading
 from contextlib import contextmanager
 
-__all__ = ["TERMINATION_SIGNALS", "Terminated", "handle", "held_for_children", "install", "raise_if_signalled",
-           "received", "reset"]
+__all__ = ["TERMINATION_SIGNALS", "Terminated", "committed", "deferred", "handle", "held_for_children", "install",
+           "mark_committed", "raise_if_signalled", "received", "reset"]
 
 #: the signals that stop a command cleanly (SIGHUP where the platform has it)
 TERMINATION_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 _received: list[int] = []
+_deferring = [0]  # depth of deferred() sections: the handler records, and does not raise
+_committed: list[str] = []  # results directories committed by this command
 
 
 class Terminated(BaseException):
@@ -45,10 +55,49 @@ def _exception(signum: int) -> BaseException:
 
 
 def handle(signum, frame=None):
-    """Signal handler: remember the signal, then raise KeyboardInterrupt (SIGINT) or Terminated."""
+    """Signal handler: remember the signal, then raise KeyboardInterrupt (SIGINT) or Terminated
+    (inside a :func:`deferred` section: only remember it; it is raised when the section ends)."""
     if not _received:
         _received.append(int(signum))
+    if _deferring[0]:
+        return
     raise _exception(signum)
+
+
+@contextmanager
+def deferred():
+    """A critical section that no termination signal interrupts, whichever thread receives it.
+
+    Inside, :func:`handle` records the signal and returns. When the section ends normally, a
+    signal received (inside or before) is raised there; when it ends with an exception, that
+    exception goes on (the recorded signal is still :func:`received`). In the main thread,
+    Python's default SIGINT handler (library use, without :func:`install`) is replaced by
+    :func:`handle` for the section, so that it defers too.
+    """
+    replaced = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in TERMINATION_SIGNALS:
+            if signal.getsignal(s) is signal.default_int_handler:
+                replaced[s] = signal.signal(s, handle)
+    _deferring[0] += 1
+    try:
+        yield
+    finally:
+        _deferring[0] -= 1
+        for s, h in replaced.items():
+            signal.signal(s, h)
+    if not _deferring[0]:
+        raise_if_signalled()
+
+
+def mark_committed(where) -> None:
+    """Record that this command's results in ``where`` are complete (a signal after it says so)."""
+    _committed.append(str(where))
+
+
+def committed() -> list[str]:
+    """The results directories this command has committed (since :func:`reset`)."""
+    return list(_committed)
 
 
 _previous_hook = [sys.unraisablehook]
@@ -117,5 +166,7 @@ def raise_if_signalled() -> None:
 
 
 def reset() -> None:
-    """Forget received signals (a new command in the same process, e.g. in tests)."""
+    """Forget received signals and commits (a new command in the same process, e.g. in tests)."""
     _received.clear()
+    _committed.clear()
+    _deferring[0] = 0

@@ -28,3 +28,18 @@ def test_child_signalled_before_its_handlers_are_installed_exits_cleanly(tmp_pat
     assert job.exit_code == code, (job.exit_code, job.log)
     assert job.log.strip().splitlines()[-1] == f"nmsctl: {word}; no partial results were written", job.log
     assert not (tmp_path / "res").exists()
+
+
+def test_a_child_signalled_after_its_commit_is_ok(tmp_path):
+    """A child that got the batch's SIGTERM during or just after its commit exits 143 but says its
+    results are complete: the setup is ok (not 'stopped'), the reason says what happened."""
+    from nmsctl.batch import Job, classify
+
+    out = tmp_path / "out"
+    err = f"nmsctl: SIGTERM received after the results were written; they are complete ({out})\n"
+    job = classify(Job(setup=tmp_path / "S1.xml", results_dir=out), 143, err)
+    assert (job.status, job.exit_code) == ("ok", 143)
+    assert job.reason == f"SIGTERM received after the results were written; they are complete ({out})"
+    job = classify(Job(setup=tmp_path / "S1.xml", results_dir=out), 143,
+                   "nmsctl: terminated (SIGTERM); no partial results were written\n")
+    assert job.status == "failed" and "no partial results" in job.reason

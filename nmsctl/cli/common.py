@@ -46,11 +46,20 @@ def install_signal_handlers() -> None:
 
 
 def _signalled(signum: int) -> None:
-    """Say that a termination signal stopped the command before anything was committed; exit 128 + signum."""
-    if signum == signal.SIGINT:
+    """Say what a termination signal stopped, and exit 128 + signum.
+
+    Before a commit: nothing was written. After one (the signal arrived during or just after the
+    renames that put the results in place): the results are complete, and the line says where.
+    """
+    name = signal.Signals(signum).name
+    done = interrupts.committed()
+    if done:
+        click.echo(f"nmsctl: {name} received after the results were written; they are complete "
+                   f"({', '.join(done)})", err=True)
+    elif signum == signal.SIGINT:
         click.echo("nmsctl: interrupted (SIGINT); no partial results were written", err=True)
     else:
-        click.echo(f"nmsctl: terminated ({signal.Signals(signum).name}); no partial results were written", err=True)
+        click.echo(f"nmsctl: terminated ({name}); no partial results were written", err=True)
     sys.exit(128 + signum)
 
 
@@ -84,7 +93,9 @@ def error_boundary(func):
         if signum is not None:
             # lost where it arrived and received after the commit: the results are complete
             name = signal.Signals(signum).name
-            click.echo(f"nmsctl: {name} received after the results were written; they are complete", err=True)
+            done = interrupts.committed()
+            click.echo(f"nmsctl: {name} received after the results were written; they are complete"
+                       + (f" ({', '.join(done)})" if done else ""), err=True)
             sys.exit(128 + signum)
         return out
 
@@ -135,6 +146,25 @@ output_option = click.option(
     "-o", "--output", "output", type=click.Path(), default=None,
     help="Results directory (overrides <resultsDirectory> in the setup).",
 )
+
+#: ``--check`` of the setup commands (run, calibrate): every check made before any work, nothing run
+check_option = click.option("--check", is_flag=True, help="Validate the setup and its data files, run nothing.")
+
+
+def print_template_option(kind: str, what: str):
+    """``--print-template`` of a setup command: sets its ``template`` parameter to ``kind``."""
+    return click.option("--print-template", "template", flag_value=kind, default=None,
+                        help=f"Print a commented {what} template (it runs on the shipped example) and exit.")
+
+
+def print_template(name: str) -> None:
+    """Print the packaged template ``name`` with its example paths made absolute (it runs from any folder)."""
+    from importlib import resources
+
+    from nmsctl.examples import localise_template
+
+    text = resources.files("nmsctl.setup").joinpath("templates", name).read_text()
+    click.echo(localise_template(text), nl=False)
 
 
 def kernels_cached() -> bool:

@@ -17,7 +17,11 @@ A directory that exists, is not empty and was not written by nmsctl (no ``.nmsct
 marker) is never replaced. Leftovers of a process killed with SIGKILL (a stage or an old
 directory) are cleaned up, or the previous results restored, by the next command under the lock.
 
-SIGINT and SIGTERM are blocked during the two renames, so a signal cannot split them.
+No termination signal splits the two renames: they run in :func:`nmsctl.interrupts.deferred`
+(a signal received meanwhile, by whichever thread, is raised once the swap is complete, and the
+command then says its results are complete). Only SIGKILL or a power loss can stop a process
+between them; the previous results are then in ``.NAME.nmsctl-old-XXXX``, which readers point to
+(:func:`interrupted_commit`) and the next command under the lock moves back.
 """
 from __future__ import annotations
 
@@ -26,7 +30,6 @@ import json
 import os
 import secrets
 import shutil
-import signal
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -34,7 +37,8 @@ from nmsctl import interrupts
 from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import InputError, Issue, NmsctlError
 
-__all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error"]
+__all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error",
+           "interrupted_commit"]
 
 MARKER = ".nmsctl-results"
 _STAGE = ".nmsctl-stage-"
@@ -116,7 +120,11 @@ def _lock(lock_path: Path):
     check that the path still names the inode we hold, and start over if not.
     """
     for _ in range(20):
-        fh = open(lock_path, "a+")
+        try:
+            fh = open(lock_path, "a+")
+        except FileNotFoundError:  # the folder was just removed by a failed command that had made it
+            lock_path.parent.mkdir(parents=True, exist_ok=True)
+            continue
         if fcntl is None:  # pragma: no cover
             return fh
         try:
@@ -295,11 +303,37 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         raise InputError([Issue(None, None, None, f"input {Path(p).resolve()} lies inside the results directory "
                                 f"{rd}, which this command replaces; move it or choose another results "
                                 "directory (-o)") for p in bad])
+    # folders this command creates for the results: removed again (when empty) if it fails, so
+    # that a refused or interrupted command leaves nothing behind
+    created = [a for a in [rd.parent, *rd.parent.parents] if not os.path.lexists(a)]
     try:
         rd.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        _remove_empty(created)
         raise InputError.at(None, None, None, f"{where} {rd}: cannot create {rd.parent} ({e.strerror}); "
                             "choose a writable place") from None
+    done = False
+    try:
+        with _transaction(rd, command, where, hold) as stage:
+            yield stage
+        done = True
+    finally:
+        if not done:
+            _remove_empty(created)
+
+
+def _remove_empty(folders) -> None:
+    """Remove ``folders`` (deepest first) while they are empty; stop at the first that is not."""
+    for f in folders:
+        try:
+            os.rmdir(f)
+        except OSError:
+            return
+
+
+@contextmanager
+def _transaction(rd: Path, command: str, where: str, hold):
+    """:func:`results_transaction` once ``rd``'s parent exists: the locks, the stage, the swap."""
     held = []
     try:
         for h in dict.fromkeys(Path(os.path.realpath(h)) for h in hold):
@@ -336,8 +370,11 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
             raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or rd}; the previous "
                               f"results in {rd} are untouched") from None
         interrupts.raise_if_signalled()  # a signal whose exception was lost (see nmsctl.interrupts)
-        _swap(stage, rd)
-        stage = None
+        try:
+            _swap(stage, rd)  # a signal during it is raised once it is complete
+        finally:
+            if not stage.exists():  # swapped in: nothing to clean up
+                stage = None
     finally:
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
@@ -352,8 +389,8 @@ def files_transaction(target):
 
     For commands whose output is a file plus companions (``simulate hdemg -o sim.h5`` also writes
     ``sim_truth.csv``): yields a hidden staging folder beside ``target``; every file written there
-    is moved next to ``target`` when the block succeeds, with SIGINT/SIGTERM/SIGHUP held during the
-    renames, and the folder is removed in every case.
+    is moved next to ``target`` when the block succeeds, with SIGINT/SIGTERM/SIGHUP deferred during
+    the renames (:func:`nmsctl.interrupts.deferred`), and the folder is removed in every case.
     """
     target = Path(os.path.realpath(os.path.expanduser(str(target))))
     stage = target.parent / f".{target.name}{_STAGE}{secrets.token_hex(4)}"
@@ -369,26 +406,22 @@ def files_transaction(target):
                               "before are untouched") from None
         names = sorted(p.name for p in stage.iterdir())
         interrupts.raise_if_signalled()
-        blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
-        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
-        try:
+        with interrupts.deferred():  # the files appear together, whichever thread takes a signal
             for name in names:
                 os.replace(stage / name, target.parent / name)
+            interrupts.mark_committed(target)
             _fsync_dir(target.parent)
-        finally:
-            if old_mask is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
 def _swap(stage: Path, rd: Path) -> None:
-    """The two renames and the removal of the previous results, with SIGINT, SIGTERM and SIGHUP
-    held until all are done (a signal then arrives after a complete commit, with nothing left over)."""
-    blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
-    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
-    old = None
-    try:
+    """The two renames and the removal of the previous results, as one step that no termination
+    signal interrupts (:func:`nmsctl.interrupts.deferred`: whichever thread takes a SIGINT,
+    SIGTERM or SIGHUP, it is raised once everything is done, and the command is then known to
+    have committed ``rd``)."""
+    with interrupts.deferred():
+        old = None
         if rd.exists():
             old = rd.parent / f".{rd.name}{_OLD}{secrets.token_hex(4)}"
             os.replace(rd, old)
@@ -398,9 +431,20 @@ def _swap(stage: Path, rd: Path) -> None:
             if old is not None:
                 os.replace(old, rd)
             raise
+        interrupts.mark_committed(rd)
         _fsync_dir(rd.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-    finally:
-        if old_mask is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+
+def interrupted_commit(results_dir) -> Path | None:
+    """The previous results of ``results_dir`` left aside by a commit killed between its two
+    renames (SIGKILL, power loss) while ``results_dir`` is missing, or None.
+
+    For readers: the next command writing ``results_dir`` moves them back under its lock.
+    """
+    rd = Path(os.path.abspath(os.path.expanduser(str(results_dir))))
+    if rd.exists() or not rd.parent.is_dir():
+        return None
+    olds = sorted(rd.parent.glob(f".{rd.name}{_OLD}*"))
+    return olds[0] if olds else None

@@ -67,6 +67,14 @@ def read_run(results_dir, name: str | None = None) -> RunData:
     h5p, mp = d / "results.h5", d / "metrics.json"
     missing = [p for p in (h5p,) if not p.is_file()]
     if missing:
+        from nmsctl.io.commit import interrupted_commit
+
+        aside = interrupted_commit(d)
+        if aside is not None:
+            raise DataFileError.at(d, None, None, f"missing: a command writing it was interrupted (killed) between "
+                                   f"the two renames of its commit, and the previous results are in {aside}; the "
+                                   "next nmsctl command writing this results directory restores them (run the "
+                                   "setup again)")
         raise DataFileError.at(missing[0], None, None,
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")

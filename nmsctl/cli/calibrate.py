@@ -7,21 +7,36 @@ import time
 import click
 import numpy as np
 
-from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
+from nmsctl.cli.common import (
+    announce_compilation,
+    check_option,
+    error_boundary,
+    info,
+    output_option,
+    print_template,
+    print_template_option,
+)
 
 
 @click.command()
-@click.argument("setup", type=click.Path(dir_okay=False))
+@click.argument("setup", type=click.Path(dir_okay=False), required=False)
 @output_option
+@print_template_option("calibrate", "calibration-setup")
+@check_option
 @click.pass_context
 @error_boundary
-def calibrate(ctx, setup, output):
+def calibrate(ctx, setup, output, template, check):
     """Calibrate the model of SETUP (an <nmsctlCalibration> XML file).
 
     Writes the calibrated model (same format as the input model, with a provenance block) and
     calibration.json (objective history, final parameters with bounds, R2/RMSE before and after,
     the identifiability report, and held-out R2/RMSE when the setup has <validation>).
     """
+    if template:
+        print_template("calibrate_template.xml")
+        return
+    if setup is None:
+        raise click.UsageError("missing SETUP (or use --print-template)")
     from nmsctl.calibration.calibrate import calibrate as run_calibration
     from nmsctl.calibration.calibrate import summary_lines, validate
     from nmsctl.io.commit import results_transaction
@@ -32,11 +47,49 @@ def calibrate(ctx, setup, output):
     t0 = time.perf_counter()
     s = read_calibration_setup(setup, results_dir=output)
     where = "-o" if output is not None else f"{setup}: <resultsDirectory>"
+    if check:
+        _check(ctx, s, setup, where)
+        return
     announce_compilation(ctx)
     with results_transaction(s.results_dir, command="calibrate", inputs=[s.path, *s.input_files],
                              where=where) as stage:
         _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, provenance,
                    write_model_like_source)
+
+
+def _check(ctx, s, setup, where) -> None:
+    """``calibrate --check``: every check calibrate makes before its work, then one OK line.
+
+    The results directory, every trial's files and values (all problems at once), recorded
+    moments for every step's DOFs, and a bootstrap the trials can support; the setup's and the
+    trials' input warnings are printed as calibrate prints them.
+    """
+    from nmsctl.calibration.calibrate import preload_trials
+    from nmsctl.io.commit import prepare_results_dir
+
+    rd = prepare_results_dir(s.results_dir, where=where)
+    inside = [p for p in [s.path, *s.input_files] if rd == p.resolve() or rd in p.resolve().parents]
+    if inside:
+        from nmsctl.errors import InputError, Issue
+
+        raise InputError([Issue(None, None, None, f"input {p.resolve()} lies inside the results directory {rd}, "
+                                "which this command replaces; move it or choose another results directory (-o)")
+                          for p in inside])
+    cache = {}
+    preload_trials(s, s.model, cache)
+    if s.uncertainty:
+        from nmsctl.calibration.uncertainty import check_resamples, resampling
+
+        resampling(s, cache)
+        check_resamples(s, cache)
+    warnings = list(dict.fromkeys(list(s.warnings) + [w for inputs in cache.values()
+                                                      for w in getattr(inputs, "warnings", [])]))
+    for w in warnings:
+        info(ctx, f"warning: {w}")
+    n_par = sum(len(st.parameters) for st in s.steps)
+    dofs = list(dict.fromkeys(d for st in s.steps for d in st.dofs))
+    info(ctx, f"{setup}: OK ({len(s.trials)} calibration trials, {len(s.validation_trials)} validation trials, "
+              f"{len(s.steps)} steps, {n_par} parameters, DOFs {', '.join(dofs)})")
 
 
 def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, provenance, write_model_like_source):
@@ -124,7 +177,7 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
     """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF, and
     in the prediction band (DOFs without pooled residuals, or without a recorded moment in the
     trial, left out)."""
-    from nmsctl.calibration.calibrate import trial_inputs, calibrated_dofs
+    from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
     from nmsctl.calibration.uncertainty import bands, coverage
 
     dofs = calibrated_dofs(s)

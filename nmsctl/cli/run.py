@@ -2,28 +2,30 @@
 from __future__ import annotations
 
 import time
-from importlib import resources
 
 import click
 
-from nmsctl.cli.common import announce_compilation, error_boundary, info, output_option
+from nmsctl.cli.common import (
+    announce_compilation,
+    check_option,
+    error_boundary,
+    info,
+    output_option,
+    print_template,
+    print_template_option,
+)
 from nmsctl.cli.progress import Progress
-
-
-def _template(name: str) -> str:
-    return resources.files("nmsctl.setup").joinpath("templates", name).read_text()
 
 
 @click.command()
 @click.argument("setup", type=click.Path(dir_okay=False), required=False)
 @output_option
-@click.option("--print-template", "template", flag_value="run", default=None,
-              help="Print a commented run-setup template and exit.")
+@print_template_option("run", "run-setup")
 @click.option("--print-model-template", "template", flag_value="model",
               help="Print a commented model template and exit.")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="Model file to use instead of the setup's <model> (e.g. a calibrated model).")
-@click.option("--check", is_flag=True, help="Validate the setup and its data files, run nothing.")
+@check_option
 @click.pass_context
 @error_boundary
 def run(ctx, setup, output, template, model_path, check):
@@ -31,10 +33,8 @@ def run(ctx, setup, output, template, model_path, check):
 
     Writes per-quantity .sto files, results.h5 and metrics.json into the results directory.
     """
-    if template:
-        from nmsctl.examples import localise_template  # absolute paths to the example data
-
-        click.echo(localise_template(_template("run_template.xml" if template == "run" else "model_template.xml")), nl=False)
+    if template:  # absolute paths to the example data
+        print_template("run_template.xml" if template == "run" else "model_template.xml")
         return
     if setup is None:
         raise click.UsageError("missing SETUP (or use --print-template)")

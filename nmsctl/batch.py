@@ -18,7 +18,7 @@ from nmsctl import interrupts
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256, sources_sha256
 
-__all__ = ["Job", "classify", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "classify", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "why_not_up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -237,32 +237,63 @@ def one_line(text: str) -> str:
 
 
 def up_to_date(job: Job) -> bool:
-    """True when ``job.results_dir/metrics.json`` (calibration.json for a calibration) was made from exactly this setup and these
-    inputs (same SHA-256 of the setup and of every input file, same set of input files) by this
-    nmsctl version and the same sources (:func:`~nmsctl.provenance.sources_sha256`)."""
+    """True when ``job``'s results are those of exactly this setup and inputs (:func:`why_not_up_to_date`)."""
+    return why_not_up_to_date(job) is None
+
+
+def why_not_up_to_date(job: Job) -> str | None:
+    """Why ``job`` must run (again), in a few words, or None when its results are up to date.
+
+    Up to date means: the results directory holds exactly the files its commit wrote (every file
+    of the manifest in its ``.nmsctl-results`` marker, same size and SHA-256: a truncated
+    results.h5, another setup's results.h5 copied in, a deleted .sto, an edited metrics.json or
+    calibrated model are found), among them ``metrics.json`` (``calibration.json`` and the
+    calibrated model for a calibration) and ``results.h5`` for a run; and their provenance names
+    this setup (its SHA-256), the same set of input files with the same SHA-256, this nmsctl
+    version and the same sources (:func:`~nmsctl.provenance.sources_sha256`).
+    """
+    from nmsctl.io.commit import manifest_problems, read_marker
+
     if job.results_dir is None:
-        return False
-    mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
-    if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
-        return False
-    if not all(Path(f).is_file() for f in job.outputs):  # a calibrated model deleted since: make it again
-        return False
+        return "its results directory is not known"
+    rd = job.results_dir
+    if not rd.exists():
+        return "no results yet"
+    marker = read_marker(rd)
+    problems = manifest_problems(rd, marker)
+    if problems is None:
+        return f"{rd} has no manifest of its files (results of an older nmsctl, or not written by nmsctl)"
+    if problems:
+        return problems[0] + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
+    summary = "calibration.json" if job.command == "calibrate" else "metrics.json"
+    needed = [summary] + (["results.h5"] if job.command == "run" else [])
+    needed += [Path(f).resolve().relative_to(rd.resolve()).as_posix() for f in job.outputs
+               if Path(f).resolve().is_relative_to(rd.resolve())]
+    missing = [n for n in needed if n not in marker["files"]]
+    if missing or not all(Path(f).is_file() for f in job.outputs):
+        return f"{(missing or [str(f) for f in job.outputs])[0]} is not among its results"
     try:
-        prov = json.loads(mj.read_text(encoding="utf-8")).get("provenance", {})
-        if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
-            return False
+        prov = json.loads((rd / summary).read_text(encoding="utf-8")).get("provenance", {})
+        if not isinstance(prov, dict):
+            return f"{summary} has no provenance"
+        if prov.get("setup_sha256") != file_sha256(job.setup):
+            return f"the setup changed since (or the results are another setup's: {summary} names {prov.get('setup')})"
         if prov.get("nmsctl_version") != __version__:  # made by another nmsctl: its results may differ
-            return False
+            return f"made by nmsctl {prov.get('nmsctl_version')}, this is {__version__}"
         if prov.get("nmsctl_sources_sha256") != sources_sha256():  # the same version, other code
-            return False
+            return "made by other nmsctl sources (nmsctl_sources_sha256 differs)"
     # not ours, hand-edited or damaged (not UTF-8, not an object, nested too deeply): run it again
     except (OSError, ValueError, AttributeError, TypeError, RecursionError):
-        return False
+        return f"{summary} cannot be read"
     recorded = {Path(k[len("input:"):]): v for k, v in prov.items() if k.startswith("input:")}
     current = {p for p in job.inputs if p.is_file()}
     if set(recorded) != current:
-        return False
-    return all(file_sha256(p) == h for p, h in recorded.items())
+        changed = sorted(str(p) for p in set(recorded) ^ current)
+        return f"its input files are not the same (e.g. {changed[0]})"
+    for p, h in recorded.items():
+        if file_sha256(p) != h:
+            return f"input {p} changed since"
+    return None
 
 
 def child_env(threads: int) -> dict:

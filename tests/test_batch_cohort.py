@@ -48,6 +48,18 @@ def _calibration(dst: Path, results: Path) -> Path:
 CAL_MODEL = "gait2392_knee_ankle_r_calibrated.xml"
 
 
+def rewrite_result(path: Path, text: str) -> None:
+    """Replace a result file and its entry in the commit's manifest, as if its run had written it
+    (results of another nmsctl version or code): only the provenance check can tell then."""
+    import hashlib
+
+    path.write_text(text)
+    marker = path.parent / ".nmsctl-results"
+    m = json.loads(marker.read_text())
+    m["files"][path.name] = {"size": path.stat().st_size, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    marker.write_text(json.dumps(m))
+
+
 def test_batch_runs_the_calibrated_model_made_in_the_same_fresh_batch(tmp_path):
     """The README: a run of the calibrated model of a calibration in the same batch runs after
     it. On a fresh cohort the calibrated model does not exist yet when the batch starts: the run
@@ -175,10 +187,11 @@ def test_batch_reruns_results_made_by_another_nmsctl_version(tmp_path):
     mj = tmp_path / "res" / "S01" / "metrics.json"
     metrics = json.loads(mj.read_text())
     metrics["provenance"]["nmsctl_version"] = "0.0.1"
-    mj.write_text(json.dumps(metrics))
+    rewrite_result(mj, json.dumps(metrics))
     r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
     summary = json.loads((tmp_path / "s.json").read_text())
     assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), summary
+    assert "made by nmsctl 0.0.1" in r.output, r.output
 
 
 def test_batch_o_refuses_a_run_that_would_read_the_calibration_it_redirects(tmp_path):
@@ -329,7 +342,8 @@ def test_batch_reruns_results_made_by_other_code_of_the_same_version(tmp_path):
             del metrics["provenance"]["nmsctl_sources_sha256"]
         else:
             metrics["provenance"]["nmsctl_sources_sha256"] = edit
-        mj.write_text(json.dumps(metrics))
+        rewrite_result(mj, json.dumps(metrics))
         r = CliRunner().invoke(cli, args)
         summary = json.loads((tmp_path / "s.json").read_text())
         assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), (edit, summary)
+        assert "made by other nmsctl sources" in r.output, r.output

@@ -144,7 +144,7 @@ def _mark_interrupted(plan, name: str) -> None:
 def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_threads, register, lock, running,
                stopping) -> None:
     """Run the plan wave by wave (a setup after those whose results it reads), ``jobs`` at a time."""
-    from nmsctl.batch import one_line, replan, run_job, up_to_date
+    from nmsctl.batch import one_line, replan, run_job, why_not_up_to_date
     from nmsctl.check import results_dir_clashes
     from nmsctl.cli.progress import Progress, verbosity
 
@@ -174,11 +174,15 @@ def _run_waves(ctx, plan, deps, reread, pending, jobs, force, output_root, n_thr
                             j.status, j.reason, j.exit_code = "failed", one_line(str(clash[0])), 2
                     if j.status == "failed":
                         bar.advance(f"FAILED  {j.setup}: {j.reason}")
-                    elif not force and up_to_date(j):
+                        continue
+                    why = None if force else why_not_up_to_date(j)
+                    if not force and why is None:
                         j.status, j.reason = "skipped", "up to date (same setup and input hashes)"
                         bar.advance(f"skipped {j.setup} (up to date: {j.results_dir})")
-                    else:
-                        todo.append(j)
+                        continue
+                    if why is not None and j.results_dir is not None and j.results_dir.exists():
+                        bar.write(f"not up to date: {j.setup}: {why}; running it again")
+                    todo.append(j)
                 futs = {pool.submit(run_job, j, threads=n_threads, register=register, verbosity=child_v): j
                         for j in todo}
                 try:

@@ -107,7 +107,7 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
     hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
     """
-    from nmsctl.batch import plan_jobs, producers, redirected_reads, shown, up_to_date
+    from nmsctl.batch import plan_jobs, producers, redirected_reads, shown, why_not_up_to_date
     from nmsctl.check import check_name, results_dir_clashes
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.commit import results_transaction
@@ -162,7 +162,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     issues += redirected_reads(plan, "--results-root")
     if issues:
         raise InputError(issues)
-    tasks = [j for j in plan if force or not up_to_date(j)]
+    why = {id(j): None if force else why_not_up_to_date(j) for j in plan}
+    tasks = [j for j in plan if force or why[id(j)] is not None]
     # array tasks run at the same time: a setup that reads what another task writes (a run of a
     # calibrated model) would read the old version, or be left out as up to date against it
     for i, ks in deps.items():
@@ -178,6 +179,8 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     for j in plan:
         if j not in tasks:
             info(ctx, f"skipped {j.setup} (up to date: {j.results_dir})")
+        elif why[id(j)] is not None and j.results_dir is not None and j.results_dir.exists():
+            info(ctx, f"not up to date: {j.setup}: {why[id(j)]}; it is a task of the array")
     if not tasks:
         info(ctx, "nothing to do: every setup is up to date (use --force to run them anyway)")
         old_list = Path(jobs_dir) / "setups.tsv"

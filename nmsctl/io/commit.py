@@ -38,7 +38,7 @@ from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import InputError, Issue, NmsctlError
 
 __all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error",
-           "interrupted_commit"]
+           "interrupted_commit", "read_marker", "manifest_problems"]
 
 MARKER = ".nmsctl-results"
 _STAGE = ".nmsctl-stage-"
@@ -186,15 +186,91 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def _fsync_tree(root: Path) -> None:
-    for dirpath, _dirs, files in os.walk(root):
-        for f in files:
-            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
+def _fsync_tree(root: Path) -> dict:
+    """Flush every file below ``root`` to disk; return its manifest (see :func:`manifest_problems`)."""
+    import hashlib
+
+    files = {}
+    for dirpath, _dirs, names in os.walk(root):
+        for f in names:
+            path = os.path.join(dirpath, f)
+            h, size = hashlib.sha256(), 0
+            fd = os.open(path, os.O_RDONLY)
             try:
+                while block := os.read(fd, 1 << 20):
+                    h.update(block)
+                    size += len(block)
                 os.fsync(fd)
             finally:
                 os.close(fd)
+            files[Path(path).relative_to(root).as_posix()] = {"size": size, "sha256": h.hexdigest()}
         _fsync_dir(Path(dirpath))
+    return files
+
+
+def read_marker(results_dir) -> dict | None:
+    """The marker of a results directory (command, commit id, manifest of its files), or None
+    when it has none or it cannot be read (results of an older nmsctl, or not nmsctl's)."""
+    try:
+        out = json.loads((Path(results_dir) / MARKER).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return out if isinstance(out, dict) else None
+
+
+def manifest_problems(results_dir, marker: dict | None = None, *, only=None) -> list[str] | None:
+    """How the files of ``results_dir`` differ from the manifest its commit wrote.
+
+    Parameters
+    ----------
+    results_dir : path-like
+    marker : dict, optional
+        :func:`read_marker` of it (read here when not given).
+    only : iterable of str, optional
+        Check only these files (relative names, e.g. ``results.h5``): each must be in the manifest.
+
+    Returns
+    -------
+    list of str or None
+        None when there is no manifest (results of an older nmsctl); else one line per file that
+        is missing or whose size or SHA-256 differs, e.g. ``"results.h5 is 1000 bytes, its run
+        wrote 182345"`` (empty: the files are what the commit wrote). Files added since (a
+        report inside the results) are not looked at.
+    """
+    import hashlib
+
+    rd = Path(results_dir)
+    marker = read_marker(rd) if marker is None else marker
+    files = marker.get("files") if isinstance(marker, dict) else None
+    if not isinstance(files, dict):
+        return None
+    names = sorted(files) if only is None else list(only)
+    out = []
+    for name in names:
+        rec = files.get(name)
+        if not isinstance(rec, dict):
+            out.append(f"{name} is not in the manifest of its commit")
+            continue
+        path = rd / name
+        try:
+            size = path.stat().st_size
+        except OSError:
+            out.append(f"{name} is missing")
+            continue
+        if size != rec.get("size"):
+            out.append(f"{name} is {size} bytes, its commit wrote {rec.get('size')}")
+            continue
+        h = hashlib.sha256()
+        try:
+            with open(path, "rb") as fh:
+                while block := fh.read(1 << 20):
+                    h.update(block)
+        except OSError as e:
+            out.append(f"{name} cannot be read ({e.strerror})")
+            continue
+        if h.hexdigest() != rec.get("sha256"):
+            out.append(f"{name} differs from what its commit wrote (SHA-256)")
+    return out
 
 
 def _marker_command(folder: Path) -> str | None:
@@ -359,10 +435,15 @@ def _transaction(rd: Path, command: str, where: str, hold):
         stage.mkdir()
         try:
             yield stage
+            files = _fsync_tree(stage)
             with open(stage / MARKER, "w") as fh:
-                json.dump({"command": command, "pid": os.getpid()}, fh)
+                # every file with its size and SHA-256: what "up to date" and the report check
+                json.dump({"command": command, "pid": os.getpid(), "commit_id": secrets.token_hex(8),
+                           "files": files}, fh, indent=1, sort_keys=True)
                 fh.write("\n")
-            _fsync_tree(stage)
+                fh.flush()
+                os.fsync(fh.fileno())
+            _fsync_dir(stage)
         except OSError as e:
             reason = describe_os_error(e)
             if reason is None:

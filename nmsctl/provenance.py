@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import platform
 import shlex
 import sys
@@ -62,6 +63,11 @@ def provenance(setup_path, input_files=(), extra=None) -> dict[str, str]:
         Every other file read (model, data); hashed individually as ``input:<path>``.
     extra : dict, optional
         Added as is.
+
+    The record ends with ``run_id``: the first 16 hex digits of the SHA-256 of the rest (as sorted
+    JSON). Every file of one command carries the same record, so a reader can tell files of
+    two runs apart (``nmsctl report``); two runs with the same record (same setup, inputs, code,
+    command and second) compute the same numbers, so telling them apart does not matter.
     """
     rec = {
         "nmsctl_version": __version__,
@@ -81,4 +87,5 @@ def provenance(setup_path, input_files=(), extra=None) -> dict[str, str]:
         seen.add(f)
         rec[f"input:{f}"] = file_sha256(f)
     rec.update(extra or {})
+    rec["run_id"] = hashlib.sha256(json.dumps(rec, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return rec

@@ -161,14 +161,14 @@ def test_report_after_run(runner, setup, tmp_path):
 
 
 def test_cohort_report(runner, setup, tmp_path):
-    for d in ("s1", "s2"):
-        assert runner.invoke(cli, ["run", str(setup), "-o", str(tmp_path / d)]).exit_code == 0
     setups = []
     for d in ("s1", "s2"):
         text = setup.read_text().replace("<resultsDirectory>out</resultsDirectory>",
                                          f"<resultsDirectory>{tmp_path / d}</resultsDirectory>")
         (setup.parent / f"{d}.xml").write_text(text)
         setups.append(str(setup.parent / f"{d}.xml"))
+        # each setup's own results (the report refuses results another setup made)
+        assert runner.invoke(cli, ["run", setups[-1]]).exit_code == 0
     r = runner.invoke(cli, ["report", *setups, "-o", str(tmp_path / "cohort")])
     assert r.exit_code == 0, r.output
     stats = (tmp_path / "cohort" / "cohort_metrics.csv").read_text().splitlines()

@@ -111,15 +111,17 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
         raise InputError([Issue(None, None, "--results", f"names the results directory of a single run setup, but "
                                 f"SETUPS hold {len(dirs)} runs ({len(run_setups)} of them setups); give the results "
                                 "directories themselves as SETUPS instead")])
+    setup_of = [None] * len(dirs)  # the setup each run is reported as: its results must be that setup's
     for k in run_setups:
         s = dirs[k]
         dirs[k] = read_run_setup(s, results_dir=results_override).results_dir
         setup_events[k] = cycle_starts_from_setup(s) or None
+        setup_of[k] = Path(s)
     out = Path(output) if output else Path(dirs[0]) / "report"
     ev = _read_events(events) if events else None
     with Progress(ctx, total=None, desc="report", unit="part") as bar:
         written = make_report(dirs, out, calibration=calibrations, decomposition=decomposition, events=ev,
                               setup_events=setup_events, window_s=window_s, progress=lambda what: bar.advance(what),
-                              warn=lambda w: info(ctx, f"warning: {w}"))
+                              warn=lambda w: info(ctx, f"warning: {w}"), setups=setup_of)
     for w in written:
         info(ctx, f"wrote {w}")

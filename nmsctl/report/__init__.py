@@ -23,7 +23,7 @@ COHORT_FIELDS = ["dof", "n"] + [f"{k}_{s}" for k in ("r2", "rmse_nm", "nrmse", "
 
 
 def make_report(results_dirs, out_dir, *, names=None, calibration=None, decomposition=None, events=None,
-                setup_events=None, window_s=6.0, progress=None, warn=None) -> list[Path]:
+                setup_events=None, window_s=6.0, progress=None, warn=None, setups=None) -> list[Path]:
     """Write the report of one run, or of a cohort, into ``out_dir`` (replaced as a whole).
 
     Parameters
@@ -55,6 +55,9 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     warn : callable, optional
         Called with each warning (e.g. a calibration whose model did not make the first run), which
         the page shows too.
+    setups : list of path-like or None, optional
+        Per run, the run setup it is reported as (None: a results directory named directly): the
+        results must have been made from it (:func:`~nmsctl.report.data.read_run`).
 
     Returns
     -------
@@ -76,7 +79,7 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     if not all((Path(d) / f).is_file() for d in results_dirs for f in ("results.h5", "metrics.json")):
         # the messages that say which command makes them, before anything is created; with the
         # problems of the other runs, so that one pass names every run that cannot be shown
-        _read_runs(results_dirs, names)
+        _read_runs(results_dirs, names, setups)
     if calibration is None:
         calibration = []
     elif isinstance(calibration, (str, os.PathLike)):
@@ -96,7 +99,11 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
             or Path(os.path.realpath(d)) in out_real.parents]
     with results_transaction(out_dir, command="report", inputs=inputs, where="report directory",
                              hold=hold) as stage:
-        runs = _read_runs(results_dirs, names)
+        runs = _read_runs(results_dirs, names, setups)
+        for run in runs:
+            for w in run.warnings:
+                if warn:
+                    warn(w)
         for i, run in enumerate(runs):
             run.events = ({t: list(events) for t in run.trials} if events is not None
                           else (setup_events[i] if setup_events else None))
@@ -128,13 +135,13 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
     return [out / w for w in written]
 
 
-def _read_runs(results_dirs, names) -> list:
+def _read_runs(results_dirs, names, setups=None) -> list:
     """Every run read; the problems of all unreadable ones (a damaged results.h5 or metrics.json in
     a cohort) raised together, so one pass names each of them."""
     runs, issues = [], []
-    for d, n in zip(results_dirs, names):
+    for d, n, s in zip(results_dirs, names, setups or [None] * len(results_dirs), strict=True):
         try:
-            runs.append(read_run(d, n))
+            runs.append(read_run(d, n, setup=s))
         except InputError as e:
             issues += e.issues
     if issues:

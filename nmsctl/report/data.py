@@ -28,6 +28,7 @@ class RunData:
     provenance: dict
     files: list = field(default_factory=list)
     events: dict | None = None  # trial -> cycle start times (from the setup's <cycleStarts>)
+    warnings: list = field(default_factory=list)  # found while reading (the report prints them)
 
 
 def _json(path: Path) -> dict:
@@ -55,14 +56,33 @@ def _json(path: Path) -> dict:
     return out
 
 
-def read_run(results_dir, name: str | None = None) -> RunData:
-    """Read a run's ``results.h5`` and ``metrics.json``.
+def read_run(results_dir, name: str | None = None, setup=None) -> RunData:
+    """Read a run's ``results.h5`` and ``metrics.json``, and check that they belong together.
+
+    Parameters
+    ----------
+    results_dir : path-like
+    name : str, optional
+        The run's name on the pages (default: the directory's name).
+    setup : path-like, optional
+        The run setup the results are reported as: its SHA-256 must be the one in the provenance
+        (results of another setup are refused; the same setup file edited since is a warning).
+
+    Checks, each a :class:`DataFileError` naming the file: both files of one run (the same
+    ``run_id`` in results.h5's attributes and metrics.json's provenance); both as their commit
+    wrote them (size and SHA-256 in the manifest of ``.nmsctl-results``, when there is one); the
+    directory not replaced by another command while they are read (its commit id the same
+    before and after); joint moments that are numbers (a DOF without a finite moment in any
+    frame is refused, some frames NaN or infinite a warning with the count).
 
     Raises
     ------
     DataFileError
-        When either file is missing (the message says which command makes it).
+        When a file is missing (the message says which command makes it), damaged, or belongs
+        to another run or setup.
     """
+    from nmsctl.io.commit import manifest_problems, read_marker
+
     d = Path(results_dir).resolve()
     h5p, mp = d / "results.h5", d / "metrics.json"
     missing = [p for p in (h5p,) if not p.is_file()]
@@ -78,9 +98,11 @@ def read_run(results_dir, name: str | None = None) -> RunData:
         raise DataFileError.at(missing[0], None, None,
                                f"not found (looked for {missing[0]}); run `nmsctl run` on the setup first "
                                "(or pass its results directory with --results)")
+    marker = read_marker(d)
     trials, shape_issues = {}, []
     try:
         with h5py.File(h5p, "r") as h5:
+            h5_run_id = h5.attrs.get("run_id")
             for tname, g in h5.items():
                 t = {"time": g["time"][()], "dofs": [str(x) for x in g.attrs["dof_names"]],
                      "mtus": [str(x) for x in g.attrs["mtu_names"]],
@@ -107,8 +129,82 @@ def read_run(results_dir, name: str | None = None) -> RunData:
     issues = check_json_shape(metrics, METRICS_JSON, path=mp)
     if issues:
         raise DataFileError(issues)
+    after = read_marker(d)
+    if (marker or {}).get("commit_id") != (after or {}).get("commit_id"):
+        raise DataFileError.at(d, None, None, "was replaced by another command while the report read it (its "
+                               "commit id changed), so the files read may belong to two runs; run the report again")
+    provenance = dict(metrics.get("provenance", {}))
+    _check_same_run(d, h5p, mp, h5_run_id, provenance.get("run_id"), marker)
+    warnings = _check_setup(mp, provenance, setup)
+    issues, more = _moment_issues(h5p, trials)
+    if issues:
+        raise DataFileError(issues)
     return RunData(name=name or d.name, path=d, trials=trials, metrics=metrics,
-                   provenance=dict(metrics.get("provenance", {})), files=[h5p, mp])
+                   provenance=provenance, files=[h5p, mp], warnings=warnings + more)
+
+
+def _run_id(value) -> str | None:
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    return str(value) if value is not None else None
+
+
+def _check_same_run(d: Path, h5p: Path, mp: Path, h5_run_id, json_run_id, marker) -> None:
+    """results.h5 and metrics.json of one commit: the same run id, and (with a manifest) the
+    size and SHA-256 their commit wrote. Raises DataFileError naming the odd file."""
+    from nmsctl.io.commit import manifest_problems
+
+    problems = manifest_problems(d, marker, only=["results.h5", "metrics.json"]) if marker else None
+    if problems:
+        odd = mp if problems[0].startswith("metrics.json") else h5p
+        raise DataFileError.at(odd, None, None, f"is not the file its run committed ({problems[0]}): a file of "
+                               "another run copied in, or changed since; run the setup again")
+    a, b = _run_id(h5_run_id), _run_id(json_run_id)
+    if (a or b) and a != b:
+        raise DataFileError.at(mp, None, None, f"belongs to another run (run id {b or 'none'}) than {h5p} beside it "
+                               f"(run id {a or 'none'}): the folder mixes files of two runs; run the setup again to "
+                               "make both")
+
+
+def _check_setup(mp: Path, provenance: dict, setup) -> list[str]:
+    """The results must have been made from ``setup`` (its SHA-256 in the provenance): from another
+    setup file they are refused; the same file edited since is a warning (returned)."""
+    if setup is None or not provenance.get("setup_sha256"):
+        return []
+    from nmsctl.provenance import file_sha256
+
+    sp = Path(setup).resolve()
+    if file_sha256(sp) == provenance["setup_sha256"]:
+        return []
+    made_from = provenance.get("setup")
+    if made_from and Path(made_from) == sp:
+        return [f"the setup {sp} changed since these results were made ({mp} records another SHA-256); the page "
+                "shows the results of its earlier version: run it again to report the current one"]
+    raise DataFileError.at(mp, None, None, f"these results were made from another setup ({made_from or 'unknown'}), "
+                           f"not from {sp} (another SHA-256); run {sp.name} first, or report the results directory "
+                           "itself")
+
+
+def _moment_issues(h5p: Path, trials: dict) -> tuple[list, list[str]]:
+    """(issues, warnings) of the predicted joint moments: a DOF with no finite moment in any frame
+    is an issue (nothing to show: not what `nmsctl run` writes); some frames not finite a warning."""
+    from nmsctl.errors import Issue
+
+    issues, warnings = [], []
+    for tname, t in trials.items():
+        m = np.asarray(t["joint_moments"], dtype=float)
+        bad = ~np.isfinite(m)
+        for k, dof in enumerate(t["dofs"]):
+            n_bad, n = int(bad[:, k].sum()), m.shape[0]
+            if n and n_bad == n:
+                issues.append(Issue(h5p, None, f"'/{tname}/joint_moments'", f"DOF {dof} is not a number in every "
+                                    f"frame ({n} frames NaN or infinite): these results hold no moment to show; "
+                                    "they are damaged or not written by `nmsctl run`: run it again"))
+            elif n_bad:
+                first = float(np.asarray(t["time"])[np.argmax(bad[:, k])])
+                warnings.append(f"{h5p}: '/{tname}/joint_moments': DOF {dof}: {n_bad} of {n} frames are NaN or "
+                                f"infinite (the first at {first:g} s); the figures leave them out")
+    return issues, warnings
 
 
 #: What the report reads of a run's ``metrics.json`` and as what (:func:`nmsctl.check.check_json_shape`):

@@ -81,7 +81,7 @@ def read_run(results_dir, name: str | None = None, setup=None) -> RunData:
         When a file is missing (the message says which command makes it), damaged, or belongs
         to another run or setup.
     """
-    from nmsctl.io.commit import manifest_problems, read_marker
+    from nmsctl.io.commit import read_marker
 
     d = Path(results_dir).resolve()
     h5p, mp = d / "results.h5", d / "metrics.json"

@@ -69,3 +69,17 @@ def assert_text_numerically_equal(new: str, old: str, what: str = "", **kw) -> N
     """Assert :func:`numeric_text_differences` finds nothing."""
     problems = numeric_text_differences(new, old, **kw)
     assert not problems, f"{what}: " + "; ".join(problems)
+
+
+def assert_matches_printed(value: float, printed: str, what: str = "") -> None:
+    """Assert that ``value`` is the figure ``printed`` (e.g. ``"0.739"`` in the README) to within one
+    unit of its last printed digit.
+
+    On the machine that printed it, ``value`` rounds to ``printed`` (within half a unit); another
+    machine's last-digit differences can flip the rounding of a value near a boundary, so exact
+    equality of the formatted strings would fail there for no change of the numbers.
+    """
+    decimals = len(printed.split(".", 1)[1]) if "." in printed else 0
+    unit = 10.0 ** -decimals
+    assert math.isfinite(value) and abs(value - float(printed)) <= unit * (1 + 1e-9), (
+        f"{what}: {value!r} is not {printed} (within {unit:g})")

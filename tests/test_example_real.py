@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
 from tests.conftest import REPO
+from tests.numeric_text import assert_matches_printed
 
 README = (REPO / "README.md").read_text()
 
@@ -59,17 +60,22 @@ def test_readme_first_command_gives_the_readme_figures(tmp_path):
     assert r.exit_code == 0, r.output
     calj = json.loads((cal / "calibration.json").read_text())
     step = calj["steps"][0]
-    assert (f"{step['objective_start']:.3f}", f"{step['objective']:.3f}") == obj
+    # the README's figures to one unit of their last digit (another machine may round the other way)
+    for value, printed, what in zip((step["objective_start"], step["objective"]), obj, ("objective start", "objective"),
+                                    strict=True):
+        assert_matches_printed(value, printed, what)
     model = calj["calibrated_model"]
     r = runner.invoke(cli, ["-q", "run", str(REPO / "setups" / "example_walk36.xml"), "--model", str(model), "-o", str(run)])
     assert r.exit_code == 0, r.output
     m = json.loads((run / "metrics.json").read_text())["trials"]["walk36"]["dofs"]
-    got = (f"{m['knee_angle_r']['r2']:.2f}", f"{m['ankle_angle_r']['r2']:.2f}",
-           f"{m['knee_angle_r']['rmse']:.1f}", f"{m['ankle_angle_r']['rmse']:.1f}")
-    assert got == r2
+    got = (m["knee_angle_r"]["r2"], m["ankle_angle_r"]["r2"], m["knee_angle_r"]["rmse"], m["ankle_angle_r"]["rmse"])
+    for value, printed, what in zip(got, r2, ("knee R2", "ankle R2", "knee RMSE", "ankle RMSE"), strict=True):
+        assert_matches_printed(value, printed, what)
     r = runner.invoke(cli, ["-q", "run", str(REPO / "setups" / "example_walk36.xml"), "-o", str(unc_dir)])
     m = json.loads((unc_dir / "metrics.json").read_text())["trials"]["walk36"]["dofs"]
-    assert (f"{m['knee_angle_r']['r2']:.2f}", f"{m['ankle_angle_r']['r2']:.2f}") == unc
+    for value, printed, what in zip((m["knee_angle_r"]["r2"], m["ankle_angle_r"]["r2"]), unc,
+                                    ("uncalibrated knee R2", "uncalibrated ankle R2"), strict=True):
+        assert_matches_printed(value, printed, what)
     r = runner.invoke(cli, ["-q", "report", str(run), "--calibration", str(cal), "-o", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.output
     html = (tmp_path / "rep" / "run.html").read_text()

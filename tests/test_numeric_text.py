@@ -37,3 +37,17 @@ def test_numbers_inside_names_are_text():
 def test_line_count_differs():
     """A missing line is a difference."""
     assert numeric_text_differences("a 1\nb 2", "a 1") == ["2 lines, expected 1"]
+
+
+def test_a_printed_figure_matches_within_one_unit_of_its_last_digit():
+    """0.7385 printed as 0.739 on one machine may print as 0.738 on another: both match."""
+    from numeric_text import assert_matches_printed
+
+    for value in (0.7385, 0.73849999, 0.7395, 0.738):
+        assert_matches_printed(value, "0.739")
+    for value in (0.7379, 0.7401, float("nan")):
+        with pytest.raises(AssertionError):
+            assert_matches_printed(value, "0.739")
+    assert_matches_printed(183.44, "183.4")
+    with pytest.raises(AssertionError):
+        assert_matches_printed(183.6, "183.4")

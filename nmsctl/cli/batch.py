@@ -38,8 +38,10 @@ def batch(ctx, setups, jobs, output_root, force, summary_path, threads):
     """Run every SETUP (run or calibration XML), --jobs at a time; continue past failures.
 
     A run of a calibrated model waits for the calibration setup in the same batch that makes it.
-    A setup is skipped when its results directory holds results of exactly this setup and
-    these input files (SHA-256 in metrics.json's / calibration.json's provenance), unless --force. Prints one line
+    A setup is skipped when its results directory holds exactly the files its commit wrote (the
+    manifest of sizes and SHA-256) made from exactly this setup and these input files (SHA-256
+    in metrics.json's / calibration.json's provenance), unless --force; otherwise one line says
+    why it runs again (docs/cohorts.md). Prints one line
     per setup (on standard error) and writes a summary JSON (succeeded / failed with the
     one-line reason / skipped, times): DIR/batch_summary.json with -o, else to standard output
     unless --summary names a file. Exit code 0 when nothing failed, 4 when any setup failed.

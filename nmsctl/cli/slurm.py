@@ -104,8 +104,10 @@ def slurm(ctx, setups, jobs_dir, results_root, cpus, mem, time_limit, max_parall
     """Write a SLURM job array running each SETUP (run or calibration XML) as one task.
 
     Writes -o DIR/nmsctl_array.sbatch, DIR/setups.tsv (the list the array indexes) and DIR/logs/
-    (per-task logs %A_%a.out/.err). Setups whose results are up to date (same setup and input
-    hashes) are left out unless --force. --submit runs `sbatch DIR/nmsctl_array.sbatch`.
+    (per-task logs %A_%a.out/.err). Setups whose results are up to date (every result file as
+    committed, same setup and input hashes) are left out unless --force. --submit runs `sbatch
+    DIR/nmsctl_array.sbatch`. The nodes must see the submit host's files at the same absolute
+    paths (a shared file system: docs/cohorts.md); each task checks that first.
     """
     from nmsctl.batch import plan_jobs, producers, redirected_reads, shown, why_not_up_to_date
     from nmsctl.check import check_name, results_dir_clashes

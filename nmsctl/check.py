@@ -21,9 +21,10 @@ import numpy as np
 from nmsctl.errors import InputError, Issue
 
 __all__ = [
-    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "check_finite", "check_range",
+    "NAME_PATTERN", "MAX_NAME_LENGTH", "RESERVED_NAMES", "check_name", "safe_name", "unique_names", "check_finite", "check_range",
     "check_finite_array", "parse_number", "inside", "check_calibration_range", "path_length_problem",
-    "short_text", "line_at", "input_file_problem", "interval_text", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "short_text", "line_at", "input_file_problem", "interval_text", "plain", "MAX_EMG_CHANNELS", "MAX_SPLINE_NODES",
+    "mtu_parameter_problem", "MTU_UNITS",
 ]
 
 #: Names that become file, folder or HDF5 group names (trials, muscles, grids, DOFs in file names):
@@ -184,6 +185,48 @@ def check_name(name, what: str, *, path=None, line=None, element=None, issues=No
     return name
 
 
+def unique_names(names, kind: str, *, context: str = "", path=None, line=None, element=None, issues=None) -> list:
+    """The one rule for every name list of a setup or model: each name once.
+
+    A name given twice in a list (tracked or predicted MTUs, DOFs, a DOF's MTUs, a calibration
+    group, a mapping's channels, decomposition channels) would count twice -- a tracked MTU
+    solved twice over, a DOF's moment added twice -- so it is an error: one :class:`Issue` per
+    repeated name, e.g. ``"MTU 'soleus_r' listed twice; list each MTU once"``.
+
+    Parameters
+    ----------
+    names : str or sequence
+        White-space separated text, or the items themselves (shown with ``str``, quoted when
+        they are text).
+    kind : str
+        What the items are, for the message (``"MTU"``, ``"DOF"``, ``"channel"``).
+    context : str, optional
+        Said after "listed twice" (e.g. ``" in this step (its moments would count twice)"``).
+    path, line, element, issues : optional
+        Where the list is, and the list that collects the problems (raised without it).
+
+    Returns
+    -------
+    list
+        The items in their first order, each once (so that later checks report a name once).
+    """
+    items = names.split() if isinstance(names, str) else list(names)
+    counts: dict = {}
+    for item in items:
+        counts[item] = counts.get(item, 0) + 1
+    problems = []
+    for item, n in counts.items():
+        if n > 1:
+            shown = f"'{item}'" if isinstance(item, str) else str(item)
+            times = "twice" if n == 2 else f"{n} times"
+            problems.append(Issue(path, line, element, f"{kind} {shown} listed {times}{context}; list each {kind} once"))
+    if problems and issues is None:
+        raise InputError(problems)
+    if issues is not None:
+        issues.extend(problems)
+    return list(counts)
+
+
 def safe_name(text: str, default: str = "data") -> str:
     """Map arbitrary text (e.g. a file's stem) to a name that passes :func:`check_name`.
 
@@ -214,12 +257,27 @@ def parse_number(text, what: str, *, path=None, line=None, element=None, issues=
     return value
 
 
+def plain(value) -> str:
+    """``value`` as a user reads it: numbers and arrays as plain Python numbers and lists (never
+    ``np.float64(0.5)`` or ``array([...])``), text quoted, bytes decoded, long text shortened."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def check_finite(value, what: str, *, path=None, line=None, element=None, issues=None):
     """A single finite float (NaN and +-inf rejected)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        return _fail(Issue(path, line, element, f"{what} {value!r} is not a number"), issues)
+        return _fail(Issue(path, line, element, f"{what} {plain(value)} is not a number"), issues)
     if not math.isfinite(v):
         return _fail(Issue(path, line, element, f"{what} is {v!r}; give a finite number"), issues)
     return v
@@ -250,8 +308,38 @@ def check_finite_array(values, what: str, *, path=None, line=None, element=None,
     if bad.any():
         first = np.unravel_index(int(np.argmax(bad)), a.shape) if a.ndim else ()
         return _fail(Issue(path, line, element, f"{what} has {int(bad.sum())} non-finite values (first at index "
-                           f"{tuple(int(i) for i in first)}: {a[first]!r}); replace them with finite numbers"), issues)
+                           f"{tuple(int(i) for i in first)}: {plain(a[first])}); replace them with finite numbers"), issues)
     return a
+
+
+#: units of the MTU parameters in messages
+MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
+             "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
+
+
+def mtu_parameter_problem(attr: str, value: float) -> str | None:
+    """Why an MTU parameter's value is not admissible (:data:`nmsctl.specs.MTU_RANGES`), or None.
+
+    The one check behind the model reader and the importers, e.g. ``"maxIsometricForce = 1e+308
+    is outside its admissible range (0, 100000] N; fix the value"``. ``attr`` is the attribute
+    name (``max_isometric_force``); the pennation angle is in radians and shown in degrees; NaN
+    is not judged here (parse_number reports it where it is read).
+    """
+    from nmsctl.specs import MTU_RANGES
+
+    for a, lo, hi, lo_open, hi_open, label in MTU_RANGES:
+        if a != attr:
+            continue
+        v = float(value)
+        if math.isnan(v):
+            return None
+        if (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi):
+            rng = interval_text(lo, hi, lo_open, hi_open)
+            if attr == "pennation_angle":
+                v, rng = math.degrees(v), "[0, 90) degrees"
+            return f"{label} = {v:g} is outside its admissible range {rng}{MTU_UNITS.get(attr, '')}; fix the value"
+        return None
+    return None
 
 
 def interval_text(lo, hi, lo_open, hi_open) -> str:
@@ -465,7 +553,8 @@ def check_emg_record(n_samples: int, n_channels: int, fs: float, *, source=None)
                                "expected samples x channels (transpose it?)"))
 
 
-__all__ += ["check_sampling", "check_covers", "check_unit_interval", "check_outliers", "check_angle_units"]
+__all__ += ["check_sampling", "check_covers", "check_duration", "check_unit_interval", "check_outliers",
+            "check_angle_units"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -547,6 +636,30 @@ def check_sampling(table, what: str, *, min_rate: float, max_rate: float = 2e5, 
     return issues
 
 
+def check_duration(table, min_seconds: float, what: str, why: str) -> list[Issue]:
+    """``table`` spans at least ``min_seconds`` (e.g. a raw EMG record long enough for its envelope
+    filter; a 30-sample record gave a negative "envelope" and an internal message).
+
+    Parameters
+    ----------
+    table : Table
+    min_seconds : float
+    what : str
+        What the file holds (``"raw EMG"``).
+    why : str
+        Why that long, for the message (``"an envelope low-passed at 6 Hz (lowPass in run.xml line 8)"``).
+    """
+    t = np.asarray(table.time, dtype=float)
+    if t.size < 2:
+        return []  # reported by check_sampling
+    duration = float(t[-1] - t[0])
+    if duration >= min_seconds:
+        return []
+    return [Issue(table.path, None, "column 'time'",
+                  f"{what} record of {t.size} samples spans {duration:.3g} s, too short for {why}, which needs at "
+                  f"least {min_seconds:.3g} s; give a longer record")]
+
+
 def check_covers(table, start: float, end: float, what: str, *, element=None) -> list[Issue]:
     """``table``'s time covers ``[start, end]`` (to within one of its sampling intervals), so that
     nothing is extrapolated; values held beyond the ends would be silently wrong."""
@@ -562,8 +675,16 @@ def check_covers(table, start: float, end: float, what: str, *, element=None) ->
     return []
 
 
+#: Highest peak over the channels of an envelope file below which the envelopes do not look
+#: normalised to a maximal contraction: MVC-normalised envelopes of a task peak at 0.3-1 in some
+#: muscle (the highest channel peaks at 0.59-1 in every file of ../shared/data and
+#: example_data/, single channels as low as 0.03).
+LOW_ENVELOPE_PEAK = 0.1
+
+
 def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
-                        warn_below: float = -0.01, tiny: float = 1e-3) -> tuple[list[Issue], list[str]]:
+                        warn_below: float = -0.01, tiny: float = 1e-3,
+                        low_peak: float = LOW_ENVELOPE_PEAK) -> tuple[list[Issue], list[str]]:
     """Excitations must lie in [0, 1].
 
     Values above ``error_above`` (e.g. an envelope in percent, or not normalised) are errors;
@@ -571,8 +692,10 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
     are clipped to [0, 1] by the model), and so does a channel whose maximum is below ``tiny``
     (an envelope in volts), and so does the case where every one of three or more channels peaks
     at exactly 1 (each normalised to its own maximum in this recording), unless one of them stays
-    at 1 for more than max(5 samples, 1 % of them): that is an envelope clipped at 1. Returns
-    (issues, warnings).
+    at 1 for more than max(5 samples, 1 % of them): that is an envelope clipped at 1. When the
+    highest peak over all the channels is below ``low_peak`` (but not every channel below
+    ``tiny``, which has its own warning), one warning names that channel, its peak and its time:
+    the envelopes look unnormalised or very low. Returns (issues, warnings).
     """
     issues, warnings = [], []
     for j in columns:
@@ -597,12 +720,22 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
             continue
         if n_above:
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_above} of {x.size} "
-                            f"samples above 1 (max {mx:.4g}); clipped to 1")
+                            f"samples above 1 (max {mx:.4g} at {float(table.time[int(np.argmax(x))]):g} s); clipped to 1")
         n_below = int((x < warn_below).sum())
         if n_below:
             warnings.append(f"{table.path.name if table.path else what}: column '{label}': {n_below} of {x.size} "
-                            f"samples below {warn_below:g} (min {float(x.min()):.4g}); clipped to 0")
+                            f"samples below {warn_below:g} (min {float(x.min()):.4g} at "
+                            f"{float(table.time[int(np.argmin(x))]):g} s); clipped to 0")
     peaks = [float(table.data[:, j].max()) for j in columns]
+    if peaks and tiny <= max(peaks) < low_peak:
+        k = int(np.argmax(peaks))
+        j = columns[k]
+        t_peak = float(table.time[int(np.argmax(table.data[:, j]))])
+        warnings.append(f"{table.path.name if table.path else what}: the envelopes look unnormalised or very low: the "
+                        f"highest peak of the {len(peaks)} channel{'s' if len(peaks) > 1 else ''} used is "
+                        f"{peaks[k]:.3g} (column '{table.labels[j]}' at {t_peak:g} s), below {low_peak:g}; "
+                        "MVC-normalised envelopes of a task peak at 0.3-1 in some muscle: normalise to a maximal "
+                        "contraction or to the session's maximum (or calibrate the strength)")
     # an envelope divided by its own maximum touches 1 at one sample (a few when written with few
     # digits); one that sits at 1 for longer was clipped there (e.g. MVC-normalised and above 1)
     at_one = [int((np.abs(table.data[:, j] - 1.0) <= 1e-6).sum()) for j in columns]
@@ -613,11 +746,14 @@ def check_unit_interval(table, columns, what: str, *, error_above: float = 1.5,
         warnings.append(f"{table.path.name if table.path else what}: all {len(peaks)} channels used peak at exactly 1: "
                         "each envelope looks normalised to its own maximum in this recording, not to a maximal "
                         "contraction, so every muscle reaches full activation at its peak; calibrate the strength "
-                        "(nmsctl calibrate) or normalise to MVC or to the session's maximum over all trials")
+                        "(nmsctl calibrate) or normalise to MVC or to the session's maximum over all trials: give "
+                        "the raw EMG (type=\"raw\") with <emgNormalisation method=\"maxOverTrials\"/> (the "
+                        "maximum over all the subject's trials of the setup) or <mvc file=\"...\"/>")
     return issues, warnings
 
 
-def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile: float = 99.9) -> list[Issue]:
+def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile: float = 99.9,
+                   part: str = "channel") -> list[Issue]:
     """Isolated samples far beyond a channel's normal range (e.g. one 1e300 from a corrupt export).
 
     A sample is an outlier when its distance from the channel's median exceeds ``factor`` times the
@@ -636,7 +772,7 @@ def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile
         if bad.any():
             r = int(np.argmax(d))
             issues.append(Issue(table.path, _line_of(table, r), f"column '{table.labels[j]}'",
-                                f"{int(bad.sum())} {what} sample(s) more than {factor:g} times the channel's "
+                                f"{int(bad.sum())} {what} sample(s) more than {factor:g} times the {part}'s "
                                 f"normal range (the largest, {x[r]:g} in row {r + 1}); remove or interpolate "
                                 "these artefacts, or crop the trial to exclude them"))
     return issues
@@ -646,16 +782,25 @@ def check_outliers(table, columns, what: str, *, factor: float = 100.0, quantile
 MAX_JOINT_ANGLE_RAD = math.pi
 
 
-def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, source: str) -> list[Issue]:
+def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, source: str,
+                      declared_at: str = "the setup") -> tuple[list[Issue], list[str]]:
     """Joint angles in degrees read as radians (or the reverse).
 
-    ``in_degrees`` is the unit used; ``explicit`` when the setup's ``unit`` chose it (then only
-    impossible values are errors). Read as radians, |angle| > pi is impossible for a joint spanned
-    by muscles: the file is in degrees. Read as degrees without an explicit unit, every angle within
-    +-pi degrees while some vary is what radians look like.
+    ``in_degrees`` is the unit used; ``explicit`` when the setup's ``unit`` chose it. Read as
+    radians, |angle| > pi is impossible for a joint spanned by muscles: the file is in degrees (an
+    error, whoever declared the unit). Read as degrees, every angle within +-pi degrees while some
+    column moves by more than 0.1 is what radians look like: an error when the file's header (or
+    nothing) said degrees; a loud warning with the evidence when the setup's ``unit="deg"`` said so
+    (``declared_at`` names where), since the user's word is the only way to run a joint that truly
+    moves by less than 3 degrees.
+
+    Returns
+    -------
+    (list of Issue, list of str)
+        Problems and warnings.
     """
     if not columns:
-        return []
+        return [], []
     x = table.data[:, columns]
     labels = [table.labels[j] for j in columns]
     where = "<jointAngles unit=\"deg\">" if not in_degrees else "<jointAngles unit=\"rad\">"
@@ -666,17 +811,23 @@ def check_angle_units(table, columns, in_degrees: bool, explicit: bool, *, sourc
             r = int(np.argmax(np.abs(x[:, worst])))
             return [Issue(table.path, _line_of(table, r), f"column '{labels[worst]}'",
                           f"joint angle {x[r, worst]:g} read as radians ({source}) is beyond +-180 degrees: the "
-                          f"file is probably in degrees; set inDegrees=yes in its header or {where} in the setup")]
-        return []
+                          f"file is probably in degrees; set inDegrees=yes in its header or {where} in the setup")], []
+        return [], []
+    ptp = np.ptp(x, axis=0)
+    if not (np.abs(x).max() <= MAX_JOINT_ANGLE_RAD and ptp.max() > 0.1):
+        return [], []
     if explicit:
-        return []
-    if np.abs(x).max() <= MAX_JOINT_ANGLE_RAD and np.ptp(x, axis=0).max() > 0.1:
-        return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
-                      f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
-                      f"(a range of motion of {np.ptp(x, axis=0).max():.3g} degrees at most): they look like "
-                      f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
-                      "degrees, say so with <jointAngles unit=\"deg\">)")]
-    return []
+        k = int(np.argmax(ptp))
+        name = table.path.name if table.path else "joint angles"
+        return [], [f"{name}: joint angles read as degrees ({declared_at}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} "
+                    f"degrees although they move (column '{labels[k]}' spans {x[:, k].min():.3g} to {x[:, k].max():.3g} "
+                    f"degrees): they look like radians; if they are, set {where} (a joint that moves by less than "
+                    f"{MAX_JOINT_ANGLE_RAD:.3g} degrees over the trial is rare)"]
+    return [Issue(table.path, table.label_line or None, f"column '{labels[0]}'",
+                  f"joint angles read as degrees ({source}) all lie within +-{MAX_JOINT_ANGLE_RAD:.3g} degrees "
+                  f"(a range of motion of {ptp.max():.3g} degrees at most): they look like "
+                  f"radians; set inDegrees=no in the file's header or {where} in the setup (if they really are "
+                  "degrees, say so with <jointAngles unit=\"deg\">)")], []
 
 
 # --------------------------------------------------------------------------------------------

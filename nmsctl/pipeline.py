@@ -16,8 +16,8 @@ import numpy as np
 from nmsctl import activation as act
 from nmsctl import excitation as exc
 from nmsctl import joints, metrics
-from nmsctl.check import (check_angle_units, check_covers, check_outliers, check_sampling, check_unit_interval,
-                          suggestion)
+from nmsctl.check import (check_angle_units, check_covers, check_duration, check_outliers, check_sampling,
+                          check_unit_interval, closest, suggestion)
 from nmsctl.errors import DataFileError, InputError, Issue, SetupError
 from nmsctl.io.sto import Table
 from nmsctl.io.trial import RawTrial, read_raw_trial
@@ -25,7 +25,7 @@ from nmsctl.kinematics import SplineGrid, evaluate_bspline, out_of_grid
 from nmsctl.model import Model, RunSetup, Trial
 from nmsctl.mtu.curves import Curve, CurveSet
 from nmsctl.mtu.dynamics import MTUParameters, solve_elastic, solve_stiff
-from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_warnings
+from nmsctl.mtu.nonphysical import count_nonphysical, nonphysical_extremes, nonphysical_warnings
 
 log = logging.getLogger("nmsctl")
 
@@ -59,6 +59,11 @@ class TrialInputs:
     warnings: list[str] = field(default_factory=list)
     #: the excitation already is the twitch response (type="muTwitch"): Eq. 1 is not applied again
     twitch_applied: bool = False
+    #: MTUs without an EMG channel that a closed-loop mode must synthesise (<unmappedMTUs policy="synthesise">)
+    synthesise: list[str] = field(default_factory=list)
+    #: how the excitations were made (file, envelope pipeline, normalisation divisors, unmapped MTUs),
+    #: written to metrics.json and shown by the report
+    emg: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -75,6 +80,8 @@ class TrialResult:
     warnings: list[str]
     #: kind -> {mtu: frames} of non-physical states (see :mod:`nmsctl.mtu.nonphysical`)
     nonphysical: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: how the excitations were made (:attr:`TrialInputs.emg`)
+    emg: dict = field(default_factory=dict)
 
 
 def curve_set(model: Model) -> CurveSet:
@@ -137,25 +144,257 @@ MIN_RATE_HZ = {"raw": 500.0, "envelope": 50.0, "cst": 50.0, "muTwitch": 50.0, "k
 #: these a unit slip (millimetres) or a broken spline is certain.
 MAX_MTU_LENGTH_M = 5.0
 MAX_MOMENT_ARM_M = 0.5
+#: No human joint moment reaches 5 kN*m (peak knee and hip moments are a few hundred N*m): beyond
+#: it the file is in N*mm or corrupt.
+MAX_JOINT_MOMENT_NM = 5000.0
+
+
+def _moment_value_issues(table, j) -> list:
+    """A joint-moment column's values: no isolated outlier (one 1e300 made R2 nan and RMSE inf),
+    nothing beyond :data:`MAX_JOINT_MOMENT_NM`."""
+    bad = check_outliers(table, [j], "joint-moment", part="column")
+    if bad:
+        return bad
+    x = table.data[:, j]
+    big = np.abs(x) > MAX_JOINT_MOMENT_NM
+    if big.any():
+        r = int(np.argmax(np.abs(x)))
+        n = int(big.sum())
+        why = ("N*mm given?): joint moments are in N*m" if n > 0.05 * x.size else
+               "a corrupt value?): remove or interpolate it, or crop the trial to exclude it")
+        return [Issue(table.path, table.line_of(r), f"column '{table.labels[j]}'",
+                      f"joint moment {x[r]:.4g} N*m in row {r + 1} is beyond {MAX_JOINT_MOMENT_NM:g} N*m "
+                      f"({n} such row{'s' if n > 1 else ''}; {why}")]
+    return []
 
 
 def _check_table(table, what, min_rate, issues):
     issues.extend(check_sampling(table, what, min_rate=min_rate))
 
 
-def _missing_channels(mtu_names, etab, mapping, setup, spec) -> list:
-    """Every MTU whose channel is not in the excitation file, at once (one Issue each)."""
+def _missing_channels(mtu_names, etab, mapping, setup, spec) -> tuple[list, list]:
+    """Channels the mapping names that the excitation file lacks (one Issue each), and the MTUs
+    with no mapping and no channel of their name (handled by the setup's ``<unmappedMTUs>``)."""
     labels = set(etab.labels)
-    issues = []
+    issues, unmapped = [], []
     for m in mtu_names:
-        wanted = [c if isinstance(c, str) else c[0] for c in mapping[m]] if m in mapping else [m]
-        for c in wanted:
+        if m not in mapping:
+            if m not in labels:
+                unmapped.append(m)
+            continue
+        for c in [c if isinstance(c, str) else c[0] for c in mapping[m]]:
             if c not in labels:
-                how = (f"mapped to channel '{c}'" if m in mapping else "has no mapping and no channel of its name")
-                issues.append(Issue(etab.path, etab.label_line, f"column '{c}'",
-                                    f"MTU '{m}' {how}, which {etab.path.name} does not have{suggestion(c, etab.labels)}; "
-                                    f"map it in <excitations> ({setup.path.name} line {spec.line}) or fix the file"))
-    return issues
+                issues.append(Issue(etab.path, etab.label_line or None, f"column '{c}'",
+                                    f"MTU '{m}' mapped to channel '{c}', which {etab.path.name} does not have"
+                                    f"{suggestion(c, etab.labels)}; map it in <excitations> ({setup.path.name} line "
+                                    f"{spec.line}) or fix the file"))
+    return issues, unmapped
+
+
+def _unmapped_issue(unmapped, etab, setup, spec) -> Issue:
+    """One problem for every MTU without a channel (policy "error"): the list once, and the ways out."""
+    def named(m):  # a channel named almost like the MTU is likely a typo in one of them
+        best = closest(m, etab.labels)
+        return f"{m} (did you mean channel '{best}'?)" if best else m
+
+    shown = ", ".join(named(m) for m in unmapped[:40]) + (f", ... ({len(unmapped) - 40} more)"
+                                                          if len(unmapped) > 40 else "")
+    return Issue(setup.path, spec.line, "unmappedMTUs",
+                 f"{len(unmapped)} of the model's MTUs have no EMG channel (no <mtu> mapping in <excitations> and no "
+                 f"channel of their name in {etab.path.name}): {shown}; map them in <excitations> "
+                 "(<mtu name=\"...\"><channel>label</channel></mtu>), or say what to do with them: "
+                 "<unmappedMTUs policy=\"zero\"/> (no excitation: passive force only) or policy=\"synthesise\" "
+                 "(excitations made by a closed-loop <mode type=\"hybrid\"> or synergyExtrapolation)")
+
+
+@dataclass
+class EmgDivisors:
+    """What every raw EMG channel's envelope is divided by (:func:`emg_normalisation`).
+
+    ``by_value``, ``by_mvc`` and ``by_trials`` map a channel to ``(divisor in V, source)``; ``method``
+    says which applies to a channel in none of the first two; ``skipped`` maps a channel that
+    could not give a maximum (flat, non-finite) to why.
+    """
+
+    method: str
+    by_value: dict = field(default_factory=dict)
+    by_mvc: dict = field(default_factory=dict)
+    by_trials: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)
+    envelope: dict = field(default_factory=dict)
+
+    def divisor(self, channel: str):
+        """``(divisor, source)``, or None when the channel takes its trial's own maximum."""
+        for table in (self.by_value, self.by_mvc):
+            if channel in table:
+                return table[channel]
+        if self.method == "maxOverTrials":
+            return self.by_trials.get(channel, (None, self.skipped.get(channel, "in no recording of the set")))
+        if self.method == "mvc":
+            return (None, self.skipped.get(channel, "in no <mvc> recording"))
+        return None
+
+
+def _envelope_peaks(table, spec, issues, what) -> tuple[dict, dict]:
+    """Per channel of ``table``: (maximum of its envelope, where), and why a channel has none."""
+    peaks, skipped = {}, {}
+    issues.extend(check_sampling(table, what, min_rate=MIN_RATE_HZ["raw"]))
+    if table.time.size < 2 or issues:
+        return peaks, skipped
+    nyq = table.sampling_rate / 2
+    for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
+        if v >= nyq:
+            issues.append(Issue(table.path, None, None, f"{attr}={v:g} Hz of the trials' <excitations> is not below "
+                                f"the Nyquist frequency of this recording ({nyq:g} Hz); lower {attr}"))
+            return peaks, skipped
+    for j, ch in enumerate(table.labels):
+        x = table.data[:, j]
+        if not np.all(np.isfinite(x)):
+            skipped[ch] = f"non-finite samples in {table.path.name}"
+            continue
+        if np.ptp(x) == 0:
+            skipped[ch] = f"constant in {table.path.name}"
+            continue
+        try:
+            env = exc.emg_envelope(x, table.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz,
+                                   order=spec.order, zero_phase=spec.zero_phase, rectification=spec.rectification,
+                                   normalise_to=1.0)
+        except ValueError as e:
+            issues.append(Issue(table.path, None, f"column '{ch}'", f"cannot compute its envelope ({e}); give a longer "
+                                "recording"))
+            continue
+        k = int(np.argmax(env))
+        peaks[ch] = (float(env[k]), float(table.time[k]))
+    return peaks, skipped
+
+
+def emg_normalisation(setup) -> EmgDivisors | None:
+    """The divisors of ``setup``'s ``<emgNormalisation>`` (None without one), computed once.
+
+    Each recording of the set (``method="maxOverTrials"``) and each MVC recording is read
+    (:func:`nmsctl.io.trial.read_excitation_table`: tables or C3D files) and every channel's envelope
+    computed with the trials' envelope pipeline, unnormalised (volts for EMG in volts); a channel's
+    divisor is the largest envelope value over the recordings that have it. The result is kept on
+    the specification, so that every trial, fold and replicate of a setup uses the same divisors.
+
+    Raises
+    ------
+    DataFileError
+        A recording that cannot be read, or too slow a sampling rate for the envelope filters;
+        an MVC recording without a channel it is named for.
+    """
+    from nmsctl.io.trial import read_excitation_table
+
+    spec = getattr(setup, "normalisation", None)
+    if spec is None:
+        return None
+    if spec.result is not None:
+        return spec.result
+    env = spec.envelope
+    out = EmgDivisors(method=spec.method, envelope=env.envelope_settings())
+    issues: list[Issue] = []
+
+    def peaks_of(path, what):
+        try:
+            table = read_excitation_table(path)
+        except DataFileError as e:
+            issues.extend(e.issues)
+            return None, {}, {}
+        n0 = len(issues)
+        peaks, skipped = _envelope_peaks(table, env, issues, what)
+        return (table if len(issues) == n0 else None), peaks, skipped
+
+    if spec.method == "maxOverTrials":
+        for name, path, _ in spec.recordings:
+            table, peaks, skipped = peaks_of(path, "raw EMG")
+            for ch, (v, t) in peaks.items():
+                if ch not in out.by_trials or v > out.by_trials[ch][0]:
+                    out.by_trials[ch] = (v, t, name)
+            for ch, why in skipped.items():
+                out.skipped.setdefault(ch, why)
+        names = ", ".join(n for n, _, _ in spec.recordings)
+        out.by_trials = {ch: (v, f"maximum over the trials {names} (at {t:.3f} s of {n})")
+                         for ch, (v, t, n) in out.by_trials.items()}
+    for path, chans, line in spec.mvc:
+        table, peaks, skipped = peaks_of(path, "MVC EMG")
+        if table is None:
+            continue
+        for ch in chans or table.labels:
+            if ch not in table.labels:
+                issues.append(Issue(setup.path, line, "mvc", f"channel '{ch}' is not in {path.name}"
+                                    f"{suggestion(ch, table.labels)}"))
+            elif ch in peaks:
+                v, t = peaks[ch]
+                if ch not in out.by_mvc or v > out.by_mvc[ch][0]:
+                    out.by_mvc[ch] = (v, f"MVC {path.name} (maximum at {t:.3f} s)")
+            elif chans:  # named for this channel, which gives no maximum
+                issues.append(Issue(path, None, f"column '{ch}'", f"the MVC recording's channel '{ch}' has no envelope "
+                                    f"maximum ({skipped.get(ch)}); record the MVC again or remove it from <mvc> "
+                                    f"({setup.path.name} line {line})"))
+    for ch, (v, line) in spec.values.items():
+        out.by_value[ch] = (v, f"given in {setup.path.name} line {line}")
+    if issues:
+        raise DataFileError(issues)
+    spec.result = out
+    return out
+
+
+def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[np.ndarray, dict]:
+    """Envelopes of the used raw channels, each divided by its divisor; and the divisors, for the outputs."""
+    raw = etab.data[:, used]
+    bad = [(etab.labels[j], ~np.isfinite(etab.data[:, j])) for j in used if not np.all(np.isfinite(etab.data[:, j]))]
+    if bad:
+        raise DataFileError([Issue(etab.path, None, f"column '{c}'",
+                                   f"{int(gap.sum())} of {gap.size} raw EMG samples are NaN or infinite (the first at "
+                                   f"{etab.time[np.argmax(gap)]:g} s); the channel has gaps: fill them in the "
+                                   "acquisition software, or map another channel")
+                             for c, gap in bad])
+    try:
+        env = exc.emg_envelope(raw, etab.sampling_rate, band=spec.band_hz, lowpass=spec.lowpass_hz, order=spec.order,
+                               zero_phase=spec.zero_phase, rectification=spec.rectification, normalise_to=1.0)
+    except ValueError as e:  # a record too short for the zero-lag filters
+        raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
+                               "give a longer record") from None
+    factors, problems, own = {}, [], []
+    unit = {etab.labels[j]: etab.metadata.get(f"unit:{etab.labels[j]}") for j in used}
+    for k, j in enumerate(used):
+        ch = etab.labels[j]
+        got = divisors.divisor(ch) if divisors is not None else None
+        if got is None:
+            d, source = float(env[:, k].max()), "this trial's own maximum"
+            own.append(ch)
+        elif got[0] is None:
+            where = setup.normalisation.line if setup.normalisation is not None else None
+            problems.append(Issue(setup.path, where, "emgNormalisation",
+                                  f"trial '{trial.name}' uses channel '{ch}', which has no divisor: {got[1]} "
+                                  f"(method=\"{divisors.method}\"); add an <mvc> recording or a "
+                                  f"<value channel=\"{ch}\"> for it, or name trials that have it"))
+            continue
+        else:
+            d, source = got
+        factors[ch] = {"divisor": d, "unit": unit[ch] or "as in the file", "source": source,
+                       "trial_peak_over_divisor": float(env[:, k].max() / d)}
+        env[:, k] /= d
+    if problems:
+        raise SetupError(problems)
+    not_volts = sorted(ch for ch in unit if unit[ch] not in (None, "V"))
+    if not_volts:
+        warnings.append(f"{trial.name}: channel(s) {', '.join(repr(c) for c in not_volts)} of {etab.path.name} have "
+                        f"ANALOG:UNITS {', '.join(repr(unit[c]) for c in not_volts)}, not a voltage; used as raw EMG "
+                        "as stored (check that they are EMG channels)")
+    if own and len(own) == len(used):
+        warnings.append(f"{trial.name}: raw EMG envelopes normalised to each channel's own maximum in this trial "
+                        f"({len(own)} channels): a task's own maximum is not a maximal contraction, so every muscle "
+                        "reaches full activation at its peak; normalise across the subject's trials with "
+                        f"<emgNormalisation method=\"maxOverTrials\"/> in {setup.path.name} (or to MVC trials: "
+                        "<mvc file=\"...\"/>), or calibrate the strength")
+    over = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items() if f["trial_peak_over_divisor"] > 1 + 1e-9}
+    if over:
+        worst = max(over, key=over.get)
+        warnings.append(f"{trial.name}: the envelope of {len(over)} channel(s) exceeds its divisor (worst '{worst}': "
+                        f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are "
+                        "clipped")
+    return env, factors
 
 
 def load_trial(setup: RunSetup, trial: Trial, model: Model) -> TrialInputs:
@@ -192,9 +431,22 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                  MIN_RATE_HZ[spec.kind], issues)
     # the mapping may cover MTUs this run does not simulate (<dofs> restricts the model)
     mapping = {k: v for k, v in spec.mapping.items() if k in mtu_names}
-    missing = _missing_channels(mtu_names, etab, mapping, setup, spec)
+    missing, unmapped = _missing_channels(mtu_names, etab, mapping, setup, spec)
     issues += missing
-    if not missing:
+    policy = getattr(setup, "unmapped_policy", "error")
+    synthesise = []
+    if unmapped:
+        if policy == "error":
+            issues.append(_unmapped_issue(unmapped, etab, setup, spec))
+        else:  # "zero" or "synthesise": no excitation recorded for them
+            mapping.update({m: [] for m in unmapped})
+            if policy == "zero":
+                warnings.append(f"{trial.name}: {len(unmapped)} MTUs without an EMG channel get zero excitation "
+                                f"(<unmappedMTUs policy=\"zero\">, {setup.path.name} line {setup.unmapped_line}), so "
+                                f"passive force only: {', '.join(unmapped)}")
+            else:
+                synthesise = list(unmapped)
+    if not missing and not (unmapped and policy == "error"):
         try:
             weights = exc.mapping_matrix(mtu_names, etab.labels, mapping)
         except ValueError as e:
@@ -208,6 +460,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             warnings += [f"{trial.name}: {w}" for w in warn]
         elif spec.kind == "raw":
             issues += check_outliers(etab, used, "raw EMG")
+            # the zero-lag low-pass needs about one period of its cut-off: shorter records gave
+            # garbage envelopes (all negative) instead of an error
+            issues += check_duration(etab, 1.0 / spec.lowpass_hz, "raw EMG",
+                                     f"an envelope low-passed at {spec.lowpass_hz:g} Hz (lowPass of <excitations>, "
+                                     f"{setup.path.name} line {spec.line})")
             if etab.time.size >= 2:
                 nyq = etab.sampling_rate / 2
                 for attr, v in (("bandHigh", spec.band_hz[1]), ("lowPass", spec.lowpass_hz)):
@@ -232,22 +489,28 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
 
     # excitations
     data = etab.data
+    emg = {"file": str(etab.path), "type": spec.kind}
+    if unmapped:
+        emg["unmapped_mtus"] = {"policy": policy, "mtus": list(unmapped)}
+    if "c3d" in etab.metadata:
+        import json
+
+        emg["c3d"] = json.loads(etab.metadata["c3d"])
     if spec.kind == "raw":
         # only the channels the mapping uses: an unused flat channel (a disconnected electrode) is fine
         used = [int(j) for j in np.flatnonzero(np.any(weights != 0, axis=0))]
         flat = [etab.labels[j] for j in used if np.ptp(etab.data[:, j]) == 0]
         if flat:
-            raise DataFileError([Issue(etab.path, etab.label_line, f"column '{c}'",
+            raise DataFileError([Issue(etab.path, etab.label_line or None, f"column '{c}'",
                                        "raw EMG is constant over the whole file (a disconnected electrode?), so it "
                                        "has no envelope to normalise; map another channel or none to this MTU")
                                  for c in flat])
         data = np.zeros_like(etab.data)
-        try:
-            data[:, used] = exc.emg_envelope(etab.data[:, used], etab.sampling_rate, band=spec.band_hz,
-                                             lowpass=spec.lowpass_hz)
-        except ValueError as e:  # a record too short for the zero-lag filters
-            raise DataFileError.at(etab.path, None, None, f"cannot compute the envelope of this raw EMG ({e}); "
-                                   "give a longer record") from None
+        divisors = emg_normalisation(setup)
+        data[:, used], factors = _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings)
+        emg["envelope"] = spec.envelope_settings()
+        emg["normalisation"] = {"method": divisors.method if divisors is not None else "trial",
+                                "channels": factors}
     elif spec.kind == "cst":
         data = exc.cst_excitation(data, etab.sampling_rate, smoothing_s=spec.smoothing_s)
     if spec.baseline_percentile is not None:
@@ -260,9 +523,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         total = float(weights[i].sum())
         over = excitation[:, i] > 1.0 + 1e-6
         if total > 1.0 + 1e-9 and over.any():
+            peak = int(np.nanargmax(excitation[:, i]))
             warnings.append(f"{trial.name}: MTU '{m}': its channel weights sum to {total:g} (mapping in "
                             f"{setup.path.name} line {spec.line}), so its excitation exceeds 1 on {int(over.sum())} "
-                            f"of {over.size} samples (max {float(np.nanmax(excitation[:, i])):.4g}); clipped to 1")
+                            f"of {over.size} samples (max {float(excitation[peak, i]):.4g} at {etab.time[peak]:g} s); "
+                            "clipped to 1")
     # kinematics
     angles = None
     if trial.joint_angles is not None:
@@ -280,7 +545,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         source = ("unit in " + setup.path.name if trial.angles_in_degrees is not None
                   else f"inDegrees={'yes' if atab.in_degrees else 'no'} in its header"
                   if any(k.lower() == "indegrees" for k in atab.metadata) else "no inDegrees in its header")
-        issues += check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source)
+        bad, warn = check_angle_units(atab, col_index, deg, trial.angles_in_degrees is not None, source=source,
+                                      declared_at=f"unit=\"{'deg' if deg else 'rad'}\" in {setup.path.name} line "
+                                                  f"{trial.lines.get('jointAngles')}")
+        issues += bad
+        warnings += [f"{trial.name}: {w}" for w in warn]
         if issues:
             raise DataFileError(issues)
         angle_by_dof = {d: (np.radians(c) if deg else c) for d, c in zip(needed, cols)}
@@ -299,8 +568,12 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
             outside = out_of_grid(grid, q)
             for d, count in zip(g.dofs, outside):
                 if count:
+                    c = g.dofs.index(d)
+                    beyond = np.maximum(grid.lower[c] - q[:, c], q[:, c] - grid.upper[c])
+                    far = int(np.argmax(beyond))
                     w = (f"{trial.name}: {count} frames of '{d}' outside the B-spline grid "
-                         f"[{np.degrees(grid.lower[g.dofs.index(d)]):.1f}, {np.degrees(grid.upper[g.dofs.index(d)]):.1f}] deg; clamped")
+                         f"[{np.degrees(grid.lower[c]):.1f}, {np.degrees(grid.upper[c]):.1f}] deg (farthest "
+                         f"{np.degrees(q[far, c]):.1f} deg at {time[far]:g} s); clamped")
                     if w not in warnings:
                         warnings.append(w)
             L, r, dr = evaluate_bspline(grid, g.coefficients[members], q, derivatives=2)
@@ -369,13 +642,18 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
         raise DataFileError(issues)
     # time range: frames inside the requested range and inside the excitation span
     t0, t1 = etab.time[0], etab.time[-1]
+    kin_file = (trial.joint_angles or trial.mtu_lengths).name
+    spans = (f"{trial.excitations.file.name} covers {t0:g}-{t1:g} s and {kin_file} {time[0]:g}-{time[-1]:g} s"
+             + ("" if max(time[0], t0) < min(time[-1], t1) else
+                ", which do not overlap: put the files' time columns on one clock"))
     if trial.time_range is not None:
         start, end = trial.time_range
         span = (max(time[0], t0), min(time[-1], t1))
         if start < span[0] - 1e-9 or end > span[1] + 1e-9:
+            fix = f"; choose a window within {span[0]:g}-{span[1]:g} s" if span[0] < span[1] else ""
             raise SetupError.at(setup.path, trial.lines.get("timeRange"), "timeRange",
-                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}', "
-                                f"which covers {span[0]:g}–{span[1]:g} s (kinematics and excitations overlap)")
+                                f"start={start:g}, end={end:g} s is outside the data of trial '{trial.name}': "
+                                f"{spans}{fix}")
     else:
         start, end = t0, t1
     keep = (time >= start - 1e-9) & (time <= end + 1e-9) & (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
@@ -388,9 +666,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                             f"but the kinematics {time[0]:g}-{time[-1]:g} s; {dropped} of {time.shape[0]} kinematic "
                             "frames outside the excitations are not simulated (give <timeRange> to choose the window)")
     if keep.sum() < 4:
+        window = (f" and the time range {trial.time_range[0]:g}-{trial.time_range[1]:g} s"
+                  if trial.time_range is not None else "")
         raise DataFileError.at(trial.excitations.file, None, "time",
-                               f"trial '{trial.name}': fewer than 4 kinematic frames overlap the excitations "
-                               f"({t0:g}–{t1:g} s) and the time range; check the files' time columns")
+                               f"trial '{trial.name}': fewer than 4 kinematic frames lie inside both the excitations "
+                               f"and the kinematics{window} ({spans}); check the files' time columns")
     t_first, t_last = float(time[keep][0]), float(time[keep][-1])
     # recorded moments: they must cover the frames used (values held beyond the ends of the file
     # would be compared with the model as if they were measured)
@@ -412,7 +692,11 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                     continue
                 for c in cands:
                     if c in mt.labels:
-                        recorded[:, k] = _resample(mt.time, mt.data[:, mt.labels.index(c)], time)
+                        j = mt.labels.index(c)
+                        bad = _moment_value_issues(mt, j)
+                        issues += bad
+                        if not bad:
+                            recorded[:, k] = _resample(mt.time, mt.data[:, j], time)
                         break
                 else:
                     if d in spec_m.columns:
@@ -433,7 +717,7 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                        excitation_time=etab.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
                        joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
-                       twitch_applied=twitch_applied)
+                       twitch_applied=twitch_applied, synthesise=synthesise, emg=emg)
 
 
 #: per-MTU model attributes that the forward model reads (all calibratable)
@@ -564,8 +848,11 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
         arrays = {k: v for k, v in arrays.items() if not k.startswith("_")}
         err = float(np.sqrt(np.mean(arrays["table_error"] ** 2)))
         if setup.tendon == "elastic" or err > 0.5:
+            i, k = np.unravel_index(int(np.argmax(np.abs(arrays["table_error"]))), arrays["table_error"].shape)
             inputs.warnings.append(f"{trial.name}: closed-loop solver's force tables differ from the full model's moments "
-                                   f"by {err:.2f} N*m RMS (closed_loop_table_errors); the {setup.tendon} tendon's "
+                                   f"by {err:.2f} N*m RMS (largest {arrays['table_error'][i, k]:.3g} N*m: "
+                                   f"{inputs.dof_names[k]} at {inputs.time[i]:g} s; closed_loop_table_errors); the "
+                                   f"{setup.tendon} tendon's "
                                    "tables are approximate" + ("; a stiff tendon makes them exact up to interpolation"
                                                                if setup.tendon == "elastic" else ""))
     n_failed = int(arrays.pop("n_failed"))
@@ -586,20 +873,40 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
     warnings = list(inputs.warnings)
     curves = curve_set(model)
     nonphysical = count_nonphysical(arrays, inputs.mtu_names, curves)
+    extremes = nonphysical_extremes(arrays, inputs.mtu_names, curves, inputs.time)
     if n_failed:
         ranked = sorted(nonphysical["failed_equilibrium"].items(), key=lambda kv: (-kv[1], kv[0]))
         worst = ", ".join(f"{k} {v}/{inputs.time.shape[0]}" for k, v in ranked[:3])
+        first = extremes.get("failed_equilibrium")
+        at = f"; first at {first[2]:g} s in {first[1]}" if first else ""
         warnings.append(f"{trial.name}: tendon equilibrium had no root on {n_failed} MTU-frames "
-                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}); the stiff-tendon "
+                        f"({100 * n_failed / arrays['force'].size:.2f} %; worst: {worst}{at}); the stiff-tendon "
                         "solution was used there")
-    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves)
+    warnings += nonphysical_warnings(trial.name, nonphysical, inputs.time.shape[0], curves, extremes=extremes)
     return TrialResult(name=trial.name, time=inputs.time, mtu_names=inputs.mtu_names, dof_names=inputs.dof_names,
                        arrays=arrays, metrics=m, n_failed_equilibria=n_failed, warnings=warnings,
-                       nonphysical=nonphysical)
+                       nonphysical=nonphysical, emg=inputs.emg)
 
 
-def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
+def _dofs_without_moments(setup: RunSetup, trial: Trial, inputs: TrialInputs) -> list[Issue]:
+    """A run's trial with joint moments must have them for every DOF it simulates (a missing
+    column was an internal error when the results were written). A calibration's trial may lack
+    a DOF (the step fits it on the other trials), so only ``run`` asks this."""
+    if inputs.recorded_moments is None:
+        return []
+    files = ", ".join(m.file.name for m in trial.moments)
+    return [Issue(setup.path, trial.moments[0].line, "jointMoments",
+                  f"trial '{trial.name}': no joint-moment column for DOF '{d}' in {files} (looked for '{d}', "
+                  f"'{d}_moment', '{d}_force'); add the column, name it with <dof name=\"{d}\" column=\"...\"/> inside "
+                  "<jointMoments>, or leave the DOF out with <dofs>")
+            for k, d in enumerate(inputs.dof_names) if np.all(np.isnan(inputs.recorded_moments[:, k]))]
+
+
+def load_trials(setup: RunSetup, trials, model: Model, *, every_dof_moment: bool = False) -> list[TrialInputs]:
     """:func:`load_trial` for each of ``trials``, the problems of all of them raised together.
+
+    ``every_dof_moment``: a trial with joint moments must have them for every DOF (``run``; a
+    calibration trial may lack some).
 
     Raises
     ------
@@ -612,6 +919,9 @@ def load_trials(setup: RunSetup, trials, model: Model) -> list[TrialInputs]:
             inputs.append(load_trial(setup, trial, model))
         except InputError as exc:
             problems += exc.issues
+            continue
+        if every_dof_moment:
+            problems += _dofs_without_moments(setup, trial, inputs[-1])
     if problems:
         raise DataFileError(problems)
     return inputs
@@ -628,7 +938,7 @@ def load_setup(setup: RunSetup) -> tuple[Model, list[TrialInputs]]:
         Listing every problem of every trial.
     """
     model = setup.model.subset(setup.dofs) if setup.dofs else setup.model
-    return model, load_trials(setup, setup.trials, model)
+    return model, load_trials(setup, setup.trials, model, every_dof_moment=True)
 
 
 def run_setup(setup: RunSetup, progress=None) -> list[TrialResult]:

@@ -115,8 +115,8 @@ SETUP_PROBLEMS = [
     ("spline-negative-lengths", _spline([-0.3] * 5),
      "model.xml:33: <mtu name='flexor'>: its B-spline gives 101 MTU lengths that are not finite or outside (0, 5] m"),
     ("spline-huge-coefficients", _spline([1e308] * 5),
-     "its B-spline gives 101 MTU lengths that are not finite or outside (0, 5] m over trial 't1' (e.g. 1e+308 m)"),
-    ("spline-in-millimetres", _spline([300.0] * 5), "(e.g. 300 m)"),
+     "<mtu name='flexor'>: B-spline coefficient 1 of 5 is 1e+308, beyond +-50 m (5 such coefficients)"),
+    ("spline-in-millimetres", _spline([300.0] * 5), "B-spline coefficient 1 of 5 is 300, beyond +-50 m"),
     # non-UTF-8 bytes in UTF-8 files
     ("latin1-run", lambda d: (d / "run.xml").write_bytes((d / "run.xml").read_bytes().replace(b"<trial", b"<!-- caf\xe9 --><trial")),
      "run.xml:7: byte b'\\xe9' at offset"),
@@ -223,13 +223,14 @@ def test_report_on_a_corrupt_results_file_is_exit_2(tmp_path, content):
 
 
 def test_every_missing_channel_at_once(tmp_path):
-    """Both MTUs lack a channel: both are named in one report (not one per attempt)."""
+    """Both MTUs lack a channel: both are named in one report (not one per attempt). The MTU with
+    no mapping is listed by the setup's <unmappedMTUs> problem (one for all such MTUs)."""
     run_xml = setup_in(tmp_path)
     _sto(tmp_path / "emg.sto", "emg", ["flexr", "extt"], T_EMG, np.full((T_EMG.size, 2), 0.2))
     code, out = invoke("run", run_xml, "--check")
     error_text(code, out, "2 problems found:",
-               "emg.sto:7: column 'flexor': MTU 'flexor' has no mapping and no channel of its name, which emg.sto "
-               "does not have; did you mean 'flexr'?",
+               "run.xml:8: <unmappedMTUs>: 1 of the model's MTUs have no EMG channel (no <mtu> mapping in "
+               "<excitations> and no channel of their name in emg.sto): flexor (did you mean channel 'flexr'?)",
                "emg.sto:7: column 'ext': MTU 'extensor' mapped to channel 'ext'")
 
 
@@ -299,7 +300,8 @@ def _short_raw(d, rng):
 @pytest.mark.parametrize("make, needle", [
     (lambda d, rng: _raw(d, rng.normal(size=T_EMG.size), np.zeros(T_EMG.size)),
      "emg.sto:7: column 'ext': raw EMG is constant over the whole file (a disconnected electrode?)"),
-    (_short_raw, "emg.sto: cannot compute the envelope of this raw EMG (raw has 12 samples, too few"),
+    (_short_raw, "emg.sto: column 'time': raw EMG record of 12 samples spans 0.011 s, too short for an envelope "
+                 "low-passed at 6 Hz (lowPass of <excitations>, run.xml line 8), which needs at least 0.167 s"),
 ], ids=["flat-mapped-channel", "too-short-for-filters"])
 def test_raw_emg_that_has_no_envelope_is_exit_2(tmp_path, rng, make, needle):
     run_xml = setup_in(tmp_path)

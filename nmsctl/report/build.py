@@ -302,6 +302,10 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
                         f"{a}-mtu-stiffness", "MTU stiffness, fibre and tendon in series")
     if inner:
         secs.append((f"{a}-stiffness", f"{tname}: stiffness and co-activation", inner))
+    # --- how the excitations were made: file, envelope pipeline, normalisation divisors
+    ex = tm.get("excitations")
+    if isinstance(ex, dict) and ex:
+        secs.append((f"{a}-excitations", f"{tname}: excitations", excitations_html(ex)))
     # --- warnings
     warns = Counter(tm.get("warnings") or trial.get("warnings") or [])
     nf = int(tm.get("n_failed_equilibria", trial.get("n_failed_equilibria", 0)) or 0)
@@ -310,6 +314,35 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
         inner += f'<div class="warn">tendon equilibrium had no root on {nf} MTU-frames (stiff tendon used there)</div>'
     secs.append((f"{a}-warnings", f"{tname}: warnings", inner or '<p class="note">none</p>'))
     return secs
+
+
+def excitations_html(ex: dict) -> str:
+    """The excitations' source, envelope pipeline, normalisation divisors and unmapped MTUs of a trial."""
+    out = f'<p>{esc(str(ex.get("type", "?")))} excitations from <code>{esc(str(ex.get("file", "?")))}</code>'
+    c3d = ex.get("c3d")
+    if isinstance(c3d, dict):
+        out += (f' (C3D, {esc(str(c3d.get("format", "")))}, analog rate {esc(fmt(c3d.get("analog_rate_hz")))} Hz, '
+                f'first frame {esc(str(c3d.get("first_frame", "?")))} at {esc(fmt(c3d.get("first_sample_time_s")))} s; '
+                'values in V)')
+    out += "</p>"
+    env = ex.get("envelope")
+    if isinstance(env, dict):
+        out += ('<p>envelope: ' + ", ".join(f"{esc(str(k))} {esc(str(v))}" for k, v in env.items()) + "</p>")
+    norm = ex.get("normalisation")
+    if isinstance(norm, dict):
+        rows = "".join(f'<tr><td class="l">{esc(ch)}</td><td>{c["divisor"]:.4g}</td>'
+                       f'<td class="l">{esc(c["unit"])}</td><td>{c["trial_peak_over_divisor"]:.3g}</td>'
+                       f'<td class="l">{esc(c["source"])}</td></tr>'
+                       for ch, c in (norm.get("channels") or {}).items())
+        out += (f'<p>normalisation: method {esc(str(norm.get("method", "?")))}; each channel\'s envelope divided by '
+                'its divisor</p><table class="metrics"><tr><th class="l">channel</th><th>divisor</th>'
+                '<th class="l">unit</th><th>trial peak / divisor</th><th class="l">source</th></tr>' + rows
+                + "</table>")
+    un = ex.get("unmapped_mtus")
+    if isinstance(un, dict) and un.get("mtus"):
+        out += (f'<p>{len(un["mtus"])} MTUs without an EMG channel (policy {esc(str(un.get("policy")))}): '
+                + esc(", ".join(un["mtus"])) + "</p>")
+    return out
 
 
 def calibration_section(cal) -> tuple[str, str, str]:
@@ -474,13 +507,28 @@ def decomposition_section(dec, run=None) -> tuple[str, str, str]:
                     inner += figure(F.to_data_uri(F.cst_vs_force(tt, cst, tr["time"], tr["force"][:, j], tr["mtus"][j])),
                                     f"decomposition-cst-force-{gname}-{tname}",
                                     f"cumulative spike train (200 ms Hann smoothing) vs the force of {tr['mtus'][j]}, trial {tname}")
+        flags = _unit_flags(g, nu)
         rows = "".join(f"<tr><td>{u}</td><td>{fmt(float(g['sil'][u]))}</td><td>{fmt(float(g['pnr'][u]), 1)}</td>"
-                       f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td></tr>"
+                       f"<td>{fmt(float(g['mean_rate_hz'][u]), 1)}</td><td>{int(g['n_discharges'][u])}</td>"
+                       f'<td class="l">{esc(flags[u].replace(";", ", "))}</td></tr>'
                        for u in range(nu)) if all(k in g for k in ("pnr", "mean_rate_hz", "n_discharges")) else ""
         if rows:
-            inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th></tr>"
-                      f"{rows}</table>")
+            inner += ("<table><tr><th>unit</th><th>SIL</th><th>PNR (dB)</th><th>mean rate (Hz)</th><th>discharges</th>"
+                      '<th class="l" title="criteria in docs/analyze.md, from the decomposition\'s own rate and CoV '
+                      f'(intervals &lt; 0.5 s)">flags</th></tr>{rows}</table>')
     return ("decomposition", "motor-unit decomposition", inner)
+
+
+def _unit_flags(g, nu) -> list[str]:
+    """Implausible-unit flags of ``nmsctl analyze units`` from what decomposition.h5 holds."""
+    from nmsctl.analysis.units import unit_flags
+
+    values = {"n_discharges": g["n_discharges"]} if "n_discharges" in g else {}
+    if "cov_isi" in g:  # a fraction, over the intervals < 0.5 s (the steady firing without a plateau)
+        values["cov_isi_steady_pct"] = 100.0 * np.asarray(g["cov_isi"], dtype=np.float64)
+    if "mean_rate_hz" in g:
+        values["rate_steady_hz"] = g["mean_rate_hz"]
+    return unit_flags(values) if values else [""] * nu
 
 
 def _driven_mtu(muscle, t_cst, cst, trial):

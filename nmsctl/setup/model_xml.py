@@ -15,7 +15,7 @@ import numpy as np
 from lxml import etree
 
 from nmsctl._version import __version__
-from nmsctl.check import parse_number
+from nmsctl.check import MTU_UNITS, mtu_parameter_problem, parse_number, unique_names  # noqa: F401 (MTU_UNITS re-exported)
 from nmsctl.errors import Issue, SetupError
 from nmsctl.model import CURVE_NAMES, DOF, MTU, MTU_PARAMETERS, Model, SplineGroup
 from nmsctl.setup.xml import children, once, parse_xml, suggestion, text, validate
@@ -33,8 +33,10 @@ BUILTIN_DEFAULTS = {
 #: Largest |angle| of a B-spline grid: a full turn. A knee grid of -120..10 without unit="deg" is
 #: degrees read as radians (the moment arms would then be per degree, 57 times too small).
 MAX_GRID_ANGLE_RAD = 2 * math.pi
-MTU_UNITS = {"optimal_fibre_length": " m", "tendon_slack_length": " m", "max_isometric_force": " N",
-             "max_contraction_velocity": " optimal fibre lengths/s", "em_delay": " s"}
+#: Largest |B-spline coefficient|: coefficients are MTU lengths in metres (near the lengths at the
+#: nodes; the outer ones a little beyond), and no MTU is longer than 5 m. Checked on every
+#: coefficient, also those a trial never reaches (the run checks the lengths it evaluates).
+MAX_SPLINE_COEFFICIENT_M = 50.0
 REQUIRED_MTU = ("c1", "c2", "shapeFactor", "optimalFibreLength", "pennationAngle",
                 "tendonSlackLength", "maxIsometricForce")
 
@@ -130,18 +132,10 @@ def _check_mtus(mtus: list[MTU], path: Path, issues: list[Issue]):
         if m.name in seen:
             issues.append(Issue(path, m.line, "mtu", f"MTU '{m.name}' defined twice (also line {seen[m.name]})"))
         seen[m.name] = m.line
-        for attr, lo, hi, lo_open, hi_open, label in MTU_RANGES:
-            v = getattr(m, attr)
-            if math.isnan(v):
-                continue  # already reported where it was read (not a number, NaN or inf)
-            bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
-            if bad:
-                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-                if attr == "pennation_angle":
-                    v, rng = math.degrees(v), "[0, 90) degrees"
-                unit = MTU_UNITS.get(attr, "")
-                issues.append(Issue(path, m.line, f"mtu name='{m.name}'",
-                                    f"{label} = {v:g} is outside its admissible range {rng}{unit}; fix the value"))
+        for attr, *_ in MTU_RANGES:
+            problem = mtu_parameter_problem(attr, getattr(m, attr))  # NaN: reported where it was read
+            if problem:
+                issues.append(Issue(path, m.line, f"mtu name='{m.name}'", problem))
 
 
 def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[Issue]):
@@ -151,8 +145,7 @@ def _check_dofs(dofs: list[DOF], mtu_names: list[str], path: Path, issues: list[
         if d.name in names:
             issues.append(Issue(path, d.line, "dof", f"DOF '{d.name}' defined twice"))
         names.add(d.name)
-        for m in sorted({m for m in d.mtus if d.mtus.count(m) > 1}, key=d.mtus.index):
-            issues.append(Issue(path, d.line, f"dof name='{d.name}'", f"MTU '{m}' listed twice; list each MTU once"))
+        d.mtus = unique_names(d.mtus, "MTU", path=path, line=d.line, element=f"dof name='{d.name}'", issues=issues)
         for m in d.mtus:
             if m not in known:
                 issues.append(Issue(path, d.line, f"dof name='{d.name}'",
@@ -311,6 +304,13 @@ def _read_spline_group(g, path, issues, mtu_names):
             issues.append(Issue(path, m.sourceline, "mtu", f"spline for '{name}', which is not in the MTU set{suggestion(name, mtu_names)}"))
             continue
         c = _floats(text(m), m, path, issues)
+        big = np.flatnonzero(np.abs(c) > MAX_SPLINE_COEFFICIENT_M)
+        if big.size:
+            k = int(big[np.argmax(np.abs(c[big]))])
+            issues.append(Issue(path, m.sourceline, f"mtu name='{name}'",
+                                f"B-spline coefficient {k + 1} of {c.size} is {c[k]:.4g}, beyond +-{MAX_SPLINE_COEFFICIENT_M:g} m "
+                                f"({big.size} such coefficient{'s' if big.size > 1 else ''}); they are MTU lengths in "
+                                "metres: fix the coefficients (or re-import the model)"))
         if c.size != size:
             issues.append(Issue(path, m.sourceline, f"mtu name='{name}'",
                                 f"{c.size} coefficients, but the grid {'x'.join(map(str, nodes))} nodes needs "

@@ -1,6 +1,8 @@
 """Shared fixtures: paths to the repository, the shared real data, and seeded RNGs."""
 from __future__ import annotations
 
+import signal
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,22 @@ SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
 #: loaded machine (a shared 2-core box, a cold compile cache) is never mistaken for a hang; no
 #: outcome depends on it (tests synchronise by readiness, never by elapsed time)
 DEADLINE_S = 600
+
+
+@contextmanager
+def interactive_sigint():
+    """Children started inside get SIGINT as in a terminal.
+
+    A suite started as a background job of a non-interactive shell inherits SIGINT ignored, and
+    passes it on ignored to the processes it starts (nmsctl then rightly keeps it so), which would
+    make a SIGINT case test nothing. A Python handler set here becomes the default action in a
+    child after exec.
+    """
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def shared_path(*parts: str) -> Path:

@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
-from tests.conftest import DEADLINE_S, REPO
+from tests.conftest import DEADLINE_S, REPO, interactive_sigint
 
 
 def _setup(src: str, dst: Path, subs=None) -> Path:
@@ -125,8 +125,9 @@ def _interrupt_batch(tmp_path, signum):
     # an earlier summary that the interrupted batch must replace, not leave standing as if current
     (out / "batch_summary.json").write_text(json.dumps({"n_setups": 3, "ok": 3, "setups": []}))
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
-                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with interactive_sigint():
+        p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         lines = []
         for line in p.stderr:  # plain progress lines (not a terminal): S1's "ok" comes before S2 starts

@@ -9,6 +9,7 @@ import signal
 import pytest
 
 from nmsctl.batch import plan_jobs, run_job
+from tests.conftest import interactive_sigint
 from tests.test_batch_cohort import _run
 
 
@@ -24,7 +25,8 @@ def test_child_signalled_before_its_handlers_are_installed_exits_cleanly(tmp_pat
         if proc is not None:
             proc.send_signal(signum)
 
-    run_job(job, register=signal_at_once)
+    with interactive_sigint():
+        run_job(job, register=signal_at_once)
     assert job.exit_code == code, (job.exit_code, job.log)
     assert job.log.strip().splitlines()[-1] == f"nmsctl: {word}; no partial results were written", job.log
     assert not (tmp_path / "res").exists()

@@ -53,8 +53,13 @@ def test_results_made_by_another_setup_are_refused(case):
 
 
 def test_setup_edited_since_the_run_is_a_warning(case):
+    """The same setup file, changed in what the results depend on (the tendon model): the page
+    shows the earlier version's results, and says so; a comment added is no change."""
     a = case / "a.xml"
     a.write_text(a.read_text().replace("<nmsctlRun version=\"1\">", "<nmsctlRun version=\"1\">\n<!-- edited -->"))
+    r = _report(a, "--results", case / "out_a", "-o", case / "rep")
+    assert r.exit_code == 0 and "warning" not in r.output, r.output
+    a.write_text(a.read_text().replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"))
     r = _report(a, "--results", case / "out_a", "-o", case / "rep")
     assert r.exit_code == 0, r.output
     assert any(ln.startswith("warning: ") and str(a) in ln and "changed since" in ln for ln in r.output.splitlines())
@@ -128,3 +133,47 @@ def test_consistent_results_still_report(case):
     m = json.loads((case / "out_a" / "metrics.json").read_text())
     with h5py.File(case / "out_a" / "results.h5") as h5:
         assert m["provenance"]["run_id"] == h5.attrs["run_id"]
+
+
+def test_a_copy_given_cycle_starts_after_the_run_is_the_same_setup(case):
+    """<cycleStarts> (ignored by run) added to a copy of the setup for the report: the results
+    are still that setup's (same inputs, same values); a copy that names other data is not."""
+    a = case / "a.xml"
+    copy = case / "a_report.xml"
+    copy.write_text(a.read_text().replace('<timeRange start="0.1" end="0.9"/>',
+                                          '<timeRange start="0.1" end="0.9"/>\n    <cycleStarts>0.2 0.6</cycleStarts>')
+                    .replace("<resultsDirectory>out</resultsDirectory>", "<resultsDirectory>out_a</resultsDirectory>"))
+    r = _report(copy, "-o", case / "rep")
+    assert r.exit_code == 0 and "warning" not in r.output, r.output
+    other = case / "other_emg.sto"
+    other.write_text((case / "emg.sto").read_text().replace("0.2", "0.25", 1))
+    copy.write_text(copy.read_text().replace('file="emg.sto"', 'file="other_emg.sto"'))
+    rep = case / "rep2"
+    _refused(_report(copy, "-o", rep), rep, "another setup")
+
+
+def test_setup_results_identity_follows_what_run_computes_with(tmp_path):
+    """The identity ignores what run ignores (cycleStarts, resultsDirectory, description, comments,
+    layout, how a file is named) and sees every value and each file's contents in its role."""
+    from nmsctl.setup.run_xml import setup_results_identity
+
+    setup = write_minimal(tmp_path)
+    base = setup_results_identity(setup)
+    text = setup.read_text()
+    same = [text.replace("<resultsDirectory>out</resultsDirectory>", "<resultsDirectory>elsewhere</resultsDirectory>"),
+            text.replace('<timeRange start="0.1" end="0.9"/>', '<timeRange start="0.1" end="0.9"/><cycleStarts>0.2'
+                         '</cycleStarts>\n<!-- a note -->'),
+            text.replace("<model>model.xml</model>", f"<model>{tmp_path / 'model.xml'}</model>").replace("  ", "    "),
+            text.replace('<nmsctlRun version="1">', '<nmsctlRun version="1"><description>x</description>')]
+    other = [text.replace("<tendon>elastic</tendon>", "<tendon>stiff</tendon>"),
+             text.replace('<timeRange start="0.1" end="0.9"/>', '<timeRange start="0.1" end="0.8"/>'),
+             text.replace('file="ik.mot"', 'file="ik2.mot"')]
+    (tmp_path / "ik2.mot").write_text((tmp_path / "ik.mot").read_text().replace("endheader", "endheader\n", 1))
+    for k, t in enumerate(same):
+        (tmp_path / f"same{k}.xml").write_text(t)
+        assert setup_results_identity(tmp_path / f"same{k}.xml") == base, k
+    for k, t in enumerate(other):
+        (tmp_path / f"other{k}.xml").write_text(t)
+        assert setup_results_identity(tmp_path / f"other{k}.xml") != base, k
+    (tmp_path / "ik.mot").write_text((tmp_path / "ik.mot").read_text() + "\n")  # same name, other contents
+    assert setup_results_identity(setup) != base

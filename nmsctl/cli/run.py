@@ -42,7 +42,7 @@ def run(ctx, setup, output, template, model_path, check):
     from nmsctl.io.results import write_run_results
     from nmsctl.pipeline import load_setup, run_setup
     from nmsctl.provenance import provenance
-    from nmsctl.setup.run_xml import read_run_setup
+    from nmsctl.setup.run_xml import read_run_setup, setup_results_identity
 
     t0 = time.perf_counter()
     s = read_run_setup(setup, results_dir=output, model_path=model_path)
@@ -74,9 +74,12 @@ def run(ctx, setup, output, template, model_path, check):
             if ensemble.get("prediction"):
                 info(ctx, "prediction band of the joint moments (+ pooled residuals: "
                           f"{ensemble['prediction']['source']}): joint_moments_prediction_lower/_upper")
+        # setup_results_sha256: what of the setup the results depend on (report: a setup given
+        # <cycleStarts> after the run is still the one that made them)
         prov = provenance(s.path, s.input_files, {"tendon": s.tendon, "activation": s.activation,
                                                   "compatibility": s.compatibility or "none",
-                                                  "mode": s.mode.kind if s.mode is not None else "openLoop"})
+                                                  "mode": s.mode.kind if s.mode is not None else "openLoop",
+                                                  "setup_results_sha256": setup_results_identity(s.path)})
         write_run_results(results, stage, prov, tendon=s.tendon, activation=s.activation,
                           write_sto_files=s.write_sto)
     for res in results:

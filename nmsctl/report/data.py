@@ -167,8 +167,16 @@ def _check_same_run(d: Path, h5p: Path, mp: Path, h5_run_id, json_run_id, marker
 
 
 def _check_setup(mp: Path, provenance: dict, setup) -> list[str]:
-    """The results must have been made from ``setup`` (its SHA-256 in the provenance): from another
-    setup file they are refused; the same file edited since is a warning (returned)."""
+    """The results must have been made from ``setup``; returns warnings, raises DataFileError.
+
+    The same bytes (``setup_sha256``) are that setup. Otherwise the same setup for what the
+    results depend on is too: the same ``setup_results_sha256``
+    (:func:`~nmsctl.setup.run_xml.setup_results_identity`: the setup without what `run` ignores,
+    ``<cycleStarts>`` added for the report, ``<resultsDirectory>``, a description, comments,
+    layout; the files it names by their SHA-256, so a copy elsewhere whose relative paths name
+    other files is another setup). Else the same setup file edited since is a warning (the page
+    shows its earlier version's results), and any other setup is refused.
+    """
     if setup is None or not provenance.get("setup_sha256"):
         return []
     from nmsctl.provenance import file_sha256
@@ -176,6 +184,11 @@ def _check_setup(mp: Path, provenance: dict, setup) -> list[str]:
     sp = Path(setup).resolve()
     if file_sha256(sp) == provenance["setup_sha256"]:
         return []
+    if provenance.get("setup_results_sha256"):
+        from nmsctl.setup.run_xml import setup_results_identity
+
+        if setup_results_identity(sp) == provenance["setup_results_sha256"]:
+            return []
     made_from = provenance.get("setup")
     if made_from and Path(made_from) == sp:
         return [f"the setup {sp} changed since these results were made ({mp} records another SHA-256); the page "

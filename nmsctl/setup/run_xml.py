@@ -555,3 +555,47 @@ def read_ceinms_excitation_mapping(path) -> dict[str, list[tuple[str, float]]]:
     if issues:
         raise SetupError(issues)
     return mapping
+
+
+#: elements of a run setup that `nmsctl run` does not compute with: where the results go, a
+#: description, and the report's cycle start times
+NOT_COMPUTED = ("resultsDirectory", "description", "cycleStarts")
+
+
+def setup_results_identity(path) -> str:
+    """SHA-256 of what in the run setup ``path`` the results depend on.
+
+    The setup's XML without comments, processing instructions, whitespace-only text and the
+    elements in :data:`NOT_COMPUTED`, with every file it names (``file=`` attributes and
+    ``<model>``, as :func:`~nmsctl.setup.xml.named_files` finds them) replaced by the SHA-256 of
+    that file, in canonical form (C14N). So a copy of the setup given ``<cycleStarts>`` after the
+    run (for the report), or moved with absolute paths to the same files, has the same identity;
+    one that names other files, other contents or other values has another.
+    """
+    import copy
+    import hashlib
+
+    from lxml import etree
+
+    from nmsctl.provenance import file_sha256
+
+    path = Path(path)
+
+    def content(value: str) -> str:
+        f = resolve(path, value)
+        return f"sha256:{file_sha256(f)}" if f.is_file() else f"missing:{value.strip()}"
+
+    root = copy.deepcopy(parse_xml(path).getroot())
+    for el in list(root.iter(etree.Comment, etree.ProcessingInstruction, *NOT_COMPUTED)):
+        if el.getparent() is not None:  # (setups hold no mixed content: the tail removed with it is blank)
+            el.getparent().remove(el)
+    for el in root.iter():
+        if el.get("file") is not None:
+            el.set("file", content(el.get("file")))
+        if el.tag == "model" and el.text and el.text.strip():
+            el.text = content(el.text)
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    return hashlib.sha256(etree.tostring(root, method="c14n")).hexdigest()

@@ -83,3 +83,24 @@ def assert_matches_printed(value: float, printed: str, what: str = "") -> None:
     unit = 10.0 ** -decimals
     assert math.isfinite(value) and abs(value - float(printed)) <= unit * (1 + 1e-9), (
         f"{what}: {value!r} is not {printed} (within {unit:g})")
+
+
+def printed_line_problem(line: str, doc: str) -> str | None:
+    """Why ``line`` (figures printed as a document prints them) is not a line of ``doc``, or None.
+
+    A line of ``doc`` with the same text between its numbers (and as many numbers) must hold
+    every number to within one unit of the document's last printed digit (the document was made
+    on another machine, whose last-digit differences can flip a rounding).
+    """
+    parts, numbers = split_numbers(line)
+    candidates = [split_numbers(d)[1] for d in doc.splitlines() if split_numbers(d)[0] == parts]
+    if not candidates:
+        return f"no line like {line!r} in the document"
+    for printed in candidates:
+        try:
+            for value, p in zip(numbers, printed, strict=True):
+                assert_matches_printed(float(value), p)
+        except AssertionError:
+            continue
+        return None
+    return f"{line!r}: the document's line with these labels has other figures ({candidates[0]})"

@@ -13,6 +13,7 @@ import pytest
 from conftest import REPO
 from nmsctl.io.c3d import read_c3d_analogs, read_c3d_events
 from nmsctl.setup.calibrate_xml import read_calibration_setup
+from numeric_text import assert_matches_printed, printed_line_problem
 
 DOC = (REPO / "docs" / "lab-data.md").read_text()
 LAB = REPO / "example_data" / "lab_c3d"
@@ -72,8 +73,12 @@ def test_lab_example_gives_the_docs_figures(tool, tmp_path):
     res = tool.run_example(tmp_path)
     assert res["import"].startswith("nmsctl import-osim")
     start, end, n = res["objective"]
-    assert f"objective {start:.3f} → {end:.3f} in {n:,} of at most 4,000 evaluations" in DOC
+    # the document's figures to one unit of their last digit (another machine may round the other way)
+    printed = re.search(r"objective ([\d.]+) → ([\d.]+) in ([\d,]+) of at most 4,000 evaluations", DOC).groups()
+    for value, text, what in zip((start, end, n), (printed[0], printed[1], printed[2].replace(",", "")),
+                                 ("objective start", "objective", "evaluations"), strict=True):
+        assert_matches_printed(value, text, what)
     for row in tool.markdown(res).splitlines() + tool.agreement_markdown(res).splitlines():
-        assert row in DOC, row
+        assert printed_line_problem(row, DOC) is None, printed_line_problem(row, DOC)
     html = (tmp_path / "results" / "report" / "run.html").read_text()
     assert "walk_b: excitations" in html and "MVC mvc.c3d" in html and "method mvc" in html

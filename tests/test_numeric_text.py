@@ -51,3 +51,12 @@ def test_a_printed_figure_matches_within_one_unit_of_its_last_digit():
     assert_matches_printed(183.44, "183.4")
     with pytest.raises(AssertionError):
         assert_matches_printed(183.6, "183.4")
+
+
+def test_a_printed_table_row_is_found_with_its_figures_to_one_unit():
+    from numeric_text import printed_line_problem
+
+    doc = "| walk_a | 0.91 / 0.88 (12.3 / 4.5) |\n| walk_b | 0.70 / 0.66 (20.1 / 9.9) |\n"
+    assert printed_line_problem("| walk_b | 0.71 / 0.66 (20.1 / 9.8) |", doc) is None
+    assert "other figures" in printed_line_problem("| walk_b | 0.73 / 0.66 (20.1 / 9.9) |", doc)
+    assert "no line like" in printed_line_problem("| walk_c | 0.70 / 0.66 (20.1 / 9.9) |", doc)

@@ -14,10 +14,11 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from nmsctl import interrupts
 from nmsctl._version import __version__
 from nmsctl.provenance import file_sha256, sources_sha256
 
-__all__ = ["Job", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "run_job", "summary_record"]
+__all__ = ["Job", "classify", "plan_jobs", "replan", "producers", "dependency_cycle", "redirected_reads", "up_to_date", "why_not_up_to_date", "run_job", "summary_record"]
 
 
 @dataclass
@@ -36,9 +37,47 @@ class Job:
     log: str = ""  # the child's stderr (shown with -vv, not in the summary)
     declared_dir: Path | None = None  # its <resultsDirectory>, when -o sends the results elsewhere
     outputs: list = field(default_factory=list)  # files it makes that others read (a calibrated model)
+    given: Path | None = None  # the setup path as given (a symlink keeps its own name under -o)
 
 
-def plan_jobs(setups, output_root=None) -> list[Job]:
+def shown(path) -> str:
+    """``path`` for a one-line message: as it is, or quoted with escapes when it holds control
+    characters (a newline in a file name would split the message)."""
+    text = str(path)
+    return repr(text) if any(ord(c) < 32 or ord(c) == 127 for c in text) else text
+
+
+def results_names(setups, option: str = "-o") -> list[str]:
+    """The results directory name of each setup under ``option DIR``: its file name without the
+    extension (the name the user gave: a symlinked setup keeps its own name, not its target's).
+
+    Each must pass the rules of trial names (:func:`nmsctl.check.check_name`): a setup file
+    ``...xml`` (stem ``..``) would put its results in DIR's parent, replacing another run's, and
+    ``..xml`` (stem ``.``) would write into DIR itself.
+
+    Raises
+    ------
+    InputError
+        Naming every setup whose name is not a safe folder name, and the fix.
+    """
+    from nmsctl.check import check_name
+    from nmsctl.errors import InputError, Issue
+
+    names, issues = [], []
+    for s in setups:
+        name = Path(s).stem
+        found = []
+        if check_name(name, "its results directory name", issues=found) is None:
+            issues.append(Issue(shown(Path(s)), None, None, f"with {option} DIR its results go to DIR/<setup file "
+                                f"name without .xml>, and {found[0].message}; rename the setup file, or run it "
+                                f"without {option} (into its own <resultsDirectory>)"))
+        names.append(name)
+    if issues:
+        raise InputError(issues)
+    return names
+
+
+def plan_jobs(setups, output_root=None, option: str = "-o") -> list[Job]:
     """Read each setup for its results directory and inputs; a setup that cannot be read is a
     failed job (with the one-line reason), not an error of the whole batch.
 
@@ -47,15 +86,22 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
     setups : list of path-like
     output_root : path-like, optional
         Results go to ``output_root/<setup file stem>`` instead of each setup's
-        ``<resultsDirectory>``.
+        ``<resultsDirectory>``; every stem must be a safe folder name (:func:`results_names`).
+    option : str
+        How ``output_root`` was given, for messages (``-o``, ``--results-root``).
+
+    Raises
+    ------
+    InputError
+        With ``output_root``, a setup file name that is not a safe results directory name.
     """
     from nmsctl.errors import NmsctlError
 
+    names = results_names(setups, option) if output_root else [None] * len(setups)
     jobs = []
-    for s in setups:
+    for s, name in zip(setups, names, strict=True):
         p = Path(s).resolve()
-        # the name the user gave (a symlinked setup keeps its own name, not its target's)
-        rd = Path(output_root).resolve() / Path(s).stem if output_root else None
+        rd = Path(output_root).resolve() / name if output_root else None
         declared = _declared_results_dir(p) if output_root else None
         try:
             command, setup = read_any_setup(p, rd)
@@ -66,11 +112,12 @@ def plan_jobs(setups, output_root=None) -> list[Job]:
 
             # and where it will write (as far as the setup says), so that a setup reading it waits too
             jobs.append(Job(setup=p, results_dir=rd or _declared_results_dir(p), status="failed",
-                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p)))
+                            reason=one_line(str(e)), exit_code=e.exit_code, inputs=named_files(p), given=Path(s)))
             continue
         made = [Path(setup.calibrated_model).resolve()] if command == "calibrate" else []
         jobs.append(Job(setup=p, results_dir=Path(setup.results_dir).resolve(), command=command,
-                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made))
+                        inputs=[Path(f).resolve() for f in setup.input_files], declared_dir=declared, outputs=made,
+                        given=Path(s)))
     return jobs
 
 
@@ -114,7 +161,7 @@ def redirected_reads(jobs, option: str = "-o") -> list:
 def replan(job: Job, output_root=None) -> Job:
     """``job`` read again (after the setups it reads the results of have run): the same job with
     its results directory and inputs, or failed with the reason it still cannot be read."""
-    fresh = plan_jobs([job.setup], output_root)[0]
+    fresh = plan_jobs([job.given or job.setup], output_root)[0]
     for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs", "outputs"):
         setattr(job, k, getattr(fresh, k))
     return job
@@ -190,32 +237,63 @@ def one_line(text: str) -> str:
 
 
 def up_to_date(job: Job) -> bool:
-    """True when ``job.results_dir/metrics.json`` (calibration.json for a calibration) was made from exactly this setup and these
-    inputs (same SHA-256 of the setup and of every input file, same set of input files) by this
-    nmsctl version and the same sources (:func:`~nmsctl.provenance.sources_sha256`)."""
+    """True when ``job``'s results are those of exactly this setup and inputs (:func:`why_not_up_to_date`)."""
+    return why_not_up_to_date(job) is None
+
+
+def why_not_up_to_date(job: Job) -> str | None:
+    """Why ``job`` must run (again), in a few words, or None when its results are up to date.
+
+    Up to date means: the results directory holds exactly the files its commit wrote (every file
+    of the manifest in its ``.nmsctl-results`` marker, same size and SHA-256: a truncated
+    results.h5, another setup's results.h5 copied in, a deleted .sto, an edited metrics.json or
+    calibrated model are found), among them ``metrics.json`` (``calibration.json`` and the
+    calibrated model for a calibration) and ``results.h5`` for a run; and their provenance names
+    this setup (its SHA-256), the same set of input files with the same SHA-256, this nmsctl
+    version and the same sources (:func:`~nmsctl.provenance.sources_sha256`).
+    """
+    from nmsctl.io.commit import manifest_problems, read_marker
+
     if job.results_dir is None:
-        return False
-    mj = job.results_dir / ("calibration.json" if job.command == "calibrate" else "metrics.json")
-    if not mj.is_file() or (job.command == "run" and not (job.results_dir / "results.h5").is_file()):
-        return False
-    if not all(Path(f).is_file() for f in job.outputs):  # a calibrated model deleted since: make it again
-        return False
+        return "its results directory is not known"
+    rd = job.results_dir
+    if not rd.exists():
+        return "no results yet"
+    marker = read_marker(rd)
+    problems = manifest_problems(rd, marker)
+    if problems is None:
+        return f"{rd} has no manifest of its files (results of an older nmsctl, or not written by nmsctl)"
+    if problems:
+        return problems[0] + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
+    summary = "calibration.json" if job.command == "calibrate" else "metrics.json"
+    needed = [summary] + (["results.h5"] if job.command == "run" else [])
+    needed += [Path(f).resolve().relative_to(rd.resolve()).as_posix() for f in job.outputs
+               if Path(f).resolve().is_relative_to(rd.resolve())]
+    missing = [n for n in needed if n not in marker["files"]]
+    if missing or not all(Path(f).is_file() for f in job.outputs):
+        return f"{(missing or [str(f) for f in job.outputs])[0]} is not among its results"
     try:
-        prov = json.loads(mj.read_text(encoding="utf-8")).get("provenance", {})
-        if not isinstance(prov, dict) or prov.get("setup_sha256") != file_sha256(job.setup):
-            return False
+        prov = json.loads((rd / summary).read_text(encoding="utf-8")).get("provenance", {})
+        if not isinstance(prov, dict):
+            return f"{summary} has no provenance"
+        if prov.get("setup_sha256") != file_sha256(job.setup):
+            return f"the setup changed since (or the results are another setup's: {summary} names {prov.get('setup')})"
         if prov.get("nmsctl_version") != __version__:  # made by another nmsctl: its results may differ
-            return False
+            return f"made by nmsctl {prov.get('nmsctl_version')}, this is {__version__}"
         if prov.get("nmsctl_sources_sha256") != sources_sha256():  # the same version, other code
-            return False
+            return "made by other nmsctl sources (nmsctl_sources_sha256 differs)"
     # not ours, hand-edited or damaged (not UTF-8, not an object, nested too deeply): run it again
     except (OSError, ValueError, AttributeError, TypeError, RecursionError):
-        return False
+        return f"{summary} cannot be read"
     recorded = {Path(k[len("input:"):]): v for k, v in prov.items() if k.startswith("input:")}
     current = {p for p in job.inputs if p.is_file()}
     if set(recorded) != current:
-        return False
-    return all(file_sha256(p) == h for p, h in recorded.items())
+        changed = sorted(str(p) for p in set(recorded) ^ current)
+        return f"its input files are not the same (e.g. {changed[0]})"
+    for p, h in recorded.items():
+        if file_sha256(p) != h:
+            return f"input {p} changed since"
+    return None
 
 
 def child_env(threads: int) -> dict:
@@ -236,7 +314,11 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
     if job.results_dir is not None:
         cmd += ["-o", str(job.results_dir)]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(threads))
+    # the child starts with SIGINT/SIGTERM/SIGHUP held until its handlers are installed: one
+    # forwarded while its Python is still importing is handled (exit 130/143), not fatal (-15)
+    with interrupts.held_for_children():
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=child_env(threads))
     if register:
         register(proc)
     try:
@@ -245,19 +327,36 @@ def run_job(job: Job, *, threads: int = 1, register=None, extra_args=(), verbosi
         if register:
             register(None, proc)
     job.seconds = time.perf_counter() - t0
-    job.exit_code = proc.returncode
+    return classify(job, proc.returncode, err)
+
+
+#: the last line of a command signalled during or after its commit (nmsctl.cli.common)
+_COMPLETE = "received after the results were written; they are complete"
+
+
+def classify(job: Job, returncode: int, err: str) -> Job:
+    """Fill in ``job``'s status, reason and exit code from its child's exit code and stderr.
+
+    A child stopped by a signal during or just after its commit exits 128 + n but says its
+    results are complete: that setup is ``ok`` (its results are in place), the reason says so.
+    """
+    job.exit_code = returncode
     job.log = err
-    if proc.returncode == 0:
+    last = next((ln.strip() for ln in reversed(err.splitlines()) if ln.strip()), "")
+    if returncode == 0:
         job.status = "ok"
-    elif proc.returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
+    elif returncode > 128 and _COMPLETE in last:
+        job.status = "ok"
+        job.reason = last.removeprefix("nmsctl: ")
+    elif returncode < 0:  # killed by a signal it could not handle: the last stderr line is not why
         job.status = "failed"
-        job.reason = (f"killed by {_signal_name(-proc.returncode)} (out of memory, or stopped by another process); "
+        job.reason = (f"killed by {_signal_name(-returncode)} (out of memory, or stopped by another process); "
                       "no results were written, and the next nmsctl command on its results directory cleans up")
     else:
         job.status = "failed"
         msgs = [ln.strip() for ln in err.splitlines() if ln.strip()]
         errs = [m for m in msgs if m.startswith("nmsctl: ")]
-        reason = (errs[0] if errs else (msgs[-1] if msgs else f"exit code {proc.returncode}"))
+        reason = (errs[0] if errs else (msgs[-1] if msgs else f"exit code {returncode}"))
         job.reason = reason.removeprefix("nmsctl: error: ").removeprefix("nmsctl: ")
         if len(errs) > 1:
             job.reason += f" (+{len(errs) - 1} more)"
@@ -282,6 +381,7 @@ def summary_record(jobs, seconds: float) -> dict:
         d.pop("log")
         d.pop("declared_dir")
         d.pop("outputs")
+        d.pop("given")
         d["seconds"] = round(j.seconds, 3)
         return d
     counts = {s: sum(j.status == s for j in jobs) for s in ("ok", "failed", "skipped", "interrupted")}

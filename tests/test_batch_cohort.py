@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from nmsctl.cli.main import cli
-from tests.conftest import REPO
+from tests.conftest import DEADLINE_S, REPO, interactive_sigint
 
 
 def _setup(src: str, dst: Path, subs=None) -> Path:
@@ -46,6 +46,18 @@ def _calibration(dst: Path, results: Path) -> Path:
 
 
 CAL_MODEL = "gait2392_knee_ankle_r_calibrated.xml"
+
+
+def rewrite_result(path: Path, text: str) -> None:
+    """Replace a result file and its entry in the commit's manifest, as if its run had written it
+    (results of another nmsctl version or code): only the provenance check can tell then."""
+    import hashlib
+
+    path.write_text(text)
+    marker = path.parent / ".nmsctl-results"
+    m = json.loads(marker.read_text())
+    m["files"][path.name] = {"size": path.stat().st_size, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    marker.write_text(json.dumps(m))
 
 
 def test_batch_runs_the_calibrated_model_made_in_the_same_fresh_batch(tmp_path):
@@ -88,41 +100,72 @@ def test_slurm_names_the_calibration_a_fresh_run_waits_for(tmp_path):
     assert not (tmp_path / "jobs").exists()
 
 
+def child_started(parent_pid: int, setup: Path) -> bool:
+    """True once a ``python -m nmsctl ... run SETUP`` child of ``parent_pid`` has been exec'd
+    (before exec a forked child still shows its parent's command line)."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            argv = (d / "cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == parent_pid and b"run" in argv and str(setup).encode() in argv:
+            return True
+    return False
+
+
 def _interrupt_batch(tmp_path, signum):
-    """A real `nmsctl batch` of three setups, one at a time, signalled once the first is done."""
+    """A real `nmsctl batch` of three setups, one at a time, signalled as soon as the second setup's
+    process exists (readiness, whatever the machine's load: it may still be importing nmsctl)."""
     setups = [_run(tmp_path / f"S{i}.xml", tmp_path / "unused" / f"S{i}") for i in (1, 2, 3)]
     out = tmp_path / "out"
     out.mkdir()
     # an earlier summary that the interrupted batch must replace, not leave standing as if current
     (out / "batch_summary.json").write_text(json.dumps({"n_setups": 3, "ok": 3, "setups": []}))
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
-                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    for line in p.stderr:  # plain progress lines (not a terminal): wait for S1's "ok"
-        lines.append(line)
-        if "S1.xml -> " in line:
-            break
-    time.sleep(0.3)  # S2 under way
-    p.send_signal(signum)
-    _, err = p.communicate(timeout=120)
+    with interactive_sigint():
+        p = subprocess.Popen([sys.executable, "-m", "nmsctl", "batch", *map(str, setups), "-j", "1", "-o", str(out)],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        for line in p.stderr:  # plain progress lines (not a terminal): S1's "ok" comes before S2 starts
+            lines.append(line)
+            if "S1.xml -> " in line:
+                break
+        t0 = time.monotonic()
+        while not child_started(p.pid, setups[1]):
+            assert p.poll() is None and time.monotonic() - t0 < DEADLINE_S, "".join(lines)
+            time.sleep(0.001)  # polling for the condition; no outcome depends on this interval
+        p.send_signal(signum)
+        _, err = p.communicate(timeout=DEADLINE_S)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     return p.returncode, "".join(lines) + err, out
 
 
-def test_batch_interrupted_still_writes_a_complete_summary(tmp_path):
-    rc, err, out = _interrupt_batch(tmp_path, signal.SIGTERM)
-    assert rc == 143, err
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc to see the batch's children")
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_batch_interrupted_still_writes_a_complete_summary(tmp_path, signum, code):
+    """S1 done, S2 stopped the moment its process exists (under load it used to die of the
+    SIGTERM the batch forwards before its handler was installed: -15 in the summary where the
+    README promises 143), S3 not run; the summary is complete; the batch exits 143 or 130."""
+    rc, err, out = _interrupt_batch(tmp_path, signum)
+    assert rc == code, err
     summary = json.loads((out / "batch_summary.json").read_text())
     by = {Path(e["setup"]).stem: e for e in summary["setups"]}
     assert summary["n_setups"] == 3 and len(by) == 3
     assert by["S1"]["status"] == "ok" and (out / "S1" / "results.h5").is_file()
+    # the batch stops its children with SIGTERM, whichever signal stopped it
+    assert by["S2"]["status"] == "interrupted" and by["S2"]["exit_code"] == 143, by
+    assert "terminated (SIGTERM); no partial results were written" in by["S2"]["reason"], by
     assert by["S3"]["status"] == "interrupted" and "not run" in by["S3"]["reason"], by
-    assert by["S2"]["status"] in ("interrupted", "ok"), by  # stopped, or done just before the signal
-    if by["S2"]["status"] == "interrupted":
-        assert by["S2"]["exit_code"] == 143 and "SIGTERM" in by["S2"]["reason"]
-    assert summary["ok"] + summary["interrupted"] == 3
-    assert not (out / "S3").exists()
-    assert "interrupted (SIGTERM)" in err and "summary" in err
+    assert (summary["ok"], summary["interrupted"]) == (1, 2)
+    assert not (out / "S2").exists() and not (out / "S3").exists()
+    assert f"interrupted ({signal.Signals(signum).name})" in err and "summary" in err
 
 
 def test_batch_and_slurm_refuse_results_directories_one_inside_another(tmp_path):
@@ -145,10 +188,11 @@ def test_batch_reruns_results_made_by_another_nmsctl_version(tmp_path):
     mj = tmp_path / "res" / "S01" / "metrics.json"
     metrics = json.loads(mj.read_text())
     metrics["provenance"]["nmsctl_version"] = "0.0.1"
-    mj.write_text(json.dumps(metrics))
+    rewrite_result(mj, json.dumps(metrics))
     r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
     summary = json.loads((tmp_path / "s.json").read_text())
     assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), summary
+    assert "made by nmsctl 0.0.1" in r.output, r.output
 
 
 def test_batch_o_refuses_a_run_that_would_read_the_calibration_it_redirects(tmp_path):
@@ -207,24 +251,25 @@ def test_slurm_log_paths_keep_a_percent_of_the_job_folder(tmp_path):
 @pytest.mark.slow
 def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path):
     """On a real one-node SLURM: the task runs, its logs land in the job folder's logs/, and a
-    relative --results-root resolves against the folder `nmsctl slurm` ran in."""
+    relative --results-root resolves against the folder `nmsctl slurm` ran in. (The setup's own
+    name follows the rules of results directory names under --results-root: no space.)"""
     from tests.slurm_cluster import local_cluster, sbin, unavailable
 
     why = unavailable()
     if why:
         pytest.skip(why)
     d = _weird_folder(tmp_path)
-    setup = _run(d / "S 1.xml", d / "unused")
+    setup = _run(d / "S-1.xml", d / "unused")
     cwd = tmp_path / "cwd"
     cwd.mkdir()
-    with local_cluster(tmp_path / "cluster", timeout=60) as env:
+    with local_cluster(tmp_path / "cluster") as env:
         env = dict(env, PYTHONPATH=str(REPO))
         p = subprocess.run([sys.executable, "-m", "nmsctl", "slurm", str(setup), "-o", str(d / "jobs"),
                             "--results-root", "res", "--submit"], env=env, capture_output=True, text=True, cwd=cwd)
         assert p.returncode == 0, p.stderr
         job = p.stdout.strip().splitlines()[-1]
         t0, states = time.monotonic(), []
-        while time.monotonic() - t0 < 120:
+        while time.monotonic() - t0 < DEADLINE_S:
             out = subprocess.run([sbin("scontrol"), "-o", "show", "job", job], env=env, capture_output=True,
                                  text=True).stdout
             states = re.findall(r"JobState=(\S+)", out)
@@ -233,7 +278,7 @@ def test_slurm_array_in_a_folder_with_spaces_quotes_dollar_and_percent(tmp_path)
             time.sleep(1)
     assert states == ["COMPLETED"], states
     assert "nmsctl task 1" in (d / "jobs" / "logs" / f"{job}_1.err").read_text()
-    assert (cwd / "res" / "S 1" / "metrics.json").is_file()
+    assert (cwd / "res" / "S-1" / "metrics.json").is_file()
 
 
 def test_a_child_killed_by_sigkill_is_named_so(tmp_path):
@@ -298,7 +343,8 @@ def test_batch_reruns_results_made_by_other_code_of_the_same_version(tmp_path):
             del metrics["provenance"]["nmsctl_sources_sha256"]
         else:
             metrics["provenance"]["nmsctl_sources_sha256"] = edit
-        mj.write_text(json.dumps(metrics))
+        rewrite_result(mj, json.dumps(metrics))
         r = CliRunner().invoke(cli, args)
         summary = json.loads((tmp_path / "s.json").read_text())
         assert r.exit_code == 0 and (summary["ok"], summary["skipped"]) == (1, 0), (edit, summary)
+        assert "made by other nmsctl sources" in r.output, r.output

@@ -17,7 +17,11 @@ A directory that exists, is not empty and was not written by nmsctl (no ``.nmsct
 marker) is never replaced. Leftovers of a process killed with SIGKILL (a stage or an old
 directory) are cleaned up, or the previous results restored, by the next command under the lock.
 
-SIGINT and SIGTERM are blocked during the two renames, so a signal cannot split them.
+No termination signal splits the two renames: they run in :func:`nmsctl.interrupts.deferred`
+(a signal received meanwhile, by whichever thread, is raised once the swap is complete, and the
+command then says its results are complete). Only SIGKILL or a power loss can stop a process
+between them; the previous results are then in ``.NAME.nmsctl-old-XXXX``, which readers point to
+(:func:`interrupted_commit`) and the next command under the lock moves back.
 """
 from __future__ import annotations
 
@@ -26,7 +30,6 @@ import json
 import os
 import secrets
 import shutil
-import signal
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -34,7 +37,8 @@ from nmsctl import interrupts
 from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import InputError, Issue, NmsctlError
 
-__all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error"]
+__all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error",
+           "interrupted_commit", "read_marker", "manifest_problems"]
 
 MARKER = ".nmsctl-results"
 _STAGE = ".nmsctl-stage-"
@@ -116,7 +120,11 @@ def _lock(lock_path: Path):
     check that the path still names the inode we hold, and start over if not.
     """
     for _ in range(20):
-        fh = open(lock_path, "a+")
+        try:
+            fh = open(lock_path, "a+")
+        except FileNotFoundError:  # the folder was just removed by a failed command that had made it
+            lock_path.parent.mkdir(parents=True, exist_ok=True)
+            continue
         if fcntl is None:  # pragma: no cover
             return fh
         try:
@@ -178,15 +186,91 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def _fsync_tree(root: Path) -> None:
-    for dirpath, _dirs, files in os.walk(root):
-        for f in files:
-            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
+def _fsync_tree(root: Path) -> dict:
+    """Flush every file below ``root`` to disk; return its manifest (see :func:`manifest_problems`)."""
+    import hashlib
+
+    files = {}
+    for dirpath, _dirs, names in os.walk(root):
+        for f in names:
+            path = os.path.join(dirpath, f)
+            h, size = hashlib.sha256(), 0
+            fd = os.open(path, os.O_RDONLY)
             try:
+                while block := os.read(fd, 1 << 20):
+                    h.update(block)
+                    size += len(block)
                 os.fsync(fd)
             finally:
                 os.close(fd)
+            files[Path(path).relative_to(root).as_posix()] = {"size": size, "sha256": h.hexdigest()}
         _fsync_dir(Path(dirpath))
+    return files
+
+
+def read_marker(results_dir) -> dict | None:
+    """The marker of a results directory (command, commit id, manifest of its files), or None
+    when it has none or it cannot be read (results of an older nmsctl, or not nmsctl's)."""
+    try:
+        out = json.loads((Path(results_dir) / MARKER).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return out if isinstance(out, dict) else None
+
+
+def manifest_problems(results_dir, marker: dict | None = None, *, only=None) -> list[str] | None:
+    """How the files of ``results_dir`` differ from the manifest its commit wrote.
+
+    Parameters
+    ----------
+    results_dir : path-like
+    marker : dict, optional
+        :func:`read_marker` of it (read here when not given).
+    only : iterable of str, optional
+        Check only these files (relative names, e.g. ``results.h5``): each must be in the manifest.
+
+    Returns
+    -------
+    list of str or None
+        None when there is no manifest (results of an older nmsctl); else one line per file that
+        is missing or whose size or SHA-256 differs, e.g. ``"results.h5 is 1000 bytes, its run
+        wrote 182345"`` (empty: the files are what the commit wrote). Files added since (a
+        report inside the results) are not looked at.
+    """
+    import hashlib
+
+    rd = Path(results_dir)
+    marker = read_marker(rd) if marker is None else marker
+    files = marker.get("files") if isinstance(marker, dict) else None
+    if not isinstance(files, dict):
+        return None
+    names = sorted(files) if only is None else list(only)
+    out = []
+    for name in names:
+        rec = files.get(name)
+        if not isinstance(rec, dict):
+            out.append(f"{name} is not in the manifest of its commit")
+            continue
+        path = rd / name
+        try:
+            size = path.stat().st_size
+        except OSError:
+            out.append(f"{name} is missing")
+            continue
+        if size != rec.get("size"):
+            out.append(f"{name} is {size} bytes, its commit wrote {rec.get('size')}")
+            continue
+        h = hashlib.sha256()
+        try:
+            with open(path, "rb") as fh:
+                while block := fh.read(1 << 20):
+                    h.update(block)
+        except OSError as e:
+            out.append(f"{name} cannot be read ({e.strerror})")
+            continue
+        if h.hexdigest() != rec.get("sha256"):
+            out.append(f"{name} differs from what its commit wrote (SHA-256)")
+    return out
 
 
 def _marker_command(folder: Path) -> str | None:
@@ -295,11 +379,37 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         raise InputError([Issue(None, None, None, f"input {Path(p).resolve()} lies inside the results directory "
                                 f"{rd}, which this command replaces; move it or choose another results "
                                 "directory (-o)") for p in bad])
+    # folders this command creates for the results: removed again (when empty) if it fails, so
+    # that a refused or interrupted command leaves nothing behind
+    created = [a for a in [rd.parent, *rd.parent.parents] if not os.path.lexists(a)]
     try:
         rd.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        _remove_empty(created)
         raise InputError.at(None, None, None, f"{where} {rd}: cannot create {rd.parent} ({e.strerror}); "
                             "choose a writable place") from None
+    done = False
+    try:
+        with _transaction(rd, command, where, hold) as stage:
+            yield stage
+        done = True
+    finally:
+        if not done:
+            _remove_empty(created)
+
+
+def _remove_empty(folders) -> None:
+    """Remove ``folders`` (deepest first) while they are empty; stop at the first that is not."""
+    for f in folders:
+        try:
+            os.rmdir(f)
+        except OSError:
+            return
+
+
+@contextmanager
+def _transaction(rd: Path, command: str, where: str, hold):
+    """:func:`results_transaction` once ``rd``'s parent exists: the locks, the stage, the swap."""
     held = []
     try:
         for h in dict.fromkeys(Path(os.path.realpath(h)) for h in hold):
@@ -325,10 +435,15 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
         stage.mkdir()
         try:
             yield stage
+            files = _fsync_tree(stage)
             with open(stage / MARKER, "w") as fh:
-                json.dump({"command": command, "pid": os.getpid()}, fh)
+                # every file with its size and SHA-256: what "up to date" and the report check
+                json.dump({"command": command, "pid": os.getpid(), "commit_id": secrets.token_hex(8),
+                           "files": files}, fh, indent=1, sort_keys=True)
                 fh.write("\n")
-            _fsync_tree(stage)
+                fh.flush()
+                os.fsync(fh.fileno())
+            _fsync_dir(stage)
         except OSError as e:
             reason = describe_os_error(e)
             if reason is None:
@@ -336,8 +451,11 @@ def results_transaction(results_dir, *, command: str, inputs=(), where: str = "r
             raise OutputError(f"{reason} while writing {getattr(e, 'filename', None) or rd}; the previous "
                               f"results in {rd} are untouched") from None
         interrupts.raise_if_signalled()  # a signal whose exception was lost (see nmsctl.interrupts)
-        _swap(stage, rd)
-        stage = None
+        try:
+            _swap(stage, rd)  # a signal during it is raised once it is complete
+        finally:
+            if not stage.exists():  # swapped in: nothing to clean up
+                stage = None
     finally:
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
@@ -352,8 +470,8 @@ def files_transaction(target):
 
     For commands whose output is a file plus companions (``simulate hdemg -o sim.h5`` also writes
     ``sim_truth.csv``): yields a hidden staging folder beside ``target``; every file written there
-    is moved next to ``target`` when the block succeeds, with SIGINT/SIGTERM/SIGHUP held during the
-    renames, and the folder is removed in every case.
+    is moved next to ``target`` when the block succeeds, with SIGINT/SIGTERM/SIGHUP deferred during
+    the renames (:func:`nmsctl.interrupts.deferred`), and the folder is removed in every case.
     """
     target = Path(os.path.realpath(os.path.expanduser(str(target))))
     stage = target.parent / f".{target.name}{_STAGE}{secrets.token_hex(4)}"
@@ -369,26 +487,22 @@ def files_transaction(target):
                               "before are untouched") from None
         names = sorted(p.name for p in stage.iterdir())
         interrupts.raise_if_signalled()
-        blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
-        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
-        try:
+        with interrupts.deferred():  # the files appear together, whichever thread takes a signal
             for name in names:
                 os.replace(stage / name, target.parent / name)
+            interrupts.mark_committed(target)
             _fsync_dir(target.parent)
-        finally:
-            if old_mask is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
 def _swap(stage: Path, rd: Path) -> None:
-    """The two renames and the removal of the previous results, with SIGINT, SIGTERM and SIGHUP
-    held until all are done (a signal then arrives after a complete commit, with nothing left over)."""
-    blocked = {signal.SIGINT, signal.SIGTERM} | ({signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
-    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if hasattr(signal, "pthread_sigmask") else None
-    old = None
-    try:
+    """The two renames and the removal of the previous results, as one step that no termination
+    signal interrupts (:func:`nmsctl.interrupts.deferred`: whichever thread takes a SIGINT,
+    SIGTERM or SIGHUP, it is raised once everything is done, and the command is then known to
+    have committed ``rd``)."""
+    with interrupts.deferred():
+        old = None
         if rd.exists():
             old = rd.parent / f".{rd.name}{_OLD}{secrets.token_hex(4)}"
             os.replace(rd, old)
@@ -398,9 +512,20 @@ def _swap(stage: Path, rd: Path) -> None:
             if old is not None:
                 os.replace(old, rd)
             raise
+        interrupts.mark_committed(rd)
         _fsync_dir(rd.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-    finally:
-        if old_mask is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+
+def interrupted_commit(results_dir) -> Path | None:
+    """The previous results of ``results_dir`` left aside by a commit killed between its two
+    renames (SIGKILL, power loss) while ``results_dir`` is missing, or None.
+
+    For readers: the next command writing ``results_dir`` moves them back under its lock.
+    """
+    rd = Path(os.path.abspath(os.path.expanduser(str(results_dir))))
+    if rd.exists() or not rd.parent.is_dir():
+        return None
+    olds = sorted(rd.parent.glob(f".{rd.name}{_OLD}*"))
+    return olds[0] if olds else None

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 from click.testing import CliRunner
-
 from minimal import _sto, write_minimal
+
 from nmsctl.cli.main import cli
 
 #: numpy reprs that must never reach a user message

@@ -8,6 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+#: Fixtures of the output tests (runner, setup, slow_setup, emg_example), usable by every test.
+pytest_plugins = ["results_helpers"]
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
 

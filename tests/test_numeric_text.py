@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import pytest
-
-from numeric_text import assert_text_numerically_equal, numeric_text_differences, split_numbers
+from numeric_text import (
+    assert_text_numerically_equal,
+    numeric_text_differences,
+    split_numbers,
+)
 
 
 def test_last_digit_differences_of_printed_floats_are_equal():

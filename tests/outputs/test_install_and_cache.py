@@ -1,0 +1,135 @@
+"""The install and the kernel cache: nothing in the package, NUMBA_CACHE_DIR, the README's commands, a plain pip install."""
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import DEADLINE_S
+from results_helpers import (
+    REPO,
+    nmsctl_cmd,
+    subprocess_env,
+)
+
+
+def test_kernel_cache_is_outside_the_package():
+    import nmsctl
+
+    cache = Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
+    package = Path(nmsctl.__file__).resolve().parent
+    assert package not in cache.parents and cache != package
+
+
+def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, setup):
+    import nmsctl
+
+    cache = tmp_path / "kernels"
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(NUMBA_CACHE_DIR=str(cache)),
+                       capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    assert list(cache.rglob("*.nbi")), "compiled kernels were not cached where NUMBA_CACHE_DIR says"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
+def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
+    """A script that imports numba before nmsctl (as the benchmarks do) must not get numba's
+    in-tree cache: there a kernel is re-validated only against its own file, so after an edit of
+    a helper it inlines (curves.py) the stale kernel would be loaded."""
+    import nmsctl
+
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    code = ("import numba, numpy as np\n"
+            "import nmsctl\n"
+            "from numba.core import config\n"
+            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
+            "out = np.empty((1, 3))\n"
+            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
+            "print(config.CACHE_DIR)\n")
+    env = subprocess_env(XDG_CACHE_HOME=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    used = Path(r.stdout.strip())
+    assert tmp_path / "nmsctl" / "numba" in used.parents
+    assert list(used.rglob("*.nbi")), "the kernel was not cached in nmsctl's per-sources folder"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
+def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
+    import nmsctl.mtu
+    from nmsctl.cli import common
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not common.kernels_cached()
+    src = os.path.abspath(os.path.dirname(nmsctl.mtu.__file__))
+    sub = tmp_path / f"mtu_{hashlib.sha1(src.encode()).hexdigest()}"
+    sub.mkdir()
+    (sub / "kernels._equilibrium_kernel-419.py311.nbi").write_bytes(b"")
+    assert common.kernels_cached()
+
+
+def test_ci_runs_the_readme_setup_commands_in_order():
+    r = subprocess.run([sys.executable, str(REPO / ".ci" / "readme_commands.py"), str(REPO / "README.md")],
+                       capture_output=True, text=True, check=True)
+    commands = r.stdout.strip().splitlines()
+    assert len(commands) == 2
+    assert "nmsctl " in commands[0] and ("pip install . " in commands[0] or 'pip install ".[' in commands[0])
+    assert "pytest" in commands[1] and 'pip install -e ".[test]"' in commands[1]
+    ci = (REPO / ".ci" / "run").read_text()
+    assert "readme_commands.py" in ci
+    assert f"TEST_COMMAND='{commands[1]}'" in ci and "\npython -m pytest\n" in ci
+
+
+def test_package_list_names_every_subpackage():
+    """pyproject.toml lists the packages (two are mapped example folders): none may be forgotten."""
+    tomllib = pytest.importorskip("tomllib")
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "nmsctl").rglob("__init__.py")}
+    assert found <= set(config["packages"])
+    for package, folder in config["package-dir"].items():
+        assert package in config["packages"] and (REPO / folder).is_dir()
+
+
+@pytest.mark.slow
+def test_printed_run_template_finds_the_example_after_a_plain_install(tmp_path):
+    """``pip install .`` (not editable), then the printed template names installed files that exist."""
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
+    for name in ("nmsctl", "example_data", "models"):
+        shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
+    site = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--target", str(site),
+                        str(src)], capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr[-3000:]
+    shutil.rmtree(src)  # nothing may point back at the source tree
+    env = dict(os.environ, PYTHONPATH=str(site), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    home = tmp_path / "home"
+    home.mkdir()
+
+    def installed(*cmd):
+        return subprocess.run(cmd, env=env, cwd=home, capture_output=True, text=True, timeout=DEADLINE_S)
+
+    where = installed(sys.executable, "-c", "import nmsctl; print(nmsctl.__file__)").stdout.strip()
+    assert Path(where).is_relative_to(site), where
+    tpl = installed(*nmsctl_cmd("run", "--print-template"))
+    assert tpl.returncode == 0, tpl.stderr
+    assert f"<model>{site / 'nmsctl' / 'example_models' / 'gait2392_knee_ankle_r.xml'}</model>" in tpl.stdout
+    assert f'file="{site / "nmsctl" / "example_data" / "walk36" / "emg.sto"}"' in tpl.stdout
+    body = re.sub(r"<!--.*?-->", "", tpl.stdout, flags=re.S)
+    assert "../" not in body.replace("<resultsDirectory>results/", "") and str(REPO) not in tpl.stdout
+    (home / "my_run.xml").write_text(tpl.stdout)
+    r = installed(*nmsctl_cmd("run", "my_run.xml", "--check"))
+    assert r.returncode == 0, r.stderr
+    assert "my_run.xml: OK (1 trials, 11 MTUs, DOFs knee_angle_r, ankle_angle_r)" in r.stderr
+

@@ -151,7 +151,7 @@ DAMAGED = [
     ("truncated", "<POINT:DATA_START>: truncated: the header says 10 frames"),
     ("not-c3d", "<header>: not a C3D file"),
     ("header-only", "<header>: the parameter section (block 2) is missing"),
-    ("parameters-cut", "not a readable C3D file (ezc3d: "),
+    ("parameters-cut", "<parameter section>: the file ends inside a parameter record"),
 ]
 
 

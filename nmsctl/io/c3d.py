@@ -24,8 +24,11 @@ when present, which holds frame numbers beyond the header's 16 bits, else the he
 the time base of Vicon's and OpenSim's exports of the same trial (frame 1 at 0 s), so an IK
 ``.mot`` made from the trial lines up with the EMG.
 
-Checked, each an exit-2 problem naming the file and the C3D parameter: not a C3D file, no
-``ANALOG`` group or no channel, more than 255 channels (``LABELS2``: ezc3d applies
+Checked, each an exit-2 problem naming the file and the C3D parameter: not a C3D file, a
+parameter section cut or damaged (its linked records are walked here before ezc3d reads them:
+ezc3d crashes or loops on such a section), ``ANALOG:SCALE`` / ``ANALOG:OFFSET`` shorter than
+``ANALOG:USED`` (ezc3d crashes), ``POINT:USED`` against the header, no ``ANALOG`` group or no
+channel, more than 255 channels (``LABELS2``: ezc3d applies
 ``ANALOG:SCALE`` to the first 255 only), labels missing, empty or used twice, ``ANALOG:RATE``
 that disagrees with the header (samples per frame x frame rate), scale factors missing or not
 finite, ``TRIAL:ACTUAL_START_FIELD`` against the header, and a truncated data section. NaN
@@ -58,6 +61,8 @@ VOLTS_PER_UNIT = {"v": 1.0, "volt": 1.0, "volts": 1.0, "mv": 1e-3, "uv": 1e-6, "
 #: ezc3d applies ANALOG:SCALE (255 values at most) to the first 255 channels only
 MAX_ANALOG_CHANNELS = 255
 _PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
+#: the parameter section has at most 255 blocks of 512 bytes (its block count is one byte)
+_MAX_PARAMETER_BYTES = 255 * 512
 
 
 def _err(path, parameter, message):
@@ -147,21 +152,110 @@ def _header(path: Path) -> dict:
                            "the trial as C3D from the acquisition software")
             param_block = head[0]
             fh.seek(max(param_block - 1, 0) * 512)
-            pstart = fh.read(4)
+            section = fh.read(_MAX_PARAMETER_BYTES)
     except OSError as exc:
         raise _err(path, None, f"cannot be read ({exc.strerror or exc})") from None
-    if param_block < 1 or len(pstart) < 4 or pstart[3] not in _PROCESSORS:
+    if param_block < 1 or len(section) < 4 or section[3] not in _PROCESSORS:
         raise _err(path, "header", f"the parameter section (block {param_block}) is missing or has no processor "
                    "type (84-86); the file is truncated or damaged")
-    proc = _PROCESSORS[pstart[3]]
+    proc = _PROCESSORS[section[3]]
     e = ">" if proc == "MIPS" else "<"
+    records = _check_parameter_records(path, section, e, (param_block - 1) * 512)
     n_points, per_frame, first, last = struct.unpack(e + "4H", head[2:10])
+    _check_counts(path, records, e, n_points)
     data_start, samples = struct.unpack(e + "2H", head[16:20])
     # the sign of the scale factor (a float: IEEE, or VAX F whose sign is bit 15 of its first word)
     sign_byte = {"Intel": 15, "DEC": 13, "MIPS": 12}[proc]
     integer = not head[sign_byte] & 0x80
     return {"size": size, "processor": proc, "n_points": n_points, "analog_per_frame": per_frame, "first": first,
             "last": last, "data_start": data_start, "samples_per_frame": samples, "integer": integer}
+
+
+def _check_parameter_records(path: Path, section: bytes, endian: str, at: int) -> dict:
+    """Walk the parameter section's linked records as ezc3d will, refusing what would crash it.
+
+    ezc3d follows each record's offset to the next one and reads what it finds there; on a cut or
+    corrupted section it reads past the end of the file or in circles (a segmentation fault, or
+    no return), so every record is checked here first: inside the file, of a known type, and
+    ending exactly where its offset says the next one starts (ezc3d's own rule). ``at`` is the
+    section's position in the file, for the message.
+
+    Returns ``{"GROUP:NAME": (type, dims, value bytes)}`` of the parameters.
+    """
+    def damaged(pos, what):
+        return _err(path, "parameter section", f"{what} (parameter record at byte {at + pos}); the file is "
+                    "truncated or damaged: copy or export it again")
+
+    names, records = {}, []
+    pos = 4
+    for _ in range(_MAX_PARAMETER_BYTES // 4):  # a record has at least 4 bytes: no endless walk
+        if pos + 1 > len(section):
+            raise damaged(pos, "the file ends inside the parameter section")
+        n_name = abs(struct.unpack_from("b", section, pos)[0])
+        if n_name == 0:
+            break
+        if pos + 2 + n_name + 2 > len(section):
+            raise damaged(pos, "the file ends inside a parameter record")
+        group_id = struct.unpack_from("b", section, pos + 1)[0]
+        if group_id == 0:
+            raise damaged(pos, "a record with group number 0")
+        name = section[pos + 2:pos + 2 + n_name].decode("latin-1")  # ezc3d matches names exactly
+        q = pos + 2 + n_name  # the offset to the next record counts from here
+        link = struct.unpack_from(endian + "h", section, q)[0]
+        end = q + 2
+        if group_id > 0:  # a parameter: type, dimensions, values
+            if end + 2 > len(section):
+                raise damaged(pos, "the file ends inside a parameter record")
+            kind, n_dims = struct.unpack_from("bB", section, end)
+            if kind not in (-1, 1, 2, 4):
+                raise damaged(pos, f"a parameter of unknown type {kind} (C3D has -1, 1, 2 and 4)")
+            if n_dims > 7 or end + 2 + n_dims > len(section):
+                raise damaged(pos, f"a parameter with {n_dims} dimensions")
+            dims = tuple(section[end + 2:end + 2 + n_dims])
+            start = end + 2 + n_dims
+            end = start + abs(kind) * math.prod(dims)
+            records.append((group_id, name, kind, dims, section[start:end]))
+        else:
+            names[-group_id] = name
+        if end + 1 > len(section):
+            raise damaged(pos, "the file ends inside a parameter record")
+        if section[end] > 127:  # ezc3d reads the length as a signed byte (255: a crash)
+            raise damaged(pos, f"a description of {section[end]} characters (at most 127)")
+        end += 1 + section[end]  # the description
+        if end > len(section):
+            raise damaged(pos, "the file ends inside a parameter record")
+        if link == 0:
+            break
+        if q + link != end:
+            raise damaged(pos, f"the record's link to the next one points to byte {at + q + link}, but the record "
+                          f"ends at byte {at + end}")
+        pos = end
+    else:
+        raise damaged(pos, "more parameter records than the section can hold")
+    return {f"{names.get(g, g)}:{n}": (kind, dims, raw) for g, n, kind, dims, raw in records}
+
+
+def _check_counts(path: Path, records: dict, endian: str, header_points: int) -> None:
+    """Check the counts that ezc3d relies on without checking them.
+
+    ezc3d crashes on an ``ANALOG:SCALE`` or ``ANALOG:OFFSET`` shorter than ``ANALOG:USED``, and
+    lays the frames out by ``POINT:USED`` (a count against the header is not a truncated file).
+    """
+    def used(key):
+        kind, _, raw = records.get(key, (None, (), b""))
+        return struct.unpack(endian + "h", raw[:2])[0] if kind == 2 and len(raw) >= 2 else None
+
+    n_points = used("POINT:USED")
+    if n_points is not None and n_points != header_points:
+        raise _err(path, "POINT:USED", f"{n_points} points, but the header says {header_points}; the file is damaged")
+    n = used("ANALOG:USED") or 0
+    if n < 0:
+        raise _err(path, "ANALOG:USED", f"is {n}, not a number of channels; the file is damaged")
+    for key in ("ANALOG:SCALE", "ANALOG:OFFSET"):
+        count = math.prod(records[key][1]) if key in records else 0
+        if 0 < n and count < min(n, MAX_ANALOG_CHANNELS):
+            raise _err(path, key, f"has {count} values for {n} analog channels (ANALOG:USED = {n}); the file is "
+                       "damaged or was edited by hand: give one value per channel")
 
 
 def _value(params, group, name, default=None):
@@ -403,7 +497,11 @@ def read_c3d_events(path) -> list[C3DEvent]:
     labels = [s.strip() for s in _strings(_value(params, "EVENT", "LABELS"))]
     contexts = [s.strip() for s in _strings(_value(params, "EVENT", "CONTEXTS"))]
     times = _value(params, "EVENT", "TIMES")
-    t = np.asarray(times if times is not None else [], dtype=np.float64)
+    try:
+        t = np.asarray(times if times is not None else [], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise _err(path, "EVENT:TIMES", "is not numeric (minutes and seconds of each event); the file is "
+                   "damaged") from None
     if t.ndim != 2 or t.shape[0] != 2 or t.shape[1] < n:
         raise _err(path, "EVENT:TIMES", f"has shape {t.shape}, not (2, {n}) (minutes and seconds of each of the "
                    f"EVENT:USED = {n} events); the file is damaged")

@@ -953,7 +953,10 @@ def load_trials(setup: RunSetup, trials, model: Model, *, every_dof_moment: bool
         if every_dof_moment:
             problems += _dofs_without_moments(setup, trial, inputs[-1])
     if problems:
-        raise DataFileError(problems)
+        # a problem of what the trials share (an MVC recording of <emgNormalisation>, a channel
+        # map) is found by each trial: reported once
+        unique = list({str(p): p for p in problems}.values())
+        raise DataFileError(unique)
     return inputs
 
 

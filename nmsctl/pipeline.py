@@ -329,6 +329,11 @@ def emg_normalisation(setup) -> EmgDivisors | None:
     return out
 
 
+#: a trial's envelope peak this many times above or below its divisor suggests a unit mistake
+#: (mV against V) rather than physiology: warned about
+UNIT_MISTAKE_RATIO = 100.0
+
+
 def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[np.ndarray, dict]:
     """Envelopes of the used raw channels, each divided by its divisor; and the divisors, for the outputs."""
     raw = etab.data[:, used]
@@ -378,12 +383,23 @@ def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[
                         "reaches full activation at its peak; normalise across the subject's trials with "
                         f"<emgNormalisation method=\"maxOverTrials\"/> in {setup.path.name} (or to MVC trials: "
                         "<mvc file=\"...\"/>), or calibrate the strength")
+    units_hint = ("check that the divisor's recording and the trial are in the same unit (an MVC in mV for a trial "
+                  "in V is a factor 1000) and that a <value> is in volts")
     over = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items() if f["trial_peak_over_divisor"] > 1 + 1e-9}
     if over:
         worst = max(over, key=over.get)
         warnings.append(f"{trial.name}: the envelope of {len(over)} channel(s) exceeds its divisor (worst '{worst}': "
                         f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are "
-                        "clipped")
+                        "clipped" + (f"; {units_hint}" if over[worst] >= UNIT_MISTAKE_RATIO else ""))
+    # a divisor far above everything the trial reaches leaves the muscle silent: a unit mistake
+    # far more often than a muscle that never exceeds 1 % of its maximum
+    under = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items()
+             if f["trial_peak_over_divisor"] < 1 / UNIT_MISTAKE_RATIO}
+    if under:
+        worst = min(under, key=under.get)
+        warnings.append(f"{trial.name}: the envelope of {len(under)} channel(s) peak below "
+                        f"{100 / UNIT_MISTAKE_RATIO:g}% of their divisor (worst '{worst}': {under[worst]:.3g} x its "
+                        f"divisor, {factors[worst]['source']}), so their excitation stays near zero; {units_hint}")
     return env, factors
 
 

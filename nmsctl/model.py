@@ -289,6 +289,9 @@ class EmgNormalisationSpec:
     values: dict = field(default_factory=dict)
     envelope: "ExcitationSpec | None" = None
     line: int | None = None
+    #: the raw EMG files of every trial of the setup (a calibration's validation trials too), whose
+    #: channels a ``value`` must name
+    trial_files: list = field(default_factory=list)
     #: the divisors once computed (nmsctl.pipeline.emg_normalisation), shared by the trials
     result: object = field(default=None, repr=False, compare=False)
 

@@ -321,7 +321,17 @@ def emg_normalisation(setup) -> EmgDivisors | None:
                 issues.append(Issue(path, None, f"column '{ch}'", f"the MVC recording's channel '{ch}' has no envelope "
                                     f"maximum ({skipped.get(ch)}); record the MVC again or remove it from <mvc> "
                                     f"({setup.path.name} line {line})"))
+    known = set()  # the channels of the trials' raw EMG, which a <value> must name
+    for path in spec.trial_files if spec.values else ():
+        try:
+            known.update(read_excitation_table(path).labels)
+        except DataFileError:
+            known = None  # the trial reports its own file
+            break
     for ch, (v, line) in spec.values.items():
+        if known is not None and ch not in known:
+            issues.append(Issue(setup.path, line, "value", f"channel '{ch}' is in no raw EMG file of this setup's "
+                                f"trials{suggestion(ch, sorted(known))}; name one of their channels, or remove it"))
         out.by_value[ch] = (v, f"given in {setup.path.name} line {line}")
     if issues:
         raise DataFileError(issues)

@@ -192,6 +192,7 @@ def read_emg_normalisation(root, path: Path, issues: list[Issue], trials, extra_
                                 f"{el.sourceline}) every raw trial needs the same bandLow, bandHigh, lowPass, order, "
                                 "zeroPhase and rectification (the divisors are maxima of these envelopes)"))
     spec.envelope = first.excitations
+    spec.trial_files = list(dict.fromkeys(t.excitations.file for t in raw))
     names_el = once(el, "trials", path, issues)
     by_name = {t.name: t for t in everything}
     if names_el is not None:

@@ -761,27 +761,30 @@ def measured_mtus(excitation):
     return np.flatnonzero(np.any(np.asarray(excitation) > 0, axis=0))
 
 
-def resolve_lists(spec, mtu_names, excitation, synthesise=()):
+def resolve_lists(spec, mtu_names, excitation, synthesise=(), held_zero=()):
     """Tracked (adjusted) and predicted (synthesised) MTU indices of a mode specification.
 
     Defaults: staticOptimisation — every MTU predicted; emgAssisted — every MTU with a
     recorded excitation tracked, the others predicted; hybrid and synergyExtrapolation — MTUs
     without a recorded excitation predicted (hybrid: none tracked). Explicit lists win, except
     that the MTUs in ``synthesise`` (those without an EMG channel, under
-    ``<unmappedMTUs policy="synthesise">``) are always predicted: they have nothing to track.
+    ``<unmappedMTUs policy="synthesise">``) are always predicted: they have nothing to track; and
+    that the MTUs in ``held_zero`` (``policy="zero"``) are neither tracked nor predicted unless an
+    explicit list names them: their excitation stays zero.
     """
     index = {n: i for i, n in enumerate(mtu_names)}
     measured = set(measured_mtus(excitation).tolist())
     allm = list(range(len(mtu_names)))
     # the lists are sets: a name given twice is one MTU (the setup readers refuse it, see
     # nmsctl.check.unique_names); a repeated index would solve the MTU twice over
+    zero = {index[n] for n in held_zero if n in index}
     if spec.predicted is not None:
         predicted = list(dict.fromkeys(index[n] for n in spec.predicted if n in index))
         predicted += [index[n] for n in synthesise if n in index and index[n] not in predicted]
     elif spec.kind == "staticOptimisation":
-        predicted = allm
+        predicted = [j for j in allm if j not in zero]
     else:
-        predicted = [j for j in allm if j not in measured]
+        predicted = [j for j in allm if j not in measured and j not in zero]
     if spec.tracked is not None:
         tracked = list(dict.fromkeys(index[n] for n in spec.tracked if n in index and index[n] not in predicted))
     elif spec.kind == "emgAssisted":
@@ -841,7 +844,8 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     u_open = act.twitch_response_at(inputs.excitation, params["c1"], params["c2"], delay_s * fs, positions)[0]
     force, slope = force_tables(inputs.time, inputs.mtu_length, params, curves, activation_model=activation_model,
                                 tendon=tendon, tolerance=tolerance, n_nodes=n_nodes)
-    tracked, predicted = resolve_lists(spec, names, inputs.excitation, getattr(inputs, "synthesise", ()))
+    tracked, predicted = resolve_lists(spec, names, inputs.excitation, getattr(inputs, "synthesise", ()),
+                                       getattr(inputs, "held_zero", ()))
     x_rec = _recorded_filter_input(inputs, delay_s)
     n, m = inputs.mtu_length.shape
     wM, wE, wT = spec.moment_weight, spec.excitation_weight, spec.tracking_weight
@@ -853,8 +857,11 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
     if spec.kind == "synergyExtrapolation":
         measured = np.setdiff1d(measured_mtus(inputs.excitation), predicted)
         if measured.size == 0 or predicted.size == 0:
+            held = list(getattr(inputs, "held_zero", ()))
+            why = (f" (held at zero by <unmappedMTUs policy=\"zero\">: {', '.join(held)}; policy=\"synthesise\" "
+                   "predicts them)") if held and predicted.size == 0 else ""
             fail("synergy extrapolation needs MTUs with recorded excitations and MTUs to predict "
-                 f"({measured.size} measured, {predicted.size} predicted); list them in <predictedMTUs>")
+                 f"({measured.size} measured, {predicted.size} predicted{why}); list them in <predictedMTUs>")
         E = np.clip(inputs.excitation[:, measured], 0.0, 1.0)
         _, first = np.unique(np.round(E, 12), axis=1, return_index=True)
         channels = E[:, np.sort(first)]   # one column per distinct recorded channel

@@ -74,6 +74,9 @@ class TrialInputs:
     twitch_applied: bool = False
     #: MTUs without an EMG channel that a closed-loop mode must synthesise (<unmappedMTUs policy="synthesise">)
     synthesise: list[str] = field(default_factory=list)
+    #: MTUs without an EMG channel held at zero excitation (<unmappedMTUs policy="zero">): a
+    #: closed-loop mode does not synthesise them unless its <predictedMTUs> names them
+    held_zero: list[str] = field(default_factory=list)
     #: how the excitations were made (file, envelope pipeline, normalisation divisors, unmapped MTUs),
     #: written to metrics.json and shown by the report
     emg: dict = field(default_factory=dict)
@@ -454,7 +457,8 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                        excitation_time=raw.excitations.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
                        joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
-                       twitch_applied=twitch_applied, synthesise=mapped.synthesise, emg=emg)
+                       twitch_applied=twitch_applied, synthesise=mapped.synthesise,
+                       held_zero=mapped.unmapped if mapped.policy == "zero" else [], emg=emg)
 
 
 @dataclass

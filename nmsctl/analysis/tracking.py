@@ -88,6 +88,13 @@ def _shift_similarities(a, b, max_shift, max_lag):
     b = np.asarray(b, dtype=np.float64)
     if a.shape[2] != b.shape[2]:
         raise ValueError(f"templates of {a.shape[2]} and {b.shape[2]} samples: compare templates of equal length")
+    # the similarity does not depend on either template's scale: bring both to a peak of 1 first,
+    # so that the energies cannot overflow (templates of 1e200 V) or underflow
+    peaks = [np.nanmax(np.abs(x)) if np.isfinite(x).any() else 0.0 for x in (a, b)]
+    if not all(np.isfinite(pk) and pk > 0 for pk in peaks):
+        span = range(-max_shift, max_shift + 1)
+        return {(dr, dc): (0.0, 0) for dr in span for dc in span}
+    a, b = a / peaks[0], b / peaks[1]
     n_t = a.shape[2]
     max_lag = int(min(max_lag, n_t - 1))
     nfft = 1 << int(np.ceil(np.log2(2 * n_t - 1)))

@@ -54,10 +54,17 @@ def read_template_sets(paths) -> list[TemplateSet]:
     """
     import h5py
 
-    out, issues = [], []
+    out, issues, seen = [], [], {}
     for p in paths:
         p = Path(p)
         f5 = p / "decomposition.h5" if p.is_dir() else p
+        # the same file under two names would match every unit with itself (similarity 1)
+        key = f5.resolve()
+        if key in seen:
+            issues.append(Issue(f5, None, None, f"names the decomposition that '{seen[key]}' names too (given twice): "
+                                "name each recording once (its units would all match themselves, similarity 1)"))
+            continue
+        seen[key] = p
         try:
             sets = read_decomposition_dir(p)
         except DataFileError as exc:
@@ -83,10 +90,21 @@ def read_template_sets(paths) -> list[TemplateSet]:
                                         "grid (<layout code=...> in the setup)"))
                     continue
                 lay = np.asarray(s.grid_layout, dtype=np.int64)
-                if lay.ndim != 2 or lay.max() >= t.shape[1]:
+                if lay.ndim != 2 or lay.size == 0:
+                    issues.append(Issue(f5, None, f"'/{s.name}' attribute grid_layout",
+                                        f"shape {lay.shape} is not a grid of rows and columns (channel index per "
+                                        "electrode); re-run `nmsctl decompose`"))
+                    continue
+                if lay.max() >= t.shape[1]:
                     issues.append(Issue(f5, None, f"'/{s.name}' attribute grid_layout",
                                         f"shape {lay.shape} with channel {int(lay.max())} but the templates have "
                                         f"{t.shape[1]} channels; re-run `nmsctl decompose`"))
+                    continue
+                inf = np.isinf(t)
+                if inf.any():  # NaN marks a channel left out; an infinite value is damage
+                    u, c = map(int, np.argwhere(inf.any(axis=2))[0])
+                    issues.append(Issue(f5, None, where, f"{int(inf.sum())} infinite values (first: unit {u}, "
+                                                          f"channel {c + 1}); re-run `nmsctl decompose`"))
                     continue
                 bad = ~np.isfinite(t).all(axis=2) & np.isfinite(t).any(axis=2)
                 if bad.any():

@@ -96,32 +96,42 @@ def mtu_figures(outputs: list[dict], model: Model, mtu_names: list[str], curves)
     return rows
 
 
+def _next_five(group, key, fmt) -> str:
+    """``"; a ..., b ..."``: the five after the worst of ``group`` (sorted worst first by ``key``)."""
+    rest = sorted(group, key=key)[1:6]
+    return ("; " + ", ".join(fmt(r) for r in rest)) if rest else ""
+
+
 def warnings_for(rows: list[dict], at_bound: list[dict], n_parameters: int) -> list[str]:
-    """Warnings (count, worst value) for MTU rows and parameters at a bound (see module doc)."""
+    """Warnings (count, worst value, the next five) for MTU rows and parameters at a bound (see module doc)."""
     out = []
     lo, hi = FIBRE_WARN_BAND
     short = [r for r in rows if r["fibre_length_p01"] < lo]
     long_ = [r for r in rows if r["fibre_length_p99"] > hi]
-    for group, word, key, worst in ((short, "below", "fibre_length_p01", min), (long_, "above", "fibre_length_p99", max)):
+    span = lambda r: f"{r['mtu']} {r['fibre_length_p01']:.2f}-{r['fibre_length_p99']:.2f}"  # noqa: E731
+    for group, word, key in ((short, "below", lambda r: r["fibre_length_p01"]),
+                             (long_, "above", lambda r: -r["fibre_length_p99"])):
         if group:
-            w = worst(group, key=lambda r: r[key])
+            w = min(group, key=key)
             out.append(f"fibre operating range: {len(group)} of {len(rows)} MTUs have fibres {word} "
                        f"{lo if word == 'below' else hi:g} l0 (1st-99th percentile over the trials; physiological "
-                       f"about 0.5-1.5 l0): worst {w['mtu']} {w['fibre_length_p01']:.2f}-{w['fibre_length_p99']:.2f} l0"
-                       + "; " + ", ".join(f"{r['mtu']} {r['fibre_length_p01']:.2f}-{r['fibre_length_p99']:.2f}"
-                                          for r in sorted(group, key=lambda r: r[key], reverse=word == "above")[1:6]))
+                       f"about 0.5-1.5 l0): worst {span(w)} l0" + _next_five(group, key, span))
     passive = [r for r in rows if r["passive_peak_share"] > PASSIVE_PEAK_LIMIT]
     if passive:
-        w = max(passive, key=lambda r: r["passive_peak_share"])
+        key = lambda r: -r["passive_peak_share"]  # noqa: E731
+        w = min(passive, key=key)
         out.append(f"passive force: {len(passive)} of {len(rows)} MTUs reach more than {PASSIVE_PEAK_LIMIT:g} F_iso of "
                    f"passive elastic fibre force: worst {w['mtu']} {w['passive_peak_n']:.0f} N "
                    f"({w['passive_peak_share']:.2f} F_iso) at activation {w['activation_at_passive_peak']:.2f}, "
-                   f"fibres up to {w['fibre_length_max']:.2f} l0")
+                   f"fibres up to {w['fibre_length_max']:.2f} l0"
+                   + _next_five(passive, key, lambda r: f"{r['mtu']} {r['passive_peak_share']:.2f} F_iso"))
     shared = [r for r in rows if np.isfinite(r["passive_share"]) and r["passive_share"] > PASSIVE_SHARE_LIMIT]
     if shared:
-        w = max(shared, key=lambda r: r["passive_share"])
+        key = lambda r: -r["passive_share"]  # noqa: E731
+        w = min(shared, key=key)
         out.append(f"passive share: {len(shared)} of {len(rows)} MTUs get more than {PASSIVE_SHARE_LIMIT:.0%} of their "
-                   f"fibre-force impulse from passive elastic force: worst {w['mtu']} {w['passive_share']:.0%}")
+                   f"fibre-force impulse from passive elastic force: worst {w['mtu']} {w['passive_share']:.0%}"
+                   + _next_five(shared, key, lambda r: f"{r['mtu']} {r['passive_share']:.0%}"))
     if at_bound:
         names = ", ".join(f"{p['parameter']} {p['value']:.4g}" for p in at_bound[:8])
         out.append(f"parameters at a bound: {len(at_bound)} of {n_parameters} ({names}"

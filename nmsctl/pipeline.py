@@ -74,6 +74,9 @@ class TrialInputs:
     twitch_applied: bool = False
     #: MTUs without an EMG channel that a closed-loop mode must synthesise (<unmappedMTUs policy="synthesise">)
     synthesise: list[str] = field(default_factory=list)
+    #: MTUs without an EMG channel held at zero excitation (<unmappedMTUs policy="zero">): a
+    #: closed-loop mode does not synthesise them unless its <predictedMTUs> names them
+    held_zero: list[str] = field(default_factory=list)
     #: how the excitations were made (file, envelope pipeline, normalisation divisors, unmapped MTUs),
     #: written to metrics.json and shown by the report
     emg: dict = field(default_factory=dict)
@@ -321,12 +324,27 @@ def emg_normalisation(setup) -> EmgDivisors | None:
                 issues.append(Issue(path, None, f"column '{ch}'", f"the MVC recording's channel '{ch}' has no envelope "
                                     f"maximum ({skipped.get(ch)}); record the MVC again or remove it from <mvc> "
                                     f"({setup.path.name} line {line})"))
+    known = set()  # the channels of the trials' raw EMG, which a <value> must name
+    for path in spec.trial_files if spec.values else ():
+        try:
+            known.update(read_excitation_table(path).labels)
+        except DataFileError:
+            known = None  # the trial reports its own file
+            break
     for ch, (v, line) in spec.values.items():
+        if known is not None and ch not in known:
+            issues.append(Issue(setup.path, line, "value", f"channel '{ch}' is in no raw EMG file of this setup's "
+                                f"trials{suggestion(ch, sorted(known))}; name one of their channels, or remove it"))
         out.by_value[ch] = (v, f"given in {setup.path.name} line {line}")
     if issues:
         raise DataFileError(issues)
     spec.result = out
     return out
+
+
+#: a trial's envelope peak this many times above or below its divisor suggests a unit mistake
+#: (mV against V) rather than physiology: warned about
+UNIT_MISTAKE_RATIO = 100.0
 
 
 def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[np.ndarray, dict]:
@@ -378,12 +396,23 @@ def _raw_envelopes(etab, used, spec, divisors, trial, setup, warnings) -> tuple[
                         "reaches full activation at its peak; normalise across the subject's trials with "
                         f"<emgNormalisation method=\"maxOverTrials\"/> in {setup.path.name} (or to MVC trials: "
                         "<mvc file=\"...\"/>), or calibrate the strength")
+    units_hint = ("check that the divisor's recording and the trial are in the same unit (an MVC in mV for a trial "
+                  "in V is a factor 1000) and that a <value> is in volts")
     over = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items() if f["trial_peak_over_divisor"] > 1 + 1e-9}
     if over:
         worst = max(over, key=over.get)
         warnings.append(f"{trial.name}: the envelope of {len(over)} channel(s) exceeds its divisor (worst '{worst}': "
                         f"{over[worst]:.3g} x its divisor, {factors[worst]['source']}); excitations above 1 are "
-                        "clipped")
+                        "clipped" + (f"; {units_hint}" if over[worst] >= UNIT_MISTAKE_RATIO else ""))
+    # a divisor far above everything the trial reaches leaves the muscle silent: a unit mistake
+    # far more often than a muscle that never exceeds 1 % of its maximum
+    under = {ch: f["trial_peak_over_divisor"] for ch, f in factors.items()
+             if f["trial_peak_over_divisor"] < 1 / UNIT_MISTAKE_RATIO}
+    if under:
+        worst = min(under, key=under.get)
+        warnings.append(f"{trial.name}: the envelope of {len(under)} channel(s) peak below "
+                        f"{100 / UNIT_MISTAKE_RATIO:g}% of their divisor (worst '{worst}': {under[worst]:.3g} x its "
+                        f"divisor, {factors[worst]['source']}), so their excitation stays near zero; {units_hint}")
     return env, factors
 
 
@@ -428,7 +457,8 @@ def prepare_trial(setup: RunSetup, trial: Trial, model: Model, raw: RawTrial) ->
                        excitation_time=raw.excitations.time, excitation=excitation, time=time[keep],
                        mtu_length=lengths[keep], moment_arms=arms[keep], dmoment_arms=sel(darms),
                        joint_angles=sel(angles), recorded_moments=sel(recorded), warnings=warnings,
-                       twitch_applied=twitch_applied, synthesise=mapped.synthesise, emg=emg)
+                       twitch_applied=twitch_applied, synthesise=mapped.synthesise,
+                       held_zero=mapped.unmapped if mapped.policy == "zero" else [], emg=emg)
 
 
 @dataclass
@@ -953,7 +983,10 @@ def load_trials(setup: RunSetup, trials, model: Model, *, every_dof_moment: bool
         if every_dof_moment:
             problems += _dofs_without_moments(setup, trial, inputs[-1])
     if problems:
-        raise DataFileError(problems)
+        # a problem of what the trials share (an MVC recording of <emgNormalisation>, a channel
+        # map) is found by each trial: reported once
+        unique = list({str(p): p for p in problems}.values())
+        raise DataFileError(unique)
     return inputs
 
 

@@ -10,7 +10,7 @@ import json
 
 import numpy as np
 import pytest
-from badinput import edit, error_text, invoke, setup_in
+from badinput import edit, error_text, invoke, setup_in, warning_lines
 from minimal import _sto
 from scipy.signal import butter, sosfiltfilt
 
@@ -251,3 +251,50 @@ def test_calibration_takes_the_maximum_over_calibration_and_validation_trials(la
     (lab["dir"] / "cal.xml").write_text(CAL.format(policy='<unmappedMTUs policy="synthesise"/>'))
     error_text(*invoke("calibrate", lab["dir"] / "cal.xml"), "<unmappedMTUs>: policy=\"synthesise\" needs a "
                "closed-loop <mode>, and a calibration runs the model open loop")
+
+
+# ------------------------------------------------------------
+# <emgNormalisation> tried as an adversary would: unit mistakes, typos, damaged MVC recordings.
+
+def test_a_divisor_far_above_the_trial_is_a_loud_warning(lab):  # noqa: F811
+    """An MVC table in mV for a trial in V: every trial peaks at ~1/1000 of its divisor."""
+    _sto(lab["dir"] / "mvc_mV.sto", "emg", ["flexor", "ext"], T, lab["mvc"] * 1000)
+    _norm(lab, '<mvc file="mvc_mV.sto"/>')
+    metrics, out = _run(lab)
+    ratios = {ch: f["trial_peak_over_divisor"] for ch, f in metrics["t1"]["excitations"]["normalisation"][
+        "channels"].items()}
+    worst = min(ratios, key=ratios.get)
+    lines = [w for w in warning_lines(out) if w.startswith("warning: t1: the envelope of")]
+    assert lines, out
+    assert "2 channel(s) peak below 1% of their divisor" in lines[0], lines
+    assert f"worst '{worst}': {ratios[worst]:.3g} x its divisor" in lines[0], lines
+    assert "mV" in lines[0] and "<value>" in lines[0], lines
+
+
+def test_a_value_given_in_millivolts_is_a_loud_warning(lab):  # noqa: F811
+    _norm(lab, '<value channel="ext">0.71</value>')
+    _, out = _run(lab)
+    assert any("1 channel(s) peak below 1% of their divisor (worst 'ext'" in w for w in warning_lines(out)), out
+
+
+def test_a_value_for_a_channel_no_trial_has_is_an_error(lab):  # noqa: F811
+    _norm(lab, '<value channel="exx">0.002</value>')
+    error_text(*invoke("run", lab["run"], "--check"),
+               "<value>: channel 'exx' is in no raw EMG file of this setup's trials; did you mean 'ext'?")
+
+
+def test_a_damaged_mvc_recording_is_reported_once(lab):  # noqa: F811
+    """Two trials share the divisors: the MVC file's problem is one problem, not one per trial."""
+    flat = lab["mvc"].copy()
+    flat[:, 1] = 0.0
+    _sto(lab["dir"] / "mvc_flat.sto", "emg", ["flexor", "ext"], T, flat)
+    _norm(lab, '<mvc file="mvc_flat.sto"><channel>ext</channel></mvc>')
+    out = error_text(*invoke("run", lab["run"], "--check"), "the MVC recording's channel 'ext' has no envelope maximum")
+    assert out.count("has no envelope maximum") == 1, out
+    nan = lab["mvc"].copy()
+    nan[5, 1] = np.nan
+    _sto(lab["dir"] / "mvc_nan.sto", "emg", ["flexor", "ext"], T, nan)
+    text = lab["run"].read_text().replace("mvc_flat.sto", "mvc_nan.sto")
+    lab["run"].write_text(text)
+    out = error_text(*invoke("run", lab["run"], "--check"), "NaN value in row 6")
+    assert out.count("NaN value in row 6") == 1, out

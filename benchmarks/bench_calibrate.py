@@ -48,7 +48,8 @@ def _timed_calibration(setup):
 
 def _held_out_vs_ceinms09(setup, model, trials, dofs):
     """Held-out R² of ``model`` and of CEINMS 0.9's calibration on ``trials``: ``{trial: {dof:
-    {"nmsctl", "ceinms09"}}}`` and the means over the trials ``{dof: {"nmsctl", "ceinms09"}}``."""
+    {"nmsctl", "ceinms09"}}}`` and the means over the trials ``{dof: {"nmsctl", "ceinms09"}}``.
+    """
     from nmsctl.calibration.calibrate import score
 
     sys.path.insert(0, str(REPO / "benchmarks"))
@@ -90,7 +91,8 @@ def ceinms_problem() -> dict:
 
 def defaults_on_crossovers1(tendon: str | None = None, prior: float | None = None) -> dict:
     """The default setup's choices calibrated on CrossOvers1 only (CEINMS 0.9's calibration trial):
-    wall time, and knee and ankle R² on the four other trials next to CEINMS 0.9's calibration."""
+    wall time, and knee and ankle R² on the four other trials next to CEINMS 0.9's calibration.
+    """
     from nmsctl.calibration.calibrate import build_problem
     from nmsctl.setup.calibrate_xml import read_calibration_setup
 

@@ -58,8 +58,8 @@ def _curves(name: str, os_params: dict) -> CurveSet:
     if name != "millard2012":
         return CurveSet.named(name)
     from nmsctl.mtu.curves import Curve
-    from nmsctl.opensim_bridge import _equilibrium_model, millard_point_curves
     from nmsctl.mtu.model_inputs import _CURVE_ATTRS
+    from nmsctl.opensim_bridge import _equilibrium_model, millard_point_curves
 
     model = _equilibrium_model("Millard2012EquilibriumMuscle", os_params, 1, None)
     points, _ = millard_point_curves(model[2][0])

@@ -68,7 +68,7 @@ def trial_poses():
 
 
 def surrogate_timing(poses, fbp_file=None):
-    """ms per pose of OpenSim's FunctionBasedPath surrogate (fitting it first when no file)."""
+    """Ms per pose of OpenSim's FunctionBasedPath surrogate (fitting it first when no file)."""
     import opensim as osim
 
     model = osim.Model(str(OSIM))

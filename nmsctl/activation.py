@@ -735,7 +735,8 @@ def motor_unit_twitch_parameters(thresholds, *, exponent: float = 1.0, force_ran
 
 def _fuglevand_gain(normalised_rate):
     """Fuglevand et al. (1993) twitch-force gain for the stimulus rate ``T / ISI``: 1 up to 0.4,
-    then the sigmoidal saturation ``[(1 - exp(-2 x^3)) / x] / [(1 - exp(-2 * 0.4^3)) / 0.4]``."""
+    then the sigmoidal saturation ``[(1 - exp(-2 x^3)) / x] / [(1 - exp(-2 * 0.4^3)) / 0.4]``.
+    """
     x = np.asarray(normalised_rate, dtype=np.float64)
     ref = (1.0 - np.exp(-2.0 * 0.4 ** 3)) / 0.4
     with np.errstate(divide="ignore", invalid="ignore"):

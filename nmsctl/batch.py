@@ -24,7 +24,8 @@ __all__ = ["Job", "classify", "plan_jobs", "replan", "producers", "dependency_cy
 @dataclass
 class Job:
     """One setup to run. ``status``: pending, ok, failed, skipped, interrupted (by a SIGINT/SIGTERM
-    of the batch: not started, or stopped)."""
+    of the batch: not started, or stopped).
+    """
 
     setup: Path
     results_dir: Path | None
@@ -42,7 +43,8 @@ class Job:
 
 def shown(path) -> str:
     """``path`` for a one-line message: as it is, or quoted with escapes when it holds control
-    characters (a newline in a file name would split the message)."""
+    characters (a newline in a file name would split the message).
+    """
     text = str(path)
     return repr(text) if any(ord(c) < 32 or ord(c) == 127 for c in text) else text
 
@@ -137,7 +139,8 @@ def redirected_reads(jobs, option: str = "-o") -> list:
     """Issues for setups that read a file inside the ``<resultsDirectory>`` of another setup of
     the batch whose results ``-o`` sends elsewhere: they would read that setup's earlier results
     (an old calibrated model) while this batch writes the new ones beside, and be run, or judged
-    up to date, against the old ones."""
+    up to date, against the old ones.
+    """
     from nmsctl.errors import Issue
 
     issues = []
@@ -160,7 +163,8 @@ def redirected_reads(jobs, option: str = "-o") -> list:
 
 def replan(job: Job, output_root=None) -> Job:
     """``job`` read again (after the setups it reads the results of have run): the same job with
-    its results directory and inputs, or failed with the reason it still cannot be read."""
+    its results directory and inputs, or failed with the reason it still cannot be read.
+    """
     fresh = plan_jobs([job.given or job.setup], output_root)[0]
     for k in ("results_dir", "command", "status", "reason", "exit_code", "inputs", "outputs"):
         setattr(job, k, getattr(fresh, k))

@@ -58,7 +58,8 @@ def short_text(text: str, limit: int = 20) -> str:
 
 def line_at(raw: bytes, offset: int) -> int:
     """The 1-based line of byte ``offset`` in ``raw``, lines ending in LF, CRLF or a lone CR (as
-    ``str.splitlines`` and editors count them), for messages about undecodable bytes."""
+    ``str.splitlines`` and editors count them), for messages about undecodable bytes.
+    """
     before = raw[:offset]
     return before.count(b"\n") + before.count(b"\r") - before.count(b"\r\n") + 1
 
@@ -259,7 +260,8 @@ def parse_number(text, what: str, *, path=None, line=None, element=None, issues=
 
 def plain(value) -> str:
     """``value`` as a user reads it: numbers and arrays as plain Python numbers and lists (never
-    ``np.float64(0.5)`` or ``array([...])``), text quoted, bytes decoded, long text shortened."""
+    ``np.float64(0.5)`` or ``array([...])``), text quoted, bytes decoded, long text shortened.
+    """
     if isinstance(value, np.ndarray):
         value = value.tolist()
     elif isinstance(value, np.generic):
@@ -361,7 +363,8 @@ def _within(v, lo, hi, lo_open, hi_open) -> bool:
 
 def is_admissible(value, admissible) -> bool:
     """Whether ``value`` lies in ``admissible`` = ``(low, high, low_open, high_open)``
-    (:data:`nmsctl.specs.ADMISSIBLE`); NaN never does."""
+    (:data:`nmsctl.specs.ADMISSIBLE`); NaN never does.
+    """
     return _within(value, *admissible)
 
 
@@ -662,7 +665,8 @@ def check_duration(table, min_seconds: float, what: str, why: str) -> list[Issue
 
 def check_covers(table, start: float, end: float, what: str, *, element=None) -> list[Issue]:
     """``table``'s time covers ``[start, end]`` (to within one of its sampling intervals), so that
-    nothing is extrapolated; values held beyond the ends would be silently wrong."""
+    nothing is extrapolated; values held beyond the ends would be silently wrong.
+    """
     t = np.asarray(table.time, dtype=float)
     if t.size < 2:
         return []  # reported by check_sampling

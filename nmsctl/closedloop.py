@@ -155,7 +155,8 @@ def force_tables(time, mtu_length, params: dict, curves, *, activation_model="ex
 @numba.njit(cache=True)
 def _hermite(F, dF, u):
     """Cubic Hermite interpolation of one table row ``F``/``dF`` on linspace(0, 1, G) at ``u``,
-    value held outside [0, 1] (slope: the end slope). Returns (value, slope)."""
+    value held outside [0, 1] (slope: the end slope). Returns (value, slope).
+    """
     G = F.shape[0]
     h = 1.0 / (G - 1)
     # the forward model clips activation to [0, 1]: so does the table's value; the slope is the
@@ -217,7 +218,8 @@ def table_force(force, slope, u):
 @numba.njit(cache=True)
 def _cholesky_solve(A, idx, nf, rhs, L, out):
     """Solve A[idx, idx] y = rhs (first ``nf`` entries) by Cholesky into ``out``; L is scratch.
-    Returns False when the submatrix is not positive definite."""
+    Returns False when the submatrix is not positive definite.
+    """
     for a in range(nf):
         for b in range(a + 1):
             s = A[idx[a], idx[b]]
@@ -294,7 +296,7 @@ def _step_to_bounds(x, p, lo, hi, fixed):
 
 @numba.njit(cache=True)
 def _box_qp(H, q, lo, hi, x, max_iter):
-    """min 0.5 x'Hx + q'x on lo <= x <= hi (H symmetric positive definite), from feasible ``x``.
+    """Min 0.5 x'Hx + q'x on lo <= x <= hi (H symmetric positive definite), from feasible ``x``.
 
     Primal active-set method: Newton step (Cholesky) on the variables not in the working set;
     a step that leaves the box stops at the first bound and adds it to the set; at a subspace
@@ -354,7 +356,8 @@ def _box_qp(H, q, lo, hi, x, max_iter):
 def _box_qp_lowrank(D, Jw, q, lo, hi, x, max_iter):
     """:func:`_box_qp` for ``H = diag(D) + Jw' Jw`` (D > 0, Jw of few rows), the structure of
     the per-frame problem: the Newton step on the free set uses the Woodbury identity, a
-    (d x d) Cholesky instead of an (n_free x n_free) one. Returns the number of iterations."""
+    (d x d) Cholesky instead of an (n_free x n_free) one. Returns the number of iterations.
+    """
     n = x.shape[0]
     d = Jw.shape[0]
     fixed = np.zeros(n, dtype=np.bool_)
@@ -527,7 +530,7 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
         f = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, x, target_eff, wd, wE, wT, tracked, tau, J)
         it = 0
         mu = 0.0
-        for it in range(1, max_gn + 1):
+        for it in range(1, max_gn + 1):  # noqa: B007 (it: the iterations made, stored after the loop)
             # Gauss-Newton model (moments linear in x around the current x) plus the exact
             # curvature of each MTU's force, which is diagonal: H = diag(Dg) + Jw'Jw, Jw = sqrt(w) J
             trace = 0.0
@@ -627,7 +630,8 @@ def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lowe
 
 def frame_blocks(excitation_time, time):
     """EMG samples per kinematic frame: frame k holds its adjustment on samples (i_{k-1}, i_k]
-    with ``i_k`` the EMG sample at or just before ``t_k`` (at least one sample per frame)."""
+    with ``i_k`` the EMG sample at or just before ``t_k`` (at least one sample per frame).
+    """
     pos = np.interp(time, excitation_time, np.arange(excitation_time.shape[0]))
     idx = np.floor(pos + 1e-9).astype(np.int64)
     for k in range(1, idx.shape[0]):
@@ -663,7 +667,8 @@ def solve_frames(problem: ClosedLoopProblem, *, max_iterations=50, tol=1e-6):
 
 def frame_objective(problem: ClosedLoopProblem, i, x, u_free, gain):
     """The per-frame objective J_i(x) (tabulated model) given the frame's exact history map
-    ``u = u_free + gain * (x - x_recorded)``: a plain function for cross-checks (e.g. scipy)."""
+    ``u = u_free + gain * (x - x_recorded)``: a plain function for cross-checks (e.g. scipy).
+    """
     pr = problem
     wM, wE, wT = pr.weights
     u = pr.u_open[i].copy()
@@ -828,7 +833,6 @@ def run_closed_loop(inputs, model, spec, open_loop: dict, *, tendon="stiff", act
         ``table_error`` (n, d) tabulated − full-model moments; ``solver_iterations`` (n, 1) is
         left out of the tables (HDF5 only); ``free_mtus`` (m,) 0 fixed, 1 adjusted, 2 synthesised.
     """
-
     names = inputs.mtu_names
     params = model_parameters(model, names)
     curves = curve_set(model)

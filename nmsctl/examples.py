@@ -44,7 +44,8 @@ def example_file(relative: str) -> Path | None:
 
 def localise_template(text: str) -> str:
     """Replace ``../example_data/...`` and ``../models/...`` by absolute paths when they exist,
-    and the results directory by one relative to the saved template."""
+    and the results directory by one relative to the saved template.
+    """
     def absolute(m):
         p = example_file(m.group(2))
         return f"{m.group(1)}{p}" if p is not None else m.group(0)

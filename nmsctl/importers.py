@@ -226,7 +226,8 @@ def _curve_choice(osim: OsimModel, muscles, curve_set: str, warnings: list[str])
 
 def _sampled_millard_curves(osim_path, muscles, paths, warnings):
     """(point curves, interpolation errors, OpenSim version) of the muscles' Millard2012 curves,
-    sampled from OpenSim: the first muscle's, with a warning naming the muscles whose differ."""
+    sampled from OpenSim: the first muscle's, with a warning naming the muscles whose differ.
+    """
     from nmsctl.opensim_bridge import millard_point_curves, require_opensim
 
     osim_mod = require_opensim("sampling the muscles' Millard2012 curves (or choose another --curve-set)")
@@ -272,7 +273,8 @@ def _check_parameters(osim: OsimModel, osim_path: Path, chosen, curve_set: str, 
     """Every imported MTU parameter must be admissible (:func:`nmsctl.check.mtu_parameter_problem`),
     checked before any work and reported where the value comes from: the .osim element and its
     line, or the command-line option (the written model's read-back check used to name a deleted
-    temporary file)."""
+    temporary file).
+    """
     from nmsctl.specs import MTU_RANGES
 
     issues, options = [], set()

@@ -56,7 +56,8 @@ def _exception(signum: int) -> BaseException:
 
 def handle(signum, frame=None):
     """Signal handler: remember the signal, then raise KeyboardInterrupt (SIGINT) or Terminated
-    (inside a :func:`deferred` section: only remember it; it is raised when the section ends)."""
+    (inside a :func:`deferred` section: only remember it; it is raised when the section ends).
+    """
     if not _received:
         _received.append(int(signum))
     if _deferring[0]:
@@ -107,7 +108,8 @@ def _quiet_after_signal(unraisable) -> None:
     """``sys.unraisablehook``: once a termination signal was received, exceptions that cannot be
     raised (a signal landing in a destructor or a compiler callback, llvmlite objects torn down
     mid-compilation at exit) are not printed: the command's last line stays the one that says
-    what happened. Before any signal, the previous hook reports them as usual."""
+    what happened. Before any signal, the previous hook reports them as usual.
+    """
     if _received:
         return
     _previous_hook[0](unraisable)

@@ -20,9 +20,10 @@ does), so outputs there equal the boundary values, derivatives included.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np

@@ -174,7 +174,7 @@ class Model:
         by_name = {m.name: m for m in self.mtus}
         return np.array([getattr(by_name[n], attribute) for n in names], dtype=float)
 
-    def with_force_velocity_scale(self, kappa: float) -> "Model":
+    def with_force_velocity_scale(self, kappa: float) -> Model:
         """The model with its force–velocity curve pulled toward 1: ``1 + kappa (fv(v) - 1)``.
 
         ``kappa = 1`` is the model itself (returned unchanged, any curve set), ``0`` removes the velocity
@@ -231,7 +231,7 @@ class Model:
         return replace(self, curves={**self.curves, "forceVelocity": (np.array(x, dtype=float), y)},
                        provenance={**self.provenance, "forceVelocityScale": _exact_text(kappa * earlier_kappa)})
 
-    def subset(self, dof_names) -> "Model":
+    def subset(self, dof_names) -> Model:
         """The model restricted to ``dof_names`` and the MTUs spanning them (model order kept)."""
         dofs = [self.dof(n) for n in dof_names]
         keep = {m for d in dofs for m in d.mtus}
@@ -240,7 +240,8 @@ class Model:
 
 def _exact_text(value: float) -> str:
     """The shortest decimal text that reads back as exactly ``value`` ("0.25", not "0.250000"; a
-    product of repeated scales keeps every digit)."""
+    product of repeated scales keeps every digit).
+    """
     return np.format_float_positional(float(value), trim="-")
 
 
@@ -291,7 +292,7 @@ class EmgNormalisationSpec:
     recordings: list = field(default_factory=list)
     mvc: list = field(default_factory=list)
     values: dict = field(default_factory=dict)
-    envelope: "ExcitationSpec | None" = None
+    envelope: ExcitationSpec | None = None
     line: int | None = None
     #: the raw EMG files of every trial of the setup (a calibration's validation trials too), whose
     #: channels a ``value`` must name
@@ -344,9 +345,9 @@ class RunSetup:
     #: None (nmsctl's model) or "ceinms09" (reproduce the CEINMS 0.9 binary, see pipeline.forward)
     compatibility: str | None = None
     #: closed-loop mode (``<mode>``); None is open loop
-    mode: "ModeSpec | None" = None
+    mode: ModeSpec | None = None
     #: ``<emgNormalisation>``; None: each raw trial normalised to its own maxima
-    normalisation: "EmgNormalisationSpec | None" = None
+    normalisation: EmgNormalisationSpec | None = None
     #: ``<unmappedMTUs policy=...>``: "error" (default), "zero" or "synthesise"; and its line
     unmapped_policy: str = "error"
     unmapped_line: int | None = None

@@ -144,7 +144,8 @@ MAX_JOINT_MOMENT_NM = 5000.0
 
 def _moment_value_issues(table, j) -> list:
     """A joint-moment column's values: no isolated outlier (one 1e300 made R2 nan and RMSE inf),
-    nothing beyond :data:`MAX_JOINT_MOMENT_NM`."""
+    nothing beyond :data:`MAX_JOINT_MOMENT_NM`.
+    """
     bad = check_outliers(table, [j], "joint-moment", part="column")
     if bad:
         return bad
@@ -167,7 +168,8 @@ def _check_table(table, what, min_rate, issues):
 
 def _missing_channels(mtu_names, etab, mapping, setup, spec) -> tuple[list, list]:
     """Channels the mapping names that the excitation file lacks (one Issue each), and the MTUs
-    with no mapping and no channel of their name (handled by the setup's ``<unmappedMTUs>``)."""
+    with no mapping and no channel of their name (handled by the setup's ``<unmappedMTUs>``).
+    """
     labels = set(etab.labels)
     issues, unmapped = [], []
     for m in mtu_names:
@@ -543,7 +545,8 @@ def _check_trial_tables(setup: RunSetup, trial: Trial, model: Model, raw: RawTri
 def _trial_excitations(setup: RunSetup, trial: Trial, model: Model, etab: Table, mapped: _Mapped,
                        warnings: list) -> tuple[np.ndarray, dict]:
     """Phase 2: the MTU excitations (envelopes, CST, normalisation, channel weights) and the
-    record of how they were made (``emg`` of the results)."""
+    record of how they were made (``emg`` of the results).
+    """
     mtu_names, spec = model.mtu_names, trial.excitations
     weights, unmapped, policy = mapped.weights, mapped.unmapped, mapped.policy
     data = etab.data
@@ -588,7 +591,8 @@ def _trial_excitations(setup: RunSetup, trial: Trial, model: Model, etab: Table,
 
 def _kinematics_from_angles(setup: RunSetup, trial: Trial, model: Model, atab: Table, warnings: list):
     """Phase 3 (joint angles): MTU lengths, moment arms and their derivatives from the B-splines;
-    ``(time, lengths, arms, darms, angles)``."""
+    ``(time, lengths, arms, darms, angles)``.
+    """
     mtu_names, dof_names = model.mtu_names, model.dof_names
     issues: list = []
     deg = atab.in_degrees if trial.angles_in_degrees is None else trial.angles_in_degrees
@@ -951,7 +955,8 @@ def run_trial(setup: RunSetup, trial: Trial, model: Model, inputs: TrialInputs |
 def _dofs_without_moments(setup: RunSetup, trial: Trial, inputs: TrialInputs) -> list[Issue]:
     """A run's trial with joint moments must have them for every DOF it simulates (a missing
     column was an internal error when the results were written). A calibration's trial may lack
-    a DOF (the step fits it on the other trials), so only ``run`` asks this."""
+    a DOF (the step fits it on the other trials), so only ``run`` asks this.
+    """
     if inputs.recorded_moments is None:
         return []
     files = ", ".join(m.file.name for m in trial.moments)

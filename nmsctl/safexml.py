@@ -90,7 +90,8 @@ _DECLARED_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*encoding\s*=\s*["']([A-Za-z0
 def _check_encoding(raw: bytes, path: Path) -> bool:
     """Bytes that are not valid in the file's declared encoding (UTF-8 when none is declared)
     are reported with their line, instead of libxml2's bare I/O error. Returns whether the
-    encoding is ASCII-compatible (False for UTF-16/32, which libxml2 reads itself)."""
+    encoding is ASCII-compatible (False for UTF-16/32, which libxml2 reads itself).
+    """
     m = _DECLARED_ENCODING.match(raw[:200])
     encoding = m.group(1).decode("ascii").lower() if m else "utf-8"
     if (raw.startswith((b"\xff\xfe", b"\xfe\xff", b"\x00\x00\xfe\xff"))

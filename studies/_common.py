@@ -98,7 +98,8 @@ def score(truth, trains, fs, thr=0.9):
 
 def muap_oracle(emg, fs, muaps, truth, *, R=None, band=(20.0, 500.0), threshold="auto"):
     """Upper-bound filter from the true MUAPs (as muniverse's UpperBoundCBSS): the extended,
-    whitened MUAP column of largest norm; SIL and RoA of its source."""
+    whitened MUAP column of largest norm; SIL and RoA of its source.
+    """
     from nmsctl.decomposition import rate_of_agreement
     from nmsctl.decomposition.preprocessing import bandpass, choose_extension_factor
     from nmsctl.decomposition.spikes import classify_spikes

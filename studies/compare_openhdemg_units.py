@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from openhdemg_peer import load_openhdemg  # noqa: E402
 from cases import openhdemg_testfile  # noqa: E402
+from openhdemg_peer import load_openhdemg  # noqa: E402
 
 from nmsctl.analysis.units import conduction_velocity, double_differential, plateau_from_force, unit_properties  # noqa: E402
 from nmsctl.io.emg import read_emg  # noqa: E402

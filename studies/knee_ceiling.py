@@ -1,4 +1,4 @@
-"""How well can the model represent and transfer the walking knee moment at all? (issue 9)
+"""How well can the model represent and transfer the walking knee moment at all? (issue 9).
 
     python studies/knee_ceiling.py          # about 20-40 s on 2 cores
 
@@ -87,7 +87,8 @@ def emg_per_moment(trial: str) -> dict:
     """Model-free: mean (and peak) extensor EMG envelope per N·m of knee extension moment, and
     plantar-flexor envelope per N·m of plantar-flexion moment, on one CEINMS test trial
     (envelopes at the torque frames; vasti = mean of vaslat_r and vasmed_r; plantar flexors = mean
-    of sol_r, gasmed_r, gaslat_r; knee extension is positive, plantar flexion negative there)."""
+    of sol_r, gasmed_r, gaslat_r; knee extension is positive, plantar flexion negative there).
+    """
     from nmsctl.io.sto import read_table
 
     folder = REPO.parent / "shared" / "data" / "gait-ceinms-testdata" / trial

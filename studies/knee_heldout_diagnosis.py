@@ -78,7 +78,8 @@ def held_time(setup, model, trial, cache):
 def best_lag(pred, rec, max_shift):
     """Shift (frames; positive: the prediction is moved later) of ``pred`` that maximises R² over
     the overlapping frames, within ±``max_shift``; returns (shift, R², R² without the shift on
-    the same recorded frames — the fair comparison, since a shift drops frames at one end)."""
+    the same recorded frames — the fair comparison, since a shift drops frames at one end).
+    """
     best = (0, _r2(pred, rec), _r2(pred, rec))
     for s in range(-max_shift, max_shift + 1):
         p_, r_ = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])

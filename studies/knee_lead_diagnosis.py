@@ -52,7 +52,8 @@ def _r2(pred, rec):
 
 def best_shift(pred, rec, max_shift):
     """(shift in frames, R²) of the best match of ``pred`` delayed by ``shift`` frames (negative:
-    advanced) with ``rec`` on the overlapping frames."""
+    advanced) with ``rec`` on the overlapping frames.
+    """
     best = (0, -np.inf)
     for s in range(-max_shift, max_shift + 1):
         p, r = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])
@@ -134,7 +135,8 @@ def input_timing_and_terms() -> dict:
 def implicit_euler_forces(time, activation, mtu_length, params, curves, x_start):
     """MTU forces [N] with the normalised fibre length as a state: at every frame the elastic
     equilibrium with fibre velocity (x - x_prev) l0 / dt (implicit Euler), by Brent's method on
-    the tool's bracket. ``x_start`` (m,) is the first frame's length (the static equilibrium)."""
+    the tool's bracket. ``x_start`` (m,) is the first frame's length (the static equilibrium).
+    """
     from scipy.optimize import brentq
 
     n, m = activation.shape

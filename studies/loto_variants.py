@@ -82,7 +82,8 @@ BEFORE_ROUND6 = {"bounds": {"c1": [-0.95, -0.05], "c2": [-0.95, -0.05]}}
 
 def as_before(variants: list[dict], *knobs: dict) -> list[dict]:
     """``variants`` on the "loto" base with ``knobs`` (BEFORE_ROUND7, BEFORE_ROUND6) added; a
-    variant's own ``fv_scale``/``bounds`` take precedence, ``drop`` lists are joined."""
+    variant's own ``fv_scale``/``bounds`` take precedence, ``drop`` lists are joined.
+    """
     out = []
     for v in variants:
         if v.get("base") == "loto":

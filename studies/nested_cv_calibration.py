@@ -313,7 +313,8 @@ def _strength_spec(setup):
 
 def _model_with_kappa(setup, kappa: float):
     """The setup's model with its force-velocity curve's deviation from 1 scaled by ``kappa``
-    (of the model file's own curve, whatever the setup's ``<forceVelocityScale>`` did)."""
+    (of the model file's own curve, whatever the setup's ``<forceVelocityScale>`` did).
+    """
     from nmsctl.setup.model_xml import read_model
 
     unscaled = read_model(setup.model.path)
@@ -573,7 +574,7 @@ def run_subject(subject: Subject, names: list[str], progress=print) -> dict:
     # nested: the choice inside each outer fold's inner folds, scored on the outer fold
     if subject.inner is not None:
         nested = {}
-        for lab, train, test in outer:
+        for lab, _train, test in outer:
             train_tasks = [u for u in subject.tasks if u != lab]
             inner = subject.inner(train_tasks)
             if not inner:
@@ -615,7 +616,8 @@ def ceinms09_comparison(res: dict) -> dict:
     """CEINMS 0.9's own calibration (``ceinms09-reference/out_cal``, calibrated on CrossOvers1)
     per task and DOF, next to the nested-CV outer scores and the chosen default's outer scores:
     the shared-data equivalent of the issue's target "no task more than 0.05 below CEINMS 0.9".
-    Its cross-over is its own fit, not a prediction."""
+    Its cross-over is its own fit, not a prediction.
+    """
     sys.path.insert(0, str(REPO / "benchmarks"))
     from loto_table import ceinms_output_scores
 
@@ -724,7 +726,8 @@ def _short(dof: str) -> str:
 
 def markdown(result: dict) -> str:
     """The subject's CV table in markdown: candidate, free parameters, per task knee / ankle R²,
-    mean, SE, worst task; then the choice."""
+    mean, SE, worst task; then the choice.
+    """
     lines = []
     s = result["outer"]
     tasks = list(result["tasks"])

@@ -42,7 +42,8 @@ MAX_SHIFT_S = 0.1
 def best_shift(pred: np.ndarray, rec: np.ndarray, max_shift: int, score=r2) -> tuple[int, float]:
     """The shift (frames) of ``pred`` within ``±max_shift`` that maximises ``score(rec, pred)``
     (R², or Pearson's r) on the overlapping frames, and that score. Positive: ``pred`` delayed
-    matches, i.e. it is early."""
+    matches, i.e. it is early.
+    """
     best = (0, -np.inf)
     for s in range(-max_shift, max_shift + 1):
         p, r = (pred[:len(pred) - s], rec[s:]) if s >= 0 else (pred[-s:], rec[:len(rec) + s])

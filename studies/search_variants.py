@@ -1,4 +1,4 @@
-"""Which search settings find the units a linear filter can find? (tuning: our simulator only)
+"""Which search settings find the units a linear filter can find? (tuning: our simulator only).
 
     nice python studies/search_variants.py --variant base --variant patience=6 ...
 

@@ -1,4 +1,4 @@
-"""walk36 <-> walk45: does a longer calibration window predict the other walk better?
+"""walk36 <-> walk45: whether a longer calibration window predicts the other walk better.
 
     python studies/walk_calibration_windows.py [8-18 8-28 8-38]     # about 1-2 min per window
 

@@ -37,7 +37,8 @@ from nmsctl.setup.calibrate_xml import read_calibration_setup  # noqa: E402
 
 def sampled_force_velocity(model, n=4001):
     """The model's force-velocity curve as points on [-1.1, 1.1] (a dense grid and the curve's own
-    knots there), and the largest deviation on [-1, 1] of their spline from the curve."""
+    knots there), and the largest deviation on [-1, 1] of their spline from the curve.
+    """
     fv = curve_set(model).force_velocity
     x = np.union1d(np.linspace(-1.1, 1.1, n), fv.x[(fv.x > -1.1) & (fv.x < 1.1)])
     v = np.linspace(-1.0, 1.0, 100001)

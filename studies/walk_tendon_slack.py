@@ -18,8 +18,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "studies"))
 
-from nmsctl.setup.calibrate_xml import read_calibration_setup  # noqa: E402
 from walk_force_velocity import print_held_out  # noqa: E402
+
+from nmsctl.setup.calibrate_xml import read_calibration_setup  # noqa: E402
 
 
 def main() -> None:

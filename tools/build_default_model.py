@@ -11,7 +11,6 @@ Run from the repository root:  python tools/build_default_model.py [OUT.xml]
 """
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 

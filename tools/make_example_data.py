@@ -123,7 +123,7 @@ def main(out=None) -> None:
     out = simulate(inputs, model, tendon="elastic", activation_model="exponential")
     moments = out["joint_moments"] + MOMENT_NOISE_NM * rng.standard_normal(out["joint_moments"].shape)
     out_dir.mkdir(parents=True, exist_ok=True)
-    note = "synthetic example made by tools/make_example_data.py (deterministic, seed %d)" % SEED
+    note = f"synthetic example made by tools/make_example_data.py (deterministic, seed {SEED})"
     write_sto(out_dir / "walk_ik.mot", t_kin, np.column_stack([np.zeros_like(t_kin), np.degrees(knee_rad), ankle]),
               ["hip_flexion_r", "knee_angle_r", "ankle_angle_r"], name="Coordinates", in_degrees=True,
               comments=[note, "Angles are in degrees (OpenSim gait2392 coordinates)."])

@@ -42,8 +42,8 @@ from scipy.signal import butter, sosfiltfilt
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from nmsctl.io.sto import read_table  # noqa: E402
 from nmsctl.cycles import detect_cycles  # noqa: E402
+from nmsctl.io.sto import read_table  # noqa: E402
 
 OUT = REPO / "example_data" / "lab_c3d"
 WALK36 = REPO / "example_data" / "walk36"

@@ -1,7 +1,7 @@
 """Screenshots of report pages for docs/ (headless Chromium, downscaled, palette PNG).
 
-    python tools/screenshot_reports.py results/example_walk36/report/example_walk36.html docs/report-trial.png
-    python tools/screenshot_reports.py results/cohort_report/cohort.html docs/report-cohort.png
+python tools/screenshot_reports.py results/example_walk36/report/example_walk36.html docs/report-trial.png
+python tools/screenshot_reports.py results/cohort_report/cohort.html docs/report-cohort.png
 """
 from __future__ import annotations
 

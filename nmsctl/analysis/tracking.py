@@ -73,7 +73,8 @@ def grid_templates(templates, layout, *, derivation: str = "sd", fibre_axis: str
 
 def _shifted_overlap(a, b, dr, dc):
     """Views of ``a`` and ``b`` (rows, columns, time) over electrodes (r, c) of a and
-    (r + dr, c + dc) of b, both inside their grids."""
+    (r + dr, c + dc) of b, both inside their grids.
+    """
     R, C = a.shape[:2]
     ra0, ra1 = max(0, -dr), min(R, b.shape[0] - dr)
     ca0, ca1 = max(0, -dc), min(C, b.shape[1] - dc)

@@ -330,7 +330,8 @@ def double_differential(template, grid, *, fibre_axis: int = 0):
 
 def _xcorr_delay(a, b):
     """Delay of ``b`` after ``a`` in samples (parabolic sub-sample peak) and the normalised
-    correlation at the peak."""
+    correlation at the peak.
+    """
     a = a - a.mean()
     b = b - b.mean()
     den = np.sqrt(np.sum(a * a) * np.sum(b * b))
@@ -473,7 +474,8 @@ def source_lag(source, discharges, max_lag: int) -> int:
 def centroid_silhouette(source, discharges) -> float:
     """SIL as openhdemg's ``compute_sil`` defines it: the source values at the discharges
     against every other sample, ``(B - W) / max(W, B)`` with ``W`` the squared distances of
-    the discharge values to their mean and ``B`` to the mean of the other samples."""
+    the discharge values to their mean and ``B`` to the mean of the other samples.
+    """
     s = np.asarray(source, dtype=np.float64)
     d = np.asarray(discharges, dtype=np.int64)
     mask = np.ones(len(s), bool)

@@ -43,6 +43,7 @@ class StepResult:
 @dataclass
 class CalibrationResult:
     """The calibrated model and what each step and the validation found."""
+
     model: Model
     steps: list[StepResult] = field(default_factory=list)
     #: held-out scores (see :func:`validate`); empty without ``<validation>``
@@ -117,7 +118,8 @@ def _has_moments(inputs, dof) -> bool:
 def _fold_missing_moments(setup: CalibrationSetup, step, loaded) -> list[Issue]:
     """Problems: step DOFs whose moments only one calibration trial has, so that the
     leave-one-trial-out fold without it would fit nothing there (and report its parameters at the
-    start values as if calibrated)."""
+    start values as if calibrated).
+    """
     issues = []
     for d in step.dofs:
         having = [t.name for t, inputs in zip(setup.trials, loaded) if _has_moments(inputs, d)]

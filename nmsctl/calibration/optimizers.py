@@ -103,7 +103,8 @@ def least_squares_multistart(problem, z0, *, starts=3, seed=0, max_evaluations=2
 
 def _check_budget(problem, n: int) -> None:
     """Refuse ``n`` more evaluations beyond ``problem.max_evaluations`` (for problems that do not
-    enforce it themselves, e.g. a plain residual function wrapped in an object)."""
+    enforce it themselves, e.g. a plain residual function wrapped in an object).
+    """
     limit = getattr(problem, "max_evaluations", None)
     if limit is not None and problem.n_evaluations + n > limit:
         raise BudgetExhausted(f"{n} more evaluations would exceed the budget of {limit}")
@@ -131,7 +132,7 @@ def _bounded_levenberg_marquardt(problem, z, max_iter, fd_step, best, history, l
 
     r, f = evaluate(z)
     lam = 1e-3
-    for it in range(max_iter):
+    for _it in range(max_iter):
         if hasattr(problem, "jacobian"):
             _, J = problem.jacobian(z, fd_step)
         else:

@@ -180,7 +180,7 @@ def plausibility(inputs: list, model: Model, dofs: list[str], step_tables: list[
 
 
 def summary_lines(report: dict) -> list[str]:
-    """stderr lines: the warnings, or that there are none, and the ranges of the MTUs."""
+    """Stderr lines: the warnings, or that there are none, and the ranges of the MTUs."""
     rows = report["mtus"]
     lines = [(f"plausibility over the calibration trials ({len(rows)} MTUs; tendon strain at F_iso "
               f"{report['tendon_strain_at_fmax']:.1%}):")]

@@ -118,7 +118,8 @@ def residual_scale(predicted, floor: float) -> np.ndarray:
 
 def scale_floor(recorded) -> float:
     """The per-DOF floor of :func:`residual_scale`: the RMS of the recorded moment over the
-    calibration trials' frames (NaN without any)."""
+    calibration trials' frames (NaN without any).
+    """
     r = np.asarray(recorded, dtype=float).ravel()
     r = r[np.isfinite(r)]
     return float(np.sqrt(np.mean(r ** 2))) if r.size else float("nan")
@@ -131,7 +132,8 @@ RESIDUALS_PER_REPLICATE = 20_000
 
 def thin_residuals(r, keep: int = RESIDUALS_PER_REPLICATE) -> np.ndarray:
     """At most ``keep`` of the residuals ``r``, evenly spaced (deterministic): consecutive frames'
-    residuals are strongly correlated, so an even thinning loses little of their distribution."""
+    residuals are strongly correlated, so an even thinning loses little of their distribution.
+    """
     r = np.asarray(r, dtype=float)
     if r.size <= keep:
         return r
@@ -202,7 +204,8 @@ def prediction_band(predictions, residual_q, level: float, floor: float, chunk: 
 def _residual_pool(setup, model, trials, dofs, cache, floors, frame_masks=None) -> dict[str, np.ndarray]:
     """Recorded − predicted moments of ``model`` per DOF on ``trials`` (optionally on the frames
     of ``frame_masks``, one boolean array per trial), divided by :func:`residual_scale` with the
-    DOF's floor; frames without a recorded value dropped."""
+    DOF's floor; frames without a recorded value dropped.
+    """
     from nmsctl.calibration.calibrate import trial_inputs
     from nmsctl.pipeline import simulate
 
@@ -309,7 +312,8 @@ def cycle_multiplicities(rng, plan) -> list[np.ndarray]:
 
 def cycle_frame_weights(frame_cycle, multiplicity) -> np.ndarray:
     """Frame weights from cycle multiplicities: a frame of cycle j weighs ``multiplicity[j]``,
-    a frame outside every cycle (index -1) weighs 1."""
+    a frame outside every cycle (index -1) weighs 1.
+    """
     idx = np.asarray(frame_cycle)
     m = np.asarray(multiplicity, dtype=float)
     return np.where(idx >= 0, m[np.clip(idx, 0, None)], 1.0)
@@ -338,7 +342,8 @@ def resampling(setup, cache=None) -> tuple[str, list[dict] | None, str]:
 
 def trial_picks(n_trials: int, n_replicates: int, seed: int) -> list[np.ndarray]:
     """The trial indices each replicate of a trial bootstrap draws (with replacement); the same
-    ``seed`` gives the same draws (:func:`bootstrap` uses them)."""
+    ``seed`` gives the same draws (:func:`bootstrap` uses them).
+    """
     rng = np.random.default_rng(seed)
     return [rng.integers(0, n_trials, n_trials) for _ in range(n_replicates)]
 
@@ -347,7 +352,8 @@ def check_resamples(setup, cache) -> None:
     """Refuse, before any work, a trial bootstrap with a replicate that draws no trial with
     recorded moments for one of a step's DOFs: that replicate would fit nothing there and put the
     start values into the band as if calibrated. Trials must be loaded in ``cache`` (every
-    problem is raised at once as a :class:`~nmsctl.errors.SetupError`)."""
+    problem is raised at once as a :class:`~nmsctl.errors.SetupError`).
+    """
     from nmsctl.calibration.calibrate import _has_moments
     from nmsctl.errors import SetupError
 
@@ -547,7 +553,8 @@ def bands(inputs, model: Model, ensemble: dict, *, tendon="stiff", activation_mo
 
 def coverage(lower, upper, recorded) -> list[float]:
     """Per DOF, the fraction of frames (with a recorded value) where lower <= recorded <= upper
-    (NaN for a DOF without any recorded value)."""
+    (NaN for a DOF without any recorded value).
+    """
     rec = np.asarray(recorded, float)
     ok = ~np.isnan(rec)
     inside = (rec >= lower) & (rec <= upper) & ok

@@ -256,8 +256,8 @@ def coherence(ctx, decomposition, output, window, iterations, group_size, seed, 
     import pandas as pd
 
     from nmsctl.analysis.coherence import pooled_coherence
-    from nmsctl.errors import DataFileError, Issue
     from nmsctl.analysis.pooling import pool_by_muscle
+    from nmsctl.errors import DataFileError, Issue
     from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.provenance import provenance
@@ -331,10 +331,10 @@ def synergies(ctx, decomposition, output, smoothing, vaf_threshold, muscle_vaf, 
     import numpy as np
     import pandas as pd
 
+    from nmsctl.analysis.pooling import pool_by_muscle
     from nmsctl.analysis.synergies import Synergies, resample
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import cst_excitation, cumulative_spike_train
-    from nmsctl.analysis.pooling import pool_by_muscle
     from nmsctl.io.analysis_io import read_decomposition_dir, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto
@@ -411,9 +411,9 @@ def twitch(ctx, decomposition, output, properties, exponent, no_saturation):
     import numpy as np
     import pandas as pd
 
+    from nmsctl.analysis.pooling import pool_by_muscle
     from nmsctl.errors import DataFileError, Issue
     from nmsctl.excitation import motor_unit_twitch_excitation
-    from nmsctl.analysis.pooling import pool_by_muscle
     from nmsctl.io.analysis_io import read_decomposition_dir, read_unit_properties, write_csv
     from nmsctl.io.commit import results_transaction
     from nmsctl.io.sto import write_sto

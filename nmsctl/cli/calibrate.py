@@ -179,7 +179,8 @@ def _calibrate(ctx, s, stage, t0, run_calibration, summary_lines, validate, prov
 def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
     """Fraction of held-out frames whose recorded moment lies in the bootstrap band, per DOF, and
     in the prediction band (DOFs without pooled residuals, or without a recorded moment in the
-    trial, left out)."""
+    trial, left out).
+    """
     from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
     from nmsctl.calibration.uncertainty import bands, coverage
 
@@ -207,7 +208,8 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
 def _model_fv_scale(model, default: float) -> float:
     """The force-velocity scale ``model``'s curve carries (its ``forceVelocityScale`` provenance
     item, which :meth:`~nmsctl.model.Model.with_force_velocity_scale` sets to the product of the
-    scales; ``default`` without one)."""
+    scales; ``default`` without one).
+    """
     try:
         return float(model.provenance.get("forceVelocityScale", default))
     except (TypeError, ValueError):

@@ -17,6 +17,7 @@ log = logging.getLogger("nmsctl")
 
 
 def configure_logging(verbosity: int) -> None:
+    """Log to stderr at the level of ``-q`` (-1), default (0), ``-v`` (1) or ``-vv`` (2)."""
     level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(verbosity, logging.DEBUG)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("nmsctl: %(levelname)s: %(message)s" if verbosity > 1 else "nmsctl: %(message)s"))
@@ -65,7 +66,6 @@ def _signalled(signum: int) -> None:
 
 def error_boundary(func):
     """Map our own exceptions to a clear message and exit code 2, without a traceback."""
-
     signalled = _signalled
 
     @functools.wraps(func)
@@ -104,7 +104,8 @@ def error_boundary(func):
 
 def _report_exception(exc: Exception) -> None:
     """Print an exception that escaped a command and exit: 3 for a full disk, an exhausted memory
-    and the like, else 1 (an internal error; re-raised for the traceback with -vv)."""
+    and the like, else 1 (an internal error; re-raised for the traceback with -vv).
+    """
     if isinstance(exc, MemoryError):
         # a resource limit, like a full disk: nothing was committed (results appear whole or not)
         click.echo("nmsctl: error: not enough memory for this work (a recording, trial or grid this large needs "
@@ -214,6 +215,7 @@ class FiniteFloat(click.FloatRange):
         return super()._describe_range()
 
     def convert(self, value, param, ctx):
+        """A finite number in the range (NaN and inf are usage errors)."""
         import math
 
         v = super().convert(value, param, ctx)

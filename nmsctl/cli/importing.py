@@ -36,7 +36,8 @@ def _ranges(values) -> dict[str, tuple[float, float]]:
 
 def _command(ctx) -> str:
     """The invocation as an equivalent, shell-quoted ``nmsctl <command> ...`` line (from the parsed
-    parameters, so it is the same however the command was started)."""
+    parameters, so it is the same however the command was started).
+    """
     import shlex
 
     parts = ["nmsctl", ctx.info_name]
@@ -59,10 +60,9 @@ def _command(ctx) -> str:
 
 
 def _write(ctx, result, output, extra_provenance):
+    from nmsctl.io.commit import check_not_inputs
     from nmsctl.provenance import provenance
     from nmsctl.setup.model_xml import read_model, write_model
-
-    from nmsctl.io.commit import check_not_inputs
 
     extra_provenance["import_command"] = _command(ctx)
     inputs = extra_provenance.pop("_inputs", [])

@@ -34,14 +34,14 @@ def cli(ctx, verbose, quiet):
     install_signal_handlers()
 
 
+from nmsctl.cli.batch import batch  # noqa: E402
 from nmsctl.cli.calibrate import calibrate  # noqa: E402
 from nmsctl.cli.decompose import decompose  # noqa: E402
 from nmsctl.cli.importing import import_ceinms_rt, import_osim  # noqa: E402
 from nmsctl.cli.report import report  # noqa: E402
-from nmsctl.cli.batch import batch  # noqa: E402
-from nmsctl.cli.slurm import slurm  # noqa: E402
 from nmsctl.cli.run import run  # noqa: E402
 from nmsctl.cli.simulate import simulate  # noqa: E402
+from nmsctl.cli.slurm import slurm  # noqa: E402
 
 cli.add_command(run)
 cli.add_command(calibrate)

@@ -32,6 +32,7 @@ def verbosity(ctx: click.Context | None) -> int:
 
 
 def stderr_is_tty() -> bool:
+    """Whether standard error is a terminal (False when it cannot tell)."""
     try:
         return sys.stderr.isatty()
     except (AttributeError, ValueError):
@@ -102,6 +103,7 @@ class Progress:
             click.echo(f"{self.desc} [{count}] {message}", err=True)
 
     def close(self) -> None:
+        """End the progress bar (if one was drawn)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
@@ -114,7 +116,9 @@ class WarningTally:
         self.counts: Counter = Counter()
 
     def add(self, message: str) -> None:
+        """Count one occurrence of ``message``."""
         self.counts[message] += 1
 
     def lines(self, prefix: str = "warning: ") -> list[str]:
+        """Each distinct message once, with its count when repeated."""
         return [f"{prefix}{m}" + (f" (× {c})" if c > 1 else "") for m, c in self.counts.items()]

@@ -68,12 +68,10 @@ def report(ctx, setups, output, results_override, calibration, decomposition, ev
     cohort's `results/*/` works): calibrations.csv, one row per calibration and DOF.
     """
     from nmsctl.cli.progress import Progress
-    from nmsctl.report import make_report
-    from nmsctl.setup.run_xml import read_run_setup
-
-    from nmsctl.report.data import cycle_starts_from_setup
-
     from nmsctl.errors import InputError, Issue
+    from nmsctl.report import make_report
+    from nmsctl.report.data import cycle_starts_from_setup
+    from nmsctl.setup.run_xml import read_run_setup
     from nmsctl.setup.xml import parse_xml
 
     dirs, setup_events, calibrations, run_setups = [], [], list(calibration), []

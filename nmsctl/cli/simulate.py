@@ -37,13 +37,12 @@ def simulate():
 @error_boundary
 def hdemg(ctx, output, duration, fs, grid_code, n_units, level, ramp, snr, powerline, bad_channel, isi_cov, muscle, seed):
     """Simulate HD-EMG with ground-truth discharges (Fuglevand-type pool, MUAPs across the grid)."""
+    from nmsctl.check import check_name
     from nmsctl.errors import InputError, Issue
     from nmsctl.io.emg import KNOWN_GRIDS, GridLayout
     from nmsctl.provenance import provenance
     from nmsctl.setup.xml import suggestion
     from nmsctl.simulate.hdemg import simulate_hdemg, write_simulation
-
-    from nmsctl.check import check_name
 
     # the muscle name is stored in the file and later names folders and files (decompose, analyze)
     check_name(muscle, "muscle name", element="--muscle")

@@ -70,7 +70,7 @@ _TIME = re.compile(r"(\d+-)?\d+(:\d{1,2}){0,2}")
 
 
 def control_character(text: str) -> str | None:
-    """The first control character of ``text`` (shown escaped, e.g. ``'\\n'``), or None.
+    """The first control character of ``text`` (shown escaped, e.g. a newline as ``'\\n'``), or None.
 
     Nothing with one is written into the array script: a newline would end a ``#SBATCH`` comment
     line and turn the rest of the value into shell commands that every task runs.

@@ -1,7 +1,6 @@
 """Duplicate motor units: the same discharges found by two filters, usually at a constant lag."""
 from __future__ import annotations
 
-
 import numpy as np
 
 from nmsctl.decomposition.agreement import rate_of_agreement

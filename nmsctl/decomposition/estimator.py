@@ -33,17 +33,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nmsctl.check import check_emg_record, plain
 from nmsctl.decomposition._threads import blas_threads, resolve_threads
 from nmsctl.decomposition.agreement import tolerance_samples
 from nmsctl.decomposition.duplicates import is_duplicate, remove_duplicates
 from nmsctl.decomposition.ica import CONTRASTS, fixed_point, orthonormal_extend
-from nmsctl.decomposition.preprocessing import (MAX_EDGE_SHARE, applied_band_high, bandpass,
-                                                choose_extension_factor, detect_bad_channels, detect_powerline,
-                                                notch)
+from nmsctl.decomposition.preprocessing import (
+    MAX_EDGE_SHARE,
+    applied_band_high,
+    bandpass,
+    choose_extension_factor,
+    detect_bad_channels,
+    detect_powerline,
+    notch,
+)
 from nmsctl.decomposition.refine import reestimate, refine, spike_triggered_vector
 from nmsctl.decomposition.spikes import classify_spikes, isi_cov, pulse_to_noise_ratio
 from nmsctl.decomposition.whitening import extended_covariance, whiten, whitening_matrix
-from nmsctl.check import check_emg_record, plain
 from nmsctl.errors import InputError, Issue
 from nmsctl.specs import DECOMPOSER_DEFAULTS as DEFAULTS
 
@@ -253,7 +259,7 @@ class Decomposer:
         """The parameters as a dict (scikit-learn convention)."""
         return {k: getattr(self, k) for k in DEFAULTS}
 
-    def set_params(self, **params) -> "Decomposer":
+    def set_params(self, **params) -> Decomposer:
         """Set parameters by name (scikit-learn style); unknown names raise ``TypeError``."""
         unknown = sorted(set(params) - set(DEFAULTS))
         if unknown:
@@ -268,7 +274,8 @@ class Decomposer:
 
     def accepts(self, sil: float, cov_isi: float) -> bool:
         """The acceptance rule: ``sil >= sil_threshold``, or ``sil >= sil_threshold_regular``
-        with ``cov_isi <= max_cov_regular`` (see the parameters)."""
+        with ``cov_isi <= max_cov_regular`` (see the parameters).
+        """
         return bool(sil >= self.sil_threshold or (sil >= self.sil_threshold_regular and cov_isi <= self.max_cov_regular))
 
     # ----------------------------------------------------------------------------------------

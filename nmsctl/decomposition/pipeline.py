@@ -195,7 +195,8 @@ def decompose_setup(setup, progress=None, load_only: bool = False):
 
 def mark_duplicates_between_grids(grids) -> None:
     """Set ``duplicate_of`` of decomposed grids: units that another grid of the same muscle also
-    found (:func:`~nmsctl.decomposition.duplicates.duplicates_by_muscle`); a warning counts them."""
+    found (:func:`~nmsctl.decomposition.duplicates.duplicates_by_muscle`); a warning counts them.
+    """
     from nmsctl.decomposition.duplicates import duplicates_by_muscle
 
     marks, unchecked = duplicates_by_muscle(

@@ -19,7 +19,8 @@ MAX_EDGE_SHARE = 0.95
 
 def applied_band_high(high: float, fs: float) -> float:
     """The upper band edge :func:`bandpass` applies for ``high`` at ``fs`` Hz: ``high`` itself, or
-    :data:`MAX_EDGE_SHARE` of the Nyquist frequency when above that."""
+    :data:`MAX_EDGE_SHARE` of the Nyquist frequency when above that.
+    """
     return min(high, MAX_EDGE_SHARE * fs / 2.0)
 
 

@@ -107,7 +107,8 @@ def classify_spikes(s, min_distance: int, emphasise: bool = True) -> SpikeClasse
 
 def spike_silhouette(s, spikes, min_distance: int) -> float:
     """SIL of given discharges on source ``s``: peaks of ``s * |s|`` at the discharges against
-    all other peaks (the same scale as :func:`classify_spikes`, whatever split gave them)."""
+    all other peaks (the same scale as :func:`classify_spikes`, whatever split gave them).
+    """
     s = np.asarray(s)
     v = s * np.abs(s)
     peaks = detect_peaks(v, min_distance)

@@ -65,7 +65,8 @@ MAX_RECORD_SECONDS = 24 * 3600.0
 
 def _one_number(g, key, f5, issues, *, whole=False, low=None, required=True, default=None, unit=""):
     """Attribute ``key`` of group ``g`` as one finite number (whole and >= ``low`` when asked, > 0
-    when ``low`` is None and not ``whole``); None after a recorded problem."""
+    when ``low`` is None and not ``whole``); None after a recorded problem.
+    """
     element = f"'/{g.name.strip('/')}' attribute {key}"
     if key not in g.attrs:
         if required:
@@ -125,7 +126,8 @@ def read_unit_set(name, g, f5, issues, *, load_sources: bool = True) -> UnitSet 
     """One grid (HDF5 group ``g``) of the decomposition.h5 ``f5``, every value checked against
     what ``nmsctl decompose`` writes (problems appended to ``issues``; None after one). The report
     reads its grids through this too; ``load_sources=False`` checks the sources' shape without
-    reading them."""
+    reading them.
+    """
     n_before = len(issues)
     fs = _one_number(g, "fs", f5, issues, unit=" of Hz")
     if fs is not None and fs > MAX_EMG_RATE_HZ:  # else a damaged fs defeats the 24 h bound below

@@ -63,7 +63,7 @@ def _remove_quietly(path: Path) -> None:
 @contextmanager
 def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: str | None = None, *,
                  after_signal: bool = False):
-    """Open a file for writing so that it appears at ``path`` only once fully written.
+    r"""Open a file for writing so that it appears at ``path`` only once fully written.
 
     Parameters
     ----------
@@ -72,7 +72,7 @@ def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: st
     mode : str, optional
         ``"w"`` (text, default) or ``"wb"`` (binary); ``"wt"`` is accepted as ``"w"``.
     newline : str or None, optional
-        Passed to :func:`open` in text mode (use ``""`` to write ``\\n`` untranslated).
+        Passed to :func:`open` in text mode (use ``""`` to write ``\n`` untranslated).
     encoding : str or None, optional
         Text encoding; UTF-8 when None (independent of the platform's locale).
     after_signal : bool, optional

@@ -44,7 +44,8 @@ def _is_json_number(v) -> bool:
 
 def _admissible(attr: str, activation: str | None):
     """``(low, high, low_open, high_open)`` of a replicate's ``attr``: the shape factor's is the
-    run's activation model's when known (the union over the models otherwise)."""
+    run's activation model's when known (the union over the models otherwise).
+    """
     if attr == "shape_factor" and activation in SHAPE_FACTOR_RANGES:
         return (*SHAPE_FACTOR_RANGES[activation], True, False)
     return ADMISSIBLE[attr]

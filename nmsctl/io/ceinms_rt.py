@@ -304,8 +304,8 @@ def read_muscle_analysis(directory, prefix: str | None = None, coordinates=None,
     DataFileError
         For a missing file, muscle or coordinate (file, column and a suggestion).
     """
-    from nmsctl.io.sto import read_table
     from nmsctl.check import suggestion
+    from nmsctl.io.sto import read_table
 
     directory = Path(directory)
     if directory.is_file() and directory.name.endswith(_MA_LENGTH):

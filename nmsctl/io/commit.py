@@ -136,7 +136,7 @@ def _lock(lock_path: Path):
             raise InputError.at(None, None, None,
                                 f"results directory {lock_path.parent / lock_path.name[1:-len('.nmsctl-lock')]} is "
                                 f"being written by {holder}; wait for it to finish or choose another results "
-                                "directory (-o)")
+                                "directory (-o)") from None
         try:
             same = os.fstat(fh.fileno()).st_ino == os.stat(lock_path).st_ino
         except FileNotFoundError:
@@ -210,7 +210,8 @@ def _fsync_tree(root: Path) -> dict:
 
 def read_marker(results_dir) -> dict | None:
     """The marker of a results directory (command, commit id, manifest of its files), or None
-    when it has none or it cannot be read (results of an older nmsctl, or not nmsctl's)."""
+    when it has none or it cannot be read (results of an older nmsctl, or not nmsctl's).
+    """
     try:
         out = json.loads((Path(results_dir) / MARKER).read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
@@ -500,7 +501,8 @@ def _swap(stage: Path, rd: Path) -> None:
     """The two renames and the removal of the previous results, as one step that no termination
     signal interrupts (:func:`nmsctl.interrupts.deferred`: whichever thread takes a SIGINT,
     SIGTERM or SIGHUP, it is raised once everything is done, and the command is then known to
-    have committed ``rd``)."""
+    have committed ``rd``).
+    """
     with interrupts.deferred():
         old = None
         if rd.exists():

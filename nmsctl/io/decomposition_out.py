@@ -102,7 +102,8 @@ def _prov_comment_lines(prov) -> list[str]:
 
 def write_discharges_csv(path, grids, provenance=None) -> Path:
     """``muscle,unit,sample,time_s,grid``, one row per discharge (units are numbered per grid),
-    provenance as ``#`` comment lines at the top (``pandas.read_csv(path, comment='#')`` reads it)."""
+    provenance as ``#`` comment lines at the top (``pandas.read_csv(path, comment='#')`` reads it).
+    """
     path = Path(path)
     with atomic_write(path, newline="") as fh:
         for line in _prov_comment_lines(provenance):
@@ -120,7 +121,8 @@ def write_discharges_csv(path, grids, provenance=None) -> Path:
 def write_units_csv(path, grids, provenance=None) -> Path:
     """``muscle,unit,n_discharges,sil,pnr,mean_rate_hz,cov_isi`` (plus ``grid`` and
     ``duplicate_of``, ``grid:unit`` of the unit of another grid of the muscle that this one
-    repeats, empty otherwise), one row per unit."""
+    repeats, empty otherwise), one row per unit.
+    """
     path = Path(path)
     with atomic_write(path, newline="") as fh:
         for line in _prov_comment_lines(provenance):

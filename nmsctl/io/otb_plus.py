@@ -73,7 +73,6 @@ def read_otb_plus(path, given_fs=None, grid_sel=None):
     grid_sel : str, optional
         Grid number (1-based), muscle or grid code when the archive holds several grids.
     """
-
     path = Path(path)
     try:
         with tarfile.open(path, "r") as tar:

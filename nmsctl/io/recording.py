@@ -1,6 +1,7 @@
 """HD-EMG recordings in memory: grid layouts (:class:`GridLayout`, :data:`KNOWN_GRIDS`) and one
 grid's samples with its metadata (:class:`EmgRecording`), shared by every EMG reader
-(:mod:`nmsctl.io.emg`, :mod:`nmsctl.io.otb_plus`) and the decomposition."""
+(:mod:`nmsctl.io.emg`, :mod:`nmsctl.io.otb_plus`) and the decomposition.
+"""
 from __future__ import annotations
 
 import re
@@ -21,7 +22,8 @@ __all__ = ["GridLayout", "EmgRecording", "KNOWN_GRIDS"]
 
 def _layout_1305() -> np.ndarray:
     """OT Bioelettronica 13 x 5 grids (GR04MM1305, GR08MM1305): columns wired as a serpentine,
-    one corner without an electrode. Entries are 0-based channel numbers, -1 = no electrode."""
+    one corner without an electrode. Entries are 0-based channel numbers, -1 = no electrode.
+    """
     lay = np.full((13, 5), -1, dtype=np.int64)
     r = np.arange(13)
     lay[1:, 0] = np.arange(0, 12)   # channels 1..12 below the empty corner
@@ -77,7 +79,7 @@ class GridLayout:
         return int(self.layout.shape[1])
 
     @classmethod
-    def from_code(cls, code: str) -> "GridLayout | None":
+    def from_code(cls, code: str) -> GridLayout | None:
         """The layout of a known grid code (None when unknown)."""
         key = code.upper().strip()
         if key not in KNOWN_GRIDS:
@@ -87,7 +89,7 @@ class GridLayout:
 
     @classmethod
     def row_major(cls, rows: int, columns: int, n_channels: int, ied_mm: float | None = None,
-                  code: str | None = None) -> "GridLayout":
+                  code: str | None = None) -> GridLayout:
         """Channels filling the grid row by row (positions past ``n_channels`` are empty)."""
         lay = np.arange(rows * columns, dtype=np.int64).reshape(rows, columns)
         lay[lay >= n_channels] = -1
@@ -95,7 +97,8 @@ class GridLayout:
 
     def positions_mm(self, n_channels: int) -> np.ndarray:
         """(row, column) position of every channel in mm (in electrode units when the IED is
-        unknown); NaN for channels not on the grid."""
+        unknown); NaN for channels not on the grid.
+        """
         pos = np.full((n_channels, 2), np.nan)
         step = self.ied_mm or 1.0
         for r in range(self.rows):
@@ -179,7 +182,7 @@ class EmgRecording:
                 return v
         return None
 
-    def crop(self, start_s: float | None = None, end_s: float | None = None) -> "EmgRecording":
+    def crop(self, start_s: float | None = None, end_s: float | None = None) -> EmgRecording:
         """The part between ``start_s`` and ``end_s`` (seconds from the first sample)."""
         a = 0 if start_s is None else int(round(start_s * self.fs))
         b = self.n_samples if end_s is None else int(round(end_s * self.fs))

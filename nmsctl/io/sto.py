@@ -251,7 +251,7 @@ class Table:
                 "sampling rate; use a longer trial")
         return float(1.0 / np.median(np.diff(self.time)))
 
-    def select_time(self, start: float | None = None, end: float | None = None) -> "Table":
+    def select_time(self, start: float | None = None, end: float | None = None) -> Table:
         """Rows with ``start <= time <= end`` (within rounding), as a new table.
 
         Parameters
@@ -296,7 +296,7 @@ class Table:
                        metadata=dict(self.metadata), labels=list(self.labels),
                        comments=list(self.comments), first_data_line=first, row_lines=rows)
 
-    def to_radians(self, labels: Iterable[str] | None = None) -> "Table":
+    def to_radians(self, labels: Iterable[str] | None = None) -> Table:
         """A copy with angles converted from degrees to radians (when :attr:`in_degrees`).
 
         Parameters
@@ -424,7 +424,8 @@ def _parse_anc_header(text: str, path: Path, first) -> _Header:
     """Motion Analysis ``.anc``: ``Key:<tab>value`` header lines, then the ``Name``, ``Rate`` and
     ``Range`` rows (in any order); the channels must share one rate (the file has one time column),
     and ``#Channels:`` must agree with the Name row. The rate is checked against the time column
-    by :func:`_anc_rate_issues` once the data are read."""
+    by :func:`_anc_rate_issues` once the data are read.
+    """
     header = _Header(FORMAT_ANC)
     rows: dict = {}
     lineno, line, pos = first

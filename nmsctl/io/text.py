@@ -1,6 +1,7 @@
 """Text files saved by other tools: their encoding (a byte-order mark, UTF-8, Latin-1) and why
 bytes are not readable text. Every text reader (.sto/.mot, CSV EMG, --events) decodes through
-:func:`decode_text` and words its own fix."""
+:func:`decode_text` and words its own fix.
+"""
 from __future__ import annotations
 
 from nmsctl.check import line_at
@@ -15,7 +16,8 @@ _BOMS = ((b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
 def bom_codec(raw: bytes) -> str | None:
     """The codec (``"utf-32"``, ``"utf-16"``, which both read their own mark) of a file that
     starts with a UTF-32 or UTF-16 byte-order mark, else None (UTF-8, with or without its mark,
-    or another 8-bit text)."""
+    or another 8-bit text).
+    """
     for mark, codec in _BOMS:
         if raw.startswith(mark):
             return codec
@@ -24,7 +26,8 @@ def bom_codec(raw: bytes) -> str | None:
 
 class TextProblem(ValueError):
     """Bytes that are not readable text: ``line`` (1-based, or None) and ``reason`` (the start of
-    a message; the reader adds how to fix it)."""
+    a message; the reader adds how to fix it).
+    """
 
     def __init__(self, line: int | None, reason: str):
         super().__init__(reason)

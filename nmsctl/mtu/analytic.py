@@ -46,7 +46,8 @@ class _AnalyticCurves:
 
     def segments(self, curve: str):
         """``(f_list, df_list, breaks, step)`` of ``curve``: ``_segments`` with the force-velocity curve's deviation from 1 scaled by kappa (the
-        published formulas unchanged at kappa = 1)."""
+        published formulas unchanged at kappa = 1).
+        """
         f, df, breaks, step = self._segments(curve)
         kappa = self.params["forceVelocityScale"]
         if curve != "force_velocity" or kappa == 1.0:

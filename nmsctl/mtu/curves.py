@@ -117,7 +117,7 @@ class Curve:
         self.kind = "fmm"
 
     @classmethod
-    def from_hermite(cls, x, y, slope_right, slope_left=None, name: str = "") -> "Curve":
+    def from_hermite(cls, x, y, slope_right, slope_left=None, name: str = "") -> Curve:
         """Piecewise cubic Hermite curve through values and slopes (linear beyond both ends).
 
         Parameters
@@ -188,7 +188,7 @@ class Curve:
         return self
 
     @classmethod
-    def from_function(cls, f, df, breaks, step: float, name: str = "") -> "Curve":
+    def from_function(cls, f, df, breaks, step: float, name: str = "") -> Curve:
         """Hermite table of a piecewise-smooth function, with a knot at every break point.
 
         Parameters
@@ -237,7 +237,7 @@ class Curve:
                                 np.concatenate(left), name=name)
 
     @classmethod
-    def from_points(cls, x, y, name: str = "") -> "Curve":
+    def from_points(cls, x, y, name: str = "") -> Curve:
         """Build a curve from point lists (same as the constructor).
 
         Parameters
@@ -315,7 +315,7 @@ class Curve:
             self._vector_table = vector_table(self.x, self.y, self.b, self.c, self.d)
             return self._vector_table
 
-    def scaled(self, y_factor: float, name: str | None = None) -> "Curve":
+    def scaled(self, y_factor: float, name: str | None = None) -> Curve:
         """A copy with the ordinates multiplied by ``y_factor`` (the spline scales linearly)."""
         if self.kind == "fmm":
             return Curve(self.x, self.y * float(y_factor), name=self.name if name is None else name)
@@ -382,7 +382,7 @@ class CurveSet:
                                  f"{type(getattr(self, key)).__name__}")
 
     @classmethod
-    def ceinms_default(cls) -> "CurveSet":
+    def ceinms_default(cls) -> CurveSet:
         """CEINMS' default curves (FMM splines through its published point lists).
 
         Returns
@@ -393,7 +393,7 @@ class CurveSet:
         return cls(**curves, name="ceinms-default")
 
     @classmethod
-    def named(cls, name: str, **params) -> "CurveSet":
+    def named(cls, name: str, **params) -> CurveSet:
         """A curve set by name, as ``<curveSet>`` in the model XML selects it.
 
         Parameters
@@ -417,7 +417,7 @@ class CurveSet:
         """
         return _named_curve_set(name, **params)
 
-    def with_overrides(self, name: str | None = None, **curves) -> "CurveSet":
+    def with_overrides(self, name: str | None = None, **curves) -> CurveSet:
         """A copy with some curves replaced.
 
         Parameters
@@ -467,7 +467,8 @@ class CurveSet:
 
     def vector_tables(self):
         """One :func:`vector_table` per curve in :data:`CURVE_NAMES` order, or None when a curve
-        has none (the kernels then use the scalar path for the whole set)."""
+        has none (the kernels then use the scalar path for the whole set).
+        """
         out = tuple(getattr(self, key).vector_table for key in CURVE_NAMES)
         return None if any(t is None for t in out) else out
 

@@ -167,7 +167,8 @@ def _state(a, lmt, vel, x, status, iters, stiff_tendon, p, curves, n_passes, pas
     """Evaluate every output at the solved fibre lengths and wrap them as (n, m) arrays.
 
     ``vel_kernel`` (default ``vel``) is the velocity handed to the force kernel, which divides
-    it by ``l0(a) vmax``; ``vel`` is the fibre velocity reported."""
+    it by ``l0(a) vmax``; ``vel`` is the fibre velocity reported.
+    """
     m, n = x.shape
     out = np.empty((_N_OUT, m, n))
     vel_k = vel if vel_kernel is None else vel_kernel

@@ -48,7 +48,8 @@ _OK, _NO_BRACKET, _MAX_ITER = 0, 1, 2
 @numba.njit(inline="always", **_JIT)
 def _normalised_velocity(v, a, l0, gamma, vmax):
     """l0(a) and the normalised velocity v / (l0(a) vmax) clipped to [-1, 1] (NaN kept), as
-    selects (loops over it vectorise)."""
+    selects (loops over it vectorise).
+    """
     l0a = l0 * (gamma * (1.0 - a) + 1.0)
     vn = v / (l0a * vmax)
     vn = 1.0 if vn > 1.0 else vn
@@ -61,7 +62,8 @@ def _predicted(x_prev, t1, t2, t3, t4, t5, afv, k_act, vn, lmt, afv_prev, k_act_
                lmt_prev):
     """Tangent (continuation) prediction of x from the previous frame's solution x_prev:
     dx = -(dR/dinputs . dinputs) / (dR/dx), with the sensitivities t1..t5 of :func:`_sensitivities`
-    and the changes of a*fv, k_act = l0/l0(a), v~ and l_mt."""
+    and the changes of a*fv, k_act = l0/l0(a), v~ and l_mt.
+    """
     return x_prev - (t2 * (afv - afv_prev) + t3 * (k_act - k_act_prev) + t4 * (vn - vn_prev)
                      - t5 * (lmt - lmt_prev)) / t1
 
@@ -69,7 +71,8 @@ def _predicted(x_prev, t1, t2, t3, t4, t5, afv, k_act, vn, lmt, afv_prev, k_act_
 @numba.njit(inline="always", **_JIT)
 def _sensitivities(res, a, fv, x, damping, inv_lts):
     """dR/d(a fv), dR/dk_act, dR/dv~ and -dR/dl_mt at x from the terms ``res`` of
-    :func:`_mtu_combine` (dR/dx is ``res[1]``), for the next frame's prediction."""
+    :func:`_mtu_combine` (dR/dx is ``res[1]``), for the next frame's prediction.
+    """
     return res[9], a * fv * res[10] * x, damping * res[3], res[8] * inv_lts
 
 
@@ -104,7 +107,8 @@ def _mtu_terms(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_l
 def _mtu_terms_vec(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
                    vt_fa, vt_fp, vt_ft):
     """:func:`_mtu_terms` on :func:`~nmsctl.mtu.curves.vector_table` curves (no piece hints, no
-    branch: for loops the compiler vectorises). The same bits."""
+    branch: for loops the compiler vectorises). The same bits.
+    """
     fa, dfa = vector_table_eval(vt_fa, x * k_act)
     fp, dfp = vector_table_eval(vt_fp, x)
     eps = (lmt - w - lts) * inv_lts
@@ -284,7 +288,8 @@ def _equilibrium_kernel(act, lmt, vel, guess, l0, h, lts, vmax,
 def _terms_either(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts, damping,
                   t_fa, t_fp, t_ft, hints, slot, vector):
     """:func:`_mtu_terms_vec` on vector tables (``vector``) or :func:`_mtu_terms` on flat tables
-    with the piece hints ``hints[slot:slot + 3]`` (updated). The same values either way."""
+    with the piece hints ``hints[slot:slot + 3]`` (updated). The same values either way.
+    """
     if vector:
         return _mtu_terms_vec(x, lm, w, inv_lm, inv_w, a, fv, vn, lmt, l0, k_act, h, lts, inv_lts,
                               damping, t_fa, t_fp, t_ft)
@@ -383,7 +388,8 @@ def _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj):
     """lm, w, 1/lm, 1/w and the effective thickness of a solved frame, without a
     data-dependent branch (both cases computed, then selected: loops over it vectorise). It
     returns no bool (lm > 0 is recomputed by the caller): a bool in the returned tuple stopped the
-    vectoriser."""
+    vectoriser.
+    """
     # Stiff geometry: lm from w = |l_mt - l_ts| exactly (two divisions); elastic: w from
     # lm = x l0 (one division for both reciprocals), as _geometry.
     w_rigid = abs(lmt_i - ltsj)
@@ -405,7 +411,8 @@ def _store_geometry(x, lmt_i, rigid, l0j, hj, h2, ltsj):
 @numba.njit(inline="always", **_JIT)
 def _store_frame(out, j, i, terms, rigid, stiff_tendon, lm, w, h_eff, vn, lmt_i, ltsj, l0j, fj):
     """Write every reported quantity of frame i of MTU j from the terms of :func:`_mtu_combine`
-    (selects only, as :func:`_store_geometry`)."""
+    (selects only, as :func:`_store_geometry`).
+    """
     (r, _, s, c, act_n, fm, dfm, eps, dft, _, _, ft) = terms
     positive = lm > 0.0
     c = c if positive else 1.0
@@ -436,7 +443,8 @@ def _store_frame(out, j, i, terms, rigid, stiff_tendon, lm, w, h_eff, vn, lmt_i,
 def _store_kernel(act, lmt, vel, xs, status, stiff_tendon, l0, h, lts, fiso, vmax, damping, gamma,
                   tab_fa, tab_fp, tab_fv, tab_ft, out):
     """All reported quantities at the solved fibre lengths, into out[field, MTU, frame]
-    (flat tables with piece hints; :func:`_store_kernel_vec` is the vector version)."""
+    (flat tables with piece hints; :func:`_store_kernel_vec` is the vector version).
+    """
     n, m = act.shape
     for j in prange(m):
         l0j = l0[j]

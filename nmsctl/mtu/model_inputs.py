@@ -29,7 +29,8 @@ FORWARD_PARAMETERS = ("c1", "c2", "shape_factor", "em_delay", "optimal_fibre_len
 
 def curve_set(model: Model) -> CurveSet:
     """The model's curves: its named curve set (CEINMS' defaults unless ``<curveSet>`` says
-    otherwise, with its ``<curveParameters>``), with the model's own point lists replacing curves."""
+    otherwise, with its ``<curveParameters>``), with the model's own point lists replacing curves.
+    """
     base = CurveSet.named(model.curve_set, **model.curve_parameters)
     overrides = {_CURVE_ATTRS[k]: Curve.from_points(x, y, name=k) for k, (x, y) in model.curves.items()}
     return base.with_overrides(**overrides) if overrides else base

@@ -52,7 +52,7 @@ def fibre_length_domain(curves: CurveSet) -> tuple[float, float]:
 
 
 def _masks(arrays: dict, curves: CurveSet) -> dict[str, np.ndarray]:
-    """kind -> (n_frames, n_mtus) mask of the frames in that state."""
+    """Kind -> (n_frames, n_mtus) mask of the frames in that state."""
     lo, hi = fibre_length_domain(curves)
     force = np.asarray(arrays["force"], dtype=float)
     x = np.asarray(arrays["norm_fibre_length"], dtype=float)
@@ -149,7 +149,8 @@ def count_nonphysical(arrays: dict, mtu_names, curves: CurveSet) -> dict[str, di
 def nonphysical_warnings(trial: str, counts: dict, n_frames: int, curves: CurveSet, *, worst: int = 3,
                          skip=("failed_equilibrium",), extremes: dict | None = None) -> list[str]:
     """One line per kind with frames: total MTU-frames, how many MTUs, the worst ``worst`` MTUs,
-    and, given ``extremes`` (:func:`nonphysical_extremes`), the worst value with its MTU and time."""
+    and, given ``extremes`` (:func:`nonphysical_extremes`), the worst value with its MTU and time.
+    """
     lo, hi = fibre_length_domain(curves)
     lines = []
     for kind, per_mtu in counts.items():

@@ -1,5 +1,6 @@
 """Parameters and state of Hill-type MTUs: :class:`MTUParameters` (inputs of the solvers) and
-:class:`MTUState` (their outputs), one column per MTU (or per MTU and parameter set)."""
+:class:`MTUState` (their outputs), one column per MTU (or per MTU and parameter set).
+"""
 from __future__ import annotations
 
 import math
@@ -56,7 +57,7 @@ class MTUParameters:
     names: tuple | None = None
 
     @classmethod
-    def from_arrays(cls, names=None, **kw) -> "MTUParameters":
+    def from_arrays(cls, names=None, **kw) -> MTUParameters:
         """Validated parameters from arrays (or scalars broadcast to the number of MTUs).
 
         Parameters

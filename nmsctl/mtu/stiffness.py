@@ -177,7 +177,8 @@ def series_stiffness_scalar(k_muscle, k_tendon):
 
     Written as selects in reverse order of precedence, not early returns, so that loops over it
     compile to vector code. The division is computed before the selects (also where the total
-    is zero), hence numpy's error model: IEEE results instead of ZeroDivisionError."""
+    is zero), hence numpy's error model: IEEE results instead of ZeroDivisionError.
+    """
     total = k_muscle + k_tendon
     k = k_muscle * k_tendon / total
     k = math.inf if total == 0.0 else k

@@ -36,7 +36,8 @@ MAX_UNIFORM_RUNS = 8
 
 def _uniform_runs(x):
     """Runs of equally spaced knots in ``x[1:n-1]`` as (first knot, 1/spacing, first piece), or
-    None when there are more than :data:`MAX_UNIFORM_RUNS` of them or a 1/spacing overflows."""
+    None when there are more than :data:`MAX_UNIFORM_RUNS` of them or a 1/spacing overflows.
+    """
     n = x.size
     k = np.arange(1, n - 1)  # pieces 1 .. n-2 span [x[k], x[k+1])
     h = x[k + 1] - x[k]
@@ -228,7 +229,8 @@ _VT_HEADER = 5
 def _vector_grid(x, n_cells):
     """Start pieces of a grid of ``n_cells`` over ``[x[1], x[n-1]]``, or None when some cell
     (widened by a quarter cell below and above, far more than rounding moves ``u``) holds more
-    than two knots."""
+    than two knots.
+    """
     n = x.size
     span = x[n - 1] - x[1]
     per_unit = n_cells / span

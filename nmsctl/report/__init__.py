@@ -12,10 +12,24 @@ from pathlib import Path
 
 from nmsctl.check import check_name
 from nmsctl.errors import DataFileError, InputError, Issue
-from nmsctl.report.build import (CALIBRATION_CSV_FIELDS, CSV_FIELDS, calibration_rows, cohort_page, cohort_stats,
-                                 metric_rows, run_page, write_csv)
-from nmsctl.report.data import (RunData, calibration_mismatch, calibration_run, read_calibration, read_decomposition,
-                                read_run)
+from nmsctl.report.build import (
+    CALIBRATION_CSV_FIELDS,
+    CSV_FIELDS,
+    calibration_rows,
+    cohort_page,
+    cohort_stats,
+    metric_rows,
+    run_page,
+    write_csv,
+)
+from nmsctl.report.data import (
+    RunData,
+    calibration_mismatch,
+    calibration_run,
+    read_calibration,
+    read_decomposition,
+    read_run,
+)
 
 __all__ = ["make_report", "read_run", "metric_rows", "cohort_stats", "RunData"]
 
@@ -137,7 +151,8 @@ def make_report(results_dirs, out_dir, *, names=None, calibration=None, decompos
 
 def _read_runs(results_dirs, names, setups=None) -> list:
     """Every run read; the problems of all unreadable ones (a damaged results.h5 or metrics.json in
-    a cohort) raised together, so one pass names each of them."""
+    a cohort) raised together, so one pass names each of them.
+    """
     runs, issues = [], []
     for d, n, s in zip(results_dirs, names, setups or [None] * len(results_dirs), strict=True):
         try:
@@ -151,7 +166,8 @@ def _read_runs(results_dirs, names, setups=None) -> list:
 
 def _name_calibrations(cals) -> None:
     """``_name`` of each calibration: its directory's name, or its path when two share one; a
-    calibration.json named twice is an error."""
+    calibration.json named twice is an error.
+    """
     paths = [c["_path"] for c in cals]
     twice = sorted({p for p in paths if paths.count(p) > 1})
     if twice:
@@ -163,7 +179,8 @@ def _name_calibrations(cals) -> None:
 
 def _place_calibrations(runs, cals, warn) -> dict:
     """{run index: calibration} for the run pages: each calibration on the page of the run made
-    with its calibrated model; a single unmatched one on the first page, with the mismatch warning."""
+    with its calibrated model; a single unmatched one on the first page, with the mismatch warning.
+    """
     on_page = {}
     for c in cals:
         i, why = calibration_run(runs, c)
@@ -187,7 +204,8 @@ def _place_calibrations(runs, cals, warn) -> dict:
 def _warn_events_outside(runs, events, warn) -> None:
     """--events times are for every trial: a trial that holds fewer than two of them gets no
     cycles from them, which the page says; say it on the terminal too, with the counts (times
-    in milliseconds, or from another recording, are the usual cause)."""
+    in milliseconds, or from another recording, are the usual cause).
+    """
     import numpy as np
 
     ev = np.asarray(events, float)

@@ -66,7 +66,8 @@ def calibration_rows(cal: dict, name: str) -> list[dict]:
     means, else the validation trials' means; NaN without validation), the fit on the calibration
     trials (the last step fitting the DOF, mean over its trials), and per calibration the final
     objective, evaluations, seconds and the counts of parameters at a bound, not identifiable
-    (Jacobian, any step) and not determined across trials (jackknife over the folds)."""
+    (Jacobian, any step) and not determined across trials (jackknife over the folds).
+    """
     steps = cal.get("steps") or []
     val = cal.get("validation") or {}
     held, kind = {}, ""
@@ -110,7 +111,8 @@ def _mean(values) -> float:
 
 def calibrations_section(rows) -> tuple[str, str, str]:
     """The cohort page's calibrations: per calibration and DOF held out and fit, and per DOF the
-    mean ± sd of the held-out R² over the calibrations."""
+    mean ± sd of the held-out R² over the calibrations.
+    """
     tr = "".join(
         f'<tr><td class="l">{esc(r["calibration"])}</td><td class="l">{esc(dof_label(r["dof"]))}</td>'
         + num_cell(r["heldout_r2"], f'cal/{r["calibration"]}/{r["dof"]}/heldout_r2')
@@ -205,9 +207,8 @@ def trial_sections(run, tname, trial, *, events=None, window_s=6.0, calibration=
         rows.append(f'<tr><td class="l">{esc(dof_label(dof))}</td>' + "".join(
             num_cell(m.get(k), f"{key}/{k}", 0 if k == "n_frames" else (2 if k == "rmse" else 3))
             for k in METRIC_KEYS) + "</tr>")
-    table = ('<table class="metrics" data-run="%s" data-trial="%s"><tr><th class="l">DOF</th><th>R²</th>'
-             '<th>RMSE (N·m)</th><th>NRMSE</th><th>Pearson r</th><th>frames</th></tr>%s</table>'
-             % (esc(run.name), esc(tname), "".join(rows))) if rows else '<p class="note">no inverse dynamics: no scores</p>'
+    table = ('<table class="metrics" data-run="{}" data-trial="{}"><tr><th class="l">DOF</th><th>R²</th>'
+             '<th>RMSE (N·m)</th><th>NRMSE</th><th>Pearson r</th><th>frames</th></tr>{}</table>'.format(esc(run.name), esc(tname), "".join(rows))) if rows else '<p class="note">no inverse dynamics: no scores</p>'
     band = None
     if "joint_moments_lower" in trial and "joint_moments_upper" in trial:
         band = (trial["joint_moments_lower"], trial["joint_moments_upper"])
@@ -354,6 +355,7 @@ def excitations_html(ex: dict) -> str:
 
 
 def calibration_section(cal) -> tuple[str, str, str]:
+    """The calibration section of a page (objective history, parameters, identifiability, held-out scores): ``(id, title, html)``."""
     inner = f'<div class="warn">{esc(cal["_warning"])}</div>' if cal.get("_warning") else ""
     inner += f'<p class="note">from <code>{esc(cal.get("_path", ""))}</code>; optimiser {esc(str(cal.get("optimizer", "")))}, {fmt(cal.get("seconds"), 1)} s</p>'
     kappa = cal.get("force_velocity_scale", 1.0)
@@ -419,7 +421,8 @@ def calibration_section(cal) -> tuple[str, str, str]:
 
 def _bootstrap_units(boot: dict) -> str:
     """What the bootstrap resampled: per trial its gait cycles (count, how they were found, frames
-    inside and outside them), or the trials each replicate drew."""
+    inside and outside them), or the trials each replicate drew.
+    """
     if boot.get("over") == "cycles" and boot.get("cycles"):
         rows = "".join(
             f'<tr><td class="l">{esc(t)}</td><td>{len(c.get("boundaries_s", []))}</td><td class="l">{esc(str(c.get("how", "")))}</td>'
@@ -438,7 +441,8 @@ def _bootstrap_units(boot: dict) -> str:
 
 def plausibility_table(pl: dict) -> str:
     """The calibrated muscles' plausibility (``calibration.json``'s ``plausibility``): its warnings
-    and, per MTU, the fibre operating range, the peak passive force and the passive share."""
+    and, per MTU, the fibre operating range, the peak passive force and the passive share.
+    """
     if not pl.get("mtus"):
         return ""
     warns = "".join(f"<li>{esc(w)}</li>" for w in pl.get("warnings", []))
@@ -457,7 +461,8 @@ def plausibility_table(pl: dict) -> str:
 
 def validation_tables(val: dict) -> str:
     """Held-out R² and RMSE per trial and DOF (named validation trials, leave-one-trial-out), and the
-    coverage of the bootstrap band on held-out frames, from ``calibration.json``'s ``validation``."""
+    coverage of the bootstrap band on held-out frames, from ``calibration.json``'s ``validation``.
+    """
     out = ""
     titles = {"validation_trials": "held-out validation trials (the calibrated model)",
               "leave_one_trial_out": "leave-one-trial-out (each trial predicted by a calibration on the others)"}
@@ -505,6 +510,7 @@ def validation_tables(val: dict) -> str:
 
 
 def decomposition_section(dec, run=None) -> tuple[str, str, str]:
+    """The decomposition section (raster, rates, SIL, MUAP, CST against the model force): ``(id, title, html)``."""
     inner = f'<p class="note">from <code>{esc(dec["path"])}</code></p>'
     for gname, g in dec["grids"].items():
         nu = int(g["sil"].size) if "sil" in g else 0
@@ -561,7 +567,8 @@ def _unit_flags(g, nu) -> list[str]:
 
 def _driven_mtu(muscle, t_cst, cst, trial):
     """The MTU this grid's CST drives: same name, else the MTU whose excitation follows the CST
-    best (Pearson r > 0.8 over the trial), else None."""
+    best (Pearson r > 0.8 over the trial), else None.
+    """
     if muscle in trial["mtus"]:
         return trial["mtus"].index(muscle)
     exc = trial.get("excitation")
@@ -576,6 +583,7 @@ def _driven_mtu(muscle, t_cst, cst, trial):
 
 
 def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=None, progress=None) -> str:
+    """The self-contained HTML page of one run (its trials, and a calibration and decomposition when given)."""
     secs = []
     for tname, trial in run.trials.items():
         if progress:
@@ -594,6 +602,7 @@ def run_page(run, *, events=None, window_s=6.0, calibration=None, decomposition=
 
 
 def cohort_page(runs, rows, stats, links, calibration_rows=None) -> str:
+    """The cohort page: R² of every run, mean ± sd per DOF, cycle-mean moments, calibrations."""
     dofs = list(dict.fromkeys(r["dof"] for r in rows))
     tr = []
     for r in rows:

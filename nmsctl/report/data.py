@@ -1,5 +1,6 @@
 """Reading what a report shows: ``results.h5`` + ``metrics.json`` of a run, optionally
-``calibration.json`` of a calibration and ``decomposition.h5`` of a decomposition."""
+``calibration.json`` of a calibration and ``decomposition.h5`` of a decomposition.
+"""
 from __future__ import annotations
 
 import json
@@ -10,8 +11,8 @@ import h5py
 import numpy as np
 
 from nmsctl.check import check_json_shape
-from nmsctl.io.analysis_io import read_unit_set
 from nmsctl.errors import DataFileError
+from nmsctl.io.analysis_io import read_unit_set
 from nmsctl.setup.cycles_xml import cycle_starts_from_setup  # noqa: F401 (re-exported for the report)
 
 __all__ = ["RunData", "read_run", "read_calibration", "calibration_mismatch", "read_decomposition",
@@ -152,7 +153,8 @@ def _run_id(value) -> str | None:
 
 def _check_same_run(d: Path, h5p: Path, mp: Path, h5_run_id, json_run_id, marker) -> None:
     """results.h5 and metrics.json of one commit: the same run id, and (with a manifest) the
-    size and SHA-256 their commit wrote. Raises DataFileError naming the odd file."""
+    size and SHA-256 their commit wrote. Raises DataFileError naming the odd file.
+    """
     from nmsctl.io.commit import manifest_problems
 
     problems = manifest_problems(d, marker, only=["results.h5", "metrics.json"]) if marker else None
@@ -201,7 +203,8 @@ def _check_setup(mp: Path, provenance: dict, setup) -> list[str]:
 
 def _moment_issues(h5p: Path, trials: dict) -> tuple[list, list[str]]:
     """(issues, warnings) of the predicted joint moments: a DOF with no finite moment in any frame
-    is an issue (nothing to show: not what `nmsctl run` writes); some frames not finite a warning."""
+    is an issue (nothing to show: not what `nmsctl run` writes); some frames not finite a warning.
+    """
     from nmsctl.errors import Issue
 
     issues, warnings = [], []
@@ -243,7 +246,8 @@ METRICS_JSON = {
 def _trial_shape_issues(h5p: Path, tname: str, t: dict) -> list:
     """The datasets of one trial the report reads, against the shapes ``nmsctl run`` writes: a
     numeric, finite, increasing ``time`` of n >= 1 frames, per-DOF arrays (n, DOFs), per-MTU
-    arrays (n, MTUs), moment arms (n, MTUs, DOFs), the closed-loop role (MTUs,)."""
+    arrays (n, MTUs), moment arms (n, MTUs, DOFs), the closed-loop role (MTUs,).
+    """
     from nmsctl.errors import Issue
     from nmsctl.io.results import DOF_OUTPUTS, MTU_OUTPUTS
 
@@ -333,7 +337,8 @@ def _input_hashes(run: RunData) -> set[str]:
 
 def calibrated_model_file(cal: dict) -> Path | None:
     """The calibrated model of ``cal``: where calibration.json says it is, else beside
-    calibration.json; None when not found (or named so that the file system refuses the name)."""
+    calibration.json; None when not found (or named so that the file system refuses the name).
+    """
     named = cal.get("calibrated_model")
     if not named:
         return None
@@ -376,7 +381,8 @@ def calibration_mismatch(run: RunData, cal: dict) -> str | None:
 
 def calibration_run(runs, cal: dict) -> tuple[int | None, str]:
     """(index of the first run computed with the calibrated model of ``cal`` — its SHA-256 among
-    the run's input hashes — or None, and why not when None)."""
+    the run's input hashes — or None, and why not when None).
+    """
     named = cal.get("calibrated_model")
     if not named:
         return None, "it names no calibrated model (an older calibration.json), so it cannot be matched to a run"
@@ -434,7 +440,8 @@ def read_decomposition(path) -> dict:
 def _grid_issues(path: Path, gname: str, grid: dict) -> list:
     """What the report reads of one grid besides what :func:`~nmsctl.io.analysis_io.read_unit_set`
     checks (rate, length, integer discharges of one length): the SIL list with the discharge units
-    within it, the per-unit lists 1-D of one length per unit, templates (units x channels x samples)."""
+    within it, the per-unit lists 1-D of one length per unit, templates (units x channels x samples).
+    """
     from nmsctl.errors import Issue
 
     out = []

@@ -19,6 +19,7 @@ C_ID, C_MODEL, C_ACT, C_EXC, C_AUX = "black", "#c0392b", "#1f5fa8", "0.55", "#2e
 
 
 def pyplot():
+    """Matplotlib's pyplot with the non-interactive Agg backend (an error with the install hint if absent)."""
     try:
         import matplotlib
 
@@ -65,7 +66,8 @@ def moments_time(time, pred, rec, dofs, metrics, window, band=None, prediction_b
     """Predicted vs inverse-dynamics moments over ``window`` (t0, t1), one row per DOF.
 
     ``band`` = (lower, upper), arrays shaped like ``pred``: the calibration bootstrap band,
-    shaded around the prediction; ``prediction_band`` likewise, drawn as dashed edges."""
+    shaded around the prediction; ``prediction_band`` likewise, drawn as dashed edges.
+    """
     plt = pyplot()
     n = len(dofs)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n + 0.4), squeeze=False, sharex=True)
@@ -106,7 +108,8 @@ def moments_cycles(pct, pred_c, rec_c, dofs, n_cycles, source, band_c=None):
     """Mean ± sd over gait cycles of predicted and inverse-dynamics moments.
 
     ``band_c`` = (lower, upper) cycle stacks of the bootstrap band: their cycle means are drawn as
-    dashed lines."""
+    dashed lines.
+    """
     plt = pyplot()
     n = len(dofs)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
@@ -271,7 +274,7 @@ def cohort_cycles(pct, per_run, dofs):
         axes[j // ncols, j % ncols].set_visible(False)
     for k, dof in enumerate(dofs):
         ax = axes[k // ncols, k % ncols]
-        for label, rec_m, pred_m in per_run:
+        for _label, rec_m, pred_m in per_run:
             if rec_m is not None and dof in rec_m:
                 ax.plot(pct, rec_m[dof], color=C_ID, lw=0.9, alpha=0.7)
             if dof in pred_m:
@@ -309,6 +312,7 @@ def discharge_raster(grid, time_offset=0.0):
 
 
 def sil_histogram(sil):
+    """Histogram of the units' SIL, with the acceptance threshold."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(4, 2.6))
     ax.hist(sil, bins=np.linspace(0.5, 1.0, 26), color=C_ACT)
@@ -321,6 +325,7 @@ def sil_histogram(sil):
 
 
 def cst_vs_force(t_cst, cst, t_force, force, muscle):
+    """A muscle's cumulative spike train against the model's force of that muscle."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 2.6))
     ax.plot(t_cst, cst / (np.nanmax(cst) or 1.0), color=C_ACT, lw=1.0, label="CST (normalised)")

@@ -42,6 +42,7 @@ esc = html.escape
 
 
 def fmt(v, digits=3) -> str:
+    """A number for a table cell (``—`` for None, NaN and inf)."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
     if isinstance(v, (int,)) and not isinstance(v, bool):
@@ -56,6 +57,7 @@ def num_cell(v, key: str, digits=3) -> str:
 
 
 def figure(uri: str, fig_id: str, caption: str, *, extra_attrs: str = "", alt: str | None = None) -> str:
+    """An inline figure with its caption (``data-fig`` names it for the browser test)."""
     return (f'<figure data-fig="{esc(fig_id)}"{extra_attrs}><img src="{uri}" alt="{esc(alt or caption)}">'
             f"<figcaption>{esc(caption)}</figcaption></figure>")
 
@@ -84,6 +86,7 @@ def page(title: str, subtitle: str, sections: list[tuple[str, str, str]]) -> str
 
 
 def provenance_table(prov: dict) -> str:
+    """The provenance record as a two-column table."""
     rows = []
     for k, v in prov.items():
         if k.startswith("input:"):
@@ -94,4 +97,5 @@ def provenance_table(prov: dict) -> str:
 
 
 def json_block(obj) -> str:
+    """``obj`` as indented JSON in a pre block."""
     return f"<pre class=\"note\">{esc(json.dumps(obj, indent=1, default=str))}</pre>"

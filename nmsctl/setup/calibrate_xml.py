@@ -122,7 +122,8 @@ class CalibrationSetup:
 
 def _num(raw, what, path, el, issues, fallback):
     """A finite number (NaN and inf are problems, recorded with the element's line; ``fallback``
-    returned then, so that parsing can go on and report everything at once)."""
+    returned then, so that parsing can go on and report everything at once).
+    """
     v = parse_number(raw, what, path=path, line=el.sourceline, element=el.tag, issues=issues)
     return fallback if v is None else v
 
@@ -323,7 +324,8 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
     """A parameter calibrated in several steps: each step starts from the previous one's result,
     so a relative range multiplies the earlier ranges. Every value the steps can reach together
     must be admissible (else exit 2 at the later step's parameter); when ranges compound and stay
-    admissible, a warning says how far they reach."""
+    admissible, a warning says how far they reach.
+    """
     if model is None:
         return
     reach: dict = {}  # (attribute, mtu) -> (lowest, highest, steps that set it)
@@ -373,7 +375,8 @@ def _check_compounding(steps, model, activation, path, issues, warnings) -> None
 
 def _starts_outside(spec: ParameterSpec, model: Model, step_mtus, path: Path) -> str | None:
     """A warning when the model's values (for shared parameters: each group's mean, the step's mean)
-    lie outside an absolute range: the calibration starts from them clipped into it."""
+    lie outside an absolute range: the calibration starts from them clipped into it.
+    """
     if spec.mode != "absolute" or model is None or not step_mtus:
         return None
     attr = CALIBRATABLE[spec.name]
@@ -460,7 +463,8 @@ def _read_step(el, path, issues, model, activation, warnings=None) -> Step | Non
 def _check_fibre_length_shift(name, lo, hi, admissible, model, mtus, path, line, issues) -> None:
     """Every tendon slack length a ``<fibreLengths>`` range reaches (l_ts0 + x l0, x in [lo, hi]
     limited per MTU by :func:`nmsctl.specs.fibre_length_shift_range`) must be one the model reader
-    accepts; the first MTU that leaves it is named."""
+    accepts; the first MTU that leaves it is named.
+    """
     a_lo, a_hi, lo_open, hi_open = admissible
     base = model.parameter_array("tendon_slack_length", mtus)
     l0 = model.parameter_array("optimal_fibre_length", mtus)

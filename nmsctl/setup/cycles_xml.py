@@ -47,7 +47,8 @@ def cycle_starts_from_setup(setup_path) -> dict:
 
 def _c3d_cycle_starts(path: Path, trial, el, issues) -> list:
     """``<cycleStarts event="Foot Strike" context="Right" [file="trial.c3d"]/>``: the times of those
-    events in the C3D file (default: the trial's ``<excitations>`` file, when it is a C3D file)."""
+    events in the C3D file (default: the trial's ``<excitations>`` file, when it is a C3D file).
+    """
     if (el.text or "").strip():
         issues.append(_issue(path, el.sourceline, "give either times or event=\"...\", not both"))
         return []

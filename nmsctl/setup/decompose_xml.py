@@ -16,9 +16,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nmsctl.check import MAX_EMG_CHANNELS, check_name, input_file_problem, short_text, unique_names
+from nmsctl.check import MAX_EMG_CHANNELS, check_name, input_file_problem, parse_number, short_text, unique_names
 from nmsctl.errors import Issue, SetupError
-from nmsctl.check import parse_number
 from nmsctl.setup.xml import children, once, parse_xml, resolve, suggestion, text, validate
 from nmsctl.specs import DECOMPOSER_DEFAULTS
 

@@ -292,7 +292,10 @@ def _read_spline_group(g, path, issues, mtu_names):
         if not hi > lo or n < 2:
             issues.append(Issue(path, gr.sourceline, "grid", f"needs min < max and nodes >= 2 (got min={gr.get('min')}, max={gr.get('max')}, nodes={n})"))
             return None
-        names.append(gr.get("dof")); lower.append(lo); upper.append(hi); nodes.append(n)
+        names.append(gr.get("dof"))
+        lower.append(lo)
+        upper.append(hi)
+        nodes.append(n)
     shape = tuple(n + 2 for n in nodes)
     size = int(np.prod(shape))
     coefs, mtus, rms, max_l, max_r = [], [], [], [], []
@@ -314,8 +317,11 @@ def _read_spline_group(g, path, issues, mtu_names):
                                 f"{c.size} coefficients, but the grid {'x'.join(map(str, nodes))} nodes needs "
                                 f"{'x'.join(map(str, shape))} = {size}"))
             continue
-        mtus.append(name); coefs.append(c.reshape(shape)); rms.append(float(m.get("rmsError", "nan")))
-        max_l.append(float(m.get("maxError", "nan"))); max_r.append(float(m.get("maxMomentArmError", "nan")))
+        mtus.append(name)
+        coefs.append(c.reshape(shape))
+        rms.append(float(m.get("rmsError", "nan")))
+        max_l.append(float(m.get("maxError", "nan")))
+        max_r.append(float(m.get("maxMomentArmError", "nan")))
     if not mtus:
         return None
     return SplineGroup(dofs=tuple(names), lower=np.array(lower), upper=np.array(upper),
@@ -430,7 +436,8 @@ def _read_ceinms(tree, path: Path) -> Model:
 
 def _ceinms_provenance(root) -> dict:
     """The provenance nmsctl wrote into a CEINMS subject (``<!-- key: value -->`` comments after
-    ``<!-- written by nmsctl ... -->``, :func:`model_to_ceinms_xml`); empty for other subjects."""
+    ``<!-- written by nmsctl ... -->``, :func:`model_to_ceinms_xml`); empty for other subjects.
+    """
     prov: dict = {}
     ours = False
     for node in root:

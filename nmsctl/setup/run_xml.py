@@ -8,12 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from nmsctl.check import check_name, input_file_problem, path_length_problem, unique_names
+from nmsctl.check import check_name, check_range, input_file_problem, parse_number, path_length_problem, unique_names
 from nmsctl.errors import InputError, Issue, SetupError
 from nmsctl.model import ExcitationSpec, MomentsSpec, RunSetup, Trial
 from nmsctl.setup.mode_xml import read_mode_element
 from nmsctl.setup.model_xml import read_model
-from nmsctl.check import check_range, parse_number
 from nmsctl.setup.xml import children, missing_files, once, parse_xml, resolve, suggestion, text, validate
 from nmsctl.specs import SHAPE_FACTOR_RANGES  # noqa: F401 (re-exported)
 
@@ -317,7 +316,8 @@ def _file(el, attr, path, issues, what):
 
 def _number(el, attr, default, path, issues, low=None, high=None, *, low_open=True, unit=""):
     """A finite number from attribute ``attr`` of ``el`` (``default`` when absent), in [low, high]
-    (low end open unless told); None after a recorded problem."""
+    (low end open unless told); None after a recorded problem.
+    """
     raw = el.get(attr)
     if raw is None:
         return default
@@ -339,7 +339,8 @@ MAX_FILTER_ORDER = 8
 
 def _check_dof_columns(el, path, issues, model) -> None:
     """``<dof name=... column=.../>`` children of ``el`` must name model DOFs, each once (a typo
-    used to be ignored, and the column looked for under the DOF's own name instead)."""
+    used to be ignored, and the column looked for under the DOF's own name instead).
+    """
     seen = {}
     for d in children(el, "dof"):
         name = d.get("name")

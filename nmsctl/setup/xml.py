@@ -7,10 +7,9 @@ the line, the element, and, for a misspelling, the closest valid name.
 from __future__ import annotations
 
 import math
-
 import os
 import re
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from lxml import etree
@@ -49,7 +48,7 @@ def _allowed_children(doc) -> dict[str, set]:
     return allowed
 
 
-@lru_cache(maxsize=None)
+@cache
 def _schema(name: str):
     path = Path(__file__).parent / "schemas" / name
     # parsed from its file so that <xs:include> of the shared types resolves beside it
@@ -124,7 +123,8 @@ FORMAT_VERSION = 1
 def check_format_version(root, path: Path) -> list[Issue]:
     """The root's ``version`` attribute: absent or :data:`FORMAT_VERSION`; a later version is a
     file for a newer nmsctl (its elements may mean something this one does not know), anything
-    else a typo."""
+    else a typo.
+    """
     v = root.get("version")
     try:
         number = float(v) if v is not None else FORMAT_VERSION
@@ -142,7 +142,8 @@ def check_format_version(root, path: Path) -> list[Issue]:
 
 def validate(tree: etree._ElementTree, schema_name: str, path: Path) -> list[Issue]:
     """Validate ``tree`` against a packaged schema; return every problem as an :class:`Issue`
-    (the root's format version too, :func:`check_format_version`)."""
+    (the root's format version too, :func:`check_format_version`).
+    """
     schema, attributes, allowed = _schema(schema_name)
     version = check_format_version(tree.getroot(), path)
     if schema.validate(tree):

@@ -9,8 +9,8 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-
 from badinput import error_text, invoke
+
 from nmsctl.analysis.tracking import grid_templates, muap_similarity
 
 

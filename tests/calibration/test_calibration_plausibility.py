@@ -49,7 +49,7 @@ def test_mtu_figures_equal_an_independent_computation(tmp_path, rng):
     names = model.mtu_names
     n = 400
     outs = []
-    for k in range(2):  # two "trials"
+    for _ in range(2):  # two "trials"
         lm = np.column_stack([np.linspace(0.55, 1.15, n), 1.0 + 0.45 * rng.random(n)])
         outs.append({"norm_fibre_length": lm, "activation": rng.random((n, 2)),
                      "active_force": 300 * rng.random((n, 2)), "tendon_strain": 0.03 * rng.random((n, 2))})

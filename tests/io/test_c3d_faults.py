@@ -14,7 +14,6 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from c3d_files import write_c3d
 
 _CHILD = textwrap.dedent("""

@@ -349,7 +349,7 @@ def test_to_radians(table):
 def test_sampling_rate_needs_two_rows():
     one = Table(time=[0.0], data=[[1.0]], labels=["a"])
     with pytest.raises(DataFileError, match="at least two rows"):
-        one.sampling_rate
+        _ = one.sampling_rate
 
 
 def test_table_rejects_mismatched_shapes():

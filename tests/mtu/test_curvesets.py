@@ -247,9 +247,9 @@ def test_static_equilibrium_matches_opensim_reference(cls, name):
 def test_thelen_multipliers_match_opensim_reference():
     muscles, piv, params, pp = _reference("Thelen2003Muscle")
     cs = CurveSet.named("thelen2003")
-    l = piv("norm_fiber_length")
-    np.testing.assert_allclose(cs.active_force_length(l), piv("active_force_length_multiplier"), atol=1e-8)
-    np.testing.assert_allclose(cs.passive_force_length(l), piv("passive_force_multiplier"), atol=1e-8)
+    lf = piv("norm_fiber_length")
+    np.testing.assert_allclose(cs.active_force_length(lf), piv("active_force_length_multiplier"), atol=1e-8)
+    np.testing.assert_allclose(cs.passive_force_length(lf), piv("passive_force_multiplier"), atol=1e-8)
     np.testing.assert_allclose(cs.tendon_force_strain(piv("tendon_strain")) * pp["max_isometric_force"].to_numpy(),
                                piv("tendon_force"), rtol=1e-7, atol=1e-6)
 
@@ -317,10 +317,10 @@ def test_degroote_curve_functions_match_opensim():
 
     mus = osim.DeGrooteFregly2016Muscle()
     cs = CurveSet.named("deGrooteFregly2016")
-    for l in np.linspace(0.25, 1.75, 31):
-        assert cs.active_force_length(l) == pytest.approx(mus.calcActiveForceLengthMultiplier(l), abs=1e-8)
-        assert cs.passive_force_length(l) == pytest.approx(mus.calcPassiveForceMultiplier(l), abs=1e-8)
-        assert cs.passive_force_length.derivative(l) == pytest.approx(mus.calcPassiveForceMultiplierDerivative(l), rel=1e-6)
+    for lf in np.linspace(0.25, 1.75, 31):
+        assert cs.active_force_length(lf) == pytest.approx(mus.calcActiveForceLengthMultiplier(lf), abs=1e-8)
+        assert cs.passive_force_length(lf) == pytest.approx(mus.calcPassiveForceMultiplier(lf), abs=1e-8)
+        assert cs.passive_force_length.derivative(lf) == pytest.approx(mus.calcPassiveForceMultiplierDerivative(lf), rel=1e-6)
     for v in np.linspace(-1, 1, 21):
         assert cs.force_velocity(v) == pytest.approx(osim.DeGrooteFregly2016Muscle.calcForceVelocityMultiplier(v), abs=1e-8)
     for lt in np.linspace(0.99, 1.06, 15):

@@ -447,8 +447,8 @@ def test_vector_and_scalar_kernels_same_bits_short_and_unequal(monkeypatch, rng)
         lmt = np.resize([0.4, 0.33, 0.45, 0.25], m) * rng.uniform(0.6, 1.6, (n, m))
         lmt[:, 5] *= 4.0  # far beyond the bracket
         for cs in sets:
-            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_passes=3))
-            runs.append(lambda t=t, a=act, l=lmt, cs=cs: solve_elastic(t, a, l, params, cs, max_iter=1))
+            runs.append(lambda t=t, a=act, lm=lmt, cs=cs: solve_elastic(t, a, lm, params, cs, max_passes=3))
+            runs.append(lambda t=t, a=act, lm=lmt, cs=cs: solve_elastic(t, a, lm, params, cs, max_iter=1))
     before = numba.get_num_threads()
 
     def run_all():
@@ -785,7 +785,8 @@ def test_elastic_state_stiffnesses(rng):
                                rtol=1e-12)
     # K_t is the slope of the tendon force against the tendon length
     d = 1e-7
-    ft = lambda eps: fiso * cs.tendon_force_strain(eps)
+    def ft(eps):
+        return fiso * cs.tendon_force_strain(eps)
     fd = (ft(s.tendon_strain + d / lts) - ft(s.tendon_strain - d / lts)) / (2 * d)
     np.testing.assert_allclose(s.tendon_stiffness, fd, rtol=1e-5)
 

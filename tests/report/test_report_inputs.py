@@ -46,10 +46,10 @@ BIG = "1" + "0" * 400  # a JSON integer no float holds
     (b"[" * 100000 + b"]" * 100000, ["nested too deeply"]),
     (b'{"steps": ' + b"[" * 5000 + b"]" * 5000 + b"}", ["nested too deeply"]),
     (b'{"steps": [{"name": "s\\ud800", "parameters": [{"parameter": "c1"}]}]}', ["not a character"]),
-    (('{"steps": [{"history": [{"evaluations": %s, "objective": 1}]}]}' % BIG).encode(),
+    ((f'{{"steps": [{{"history": [{{"evaluations": {BIG}, "objective": 1}}]}}]}}').encode(),
      ["<steps[0].history[0].evaluations>: is the number 1000", "too large"]),
     (('{"validation": {"parameter_stability": {"unstable": ["a"], "parameters": [{"parameter": "a", "stable": false, '
-      '"jackknife_std_error": %s}]}}}' % BIG).encode(), ["jackknife_std_error>", "too large"]),
+      f'"jackknife_std_error": {BIG}}}]}}}}}}').encode(), ["jackknife_std_error>", "too large"]),
     (('{"seconds": 1%s}' % ("0" * 5000)).encode(), ["not readable JSON", "digits"]),
     (b'{"bootstrap": {"over": "cycles", "cycles": {"t1": {"frames_in_cycles": "<b>x</b>"}}}}',
      ["<bootstrap.cycles.t1.frames_in_cycles>: is the text '<b>x</b>', expected an integer"]),

@@ -298,7 +298,7 @@ def test_batch_says_a_setup_is_given_twice_and_a_pattern_matched_nothing(tmp_pat
 
 
 def test_batch_reruns_results_made_by_other_code_of_the_same_version(tmp_path):
-    """The version stays 0.1.0 between development commits: results whose sources hash differs (or
+    """The version stays the same between development commits: results whose sources hash differs (or
     that have none, from before the hash was recorded) are made again; the same code skips them."""
     from nmsctl.provenance import sources_sha256
 

@@ -248,12 +248,46 @@ class Decomposer:
     extension_factor_, n_components_, powerline_, n_candidates_, fs_, n_samples_, timings_
     """
 
-    def __init__(self, **params):
-        unknown = sorted(set(params) - set(DEFAULTS))
-        if unknown:
-            raise TypeError(f"unknown Decomposer parameter(s): {', '.join(unknown)}")
-        for k, v in DEFAULTS.items():
-            setattr(self, k, params.get(k, v))
+    def __init__(
+        self,
+        *,
+        band_low: float = DEFAULTS["band_low"],
+        band_high: float = DEFAULTS["band_high"],
+        powerline: str | float = DEFAULTS["powerline"],
+        bad_channels: str = DEFAULTS["bad_channels"],
+        extension_factor: int | None = DEFAULTS["extension_factor"],
+        extension_target: int = DEFAULTS["extension_target"],
+        whitening_threshold: str | float = DEFAULTS["whitening_threshold"],
+        contrast: str = DEFAULTS["contrast"],
+        max_sources: int = DEFAULTS["max_sources"],
+        batch_size: int = DEFAULTS["batch_size"],
+        max_iter: int = DEFAULTS["max_iter"],
+        tol: float = DEFAULTS["tol"],
+        fixed_point_stride: int = DEFAULTS["fixed_point_stride"],
+        refine_iter: int = DEFAULTS["refine_iter"],
+        min_distance_s: float = DEFAULTS["min_distance_s"],
+        sil_threshold: float = DEFAULTS["sil_threshold"],
+        sil_threshold_regular: float = DEFAULTS["sil_threshold_regular"],
+        max_cov_regular: float = DEFAULTS["max_cov_regular"],
+        search_sil_threshold: float = DEFAULTS["search_sil_threshold"],
+        min_discharges: int = DEFAULTS["min_discharges"],
+        duplicate_roa: float = DEFAULTS["duplicate_roa"],
+        duplicate_tolerance_s: float = DEFAULTS["duplicate_tolerance_s"],
+        duplicate_max_lag_s: float = DEFAULTS["duplicate_max_lag_s"],
+        deflation: str = DEFAULTS["deflation"],
+        deflation_lags: int | None = DEFAULTS["deflation_lags"],
+        patience: int = DEFAULTS["patience"],
+        final_iter: int = DEFAULTS["final_iter"],
+        final_peel: bool = DEFAULTS["final_peel"],
+        template_window_s: float = DEFAULTS["template_window_s"],
+        dtype: str = DEFAULTS["dtype"],
+        n_threads: str | int | None = DEFAULTS["n_threads"],
+    ):
+        # Explicit keywords (introspectable, as scikit-learn's estimators); the values live in
+        # nmsctl.specs.DECOMPOSER_DEFAULTS, shared with the decomposition setup reader.
+        params = locals()
+        for name in DEFAULTS:
+            setattr(self, name, params[name])
 
     def get_params(self) -> dict:
         """The parameters as a dict (scikit-learn convention)."""

@@ -1,13 +1,14 @@
 """Numerics of the decomposition: each pure function against a direct computation, and the estimator."""
 from __future__ import annotations
 
+import inspect
 import itertools
 import logging
 
 import numpy as np
 import pytest
 
-from nmsctl.decomposition import Decomposer, match_units, rate_of_agreement
+from nmsctl.decomposition import DEFAULTS, Decomposer, match_units, rate_of_agreement
 from nmsctl.decomposition.agreement import count_matches, tolerance_samples
 from nmsctl.decomposition.duplicates import remove_duplicates
 from nmsctl.decomposition.ica import fixed_point, orthonormal_extend
@@ -277,13 +278,24 @@ def test_decomposer_is_deterministic(small_sim, small_fit):
         assert a.sil == b.sil
 
 
+def test_signature_is_explicit_and_keyword_only():
+    """Every parameter is a keyword-only argument whose default is the documented one."""
+    signature = inspect.signature(Decomposer)
+    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in signature.parameters.values())
+    assert {name: p.default for name, p in signature.parameters.items()} == DEFAULTS
+
+
 def test_params_api():
     d = Decomposer(sil_threshold=0.85, contrast="logcosh")
     assert d.get_params()["sil_threshold"] == 0.85
     assert "sil_threshold=0.85" in repr(d)
     assert d.set_params(batch_size=4).batch_size == 4
-    with pytest.raises(TypeError, match="unknown Decomposer parameter"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'silThreshold'"):
         Decomposer(silThreshold=0.8)
+    with pytest.raises(TypeError, match="positional"):
+        Decomposer(20.0)
+    with pytest.raises(TypeError, match="unknown Decomposer parameter"):
+        d.set_params(silThreshold=0.8)
     with pytest.raises(RuntimeError):
         Decomposer().transform(np.zeros((10, 2)))
 

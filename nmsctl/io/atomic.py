@@ -14,7 +14,7 @@ from pathlib import Path
 
 from nmsctl import interrupts
 
-__all__ = ["atomic_write", "atomic_path"]
+__all__ = ["atomic_write", "atomic_path", "fsync_dir"]
 
 _MAX_NAME_TRIES = 100
 
@@ -39,7 +39,7 @@ def _open_temp(path: Path, binary: bool, newline, encoding):
     raise FileExistsError(f"could not create a unique temporary file next to {path}")
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
     """Flush the directory entry of a rename to disk where the platform allows it."""
     try:
         fd = os.open(folder, os.O_RDONLY)
@@ -108,7 +108,7 @@ def atomic_write(path, mode: str = "w", newline: str | None = None, encoding: st
     except BaseException:
         _remove_quietly(tmp)
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 @contextmanager
@@ -154,7 +154,7 @@ def atomic_path(path):
     except BaseException:
         _remove_quietly(tmp)
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 @contextmanager

@@ -36,6 +36,7 @@ from pathlib import Path
 from nmsctl import interrupts
 from nmsctl.check import path_length_problem, short_text
 from nmsctl.errors import InputError, Issue, NmsctlError
+from nmsctl.io.atomic import fsync_dir
 
 __all__ = ["MARKER", "OutputError", "results_transaction", "files_transaction", "check_not_inputs", "describe_os_error",
            "interrupted_commit", "read_marker", "manifest_problems"]
@@ -173,19 +174,6 @@ def _recover(results_dir: Path) -> None:
         shutil.rmtree(leftover, ignore_errors=True)
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
 def _fsync_tree(root: Path) -> dict:
     """Flush every file below ``root`` to disk; return its manifest (see :func:`manifest_problems`)."""
     import hashlib
@@ -204,7 +192,7 @@ def _fsync_tree(root: Path) -> dict:
             finally:
                 os.close(fd)
             files[Path(path).relative_to(root).as_posix()] = {"size": size, "sha256": h.hexdigest()}
-        _fsync_dir(Path(dirpath))
+        fsync_dir(Path(dirpath))
     return files
 
 
@@ -444,7 +432,7 @@ def _transaction(rd: Path, command: str, where: str, hold):
                 fh.write("\n")
                 fh.flush()
                 os.fsync(fh.fileno())
-            _fsync_dir(stage)
+            fsync_dir(stage)
         except OSError as e:
             reason = describe_os_error(e)
             if reason is None:
@@ -492,7 +480,7 @@ def files_transaction(target):
             for name in names:
                 os.replace(stage / name, target.parent / name)
             interrupts.mark_committed(target)
-            _fsync_dir(target.parent)
+            fsync_dir(target.parent)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
@@ -515,7 +503,7 @@ def _swap(stage: Path, rd: Path) -> None:
                 os.replace(old, rd)
             raise
         interrupts.mark_committed(rd)
-        _fsync_dir(rd.parent)
+        fsync_dir(rd.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 

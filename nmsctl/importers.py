@@ -376,12 +376,7 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
     if defaults_used:
         warnings.append("missing in the .osim file, OpenSim class defaults used: " + ", ".join(defaults_used))
     limits = _parse_ranges(ranges, osim, varied)
-    for d, (lo, hi) in limits.items():
-        if (hi - lo) / node_spacing + 1 > MAX_SPLINE_NODES:
-            raise NmsctlError(f"node spacing {math.degrees(node_spacing):g} degrees gives "
-                              f"{int((hi - lo) / node_spacing) + 1} B-spline nodes over the range of '{d}' "
-                              f"({math.degrees(lo):g}..{math.degrees(hi):g} degrees); at most {MAX_SPLINE_NODES}: "
-                              "give a larger --node-spacing")
+    _check_node_count(limits, node_spacing)
     seconds = {"read": time.perf_counter() - t_start}
     fits: dict[str, MuscleFit] = {m: MuscleFit(name=m, dofs=tuple(spans[m]), held_at_default=held[m]) for m in chosen}
     groups: list[SplineGroup] = []
@@ -394,89 +389,23 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
             osim_mod = require_opensim("sampling MTU lengths for the B-splines (or import with --no-kinematics)")
             opensim_version = getattr(osim_mod, "__version__", "")
             paths = OpenSimPaths(osim_path, chosen, varied)
-        col = {d: paths.coordinate_names.index(d) for d in varied}
-        base = np.array([osim.coordinates[c].default_value for c in paths.coordinate_names])
-        mus_index = {m: i for i, m in enumerate(chosen)}
-        rng = np.random.default_rng(seed)
-        # 1. check the geometric spans against sampled moment arms at a few poses
-        probe = _random_poses(rng, base, col, varied, limits, 24)
-        arm = _fd_arms(paths, probe, [col[d] for d in varied], limits, varied)
-        for m in chosen:
-            keep = []
-            for d in spans[m]:
-                if np.max(np.abs(arm[:, mus_index[m], varied.index(d)])) > SPAN_THRESHOLD:
-                    keep.append(d)
-                else:
-                    fits[m].dropped.append(d)
-            if not [d for d in keep if d in dofs]:
-                keep = [d for d in spans[m] if d in dofs][:1] + keep  # the MTU must span a DOF
-            spans[m] = keep
-            fits[m].dofs = tuple(keep)
-            if fits[m].dropped:
-                warnings.append(f"{m}: path crosses {', '.join(fits[m].dropped)} but its moment arm there is "
-                                f"below {SPAN_THRESHOLD * 1e3:g} mm; not a spanned DOF")
+        sampling = _PoseSampling(paths=paths, limits=limits, rng=np.random.default_rng(seed),
+                                 col={d: paths.coordinate_names.index(d) for d in varied},
+                                 base=np.array([osim.coordinates[c].default_value for c in paths.coordinate_names]),
+                                 mus_index={m: i for i, m in enumerate(chosen)})
+        _check_spans(sampling, chosen, dofs, varied, spans, fits, warnings)
         seconds["span_check"] = time.perf_counter() - t0
-        # 2. fit one spline group per DOF combination
         t0 = time.perf_counter()
-        combos = list(dict.fromkeys(tuple(spans[m]) for m in chosen))
-        for combo in combos:
+        for combo in dict.fromkeys(tuple(spans[m]) for m in chosen):
             members = [m for m in chosen if tuple(spans[m]) == combo]
-            lo = np.array([limits[d][0] for d in combo])
-            hi = np.array([limits[d][1] for d in combo])
-            nodes = np.array([_n_nodes(limits[d][0], limits[d][1], node_spacing) for d in combo])
-            grid = SplineGrid(names=combo, lower=lo, upper=hi, n_nodes=nodes)
-            axes = tuple(np.linspace(lo[j], hi[j], (nodes[j] - 1) * samples_per_interval + 1) for j in range(len(combo)))
-            mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(combo))
-            poses = np.tile(base, (mesh.shape[0], 1))
-            for j, d in enumerate(combo):
-                poses[:, col[d]] = mesh[:, j]
-            L = paths.lengths(poses)[:, [mus_index[m] for m in members]]
-            data = L.T.reshape((len(members),) + tuple(a.size for a in axes))
-            h = (hi - lo) / (nodes - 1)
-            coef = np.empty((len(members),) + grid.shape)
-            for i, m in enumerate(members):
-                coef[i] = _fit_around_switches(grid, data[i], axes, osim.muscles[m].switches, combo, h)
-            fit_l, _, _ = evaluate_bspline(grid, coef, mesh, derivatives=0)
-            rms = np.sqrt(np.mean((fit_l - L) ** 2, axis=0))
-            max_l = np.full(len(members), np.nan)
-            max_r = np.full(len(members), np.nan)
-            if validation_poses:
-                vposes = _random_poses(rng, base, [col[d] for d in combo], combo, limits, validation_poses, margin=FD_STEP)
-                q = vposes[:, [col[d] for d in combo]]
-                ref_l = paths.lengths(vposes)[:, [mus_index[m] for m in members]]
-                ref_r = _fd_arms(paths, vposes, [col[d] for d in combo], limits, combo)[:, [mus_index[m] for m in members]]
-                spl_l, spl_r, _ = evaluate_bspline(grid, coef, q, derivatives=1)
-                err_l = np.abs(spl_l - ref_l)
-                err_r = np.max(np.abs(spl_r - ref_r), axis=2)
-                for i, m in enumerate(members):
-                    near = _near_switches(osim.muscles[m].switches, combo, q, h)
-                    far = ~near
-                    max_l[i] = err_l[far, i].max() if far.any() else math.nan
-                    max_r[i] = err_r[far, i].max() if far.any() else math.nan
-                    fits[m].switch_length_error = float(err_l[near, i].max()) if near.any() else math.nan
-                    fits[m].switch_moment_arm_error = float(err_r[near, i].max()) if near.any() else math.nan
-                    fits[m].switches = [(c, v) for c, v in osim.muscles[m].switches
-                                        if c in combo and limits[c][0] < v < limits[c][1]]
-                    fits[m].max_moment_arm = {d: float(np.max(np.abs(ref_r[:, i, j]))) for j, d in enumerate(combo)}
-            for i, m in enumerate(members):
-                fits[m].rms_error = float(rms[i])
-                fits[m].max_length_error = float(max_l[i])
-                fits[m].max_moment_arm_error = float(max_r[i])
-            groups.append(SplineGroup(dofs=combo, lower=lo, upper=hi, n_nodes=nodes, mtus=members,
-                                      coefficients=coef, fit_rms_error=rms, fit_max_error=max_l,
-                                      fit_max_moment_arm_error=max_r))
+            groups.append(_fit_group(sampling, osim, combo, members, fits, node_spacing=node_spacing,
+                                     samples_per_interval=samples_per_interval, validation_poses=validation_poses))
         seconds["fit"] = time.perf_counter() - t0
     else:
         warnings.append("no B-spline kinematics (--no-kinematics): run this model with <mtuLengths> and "
                         "<momentArms> files (e.g. OpenSim MuscleAnalysis outputs)")
     mtus = [_mtu(osim, m, cs_name, act) for m in chosen]
-    dof_list = []
-    for d in dofs:
-        members = [m for m in chosen if d in spans[m]]
-        if not members:
-            raise NmsctlError(f"{osim_path}: none of the imported muscles spans '{d}' (sampled moment arms "
-                              f"< {SPAN_THRESHOLD * 1e3:g} mm); drop it from the DOFs")
-        dof_list.append(DOF(name=d, mtus=members))
+    dof_list = _dofs_of(osim_path, dofs, chosen, spans)
     held_any = sorted({c for m in chosen for c in held[m]})
     if held_any:
         warnings.append(f"coordinates spanned but not modelled, held at their default values: {', '.join(held_any)}")
@@ -486,16 +415,161 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
         sampled = _sampled_millard_curves(osim_path, chosen, paths, warnings)
         seconds["curves"] = time.perf_counter() - t0
         opensim_version = opensim_version or sampled[2]
+    description = _description(osim, osim_path, groups, dofs, extras, n_mtus=len(mtus), main_class=main_class,
+                               cs_name=cs_name, act=act)
+    prov = _provenance(osim_path, dofs, extras, chosen, curve_set=curve_set, cs_name=cs_name, main_class=main_class,
+                       node_spacing=node_spacing, samples_per_interval=samples_per_interval,
+                       validation_poses=validation_poses, seed=seed, opensim_version=opensim_version,
+                       sampled=sampled, warnings=warnings)
+    # sampled curves: every curve given as points over CEINMS' (unused) base set
+    model = Model(name=name or osim.name, mtus=mtus, dofs=dof_list,
+                  curves={} if sampled is None else sampled[0],
+                  curve_set="ceinms" if sampled is not None else cs_name,
+                  activation="exponential", spline_groups=groups, source_format="osim",
+                  description=description, provenance=prov, curve_parameters=cs_params)
+    seconds["total"] = time.perf_counter() - t_start
+    return ImportResult(model=model, fits=[fits[m] for m in chosen], warnings=warnings, seconds=seconds,
+                        inputs=[osim_path])
+
+
+def _check_node_count(limits: dict, node_spacing: float) -> None:
+    """Refuse a node spacing that would give more than ``MAX_SPLINE_NODES`` nodes along a DOF."""
+    for d, (lo, hi) in limits.items():
+        if (hi - lo) / node_spacing + 1 > MAX_SPLINE_NODES:
+            raise NmsctlError(f"node spacing {math.degrees(node_spacing):g} degrees gives "
+                              f"{int((hi - lo) / node_spacing) + 1} B-spline nodes over the range of '{d}' "
+                              f"({math.degrees(lo):g}..{math.degrees(hi):g} degrees); at most {MAX_SPLINE_NODES}: "
+                              "give a larger --node-spacing")
+
+
+@dataclass
+class _PoseSampling:
+    """Where MTU lengths come from and how poses are drawn, shared by the span check and the fits.
+
+    One random generator serves the span check and then every group's validation poses, in that
+    order, so an import is reproducible from its seed.
+    """
+
+    paths: object  # has coordinate_names and lengths(poses)
+    limits: dict  # DOF -> (low, high)
+    rng: np.random.Generator
+    col: dict  # varied coordinate -> column in the poses given to ``paths``
+    base: np.ndarray  # default value of every coordinate of ``paths``
+    mus_index: dict  # muscle -> column of ``paths.lengths``
+
+
+def _check_spans(sampling: _PoseSampling, chosen, dofs, varied, spans, fits, warnings) -> None:
+    """Drop from ``spans`` (in place) the coordinates a path crosses with a negligible moment arm.
+
+    The geometric spans are checked against moment arms sampled at 24 random poses; a muscle keeps at
+    least one DOF of the model.
+    """
+    s = sampling
+    probe = _random_poses(s.rng, s.base, s.col, varied, s.limits, 24)
+    arm = _fd_arms(s.paths, probe, [s.col[d] for d in varied], s.limits, varied)
+    for m in chosen:
+        keep = []
+        for d in spans[m]:
+            if np.max(np.abs(arm[:, s.mus_index[m], varied.index(d)])) > SPAN_THRESHOLD:
+                keep.append(d)
+            else:
+                fits[m].dropped.append(d)
+        if not [d for d in keep if d in dofs]:
+            keep = [d for d in spans[m] if d in dofs][:1] + keep  # the MTU must span a DOF
+        spans[m] = keep
+        fits[m].dofs = tuple(keep)
+        if fits[m].dropped:
+            warnings.append(f"{m}: path crosses {', '.join(fits[m].dropped)} but its moment arm there is "
+                            f"below {SPAN_THRESHOLD * 1e3:g} mm; not a spanned DOF")
+
+
+def _fit_group(sampling: _PoseSampling, osim: OsimModel, combo: tuple, members: list, fits: dict, *,
+               node_spacing: float, samples_per_interval: int, validation_poses: int) -> SplineGroup:
+    """Fit the B-splines of the muscles spanning the DOF combination ``combo``; fill their ``fits``.
+
+    Least squares on a regular grid of sampled lengths, then (``validation_poses`` > 0) lengths and
+    moment arms compared with the source at random poses, away from and near the path switches.
+    """
+    s = sampling
+    limits = s.limits
+    lo = np.array([limits[d][0] for d in combo])
+    hi = np.array([limits[d][1] for d in combo])
+    nodes = np.array([_n_nodes(limits[d][0], limits[d][1], node_spacing) for d in combo])
+    grid = SplineGrid(names=combo, lower=lo, upper=hi, n_nodes=nodes)
+    axes = tuple(np.linspace(lo[j], hi[j], (nodes[j] - 1) * samples_per_interval + 1) for j in range(len(combo)))
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(combo))
+    poses = np.tile(s.base, (mesh.shape[0], 1))
+    for j, d in enumerate(combo):
+        poses[:, s.col[d]] = mesh[:, j]
+    columns = [s.mus_index[m] for m in members]
+    L = s.paths.lengths(poses)[:, columns]
+    data = L.T.reshape((len(members),) + tuple(a.size for a in axes))
+    h = (hi - lo) / (nodes - 1)
+    coef = np.empty((len(members),) + grid.shape)
+    for i, m in enumerate(members):
+        coef[i] = _fit_around_switches(grid, data[i], axes, osim.muscles[m].switches, combo, h)
+    fit_l, _, _ = evaluate_bspline(grid, coef, mesh, derivatives=0)
+    rms = np.sqrt(np.mean((fit_l - L) ** 2, axis=0))
+    max_l = np.full(len(members), np.nan)
+    max_r = np.full(len(members), np.nan)
+    if validation_poses:
+        combo_cols = [s.col[d] for d in combo]
+        vposes = _random_poses(s.rng, s.base, combo_cols, combo, limits, validation_poses, margin=FD_STEP)
+        q = vposes[:, combo_cols]
+        ref_l = s.paths.lengths(vposes)[:, columns]
+        ref_r = _fd_arms(s.paths, vposes, combo_cols, limits, combo)[:, columns]
+        spl_l, spl_r, _ = evaluate_bspline(grid, coef, q, derivatives=1)
+        err_l = np.abs(spl_l - ref_l)
+        err_r = np.max(np.abs(spl_r - ref_r), axis=2)
+        for i, m in enumerate(members):
+            near = _near_switches(osim.muscles[m].switches, combo, q, h)
+            far = ~near
+            max_l[i] = err_l[far, i].max() if far.any() else math.nan
+            max_r[i] = err_r[far, i].max() if far.any() else math.nan
+            fits[m].switch_length_error = float(err_l[near, i].max()) if near.any() else math.nan
+            fits[m].switch_moment_arm_error = float(err_r[near, i].max()) if near.any() else math.nan
+            fits[m].switches = [(c, v) for c, v in osim.muscles[m].switches
+                                if c in combo and limits[c][0] < v < limits[c][1]]
+            fits[m].max_moment_arm = {d: float(np.max(np.abs(ref_r[:, i, j]))) for j, d in enumerate(combo)}
+    for i, m in enumerate(members):
+        fits[m].rms_error = float(rms[i])
+        fits[m].max_length_error = float(max_l[i])
+        fits[m].max_moment_arm_error = float(max_r[i])
+    return SplineGroup(dofs=combo, lower=lo, upper=hi, n_nodes=nodes, mtus=members, coefficients=coef,
+                       fit_rms_error=rms, fit_max_error=max_l, fit_max_moment_arm_error=max_r)
+
+
+def _dofs_of(osim_path: Path, dofs, chosen, spans) -> list[DOF]:
+    """The model's DOFs with the MTUs spanning each; a DOF no imported muscle spans is an error."""
+    dof_list = []
+    for d in dofs:
+        members = [m for m in chosen if d in spans[m]]
+        if not members:
+            raise NmsctlError(f"{osim_path}: none of the imported muscles spans '{d}' (sampled moment arms "
+                              f"< {SPAN_THRESHOLD * 1e3:g} mm); drop it from the DOFs")
+        dof_list.append(DOF(name=d, mtus=members))
+    return dof_list
+
+
+def _description(osim: OsimModel, osim_path: Path, groups, dofs, extras, *, n_mtus: int, main_class: str,
+                 cs_name: str, act: dict) -> str:
+    """The model's one-paragraph description: source, curve set, activation and B-spline grids."""
     grid_desc = "; ".join(f"{'+'.join(g.dofs)}: " + ", ".join(
         f"{math.degrees(g.lower[j]):.1f}..{math.degrees(g.upper[j]):.1f} deg, {int(g.n_nodes[j])} nodes"
         for j in range(len(g.dofs))) for g in groups)
-    description = (f"Imported from OpenSim model '{osim.name}' ({osim_path.name}): {len(mtus)} MTUs, DOFs "
-                   f"{', '.join(dofs)}" + (f" (splines also vary {', '.join(extras)})" if extras else "")
-                   + f"; muscle parameters from the .osim file ({main_class}); curve set "
-                   f"{cs_name}; activation parameters c1={act['c1']:g}, c2={act['c2']:g}, A={act['shape_factor']:g}, "
-                   f"EMD={act['em_delay']:g} s (defaults, to be calibrated). "
-                   + (f"MTU kinematics: cubic B-splines fitted by nmsctl to OpenSim path lengths ({grid_desc}); "
-                      "other coordinates at their default values." if groups else "No B-spline kinematics."))
+    return (f"Imported from OpenSim model '{osim.name}' ({osim_path.name}): {n_mtus} MTUs, DOFs "
+            f"{', '.join(dofs)}" + (f" (splines also vary {', '.join(extras)})" if extras else "")
+            + f"; muscle parameters from the .osim file ({main_class}); curve set "
+            f"{cs_name}; activation parameters c1={act['c1']:g}, c2={act['c2']:g}, A={act['shape_factor']:g}, "
+            f"EMD={act['em_delay']:g} s (defaults, to be calibrated). "
+            + (f"MTU kinematics: cubic B-splines fitted by nmsctl to OpenSim path lengths ({grid_desc}); "
+               "other coordinates at their default values." if groups else "No B-spline kinematics."))
+
+
+def _provenance(osim_path: Path, dofs, extras, chosen, *, curve_set: str, cs_name: str, main_class: str,
+                node_spacing: float, samples_per_interval: int, validation_poses: int, seed: int,
+                opensim_version, sampled, warnings) -> dict:
+    """The model file's provenance entries: the import's inputs, choices, versions and warnings."""
     prov = {
         "importer": "nmsctl.importers.import_osim",
         "osim_file": str(osim_path.resolve()),
@@ -515,15 +589,7 @@ def import_osim(osim_path, dofs, *, muscles=None, extra_coordinates=None, ranges
                           + ", ".join(f"{k} {v:.1e}" for k, v in sampled[1].items()))
     for i, w in enumerate(warnings):
         prov[f"warning_{i + 1}"] = w
-    # sampled curves: every curve given as points over CEINMS' (unused) base set
-    model = Model(name=name or osim.name, mtus=mtus, dofs=dof_list,
-                  curves={} if sampled is None else sampled[0],
-                  curve_set="ceinms" if sampled is not None else cs_name,
-                  activation="exponential", spline_groups=groups, source_format="osim",
-                  description=description, provenance=prov, curve_parameters=cs_params)
-    seconds["total"] = time.perf_counter() - t_start
-    return ImportResult(model=model, fits=[fits[m] for m in chosen], warnings=warnings, seconds=seconds,
-                        inputs=[osim_path])
+    return prov
 
 
 def _fit_around_switches(grid, data, axes, switches, combo, h):

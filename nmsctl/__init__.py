@@ -35,16 +35,45 @@ def _default_numba_cache_dir() -> str:
     """
     base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
     path = _os.path.join(base, "nmsctl", "numba", f"{__version__}-{_sources_stamp()}")
-    try:
-        _os.makedirs(path, exist_ok=True)
-        if _os.access(path, _os.W_OK):
-            return path
-    except OSError:
-        pass
+    if _cache_dir_problem(path) is None:
+        return path
+    return _temporary_numba_cache_dir()
+
+
+def _temporary_numba_cache_dir() -> str:
     import tempfile
 
     return _os.path.join(tempfile.gettempdir(), f"nmsctl-numba-{_os.getuid() if hasattr(_os, 'getuid') else 'user'}")
 
+
+def _cache_dir_problem(path: str) -> str | None:
+    """Why the folder ``path`` cannot hold numba's cache (None: it can be created and written).
+
+    A real write is tried (``os.access`` says yes to root on a read-only folder); the probe file
+    is removed at once.
+    """
+    try:
+        _os.makedirs(path, exist_ok=True)
+        probe = _os.path.join(path, f".nmsctl-write-test-{_os.getpid()}")
+        _os.close(_os.open(probe, _os.O_WRONLY | _os.O_CREAT | _os.O_EXCL, 0o600))
+        _os.unlink(probe)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
+#: ``(folder, reason, used instead)`` when ``NUMBA_CACHE_DIR`` names a folder that cannot be
+#: written: numba would then silently cache inside the installed package, so nmsctl caches in a
+#: temporary folder instead and the commands say so (``nmsctl warmup`` refuses, exit 3). None
+#: otherwise.
+NUMBA_CACHE_REDIRECT: tuple[str, str, str] | None = None
+_user_cache_dir = _os.environ.get("NUMBA_CACHE_DIR")
+if _user_cache_dir:
+    _problem = _cache_dir_problem(_user_cache_dir)
+    if _problem is not None and _temporary_numba_cache_dir() != _user_cache_dir:
+        NUMBA_CACHE_REDIRECT = (_user_cache_dir, _problem, _temporary_numba_cache_dir())
+        _os.environ["NUMBA_CACHE_DIR"] = NUMBA_CACHE_REDIRECT[2]
+    del _problem
 
 # numba reads the variable when it is first imported ...
 _os.environ.setdefault("NUMBA_CACHE_DIR", _default_numba_cache_dir())
@@ -61,7 +90,7 @@ def _point_imported_numba_at_cache() -> None:
     if "numba" in sys.modules:
         from numba.core import config
 
-        if not config.CACHE_DIR:
+        if not config.CACHE_DIR or NUMBA_CACHE_REDIRECT is not None:
             config.CACHE_DIR = _os.environ["NUMBA_CACHE_DIR"]
 
 

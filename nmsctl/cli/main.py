@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import click
 
+import nmsctl
 from nmsctl._version import __version__
-from nmsctl.cli.common import configure_logging, install_signal_handlers
+from nmsctl.cli.common import configure_logging, info, install_signal_handlers
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -32,6 +33,10 @@ def cli(ctx, verbose, quiet):
     ctx.obj = {"verbosity": verbosity}
     configure_logging(verbosity)
     install_signal_handlers()
+    if nmsctl.NUMBA_CACHE_REDIRECT is not None and ctx.invoked_subcommand != "warmup":  # warmup refuses it
+        wanted, reason, used = nmsctl.NUMBA_CACHE_REDIRECT
+        info(ctx, f"warning: NUMBA_CACHE_DIR {wanted} cannot be written ({reason}); compiled kernels are cached in "
+                  f"{used} instead (set NUMBA_CACHE_DIR to a writable folder to keep them)")
 
 
 from nmsctl.cli.batch import batch  # noqa: E402

@@ -8,6 +8,7 @@ import time
 
 import click
 
+import nmsctl
 from nmsctl.cli.common import error_boundary, info
 
 
@@ -41,8 +42,11 @@ def warmup(ctx, jobs):
     from nmsctl.io.commit import OutputError
     from nmsctl.warmup import PARTS, cache_problem
 
-    cache = os.environ.get("NUMBA_CACHE_DIR", "")
-    problem = cache_problem(cache)
+    if nmsctl.NUMBA_CACHE_REDIRECT is not None:  # the folder the user asked for, not the stand-in
+        cache, problem, _ = nmsctl.NUMBA_CACHE_REDIRECT
+    else:
+        cache = os.environ.get("NUMBA_CACHE_DIR", "")
+        problem = cache_problem(cache)
     if problem:  # numba would cache inside the installed package instead, and warmup would keep nothing
         raise OutputError(f"numba's cache directory {cache} cannot be written ({problem}), so the compiled kernels "
                           "could not be kept; set NUMBA_CACHE_DIR to a writable folder")

@@ -64,6 +64,40 @@ def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
     assert {p for p in package.rglob("*.nb[ic]")} == before
 
 
+def test_an_unwritable_numba_cache_dir_is_replaced_and_said(tmp_path, setup):
+    """numba falls back to caching inside the installed package when NUMBA_CACHE_DIR cannot be
+    written; nmsctl caches in a temporary folder instead, and every command says so."""
+    import nmsctl
+
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    env = subprocess_env(NUMBA_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(temp))
+    code = ("import numpy as np\n"
+            "import nmsctl\n"
+            "from numba.core import config\n"
+            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
+            "out = np.empty((1, 3))\n"
+            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
+            "print(config.CACHE_DIR)\n"
+            "print(nmsctl.NUMBA_CACHE_REDIRECT[1])\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    used, reason = r.stdout.strip().splitlines()
+    assert Path(used).parent == temp and reason == "Not a directory", r.stdout
+    assert list(Path(used).rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+    r = subprocess.run(nmsctl_cmd("run", setup, "--check"), env=env, capture_output=True, text=True,
+                       timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if "NUMBA_CACHE_DIR" in ln]
+    assert len(said) == 1 and str(blocker / "cache") in said[0] and used in said[0], r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name not in ("case",)) == ["file", "tmp"]
+
+
 def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
     import nmsctl.mtu
     from nmsctl.cli import common

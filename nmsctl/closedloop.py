@@ -449,176 +449,220 @@ def _frame_objective(Ft, dFt, arms, free, c, g, xr, x, target_eff, wd, wE, wT, t
 
 
 @numba.njit(cache=True)
-def _solve_frames(force, slope, arms, target, u_open, x_rec, free, tracked, lower, upper, b1, b2, alpha,
-                  block, wM, wE, wT, max_gn, tol, out_x, out_u, out_free, out_gain, out_iter):
-    n, m, _ = force.shape
+def _filter_responses(i, free, block, b1, b2, alpha, u_open, x_rec, y1, y2, c, g, f2, g2, xr):
+    """Free and unit-hold responses of each free MTU's adjustment filter over frame ``i``'s EMG samples.
+
+    Fills ``c`` (response with no new adjustment, plus the open-loop twitch response), ``g`` (response
+    to a unit hold), ``f2`` and ``g2`` (the same one sample earlier) and ``xr`` (the recorded input).
+    """
+    for a in range(free.shape[0]):
+        j = free[a]
+        p1, p2 = y1[a], y2[a]      # free response
+        q1, q2 = 0.0, 0.0          # response to a unit hold
+        for _smp in range(block[i]):
+            p0 = -b1[j] * p1 - b2[j] * p2
+            q0 = alpha[j] - b1[j] * q1 - b2[j] * q2
+            p2, p1 = p1, p0
+            q2, q1 = q1, q0
+        c[a] = u_open[i, j] + p1
+        g[a] = q1
+        f2[a] = p2
+        g2[a] = q2
+        xr[a] = x_rec[i, j]
+
+
+@numba.njit(cache=True)
+def _target_for_free(Ft, dFt, arms_i, target_i, u_open_i, free, wM, wd, target_eff, out_u_i):
+    """The moments the free MTUs must produce: the target minus the fixed MTUs' moments.
+
+    A DOF without a target (NaN) gets weight 0. ``out_u_i`` receives the fixed MTUs' twitch
+    responses (NaN at the free ones, filled once they are solved).
+    """
+    d = arms_i.shape[1]
+    m = u_open_i.shape[0]
+    for k in range(d):
+        if math.isnan(target_i[k]):
+            wd[k] = 0.0
+            target_eff[k] = 0.0
+        else:
+            wd[k] = wM
+            target_eff[k] = target_i[k]
+    for j in range(m):
+        out_u_i[j] = u_open_i[j]
+    for a in range(free.shape[0]):
+        out_u_i[free[a]] = np.nan
+    for j in range(m):
+        if not math.isnan(out_u_i[j]):
+            F, _ = _hermite(Ft[j], dFt[j], u_open_i[j])
+            for k in range(d):
+                target_eff[k] -= F * arms_i[j, k]
+
+
+@numba.njit(cache=True)
+def _frame_box(lower_i, upper_i, c, g, xr, lo, hi):
+    """Bounds on the free inputs at one frame: the user's, narrowed so that u stays in [0, 1].
+
+    A twitch response outside [0, 1] is not physical (and the table is smooth inside); with
+    u = c + g (x - x_rec) these are bounds on x.
+    """
+    for a in range(c.shape[0]):
+        lo[a] = lower_i[a]
+        hi[a] = upper_i[a]
+        if g[a] > 0.0:
+            lo[a] = max(lo[a], xr[a] - c[a] / g[a])
+            hi[a] = min(hi[a], xr[a] + (1.0 - c[a]) / g[a])
+        lo[a] = min(lo[a], upper_i[a])
+        hi[a] = max(hi[a], lo[a])
+
+
+@numba.njit(cache=True)
+def _solve_frame(Ft, dFt, arms_i, free, c, g, xr, target_eff, wd, wE, wT, tracked, lo, hi, max_gn, tol, x,
+                 work):
+    """Minimise one frame's objective over the box [lo, hi], from ``x`` (updated in place).
+
+    Levenberg-Marquardt on a Gauss-Newton model with each MTU's exact (diagonal) force curvature;
+    each step is a box-constrained QP. ``work`` holds the scratch arrays. Returns the iterations made.
+    """
+    tau, J, tau_t, Jt, H, q, Dg, Dm, lin, Jw, zk, xt = work
+    d = arms_i.shape[1]
+    nf = free.shape[0]
+    for a in range(nf):            # warm start: the previous frame's solution
+        x[a] = min(max(x[a], lo[a]), hi[a])
+    f = _frame_objective(Ft, dFt, arms_i, free, c, g, xr, x, target_eff, wd, wE, wT, tracked, tau, J)
+    it = 0
+    mu = 0.0
+    for it in range(1, max_gn + 1):  # noqa: B007 (it: the iterations made, returned after the loop)
+        # Gauss-Newton model (moments linear in x around the current x) plus the exact
+        # curvature of each MTU's force, which is diagonal: H = diag(Dg) + Jw'Jw, Jw = sqrt(w) J
+        trace = 0.0
+        for k in range(d):
+            sw = math.sqrt(wd[k])
+            for a in range(nf):
+                Jw[k, a] = sw * J[k, a]
+        for a in range(nf):
+            j = free[a]
+            s = 0.0
+            jj = 0.0
+            for k in range(d):
+                s += wd[k] * (tau[k] - target_eff[k]) * arms_i[j, k]
+                jj += Jw[k, a] * Jw[k, a]
+            curv = _hermite_curvature(Ft[j], dFt[j], c[a] + g[a] * (x[a] - xr[a])) * g[a] * g[a]
+            reg = wE + (wT if tracked[a] else 0.0)
+            # negative curvature is limited so that H stays positive definite
+            Dg[a] = max(s * curv, -0.9 * reg) + reg
+            trace += Dg[a] + jj
+            # gradient of the objective (halved) at x
+            gs = 0.0
+            for k in range(d):
+                gs += wd[k] * J[k, a] * (tau[k] - target_eff[k])
+            q[a] = gs + wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
+        scale = trace / max(nf, 1) + 1e-300
+        # Levenberg-Marquardt: minimise q'p + 0.5 p'(H + mu I)p on the box (a QP in xt = x + p),
+        # accept when the tabulated objective decreases, else raise mu
+        accepted = False
+        ft = f
+        for _ in range(40):
+            dmin = np.inf
+            for a in range(nf):
+                Dm[a] = Dg[a] + mu + 1e-12 * scale
+                dmin = min(dmin, Dm[a])
+            for k in range(d):
+                s = 0.0
+                for a in range(nf):
+                    s += Jw[k, a] * x[a]
+                zk[k] = s
+            for a in range(nf):
+                s = Dm[a] * x[a]
+                for k in range(d):
+                    s += Jw[k, a] * zk[k]
+                lin[a] = q[a] - s
+                xt[a] = x[a]
+            if dmin > 1e-9 * scale:
+                _box_qp_lowrank(Dm, Jw, lin, lo, hi, xt, 4 * nf + 10)
+            else:  # no excitation weight: the diagonal may vanish, use the dense form
+                for a in range(nf):
+                    for bb in range(nf):
+                        s = 0.0
+                        for k in range(d):
+                            s += Jw[k, a] * Jw[k, bb]
+                        H[a, bb] = s
+                    H[a, a] += Dm[a]
+                _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
+            ft = _frame_objective(Ft, dFt, arms_i, free, c, g, xr, xt, target_eff, wd, wE, wT, tracked, tau_t, Jt)
+            if ft <= f:
+                accepted = True
+                mu = mu / 4.0 if mu > 1e-8 * scale else 0.0
+                break
+            mu = max(4.0 * mu, 1e-6 * scale)
+        if not accepted:
+            break
+        change = 0.0
+        for a in range(nf):
+            change = max(change, abs(xt[a] - x[a]))
+            x[a] = xt[a]
+        for k in range(d):
+            tau[k] = tau_t[k]
+            for a in range(nf):
+                J[k, a] = Jt[k, a]
+        # converged: projected gradient ~ 0 (first-order optimality on the box), or a full
+        # undamped step that no longer moves
+        pg = 0.0
+        for a in range(nf):
+            s = wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
+            for k in range(d):
+                s += wd[k] * J[k, a] * (tau[k] - target_eff[k])
+            if (x[a] <= lo[a] and s > 0.0) or (x[a] >= hi[a] and s < 0.0):
+                s = 0.0
+            pg = max(pg, abs(s) * max(hi[a] - lo[a], 1e-12))
+        done = pg <= tol * max(ft, 1.0) or change < 1e-12 or f - ft <= 1e-12 * f
+        f = ft
+        if done:
+            break
+    return it
+
+
+@numba.njit(cache=True)
+def _solve_frames(tables, filters, problem, weights, max_gn, tol, outs):
+    """Solve every frame in order, each warm-started from the previous frame's solution.
+
+    ``tables`` = (force, slope, arms); ``filters`` = (beta1, beta2, alpha, block);
+    ``problem`` = (target, u_open, x_recorded, free, tracked, lower, upper); ``weights`` =
+    (moment, excitation, tracking); ``outs`` = (x, u, u_free, gain, iterations), filled in place
+    (see :func:`solve_frames`).
+    """
+    force, slope, arms = tables
+    b1, b2, alpha, block = filters
+    target, u_open, x_rec, free, tracked, lower, upper = problem
+    wM, wE, wT = weights
+    out_x, out_u, out_free, out_gain, out_iter = outs
+    n = force.shape[0]
     d = arms.shape[2]
     nf = free.shape[0]
     y1 = np.zeros(nf)   # adjustment-filter state (response to delta) at the last two EMG samples
     y2 = np.zeros(nf)
     x = np.empty(nf)
-    tau = np.empty(d)
-    J = np.empty((d, nf))
-    tau_t = np.empty(d)
-    Jt = np.empty((d, nf))
-    H = np.empty((nf, nf))
-    q = np.empty(nf)
     c = np.empty(nf)
     g = np.empty(nf)
     f2 = np.empty(nf)
     g2 = np.empty(nf)
     xr = np.empty(nf)
-    xt = np.empty(nf)
-    Dg = np.empty(nf)
-    Dm = np.empty(nf)
-    lin = np.empty(nf)
-    Jw = np.empty((d, nf))
-    zk = np.empty(d)
     lo = np.empty(nf)
     hi = np.empty(nf)
     wd = np.empty(d)
     target_eff = np.empty(d)
+    work = (np.empty(d), np.empty((d, nf)), np.empty(d), np.empty((d, nf)), np.empty((nf, nf)), np.empty(nf),
+            np.empty(nf), np.empty(nf), np.empty(nf), np.empty((d, nf)), np.empty(d), np.empty(nf))
     for a in range(nf):
         x[a] = min(max(x_rec[0, free[a]], lower[0, a]), upper[0, a])
     for i in range(n):
-        # free and unit responses of the adjustment filter over this frame's EMG samples
+        _filter_responses(i, free, block, b1, b2, alpha, u_open, x_rec, y1, y2, c, g, f2, g2, xr)
         for a in range(nf):
-            j = free[a]
-            p1, p2 = y1[a], y2[a]      # free response
-            q1, q2 = 0.0, 0.0          # response to a unit hold
-            for _smp in range(block[i]):
-                p0 = -b1[j] * p1 - b2[j] * p2
-                q0 = alpha[j] - b1[j] * q1 - b2[j] * q2
-                p2, p1 = p1, p0
-                q2, q1 = q1, q0
-            c[a] = u_open[i, j] + p1
-            g[a] = q1
-            f2[a] = p2
-            g2[a] = q2
-            xr[a] = x_rec[i, j]
             out_free[i, a] = c[a]
             out_gain[i, a] = g[a]
-        # fixed MTUs: their moments move to the target
-        for k in range(d):
-            if math.isnan(target[i, k]):
-                wd[k] = 0.0
-                target_eff[k] = 0.0
-            else:
-                wd[k] = wM
-                target_eff[k] = target[i, k]
-        for j in range(m):
-            out_u[i, j] = u_open[i, j]
-        for a in range(nf):
-            out_u[i, free[a]] = np.nan
-        for j in range(m):
-            if not math.isnan(out_u[i, j]):
-                F, _ = _hermite(force[i, j], slope[i, j], u_open[i, j])
-                for k in range(d):
-                    target_eff[k] -= F * arms[i, j, k]
-        # keep u in [0, 1] at the frame (a twitch response outside it is not physical, and the
-        # table is smooth inside): with u = c + g (x - x_rec) these are bounds on x
-        for a in range(nf):
-            lo[a] = lower[i, a]
-            hi[a] = upper[i, a]
-            if g[a] > 0.0:
-                lo[a] = max(lo[a], xr[a] - c[a] / g[a])
-                hi[a] = min(hi[a], xr[a] + (1.0 - c[a]) / g[a])
-            lo[a] = min(lo[a], upper[i, a])
-            hi[a] = max(hi[a], lo[a])
-        for a in range(nf):            # warm start: the previous frame's solution
-            x[a] = min(max(x[a], lo[a]), hi[a])
-        f = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, x, target_eff, wd, wE, wT, tracked, tau, J)
-        it = 0
-        mu = 0.0
-        for it in range(1, max_gn + 1):  # noqa: B007 (it: the iterations made, stored after the loop)
-            # Gauss-Newton model (moments linear in x around the current x) plus the exact
-            # curvature of each MTU's force, which is diagonal: H = diag(Dg) + Jw'Jw, Jw = sqrt(w) J
-            trace = 0.0
-            for k in range(d):
-                sw = math.sqrt(wd[k])
-                for a in range(nf):
-                    Jw[k, a] = sw * J[k, a]
-            for a in range(nf):
-                j = free[a]
-                s = 0.0
-                jj = 0.0
-                for k in range(d):
-                    s += wd[k] * (tau[k] - target_eff[k]) * arms[i, j, k]
-                    jj += Jw[k, a] * Jw[k, a]
-                curv = _hermite_curvature(force[i, j], slope[i, j], c[a] + g[a] * (x[a] - xr[a])) * g[a] * g[a]
-                reg = wE + (wT if tracked[a] else 0.0)
-                # negative curvature is limited so that H stays positive definite
-                Dg[a] = max(s * curv, -0.9 * reg) + reg
-                trace += Dg[a] + jj
-                # gradient of the objective (halved) at x
-                gs = 0.0
-                for k in range(d):
-                    gs += wd[k] * J[k, a] * (tau[k] - target_eff[k])
-                q[a] = gs + wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
-            scale = trace / max(nf, 1) + 1e-300
-            # Levenberg-Marquardt: minimise q'p + 0.5 p'(H + mu I)p on the box (a QP in xt = x + p),
-            # accept when the tabulated objective decreases, else raise mu
-            accepted = False
-            ft = f
-            for _ in range(40):
-                dmin = np.inf
-                for a in range(nf):
-                    Dm[a] = Dg[a] + mu + 1e-12 * scale
-                    dmin = min(dmin, Dm[a])
-                for k in range(d):
-                    s = 0.0
-                    for a in range(nf):
-                        s += Jw[k, a] * x[a]
-                    zk[k] = s
-                for a in range(nf):
-                    s = Dm[a] * x[a]
-                    for k in range(d):
-                        s += Jw[k, a] * zk[k]
-                    lin[a] = q[a] - s
-                    xt[a] = x[a]
-                if dmin > 1e-9 * scale:
-                    _box_qp_lowrank(Dm, Jw, lin, lo, hi, xt, 4 * nf + 10)
-                else:  # no excitation weight: the diagonal may vanish, use the dense form
-                    for a in range(nf):
-                        for bb in range(nf):
-                            s = 0.0
-                            for k in range(d):
-                                s += Jw[k, a] * Jw[k, bb]
-                            H[a, bb] = s
-                        H[a, a] += Dm[a]
-                    _box_qp(H, lin, lo, hi, xt, 4 * nf + 10)
-                ft = _frame_objective(force[i], slope[i], arms[i], free, c, g, xr, xt, target_eff, wd, wE, wT,
-                                      tracked, tau_t, Jt)
-                if ft <= f:
-                    accepted = True
-                    mu = mu / 4.0 if mu > 1e-8 * scale else 0.0
-                    break
-                mu = max(4.0 * mu, 1e-6 * scale)
-            if not accepted:
-                break
-            change = 0.0
-            for a in range(nf):
-                change = max(change, abs(xt[a] - x[a]))
-                x[a] = xt[a]
-            for k in range(d):
-                tau[k] = tau_t[k]
-                for a in range(nf):
-                    J[k, a] = Jt[k, a]
-            # converged: projected gradient ~ 0 (first-order optimality on the box), or a full
-            # undamped step that no longer moves
-            pg = 0.0
-            for a in range(nf):
-                s = wE * x[a] + (wT * (x[a] - xr[a]) if tracked[a] else 0.0)
-                for k in range(d):
-                    s += wd[k] * J[k, a] * (tau[k] - target_eff[k])
-                if (x[a] <= lo[a] and s > 0.0) or (x[a] >= hi[a] and s < 0.0):
-                    s = 0.0
-                pg = max(pg, abs(s) * max(hi[a] - lo[a], 1e-12))
-            done = pg <= tol * max(ft, 1.0) or change < 1e-12 or f - ft <= 1e-12 * f
-            f = ft
-            if done:
-                break
-        out_iter[i] = it
+        _target_for_free(force[i], slope[i], arms[i], target[i], u_open[i], free, wM, wd, target_eff, out_u[i])
+        _frame_box(lower[i], upper[i], c, g, xr, lo, hi)
+        out_iter[i] = _solve_frame(force[i], slope[i], arms[i], free, c, g, xr, target_eff, wd, wE, wT, tracked,
+                                   lo, hi, max_gn, tol, x, work)
         for a in range(nf):
             delta = x[a] - xr[a]
             out_x[i, a] = x[a]
@@ -658,10 +702,12 @@ def solve_frames(problem: ClosedLoopProblem, *, max_iterations=50, tol=1e-6):
     out = {"x": np.empty((n, nf)), "u": np.empty((n, m)), "u_free": np.empty((n, nf)), "gain": np.empty((n, nf)),
            "iterations": np.zeros(n, dtype=np.int64)}
     wM, wE, wT = (float(w) for w in pr.weights)
-    _solve_frames(pr.force_table, pr.slope_table, np.ascontiguousarray(pr.moment_arms), pr.target, pr.u_open,
-                  pr.x_recorded, pr.free.astype(np.int64), pr.tracked.astype(np.bool_), pr.lower, pr.upper,
-                  pr.beta1, pr.beta2, pr.alpha, pr.block.astype(np.int64), wM, wE, wT, int(max_iterations), float(tol),
-                  out["x"], out["u"], out["u_free"], out["gain"], out["iterations"])
+    _solve_frames((pr.force_table, pr.slope_table, np.ascontiguousarray(pr.moment_arms)),
+                  (pr.beta1, pr.beta2, pr.alpha, pr.block.astype(np.int64)),
+                  (pr.target, pr.u_open, pr.x_recorded, pr.free.astype(np.int64), pr.tracked.astype(np.bool_),
+                   pr.lower, pr.upper),
+                  (wM, wE, wT), int(max_iterations), float(tol),
+                  (out["x"], out["u"], out["u_free"], out["gain"], out["iterations"]))
     return out
 
 

@@ -18,7 +18,7 @@ emg.sto``), the reference the synthetic raw EMG was made from, and per channel t
 the excitations made from the C3D files with those envelopes on walk_b (Pearson r, and the
 least-squares gain of ours onto theirs). Prints the Markdown table of docs/lab-data.md, then one
 JSON line; ``--figure`` also draws the excitations and moments of walk_b.
-``tests/test_lab_example.py`` runs :func:`run_example` and checks the docs' figures.
+``tests/run/test_lab_example.py`` runs :func:`run_example` and checks the docs' figures.
 """
 from __future__ import annotations
 

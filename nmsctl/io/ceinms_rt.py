@@ -4,7 +4,7 @@ CEINMS-RT spline coefficient files
 ----------------------------------
 Text files (named ``*.bin`` by CEINMS-RT, but plain text), tab-separated. Their layout, worked
 out from the numbers of CEINMS-RT's own files and checked against OpenSim's path lengths of the
-model they were made from (``tests/test_import_ceinms_rt.py``)::
+model they were made from (``tests/opensim/test_import_ceinms_rt.py``)::
 
     Name of the subject<TAB>Number of DOF<TAB>Numbers of Muscle      <- title line
     LowerLimbModel<TAB>2<TAB>3                                        <- subject, nDoF, nMuscles

@@ -1,7 +1,7 @@
 """Signals forwarded by ``nmsctl batch`` to its children: a child signalled at any moment, even
 before its Python has installed nmsctl's handlers, stops cleanly with the exit code the README
 promises (143 for SIGTERM, 130 for SIGINT) and its own one-line message; the batch summary says
-so (tests/test_batch_cohort.py, a real batch signalled as soon as its second child exists)."""
+so (tests/cohorts/test_batch_cohort.py, a real batch signalled as soon as its second child exists)."""
 from __future__ import annotations
 
 import signal

@@ -1,5 +1,5 @@
 """The generated SLURM array script, run as a task would run it (bash with SLURM_ARRAY_TASK_ID
-set; the real one-node cluster is tests/test_batch_slurm.py): a task without a line, a node
+set; the real one-node cluster is tests/cohorts/test_batch_slurm.py): a task without a line, a node
 without the submit host's files, and hostile option values and paths."""
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ differences) are the length-consistent reference. Two checks:
   with the CSV at every grid point; target <= 0.5 mm length and <= 1 mm moment arm away from the
   documented kinks;
 * without OpenSim: a spline fitted to the CSV's own 10-degree sub-grid, compared at the held-out
-  5-degree points (``subject_walk_scaled``; gait2392 is covered by tests/test_kinematics.py).
+  5-degree points (``subject_walk_scaled``; gait2392 is covered by tests/model/test_kinematics.py).
 
 Documented kinks (README of the data and the .osim files): conditional path-point switches (read
 from the .osim: gait2392 gastrocnemii at knee 45 deg, gracilis 25, ...) and, in gait2392, the

@@ -149,7 +149,7 @@ def test_clipped_excitations_are_counted_in_one_warning(tmp_path, mutate, line):
 
 def test_explicit_degrees_for_small_angles_is_trusted(tmp_path):
     """unit="deg" in the setup is the user's word: small angles run, but not unwarned (issue 21:
-    a file in radians declared as degrees ran silently; tests/test_trust_run_faults.py)."""
+    a file in radians declared as degrees ran silently; tests/run/test_run_faults.py)."""
     run_xml = setup_in(tmp_path)
     write_ik(tmp_path, knee_deg=0.6 + 0.4 * np.sin(2 * np.pi * T_KIN))
     edit(run_xml, '<jointAngles file="ik.mot"/>', '<jointAngles file="ik.mot" unit="deg"/>')

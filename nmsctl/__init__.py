@@ -41,9 +41,33 @@ def _default_numba_cache_dir() -> str:
 
 
 def _temporary_numba_cache_dir() -> str:
+    """``$TMPDIR/nmsctl-numba-UID`` when it is a folder of this user's that they alone can write
+    and that can be written; otherwise a fresh private folder next to it.
+
+    The name is predictable and the temporary directory shared: a folder another user made there
+    (or a file) would send numba back to caching inside the package, or let that user plant
+    cache files (pickles) that this user's commands then load.
+    """
+    import stat
     import tempfile
 
-    return _os.path.join(tempfile.gettempdir(), f"nmsctl-numba-{_os.getuid() if hasattr(_os, 'getuid') else 'user'}")
+    uid = _os.getuid() if hasattr(_os, "getuid") else None
+    base = tempfile.gettempdir()
+    path = _os.path.join(base, f"nmsctl-numba-{uid if uid is not None else 'user'}")
+    try:
+        _os.makedirs(path, mode=0o700, exist_ok=True)
+        st = _os.lstat(path)
+        usable = stat.S_ISDIR(st.st_mode) and (uid is None or st.st_uid == uid)
+        if usable and uid is not None and st.st_mode & 0o022:
+            _os.chmod(path, stat.S_IMODE(st.st_mode) & ~0o022)  # ours (an older nmsctl made it)
+    except OSError:
+        usable = False
+    if usable and _cache_dir_problem(path) is None:
+        return path
+    try:
+        return tempfile.mkdtemp(prefix=f"nmsctl-numba-{uid if uid is not None else 'user'}-", dir=base)
+    except OSError:
+        return path
 
 
 def _cache_dir_problem(path: str) -> str | None:
@@ -54,7 +78,9 @@ def _cache_dir_problem(path: str) -> str | None:
     """
     try:
         _os.makedirs(path, exist_ok=True)
-        probe = _os.path.join(path, f".nmsctl-write-test-{_os.getpid()}")
+        # random, not only the pid: another host sharing the folder (a cluster's home) may run a
+        # process of the same pid, and a probe left by a killed process must not block its pid
+        probe = _os.path.join(path, f".nmsctl-write-test-{_os.getpid()}-{_os.urandom(6).hex()}")
         _os.close(_os.open(probe, _os.O_WRONLY | _os.O_CREAT | _os.O_EXCL, 0o600))
         _os.unlink(probe)
     except OSError as exc:
@@ -70,13 +96,17 @@ NUMBA_CACHE_REDIRECT: tuple[str, str, str] | None = None
 _user_cache_dir = _os.environ.get("NUMBA_CACHE_DIR")
 if _user_cache_dir:
     _problem = _cache_dir_problem(_user_cache_dir)
-    if _problem is not None and _temporary_numba_cache_dir() != _user_cache_dir:
-        NUMBA_CACHE_REDIRECT = (_user_cache_dir, _problem, _temporary_numba_cache_dir())
-        _os.environ["NUMBA_CACHE_DIR"] = NUMBA_CACHE_REDIRECT[2]
+    if _problem is not None:
+        _stand_in = _temporary_numba_cache_dir()
+        if _stand_in != _user_cache_dir:
+            NUMBA_CACHE_REDIRECT = (_user_cache_dir, _problem, _stand_in)
+            _os.environ["NUMBA_CACHE_DIR"] = _stand_in
+        del _stand_in
     del _problem
-
-# numba reads the variable when it is first imported ...
-_os.environ.setdefault("NUMBA_CACHE_DIR", _default_numba_cache_dir())
+else:
+    # numba reads the variable when it is first imported ... An empty value is numba's "unset"
+    # too (it would cache inside the package), so it gets nmsctl's folder as well.
+    _os.environ["NUMBA_CACHE_DIR"] = _default_numba_cache_dir()
 
 
 def _point_imported_numba_at_cache() -> None:

@@ -98,6 +98,62 @@ def test_an_unwritable_numba_cache_dir_is_replaced_and_said(tmp_path, setup):
     assert sorted(p.name for p in tmp_path.iterdir() if p.name not in ("case",)) == ["file", "tmp"]
 
 
+def _cache_state(env, before_import=""):
+    """NUMBA_CACHE_DIR, numba's CACHE_DIR and nmsctl's redirect in a fresh interpreter (nothing compiled)."""
+    code = (before_import + "import os, nmsctl\nfrom numba.core import config\n"
+            "print(repr((os.environ['NUMBA_CACHE_DIR'], config.CACHE_DIR, nmsctl.NUMBA_CACHE_REDIRECT)))\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    return eval(r.stdout.strip())
+
+
+def test_an_empty_numba_cache_dir_gets_nmsctls_folder(tmp_path):
+    """numba takes NUMBA_CACHE_DIR="" for unset and caches inside the package; nmsctl must not."""
+    env = subprocess_env(NUMBA_CACHE_DIR="", XDG_CACHE_HOME=str(tmp_path))
+    for first in ("", "import numba\n"):
+        environ, config, redirect = _cache_state(env, first)
+        assert environ == config and tmp_path / "nmsctl" / "numba" in Path(config).parents, (first, config)
+        assert redirect is None
+
+
+def test_a_probe_of_the_same_pid_does_not_make_a_folder_unwritable(tmp_path):
+    """Another host on a shared folder (or a killed process) can leave a probe named by this pid."""
+    cache = tmp_path / "kernels"
+    cache.mkdir()
+    env = subprocess_env(NUMBA_CACHE_DIR=str(cache), TMPDIR=str(tmp_path))
+    same_pid = f"open(os.path.join({str(cache)!r}, '.nmsctl-write-test-%d' % os.getpid()), 'w').close()\n"
+    environ, config, redirect = _cache_state(env, "import os\n" + same_pid)
+    assert redirect is None and environ == config == str(cache)
+
+
+def test_an_unusable_stand_in_folder_is_not_used(tmp_path):
+    """$TMPDIR/nmsctl-numba-UID taken by a file (or another user): a fresh private folder instead,
+    never the package."""
+    import nmsctl
+
+    package = Path(nmsctl.__file__).resolve().parent
+    before = {p for p in package.rglob("*.nb[ic]")}
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    (temp / f"nmsctl-numba-{os.getuid()}").write_text("taken")
+    env = subprocess_env(NUMBA_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(temp))
+    code = ("import numpy as np\n"
+            "import nmsctl\n"
+            "from numba.core import config\n"
+            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
+            "out = np.empty((1, 3))\n"
+            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
+            "print(config.CACHE_DIR)\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    used = Path(r.stdout.strip())
+    assert used.parent == temp and used.is_dir() and (used.stat().st_mode & 0o077) == 0, used
+    assert list(used.rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
+    assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
 def test_first_run_compilation_is_announced(tmp_path, monkeypatch):
     import nmsctl.mtu
     from nmsctl.cli import common

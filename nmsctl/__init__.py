@@ -27,17 +27,18 @@ def _sources_stamp() -> str:
 
 
 def _default_numba_cache_dir() -> str:
-    """A per-user cache directory for compiled kernels (never inside the installed package).
+    """The per-user cache directory for compiled kernels (never inside the installed package).
 
     Caching next to the sources (numba's default) writes files into ``site-packages/nmsctl`` that
     pip does not know about; a later reinstall then leaves a folder of cache files behind that
     shadows the new install. ``NUMBA_CACHE_DIR`` set by the user wins.
     """
     base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
-    path = _os.path.join(base, "nmsctl", "numba", f"{__version__}-{_sources_stamp()}")
-    if _cache_dir_problem(path) is None:
-        return path
-    return _temporary_numba_cache_dir()
+    return _os.path.join(base, "nmsctl", "numba", _cache_stamp())
+
+
+def _cache_stamp() -> str:
+    return f"{__version__}-{_sources_stamp()}"
 
 
 def _temporary_numba_cache_dir() -> str:
@@ -88,25 +89,30 @@ def _cache_dir_problem(path: str) -> str | None:
     return None
 
 
-#: ``(folder, reason, used instead)`` when ``NUMBA_CACHE_DIR`` names a folder that cannot be
-#: written: numba would then silently cache inside the installed package, so nmsctl caches in a
-#: temporary folder instead and the commands say so (``nmsctl warmup`` refuses, exit 3). None
-#: otherwise.
-NUMBA_CACHE_REDIRECT: tuple[str, str, str] | None = None
-_user_cache_dir = _os.environ.get("NUMBA_CACHE_DIR")
-if _user_cache_dir:
-    _problem = _cache_dir_problem(_user_cache_dir)
-    if _problem is not None:
-        _stand_in = _temporary_numba_cache_dir()
-        if _stand_in != _user_cache_dir:
-            NUMBA_CACHE_REDIRECT = (_user_cache_dir, _problem, _stand_in)
-            _os.environ["NUMBA_CACHE_DIR"] = _stand_in
-        del _stand_in
-    del _problem
-else:
-    # numba reads the variable when it is first imported ... An empty value is numba's "unset"
-    # too (it would cache inside the package), so it gets nmsctl's folder as well.
-    _os.environ["NUMBA_CACHE_DIR"] = _default_numba_cache_dir()
+def _resolve_numba_cache_dir() -> tuple[str, tuple[str, str, str] | None]:
+    """The folder numba caches in, and the redirect when the folder wanted cannot be written.
+
+    Wanted: ``NUMBA_CACHE_DIR`` when set and not empty (numba takes an empty value for unset and
+    would cache inside the package), else the per-user folder. When it cannot be written, numba
+    would silently cache inside the installed package; the kernels go to a private temporary
+    folder instead, one subfolder per state of the sources as in the per-user folder.
+    """
+    wanted = _os.environ.get("NUMBA_CACHE_DIR") or _default_numba_cache_dir()
+    problem = _cache_dir_problem(wanted)
+    if problem is None:
+        return wanted, None
+    stand_in = _os.path.join(_temporary_numba_cache_dir(), _cache_stamp())
+    if stand_in == wanted or _cache_dir_problem(stand_in) is not None:
+        return wanted, None  # nothing better to offer; numba's own fallback applies
+    return stand_in, (wanted, problem, stand_in)
+
+
+#: ``(folder wanted, reason, folder used instead)`` when the cache folder wanted
+#: (``NUMBA_CACHE_DIR`` or the per-user one) cannot be written, else None. The commands say so
+#: in a warning; ``nmsctl warmup`` refuses (exit 3), since what it compiles would not be kept.
+NUMBA_CACHE_REDIRECT: tuple[str, str, str] | None
+# numba reads the variable when it is first imported ...
+_os.environ["NUMBA_CACHE_DIR"], NUMBA_CACHE_REDIRECT = _resolve_numba_cache_dir()
 
 
 def _point_imported_numba_at_cache() -> None:

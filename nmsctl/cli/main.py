@@ -35,8 +35,9 @@ def cli(ctx, verbose, quiet):
     install_signal_handlers()
     if nmsctl.NUMBA_CACHE_REDIRECT is not None and ctx.invoked_subcommand != "warmup":  # warmup refuses it
         wanted, reason, used = nmsctl.NUMBA_CACHE_REDIRECT
-        info(ctx, f"warning: NUMBA_CACHE_DIR {wanted} cannot be written ({reason}); compiled kernels are cached in "
-                  f"{used} instead (set NUMBA_CACHE_DIR to a writable folder to keep them)")
+        info(ctx, f"warning: the kernel cache folder {wanted} cannot be written ({reason}); compiled kernels are "
+                  f"cached in {used} instead, kept only as long as that folder (set NUMBA_CACHE_DIR to a "
+                  "writable folder)")
 
 
 from nmsctl.cli.batch import batch  # noqa: E402

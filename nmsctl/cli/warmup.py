@@ -42,7 +42,7 @@ def warmup(ctx, jobs):
     from nmsctl.io.commit import OutputError
     from nmsctl.warmup import PARTS, cache_problem
 
-    if nmsctl.NUMBA_CACHE_REDIRECT is not None:  # the folder the user asked for, not the stand-in
+    if nmsctl.NUMBA_CACHE_REDIRECT is not None:  # the folder wanted, not the temporary stand-in
         cache, problem, _ = nmsctl.NUMBA_CACHE_REDIRECT
     else:
         cache = os.environ.get("NUMBA_CACHE_DIR", "")

@@ -87,7 +87,8 @@ def test_an_unwritable_numba_cache_dir_is_replaced_and_said(tmp_path, setup):
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     used, reason = r.stdout.strip().splitlines()
-    assert Path(used).parent == temp and reason == "Not a directory", r.stdout
+    assert Path(used).parent == temp / f"nmsctl-numba-{os.getuid()}" and reason == "Not a directory", r.stdout
+    assert Path(used).name == nmsctl._cache_stamp()  # one folder per state of the sources, as the per-user one
     assert list(Path(used).rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
     assert {p for p in package.rglob("*.nb[ic]")} == before
     r = subprocess.run(nmsctl_cmd("run", setup, "--check"), env=env, capture_output=True, text=True,
@@ -149,9 +150,26 @@ def test_an_unusable_stand_in_folder_is_not_used(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     used = Path(r.stdout.strip())
-    assert used.parent == temp and used.is_dir() and (used.stat().st_mode & 0o077) == 0, used
+    private = used.parent
+    assert private.parent == temp and private.is_dir() and (private.stat().st_mode & 0o077) == 0, used
     assert list(used.rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
     assert {p for p in package.rglob("*.nb[ic]")} == before
+
+
+def test_an_unwritable_per_user_folder_is_replaced_and_said(tmp_path, setup):
+    """NUMBA_CACHE_DIR unset and the per-user folder unwritable: the same stand-in and warning."""
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    env = subprocess_env(XDG_CACHE_HOME=str(blocker), TMPDIR=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+    environ, config, redirect = _cache_state(env)
+    assert redirect is not None and Path(redirect[0]).parents[2] == blocker and redirect[1] == "Not a directory"
+    assert environ == redirect[2] and Path(environ).parent == tmp_path / f"nmsctl-numba-{os.getuid()}"
+    r = subprocess.run(nmsctl_cmd("run", setup, "--check"), env=env, capture_output=True, text=True,
+                       timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if "cannot be written" in ln]
+    assert len(said) == 1 and redirect[0] in said[0] and redirect[2] in said[0], r.stderr
 
 
 def test_first_run_compilation_is_announced(tmp_path, monkeypatch):

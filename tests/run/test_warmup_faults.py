@@ -41,6 +41,19 @@ def test_a_cache_directory_that_cannot_be_written_is_exit_3(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+def test_an_unwritable_per_user_cache_folder_is_exit_3_too(tmp_path):
+    """With NUMBA_CACHE_DIR unset, the per-user folder is the one warmup must fill."""
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    env = dict(os.environ, XDG_CACHE_HOME=str(blocker), TMPDIR=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+    r = subprocess.run([sys.executable, "-m", "nmsctl", "warmup", "-j", "1"], env=env, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("nmsctl: error: ") and str(blocker) in lines[0], r.stderr
+
+
 def _children(pid):
     """Process ids whose parent is ``pid`` (from /proc)."""
     out = []

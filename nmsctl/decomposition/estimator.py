@@ -289,8 +289,10 @@ class Decomposer:
         for name in DEFAULTS:
             setattr(self, name, params[name])
 
-    def get_params(self) -> dict:
-        """The parameters as a dict (scikit-learn convention)."""
+    def get_params(self, deep: bool = True) -> dict:
+        """The parameters as a dict (scikit-learn convention; ``deep`` is accepted for
+        ``sklearn.base.clone``: no parameter is itself an estimator).
+        """
         return {k: getattr(self, k) for k in DEFAULTS}
 
     def set_params(self, **params) -> Decomposer:

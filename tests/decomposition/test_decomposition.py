@@ -283,6 +283,9 @@ def test_signature_is_explicit_and_keyword_only():
     signature = inspect.signature(Decomposer)
     assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in signature.parameters.values())
     assert {name: p.default for name, p in signature.parameters.items()} == DEFAULTS
+    tuned = Decomposer(sil_threshold=0.85, max_sources=48)
+    again = type(tuned)(**tuned.get_params(deep=True))  # what sklearn.base.clone does
+    assert again.get_params() == tuned.get_params() and again is not tuned
 
 
 def test_params_api():

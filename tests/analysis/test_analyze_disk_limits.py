@@ -48,6 +48,7 @@ def _one_line_exit_3(r, reason):
     assert len(lines) == 1 and lines[0].startswith(f"nmsctl: error: {reason}"), r.stderr
 
 
+@pytest.mark.slow
 def test_file_size_limit_while_writing_the_templates(dec, tmp_path):
     out = tmp_path / "out"
     r = nmsctl("analyze", "units", dec, "-o", out)

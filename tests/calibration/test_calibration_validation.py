@@ -330,6 +330,7 @@ def test_weighted_residual_quantiles_blend_two_pools(rng):
     np.testing.assert_allclose(equal, np.quantile(big, RESIDUAL_LEVELS), atol=0.01)
 
 
+@pytest.mark.slow
 def test_prediction_band_memory_is_bounded_whatever_the_replicate_count(rng):
     """The blocks bound the memory by values, not frames: 100 replicates x 200 residuals x 2,048
     frames was 330 MB per block (and as much again inside np.quantile); the result is the same."""

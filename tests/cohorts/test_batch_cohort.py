@@ -34,6 +34,7 @@ def rewrite_result(path: Path, text: str) -> None:
     marker.write_text(json.dumps(m))
 
 
+@pytest.mark.slow
 def test_batch_runs_the_calibrated_model_made_in_the_same_fresh_batch(tmp_path):
     """The README: a run of the calibrated model of a calibration in the same batch runs after
     it. On a fresh cohort the calibrated model does not exist yet when the batch starts: the run
@@ -155,6 +156,7 @@ def test_batch_and_slurm_refuse_results_directories_one_inside_another(tmp_path)
     assert not (tmp_path / "res").exists() and not (tmp_path / "s.json").exists()
 
 
+@pytest.mark.slow
 def test_batch_reruns_results_made_by_another_nmsctl_version(tmp_path):
     setup = _run(tmp_path / "S01.xml", tmp_path / "res" / "S01")
     r = CliRunner().invoke(cli, ["batch", str(setup), "--summary", str(tmp_path / "s.json")])
@@ -297,6 +299,7 @@ def test_batch_says_a_setup_is_given_twice_and_a_pattern_matched_nothing(tmp_pat
     assert r.exit_code == 4 and "shell pattern that matched no file" in reason, reason
 
 
+@pytest.mark.slow
 def test_batch_reruns_results_made_by_other_code_of_the_same_version(tmp_path):
     """The version stays the same between development commits: results whose sources hash differs (or
     that have none, from before the hash was recorded) are made again; the same code skips them."""

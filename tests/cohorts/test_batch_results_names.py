@@ -58,6 +58,7 @@ def test_results_name_from_a_setup_file_name_follows_the_name_rules(tmp_path, ea
         earlier_run.parent / "S1.xml")
 
 
+@pytest.mark.slow
 def test_all_bad_names_at_once_and_good_names_run(tmp_path):
     """Every bad name in one message; without -o the file name does not matter (the setup's own
     <resultsDirectory> is used) and a good name runs."""

@@ -40,6 +40,7 @@ def cohort(tmp_path):
     return tmp_path, [good1, good2, bad_range, bad_xml]
 
 
+@pytest.mark.slow
 def test_batch_continues_past_failures_and_skips_up_to_date(cohort):
     tmp, setups = cohort
     out = tmp / "results"

@@ -91,6 +91,7 @@ def test_untouched_results_are_skipped_and_slurm_includes_damaged_ones(made, tmp
     assert any("not up to date" in ln and "results.h5" in ln for ln in r.output.splitlines()), r.output
 
 
+@pytest.mark.slow
 def test_an_edited_calibrated_model_is_calibrated_again(tmp_path):
     cal = _calibration(tmp_path / "cal.xml", tmp_path / "res" / "cal")
     args = ["batch", str(cal), "--summary", str(tmp_path / "s.json")]

@@ -277,6 +277,7 @@ def _multi_grid_run(tmp_path, grids):
     return r, u, d, out
 
 
+@pytest.mark.slow
 def test_two_grids_of_one_muscle_count_a_shared_unit_once(tmp_path):
     """Two grids over one muscle decode the same motor units: the muscle's CST counts each once,
     units.csv and decomposition.h5 say which unit repeats which, and a warning counts them."""

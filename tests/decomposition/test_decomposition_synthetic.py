@@ -19,6 +19,7 @@ PINNED = {(1, 20.0): (26, 0.95), (1, 10.0): (20, 0.90)}
 
 
 @pytest.mark.parametrize("seed, snr", sorted(PINNED))
+@pytest.mark.slow
 def test_sensitivity_and_precision(seed, snr):
     sim = simulate_hdemg(20.0, 2048.0, snr_db=snr, seed=seed)
     truth = [sim.discharges[i] for i in sim.active_units]

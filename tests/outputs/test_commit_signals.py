@@ -92,6 +92,7 @@ def test_signal_during_or_just_after_the_swap_commits_and_says_so(earlier_run, w
     assert _leftovers(folder) == []
 
 
+@pytest.mark.slow
 def test_calibrate_signal_during_the_swap_commits_and_says_so(tmp_path):
     from cases import write_calibration
 
@@ -109,6 +110,7 @@ def test_calibrate_signal_during_the_swap_commits_and_says_so(tmp_path):
     assert (tmp_path / "cal" / "calibrated_model.xml").is_file() and _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_killed_between_the_renames_report_says_where_and_next_run_restores(earlier_run):
     """SIGKILL between the renames (nothing can hold it): out/ is missing and the previous
     results sit in .out.nmsctl-old-*; `report` said only 'not found'."""

@@ -157,6 +157,7 @@ def test_non_finite_option_values_are_usage_errors(runner, tmp_path, emg_example
     assert not (tmp_path / "w").exists()
 
 
+@pytest.mark.slow
 def test_batch_runs_a_setup_after_the_calibration_it_reads(runner, setup):
     """A run of the calibrated model and its calibration in one batch: the run used to be judged
     up to date against the old calibrated model (skipped, stale) or to run beside the calibration."""

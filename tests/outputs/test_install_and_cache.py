@@ -26,6 +26,7 @@ def test_kernel_cache_is_outside_the_package():
     assert package not in cache.parents and cache != package
 
 
+@pytest.mark.slow
 def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, setup):
     import nmsctl
 
@@ -64,6 +65,7 @@ def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
     assert {p for p in package.rglob("*.nb[ic]")} == before
 
 
+@pytest.mark.slow
 def test_an_unwritable_numba_cache_dir_is_replaced_and_said(tmp_path, setup):
     """numba falls back to caching inside the installed package when NUMBA_CACHE_DIR cannot be
     written; nmsctl caches in a temporary folder instead, and every command says so."""
@@ -156,6 +158,7 @@ def test_an_unusable_stand_in_folder_is_not_used(tmp_path):
     assert {p for p in package.rglob("*.nb[ic]")} == before
 
 
+@pytest.mark.slow
 def test_an_unwritable_per_user_folder_is_replaced_and_said(tmp_path, setup):
     """NUMBA_CACHE_DIR unset and the per-user folder unwritable: the same stand-in and warning."""
     blocker = tmp_path / "file"

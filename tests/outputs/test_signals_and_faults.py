@@ -31,6 +31,7 @@ from nmsctl.cli.main import cli
 
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT"),
                                              (signal.SIGHUP, 129, "SIGHUP")])
+@pytest.mark.slow
 def test_signal_during_run_keeps_previous_results(slow_setup, sig, code, word):
     before = _previous_results(slow_setup)
     parent = slow_setup.parent
@@ -67,6 +68,7 @@ def test_signal_during_kernel_compilation_ends_with_one_line(setup, tmp_path, wh
 
 
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "SIGINT")])
+@pytest.mark.slow
 def test_signal_during_calibrate_keeps_previous_calibration(setup, sig, code, word):
     """The calibrated model and calibration.json of an earlier calibration survive a signal during
     the next one (a long annealing polish keeps it busy), with no staging left behind."""
@@ -164,6 +166,7 @@ def test_sigint_inherited_ignored_stays_ignored():
             signal.signal(getattr(signal, name), signal.SIG_DFL)
 
 
+@pytest.mark.slow
 def test_sigkill_then_rerun_recovers(slow_setup):
     _previous_results(slow_setup)
     parent = slow_setup.parent
@@ -178,6 +181,7 @@ def test_sigkill_then_rerun_recovers(slow_setup):
     assert no_leftovers(parent)
 
 
+@pytest.mark.slow
 def test_concurrent_runs_into_one_directory(slow_setup):
     parent = slow_setup.parent
     first = start_and_freeze_mid_work(nmsctl_cmd("-q", "run", slow_setup), parent, stderr=subprocess.PIPE,
@@ -196,6 +200,7 @@ def test_concurrent_runs_into_one_directory(slow_setup):
     assert no_leftovers(parent)
 
 
+@pytest.mark.slow
 def test_signal_during_decompose_keeps_previous_results(tmp_path):
     setup = REPO / "setups" / "decompose_example.xml"
     out = tmp_path / "dec"
@@ -215,6 +220,7 @@ def test_signal_during_decompose_keeps_previous_results(tmp_path):
 
 
 @pytest.mark.parametrize("kib", [1, 300])
+@pytest.mark.slow
 def test_file_size_limit_is_one_line_and_keeps_previous_results(slow_setup, kib):
     before = _previous_results(slow_setup)
     parent = slow_setup.parent
@@ -229,6 +235,7 @@ def test_file_size_limit_is_one_line_and_keeps_previous_results(slow_setup, kib)
     assert no_leftovers(parent)
 
 
+@pytest.mark.slow
 def test_full_filesystem_is_one_line_and_keeps_previous_results(slow_setup, tmp_path):
     """A real full filesystem: a 600 KiB tmpfs (needs mount rights; skipped otherwise)."""
     mnt = tmp_path / "small"

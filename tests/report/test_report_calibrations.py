@@ -36,6 +36,7 @@ def cohort(tmp_path_factory):
     return tmp
 
 
+@pytest.mark.slow
 def test_each_calibration_on_its_runs_page_and_in_calibrations_csv(cohort, tmp_path):
     out = tmp_path / "rep"
     # named in the opposite order to the runs: placed by the calibrated model's hash, not by order

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 from conftest import REPO
 
@@ -16,6 +17,7 @@ from nmsctl.pipeline import run_setup
 from nmsctl.setup.run_xml import read_run_setup
 
 
+@pytest.mark.slow
 def test_decoded_cst_drives_the_model_like_the_true_spikes(tmp_path):
     r = CliRunner().invoke(cli, ["-q", "decompose", str(REPO / "setups" / "decompose_example.xml"), "-o", str(tmp_path / "dec")])
     assert r.exit_code == 0, r.output

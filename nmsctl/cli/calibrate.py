@@ -5,7 +5,6 @@ import json
 import time
 
 import click
-import numpy as np
 
 from nmsctl.cli.common import (
     announce_compilation,
@@ -181,6 +180,8 @@ def _coverage(s, model, ensemble, cache) -> tuple[dict, dict]:
     in the prediction band (DOFs without pooled residuals, or without a recorded moment in the
     trial, left out).
     """
+    import numpy as np  # here, not at the top: `nmsctl --help` and `--check` need no numpy from this module
+
     from nmsctl.calibration.calibrate import calibrated_dofs, trial_inputs
     from nmsctl.calibration.uncertainty import bands, coverage
 

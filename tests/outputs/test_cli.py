@@ -183,3 +183,17 @@ def test_report_before_run_says_what_to_do(runner, setup):
 def test_quiet_prints_nothing_on_success(runner, setup):
     r = runner.invoke(cli, ["-q", "run", str(setup)])
     assert r.exit_code == 0 and r.output == ""
+
+
+def test_help_loads_no_numerical_library():
+    """``nmsctl --help`` is instant: the libraries are imported by the commands that use them.
+    Checked by the modules loaded (in a fresh interpreter), not by a time."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom click.testing import CliRunner\nfrom nmsctl.cli.main import cli\n"
+            "r = CliRunner().invoke(cli, ['--help'])\nassert r.exit_code == 0, r.output\n"
+            "print(' '.join(m for m in ('numpy', 'scipy', 'numba', 'pandas', 'h5py', 'lxml') if m in sys.modules))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "", f"nmsctl --help imported {r.stdout.strip()}"

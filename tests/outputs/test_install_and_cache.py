@@ -28,41 +28,48 @@ def test_kernel_cache_is_outside_the_package():
 
 @pytest.mark.slow
 def test_numba_cache_dir_is_honoured_and_nothing_lands_in_the_package(tmp_path, setup):
-    import nmsctl
-
     cache = tmp_path / "kernels"
-    package = Path(nmsctl.__file__).resolve().parent
-    before = {p for p in package.rglob("*.nb[ic]")}
+    before = _package_cache_files()
     r = subprocess.run(nmsctl_cmd("-q", "run", setup), env=subprocess_env(NUMBA_CACHE_DIR=str(cache)),
                        capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     assert list(cache.rglob("*.nbi")), "compiled kernels were not cached where NUMBA_CACHE_DIR says"
-    assert {p for p in package.rglob("*.nb[ic]")} == before
+    assert _package_cache_files() == before
+
+
+def _package_cache_files() -> set[Path]:
+    """Compiled-kernel files inside the installed package (nmsctl promises there are none new)."""
+    import nmsctl
+
+    return set(Path(nmsctl.__file__).resolve().parent.rglob("*.nb[ic]"))
+
+
+def _compile_one_kernel(env, *, first: str = "", then: str = "") -> list[str]:
+    """Compile one MTU kernel in a fresh interpreter with ``env``; the lines it printed: numba's
+    cache folder, then whatever ``then`` prints (``first`` runs before nmsctl is imported)."""
+    code = (first + "import numpy as np\n"
+            "import nmsctl\n"
+            "from numba.core import config\n"
+            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
+            "out = np.empty((1, 3))\n"
+            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
+            "print(config.CACHE_DIR)\n" + then)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip().splitlines()
 
 
 def test_kernel_cache_is_nmsctls_even_when_numba_was_imported_first(tmp_path):
     """A script that imports numba before nmsctl (as the benchmarks do) must not get numba's
     in-tree cache: there a kernel is re-validated only against its own file, so after an edit of
     a helper it inlines (curves.py) the stale kernel would be loaded."""
-    import nmsctl
-
-    package = Path(nmsctl.__file__).resolve().parent
-    before = {p for p in package.rglob("*.nb[ic]")}
-    code = ("import numba, numpy as np\n"
-            "import nmsctl\n"
-            "from numba.core import config\n"
-            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
-            "out = np.empty((1, 3))\n"
-            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
-            "print(config.CACHE_DIR)\n")
+    before = _package_cache_files()
     env = subprocess_env(XDG_CACHE_HOME=str(tmp_path))
     env.pop("NUMBA_CACHE_DIR", None)
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
-    assert r.returncode == 0, r.stderr
-    used = Path(r.stdout.strip())
+    used = Path(_compile_one_kernel(env, first="import numba\n")[0])
     assert tmp_path / "nmsctl" / "numba" in used.parents
     assert list(used.rglob("*.nbi")), "the kernel was not cached in nmsctl's per-sources folder"
-    assert {p for p in package.rglob("*.nb[ic]")} == before
+    assert _package_cache_files() == before
 
 
 @pytest.mark.slow
@@ -71,28 +78,17 @@ def test_an_unwritable_numba_cache_dir_is_replaced_and_said(tmp_path, setup):
     written; nmsctl caches in a temporary folder instead, and every command says so."""
     import nmsctl
 
-    package = Path(nmsctl.__file__).resolve().parent
-    before = {p for p in package.rglob("*.nb[ic]")}
+    before = _package_cache_files()
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     temp = tmp_path / "tmp"
     temp.mkdir()
     env = subprocess_env(NUMBA_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(temp))
-    code = ("import numpy as np\n"
-            "import nmsctl\n"
-            "from numba.core import config\n"
-            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
-            "out = np.empty((1, 3))\n"
-            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
-            "print(config.CACHE_DIR)\n"
-            "print(nmsctl.NUMBA_CACHE_REDIRECT[1])\n")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
-    assert r.returncode == 0, r.stderr
-    used, reason = r.stdout.strip().splitlines()
-    assert Path(used).parent == temp / f"nmsctl-numba-{os.getuid()}" and reason == "Not a directory", r.stdout
+    used, reason = _compile_one_kernel(env, then="print(nmsctl.NUMBA_CACHE_REDIRECT[1])\n")
+    assert Path(used).parent == temp / f"nmsctl-numba-{os.getuid()}" and reason == "Not a directory", (used, reason)
     assert Path(used).name == nmsctl._cache_stamp()  # one folder per state of the sources, as the per-user one
     assert list(Path(used).rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
-    assert {p for p in package.rglob("*.nb[ic]")} == before
+    assert _package_cache_files() == before
     r = subprocess.run(nmsctl_cmd("run", setup, "--check"), env=env, capture_output=True, text=True,
                        timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
@@ -132,30 +128,18 @@ def test_a_probe_of_the_same_pid_does_not_make_a_folder_unwritable(tmp_path):
 def test_an_unusable_stand_in_folder_is_not_used(tmp_path):
     """$TMPDIR/nmsctl-numba-UID taken by a file (or another user): a fresh private folder instead,
     never the package."""
-    import nmsctl
-
-    package = Path(nmsctl.__file__).resolve().parent
-    before = {p for p in package.rglob("*.nb[ic]")}
+    before = _package_cache_files()
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     temp = tmp_path / "tmp"
     temp.mkdir()
     (temp / f"nmsctl-numba-{os.getuid()}").write_text("taken")
     env = subprocess_env(NUMBA_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(temp))
-    code = ("import numpy as np\n"
-            "import nmsctl\n"
-            "from numba.core import config\n"
-            "from nmsctl.mtu.kernels import _stiff_x_kernel\n"
-            "out = np.empty((1, 3))\n"
-            "_stiff_x_kernel(np.ones((3, 1)), np.zeros(1), np.full(1, 0.5), np.ones(1), out)\n"
-            "print(config.CACHE_DIR)\n")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE_S)
-    assert r.returncode == 0, r.stderr
-    used = Path(r.stdout.strip())
+    used = Path(_compile_one_kernel(env)[0])
     private = used.parent
     assert private.parent == temp and private.is_dir() and (private.stat().st_mode & 0o077) == 0, used
     assert list(used.rglob("*.nbi")), "the kernel was not cached in the stand-in folder"
-    assert {p for p in package.rglob("*.nb[ic]")} == before
+    assert _package_cache_files() == before
 
 
 @pytest.mark.slow

@@ -63,7 +63,7 @@ def _temporary_numba_cache_dir() -> str:
             _os.chmod(path, stat.S_IMODE(st.st_mode) & ~0o022)  # ours (an older nmsctl made it)
     except OSError:
         usable = False
-    if usable and _cache_dir_problem(path) is None:
+    if usable and cache_dir_problem(path) is None:
         return path
     try:
         return tempfile.mkdtemp(prefix=f"nmsctl-numba-{uid if uid is not None else 'user'}-", dir=base)
@@ -71,7 +71,7 @@ def _temporary_numba_cache_dir() -> str:
         return path
 
 
-def _cache_dir_problem(path: str) -> str | None:
+def cache_dir_problem(path: str) -> str | None:
     """Why the folder ``path`` cannot hold numba's cache (None: it can be created and written).
 
     A real write is tried (``os.access`` says yes to root on a read-only folder); the probe file
@@ -98,11 +98,11 @@ def _resolve_numba_cache_dir() -> tuple[str, tuple[str, str, str] | None]:
     folder instead, one subfolder per state of the sources as in the per-user folder.
     """
     wanted = _os.environ.get("NUMBA_CACHE_DIR") or _default_numba_cache_dir()
-    problem = _cache_dir_problem(wanted)
+    problem = cache_dir_problem(wanted)
     if problem is None:
         return wanted, None
     stand_in = _os.path.join(_temporary_numba_cache_dir(), _cache_stamp())
-    if stand_in == wanted or _cache_dir_problem(stand_in) is not None:
+    if stand_in == wanted or cache_dir_problem(stand_in) is not None:
         return wanted, None  # nothing better to offer; numba's own fallback applies
     return stand_in, (wanted, problem, stand_in)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from nmsctl.examples import example_file
 
-__all__ = ["PARTS", "cache_problem", "main", "warm"]
+__all__ = ["PARTS", "main", "warm"]
 
 #: The independent parts of the warm-up, in the order ``warm`` runs them.
 PARTS = ("forward", "calibrate", "closedloop")
@@ -104,26 +104,6 @@ def warm(part: str) -> None:
             _calibrate(folder)
         else:
             _run(folder, "stiff", mode="hybrid", start=6.0, end=7.0)
-
-
-def cache_problem(cache_dir: str) -> str | None:
-    """Why numba's cache directory ``cache_dir`` cannot be written (None: it can).
-
-    numba does not say so: it falls back to caching next to the package's sources.
-    """
-    import os
-
-    if not cache_dir:
-        return None  # numba's own default location
-    try:
-        os.makedirs(cache_dir, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=cache_dir, prefix=".nmsctl-write-test-"):
-            pass
-    except OSError as exc:
-        from nmsctl.io.commit import describe_os_error
-
-        return describe_os_error(exc) or exc.strerror or str(exc)
-    return None
 
 
 def main(part: str) -> None:

@@ -40,13 +40,13 @@ def warmup(ctx, jobs):
     """
     from nmsctl.cli.common import kernels_cached
     from nmsctl.io.commit import OutputError
-    from nmsctl.warmup import PARTS, cache_problem
+    from nmsctl.warmup import PARTS
 
     if nmsctl.NUMBA_CACHE_REDIRECT is not None:  # the folder wanted, not the temporary stand-in
         cache, problem, _ = nmsctl.NUMBA_CACHE_REDIRECT
-    else:
-        cache = os.environ.get("NUMBA_CACHE_DIR", "")
-        problem = cache_problem(cache)
+    else:  # checked at import; again in case no stand-in could be made either
+        cache = os.environ["NUMBA_CACHE_DIR"]
+        problem = nmsctl.cache_dir_problem(cache)
     if problem:  # numba would cache inside the installed package instead, and warmup would keep nothing
         raise OutputError(f"numba's cache directory {cache} cannot be written ({problem}), so the compiled kernels "
                           "could not be kept; set NUMBA_CACHE_DIR to a writable folder")
